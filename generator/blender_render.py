@@ -1,0 +1,124 @@
+"""bpy helpers shared by the preview and the generator: empty scene, Cycles settings, camera intrinsics."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def reset_scene():
+    import bpy
+
+    bpy.ops.wm.read_homefile(use_empty=True)
+    scene = bpy.context.scene
+    for block in (bpy.data.meshes, bpy.data.materials, bpy.data.images, bpy.data.lights, bpy.data.cameras):
+        for item in list(block):
+            block.remove(item)
+    return scene
+
+
+def configure_cycles(scene, width: int, height: int, samples: int, seed: int, denoise: bool = True,
+                     denoiser_quality: str = "FAST", adaptive_threshold: float = 0.05, max_bounces: int = 4,
+                     threads: int = 0):
+    """Cycles CPU set-up. ``denoiser_quality`` is Open Image Denoise's prefilter: NONE, FAST or ACCURATE."""
+    scene.render.engine = "CYCLES"
+    c = scene.cycles
+    c.device = "CPU"
+    c.samples = int(samples)
+    c.seed = int(seed) % (2**31)
+    c.use_adaptive_sampling = adaptive_threshold > 0
+    if adaptive_threshold > 0:
+        c.adaptive_threshold = float(adaptive_threshold)
+    c.use_denoising = bool(denoise)
+    if denoise:
+        c.denoiser = "OPENIMAGEDENOISE"
+        c.denoising_prefilter = denoiser_quality
+        c.denoising_input_passes = "RGB_ALBEDO_NORMAL" if denoiser_quality != "NONE" else "RGB"
+    c.max_bounces = int(max_bounces)
+    c.diffuse_bounces = min(2, int(max_bounces))
+    c.glossy_bounces = min(2, int(max_bounces))
+    c.transmission_bounces = min(4, int(max_bounces))
+    c.transparent_max_bounces = 4
+    c.volume_bounces = 0
+    c.caustics_reflective = False
+    c.caustics_refractive = False
+    c.use_auto_tile = False
+    scene.render.resolution_x = int(width)
+    scene.render.resolution_y = int(height)
+    scene.render.resolution_percentage = 100
+    scene.render.film_transparent = False
+    scene.render.threads_mode = "FIXED" if threads else "AUTO"
+    if threads:
+        scene.render.threads = int(threads)
+    scene.view_settings.view_transform = "Standard"
+    scene.view_settings.look = "None"
+    scene.view_settings.exposure = 0.0
+    scene.view_settings.gamma = 1.0
+
+
+def set_camera_intrinsics(cam_obj, K: np.ndarray, width: int, height: int):
+    """Make a Blender camera reproduce the OpenCV intrinsics K exactly (pixel centres at integers).
+
+    Sensor fit is set to the larger image side; the principal point becomes a lens shift relative to the
+    image centre at ((W - 1) / 2, (H - 1) / 2); a non-square pixel (fx != fy) becomes the pixel aspect.
+    """
+    import bpy  # noqa: F401
+
+    fx, fy, cx, cy = float(K[0, 0]), float(K[1, 1]), float(K[0, 2]), float(K[1, 2])
+    cam = cam_obj.data
+    cam.type = "PERSP"
+    cam.lens_unit = "MILLIMETERS"
+    scene = bpy.context.scene
+    # pixel aspect: Blender pixel_aspect_x / pixel_aspect_y = fy / fx
+    if fx >= fy:
+        scene.render.pixel_aspect_x, scene.render.pixel_aspect_y = 1.0, fx / fy
+    else:
+        scene.render.pixel_aspect_x, scene.render.pixel_aspect_y = fy / fx, 1.0
+    ax, ay = scene.render.pixel_aspect_x, scene.render.pixel_aspect_y
+    # width and height of the image in "view" units, aspect-corrected
+    w_eff, h_eff = width * ax, height * ay
+    sensor = 36.0
+    if w_eff >= h_eff:
+        cam.sensor_fit = "HORIZONTAL"
+        cam.sensor_width = sensor
+        cam.lens = fx * sensor / width
+        max_res = w_eff
+    else:
+        cam.sensor_fit = "VERTICAL"
+        cam.sensor_height = sensor
+        cam.lens = fy * sensor / height
+        max_res = h_eff
+    cam.shift_x = -(cx - (width - 1) / 2.0) * ax / max_res
+    cam.shift_y = (cy - (height - 1) / 2.0) * ay / max_res
+    cam.clip_start = 0.01
+    cam.clip_end = 20.0
+
+
+def look_at_matrix(location, target, up=(0.0, 0.0, 1.0), inplane_rad: float = 0.0) -> np.ndarray:
+    """Blender camera-to-world 4x4 (camera looks down -Z, +Y up) at ``location`` looking at ``target``."""
+    loc = np.asarray(location, dtype=np.float64)
+    fwd = np.asarray(target, dtype=np.float64) - loc
+    fwd /= np.linalg.norm(fwd)
+    up = np.asarray(up, dtype=np.float64)
+    if abs(np.dot(fwd, up)) > 0.999:
+        up = np.array([0.0, 1.0, 0.0])
+    right = np.cross(fwd, up)
+    right /= np.linalg.norm(right)
+    true_up = np.cross(right, fwd)
+    c, s = np.cos(inplane_rad), np.sin(inplane_rad)
+    r2 = c * right + s * true_up
+    u2 = -s * right + c * true_up
+    M = np.eye(4)
+    M[:3, 0], M[:3, 1], M[:3, 2], M[:3, 3] = r2, u2, -fwd, loc
+    return M
+
+
+def read_exr_passes(path) -> dict:
+    """Read a Blender multilayer (multi-part) EXR into {pass name: float32 array (H, W[, C])}."""
+    import OpenEXR
+
+    out = {}
+    with OpenEXR.File(str(path), separate_channels=True) as f:
+        for part in f.parts:
+            for name, ch in part.channels.items():
+                out[name] = np.asarray(ch.pixels)
+    return out
