@@ -1,0 +1,576 @@
+"""`strawberry-synth validate`: check any BOP dataset's files and annotations (bpy-free, streaming).
+
+Every check has a stable name (``structure.files``, ``geometry.mask_iou``, ...) so CI logs and tests can
+refer to it. The dataset is read one image at a time; only the models are cached.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import time
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import bop_io
+from .annotate import visible_mask
+from .bop_io import BopFormatError, K_from_cam, find_image, mask_path, pose_from_gt, read_image, read_json
+from .raster import depth_to_dist, render_depth
+
+CHECKS = {
+    "structure.files": "BOP files and folders present",
+    "structure.mask_names": "masks named {im_id:06d}_{gt_idx:06d}.png, none missing or stray",
+    "schema.camera": "camera.json fields",
+    "schema.cam_K": "cam_K is 9 numbers forming [[fx,s,cx],[0,fy,cy],[0,0,1]]",
+    "schema.depth_scale": "depth_scale present and positive in every scene_camera entry",
+    "schema.scene_gt": "scene_gt entries: obj_id known, cam_R_m2c 9 numbers, cam_t_m2c 3 numbers",
+    "schema.rotation": "cam_R_m2c orthonormal with det +1",
+    "schema.translation_units": "cam_t_m2c plausibly in mm (in front of the camera, not metres)",
+    "schema.scene_gt_info": "scene_gt_info entries: keys, types, one per ground truth",
+    "schema.image_ids": "scene_gt, scene_gt_info and scene_camera cover the same image ids",
+    "image.rgb": "RGB image present with the camera's size",
+    "image.depth": "depth is single-channel uint16 with the camera's size",
+    "image.masks": "masks single-channel with values 0/255 only, the camera's size",
+    "geometry.mask_iou": "model rendered at its pose matches mask/ (IoU)",
+    "geometry.mask_visib_iou": "BOP delta visibility test recomputed matches mask_visib/ (IoU)",
+    "geometry.depth_error": "median |depth image - model depth| over visible pixels (mm)",
+    "geometry.gt_info": "scene_gt_info px counts and visib_fract recomputed",
+    "geometry.bbox": "bbox_obj (unclipped) and bbox_visib recomputed",
+    "models.files": "models_info.json and one PLY per object",
+    "models.info": "diameter (largest vertex distance) and min/size recomputed from the PLY",
+    "models.symmetry": "symmetries well formed and mapping the model onto itself",
+}
+
+
+@dataclass
+class ValidateOptions:
+    split: str = "train_pbr"
+    scenes: list[int] | None = None
+    delta: float = 15.0
+    min_iou: float = 0.95
+    min_px: int = 100  # IoU checks only where the object covers at least this many pixels
+    max_depth_err_mm: float = 2.0
+    px_tol_frac: float = 0.03
+    px_tol_abs: int = 8
+    bbox_tol_px: int = 2
+    fract_tol: float = 0.03
+    diameter_tol_frac: float = 0.005
+    symmetry_tol_frac: float = 0.01
+    models_sub: str = "models"
+    max_images: int = 0
+
+
+@dataclass
+class CheckResult:
+    name: str
+    checked: int = 0
+    failed: int = 0
+    examples: list[str] = field(default_factory=list)
+    values: list[float] = field(default_factory=list)
+
+    def ok(self, n: int = 1):
+        self.checked += n
+
+    def fail(self, msg: str):
+        self.checked += 1
+        self.failed += 1
+        if len(self.examples) < 10:
+            self.examples.append(msg)
+
+    @property
+    def passed(self) -> bool:
+        return self.failed == 0
+
+
+class Report:
+    def __init__(self):
+        self.results = {name: CheckResult(name) for name in CHECKS}
+
+    def __getitem__(self, name) -> CheckResult:
+        return self.results[name]
+
+    @property
+    def passed(self) -> bool:
+        return all(r.passed for r in self.results.values())
+
+    def failed_checks(self) -> list[str]:
+        return [n for n, r in self.results.items() if not r.passed]
+
+    def to_dict(self, extra: dict | None = None) -> dict:
+        d = {"passed": self.passed, "checks": {}}
+        for n, r in self.results.items():
+            entry = {"description": CHECKS[n], "passed": r.passed, "checked": r.checked, "failed": r.failed,
+                     "examples": r.examples}
+            if r.values:
+                v = np.asarray(r.values)
+                entry["stats"] = {"min": float(v.min()), "median": float(np.median(v)), "max": float(v.max())}
+            d["checks"][n] = entry
+        d.update(extra or {})
+        return d
+
+
+def _num_list(x, n) -> bool:
+    return (isinstance(x, list) and len(x) == n
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in x))
+
+
+def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    u = np.count_nonzero(a | b)
+    return 1.0 if u == 0 else np.count_nonzero(a & b) / u
+
+
+class _Models:
+    """Lazy cache of (vertices, faces) per object id."""
+
+    def __init__(self, root: Path, sub: str):
+        self.root, self.sub, self.cache = root, sub, {}
+
+    def get(self, obj_id: int):
+        if obj_id not in self.cache:
+            m = bop_io.load_ply(bop_io.model_path(self.root, obj_id, self.sub))
+            self.cache[obj_id] = (np.asarray(m.vertices, np.float64), np.asarray(m.faces, np.int64))
+        return self.cache[obj_id]
+
+
+def check_models(root: Path, rep: Report, opts: ValidateOptions, log=print) -> dict:
+    from models.export import diameter, rotational_asymmetry
+
+    mdir = root / opts.models_sub
+    info_path = mdir / "models_info.json"
+    if not info_path.is_file():
+        rep["models.files"].fail(f"{info_path}: missing")
+        return {}
+    try:
+        info = read_json(info_path)
+    except BopFormatError as e:
+        rep["models.files"].fail(str(e))
+        return {}
+    rep["models.files"].ok()
+    for key, entry in info.items():
+        where = f"{info_path} [{key}]"
+        if not key.isdigit():
+            rep["models.files"].fail(f"{where}: key is not an object id")
+            continue
+        ply = bop_io.model_path(root, int(key), opts.models_sub)
+        try:
+            m = bop_io.load_ply(ply)
+        except BopFormatError as e:
+            rep["models.files"].fail(str(e))
+            continue
+        rep["models.files"].ok()
+        v, f = np.asarray(m.vertices, np.float64), np.asarray(m.faces, np.int64)
+        need = ("diameter", "min_x", "min_y", "min_z", "size_x", "size_y", "size_z")
+        missing = [k for k in need if not isinstance(entry.get(k), (int, float))]
+        if missing:
+            rep["models.info"].fail(f"{where}: missing or non-numeric fields {missing}")
+            continue
+        d = diameter(v)
+        if abs(entry["diameter"] - d) > max(opts.diameter_tol_frac * d, 0.01):
+            rep["models.info"].fail(f"{where}.diameter: {entry['diameter']:.3f} but the largest vertex "
+                                    f"distance of {ply.name} is {d:.3f}")
+        else:
+            rep["models.info"].ok()
+        lo, size = v.min(0), v.max(0) - v.min(0)
+        got = np.array([entry[k] for k in need[1:]])
+        want = np.concatenate([lo, size])
+        if np.abs(got - want).max() > max(1e-3 * d, 0.01):
+            rep["models.info"].fail(f"{where}: min/size {np.round(got, 3).tolist()} but the PLY gives "
+                                    f"{np.round(want, 3).tolist()}")
+        else:
+            rep["models.info"].ok()
+        for s in entry.get("symmetries_continuous", []) or []:
+            if not (isinstance(s, dict) and _num_list(s.get("axis"), 3) and _num_list(s.get("offset"), 3)
+                    and np.linalg.norm(s["axis"]) > 1e-9):
+                rep["models.symmetry"].fail(f"{where}.symmetries_continuous: {s!r} is not "
+                                            "{'axis': [x,y,z], 'offset': [x,y,z]}")
+                continue
+            a = rotational_asymmetry(v, f, axis=s["axis"], offset=s["offset"], n_angles=6, n_ref=60_000,
+                                     n_query=2_000, seed=int(key))
+            if a["asymmetry"] > opts.symmetry_tol_frac:
+                rep["models.symmetry"].fail(f"{where}: continuous symmetry about {s['axis']} moves the surface "
+                                            f"by {100 * a['asymmetry']:.2f}% of the diameter (tolerance "
+                                            f"{100 * opts.symmetry_tol_frac:.1f}%)")
+            else:
+                rep["models.symmetry"].ok()
+        for s in entry.get("symmetries_discrete", []) or []:
+            if not _num_list(s, 16):
+                rep["models.symmetry"].fail(f"{where}.symmetries_discrete: {s!r} is not 16 numbers")
+                continue
+            T = np.asarray(s, np.float64).reshape(4, 4)
+            R, t = T[:3, :3], T[:3, 3]
+            if abs(np.linalg.det(R) - 1) > 1e-3 or np.abs(R.T @ R - np.eye(3)).max() > 1e-3:
+                rep["models.symmetry"].fail(f"{where}.symmetries_discrete: rotation part is not a rotation")
+                continue
+            err = _transform_error(v, f, R, t, int(key)) / max(d, 1e-9)
+            if err > opts.symmetry_tol_frac:
+                rep["models.symmetry"].fail(f"{where}: discrete symmetry moves the surface by {100 * err:.2f}% "
+                                            "of the diameter")
+            else:
+                rep["models.symmetry"].ok()
+    return info
+
+
+def _transform_error(v, f, R, t, seed):
+    from scipy.spatial import cKDTree
+
+    from models.export import surface_samples
+
+    ref = cKDTree(surface_samples(v, f, 60_000, seed))
+    q = surface_samples(v, f, 2_000, seed + 1)
+    floor = ref.query(q)[0].mean()
+    return max(0.0, ref.query(q @ R.T + t)[0].mean() - floor)
+
+
+def _check_K(K, where, rep) -> bool:
+    if not _num_list(K, 9):
+        rep["schema.cam_K"].fail(f"{where}.cam_K: must be 9 numbers (row-major 3x3), got {K!r}")
+        return False
+    M = np.asarray(K, np.float64).reshape(3, 3)
+    if not (M[0, 0] > 0 and M[1, 1] > 0 and M[1, 0] == 0 and np.allclose(M[2], [0, 0, 1])):
+        rep["schema.cam_K"].fail(f"{where}.cam_K: not [[fx,s,cx],[0,fy,cy],[0,0,1]] with fx, fy > 0: {K}")
+        return False
+    rep["schema.cam_K"].ok()
+    return True
+
+
+def _images_of(scene_dir: Path, sub: str) -> set[str]:
+    d = scene_dir / sub
+    return {p.name for p in d.iterdir()} if d.is_dir() else set()
+
+
+_MASK_RE = re.compile(r"^(\d{6})_(\d{6})\.png$")
+
+
+def validate_dataset(root: Path, opts: ValidateOptions | None = None, report: Path | None = None,
+                     log=print) -> bool:
+    opts = opts or ValidateOptions()
+    root = Path(root)
+    if not root.is_dir():
+        raise BopFormatError(f"{root}: dataset folder does not exist")
+    rep = Report()
+    t0 = time.perf_counter()
+    cam_path = root / "camera.json"
+    cam_global = None
+    if not cam_path.is_file():
+        rep["structure.files"].fail(f"{cam_path}: missing")
+    else:
+        try:
+            cam_global = read_json(cam_path)
+            need = ("cx", "cy", "fx", "fy", "width", "height", "depth_scale")
+            bad = [k for k in need if not isinstance(cam_global.get(k), (int, float))]
+            if bad:
+                rep["schema.camera"].fail(f"{cam_path}: missing or non-numeric {bad}")
+            else:
+                rep["schema.camera"].ok()
+        except BopFormatError as e:
+            rep["schema.camera"].fail(str(e))
+    info = check_models(root, rep, opts, log)
+    models = _Models(root, opts.models_sub)
+    n_inst = n_img = 0
+    try:
+        scenes = bop_io.scene_dirs(root, opts.split)
+    except BopFormatError as e:
+        rep["structure.files"].fail(str(e))
+        scenes = []
+    if opts.scenes:
+        want = set(opts.scenes)
+        scenes = [s for s in scenes if int(s.name) in want]
+    for sd in scenes:
+        ni, nn = _validate_scene(sd, rep, opts, info, models, cam_global)
+        n_img += ni
+        n_inst += nn
+    elapsed = time.perf_counter() - t0
+    for name, r in rep.results.items():
+        if r.checked == 0:
+            continue
+        status = "PASS" if r.passed else "FAIL"
+        extra = ""
+        if r.values:
+            v = np.asarray(r.values)
+            extra = f"  [min {v.min():.3f}, median {np.median(v):.3f}, max {v.max():.3f}]"
+        line = f"{status} {name:26s} {r.checked - r.failed}/{r.checked} ok{extra}"
+        if not r.passed:
+            line += f"; first: {r.examples[0]}"
+        log(line)
+    verdict = "PASSED" if rep.passed else f"FAILED ({', '.join(rep.failed_checks())})"
+    log(f"validate: {verdict}: {len(scenes)} scenes, {n_img} images, {n_inst} instances in {elapsed:.1f} s "
+        f"({elapsed / max(n_inst, 1):.3f} s per instance)")
+    if report:
+        extra = {"dataset": str(root), "split": opts.split, "scenes": len(scenes), "images": n_img,
+                 "instances": n_inst, "seconds": elapsed, "options": opts.__dict__}
+        bop_io.atomic_write_bytes(Path(report), (json.dumps(rep.to_dict(extra), indent=2) + "\n").encode())
+    return rep.passed
+
+
+def _validate_scene(sd: Path, rep: Report, opts: ValidateOptions, info: dict, models: _Models,
+                    cam_global: dict | None) -> tuple[int, int]:
+    files = {}
+    for fname in ("scene_gt.json", "scene_gt_info.json", "scene_camera.json"):
+        p = sd / fname
+        if not p.is_file():
+            rep["structure.files"].fail(f"{p}: missing")
+            continue
+        try:
+            files[fname] = read_json(p)
+            rep["structure.files"].ok()
+        except BopFormatError as e:
+            rep["structure.files"].fail(str(e))
+    gt_all = files.get("scene_gt.json")
+    info_all = files.get("scene_gt_info.json")
+    cam_all = files.get("scene_camera.json")
+    if gt_all is None or cam_all is None:
+        return 0, 0
+    keysets = {k: set(v) for k, v in files.items()}
+    if len({frozenset(s) for s in keysets.values()}) > 1:
+        rep["schema.image_ids"].fail(f"{sd}: image ids differ between "
+                                     + ", ".join(f"{k} ({len(s)})" for k, s in keysets.items()))
+    else:
+        rep["schema.image_ids"].ok()
+    bad_keys = [k for k in gt_all if not k.isdigit()]
+    if bad_keys:
+        rep["schema.image_ids"].fail(f"{sd / 'scene_gt.json'}: keys must be image ids as strings, got {bad_keys[:3]}")
+    ids = sorted(int(k) for k in gt_all if k.isdigit())
+    if opts.max_images:
+        ids = ids[: opts.max_images]
+    # mask names: expected vs present
+    expected = {"mask": set(), "mask_visib": set()}
+    for k in gt_all:
+        if k.isdigit() and isinstance(gt_all[k], list):
+            for i in range(len(gt_all[k])):
+                for kind in expected:
+                    expected[kind].add(f"{int(k):06d}_{i:06d}.png")
+    for kind, exp in expected.items():
+        if not (sd / kind).is_dir():
+            if exp:
+                rep["structure.files"].fail(f"{sd / kind}: folder missing")
+            continue
+        present = _images_of(sd, kind)
+        stray = sorted(present - exp)
+        missing = sorted(exp - present)
+        badname = [s for s in stray if not _MASK_RE.match(s)]
+        if stray:
+            rep["structure.mask_names"].fail(f"{sd / kind}: {len(stray)} unexpected file(s), e.g. {stray[:3]}"
+                                             + (f" (bad names {badname[:2]})" if badname else ""))
+        if missing:
+            rep["structure.mask_names"].fail(f"{sd / kind}: {len(missing)} missing mask(s), e.g. {missing[:3]}")
+        if not stray and not missing:
+            rep["structure.mask_names"].ok(len(exp))
+    n_inst = 0
+    for im in ids:
+        n_inst += _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, cam_global)
+    return len(ids), n_inst
+
+
+def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, cam_global) -> int:
+    key = str(im)
+    where_cam = f"{sd / 'scene_camera.json'} [{key}]"
+    cam = cam_all.get(key)
+    if not isinstance(cam, dict):
+        rep["schema.image_ids"].fail(f"{where_cam}: entry missing")
+        return 0
+    if not _check_K(cam.get("cam_K"), where_cam, rep):
+        return 0
+    ds = cam.get("depth_scale")
+    if not isinstance(ds, (int, float)) or ds <= 0:
+        rep["schema.depth_scale"].fail(f"{where_cam}.depth_scale: missing or not positive ({ds!r})")
+        ds = None
+    else:
+        rep["schema.depth_scale"].ok()
+    K = K_from_cam(cam)
+    W = H = None
+    if cam_global is not None:
+        W, H = int(cam_global.get("width", 0)), int(cam_global.get("height", 0))
+
+    rgb_p = find_image(sd, "rgb", im) or find_image(sd, "gray", im)
+    if rgb_p is None:
+        rep["structure.files"].fail(f"{sd / 'rgb'}/{im:06d}.(png|jpg): missing")
+    else:
+        rgb = read_image(rgb_p)
+        if W and (rgb.shape[1], rgb.shape[0]) != (W, H):
+            rep["image.rgb"].fail(f"{rgb_p}: size {rgb.shape[1]}x{rgb.shape[0]}, camera.json says {W}x{H}")
+        else:
+            rep["image.rgb"].ok()
+        if not W:
+            H, W = rgb.shape[:2]
+    depth_mm = None
+    dp = find_image(sd, "depth", im)
+    if dp is None:
+        if (sd / "depth").is_dir():
+            rep["structure.files"].fail(f"{sd / 'depth'}/{im:06d}.png: missing")
+    else:
+        d = read_image(dp)
+        if d.ndim != 2 or d.dtype != np.uint16:
+            rep["image.depth"].fail(f"{dp}: must be single-channel uint16, got {d.dtype} with shape {d.shape}")
+        elif W and d.shape != (H, W):
+            rep["image.depth"].fail(f"{dp}: size {d.shape[1]}x{d.shape[0]}, expected {W}x{H}")
+        else:
+            rep["image.depth"].ok()
+            if ds is not None:
+                depth_mm = d.astype(np.float64) * ds
+    if not W:
+        return 0
+
+    gts = gt_all.get(key)
+    where_gt = f"{sd / 'scene_gt.json'} [{key}]"
+    if not isinstance(gts, list):
+        rep["schema.scene_gt"].fail(f"{where_gt}: must be a list of ground truths")
+        return 0
+    infos = info_all.get(key) if isinstance(info_all, dict) else None
+    where_info = f"{sd / 'scene_gt_info.json'} [{key}]"
+    if info_all is not None:
+        if not isinstance(infos, list) or len(infos) != len(gts):
+            rep["schema.scene_gt_info"].fail(f"{where_info}: must list one entry per ground truth ({len(gts)})")
+            infos = None
+    dist_scene = depth_to_dist(depth_mm, K) if depth_mm is not None else None
+    n = 0
+    for gi, gt in enumerate(gts):
+        w = f"{where_gt}[{gi}]"
+        if not (isinstance(gt, dict) and isinstance(gt.get("obj_id"), int) and _num_list(gt.get("cam_R_m2c"), 9)
+                and _num_list(gt.get("cam_t_m2c"), 3)):
+            rep["schema.scene_gt"].fail(f"{w}: needs obj_id (int), cam_R_m2c (9 numbers), cam_t_m2c (3 numbers)")
+            continue
+        if info and str(gt["obj_id"]) not in info:
+            rep["schema.scene_gt"].fail(f"{w}.obj_id: {gt['obj_id']} is not in models_info.json")
+            continue
+        rep["schema.scene_gt"].ok()
+        R, t = pose_from_gt(gt)
+        ortho = np.abs(R.T @ R - np.eye(3)).max()
+        det = np.linalg.det(R)
+        if ortho > 1e-4 or abs(det - 1) > 1e-4:
+            rep["schema.rotation"].fail(f"{w}.cam_R_m2c: not a rotation (|R^T R - I| = {ortho:.2e}, det = {det:.4f})")
+            continue
+        rep["schema.rotation"].ok()
+        diam = float(info.get(str(gt["obj_id"]), {}).get("diameter", 0)) if info else 0.0
+        if t[2] <= 0:
+            rep["schema.translation_units"].fail(f"{w}.cam_t_m2c: z = {t[2]:.4f} is behind the camera")
+            continue
+        if t[2] < 10.0 or (diam > 0 and t[2] < 0.5 * diam and np.linalg.norm(t) < 10.0):
+            rep["schema.translation_units"].fail(f"{w}.cam_t_m2c: {t.tolist()} looks like metres; BOP uses mm")
+            continue
+        rep["schema.translation_units"].ok()
+        gi_info = None
+        if infos is not None:
+            e = infos[gi]
+            need_box = ("bbox_obj", "bbox_visib")
+            need_int = ("px_count_all", "px_count_valid", "px_count_visib")
+            if (not isinstance(e, dict) or any(not (isinstance(e.get(k), list) and len(e[k]) == 4
+                                                      and all(isinstance(x, int) for x in e[k])) for k in need_box)
+                    or any(not isinstance(e.get(k), int) for k in need_int)
+                    or not isinstance(e.get("visib_fract"), (int, float))):
+                rep["schema.scene_gt_info"].fail(f"{where_info}[{gi}]: needs bbox_obj, bbox_visib (4 ints), "
+                                                 "px_count_all/valid/visib (int), visib_fract (number)")
+            else:
+                rep["schema.scene_gt_info"].ok()
+                gi_info = e
+        try:
+            v, f = models.get(gt["obj_id"])
+        except BopFormatError as e:
+            rep["models.files"].fail(str(e))
+            continue
+        n += 1
+        _check_instance(sd, im, gi, v, f, R, t, K, W, H, depth_mm, dist_scene, gi_info, rep, opts)
+    return n
+
+
+def _read_mask(path: Path, W: int, H: int, rep: Report):
+    if not path.is_file():
+        return None
+    m = read_image(path)
+    if m.ndim != 2:
+        rep["image.masks"].fail(f"{path}: must be single-channel, got shape {m.shape}")
+        return None
+    if m.shape != (H, W):
+        rep["image.masks"].fail(f"{path}: size {m.shape[1]}x{m.shape[0]}, expected {W}x{H}")
+        return None
+    vals = np.unique(m)
+    if not set(vals.tolist()) <= {0, 255}:
+        rep["image.masks"].fail(f"{path}: values must be 0/255 only, found {vals[:6].tolist()}")
+        return m > 127
+    rep["image.masks"].ok()
+    return m > 0
+
+
+def _check_instance(sd, im, gi, v, f, R, t, K, W, H, depth_mm, dist_scene, e, rep, opts):
+    tag = f"{sd.name}/{im:06d}_{gi:06d}"
+    big = render_depth(v, f, R, t, K, 3 * W, 3 * H, offset=(W, H))
+    depth_obj = big[H:2 * H, W:2 * W]
+    mask_r = depth_obj > 0
+    m_file = _read_mask(mask_path(sd, "mask", im, gi), W, H, rep)
+    mv_file = _read_mask(mask_path(sd, "mask_visib", im, gi), W, H, rep)
+    if m_file is not None and max(mask_r.sum(), m_file.sum()) >= opts.min_px:
+        iou = _iou(mask_r, m_file)
+        rep["geometry.mask_iou"].values.append(iou)
+        if iou < opts.min_iou:
+            rep["geometry.mask_iou"].fail(f"{tag}: IoU {iou:.3f} < {opts.min_iou} between the model at its "
+                                          "pose and mask/")
+        else:
+            rep["geometry.mask_iou"].ok()
+    vis = None
+    if dist_scene is not None:
+        dist_obj = depth_to_dist(depth_obj, K)
+        vis = visible_mask(dist_obj, dist_scene, opts.delta)
+        if mv_file is not None and max(vis.sum(), mv_file.sum()) >= opts.min_px:
+            iou = _iou(vis, mv_file)
+            rep["geometry.mask_visib_iou"].values.append(iou)
+            if iou < opts.min_iou:
+                rep["geometry.mask_visib_iou"].fail(
+                    f"{tag}: IoU {iou:.3f} < {opts.min_iou} between mask_visib/ and BOP's delta test "
+                    f"(delta {opts.delta} mm); a z-buffer segmentation or a wrong depth fails here")
+            else:
+                rep["geometry.mask_visib_iou"].ok()
+        # depth at the mask: where the file says the object is visible (fall back to the recomputation)
+        sel = (mv_file if mv_file is not None else vis) & mask_r & (depth_mm > 0)
+        if sel.sum() >= 20:
+            err = float(np.median(np.abs(depth_mm[sel] - depth_obj[sel])))
+            rep["geometry.depth_error"].values.append(err)
+            if err > opts.max_depth_err_mm:
+                rep["geometry.depth_error"].fail(f"{tag}: median depth error {err:.2f} mm > "
+                                                 f"{opts.max_depth_err_mm} mm (wrong depth_scale or pose?)")
+            else:
+                rep["geometry.depth_error"].ok()
+    if e is not None and vis is not None:
+        ys, xs = np.nonzero(big > 0)
+        px_all = len(xs)
+        px_visib = int(vis.sum())
+        px_valid = int(np.count_nonzero(mask_r & (depth_mm > 0)))
+        bad = []
+        for k, want in (("px_count_all", px_all), ("px_count_valid", px_valid), ("px_count_visib", px_visib)):
+            if abs(e[k] - want) > max(opts.px_tol_frac * want, opts.px_tol_abs):
+                bad.append(f"{k} {e[k]} vs {want}")
+        fr = px_visib / px_all if px_all else 0.0
+        if abs(e["visib_fract"] - fr) > opts.fract_tol:
+            bad.append(f"visib_fract {e['visib_fract']:.3f} vs {fr:.3f}")
+        if bad:
+            rep["geometry.gt_info"].fail(f"{tag}: " + "; ".join(bad))
+        else:
+            rep["geometry.gt_info"].ok()
+        bad = []
+        if px_visib >= opts.min_px:
+            want_obj = bop_io.calc_2d_bbox(xs - W, ys - H)
+            vy, vx = np.nonzero(vis)
+            want_vis = bop_io.calc_2d_bbox(vx, vy)
+            for k, want in (("bbox_obj", want_obj), ("bbox_visib", want_vis)):
+                if np.abs(np.asarray(e[k]) - np.asarray(want)).max() > opts.bbox_tol_px:
+                    bad.append(f"{k} {e[k]} vs recomputed [x, y, w, h] {want}")
+        elif px_visib == 0 and (e["bbox_visib"] != [-1, -1, -1, -1]):
+            bad.append(f"bbox_visib {e['bbox_visib']} but nothing is visible (BOP: [-1, -1, -1, -1])")
+        if bad:
+            rep["geometry.bbox"].fail(f"{tag}: " + "; ".join(bad))
+        else:
+            rep["geometry.bbox"].ok()
+
+
+def iter_instances(root: Path, split: str) -> Iterable[tuple[Path, int, int, dict, dict, dict]]:
+    """Yield (scene_dir, im_id, gt_idx, gt, gt_info or {}, cam) over a split, one scene in memory at a time."""
+    for sd in bop_io.scene_dirs(root, split):
+        gt_all = read_json(sd / "scene_gt.json")
+        cam_all = read_json(sd / "scene_camera.json")
+        info_p = sd / "scene_gt_info.json"
+        info_all = read_json(info_p) if info_p.is_file() else {}
+        for k in sorted(gt_all, key=int):
+            for gi, gt in enumerate(gt_all[k]):
+                inf = info_all.get(k, [{}] * (gi + 1))
+                yield sd, int(k), gi, gt, inf[gi] if gi < len(inf) else {}, cam_all[k]

@@ -1,0 +1,166 @@
+"""Export strawberries as BOP models: PLY (mm, triangles, normals, vertex colours) and models_info.json."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import ConvexHull, cKDTree
+
+from materials import palette
+
+from .strawberry import (
+    EVAL_RES,
+    FULL_RES,
+    PART_ACHENE,
+    PART_LEAF,
+    PART_SKIN,
+    StrawberryMesh,
+    build_strawberry,
+    variant_params,
+)
+
+SYMMETRY_TOLERANCE = 0.01  # fraction of the diameter
+VARIANTS_FILE = "strawberry_variants.json"
+
+
+def diameter(vertices: np.ndarray) -> float:
+    """Largest vertex-to-vertex distance (exact: the maximum is attained between convex-hull vertices)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    try:
+        hv = v[ConvexHull(v).vertices]
+    except Exception:  # flat or degenerate point sets
+        hv = v
+    best = 0.0
+    for i in range(0, len(hv), 512):
+        d = np.linalg.norm(hv[i:i + 512, None, :] - hv[None, :, :], axis=2)
+        best = max(best, float(d.max()))
+    return best
+
+
+def models_info_entry(vertices: np.ndarray) -> dict:
+    v = np.asarray(vertices, dtype=np.float64)
+    lo, hi = v.min(0), v.max(0)
+    size = hi - lo
+    return {
+        "diameter": diameter(v),
+        "min_x": float(lo[0]), "min_y": float(lo[1]), "min_z": float(lo[2]),
+        "size_x": float(size[0]), "size_y": float(size[1]), "size_z": float(size[2]),
+    }
+
+
+def rotation_about(axis, angle) -> np.ndarray:
+    a = np.asarray(axis, dtype=np.float64)
+    a = a / np.linalg.norm(a)
+    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
+
+
+def surface_samples(vertices, faces, n: int, seed: int) -> np.ndarray:
+    """Area-weighted uniform samples on the surface (deterministic for a seed)."""
+    rng = np.random.default_rng(seed)
+    v = np.asarray(vertices, dtype=np.float64)
+    tri = v[np.asarray(faces)]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    f = rng.choice(len(tri), size=n, p=area / area.sum())
+    r1, r2 = rng.random(n), rng.random(n)
+    s = np.sqrt(r1)
+    return (1 - s)[:, None] * tri[f, 0] + (s * (1 - r2))[:, None] * tri[f, 1] + (s * r2)[:, None] * tri[f, 2]
+
+
+def rotational_asymmetry(vertices, faces, axis=(0, 0, 1), offset=(0, 0, 0), n_angles: int = 8,
+                         n_ref: int = 200_000, n_query: int = 5_000, seed: int = 0) -> dict:
+    """How far a model is from symmetric about an axis, as a fraction of its diameter.
+
+    Surface points are rotated about the axis by k * 360 / n_angles degrees; for each angle the mean
+    distance to the nearest point of a dense reference sample of the unrotated surface is measured.
+    ``floor`` is the same measure at angle 0 with an independent sample: the sampling noise.
+    """
+    ref = surface_samples(vertices, faces, n_ref, seed)
+    tree = cKDTree(ref)
+    q = surface_samples(vertices, faces, n_query, seed + 1)
+    o = np.asarray(offset, dtype=np.float64)
+    d = diameter(vertices)
+    per_angle = []
+    for k in range(1, n_angles):
+        Rk = rotation_about(axis, 2 * np.pi * k / n_angles)
+        per_angle.append(float(tree.query((q - o) @ Rk.T + o)[0].mean()))
+    floor = float(tree.query(q)[0].mean())
+    worst = max(per_angle)
+    return {"asymmetry": (worst - floor) / d, "asymmetry_mm": worst - floor, "floor_mm": floor,
+            "per_angle_mm": per_angle, "diameter": d}
+
+
+def vertex_colors(mesh: StrawberryMesh, ripeness: float = 0.95) -> np.ndarray:
+    """sRGB uint8 RGBA per vertex approximating the shaders (skin ripeness ramp, achenes, leaves)."""
+    v = mesh.vertices
+    col = np.zeros((len(v), 3))
+    zmin, zmax = mesh.body_z_range_mm()
+    h = np.clip((v[:, 2] - zmin) / max(zmax - zmin, 1e-9), 0, 1)
+    skin = palette.ramp(palette.linear_stops(palette.SKIN_STOPS_SRGB), palette.local_ripeness(ripeness, h))
+    for part, c in ((PART_SKIN, skin),
+                    (PART_ACHENE, palette.ramp(palette.linear_stops(palette.ACHENE_STOPS_SRGB), ripeness)),
+                    (PART_LEAF, palette.srgb_to_linear(palette.LEAF_LIGHT_SRGB))):
+        idx = np.unique(mesh.faces[mesh.part == part])
+        col[idx] = c[idx] if np.ndim(c) == 2 else c
+    rgb = np.round(palette.linear_to_srgb(col) * 255).astype(np.uint8)
+    return np.concatenate([rgb, np.full((len(v), 1), 255, np.uint8)], 1)
+
+
+def write_ply(path: Path, mesh: StrawberryMesh, ripeness: float = 0.95) -> None:
+    import trimesh
+    from trimesh.exchange.ply import export_ply
+
+    from generator.bop_io import atomic_write_bytes
+
+    tm = trimesh.Trimesh(mesh.vertices, mesh.faces, vertex_colors=vertex_colors(mesh, ripeness), process=False)
+    _ = tm.vertex_normals  # computed from faces, exported with the vertices
+    atomic_write_bytes(Path(path), export_ply(tm, encoding="binary", vertex_normal=True))
+
+
+def export_models(out_dir: Path, n_variants: int = 6, seed: int = 0, declare_symmetry: str = "auto",
+                  tolerance: float = SYMMETRY_TOLERANCE, log=print) -> dict:
+    """Write ``out_dir/models`` and ``out_dir/models_eval`` for variants 0..n-1; return models_info.
+
+    ``declare_symmetry``: "auto" declares the continuous symmetry about +Z where the measured asymmetry is
+    within ``tolerance`` of the diameter; "always" and "never" override the measurement.
+    """
+    from generator.bop_io import write_json
+
+    if declare_symmetry not in ("auto", "always", "never"):
+        raise ValueError(f"declare_symmetry must be auto, always or never, got {declare_symmetry!r}")
+    if n_variants < 1:
+        raise ValueError(f"--variants must be at least 1, got {n_variants}")
+    out_dir = Path(out_dir)
+    info, info_eval, variants = {}, {}, {}
+    for i in range(n_variants):
+        obj_id = i + 1
+        name, p = variant_params(i, seed)
+        full = build_strawberry(p, FULL_RES)
+        low = build_strawberry(p, EVAL_RES)
+        write_ply(out_dir / "models" / f"obj_{obj_id:06d}.ply", full)
+        write_ply(out_dir / "models_eval" / f"obj_{obj_id:06d}.ply", low)
+        asym = rotational_asymmetry(full.vertices, full.faces, seed=obj_id)
+        symmetric = (asym["asymmetry"] <= tolerance if declare_symmetry == "auto"
+                     else declare_symmetry == "always")
+        entry = models_info_entry(full.vertices)
+        entry_eval = models_info_entry(low.vertices)
+        if symmetric:
+            sym = [{"axis": [0.0, 0.0, 1.0], "offset": [0.0, 0.0, 0.0]}]
+            entry["symmetries_continuous"] = sym
+            entry_eval["symmetries_continuous"] = sym
+        info[str(obj_id)] = entry
+        info_eval[str(obj_id)] = entry_eval
+        variants[str(obj_id)] = {"name": name, "params": p.to_dict(), "asymmetry": asym["asymmetry"],
+                                 "asymmetry_mm": asym["asymmetry_mm"], "symmetric": symmetric,
+                                 "vertices": len(full.vertices), "faces": len(full.faces),
+                                 "achenes": len(full.achene_centers), "sepals": int(p.sepal_count)}
+        log(f"obj {obj_id:2d} {name:14s} L={p.length_mm:5.1f} D={p.diameter_mm:5.1f} mm  diameter="
+            f"{entry['diameter']:6.2f} mm  faces={len(full.faces)}  asymmetry={100 * asym['asymmetry']:.2f}% "
+            f"of d -> {'symmetric' if symmetric else 'not symmetric'}")
+    write_json(out_dir / "models" / "models_info.json", info)
+    write_json(out_dir / "models_eval" / "models_info.json", info_eval)
+    # Extra, not part of BOP: how each model was made, so it can be rebuilt exactly.
+    (out_dir / "models" / VARIANTS_FILE).write_text(json.dumps(variants, indent=2) + "\n")
+    return info
