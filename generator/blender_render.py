@@ -112,6 +112,15 @@ def look_at_matrix(location, target, up=(0.0, 0.0, 1.0), inplane_rad: float = 0.
     return M
 
 
+def set_multilayer_exr(scene, half: bool = False):
+    """Write every enabled pass into one multilayer EXR (5.0: media type first, then the format)."""
+    st = scene.render.image_settings
+    st.media_type = "MULTI_LAYER_IMAGE"
+    st.file_format = "OPEN_EXR_MULTILAYER"
+    st.color_depth = "16" if half else "32"
+    st.exr_codec = "ZIP"
+
+
 def read_exr_passes(path) -> dict:
     """Read a Blender multilayer (multi-part) EXR into {pass name: float32 array (H, W[, C])}."""
     import OpenEXR

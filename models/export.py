@@ -108,6 +108,12 @@ def vertex_colors(mesh: StrawberryMesh, ripeness: float = 0.95) -> np.ndarray:
     return np.concatenate([rgb, np.full((len(v), 1), 255, np.uint8)], 1)
 
 
+def _as_stored(mesh: StrawberryMesh) -> StrawberryMesh:
+    """Round vertices to float32, as the PLY stores them, so models_info describes the file exactly."""
+    mesh.vertices = mesh.vertices.astype(np.float32).astype(np.float64)
+    return mesh
+
+
 def write_ply(path: Path, mesh: StrawberryMesh, ripeness: float = 0.95) -> None:
     import trimesh
     from trimesh.exchange.ply import export_ply
@@ -137,8 +143,8 @@ def export_models(out_dir: Path, n_variants: int = 6, seed: int = 0, declare_sym
     for i in range(n_variants):
         obj_id = i + 1
         name, p = variant_params(i, seed)
-        full = build_strawberry(p, FULL_RES)
-        low = build_strawberry(p, EVAL_RES)
+        full = _as_stored(build_strawberry(p, FULL_RES))
+        low = _as_stored(build_strawberry(p, EVAL_RES))
         write_ply(out_dir / "models" / f"obj_{obj_id:06d}.ply", full)
         write_ply(out_dir / "models_eval" / f"obj_{obj_id:06d}.ply", low)
         asym = rotational_asymmetry(full.vertices, full.faces, seed=obj_id)
