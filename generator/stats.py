@@ -1,0 +1,92 @@
+"""`strawberry-synth stats`: distributions over a BOP split (plots with matplotlib) and a text summary."""
+
+from __future__ import annotations
+
+import json
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+from . import bop_io
+from .bop_io import pose_from_gt, read_json
+
+EXTRA_FILE = "scene_gt_strawberry.json"  # our per-instance extras, beside the BOP scene files
+
+
+def collect(root: Path, split: str) -> dict:
+    per_image, visib, dist, view, ripeness, variants = [], [], [], [], [], Counter()
+    for sd in bop_io.scene_dirs(root, split):
+        gt_all = read_json(sd / "scene_gt.json")
+        info_p = sd / "scene_gt_info.json"
+        inf_all = read_json(info_p) if info_p.is_file() else {}
+        ex_p = sd / EXTRA_FILE
+        ex_all = json.loads(ex_p.read_text()) if ex_p.is_file() else {}
+        for k, gts in gt_all.items():
+            per_image.append(len(gts))
+            for gi, gt in enumerate(gts):
+                R, t = pose_from_gt(gt)
+                dist.append(float(np.linalg.norm(t)))
+                # angle between the object's +Z (the berry's long axis) and the direction to the camera
+                to_cam = -t / max(np.linalg.norm(t), 1e-9)
+                view.append(float(np.degrees(np.arccos(np.clip(R[:, 2] @ to_cam, -1, 1)))))
+                if inf_all:
+                    visib.append(float(inf_all[k][gi]["visib_fract"]))
+                if ex_all:
+                    e = ex_all[k][gi]
+                    if "ripeness" in e:
+                        ripeness.append(float(e["ripeness"]))
+                    if "variant" in e:
+                        variants[e["variant"]] += 1
+    return {"per_image": per_image, "visib_fract": visib, "distance_mm": dist, "view_angle_deg": view,
+            "ripeness": ripeness, "variants": dict(variants)}
+
+
+def dataset_stats(root: Path, out: Path, split: str = "train_pbr") -> str:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    root, out = Path(root), Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    s = collect(root, split)
+    panels = [("per_image", "instances per image", None), ("visib_fract", "visible fraction", (0, 1)),
+              ("distance_mm", "camera distance (mm)", None), ("view_angle_deg", "angle camera vs. berry axis (deg)",
+                                                               (0, 180))]
+    if s["ripeness"]:
+        panels.append(("ripeness", "ripeness (0 unripe, 1 ripe)", (0, 1)))
+    fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.2))
+    for ax, (key, title, rng) in zip(np.atleast_1d(axes), panels, strict=True):
+        vals = s[key]
+        if key == "per_image" and vals:
+            bins = np.arange(min(vals), max(vals) + 2) - 0.5
+        else:
+            bins = 20
+        ax.hist(vals, bins=bins, range=rng if key != "per_image" else None, color="#c0392b", edgecolor="white")
+        ax.set_title(title)
+        ax.set_ylabel("count")
+    fig.tight_layout()
+    fig.savefig(out / "stats.png", dpi=110)
+    plt.close(fig)
+
+    def desc(v):
+        return f"mean {np.mean(v):.3g}, median {np.median(v):.3g}, min {np.min(v):.3g}, max {np.max(v):.3g}" if v else "n/a"
+
+    lines = [f"dataset {root} split {split}",
+             f"images: {len(s['per_image'])}, instances: {sum(s['per_image'])}",
+             f"instances per image: {desc(s['per_image'])}",
+             f"visib_fract: {desc(s['visib_fract'])}"
+             + (f"; occluded (<0.9): {np.mean(np.array(s['visib_fract']) < 0.9):.1%}" if s["visib_fract"] else ""),
+             f"distance mm: {desc(s['distance_mm'])}",
+             f"view angle deg: {desc(s['view_angle_deg'])}"]
+    if s["ripeness"]:
+        r = np.array(s["ripeness"])
+        lines.append(f"ripeness: unripe {np.mean(r < 0.33):.1%}, turning {np.mean((r >= 0.33) & (r < 0.75)):.1%}, "
+                     f"ripe {np.mean(r >= 0.75):.1%}")
+    if s["variants"]:
+        lines.append("variants: " + ", ".join(f"{k} {v}" for k, v in sorted(s["variants"].items())))
+    text = "\n".join(lines)
+    (out / "summary.txt").write_text(text + "\n")
+    (out / "stats.json").write_text(json.dumps(s) + "\n")
+    return text

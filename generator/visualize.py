@@ -1,0 +1,104 @@
+"""`strawberry-synth visualize`: overlays (mask contours, projected axes and 3D boxes, ids) and a contact sheet."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from . import bop_io
+from .bop_io import K_from_cam, find_image, mask_path, pose_from_gt, read_image, read_json
+
+PALETTE = [(255, 80, 80), (80, 200, 255), (255, 210, 60), (140, 255, 120), (230, 120, 255), (255, 150, 60),
+           (90, 255, 220), (255, 120, 180)]
+
+
+def project(points, R, t, K):
+    c = points @ R.T + t
+    uv = c[:, :2] / c[:, 2:3]
+    return uv * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+
+
+def box_corners(e: dict) -> np.ndarray:
+    lo = np.array([e["min_x"], e["min_y"], e["min_z"]])
+    sz = np.array([e["size_x"], e["size_y"], e["size_z"]])
+    return np.array([lo + sz * [i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)])
+
+
+BOX_EDGES = [(0, 1), (0, 2), (1, 3), (2, 3), (4, 5), (4, 6), (5, 7), (6, 7), (0, 4), (1, 5), (2, 6), (3, 7)]
+
+
+def overlay(rgb: np.ndarray, items: list[dict], K: np.ndarray, models_info: dict):
+    """items: dicts with R, t, obj_id, mask (bool) and label. Returns a PIL image."""
+    from PIL import Image, ImageDraw
+    from scipy.ndimage import binary_erosion
+
+    img = rgb[..., :3].astype(np.float32) if rgb.ndim == 3 else np.repeat(rgb[..., None], 3, 2).astype(np.float32)
+    for i, it in enumerate(items):
+        col = np.array(PALETTE[i % len(PALETTE)], np.float32)
+        m = it["mask"]
+        img[m] = 0.65 * img[m] + 0.35 * col
+        edge = m & ~binary_erosion(m, iterations=1)
+        img[edge] = col
+    im = Image.fromarray(np.clip(img, 0, 255).astype(np.uint8))
+    d = ImageDraw.Draw(im)
+    for i, it in enumerate(items):
+        col = PALETTE[i % len(PALETTE)]
+        e = models_info.get(str(it["obj_id"]))
+        if e is None or it["t"][2] <= 0:
+            continue
+        c = project(box_corners(e), it["R"], it["t"], K)
+        for a, b in BOX_EDGES:
+            d.line([tuple(c[a]), tuple(c[b])], fill=col, width=1)
+        L = 0.35 * float(e["diameter"])
+        ax = project(np.array([[0, 0, 0], [L, 0, 0], [0, L, 0], [0, 0, L]], float), it["R"], it["t"], K)
+        for k, ac in enumerate(((255, 0, 0), (0, 255, 0), (0, 90, 255))):
+            d.line([tuple(ax[0]), tuple(ax[k + 1])], fill=ac, width=2)
+        d.text((float(ax[0][0]) + 3, float(ax[0][1]) + 3), it["label"], fill=(255, 255, 255))
+    return im
+
+
+def visualize_dataset(root: Path, out: Path, split: str = "train_pbr", max_images: int = 16,
+                      sheet_cols: int = 4) -> int:
+    from PIL import Image
+
+    root, out = Path(root), Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    info = read_json(root / "models" / "models_info.json")
+    tiles = []
+    for sd in bop_io.scene_dirs(root, split):
+        gt_all = read_json(sd / "scene_gt.json")
+        cam_all = read_json(sd / "scene_camera.json")
+        inf_p = sd / "scene_gt_info.json"
+        inf_all = read_json(inf_p) if inf_p.is_file() else {}
+        for k in sorted(gt_all, key=int):
+            if len(tiles) >= max_images:
+                break
+            im = int(k)
+            p = find_image(sd, "rgb", im)
+            if p is None:
+                continue
+            rgb = read_image(p)
+            K = K_from_cam(cam_all[k])
+            items = []
+            for gi, gt in enumerate(gt_all[k]):
+                R, t = pose_from_gt(gt)
+                mp = mask_path(sd, "mask_visib", im, gi)
+                m = read_image(mp) > 0 if mp.is_file() else np.zeros(rgb.shape[:2], bool)
+                vf = inf_all.get(k, [{}] * (gi + 1))[gi].get("visib_fract") if inf_all else None
+                label = f"{gi}:{gt['obj_id']}" + (f" {vf:.2f}" if vf is not None else "")
+                items.append({"R": R, "t": t, "obj_id": gt["obj_id"], "mask": m, "label": label})
+            ov = overlay(rgb, items, K, info)
+            ov.save(out / f"{sd.name}_{im:06d}.png")
+            tiles.append(ov)
+        if len(tiles) >= max_images:
+            break
+    if tiles:
+        tw = 320
+        th = int(round(tiles[0].size[1] * tw / tiles[0].size[0]))
+        rows = (len(tiles) + sheet_cols - 1) // sheet_cols
+        sheet = Image.new("RGB", (sheet_cols * tw, rows * th), (30, 30, 30))
+        for i, t in enumerate(tiles):
+            sheet.paste(t.resize((tw, th)), ((i % sheet_cols) * tw, (i // sheet_cols) * th))
+        sheet.save(out / "contact_sheet.png")
+    return len(tiles)
