@@ -93,25 +93,6 @@ def set_camera_intrinsics(cam_obj, K: np.ndarray, width: int, height: int):
     cam.clip_end = 20.0
 
 
-def look_at_matrix(location, target, up=(0.0, 0.0, 1.0), inplane_rad: float = 0.0) -> np.ndarray:
-    """Blender camera-to-world 4x4 (camera looks down -Z, +Y up) at ``location`` looking at ``target``."""
-    loc = np.asarray(location, dtype=np.float64)
-    fwd = np.asarray(target, dtype=np.float64) - loc
-    fwd /= np.linalg.norm(fwd)
-    up = np.asarray(up, dtype=np.float64)
-    if abs(np.dot(fwd, up)) > 0.999:
-        up = np.array([0.0, 1.0, 0.0])
-    right = np.cross(fwd, up)
-    right /= np.linalg.norm(right)
-    true_up = np.cross(right, fwd)
-    c, s = np.cos(inplane_rad), np.sin(inplane_rad)
-    r2 = c * right + s * true_up
-    u2 = -s * right + c * true_up
-    M = np.eye(4)
-    M[:3, 0], M[:3, 1], M[:3, 2], M[:3, 3] = r2, u2, -fwd, loc
-    return M
-
-
 def set_multilayer_exr(scene, half: bool = False):
     """Write every enabled pass into one multilayer EXR (5.0: media type first, then the format)."""
     st = scene.render.image_settings

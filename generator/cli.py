@@ -84,7 +84,6 @@ def add_generate_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--samples", type=int, help="Cycles samples (overrides the config)")
     p.add_argument("--seed", type=int, help="base seed (overrides the config)")
     p.add_argument("--threads", type=int, default=0, help="render threads (0: all cores)")
-    p.add_argument("--workers", type=int, default=1, help="parallel processes, one bpy each")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

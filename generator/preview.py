@@ -18,7 +18,8 @@ def render_preview(out: Path, width: int = 1500, height: int = 820, samples: int
     from materials.strawberry import strawberry_materials
     from models.blender import MM, strawberry_object
 
-    from .blender_render import configure_cycles, look_at_matrix, reset_scene
+    from .blender_render import configure_cycles, reset_scene
+    from .camera_sampling import look_at_blender as look_at_matrix
 
     scene = reset_scene()
     configure_cycles(scene, width, height, samples, seed, denoise=True, denoiser_quality="ACCURATE",

@@ -125,10 +125,22 @@ def write_ply(path: Path, mesh: StrawberryMesh, ripeness: float = 0.95) -> None:
     atomic_write_bytes(Path(path), export_ply(tm, encoding="binary", vertex_normal=True))
 
 
+def build_model(variant_index: int, seed: int = 0, scale: float = 1.0, res=FULL_RES):
+    """(name, params, mesh) of one BOP model: variant ``variant_index`` scaled by ``scale``, as stored."""
+    name, p = variant_params(variant_index, seed)
+    m = build_strawberry(p, res)
+    if scale != 1.0:
+        m.vertices = m.vertices * scale
+        m.achene_centers = m.achene_centers * scale
+        m.sepal_tips = m.sepal_tips * scale
+    return name, p, _as_stored(m)
+
+
 def export_models(out_dir: Path, n_variants: int = 6, seed: int = 0, declare_symmetry: str = "auto",
-                  tolerance: float = SYMMETRY_TOLERANCE, log=print) -> dict:
+                  tolerance: float = SYMMETRY_TOLERANCE, log=print, scales=(1.0,)) -> dict:
     """Write ``out_dir/models`` and ``out_dir/models_eval`` for variants 0..n-1; return models_info.
 
+    With several ``scales`` each variant is written once per scale; obj_id = variant * len(scales) + k + 1.
     ``declare_symmetry``: "auto" declares the continuous symmetry about +Z where the measured asymmetry is
     within ``tolerance`` of the diameter; "always" and "never" override the measurement.
     """
@@ -141,32 +153,35 @@ def export_models(out_dir: Path, n_variants: int = 6, seed: int = 0, declare_sym
     out_dir = Path(out_dir)
     info, info_eval, variants = {}, {}, {}
     for i in range(n_variants):
-        obj_id = i + 1
-        name, p = variant_params(i, seed)
-        full = _as_stored(build_strawberry(p, FULL_RES))
-        low = _as_stored(build_strawberry(p, EVAL_RES))
-        write_ply(out_dir / "models" / f"obj_{obj_id:06d}.ply", full)
-        write_ply(out_dir / "models_eval" / f"obj_{obj_id:06d}.ply", low)
-        asym = rotational_asymmetry(full.vertices, full.faces, seed=obj_id)
-        symmetric = (asym["asymmetry"] <= tolerance if declare_symmetry == "auto"
-                     else declare_symmetry == "always")
-        entry = models_info_entry(full.vertices)
-        entry_eval = models_info_entry(low.vertices)
-        if symmetric:
-            sym = [{"axis": [0.0, 0.0, 1.0], "offset": [0.0, 0.0, 0.0]}]
-            entry["symmetries_continuous"] = sym
-            entry_eval["symmetries_continuous"] = sym
-        info[str(obj_id)] = entry
-        info_eval[str(obj_id)] = entry_eval
-        variants[str(obj_id)] = {"name": name, "params": p.to_dict(), "asymmetry": asym["asymmetry"],
-                                 "asymmetry_mm": asym["asymmetry_mm"], "symmetric": symmetric,
-                                 "vertices": len(full.vertices), "faces": len(full.faces),
-                                 "achenes": len(full.achene_centers), "sepals": int(p.sepal_count)}
-        log(f"obj {obj_id:2d} {name:14s} L={p.length_mm:5.1f} D={p.diameter_mm:5.1f} mm  diameter="
-            f"{entry['diameter']:6.2f} mm  faces={len(full.faces)}  asymmetry={100 * asym['asymmetry']:.2f}% "
-            f"of d -> {'symmetric' if symmetric else 'not symmetric'}")
+        for k, scale in enumerate(scales):
+            obj_id = i * len(scales) + k + 1
+            name, p, full = build_model(i, seed, scale)
+            _, _, low = build_model(i, seed, scale, EVAL_RES)
+            write_ply(out_dir / "models" / f"obj_{obj_id:06d}.ply", full)
+            write_ply(out_dir / "models_eval" / f"obj_{obj_id:06d}.ply", low)
+            asym = rotational_asymmetry(full.vertices, full.faces, seed=obj_id)
+            symmetric = (asym["asymmetry"] <= tolerance if declare_symmetry == "auto"
+                         else declare_symmetry == "always")
+            entry = models_info_entry(full.vertices)
+            entry_eval = models_info_entry(low.vertices)
+            if symmetric:
+                sym = [{"axis": [0.0, 0.0, 1.0], "offset": [0.0, 0.0, 0.0]}]
+                entry["symmetries_continuous"] = sym
+                entry_eval["symmetries_continuous"] = sym
+            info[str(obj_id)] = entry
+            info_eval[str(obj_id)] = entry_eval
+            variants[str(obj_id)] = {"name": name, "variant_index": i, "scale": float(scale),
+                                     "params": p.to_dict(), "asymmetry": asym["asymmetry"],
+                                     "asymmetry_mm": asym["asymmetry_mm"], "symmetric": symmetric,
+                                     "vertices": len(full.vertices), "faces": len(full.faces),
+                                     "achenes": len(full.achene_centers), "sepals": int(p.sepal_count)}
+            log(f"obj {obj_id:2d} {name:14s} x{scale:.3f} L={p.length_mm * scale:5.1f} D={p.diameter_mm * scale:5.1f} mm"
+                f"  diameter={entry['diameter']:6.2f} mm  faces={len(full.faces)}  asymmetry="
+                f"{100 * asym['asymmetry']:.2f}% of d -> {'symmetric' if symmetric else 'not symmetric'}")
     write_json(out_dir / "models" / "models_info.json", info)
     write_json(out_dir / "models_eval" / "models_info.json", info_eval)
     # Extra, not part of BOP: how each model was made, so it can be rebuilt exactly.
-    (out_dir / "models" / VARIANTS_FILE).write_text(json.dumps(variants, indent=2) + "\n")
+    from generator.bop_io import atomic_write_bytes
+
+    atomic_write_bytes(out_dir / "models" / VARIANTS_FILE, (json.dumps(variants, indent=2) + "\n").encode())
     return info

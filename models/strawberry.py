@@ -263,7 +263,7 @@ def _t_grid(n: int) -> np.ndarray:
     return (1.0 - np.cos(np.pi * u)) / 2.0  # denser near the poles
 
 
-def _grid_faces(n_rows: int, n_cols: int, offset: int, wrap: bool) -> np.ndarray:
+def grid_faces(n_rows: int, n_cols: int, offset: int, wrap: bool) -> np.ndarray:
     """Triangles of a (rows x cols) vertex grid, rows along one direction; optional wrap of columns."""
     cols = n_cols if wrap else n_cols - 1
     i, j = np.meshgrid(np.arange(n_rows - 1), np.arange(cols), indexing="ij")
@@ -286,7 +286,7 @@ def _body(surf: BodySurface, res: Resolution):
     top[0, :2] = 0.5 * (surf.point(0.999, 0.0)[:2] + surf.point(0.999, np.pi)[:2])
     verts = np.concatenate([tip, ring, top])
     nr, ns = len(t), res.segments
-    faces = [_grid_faces(nr, ns, 1, wrap=True)]
+    faces = [grid_faces(nr, ns, 1, wrap=True)]
     j = np.arange(ns)
     faces.append(np.stack([np.zeros(ns, int), 1 + (j + 1) % ns, 1 + j], 1))  # tip fan
     last = 1 + (nr - 1) * ns
@@ -352,7 +352,7 @@ def _ellipsoid(n_seg: int):
     ring = np.stack([np.cos(P), np.sin(P) * np.cos(TH), np.sin(P) * np.sin(TH)], -1).reshape(-1, 3)
     verts = np.concatenate([[[1.0, 0, 0]], ring, [[-1.0, 0, 0]]])
     nr = len(phi)
-    faces = [_grid_faces(nr, n_seg, 1, wrap=True)]
+    faces = [grid_faces(nr, n_seg, 1, wrap=True)]
     j = np.arange(n_seg)
     faces.append(np.stack([np.zeros(n_seg, int), 1 + j, 1 + (j + 1) % n_seg], 1))
     last = 1 + (nr - 1) * n_seg
@@ -380,12 +380,12 @@ def _frame(direction: np.ndarray, up: np.ndarray):
     return d, side, normal
 
 
-def _closed_sheet(top: np.ndarray, bottom: np.ndarray):
+def closed_sheet(top: np.ndarray, bottom: np.ndarray):
     """Close two (rows, cols) vertex grids into one solid: top, bottom (flipped) and the rim."""
     r, c = top.shape[:2]
     verts = np.concatenate([top.reshape(-1, 3), bottom.reshape(-1, 3)])
-    f_top = _grid_faces(r, c, 0, wrap=False)
-    f_bot = _grid_faces(r, c, r * c, wrap=False)[:, [0, 2, 1]]
+    f_top = grid_faces(r, c, 0, wrap=False)
+    f_bot = grid_faces(r, c, r * c, wrap=False)[:, [0, 2, 1]]
     # boundary loop of the grid, in order
     loop = ([(0, j) for j in range(c)] + [(i, c - 1) for i in range(1, r)]
             + [(r - 1, j) for j in range(c - 2, -1, -1)] + [(i, 0) for i in range(r - 2, 0, -1)])
@@ -465,7 +465,7 @@ def _sepals(surf: BodySurface, p: StrawberryParams, res: Resolution, rng: np.ran
         nrm /= np.linalg.norm(nrm, axis=2, keepdims=True) + 1e-12
         nrm *= np.sign((nrm[..., 2:3].mean()) + 1e-9)
         bottom = top - thick * nrm
-        verts, faces = _closed_sheet(top, bottom)
+        verts, faces = closed_sheet(top, bottom)
         uv = np.concatenate([np.stack(np.meshgrid(l, (w + 1) / 2, indexing="ij"), -1).reshape(-1, 2)] * 2)
         parts.append((verts, faces, uv * np.array([0.5, 0.5])))
         tips.append(top[-1, nw // 2])
@@ -505,17 +505,17 @@ def _stem(surf: BodySurface, p: StrawberryParams, res: Resolution, rng: np.rando
         uvs.append(np.stack([0.5 + 0.5 * ang / (2 * np.pi), np.full(n_a, 0.5 + 0.5 * s[i])], 1))
     verts = np.concatenate(rings + [centre[:1], centre[-1:]])
     uv = np.concatenate(uvs + [[[0.75, 0.5]], [[0.75, 1.0]]])
-    faces = [_grid_faces(len(s), n_a, 0, wrap=True)]
+    faces = [grid_faces(len(s), n_a, 0, wrap=True)]
     j = np.arange(n_a)
     b, t_ = len(verts) - 2, len(verts) - 1
     faces.append(np.stack([np.full(n_a, b), (j + 1) % n_a, j], 1))
     last = (len(s) - 1) * n_a
     faces.append(np.stack([last + j, last + (j + 1) % n_a, np.full(n_a, t_)], 1))
     faces = np.concatenate(faces)
-    return verts, _orient_outward(verts, faces), uv
+    return verts, orient_outward(verts, faces), uv
 
 
-def _orient_outward(verts, faces):
+def orient_outward(verts, faces):
     """Flip a closed component's faces if its signed volume is negative."""
     a, b, c = verts[faces[:, 0]], verts[faces[:, 1]], verts[faces[:, 2]]
     vol = np.einsum("ij,ij->i", a, np.cross(b, c)).sum() / 6.0
@@ -532,7 +532,7 @@ def build_strawberry(p: StrawberryParams, res: Resolution = FULL_RES) -> Strawbe
     rng = np.random.default_rng(np.random.SeedSequence([p.seed, 2]))
 
     verts, faces, uv, tpar, thpar = _body(surf, res)
-    faces = _orient_outward(verts, faces)
+    faces = orient_outward(verts, faces)
 
     t_a, th_a = achene_lattice(surf, p.achene_count, p.spirals)
     centers = surf.point(t_a, th_a) if len(t_a) else np.zeros((0, 3))
@@ -582,7 +582,7 @@ def build_strawberry(p: StrawberryParams, res: Resolution = FULL_RES) -> Strawbe
     sep_parts, tips = _sepals(surf, p, res, rng)
     for sv, sf, suv in sep_parts:
         V.append(sv)
-        F.append(_orient_outward(sv, sf) + n)
+        F.append(orient_outward(sv, sf) + n)
         P.append(np.full(len(sf), PART_LEAF, np.uint8))
         UV.append(suv)
         n += len(sv)

@@ -79,11 +79,11 @@ def _render_mean(tmp_path, ripeness):
 
     from generator.blender_render import (
         configure_cycles,
-        look_at_matrix,
         read_exr_passes,
         reset_scene,
         set_multilayer_exr,
     )
+    from generator.camera_sampling import look_at_blender as look_at_matrix
 
     scene = reset_scene()
     configure_cycles(scene, 32, 32, 4, 0, denoise=False)

@@ -1,0 +1,242 @@
+"""Generator configuration: a strict schema (pydantic), loaded from YAML, with clear errors.
+
+Every numeric range the scene sampler draws from lives here. Unknown keys, wrong types and
+out-of-range values are rejected with the file, the key path and what is allowed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+from typing import Annotated, Literal
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from .errors import UserError
+
+EMBEDDED_DEFAULT = Path(__file__).resolve().parent.parent / "configs" / "quickstart.yaml"
+
+PROCEDURAL_BACKGROUNDS = ("wood", "concrete", "soil", "fabric", "tiles", "metal")
+DISTRACTOR_KINDS = ("box", "can", "bottle", "sphere", "torus", "leaf", "rock")
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+def _range(lo_bound: float | None = None, hi_bound: float | None = None):
+    """A [lo, hi] pair with lo <= hi inside optional bounds."""
+
+    def check(v):
+        if len(v) != 2:
+            raise ValueError("must be a [low, high] pair")
+        lo, hi = v
+        if lo > hi:
+            raise ValueError(f"low {lo} is greater than high {hi}")
+        if lo_bound is not None and lo < lo_bound:
+            raise ValueError(f"values must be >= {lo_bound}")
+        if hi_bound is not None and hi > hi_bound:
+            raise ValueError(f"values must be <= {hi_bound}")
+        return (lo, hi)
+
+    return check
+
+
+FloatRange = tuple[float, float]
+IntRange = tuple[int, int]
+
+
+class DatasetCfg(Strict):
+    split: str = "train_pbr"
+    scenes: Annotated[int, Field(ge=1)] = 2
+    views_per_scene: Annotated[int, Field(ge=1, le=1000)] = 4
+    rgb_format: Literal["jpg", "png"] = "jpg"
+    jpg_quality: Annotated[int, Field(ge=50, le=100)] = 95
+    depth_scale: Annotated[float, Field(gt=0)] = 0.1
+    delta_mm: Annotated[float, Field(gt=0)] = 15.0
+
+
+class CameraCfg(Strict):
+    width: Annotated[int, Field(ge=8, le=8192)] = 640
+    height: Annotated[int, Field(ge=8, le=8192)] = 480
+    fx: Annotated[float | None, Field(gt=0)] = None  # None: scaled with the width (572.4 at 640, as YCB-V)
+    fy: Annotated[float | None, Field(gt=0)] = None
+    cx: float | None = None  # None: the image centre, (width - 1) / 2
+    cy: float | None = None
+    radius_m: FloatRange = (0.25, 0.55)
+    elevation_deg: FloatRange = (25.0, 85.0)
+    inplane_deg: FloatRange = (-25.0, 25.0)
+    poi_jitter_m: Annotated[float, Field(ge=0)] = 0.03
+    min_distance_m: Annotated[float, Field(ge=0)] = 0.12
+    min_visible_strawberries: Annotated[int, Field(ge=0)] = 1
+    min_visib_fract: Annotated[float, Field(ge=0, le=1)] = 0.3
+    max_tries: Annotated[int, Field(ge=1)] = 200
+
+    _r = field_validator("radius_m")(_range(0.01, 100))
+    _e = field_validator("elevation_deg")(_range(-90, 90))
+    _i = field_validator("inplane_deg")(_range(-180, 180))
+
+    def intrinsics(self) -> tuple[float, float, float, float]:
+        f = 572.4 * self.width / 640.0
+        return (self.fx or f, self.fy or self.fx or f,
+                (self.width - 1) / 2.0 if self.cx is None else self.cx,
+                (self.height - 1) / 2.0 if self.cy is None else self.cy)
+
+
+class StrawberriesCfg(Strict):
+    count: IntRange = (3, 7)
+    variants: Annotated[int, Field(ge=1, le=200)] = 6
+    variant_seed: int = 0
+    ripeness_mix: dict[Literal["unripe", "turning", "ripe"], Annotated[float, Field(ge=0)]] = {
+        "unripe": 0.2, "turning": 0.2, "ripe": 0.6}
+    ripeness_jitter: Annotated[float, Field(ge=0, le=0.5)] = 0.08
+    scale_jitter: FloatRange = (1.0, 1.0)
+    scale_steps: Annotated[int, Field(ge=1, le=9)] = 1
+    drop_height_m: FloatRange = (0.04, 0.20)
+    drop_spread_m: Annotated[float, Field(gt=0)] = 0.10
+    symmetry: Literal["auto", "always", "never"] = "auto"
+
+    _c = field_validator("count")(_range(0, 200))
+    _s = field_validator("scale_jitter")(_range(0.5, 2.0))
+    _d = field_validator("drop_height_m")(_range(0.0, 5.0))
+
+    @field_validator("ripeness_mix")
+    @classmethod
+    def _mix(cls, v):
+        if sum(v.values()) <= 0:
+            raise ValueError("weights must not all be zero")
+        return v
+
+
+class DistractorsCfg(Strict):
+    count: IntRange = (2, 6)
+    kinds: tuple[Literal[DISTRACTOR_KINDS], ...] = DISTRACTOR_KINDS  # type: ignore[valid-type]
+    size_m: FloatRange = (0.025, 0.09)
+    bop_models: str | None = None  # a BOP models/ folder (e.g. YCB-V) to draw distractors from
+    mesh_folder: str | None = None  # a folder of OBJ/PLY/GLB files
+    mesh_fraction: Annotated[float, Field(ge=0, le=1)] = 0.5  # share of distractors taken from meshes
+
+    _c = field_validator("count")(_range(0, 200))
+    _s = field_validator("size_m")(_range(0.001, 2.0))
+
+
+class BackgroundCfg(Strict):
+    procedural: tuple[Literal[PROCEDURAL_BACKGROUNDS], ...] = PROCEDURAL_BACKGROUNDS  # type: ignore[valid-type]
+    cc_textures: str | None = None  # an ambientCG / CC-Textures folder (one sub-folder per material)
+    cc_fraction: Annotated[float, Field(ge=0, le=1)] = 0.8
+    room_half_size_m: Annotated[float, Field(gt=0.2)] = 1.0
+    texture_scale: FloatRange = (1.0, 4.0)
+
+    _t = field_validator("texture_scale")(_range(0.01, 100))
+
+
+class LightsCfg(Strict):
+    ceiling_strength: FloatRange = (1.5, 5.0)
+    ceiling_height_m: Annotated[float, Field(gt=0)] = 1.6
+    point_strength_w: FloatRange = (5.0, 40.0)
+    point_distance_m: FloatRange = (0.4, 1.2)
+    color_saturation: FloatRange = (0.0, 0.25)
+
+    _a = field_validator("ceiling_strength")(_range(0, 1000))
+    _b = field_validator("point_strength_w")(_range(0, 100000))
+    _c = field_validator("point_distance_m")(_range(0.05, 100))
+    _d = field_validator("color_saturation")(_range(0, 1))
+
+
+class PhysicsCfg(Strict):
+    max_seconds: Annotated[float, Field(gt=0, le=60)] = 4.0
+    fps: Annotated[int, Field(ge=10, le=1000)] = 60
+    substeps: Annotated[int, Field(ge=1, le=100)] = 10
+    solver_iterations: Annotated[int, Field(ge=1, le=200)] = 20
+    rest_speed_m_s: Annotated[float, Field(gt=0)] = 0.002
+    friction: Annotated[float, Field(ge=0)] = 0.8
+    restitution: Annotated[float, Field(ge=0, le=1)] = 0.05
+    collision_margin_m: Annotated[float, Field(ge=0)] = 0.0004
+
+
+class RenderCfg(Strict):
+    samples: Annotated[int, Field(ge=1, le=65536)] = 16
+    adaptive_threshold: Annotated[float, Field(ge=0, le=1)] = 0.05
+    denoise: bool = True
+    denoiser_quality: Literal["NONE", "FAST", "ACCURATE"] = "FAST"
+    max_bounces: Annotated[int, Field(ge=0, le=64)] = 4
+    subsurface_method: Literal["BURLEY", "RANDOM_WALK", "RANDOM_WALK_SKIN"] = "BURLEY"
+    threads: Annotated[int, Field(ge=0)] = 0
+
+
+class Config(Strict):
+    seed: int = 0
+    dataset: DatasetCfg = DatasetCfg()
+    camera: CameraCfg = CameraCfg()
+    strawberries: StrawberriesCfg = StrawberriesCfg()
+    distractors: DistractorsCfg = DistractorsCfg()
+    background: BackgroundCfg = BackgroundCfg()
+    lights: LightsCfg = LightsCfg()
+    physics: PhysicsCfg = PhysicsCfg()
+    render: RenderCfg = RenderCfg()
+
+    @model_validator(mode="after")
+    def _paths(self):
+        return self
+
+    def digest(self) -> str:
+        """Hash of everything that changes the output (threads excluded: it changes only speed)."""
+        d = self.model_dump(mode="json")
+        d["render"].pop("threads", None)
+        d["dataset"].pop("scenes", None)  # more scenes extend a dataset; they do not change it
+        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def _format_error(path: str, e: ValidationError) -> str:
+    lines = [f"{path}: invalid config"]
+    for err in e.errors():
+        loc = ".".join(str(x) for x in err["loc"]) or "(top level)"
+        msg = err["msg"]
+        if err["type"] == "extra_forbidden":
+            msg = "unknown key"
+            parent = err["loc"][:-1]
+            allowed = _allowed_keys(parent)
+            if allowed:
+                msg += f" (allowed: {', '.join(allowed)})"
+        elif err["type"] == "literal_error" and "expected" in err.get("ctx", {}):
+            msg = f"must be one of {err['ctx']['expected']}, got {err.get('input')!r}"
+        lines.append(f"  {loc}: {msg}")
+    return "\n".join(lines)
+
+
+def _allowed_keys(loc) -> list[str]:
+    model = Config
+    for part in loc:
+        f = model.model_fields.get(str(part))
+        if f is None or not (isinstance(f.annotation, type) and issubclass(f.annotation, BaseModel)):
+            return []
+        model = f.annotation
+    return list(model.model_fields)
+
+
+def load_config(path: str | Path | None = None, overrides: dict | None = None) -> Config:
+    """Load and validate a YAML config (default: the embedded quickstart), then apply overrides.
+
+    ``overrides`` maps dotted key paths ("render.samples") to values.
+    """
+    p = Path(path) if path else EMBEDDED_DEFAULT
+    if not p.is_file():
+        raise UserError(f"{p}: config file does not exist")
+    try:
+        data = yaml.safe_load(p.read_text()) or {}
+    except yaml.YAMLError as e:
+        raise UserError(f"{p}: not valid YAML ({e})") from None
+    if not isinstance(data, dict):
+        raise UserError(f"{p}: top level must be a mapping of sections, got {type(data).__name__}")
+    for key, val in (overrides or {}).items():
+        node = data
+        parts = key.split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = val
+    try:
+        return Config.model_validate(data)
+    except ValidationError as e:
+        raise UserError(_format_error(str(p), e)) from None

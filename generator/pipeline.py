@@ -1,0 +1,416 @@
+"""The generator's main loop: output folder, models, scenes, views, BOP files; resumable and deterministic.
+
+Each scene is rendered into ``{split}/.{scene:06d}.partial/`` and renamed to ``{scene:06d}/`` only when
+every view is written, so a folder with a plain scene name is always complete. Inside the partial folder
+each finished view leaves ``views/{im:06d}.json``; a re-run rebuilds the (deterministic) scene and renders
+only the views that are missing.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import bop_io
+from .annotate import annotate_instance, mask_png
+from .camera_sampling import SceneObject, sample_views, w2c_to_blender_cam
+from .config import Config, load_config
+from .errors import UserError
+from .raster import depth_to_dist, render_depth
+from .scene_spec import model_table, sample_scene
+from .stats import EXTRA_FILE
+
+MANIFEST = "strawberry_synth.json"
+FORMAT_VERSION = 1
+
+
+class ModelCache:
+    """Meshes per obj_id: full (as in the PLYs, mm), low-poly (for camera checks) and Blender meshes."""
+
+    def __init__(self, cfg: Config):
+        self.cfg = cfg
+        self.table = {m.obj_id: m for m in model_table(cfg)}
+        self._full, self._eval, self._bpy = {}, {}, {}
+
+    def _entry(self, obj_id):
+        if obj_id not in self.table:
+            raise UserError(f"obj_id {obj_id} is not in the model table ({sorted(self.table)})")
+        return self.table[obj_id]
+
+    def full(self, obj_id):
+        from models.export import build_model
+
+        if obj_id not in self._full:
+            e = self._entry(obj_id)
+            self._full[obj_id] = build_model(e.variant_index, self.cfg.strawberries.variant_seed, e.scale)[2]
+        return self._full[obj_id]
+
+    def low(self, obj_id):
+        from models.export import build_model
+        from models.strawberry import EVAL_RES
+
+        if obj_id not in self._eval:
+            e = self._entry(obj_id)
+            self._eval[obj_id] = build_model(e.variant_index, self.cfg.strawberries.variant_seed, e.scale,
+                                             EVAL_RES)[2]
+        return self._eval[obj_id]
+
+    def blender_mesh(self, obj_id):
+        """A bpy mesh shared by all instances of obj_id in the current .blend, and the body's z range (m)."""
+        import bpy
+
+        from models.blender import MM, mesh_data
+
+        me = self._bpy.get(obj_id)
+        if me is None or me.name not in bpy.data.meshes:
+            m = self.full(obj_id)
+            me = mesh_data(f"strawberry_{obj_id:06d}", m.vertices, m.faces, m.part, m.uv)
+            for _ in range(3):
+                me.materials.append(None)
+            self._bpy[obj_id] = me
+        zr = tuple(z * MM for z in self.full(obj_id).body_z_range_mm())
+        return me, zr
+
+    def radius_m(self, obj_id) -> float:
+        v = self.low(obj_id).vertices
+        return float(np.linalg.norm(v, axis=1).max()) * 1e-3
+
+
+@dataclass
+class Intrinsics:
+    K: np.ndarray
+    width: int
+    height: int
+
+    @classmethod
+    def from_cfg(cls, cfg: Config):
+        fx, fy, cx, cy = cfg.camera.intrinsics()
+        return cls(np.array([[fx, 0, cx], [0, fy, cy], [0, 0, 1.0]]), cfg.camera.width, cfg.camera.height)
+
+
+# ------------------------------------------------------------------------------------------------------------
+# Output folder
+
+
+def prepare_output(out: Path, cfg: Config, log=print) -> None:
+    out = Path(out)
+    digest = cfg.digest()
+    man_p = out / MANIFEST
+    if out.exists() and any(out.iterdir()):
+        if not man_p.is_file():
+            raise UserError(f"{out}: folder exists, is not empty and is not a strawberry-synth dataset "
+                            f"(no {MANIFEST}); choose another --out")
+        man = json.loads(man_p.read_text())
+        if man.get("config_digest") != digest:
+            raise UserError(f"{out}: holds a dataset made with a different config (digest "
+                            f"{man.get('config_digest')} vs {digest}); nothing was changed. Use the same config "
+                            "and flags to resume, or choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    if not man_p.is_file():
+        bop_io.atomic_write_bytes(man_p, (json.dumps({
+            "format_version": FORMAT_VERSION, "config_digest": digest,
+            "config": cfg.model_dump(mode="json")}, indent=2) + "\n").encode())
+    _ensure_models(out, cfg, log)
+    intr = Intrinsics.from_cfg(cfg)
+    cam = {"cx": intr.K[0, 2], "cy": intr.K[1, 2], "fx": intr.K[0, 0], "fy": intr.K[1, 1], "width": intr.width,
+           "height": intr.height, "depth_scale": cfg.dataset.depth_scale}
+    bop_io.atomic_write_bytes(out / "camera.json", (json.dumps(cam, indent=2) + "\n").encode())
+
+
+def _ensure_models(out: Path, cfg: Config, log) -> None:
+    from models.export import export_models
+
+    table = model_table(cfg)
+    need = [out / d / f"obj_{m.obj_id:06d}.ply" for m in table for d in ("models", "models_eval")]
+    need += [out / "models" / "models_info.json", out / "models_eval" / "models_info.json"]
+    if all(p.is_file() for p in need):
+        return
+    sc = cfg.strawberries
+    scales = sorted({m.scale for m in table})
+    export_models(out, n_variants=sc.variants, seed=sc.variant_seed, declare_symmetry=sc.symmetry, log=log,
+                  scales=scales if len(scales) > 1 else (table[0].scale,))
+
+
+def scene_dir(out: Path, cfg: Config, scene_id: int) -> Path:
+    return Path(out) / cfg.dataset.split / f"{scene_id:06d}"
+
+
+def is_complete(out: Path, cfg: Config, scene_id: int) -> bool:
+    return scene_dir(out, cfg, scene_id).is_dir()
+
+
+# ------------------------------------------------------------------------------------------------------------
+# One scene
+
+
+def _pose_m2c(R_w2c, t_w2c_m, M_world):
+    R = R_w2c @ M_world[:3, :3]
+    # re-orthonormalise (float32 matrices from Blender) so det(R) = +1 to full precision
+    u, _, vt = np.linalg.svd(R)
+    R = u @ vt
+    t = (R_w2c @ M_world[:3, 3] + t_w2c_m) * 1000.0
+    return R, t
+
+
+def _visibility_fn(cache: ModelCache, spec: dict, settled: list, distractor_meshes: list, intr: Intrinsics,
+                   delta: float, max_width: int = 160):
+    """visib_fract of each strawberry for a camera, from a quick low-resolution rasterisation."""
+    s = min(1.0, max_width / intr.width)
+    w, h = max(8, int(round(intr.width * s))), max(8, int(round(intr.height * s)))
+    K = intr.K.copy()
+    K[0, 0] *= s
+    K[1, 1] *= s
+    K[0, 2] = (K[0, 2] + 0.5) * s - 0.5
+    K[1, 2] = (K[1, 2] + 0.5) * s - 0.5
+    nb = len(spec["strawberries"])
+    geo = []
+    for gi, b in enumerate(spec["strawberries"]):
+        m = cache.low(b["obj_id"])
+        geo.append((m.vertices, m.faces, settled[gi]))
+    for di, tm in enumerate(distractor_meshes):
+        geo.append((np.asarray(tm.vertices) * 1000.0, np.asarray(tm.faces), settled[nb + di]))
+
+    def fn(R_w2c, t_w2c):
+        depths, bigs = [], []
+        for k, (v, f, M) in enumerate(geo):
+            R, t = _pose_m2c(R_w2c, t_w2c, M)
+            if k < nb:
+                big = render_depth(v, f, R, t, K, 3 * w, 3 * h, offset=(w, h))
+                bigs.append(big)
+                depths.append(big[h:2 * h, w:2 * w])
+            else:
+                depths.append(render_depth(v, f, R, t, K, w, h))
+        stack = np.stack([np.where(d > 0, d, np.inf) for d in depths])
+        scene = stack.min(0)
+        scene[~np.isfinite(scene)] = 0
+        dscene = depth_to_dist(scene, K)
+        out = []
+        for k in range(nb):
+            dobj = depth_to_dist(depths[k], K)
+            vis = (dobj > 0) & ((dobj - dscene <= delta) | (dscene == 0))
+            n_all = int((bigs[k] > 0).sum())
+            out.append(float(vis.sum() / n_all) if n_all else 0.0)
+        return out
+
+    return fn
+
+
+def render_scene(cfg: Config, out: Path, scene_id: int, cache: ModelCache, on_view=None,
+                 write_instance_ids: bool = False) -> dict:
+    """Render one scene into its partial folder, then publish it. Returns timings (seconds)."""
+    import bpy
+    from mathutils import Matrix
+
+    from materials.palette import linear_to_srgb
+
+    from .blender_render import read_exr_passes, set_camera_intrinsics, set_multilayer_exr
+    from .scene_build import build_scene, settle
+
+    final = scene_dir(out, cfg, scene_id)
+    if final.is_dir():
+        return {}
+    part = final.parent / f".{final.name}.partial"
+    (part / "views").mkdir(parents=True, exist_ok=True)
+    for sub in ("rgb", "depth", "mask", "mask_visib") + (("instance_id",) if write_instance_ids else ()):
+        (part / sub).mkdir(exist_ok=True)
+    intr = Intrinsics.from_cfg(cfg)
+    W, H, K = intr.width, intr.height, intr.K
+    ds = cfg.dataset
+    spec = sample_scene(cfg, scene_id)
+    tim = {"build": 0.0, "physics": 0.0, "cameras": 0.0, "render": 0.0, "annotate": 0.0, "write": 0.0}
+
+    built = build_scene(spec, cfg, cache)
+    settled = settle(built, cfg)
+    tim["build"], tim["physics"] = built.timings["build"], built.timings["physics"]
+    t0 = time.perf_counter()
+    nb = len(spec["strawberries"])
+    objects = [SceneObject(settled[i][:3, 3], cache.radius_m(b["obj_id"]), True)
+               for i, b in enumerate(spec["strawberries"])]
+    objects += [SceneObject(settled[nb + i][:3, 3], float(np.linalg.norm(tm.vertices, axis=1).max()), False)
+                for i, tm in enumerate(built.distractor_meshes)]
+    vis_fn = _visibility_fn(cache, spec, settled, built.distractor_meshes, intr, ds.delta_mm)
+    views = sample_views(np.random.default_rng(spec["camera_seed"]), cfg.camera, ds.views_per_scene, objects, vis_fn)
+    tim["cameras"] = time.perf_counter() - t0
+
+    scene = bpy.context.scene
+    cam = built.camera
+    set_camera_intrinsics(cam, K, W, H)
+    set_multilayer_exr(scene)
+    for im, view in enumerate(views):
+        vpath = part / "views" / f"{im:06d}.json"
+        if vpath.is_file():
+            continue
+        t0 = time.perf_counter()
+        cam.matrix_world = Matrix(w2c_to_blender_cam(view.R_w2c, view.t_w2c).tolist())
+        exr = part / f".render_{im:06d}.exr"
+        scene.render.filepath = str(exr)
+        bpy.ops.render.render(write_still=True)
+        tim["render"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        passes = read_exr_passes(exr)
+        rgb_lin = np.stack([passes[f"ViewLayer.Combined.{c}"] for c in "RGB"], -1)
+        rgb = np.round(linear_to_srgb(rgb_lin) * 255).astype(np.uint8)
+        depth_m = passes["ViewLayer.Depth.Z"]
+        depth_png = bop_io.depth_to_png(np.where(depth_m < 1e5, depth_m * 1000.0, 0), ds.depth_scale)
+        depth_q = depth_png.astype(np.float64) * ds.depth_scale
+        ext = "jpg" if ds.rgb_format == "jpg" else "png"
+        if ext == "jpg":
+            bop_io.write_jpg(part / "rgb" / f"{im:06d}.jpg", rgb, ds.jpg_quality)
+        else:
+            bop_io.write_png(part / "rgb" / f"{im:06d}.png", rgb)
+        bop_io.write_png(part / "depth" / f"{im:06d}.png", depth_png)
+        if write_instance_ids:
+            bop_io.write_png(part / "instance_id" / f"{im:06d}.png",
+                             np.round(passes["ViewLayer.IndexOB.X"]).astype(np.uint16))
+        exr.unlink()
+        tw = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        gts, infos, extras, masks = [], [], [], []
+        for gi, b in enumerate(spec["strawberries"]):
+            R, t = _pose_m2c(view.R_w2c, view.t_w2c, settled[gi])
+            m = cache.full(b["obj_id"])
+            ann = annotate_instance(m.vertices, m.faces, R, t, K, W, H, depth_q, ds.delta_mm)
+            gts.append({"cam_R_m2c": R.ravel().tolist(), "cam_t_m2c": t.tolist(), "obj_id": int(b["obj_id"])})
+            infos.append(ann.info)
+            extras.append({"variant": b["variant"], "ripeness": b["ripeness"], "ripeness_stage": b["ripeness_stage"],
+                           "scale": b["scale"], "instance_seed": b["instance_seed"]})
+            masks.append((ann.mask, ann.mask_visib))
+        tim["annotate"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        for gi, (mk, mv) in enumerate(masks):
+            bop_io.write_png(bop_io.mask_path(part, "mask", im, gi), mask_png(mk))
+            bop_io.write_png(bop_io.mask_path(part, "mask_visib", im, gi), mask_png(mv))
+        cam_entry = {"cam_K": K.ravel().tolist(), "depth_scale": ds.depth_scale,
+                     "cam_R_w2c": view.R_w2c.ravel().tolist(), "cam_t_w2c": (view.t_w2c * 1000.0).tolist()}
+        bop_io.atomic_write_bytes(vpath, json.dumps({"gt": gts, "gt_info": infos, "camera": cam_entry,
+                                                     "extra": extras}).encode())
+        tim["write"] += tw + time.perf_counter() - t0
+        if on_view:
+            on_view()
+    t0 = time.perf_counter()
+    _publish(part, final, spec, settled, views, built.drop_matrices, tim)
+    tim["write"] += time.perf_counter() - t0
+    return tim
+
+
+def _publish(part: Path, final: Path, spec, settled, views, drops, tim):
+    gt, info, cam, extra = {}, {}, {}, {}
+    for im in range(len(views)):
+        v = json.loads((part / "views" / f"{im:06d}.json").read_text())
+        gt[str(im)], info[str(im)], cam[str(im)], extra[str(im)] = v["gt"], v["gt_info"], v["camera"], v["extra"]
+    bop_io.write_json(part / "scene_gt.json", gt)
+    bop_io.write_json(part / "scene_gt_info.json", info)
+    bop_io.write_json(part / "scene_camera.json", cam)
+    bop_io.write_json(part / EXTRA_FILE, extra)
+    log = dict(spec)
+    log["settled_world"] = [np.asarray(M).tolist() for M in settled]
+    log["drop_world"] = [np.asarray(M).tolist() for M in drops]
+    log["views"] = [{"cam2world_blender": v.cam2world_blender.tolist(), "visib_fract_check": v.visib,
+                     "tries": v.tries} for v in views]
+    log["timings_s"] = tim
+    bop_io.atomic_write_bytes(part / "scene_spec.json", (json.dumps(log, indent=1) + "\n").encode())
+    shutil.rmtree(part / "views")
+    part.rename(final)
+
+
+# ------------------------------------------------------------------------------------------------------------
+# Runs
+
+
+def parse_scene_range(scenes: str | None, shard: str | None, default_n: int) -> range:
+    try:
+        if scenes is None:
+            r = range(0, default_n)
+        elif ":" in scenes:
+            a, b = scenes.split(":")
+            r = range(int(a), int(b))
+        else:
+            r = range(0, int(scenes))
+    except ValueError:
+        raise UserError(f"--scenes must be N or START:END, got {scenes!r}") from None
+    if r.start < 0 or len(r) == 0:
+        raise UserError(f"--scenes must give a non-empty range of scene ids >= 0, got {scenes!r}")
+    if shard:
+        try:
+            i, n = (int(x) for x in shard.split("/"))
+        except ValueError:
+            raise UserError(f"--shard must be I/N, got {shard!r}") from None
+        if not (n >= 1 and 0 <= i < n):
+            raise UserError(f"--shard I/N needs 0 <= I < N, got {shard!r}")
+        ids = list(r)
+        lo, hi = len(ids) * i // n, len(ids) * (i + 1) // n
+        r = range(r.start + lo, r.start + hi)
+    return r
+
+
+def generate(cfg: Config, out: Path, scene_ids: range, progress: bool = True, log=print,
+             write_instance_ids: bool = False) -> dict:
+    out = Path(out)
+    prepare_output(out, cfg, log)
+    split = out / cfg.dataset.split
+    split.mkdir(exist_ok=True)
+    todo = [s for s in scene_ids if not is_complete(out, cfg, s)]
+    n_views = len(todo) * cfg.dataset.views_per_scene
+    log(f"generate: {len(scene_ids)} scenes ({len(scene_ids) - len(todo)} already complete), "
+        f"{n_views} views to render at {cfg.camera.width}x{cfg.camera.height}, {cfg.render.samples} samples -> {out}")
+    cache = ModelCache(cfg)
+    totals = {}
+    t_start = time.perf_counter()
+    bar = None
+    if progress and n_views:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_views, unit="img", file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
+    done = [0]
+
+    def on_view():
+        done[0] += 1
+        if bar is not None:
+            el = time.perf_counter() - t_start
+            bar.set_postfix_str(f"{60 * done[0] / max(el, 1e-9):.1f} img/min")
+            bar.update(1)
+
+    try:
+        for s in todo:
+            tim = render_scene(cfg, out, s, cache, on_view=on_view, write_instance_ids=write_instance_ids)
+            for k, v in tim.items():
+                totals[k] = totals.get(k, 0.0) + v
+            if bar is not None:
+                bar.update(0)
+    finally:
+        if bar is not None:
+            bar.close()
+    el = time.perf_counter() - t_start
+    if done[0]:
+        log(f"generate: {done[0]} images in {el:.1f} s ({60 * done[0] / el:.1f} images/min); "
+            + ", ".join(f"{k} {v:.1f} s" for k, v in totals.items() if k != "physics_frames"))
+    else:
+        log("generate: nothing to do, every scene is complete")
+    return {"images": done[0], "seconds": el, "timings": totals}
+
+
+def generate_from_args(a) -> int:
+    from .cli import _parse_resolution
+
+    ov = {}
+    if a.views is not None:
+        ov["dataset.views_per_scene"] = a.views
+    if a.resolution:
+        w, h = _parse_resolution(a.resolution)
+        ov["camera.width"], ov["camera.height"] = w, h
+    if a.samples is not None:
+        ov["render.samples"] = a.samples
+    if a.seed is not None:
+        ov["seed"] = a.seed
+    if getattr(a, "threads", 0):
+        ov["render.threads"] = a.threads
+    cfg = load_config(a.config, ov)
+    ids = parse_scene_range(a.scenes, getattr(a, "shard", None), cfg.dataset.scenes)
+    generate(cfg, Path(a.out), ids, progress=not a.quiet)
+    return 0

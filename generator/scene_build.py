@@ -1,0 +1,216 @@
+"""Build a sampled scene in Blender and settle it with rigid-body physics (the bpy adapter)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .config import Config
+from .errors import UserError
+
+MM = 0.001
+
+
+@dataclass
+class BuiltScene:
+    berries: list = field(default_factory=list)  # bpy objects, in spec order
+    distractors: list = field(default_factory=list)
+    distractor_meshes: list = field(default_factory=list)  # trimesh, metres, local frame
+    camera: object = None
+    drop_matrices: list = field(default_factory=list)
+    timings: dict = field(default_factory=dict)
+
+
+def _link_rigid(obj, kind: str, cfg: Config, shape: str = "CONVEX_HULL", mass: float = 0.02):
+    import bpy
+
+    with bpy.context.temp_override(object=obj, active_object=obj, selected_objects=[obj]):
+        bpy.ops.rigidbody.object_add(type=kind)
+    rb = obj.rigid_body
+    rb.collision_shape = shape
+    rb.friction = cfg.physics.friction
+    rb.restitution = cfg.physics.restitution
+    rb.use_margin = True
+    rb.collision_margin = cfg.physics.collision_margin_m
+    if kind == "ACTIVE":
+        rb.mass = mass
+        rb.linear_damping = 0.1
+        rb.angular_damping = 0.2
+
+
+def _quat_matrix(loc, wxyz) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    M = np.eye(4)
+    M[:3, :3] = Rotation.from_quat(wxyz, scalar_first=True).as_matrix()
+    M[:3, 3] = loc
+    return M
+
+
+def _plane(name, size, loc, rot_euler, material, collection):
+    import bpy
+
+    from models.blender import mesh_data
+
+    h = size / 2.0 / MM
+    v = np.array([[-h, -h, 0], [h, -h, 0], [h, h, 0], [-h, h, 0]], float)
+    me = mesh_data(name, v, np.array([[0, 1, 2], [0, 2, 3]]), uv=np.array([[0, 0], [1, 0], [1, 1], [0, 1.0]]),
+                   smooth=False)
+    me.materials.append(material)
+    o = bpy.data.objects.new(name, me)
+    collection.objects.link(o)
+    o.location = loc
+    o.rotation_euler = rot_euler
+    return o
+
+
+def build_scene(spec: dict, cfg: Config, model_cache) -> BuiltScene:
+    """Room, background, lights, strawberries and distractors at their drop poses (not yet settled)."""
+    import bpy
+    from mathutils import Matrix
+
+    from materials.backgrounds import build_cc, build_distractor_material, build_procedural
+    from materials.strawberry import strawberry_materials
+    from models.blender import mesh_data
+
+    from .blender_render import configure_cycles, reset_scene
+    from .distractors import load_mesh, make_distractor
+
+    t0 = time.perf_counter()
+    scene = reset_scene()
+    col = scene.collection
+    W, H = cfg.camera.width, cfg.camera.height
+    r = cfg.render
+    configure_cycles(scene, W, H, r.samples, spec["cycles_seed"], denoise=r.denoise,
+                     denoiser_quality=r.denoiser_quality, adaptive_threshold=r.adaptive_threshold,
+                     max_bounces=r.max_bounces, threads=r.threads)
+    vl = scene.view_layers[0]
+    vl.use_pass_z = True
+    vl.use_pass_object_index = True
+    world = bpy.data.worlds.new("world")
+    scene.world = world
+    world.use_nodes = True
+    world.node_tree.nodes["Background"].inputs["Strength"].default_value = 0.05
+
+    bg = spec["background"]
+    if bg["kind"] == "cc":
+        bg_mat = build_cc("background", Path(bg["folder"]), bg["scale"])
+    else:
+        bg_mat = build_procedural("background", bg)
+    hs = cfg.background.room_half_size_m
+    floor = _plane("floor", 2 * hs, (0, 0, 0), (0, 0, 0), bg_mat, col)
+    _link_rigid(floor, "PASSIVE", cfg, shape="BOX")
+    for i, (loc, rot) in enumerate((((0, hs, hs), (np.pi / 2, 0, 0)), ((0, -hs, hs), (-np.pi / 2, 0, 0)),
+                                    ((hs, 0, hs), (0, -np.pi / 2, 0)), ((-hs, 0, hs), (0, np.pi / 2, 0)))):
+        wall = _plane(f"wall{i}", 2 * hs, loc, rot, bg_mat, col)
+        _link_rigid(wall, "PASSIVE", cfg, shape="BOX")
+
+    L = spec["lights"]
+    em = bpy.data.materials.new("ceiling")
+    em.use_nodes = True
+    nt = em.node_tree
+    for n in list(nt.nodes):
+        nt.nodes.remove(n)
+    e = nt.nodes.new("ShaderNodeEmission")
+    e.inputs["Color"].default_value = (*L["ceiling_color"], 1)
+    e.inputs["Strength"].default_value = L["ceiling_strength"]
+    out = nt.nodes.new("ShaderNodeOutputMaterial")
+    nt.links.new(e.outputs["Emission"], out.inputs["Surface"])
+    _plane("ceiling", 2 * hs, (0, 0, cfg.lights.ceiling_height_m), (np.pi, 0, 0), em, col)
+    ld = bpy.data.lights.new("point", "POINT")
+    ld.energy = L["point_strength"]
+    ld.color = L["point_color"]
+    ld.shadow_soft_size = 0.05
+    lo = bpy.data.objects.new("point", ld)
+    col.objects.link(lo)
+    lo.location = L["point_location"]
+
+    built = BuiltScene()
+    for gi, b in enumerate(spec["strawberries"]):
+        me, zr = model_cache.blender_mesh(b["obj_id"])
+        mats = strawberry_materials(f"berry{gi}", b["ripeness"], zr, seed=b["instance_seed"],
+                                    subsurface_method=r.subsurface_method)
+        o = bpy.data.objects.new(f"berry{gi}", me)
+        col.objects.link(o)
+        for k, m in enumerate(mats):  # per-instance materials on a shared mesh
+            o.material_slots[k].link = "OBJECT"
+            o.material_slots[k].material = m
+        o.pass_index = gi + 1
+        M = _quat_matrix(b["drop_location"], b["rotation_wxyz"])
+        o.matrix_world = Matrix(M.tolist())
+        _link_rigid(o, "ACTIVE", cfg, mass=0.02)
+        built.berries.append(o)
+        built.drop_matrices.append(M)
+    for di, d in enumerate(spec["distractors"]):
+        rng = np.random.default_rng(d["seed"])
+        if d["kind"] == "mesh":
+            tm = load_mesh(Path(d["path"]), None if d.get("keep_size") else d["size"], bop_mm=d.get("bop_mm", False))
+        else:
+            tm = make_distractor(d["kind"], d["size"], rng)
+        me = mesh_data(f"distractor{di}", np.asarray(tm.vertices) / MM, np.asarray(tm.faces), smooth=d["kind"] in
+                       ("can", "bottle", "sphere", "torus", "rock", "mesh"))
+        me.materials.append(build_distractor_material(f"distractor{di}", d["material"]))
+        o = bpy.data.objects.new(f"distractor{di}", me)
+        col.objects.link(o)
+        o.pass_index = 1000 + di
+        M = _quat_matrix(d["drop_location"], d["rotation_wxyz"])
+        o.matrix_world = Matrix(M.tolist())
+        _link_rigid(o, "ACTIVE", cfg, mass=float(np.clip(tm.volume * 600, 0.005, 1.0)) if tm.is_volume else 0.05)
+        built.distractors.append(o)
+        built.distractor_meshes.append(tm)
+        built.drop_matrices.append(M)
+    cam = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
+    col.objects.link(cam)
+    scene.camera = cam
+    built.camera = cam
+    built.timings["build"] = time.perf_counter() - t0
+    return built
+
+
+def settle(built: BuiltScene, cfg: Config) -> list[np.ndarray]:
+    """Step the rigid-body world until everything rests (or the time cap); return settled 4x4 matrices."""
+    import bpy
+    from mathutils import Matrix
+
+    t0 = time.perf_counter()
+    scene = bpy.context.scene
+    pc = cfg.physics
+    world = scene.rigidbody_world
+    if world is None:
+        raise UserError("physics: no rigid-body world was created")
+    scene.render.fps = pc.fps
+    world.substeps_per_frame = pc.substeps
+    world.solver_iterations = pc.solver_iterations
+    n_frames = int(pc.max_seconds * pc.fps)
+    world.point_cache.frame_start = 1
+    world.point_cache.frame_end = n_frames + 1
+    objs = built.berries + built.distractors
+    prev = None
+    frames = 0
+    check_every = max(1, pc.fps // 10)
+    for f in range(1, n_frames + 1):
+        scene.frame_set(f)
+        frames = f
+        if f % check_every == 0:
+            cur = np.array([np.array(o.matrix_world) for o in objs])
+            if prev is not None:
+                dt = check_every / pc.fps
+                speed = np.abs(cur[:, :3, 3] - prev[:, :3, 3]).max() / dt if len(objs) else 0.0
+                rot = np.abs(cur[:, :3, :3] - prev[:, :3, :3]).max() / dt if len(objs) else 0.0
+                if f > pc.fps // 2 and speed < pc.rest_speed_m_s and rot < 20 * pc.rest_speed_m_s:
+                    break
+            prev = cur
+    settled = [np.array(o.matrix_world, dtype=np.float64) for o in objs]
+    # freeze: disable the simulation and keep the settled transforms as the objects' own
+    world.enabled = False
+    for o, M in zip(objs, settled, strict=True):
+        o.matrix_world = Matrix(M.tolist())
+    scene.frame_set(1)
+    for o, M in zip(objs, settled, strict=True):
+        o.matrix_world = Matrix(M.tolist())
+    built.timings["physics"] = time.perf_counter() - t0
+    built.timings["physics_frames"] = frames
+    return settled

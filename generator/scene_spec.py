@@ -1,0 +1,147 @@
+"""Scene sampling as data (bpy-free): a scene is a pure function of (config, base seed, scene index).
+
+``sample_scene`` returns a plain JSON-able dict describing everything before physics: which strawberry
+models with which ripeness, the distractors, the background, the lights, and the seeds for the camera
+sampler and Cycles. It is logged beside each scene and can be diffed, unit-tested and replayed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from materials.backgrounds import find_cc_materials, sample_distractor_material, sample_procedural
+from materials.palette import RIPENESS_STAGES
+
+from .config import Config
+from .distractors import list_bop_models, list_mesh_files
+
+STAGE_RANGES = {"unripe": (0.0, 0.32), "turning": (0.33, 0.74), "ripe": (0.75, 1.0)}
+
+
+@dataclass(frozen=True)
+class ModelEntry:
+    obj_id: int
+    variant_index: int
+    variant: str
+    scale: float
+
+
+def model_table(cfg: Config) -> list[ModelEntry]:
+    """BOP object ids: one per (variant, scale step); obj_id = variant * steps + step + 1."""
+    from models.strawberry import variant_params
+
+    sc = cfg.strawberries
+    scales = np.linspace(sc.scale_jitter[0], sc.scale_jitter[1], sc.scale_steps) if sc.scale_steps > 1 else [
+        float(np.mean(sc.scale_jitter))]
+    out = []
+    for v in range(sc.variants):
+        name, _ = variant_params(v, sc.variant_seed)
+        for s, scale in enumerate(scales):
+            out.append(ModelEntry(v * len(scales) + s + 1, v, name, round(float(scale), 6)))
+    return out
+
+
+def scene_rngs(cfg: Config, scene_id: int):
+    """Independent generators for objects, cameras and render noise of one scene."""
+    ss = np.random.SeedSequence([int(cfg.seed) & 0xFFFFFFFF, int(scene_id)])
+    a, b, c = ss.spawn(3)
+    return np.random.default_rng(a), np.random.default_rng(b), int(np.random.default_rng(c).integers(0, 2**31 - 1))
+
+
+def _quat(rng) -> list[float]:
+    return [float(x) for x in Rotation.random(random_state=rng).as_quat(scalar_first=True)]
+
+
+def _drop_positions(rng, n, spread, h_lo, h_hi, min_sep):
+    """Drop points above the floor, kept apart so nothing starts interpenetrating."""
+    pts = []
+    for _ in range(n):
+        for _try in range(200):
+            p = np.array([rng.uniform(-spread, spread), rng.uniform(-spread, spread), rng.uniform(h_lo, h_hi)])
+            if all(np.linalg.norm(p - q) >= min_sep for q in pts):
+                break
+            h_hi += 0.01  # make room upward rather than fail
+        pts.append(p)
+    return pts
+
+
+def sample_scene(cfg: Config, scene_id: int) -> dict:
+    rng, cam_rng, cycles_seed = scene_rngs(cfg, scene_id)
+    sc, dc, bc, lc = cfg.strawberries, cfg.distractors, cfg.background, cfg.lights
+    models = model_table(cfg)
+    n_b = int(rng.integers(sc.count[0], sc.count[1] + 1))
+    n_d = int(rng.integers(dc.count[0], dc.count[1] + 1))
+    stages = list(sc.ripeness_mix)
+    w = np.array([sc.ripeness_mix[s] for s in stages], dtype=np.float64)
+    w /= w.sum()
+    berries = []
+    for _ in range(n_b):
+        m = models[int(rng.integers(len(models)))]
+        stage = stages[int(rng.choice(len(stages), p=w))]
+        lo, hi = STAGE_RANGES[stage]
+        r = float(np.clip(RIPENESS_STAGES[stage] + rng.uniform(-sc.ripeness_jitter, sc.ripeness_jitter), lo, hi))
+        berries.append({"obj_id": m.obj_id, "variant": m.variant, "scale": m.scale, "ripeness": round(r, 4),
+                        "ripeness_stage": stage, "instance_seed": int(rng.integers(0, 2**31 - 1)),
+                        "rotation_wxyz": _quat(rng)})
+    mesh_pool = []
+    if dc.bop_models:
+        mesh_pool += [(str(p), True) for p in list_bop_models(dc.bop_models, "distractors.bop_models")]
+    if dc.mesh_folder:
+        mesh_pool += [(str(p), False) for p in list_mesh_files(dc.mesh_folder, "distractors.mesh_folder")]
+    distractors = []
+    for _ in range(n_d):
+        d = {"size": float(rng.uniform(*dc.size_m)), "seed": int(rng.integers(0, 2**31 - 1)),
+             "material": sample_distractor_material(rng), "rotation_wxyz": _quat(rng)}
+        if mesh_pool and rng.random() < dc.mesh_fraction:
+            path, is_bop = mesh_pool[int(rng.integers(len(mesh_pool)))]
+            d.update({"kind": "mesh", "path": path, "bop_mm": is_bop, "keep_size": is_bop})
+        else:
+            d["kind"] = str(dc.kinds[int(rng.integers(len(dc.kinds)))])
+        distractors.append(d)
+    sizes = [0.045] * n_b + [d["size"] for d in distractors]
+    pos = _drop_positions(rng, n_b + n_d, sc.drop_spread_m, sc.drop_height_m[0], sc.drop_height_m[1],
+                          min_sep=0.9 * max(sizes) if sizes else 0.05)
+    order = rng.permutation(n_b + n_d)  # interleave berries and distractors in height
+    pos = [pos[i] for i in order]
+    for i, b in enumerate(berries):
+        b["drop_location"] = [float(x) for x in pos[i]]
+    for i, d in enumerate(distractors):
+        d["drop_location"] = [float(x) for x in pos[n_b + i]]
+    if bc.cc_textures and rng.random() < bc.cc_fraction:
+        folders = find_cc_materials(bc.cc_textures)
+        bg = {"kind": "cc", "folder": str(folders[int(rng.integers(len(folders)))]),
+              "scale": float(rng.uniform(*bc.texture_scale))}
+    else:
+        kind = str(bc.procedural[int(rng.integers(len(bc.procedural)))])
+        bg = sample_procedural(rng, kind, bc.texture_scale)
+    lights = {
+        "ceiling_strength": float(rng.uniform(*lc.ceiling_strength)),
+        "ceiling_color": _light_color(rng, lc.color_saturation),
+        "point_strength": float(rng.uniform(*lc.point_strength_w)),
+        "point_color": _light_color(rng, lc.color_saturation),
+        "point_location": _shell_point(rng, lc.point_distance_m, (20.0, 85.0)),
+    }
+    return {"scene_id": int(scene_id), "seed": int(cfg.seed), "strawberries": berries, "distractors": distractors,
+            "background": bg, "lights": lights, "cycles_seed": cycles_seed,
+            "camera_seed": int(cam_rng.integers(0, 2**63 - 1))}
+
+
+def _light_color(rng, sat_range):
+    import colorsys
+
+    return [float(x) for x in colorsys.hsv_to_rgb(rng.random(), rng.uniform(*sat_range), 1.0)]
+
+
+def _shell_point(rng, r_range, el_range_deg):
+    r = rng.uniform(*r_range)
+    el = np.deg2rad(rng.uniform(*el_range_deg))
+    az = rng.uniform(0, 2 * np.pi)
+    return [float(r * np.cos(el) * np.cos(az)), float(r * np.cos(el) * np.sin(az)), float(r * np.sin(el))]
+
+
+def spec_paths(spec: dict) -> list[Path]:
+    return [Path(d["path"]) for d in spec["distractors"] if d["kind"] == "mesh"]

@@ -1,0 +1,199 @@
+"""Background and distractor materials (bpy): procedural PBR surfaces and an ambientCG / CC-Textures loader.
+
+Parameters are sampled bpy-free (``sample_*``) into plain dicts that go into the scene spec, then built.
+"""
+
+from __future__ import annotations
+
+import colorsys
+from pathlib import Path
+
+import numpy as np
+
+from .nodes import link, node
+
+# base colours (sRGB) per procedural kind: two tones each
+_TONES = {
+    "wood": ((0.45, 0.28, 0.14), (0.28, 0.16, 0.07)),
+    "concrete": ((0.55, 0.55, 0.53), (0.38, 0.38, 0.37)),
+    "soil": ((0.30, 0.21, 0.13), (0.16, 0.11, 0.07)),
+    "fabric": ((0.35, 0.40, 0.55), (0.20, 0.24, 0.35)),
+    "tiles": ((0.80, 0.78, 0.74), (0.45, 0.44, 0.42)),
+    "metal": ((0.62, 0.62, 0.64), (0.45, 0.45, 0.48)),
+}
+CC_MAPS = {"Color": ("color", "albedo", "basecolor", "diffuse"), "Roughness": ("roughness",),
+           "Normal": ("normalgl", "normal"), "Displacement": ("displacement", "height")}
+
+
+def _jitter_color(rng, rgb, hue=0.06, sat=0.25, val=0.3):
+    h, s, v = colorsys.rgb_to_hsv(*rgb)
+    h = (h + rng.uniform(-hue, hue)) % 1.0
+    s = float(np.clip(s * rng.uniform(1 - sat, 1 + sat), 0, 1))
+    v = float(np.clip(v * rng.uniform(1 - val, 1 + val), 0, 1))
+    return colorsys.hsv_to_rgb(h, s, v)
+
+
+def sample_procedural(rng: np.random.Generator, kind: str, scale_range=(1.0, 4.0)) -> dict:
+    a, b = _TONES[kind]
+    return {"kind": kind, "color_a": _jitter_color(rng, a), "color_b": _jitter_color(rng, b),
+            "scale": float(rng.uniform(*scale_range)), "roughness": float(rng.uniform(0.35, 0.9)),
+            "bump": float(rng.uniform(0.05, 0.35)), "seed": float(rng.uniform(0, 1000)),
+            "rotation": float(rng.uniform(0, np.pi))}
+
+
+def sample_distractor_material(rng: np.random.Generator) -> dict:
+    h = rng.random()
+    s = rng.uniform(0.0, 0.9)
+    v = rng.uniform(0.1, 0.95)
+    return {"color": colorsys.hsv_to_rgb(h, s, v), "roughness": float(rng.uniform(0.1, 0.9)),
+            "metallic": float(rng.random() < 0.2), "pattern": bool(rng.random() < 0.4),
+            "pattern_scale": float(rng.uniform(5, 60)), "color_b": colorsys.hsv_to_rgb((h + 0.5) % 1, s, v * 0.6)}
+
+
+def find_cc_materials(folder: str | Path) -> list[Path]:
+    """Sub-folders of an ambientCG / CC-Textures download that have at least a colour map."""
+    from generator.errors import UserError
+
+    p = Path(folder)
+    if not p.is_dir():
+        raise UserError(f"background.cc_textures: folder {p} does not exist")
+    found = [d for d in sorted(p.iterdir()) if d.is_dir() and cc_maps(d).get("Color")]
+    if not found:
+        raise UserError(f"background.cc_textures: no material folders with a *_Color image in {p} "
+                        "(expected ambientCG layout: NAME/NAME_1K-JPG_Color.jpg, ..._Roughness, ..._NormalGL)")
+    return found
+
+
+def cc_maps(d: Path) -> dict:
+    out = {}
+    files = [f for f in d.iterdir() if f.suffix.lower() in (".jpg", ".jpeg", ".png", ".tif", ".tiff", ".exr")]
+    for key, names in CC_MAPS.items():
+        for f in files:
+            stem = f.stem.lower()
+            if any(stem.endswith("_" + n) for n in names):
+                if key == "Normal" and stem.endswith("_normaldx") and any(
+                        x.stem.lower().endswith("_normalgl") for x in files):
+                    continue
+                out[key] = f
+                break
+    return out
+
+
+def _srgb(c):
+    from .palette import srgb_to_linear
+
+    return (*[float(x) for x in srgb_to_linear(c)], 1.0)
+
+
+def _new_material(name):
+    import bpy
+
+    mat = bpy.data.materials.new(name)
+    mat.use_nodes = True
+    nt = mat.node_tree
+    for n in list(nt.nodes):
+        nt.nodes.remove(n)
+    out = node(nt, "ShaderNodeOutputMaterial", (600, 0))
+    bsdf = node(nt, "ShaderNodeBsdfPrincipled", (300, 0), label="BSDF")
+    link(nt, bsdf.outputs["BSDF"], out.inputs["Surface"])
+    return mat, nt, bsdf
+
+
+def _mapping(nt, p, loc=(-900, 0)):
+    tc = node(nt, "ShaderNodeTexCoord", (loc[0] - 200, loc[1]))
+    mp = node(nt, "ShaderNodeMapping", loc)
+    link(nt, tc.outputs["Object"], mp.inputs["Vector"])
+    mp.inputs["Scale"].default_value = (p["scale"],) * 3
+    mp.inputs["Rotation"].default_value = (0.0, 0.0, p.get("rotation", 0.0))
+    mp.inputs["Location"].default_value = (p.get("seed", 0.0),) * 3
+    return mp.outputs["Vector"]
+
+
+def build_procedural(name: str, p: dict):
+    """One of wood, concrete, soil, fabric, tiles, metal from sampled parameters."""
+    mat, nt, bsdf = _new_material(name)
+    vec = _mapping(nt, p)
+    kind = p["kind"]
+    mix = node(nt, "ShaderNodeMix", (0, 100), data_type="RGBA", blend_type="MIX")
+    mix.inputs["A"].default_value = _srgb(p["color_a"])
+    mix.inputs["B"].default_value = _srgb(p["color_b"])
+    if kind == "wood":
+        tex = node(nt, "ShaderNodeTexWave", (-500, 100), wave_type="RINGS")
+        tex.inputs["Scale"].default_value = 2.0
+        tex.inputs["Distortion"].default_value = 6.0
+        tex.inputs["Detail"].default_value = 3.0
+        fac = tex.outputs["Fac"]
+    elif kind == "tiles":
+        tex = node(nt, "ShaderNodeTexBrick", (-500, 100))
+        tex.inputs["Color1"].default_value = _srgb(p["color_a"])
+        tex.inputs["Color2"].default_value = _srgb(p["color_a"])
+        tex.inputs["Mortar"].default_value = _srgb(p["color_b"])
+        tex.inputs["Scale"].default_value = 3.0
+        tex.inputs["Mortar Size"].default_value = 0.03
+        fac = tex.outputs["Fac"]
+        link(nt, tex.outputs["Color"], mix.inputs["A"])
+    elif kind == "fabric":
+        tex = node(nt, "ShaderNodeTexWave", (-500, 100), wave_type="BANDS")
+        tex.inputs["Scale"].default_value = 40.0
+        tex.inputs["Distortion"].default_value = 1.0
+        fac = tex.outputs["Fac"]
+    else:  # concrete, soil, metal: noise-based
+        tex = node(nt, "ShaderNodeTexNoise", (-500, 100))
+        tex.inputs["Scale"].default_value = {"concrete": 8.0, "soil": 14.0, "metal": 3.0}[kind]
+        tex.inputs["Detail"].default_value = 8.0
+        tex.inputs["Roughness"].default_value = 0.6
+        fac = tex.outputs["Fac"]
+    link(nt, vec, tex.inputs["Vector"])
+    link(nt, fac, mix.inputs["Factor"])
+    link(nt, mix.outputs["Result"], bsdf.inputs["Base Color"])
+    bump = node(nt, "ShaderNodeBump", (0, -200))
+    bump.inputs["Strength"].default_value = p["bump"]
+    link(nt, fac, bump.inputs["Height"])
+    link(nt, bump.outputs["Normal"], bsdf.inputs["Normal"])
+    bsdf.inputs["Roughness"].default_value = p["roughness"]
+    if kind == "metal":
+        bsdf.inputs["Metallic"].default_value = 1.0
+        bsdf.inputs["Roughness"].default_value = 0.25 + 0.4 * p["roughness"] * 0.5
+    return mat
+
+
+def build_cc(name: str, folder: Path, scale: float):
+    """A material from an ambientCG folder: Color, Roughness, NormalGL (and Displacement as bump)."""
+    import bpy
+
+    maps = cc_maps(Path(folder))
+    mat, nt, bsdf = _new_material(name)
+    vec = _mapping(nt, {"scale": scale})
+
+    def img(key, colorspace, loc):
+        t = node(nt, "ShaderNodeTexImage", loc)
+        t.image = bpy.data.images.load(str(maps[key]), check_existing=True)
+        t.image.colorspace_settings.name = colorspace
+        link(nt, vec, t.inputs["Vector"])
+        return t
+
+    link(nt, img("Color", "sRGB", (-400, 300)).outputs["Color"], bsdf.inputs["Base Color"])
+    if "Roughness" in maps:
+        link(nt, img("Roughness", "Non-Color", (-400, 0)).outputs["Color"], bsdf.inputs["Roughness"])
+    if "Normal" in maps:
+        nm = node(nt, "ShaderNodeNormalMap", (0, -300))
+        link(nt, img("Normal", "Non-Color", (-400, -300)).outputs["Color"], nm.inputs["Color"])
+        link(nt, nm.outputs["Normal"], bsdf.inputs["Normal"])
+    return mat
+
+
+def build_distractor_material(name: str, p: dict):
+    mat, nt, bsdf = _new_material(name)
+    if p["pattern"]:
+        tc = node(nt, "ShaderNodeTexCoord", (-700, 0))
+        tex = node(nt, "ShaderNodeTexChecker", (-400, 0))
+        tex.inputs["Scale"].default_value = p["pattern_scale"]
+        tex.inputs["Color1"].default_value = _srgb(p["color"])
+        tex.inputs["Color2"].default_value = _srgb(p["color_b"])
+        link(nt, tc.outputs["Object"], tex.inputs["Vector"])
+        link(nt, tex.outputs["Color"], bsdf.inputs["Base Color"])
+    else:
+        bsdf.inputs["Base Color"].default_value = _srgb(p["color"])
+    bsdf.inputs["Roughness"].default_value = p["roughness"]
+    bsdf.inputs["Metallic"].default_value = p["metallic"]
+    return mat
