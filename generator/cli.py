@@ -85,6 +85,8 @@ def add_generate_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, help="base seed (overrides the config)")
     p.add_argument("--threads", type=int, default=0, help="render threads (0: all cores)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.add_argument("--debug-instance-ids", action="store_true",
+                   help="also write Cycles' object-index pass to instance_id/ (not part of BOP; for checks)")
 
 
 def build_parser() -> argparse.ArgumentParser:

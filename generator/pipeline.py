@@ -9,6 +9,7 @@ only the views that are missing.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import sys
 import time
@@ -27,6 +28,7 @@ from .scene_spec import model_table, sample_scene
 from .stats import EXTRA_FILE
 
 MANIFEST = "strawberry_synth.json"
+_VIEW_DELAY = float(os.environ.get("STRAWBERRY_SYNTH_VIEW_DELAY_S", "0") or 0)
 FORMAT_VERSION = 1
 
 
@@ -267,7 +269,7 @@ def render_scene(cfg: Config, out: Path, scene_id: int, cache: ModelCache, on_vi
         bop_io.write_png(part / "depth" / f"{im:06d}.png", depth_png)
         if write_instance_ids:
             bop_io.write_png(part / "instance_id" / f"{im:06d}.png",
-                             np.round(passes["ViewLayer.IndexOB.X"]).astype(np.uint16))
+                             np.round(passes["ViewLayer.Object Index.X"]).astype(np.uint16))
         exr.unlink()
         tw = time.perf_counter() - t0
         t0 = time.perf_counter()
@@ -293,6 +295,8 @@ def render_scene(cfg: Config, out: Path, scene_id: int, cache: ModelCache, on_vi
         tim["write"] += tw + time.perf_counter() - t0
         if on_view:
             on_view()
+        if _VIEW_DELAY:  # fault-injection hook for the resume tests: widens the window for a kill
+            time.sleep(_VIEW_DELAY)
     t0 = time.perf_counter()
     _publish(part, final, spec, settled, views, built.drop_matrices, tim)
     tim["write"] += time.perf_counter() - t0
@@ -412,5 +416,6 @@ def generate_from_args(a) -> int:
         ov["render.threads"] = a.threads
     cfg = load_config(a.config, ov)
     ids = parse_scene_range(a.scenes, getattr(a, "shard", None), cfg.dataset.scenes)
-    generate(cfg, Path(a.out), ids, progress=not a.quiet)
+    generate(cfg, Path(a.out), ids, progress=not a.quiet,
+             write_instance_ids=getattr(a, "debug_instance_ids", False))
     return 0

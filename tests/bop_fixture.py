@@ -42,7 +42,7 @@ POSES = {
 }
 
 
-def cast(mesh: trimesh.Trimesh, R, t, width, height, offset=(0, 0)):
+def cast(mesh: trimesh.Trimesh, R, t, width, height, offset=(0, 0), K=K):
     """Z depth of ``mesh`` at pose through pixel centres of a (width x height) canvas."""
     m = mesh.copy()
     T = np.eye(4)

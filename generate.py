@@ -1,0 +1,45 @@
+"""Entry point for Blender: ``blender -b -P generate.py -- --out DIR [--config FILE] [...]``.
+
+Takes the same arguments as ``strawberry-synth generate`` after ``--``. Blender's own Python must be
+able to import the project's dependencies; if it cannot, this prints the exact command that installs them.
+"""
+
+import importlib.util
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent
+DEPS = {"numpy": "numpy<2", "scipy": "scipy", "trimesh": "trimesh", "yaml": "pyyaml", "imageio": "imageio",
+        "OpenEXR": "OpenEXR", "pydantic": "pydantic>=2.5", "PIL": "pillow", "tqdm": "tqdm",
+        "pycocotools": "pycocotools", "matplotlib": "matplotlib"}
+
+
+def blender_args(argv):
+    """Arguments after Blender's ``--`` separator (all of them when there is none and no -P)."""
+    if "--" in argv:
+        return argv[argv.index("--") + 1:]
+    return [] if any(a in ("-P", "--python") for a in argv) else argv[1:]
+
+
+def main(argv=None) -> int:
+    argv = sys.argv if argv is None else argv
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    missing = [pkg for mod, pkg in DEPS.items() if importlib.util.find_spec(mod) is None]
+    if missing:
+        quoted = " ".join(f"'{p}'" for p in missing)
+        print("generate.py: Blender's Python lacks: " + ", ".join(missing) + "\n"
+              "Install them into it with:\n"
+              f"  \"{sys.executable}\" -m pip install {quoted}\n"
+              "(or run the same job without a Blender binary: pip install -e . && strawberry-synth generate ...)",
+              file=sys.stderr)
+        return 3
+    from generator.cli import main as cli_main
+
+    return cli_main(["generate", *blender_args(argv)])
+
+
+if __name__ == "__main__":
+    rc = main()
+    if rc:
+        sys.exit(rc)
