@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .bop_io import calc_2d_bbox
-from .raster import depth_to_dist, render_depth
+from .raster import Silhouette, depth_to_dist
 
 
 @dataclass
@@ -30,20 +30,20 @@ def visible_mask(dist_obj: np.ndarray, dist_scene: np.ndarray, delta: float) -> 
 
 def annotate_instance(vertices, faces, R, t, K, width, height, scene_depth_mm, delta: float = 15.0
                       ) -> InstanceAnnotation:
-    big = render_depth(vertices, faces, R, t, K, 3 * width, 3 * height, offset=(width, height))
-    depth = big[height:2 * height, width:2 * width]
+    sil = Silhouette(vertices, faces, R, t, K, width, height)
+    depth = sil.in_image()
     mask = depth > 0
     dist_obj = depth_to_dist(depth, K)
     dist_scene = depth_to_dist(np.asarray(scene_depth_mm, dtype=np.float64), K)
     vis = visible_mask(dist_obj, dist_scene, delta)
-    ys_all, xs_all = np.nonzero(big > 0)
-    px_all = int(len(xs_all))
+    xs_all, ys_all = sil.xs_all, sil.ys_all
+    px_all = int(sil.px_count_all)
     px_valid = int(np.count_nonzero(mask & (np.asarray(scene_depth_mm) > 0)))
     px_visib = int(np.count_nonzero(vis))
     if px_visib > 0:
         ys, xs = np.nonzero(vis)
         bbox_visib = calc_2d_bbox(xs, ys)
-        bbox_obj = calc_2d_bbox(xs_all - width, ys_all - height)
+        bbox_obj = calc_2d_bbox(xs_all, ys_all)
     else:
         bbox_visib = [-1, -1, -1, -1]
         bbox_obj = [-1, -1, -1, -1]

@@ -23,7 +23,7 @@ from .annotate import annotate_instance, mask_png
 from .camera_sampling import SceneObject, sample_views, w2c_to_blender_cam
 from .config import Config, load_config
 from .errors import UserError
-from .raster import depth_to_dist, render_depth
+from .raster import Silhouette, depth_to_dist, render_depth
 from .scene_spec import model_table, sample_scene
 from .stats import EXTRA_FILE
 
@@ -179,13 +179,13 @@ def _visibility_fn(cache: ModelCache, spec: dict, settled: list, distractor_mesh
         geo.append((np.asarray(tm.vertices) * 1000.0, np.asarray(tm.faces), settled[nb + di]))
 
     def fn(R_w2c, t_w2c):
-        depths, bigs = [], []
+        depths, n_all = [], []
         for k, (v, f, M) in enumerate(geo):
             R, t = _pose_m2c(R_w2c, t_w2c, M)
             if k < nb:
-                big = render_depth(v, f, R, t, K, 3 * w, 3 * h, offset=(w, h))
-                bigs.append(big)
-                depths.append(big[h:2 * h, w:2 * w])
+                sil = Silhouette(v, f, R, t, K, w, h)
+                n_all.append(sil.px_count_all)
+                depths.append(sil.in_image())
             else:
                 depths.append(render_depth(v, f, R, t, K, w, h))
         stack = np.stack([np.where(d > 0, d, np.inf) for d in depths])
@@ -196,8 +196,7 @@ def _visibility_fn(cache: ModelCache, spec: dict, settled: list, distractor_mesh
         for k in range(nb):
             dobj = depth_to_dist(depths[k], K)
             vis = (dobj > 0) & ((dobj - dscene <= delta) | (dscene == 0))
-            n_all = int((bigs[k] > 0).sum())
-            out.append(float(vis.sum() / n_all) if n_all else 0.0)
+            out.append(float(vis.sum() / n_all[k]) if n_all[k] else 0.0)
         return out
 
     return fn

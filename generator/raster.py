@@ -19,12 +19,58 @@ def render_depth(vertices: np.ndarray, faces: np.ndarray, R: np.ndarray, t: np.n
     ``offset`` shifts the principal point by (ox, oy) pixels: with width 3W, height 3H and offset (W, H)
     this is BOP's enlarged canvas for px_count_all.
     """
+    crop, x0, y0 = render_depth_window(vertices, faces, R, t, K, width, height, offset, near)
+    out = np.zeros((height, width), np.float32)
+    out[y0:y0 + crop.shape[0], x0:x0 + crop.shape[1]] = crop
+    return out
+
+
+def render_depth_window(vertices, faces, R, t, K, width, height, offset=(0, 0), near: float = 1e-3):
+    """Like ``render_depth`` but only over the object's projected bounding box: (crop, x0, y0).
+
+    Pixel (x, y) of the full canvas is crop[y - y0, x - x0]; the crop is empty (0 x 0) when the object
+    projects outside the canvas. Saves allocating and scanning a 3W x 3H canvas per object.
+    """
     v = np.asarray(vertices, dtype=np.float64) @ np.asarray(R, dtype=np.float64).T + np.asarray(t).reshape(1, 3)
     z = v[:, 2]
     zs = np.where(z > near, z, np.nan)
     u = K[0, 0] * v[:, 0] / zs + K[0, 1] * v[:, 1] / zs + K[0, 2] + offset[0]
     w = K[1, 1] * v[:, 1] / zs + K[1, 2] + offset[1]
-    return _raster(u, w, z, np.asarray(faces, dtype=np.int64), width, height)
+    fin = np.isfinite(u) & np.isfinite(w)
+    if not fin.any():
+        return np.zeros((0, 0), np.float32), 0, 0
+    x0 = int(max(0, np.floor(u[fin].min())))
+    x1 = int(min(width - 1, np.ceil(u[fin].max())))
+    y0 = int(max(0, np.floor(w[fin].min())))
+    y1 = int(min(height - 1, np.ceil(w[fin].max())))
+    if x1 < x0 or y1 < y0:
+        return np.zeros((0, 0), np.float32), 0, 0
+    crop = _raster(u - x0, w - y0, z, np.asarray(faces, dtype=np.int64), x1 - x0 + 1, y1 - y0 + 1)
+    return crop, x0, y0
+
+
+class Silhouette:
+    """An object's depth on BOP's enlarged (3W x 3H) canvas, kept as a crop around the object."""
+
+    def __init__(self, vertices, faces, R, t, K, width, height):
+        self.W, self.H = width, height
+        self.crop, self.x0, self.y0 = render_depth_window(vertices, faces, R, t, K, 3 * width, 3 * height,
+                                                          offset=(width, height))
+        ys, xs = np.nonzero(self.crop > 0)
+        self.xs_all, self.ys_all = xs + self.x0 - width, ys + self.y0 - height  # image coordinates
+        self.px_count_all = len(xs)
+
+    def in_image(self) -> np.ndarray:
+        """Depth (H x W) inside the image, 0 where the object is not."""
+        out = np.zeros((self.H, self.W), np.float32)
+        ch, cw = self.crop.shape
+        # crop spans canvas [y0, y0+ch) x [x0, x0+cw); the image is canvas [H, 2H) x [W, 2W)
+        ya, yb = max(self.y0, self.H), min(self.y0 + ch, 2 * self.H)
+        xa, xb = max(self.x0, self.W), min(self.x0 + cw, 2 * self.W)
+        if ya < yb and xa < xb:
+            out[ya - self.H:yb - self.H, xa - self.W:xb - self.W] = self.crop[ya - self.y0:yb - self.y0,
+                                                                              xa - self.x0:xb - self.x0]
+        return out
 
 
 def _raster(u, v, z, faces, width, height):

@@ -18,7 +18,7 @@ import numpy as np
 from . import bop_io
 from .annotate import visible_mask
 from .bop_io import BopFormatError, K_from_cam, find_image, mask_path, pose_from_gt, read_image, read_json
-from .raster import depth_to_dist, render_depth
+from .raster import Silhouette, depth_to_dist
 
 CHECKS = {
     "structure.files": "BOP files and folders present",
@@ -495,8 +495,8 @@ def _read_mask(path: Path, W: int, H: int, rep: Report):
 
 def _check_instance(sd, im, gi, v, f, R, t, K, W, H, depth_mm, dist_scene, e, rep, opts):
     tag = f"{sd.name}/{im:06d}_{gi:06d}"
-    big = render_depth(v, f, R, t, K, 3 * W, 3 * H, offset=(W, H))
-    depth_obj = big[H:2 * H, W:2 * W]
+    sil = Silhouette(v, f, R, t, K, W, H)
+    depth_obj = sil.in_image()
     mask_r = depth_obj > 0
     m_file = _read_mask(mask_path(sd, "mask", im, gi), W, H, rep)
     mv_file = _read_mask(mask_path(sd, "mask_visib", im, gi), W, H, rep)
@@ -532,8 +532,7 @@ def _check_instance(sd, im, gi, v, f, R, t, K, W, H, depth_mm, dist_scene, e, re
             else:
                 rep["geometry.depth_error"].ok()
     if e is not None and vis is not None:
-        ys, xs = np.nonzero(big > 0)
-        px_all = len(xs)
+        px_all = sil.px_count_all
         px_visib = int(vis.sum())
         px_valid = int(np.count_nonzero(mask_r & (depth_mm > 0)))
         bad = []
@@ -549,7 +548,7 @@ def _check_instance(sd, im, gi, v, f, R, t, K, W, H, depth_mm, dist_scene, e, re
             rep["geometry.gt_info"].ok()
         bad = []
         if px_visib >= opts.min_px:
-            want_obj = bop_io.calc_2d_bbox(xs - W, ys - H)
+            want_obj = bop_io.calc_2d_bbox(sil.xs_all, sil.ys_all)
             vy, vx = np.nonzero(vis)
             want_vis = bop_io.calc_2d_bbox(vx, vy)
             for k, want in (("bbox_obj", want_obj), ("bbox_visib", want_vis)):

@@ -1,0 +1,230 @@
+"""Generator benchmark: where a view's time goes, and which render settings buy the most quality per second.
+
+    python benchmarks/generate_bench.py timing --config configs/paper.yaml --views 25
+    python benchmarks/generate_bench.py quality --resolution 320x240 --reference-samples 256
+
+``timing`` renders one scene with the given number of views through the real pipeline and splits the wall
+time per view into scene build, physics, camera sampling, path tracing, denoising, annotation and writing
+(denoising is measured by re-rendering a few views with the denoiser off). Build, physics and cameras are
+per scene and amortised over its views, as BlenderProc does with 25 views per scene.
+
+``quality`` renders the same views at a high-sample reference and at a handful of candidate settings and
+prints PSNR / SSIM against the reference with the render time, so the defaults can be chosen on evidence.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+
+def _render_passes(path):
+    from generator.blender_render import read_exr_passes
+    from materials.palette import linear_to_srgb
+
+    p = read_exr_passes(path)
+    lin = np.stack([p[f"ViewLayer.Combined.{c}"] for c in "RGB"], -1)
+    return linear_to_srgb(lin)
+
+
+def _render_once(scene, path):
+    import bpy
+
+    scene.render.filepath = str(path)
+    t0 = time.perf_counter()
+    bpy.ops.render.render(write_still=True)
+    return time.perf_counter() - t0
+
+
+def timing(args):
+    from generator.config import load_config
+    from generator.pipeline import ModelCache, generate
+
+    ov = {"dataset.views_per_scene": args.views}
+    if args.resolution:
+        w, h = (int(x) for x in args.resolution.split("x"))
+        ov["camera.width"], ov["camera.height"] = w, h
+    if args.samples:
+        ov["render.samples"] = args.samples
+    cfg = load_config(args.config, ov)
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "ds"
+        res = generate(cfg, out, range(args.scene, args.scene + 1), progress=False, log=lambda *_: None)
+        tim = res["timings"]
+        n = res["images"]
+        # denoising share: re-render a few of the same views with the denoiser off
+        import bpy
+        from mathutils import Matrix
+
+        from generator.blender_render import set_camera_intrinsics, set_multilayer_exr
+        from generator.pipeline import Intrinsics
+        from generator.scene_build import build_scene, settle
+        from generator.scene_spec import sample_scene
+
+        spec = json.loads((out / cfg.dataset.split / f"{args.scene:06d}" / "scene_spec.json").read_text())
+        cache = ModelCache(cfg)
+        built = build_scene(sample_scene(cfg, args.scene), cfg, cache)
+        settle(built, cfg)
+        scene = bpy.context.scene
+        intr = Intrinsics.from_cfg(cfg)
+        set_camera_intrinsics(built.camera, intr.K, intr.width, intr.height)
+        set_multilayer_exr(scene)
+        k = min(args.denoise_views, len(spec["views"]))
+        on, off = [], []
+        for v in spec["views"][:k]:
+            built.camera.matrix_world = Matrix(v["cam2world_blender"])
+            scene.cycles.use_denoising = cfg.render.denoise
+            on.append(_render_once(scene, Path(tmp) / "a.exr"))
+            scene.cycles.use_denoising = False
+            off.append(_render_once(scene, Path(tmp) / "b.exr"))
+        denoise_frac = max(0.0, (np.mean(on) - np.mean(off)) / np.mean(on)) if cfg.render.denoise else 0.0
+    render = tim["render"]
+    parts = {
+        "scene build": tim["build"], "physics": tim["physics"], "camera sampling": tim["cameras"],
+        "path tracing": render * (1 - denoise_frac), "denoising": render * denoise_frac,
+        "annotation": tim["annotate"], "writing": tim["write"],
+    }
+    total = sum(parts.values())
+    print(f"config {args.config or 'quickstart (embedded)'}: {cfg.camera.width}x{cfg.camera.height}, "
+          f"{cfg.render.samples} samples, denoiser {cfg.render.denoiser_quality if cfg.render.denoise else 'off'}, "
+          f"{len(spec['strawberries'])} strawberries + {len(spec['distractors'])} distractors, {n} views")
+    print(f"{'stage':18s} {'s/view':>8s} {'share':>7s}")
+    for k_, v in parts.items():
+        print(f"{k_:18s} {v / n:8.3f} {100 * v / total:6.1f}%")
+    print(f"{'total':18s} {total / n:8.3f}")
+    overhead = total - parts["path tracing"] - parts["denoising"]
+    print(f"everything but path tracing and denoising: {overhead / n:.3f} s/view = {100 * overhead / total:.1f}% "
+          f"(amortised over {n} views per scene)")
+    print(f"images per minute: {60 * n / total:.2f}")
+    print(f"(denoising share measured on {k} views: {np.mean(on):.2f} s with, {np.mean(off):.2f} s without)")
+
+
+def _ssim(a, b):
+    from scipy.ndimage import gaussian_filter
+
+    a = a.mean(-1)
+    b = b.mean(-1)
+    c1, c2 = 0.01**2, 0.03**2
+    mu_a, mu_b = gaussian_filter(a, 1.5), gaussian_filter(b, 1.5)
+    saa = gaussian_filter(a * a, 1.5) - mu_a**2
+    sbb = gaussian_filter(b * b, 1.5) - mu_b**2
+    sab = gaussian_filter(a * b, 1.5) - mu_a * mu_b
+    s = ((2 * mu_a * mu_b + c1) * (2 * sab + c2)) / ((mu_a**2 + mu_b**2 + c1) * (saa + sbb + c2))
+    return float(s.mean())
+
+
+def _psnr(a, b):
+    mse = float(np.mean((a - b) ** 2))
+    return 10 * np.log10(1.0 / max(mse, 1e-12))
+
+
+CANDIDATES = [
+    # label, samples, adaptive threshold, denoise, denoiser quality, bounces, subsurface
+    ("4 spp, OIDN fast", 4, 0.05, True, "FAST", 4, "BURLEY"),
+    ("8 spp, OIDN fast", 8, 0.05, True, "FAST", 4, "BURLEY"),
+    ("16 spp, no denoiser", 16, 0.05, False, "FAST", 4, "BURLEY"),
+    ("16 spp, OIDN fast", 16, 0.05, True, "FAST", 4, "BURLEY"),
+    ("16 spp, OIDN accurate", 16, 0.05, True, "ACCURATE", 4, "BURLEY"),
+    ("16 spp, OIDN fast, 2 bounces", 16, 0.05, True, "FAST", 2, "BURLEY"),
+    ("16 spp, OIDN fast, random walk", 16, 0.05, True, "FAST", 4, "RANDOM_WALK"),
+    ("16 spp, OIDN fast, adaptive 0.01", 16, 0.01, True, "FAST", 4, "BURLEY"),
+    ("32 spp, OIDN fast", 32, 0.05, True, "FAST", 4, "BURLEY"),
+]
+
+
+def quality(args):
+    import bpy
+    from mathutils import Matrix
+
+    from generator.blender_render import set_camera_intrinsics, set_multilayer_exr
+    from generator.camera_sampling import SceneObject, sample_views
+    from generator.config import load_config
+    from generator.pipeline import Intrinsics, ModelCache
+    from generator.scene_build import build_scene, settle
+    from generator.scene_spec import sample_scene
+    from materials.strawberry import ensure_groups, set_subsurface_method
+
+    w, h = (int(x) for x in args.resolution.split("x"))
+    cfg = load_config(args.config, {"camera.width": w, "camera.height": h})
+    cache = ModelCache(cfg)
+    spec = sample_scene(cfg, args.scene)
+    built = build_scene(spec, cfg, cache)
+    settled = settle(built, cfg)
+    nb = len(spec["strawberries"])
+    objs = [SceneObject(settled[i][:3, 3], cache.radius_m(b["obj_id"]), True) for i, b in enumerate(spec["strawberries"])]
+    objs += [SceneObject(settled[nb + i][:3, 3], 0.05, False) for i in range(len(built.distractor_meshes))]
+    views = sample_views(np.random.default_rng(spec["camera_seed"]), cfg.camera, args.views, objs, lambda R, t: [1.0] * nb)
+    scene = bpy.context.scene
+    intr = Intrinsics.from_cfg(cfg)
+    set_camera_intrinsics(built.camera, intr.K, intr.width, intr.height)
+    set_multilayer_exr(scene)
+    c = scene.cycles
+    skin = ensure_groups()[0]
+    tmp = Path(tempfile.mkdtemp())
+
+    def render_all(samples, thr, denoise, dq, bounces, sss):
+        c.samples = samples
+        c.use_adaptive_sampling = thr > 0
+        c.adaptive_threshold = thr
+        c.use_denoising = denoise
+        c.denoising_prefilter = dq
+        c.denoising_input_passes = "RGB_ALBEDO_NORMAL"
+        c.max_bounces = bounces
+        c.diffuse_bounces = c.glossy_bounces = min(2, bounces)
+        set_subsurface_method(skin, sss)
+        imgs, secs = [], 0.0
+        for i, v in enumerate(views):
+            built.camera.matrix_world = Matrix(v.cam2world_blender.tolist())
+            secs += _render_once(scene, tmp / f"v{i}.exr")
+            imgs.append(_render_passes(tmp / f"v{i}.exr"))
+        return imgs, secs / len(views)
+
+    ref, ref_t = render_all(args.reference_samples, 0.0, False, "FAST", 8, "RANDOM_WALK")
+    print(f"reference: {args.reference_samples} spp, no adaptive sampling, no denoiser, 8 bounces, random-walk SSS: "
+          f"{ref_t:.2f} s/view; {len(views)} views at {w}x{h}")
+    print(f"{'setting':36s} {'s/view':>7s} {'PSNR dB':>8s} {'SSIM':>6s} {'PSNR/s':>7s}")
+    rows = []
+    for label, *s in CANDIDATES:
+        imgs, t = render_all(*s)
+        p = np.mean([_psnr(a, b) for a, b in zip(imgs, ref, strict=True)])
+        q = np.mean([_ssim(a, b) for a, b in zip(imgs, ref, strict=True)])
+        rows.append((label, t, p, q))
+        print(f"{label:36s} {t:7.2f} {p:8.2f} {q:6.3f} {p / t:7.1f}")
+    if args.save:
+        from PIL import Image
+
+        Image.fromarray((np.clip(ref[0], 0, 1) * 255).astype(np.uint8)).save(args.save)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    t = sub.add_parser("timing")
+    t.add_argument("--config")
+    t.add_argument("--views", type=int, default=25)
+    t.add_argument("--scene", type=int, default=0)
+    t.add_argument("--resolution")
+    t.add_argument("--samples", type=int)
+    t.add_argument("--denoise-views", type=int, default=3)
+    q = sub.add_parser("quality")
+    q.add_argument("--config", default=str(ROOT / "configs" / "paper.yaml"))
+    q.add_argument("--resolution", default="320x240")
+    q.add_argument("--views", type=int, default=3)
+    q.add_argument("--scene", type=int, default=0)
+    q.add_argument("--reference-samples", type=int, default=256)
+    q.add_argument("--save", help="write the first reference view as PNG here")
+    a = ap.parse_args()
+    timing(a) if a.cmd == "timing" else quality(a)
+
+
+if __name__ == "__main__":
+    main()
