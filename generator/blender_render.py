@@ -100,6 +100,9 @@ def set_multilayer_exr(scene, half: bool = False):
     st.file_format = "OPEN_EXR_MULTILAYER"
     st.color_depth = "16" if half else "32"
     st.exr_codec = "ZIP"
+    # Interleaved (single-part) file: 5.0's multi-part writer refuses non-square pixels (fx != fy) with
+    # "Conflicting attributes found for header :: ViewLayer.Depth 'pixelAspectRatio'".
+    st.use_exr_interleave = True
 
 
 def read_exr_passes(path) -> dict:

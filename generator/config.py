@@ -89,6 +89,7 @@ class StrawberriesCfg(Strict):
     count: IntRange = (3, 7)
     variants: Annotated[int, Field(ge=1, le=200)] = 6
     variant_seed: int = 0
+    assets: str | None = None  # a strawberry_variants.json (add-on or export-models) instead of the variants
     ripeness_mix: dict[Literal["unripe", "turning", "ripe"], Annotated[float, Field(ge=0)]] = {
         "unripe": 0.2, "turning": 0.2, "ripe": 0.6}
     ripeness_jitter: Annotated[float, Field(ge=0, le=0.5)] = 0.08
@@ -186,6 +187,8 @@ class Config(Strict):
         d = self.model_dump(mode="json")
         d["render"].pop("threads", None)
         d["dataset"].pop("scenes", None)  # more scenes extend a dataset; they do not change it
+        if self.strawberries.assets and Path(self.strawberries.assets).is_file():
+            d["strawberries"]["assets_sha256"] = hashlib.sha256(Path(self.strawberries.assets).read_bytes()).hexdigest()
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 

@@ -45,22 +45,28 @@ class ModelCache:
             raise UserError(f"obj_id {obj_id} is not in the model table ({sorted(self.table)})")
         return self.table[obj_id]
 
+    def _build(self, obj_id, res):
+        from models.export import _as_stored
+        from models.strawberry import build_strawberry
+
+        e = self._entry(obj_id)
+        m = build_strawberry(e.params, res)
+        if e.scale != 1.0:
+            m.vertices = m.vertices * e.scale
+        return _as_stored(m)
+
     def full(self, obj_id):
-        from models.export import build_model
+        from models.strawberry import FULL_RES
 
         if obj_id not in self._full:
-            e = self._entry(obj_id)
-            self._full[obj_id] = build_model(e.variant_index, self.cfg.strawberries.variant_seed, e.scale)[2]
+            self._full[obj_id] = self._build(obj_id, FULL_RES)
         return self._full[obj_id]
 
     def low(self, obj_id):
-        from models.export import build_model
         from models.strawberry import EVAL_RES
 
         if obj_id not in self._eval:
-            e = self._entry(obj_id)
-            self._eval[obj_id] = build_model(e.variant_index, self.cfg.strawberries.variant_seed, e.scale,
-                                             EVAL_RES)[2]
+            self._eval[obj_id] = self._build(obj_id, EVAL_RES)
         return self._eval[obj_id]
 
     def blender_mesh(self, obj_id):
@@ -100,7 +106,7 @@ class Intrinsics:
 # Output folder
 
 
-def prepare_output(out: Path, cfg: Config, log=print) -> None:
+def prepare_output(out: Path, cfg: Config, cache: ModelCache, log=print) -> None:
     out = Path(out)
     digest = cfg.digest()
     man_p = out / MANIFEST
@@ -118,25 +124,24 @@ def prepare_output(out: Path, cfg: Config, log=print) -> None:
         bop_io.atomic_write_bytes(man_p, (json.dumps({
             "format_version": FORMAT_VERSION, "config_digest": digest,
             "config": cfg.model_dump(mode="json")}, indent=2) + "\n").encode())
-    _ensure_models(out, cfg, log)
+    _ensure_models(out, cfg, cache, log)
     intr = Intrinsics.from_cfg(cfg)
     cam = {"cx": intr.K[0, 2], "cy": intr.K[1, 2], "fx": intr.K[0, 0], "fy": intr.K[1, 1], "width": intr.width,
            "height": intr.height, "depth_scale": cfg.dataset.depth_scale}
     bop_io.atomic_write_bytes(out / "camera.json", (json.dumps(cam, indent=2) + "\n").encode())
 
 
-def _ensure_models(out: Path, cfg: Config, log) -> None:
-    from models.export import export_models
+def _ensure_models(out: Path, cfg: Config, cache: ModelCache, log) -> None:
+    from models.export import ModelEntry, write_models
 
-    table = model_table(cfg)
+    table = list(cache.table.values())
     need = [out / d / f"obj_{m.obj_id:06d}.ply" for m in table for d in ("models", "models_eval")]
     need += [out / "models" / "models_info.json", out / "models_eval" / "models_info.json"]
     if all(p.is_file() for p in need):
         return
-    sc = cfg.strawberries
-    scales = sorted({m.scale for m in table})
-    export_models(out, n_variants=sc.variants, seed=sc.variant_seed, declare_symmetry=sc.symmetry, log=log,
-                  scales=scales if len(scales) > 1 else (table[0].scale,))
+    entries = [ModelEntry(m.obj_id, m.variant, m.params, cache.full(m.obj_id), cache.low(m.obj_id), m.scale,
+                          m.variant_index) for m in table]
+    write_models(out, entries, declare_symmetry=cfg.strawberries.symmetry, log=log)
 
 
 def scene_dir(out: Path, cfg: Config, scene_id: int) -> Path:
@@ -355,14 +360,14 @@ def parse_scene_range(scenes: str | None, shard: str | None, default_n: int) -> 
 def generate(cfg: Config, out: Path, scene_ids: range, progress: bool = True, log=print,
              write_instance_ids: bool = False) -> dict:
     out = Path(out)
-    prepare_output(out, cfg, log)
+    cache = ModelCache(cfg)
+    prepare_output(out, cfg, cache, log)
     split = out / cfg.dataset.split
     split.mkdir(exist_ok=True)
     todo = [s for s in scene_ids if not is_complete(out, cfg, s)]
     n_views = len(todo) * cfg.dataset.views_per_scene
     log(f"generate: {len(scene_ids)} scenes ({len(scene_ids) - len(todo)} already complete), "
         f"{n_views} views to render at {cfg.camera.width}x{cfg.camera.height}, {cfg.render.samples} samples -> {out}")
-    cache = ModelCache(cfg)
     totals = {}
     t_start = time.perf_counter()
     bar = None

@@ -7,6 +7,7 @@ sampler and Cycles. It is logged beside each scene and can be diffed, unit-teste
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,20 +29,50 @@ class ModelEntry:
     variant_index: int
     variant: str
     scale: float
+    params: object  # models.strawberry.StrawberryParams
+
+
+def load_assets(path: str | Path) -> list[tuple[int, str, object]]:
+    """(obj_id, name, params) from a strawberry_variants.json (written by export-models or the add-on)."""
+    from models.strawberry import StrawberryParams
+
+    from .errors import UserError
+
+    p = Path(path)
+    if not p.is_file():
+        raise UserError(f"strawberries.assets: file {p} does not exist (expected a strawberry_variants.json "
+                        "from `strawberry-synth export-models` or the add-on's BOP export)")
+    try:
+        data = json.loads(p.read_text())
+        out = []
+        for k in sorted(data, key=int):
+            out.append((int(k), str(data[k].get("name", f"obj_{int(k):06d}")),
+                        StrawberryParams.from_dict(data[k]["params"])))
+    except (ValueError, KeyError, TypeError) as e:
+        raise UserError(f"{p}: not a valid strawberry_variants.json ({e})") from None
+    if not out:
+        raise UserError(f"{p}: lists no strawberries")
+    return out
 
 
 def model_table(cfg: Config) -> list[ModelEntry]:
-    """BOP object ids: one per (variant, scale step); obj_id = variant * steps + step + 1."""
+    """BOP object ids: one per (variant, scale step); obj_id = variant * steps + step + 1.
+
+    With ``strawberries.assets`` the models are the listed ones (their own obj_ids), scaled likewise.
+    """
     from models.strawberry import variant_params
 
     sc = cfg.strawberries
     scales = np.linspace(sc.scale_jitter[0], sc.scale_jitter[1], sc.scale_steps) if sc.scale_steps > 1 else [
         float(np.mean(sc.scale_jitter))]
+    if sc.assets:
+        base = load_assets(sc.assets)
+    else:
+        base = [(v + 1, *variant_params(v, sc.variant_seed)) for v in range(sc.variants)]
     out = []
-    for v in range(sc.variants):
-        name, _ = variant_params(v, sc.variant_seed)
+    for v, (_, name, params) in enumerate(base):
         for s, scale in enumerate(scales):
-            out.append(ModelEntry(v * len(scales) + s + 1, v, name, round(float(scale), 6)))
+            out.append(ModelEntry(v * len(scales) + s + 1, v, name, round(float(scale), 6), params))
     return out
 
 

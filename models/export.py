@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy.spatial import ConvexHull, cKDTree
 
 from materials import palette
 
@@ -17,6 +17,7 @@ from .strawberry import (
     PART_LEAF,
     PART_SKIN,
     StrawberryMesh,
+    StrawberryParams,
     build_strawberry,
     variant_params,
 )
@@ -29,8 +30,10 @@ def diameter(vertices: np.ndarray) -> float:
     """Largest vertex-to-vertex distance (exact: the maximum is attained between convex-hull vertices)."""
     v = np.asarray(vertices, dtype=np.float64)
     try:
+        from scipy.spatial import ConvexHull
+
         hv = v[ConvexHull(v).vertices]
-    except Exception:  # flat or degenerate point sets
+    except Exception:  # no scipy (Blender's bundled Python), or a flat / degenerate point set
         hv = v
     best = 0.0
     for i in range(0, len(hv), 512):
@@ -77,6 +80,8 @@ def rotational_asymmetry(vertices, faces, axis=(0, 0, 1), offset=(0, 0, 0), n_an
     distance to the nearest point of a dense reference sample of the unrotated surface is measured.
     ``floor`` is the same measure at angle 0 with an independent sample: the sampling noise.
     """
+    from scipy.spatial import cKDTree
+
     ref = surface_samples(vertices, faces, n_ref, seed)
     tree = cKDTree(ref)
     q = surface_samples(vertices, faces, n_query, seed + 1)
@@ -115,14 +120,11 @@ def _as_stored(mesh: StrawberryMesh) -> StrawberryMesh:
 
 
 def write_ply(path: Path, mesh: StrawberryMesh, ripeness: float = 0.95) -> None:
-    import trimesh
-    from trimesh.exchange.ply import export_ply
-
     from generator.bop_io import atomic_write_bytes
 
-    tm = trimesh.Trimesh(mesh.vertices, mesh.faces, vertex_colors=vertex_colors(mesh, ripeness), process=False)
-    _ = tm.vertex_normals  # computed from faces, exported with the vertices
-    atomic_write_bytes(Path(path), export_ply(tm, encoding="binary", vertex_normal=True))
+    from .ply import ply_bytes
+
+    atomic_write_bytes(Path(path), ply_bytes(mesh.vertices, mesh.faces, vertex_colors(mesh, ripeness)))
 
 
 def build_model(variant_index: int, seed: int = 0, scale: float = 1.0, res=FULL_RES):
@@ -141,47 +143,74 @@ def export_models(out_dir: Path, n_variants: int = 6, seed: int = 0, declare_sym
     """Write ``out_dir/models`` and ``out_dir/models_eval`` for variants 0..n-1; return models_info.
 
     With several ``scales`` each variant is written once per scale; obj_id = variant * len(scales) + k + 1.
+    """
+    if n_variants < 1:
+        raise ValueError(f"--variants must be at least 1, got {n_variants}")
+    entries = []
+    for i in range(n_variants):
+        for k, scale in enumerate(scales):
+            name, p, full = build_model(i, seed, scale)
+            _, _, low = build_model(i, seed, scale, EVAL_RES)
+            entries.append(ModelEntry(i * len(scales) + k + 1, name, p, full, low, float(scale), i))
+    return write_models(out_dir, entries, declare_symmetry, tolerance, log)
+
+
+@dataclass
+class ModelEntry:
+    obj_id: int
+    name: str
+    params: StrawberryParams
+    full: StrawberryMesh
+    low: StrawberryMesh
+    scale: float = 1.0
+    variant_index: int = -1
+
+
+def write_models(out_dir: Path, entries: list[ModelEntry], declare_symmetry: str = "auto",
+                 tolerance: float = SYMMETRY_TOLERANCE, log=print) -> dict:
+    """Write BOP models/ and models_eval/ (PLY, models_info.json) plus strawberry_variants.json.
+
     ``declare_symmetry``: "auto" declares the continuous symmetry about +Z where the measured asymmetry is
     within ``tolerance`` of the diameter; "always" and "never" override the measurement.
     """
-    from generator.bop_io import write_json
+    from generator.bop_io import atomic_write_bytes, write_json
 
     if declare_symmetry not in ("auto", "always", "never"):
         raise ValueError(f"declare_symmetry must be auto, always or never, got {declare_symmetry!r}")
-    if n_variants < 1:
-        raise ValueError(f"--variants must be at least 1, got {n_variants}")
     out_dir = Path(out_dir)
     info, info_eval, variants = {}, {}, {}
-    for i in range(n_variants):
-        for k, scale in enumerate(scales):
-            obj_id = i * len(scales) + k + 1
-            name, p, full = build_model(i, seed, scale)
-            _, _, low = build_model(i, seed, scale, EVAL_RES)
-            write_ply(out_dir / "models" / f"obj_{obj_id:06d}.ply", full)
-            write_ply(out_dir / "models_eval" / f"obj_{obj_id:06d}.ply", low)
-            asym = rotational_asymmetry(full.vertices, full.faces, seed=obj_id)
-            symmetric = (asym["asymmetry"] <= tolerance if declare_symmetry == "auto"
-                         else declare_symmetry == "always")
-            entry = models_info_entry(full.vertices)
-            entry_eval = models_info_entry(low.vertices)
-            if symmetric:
-                sym = [{"axis": [0.0, 0.0, 1.0], "offset": [0.0, 0.0, 0.0]}]
-                entry["symmetries_continuous"] = sym
-                entry_eval["symmetries_continuous"] = sym
-            info[str(obj_id)] = entry
-            info_eval[str(obj_id)] = entry_eval
-            variants[str(obj_id)] = {"name": name, "variant_index": i, "scale": float(scale),
-                                     "params": p.to_dict(), "asymmetry": asym["asymmetry"],
-                                     "asymmetry_mm": asym["asymmetry_mm"], "symmetric": symmetric,
-                                     "vertices": len(full.vertices), "faces": len(full.faces),
-                                     "achenes": len(full.achene_centers), "sepals": int(p.sepal_count)}
-            log(f"obj {obj_id:2d} {name:14s} x{scale:.3f} L={p.length_mm * scale:5.1f} D={p.diameter_mm * scale:5.1f} mm"
-                f"  diameter={entry['diameter']:6.2f} mm  faces={len(full.faces)}  asymmetry="
-                f"{100 * asym['asymmetry']:.2f}% of d -> {'symmetric' if symmetric else 'not symmetric'}")
+    for e in entries:
+        full, low, p = _as_stored(e.full), _as_stored(e.low), e.params
+        write_ply(out_dir / "models" / f"obj_{e.obj_id:06d}.ply", full)
+        write_ply(out_dir / "models_eval" / f"obj_{e.obj_id:06d}.ply", low)
+        try:
+            asym = rotational_asymmetry(full.vertices, full.faces, seed=e.obj_id)
+        except ImportError:  # Blender's bundled Python has no scipy: do not claim a symmetry we cannot measure
+            asym = None
+        if declare_symmetry == "auto":
+            symmetric = asym is not None and asym["asymmetry"] <= tolerance
+        else:
+            symmetric = declare_symmetry == "always"
+        entry = models_info_entry(full.vertices)
+        entry_eval = models_info_entry(low.vertices)
+        if symmetric:
+            sym = [{"axis": [0.0, 0.0, 1.0], "offset": [0.0, 0.0, 0.0]}]
+            entry["symmetries_continuous"] = sym
+            entry_eval["symmetries_continuous"] = sym
+        info[str(e.obj_id)] = entry
+        info_eval[str(e.obj_id)] = entry_eval
+        variants[str(e.obj_id)] = {
+            "name": e.name, "variant_index": e.variant_index, "scale": e.scale, "params": p.to_dict(),
+            "asymmetry": None if asym is None else asym["asymmetry"],
+            "asymmetry_mm": None if asym is None else asym["asymmetry_mm"], "symmetric": symmetric,
+            "vertices": len(full.vertices), "faces": len(full.faces), "achenes": len(full.achene_centers),
+            "sepals": int(p.sepal_count)}
+        a_txt = "n/a (no scipy)" if asym is None else f"{100 * asym['asymmetry']:.2f}% of d"
+        log(f"obj {e.obj_id:2d} {e.name:14s} x{e.scale:.3f} L={p.length_mm * e.scale:5.1f} "
+            f"D={p.diameter_mm * e.scale:5.1f} mm  diameter={entry['diameter']:6.2f} mm  faces={len(full.faces)}  "
+            f"asymmetry={a_txt} -> {'symmetric' if symmetric else 'not symmetric'}")
     write_json(out_dir / "models" / "models_info.json", info)
     write_json(out_dir / "models_eval" / "models_info.json", info_eval)
     # Extra, not part of BOP: how each model was made, so it can be rebuilt exactly.
-    from generator.bop_io import atomic_write_bytes
-
     atomic_write_bytes(out_dir / "models" / VARIANTS_FILE, (json.dumps(variants, indent=2) + "\n").encode())
     return info

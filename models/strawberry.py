@@ -14,7 +14,6 @@ import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from .deform import proportional_edit
 
@@ -79,7 +78,10 @@ class StrawberryParams:
     stem_length_mm: float = 22.0
     stem_radius_mm: float = 1.2
     stem_curvature: float = 0.35
-    seed: int = 0  # drives bumps, sepal edits and stem irregularities
+    seed: int = 0  # drives bumps, seeds' sizes and the stem's irregularities
+    sepal_seed: int = -1  # drives the sepals' shapes and bends; -1: use ``seed``
+    # proportional edits applied after building, in order: (cx, cy, cz, dx, dy, dz, radius, falloff), mm
+    edits: tuple = ()
 
     def replace(self, **kw) -> StrawberryParams:
         return dataclasses.replace(self, **kw)
@@ -87,6 +89,7 @@ class StrawberryParams:
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["spirals"] = list(self.spirals)
+        d["edits"] = [list(e) for e in self.edits]
         return d
 
     @classmethod
@@ -98,6 +101,8 @@ class StrawberryParams:
         d = dict(d)
         if "spirals" in d:
             d["spirals"] = tuple(int(s) for s in d["spirals"])
+        if "edits" in d:
+            d["edits"] = tuple(tuple(e) for e in d["edits"])
         return cls(**d)
 
     def validate(self) -> None:
@@ -529,7 +534,8 @@ def build_strawberry(p: StrawberryParams, res: Resolution = FULL_RES) -> Strawbe
     """Build the mesh of a strawberry from its parameters (pure function of ``p`` and ``res``)."""
     p.validate()
     surf = BodySurface(p)
-    rng = np.random.default_rng(np.random.SeedSequence([p.seed, 2]))
+    sepal_rng = np.random.default_rng(np.random.SeedSequence([p.seed if p.sepal_seed < 0 else p.sepal_seed, 2]))
+    stem_rng = np.random.default_rng(np.random.SeedSequence([p.seed, 4]))
 
     verts, faces, uv, tpar, thpar = _body(surf, res)
     faces = orient_outward(verts, faces)
@@ -541,8 +547,7 @@ def build_strawberry(p: StrawberryParams, res: Resolution = FULL_RES) -> Strawbe
         # shallow pits: move body vertices inward with a Gaussian around each achene
         spacing = np.sqrt(np.pi * p.diameter_mm * p.length_mm / max(len(centers), 1))
         pit_r = 0.32 * spacing
-        tree = cKDTree(centers)
-        d, _ = tree.query(verts, k=1)
+        d = nearest_distance(verts, centers)
         depth = p.pit_depth_mm * np.exp(-((d / pit_r) ** 2))
         depth *= np.clip(tpar / 0.06, 0, 1) * np.clip((1.0 - tpar) / 0.06, 0, 1)
         vn = surf.normal(np.clip(tpar, 1e-3, 1 - 1e-3), thpar)
@@ -579,7 +584,7 @@ def build_strawberry(p: StrawberryParams, res: Resolution = FULL_RES) -> Strawbe
         UV.append(np.tile(np.array([[0.5, 0.5]]), (k * len(ev), 1)))
         n += k * len(ev)
 
-    sep_parts, tips = _sepals(surf, p, res, rng)
+    sep_parts, tips = _sepals(surf, p, res, sepal_rng)
     for sv, sf, suv in sep_parts:
         V.append(sv)
         F.append(orient_outward(sv, sf) + n)
@@ -588,15 +593,20 @@ def build_strawberry(p: StrawberryParams, res: Resolution = FULL_RES) -> Strawbe
         n += len(sv)
 
     if p.stem:
-        sv, sf, suv = _stem(surf, p, res, rng)
+        sv, sf, suv = _stem(surf, p, res, stem_rng)
         V.append(sv)
         F.append(sf + n)
         P.append(np.full(len(sf), PART_LEAF, np.uint8))
         UV.append(suv)
         n += len(sv)
 
+    vertices = np.concatenate(V).astype(np.float64)
+    for e in p.edits:
+        if len(e) != 8:
+            raise ValueError(f"an edit is (cx, cy, cz, dx, dy, dz, radius, falloff), got {e!r}")
+        vertices = proportional_edit(vertices, e[0:3], e[3:6], float(e[6]), str(e[7]))
     return StrawberryMesh(
-        vertices=np.concatenate(V).astype(np.float64),
+        vertices=vertices,
         faces=np.concatenate(F).astype(np.int64),
         part=np.concatenate(P),
         uv=np.concatenate(UV).astype(np.float64),
@@ -604,6 +614,18 @@ def build_strawberry(p: StrawberryParams, res: Resolution = FULL_RES) -> Strawbe
         achene_centers=centers,
         sepal_tips=tips,
     )
+
+
+def nearest_distance(points: np.ndarray, targets: np.ndarray, chunk: int = 4096) -> np.ndarray:
+    """Distance from each point to its nearest target (brute force in chunks; numpy only, exact)."""
+    t = np.asarray(targets, dtype=np.float64)
+    t2 = (t * t).sum(1)
+    out = np.empty(len(points))
+    for i in range(0, len(points), chunk):
+        p = np.asarray(points[i:i + chunk], dtype=np.float64)
+        d2 = (p * p).sum(1)[:, None] + t2[None, :] - 2.0 * p @ t.T
+        out[i:i + chunk] = np.sqrt(np.maximum(d2.min(1), 0.0))
+    return out
 
 
 def body_only(mesh: StrawberryMesh):

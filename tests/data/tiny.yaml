@@ -5,7 +5,7 @@ camera:
   width: 96
   height: 72
   fx: 110.0
-  fy: 110.0
+  fy: 112.0  # non-square pixels on purpose: exercises the pixel-aspect path
   radius_m: [0.14, 0.2]
   elevation_deg: [45, 80]
   min_distance_m: 0.08
