@@ -426,6 +426,7 @@ def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, 
             infos = None
     dist_scene = depth_to_dist(depth_mm, K) if depth_mm is not None else None
     n = 0
+    pending = []
     for gi, gt in enumerate(gts):
         w = f"{where_gt}[{gi}]"
         if not (isinstance(gt, dict) and isinstance(gt.get("obj_id"), int) and _num_list(gt.get("cam_R_m2c"), 9)
@@ -471,7 +472,14 @@ def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, 
             rep["models.files"].fail(str(e))
             continue
         n += 1
-        _check_instance(sd, im, gi, v, f, R, t, K, W, H, depth_mm, dist_scene, gi_info, rep, opts)
+        pending.append((gi, Silhouette(v, f, R, t, K, W, H), gi_info))
+    # the front-most ground-truth surface per pixel: the depth check compares only pixels where this object
+    # is in front of the other annotated ones (BOP's delta test lets a pixel count as visible up to delta
+    # behind another object, where the depth image shows that other object)
+    depths = [sil.in_image() for _, sil, _ in pending]
+    front = np.min(np.stack([np.where(d > 0, d, np.inf) for d in depths]), 0) if depths else None
+    for (gi, sil, gi_info), d in zip(pending, depths, strict=True):
+        _check_instance(sd, im, gi, sil, d, front, K, W, H, depth_mm, dist_scene, gi_info, rep, opts)
     return n
 
 
@@ -493,10 +501,8 @@ def _read_mask(path: Path, W: int, H: int, rep: Report):
     return m > 0
 
 
-def _check_instance(sd, im, gi, v, f, R, t, K, W, H, depth_mm, dist_scene, e, rep, opts):
+def _check_instance(sd, im, gi, sil, depth_obj, front, K, W, H, depth_mm, dist_scene, e, rep, opts):
     tag = f"{sd.name}/{im:06d}_{gi:06d}"
-    sil = Silhouette(v, f, R, t, K, W, H)
-    depth_obj = sil.in_image()
     mask_r = depth_obj > 0
     m_file = _read_mask(mask_path(sd, "mask", im, gi), W, H, rep)
     mv_file = _read_mask(mask_path(sd, "mask_visib", im, gi), W, H, rep)
@@ -522,7 +528,7 @@ def _check_instance(sd, im, gi, v, f, R, t, K, W, H, depth_mm, dist_scene, e, re
             else:
                 rep["geometry.mask_visib_iou"].ok()
         # depth at the mask: where the file says the object is visible (fall back to the recomputation)
-        sel = (mv_file if mv_file is not None else vis) & mask_r & (depth_mm > 0)
+        sel = (mv_file if mv_file is not None else vis) & mask_r & (depth_mm > 0) & (depth_obj <= front)
         if sel.sum() >= 20:
             err = float(np.median(np.abs(depth_mm[sel] - depth_obj[sel])))
             rep["geometry.depth_error"].values.append(err)
