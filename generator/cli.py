@@ -64,6 +64,12 @@ def _cmd_generate(a):
     return generate_from_args(a)
 
 
+def _cmd_build_addon(a):
+    from .build_addon import build_addon
+
+    build_addon(Path(a.out))
+
+
 def _parse_resolution(s: str) -> tuple[int, int]:
     try:
         w, h = (int(x) for x in s.lower().split("x"))
@@ -84,6 +90,8 @@ def add_generate_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--samples", type=int, help="Cycles samples (overrides the config)")
     p.add_argument("--seed", type=int, help="base seed (overrides the config)")
     p.add_argument("--threads", type=int, default=0, help="render threads (0: all cores)")
+    p.add_argument("--assets", help="strawberry_variants.json to use as the strawberry models "
+                                    "(from export-models or the add-on); overrides strawberries.assets")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--debug-instance-ids", action="store_true",
                    help="also write Cycles' object-index pass to instance_id/ (not part of BOP; for checks)")
@@ -114,6 +122,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--samples", type=int, default=64)
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(fn=_cmd_preview)
+
+    p = sub.add_parser("build-addon", help="build the installable Blender extension zip (project bundled)")
+    p.add_argument("--out", required=True, help="folder for the zip")
+    p.set_defaults(fn=_cmd_build_addon)
 
     p = sub.add_parser("validate", help="check a BOP dataset's files and annotations (any BOP dataset)")
     p.add_argument("dataset")

@@ -416,6 +416,8 @@ def generate_from_args(a) -> int:
         ov["render.samples"] = a.samples
     if a.seed is not None:
         ov["seed"] = a.seed
+    if getattr(a, "assets", None):
+        ov["strawberries.assets"] = str(Path(a.assets).resolve())
     if getattr(a, "threads", 0):
         ov["render.threads"] = a.threads
     cfg = load_config(a.config, ov)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 
 MM = 0.001
@@ -43,7 +45,7 @@ def strawberry_object(mesh, name: str, materials=(), collection=None):
         me.materials.append(m)
     obj = bpy.data.objects.new(name, me)
     (collection or bpy.context.scene.collection).objects.link(obj)
-    obj["strawberry_params"] = str(mesh.params.to_dict())
+    obj["strawberry_params"] = json.dumps(mesh.params.to_dict(), sort_keys=True)
     return obj
 
 
