@@ -46,6 +46,8 @@ def configure_cycles(scene, width: int, height: int, samples: int, seed: int, de
     scene.render.resolution_y = int(height)
     scene.render.resolution_percentage = 100
     scene.render.film_transparent = False
+    # keep the synced scene (BVH, images) between the views of a scene: only the camera moves
+    scene.render.use_persistent_data = True
     scene.render.threads_mode = "FIXED" if threads else "AUTO"
     if threads:
         scene.render.threads = int(threads)

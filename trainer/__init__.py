@@ -1,0 +1,1 @@
+"""A YOLOX-6D-Pose-style single-shot pose network trained on the generated BOP data (extra: train)."""

@@ -1,0 +1,242 @@
+"""BOP dataset reading for training and evaluation, letterboxing and the 6D augmentation.
+
+Any BOP dataset works (train_pbr or test splits). Each sample gives the letterboxed image, the intrinsics
+K of that image (letterbox and augmentation folded in) and per instance: class, box, R, t (mm), the
+projected 3D centre and the obj_id (to look up model points).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from generator import bop_io
+from generator.bop_io import K_from_cam, find_image, read_image, read_json
+
+PAD_VALUE = 114
+
+
+@dataclass
+class AugmentCfg:
+    rotation_deg: float = 10.0  # in-plane, about the principal point
+    translation: float = 0.10  # fraction of the image size
+    scale: tuple = (0.9, 1.1)  # tz is divided by the scale
+    hsv: tuple = (0.015, 0.5, 0.35)  # hue shift, saturation and value jitter
+    flip: bool = False  # a mirror flip would change the handedness of the pose: off
+
+
+def list_images(root: Path, split: str, scenes=None, min_visib: float = 0.1) -> list[dict]:
+    """One record per image with its ground truths (instances below ``min_visib`` are dropped)."""
+    root = Path(root)
+    out = []
+    for sd in bop_io.scene_dirs(root, split):
+        if scenes is not None and int(sd.name) not in scenes:
+            continue
+        gt_all = read_json(sd / "scene_gt.json")
+        cam_all = read_json(sd / "scene_camera.json")
+        info_p = sd / "scene_gt_info.json"
+        info_all = read_json(info_p) if info_p.is_file() else {}
+        ex_p = sd / "scene_gt_strawberry.json"
+        ex_all = json.loads(ex_p.read_text()) if ex_p.is_file() else {}
+        for k in sorted(gt_all, key=int):
+            im = int(k)
+            p = find_image(sd, "rgb", im)
+            if p is None:
+                continue
+            insts = []
+            for gi, g in enumerate(gt_all[k]):
+                inf = info_all.get(k, [{}] * (gi + 1))[gi] if info_all else {}
+                vf = float(inf.get("visib_fract", 1.0))
+                box = inf.get("bbox_visib", [-1, -1, -1, -1])
+                ex = ex_all.get(k, [{}] * (gi + 1))[gi] if ex_all else {}
+                insts.append({"gt_idx": gi, "obj_id": int(g["obj_id"]), "R": np.array(g["cam_R_m2c"]).reshape(3, 3),
+                              "t": np.array(g["cam_t_m2c"], float), "bbox": np.array(box, float), "visib_fract": vf,
+                              "ripeness_stage": ex.get("ripeness_stage"), "keep": vf >= min_visib and box[2] > 0})
+            out.append({"scene_id": int(sd.name), "im_id": im, "path": str(p), "K": K_from_cam(cam_all[k]),
+                        "instances": insts})
+    return out
+
+
+def letterbox(img: np.ndarray, K: np.ndarray, size: tuple[int, int]):
+    """Resize keeping the aspect ratio into (W, H), padded right/bottom. Returns (image, K', scale)."""
+    from PIL import Image
+
+    W, H = size
+    h, w = img.shape[:2]
+    r = min(W / w, H / h)
+    nw, nh = int(round(w * r)), int(round(h * r))
+    out = np.full((H, W, 3), PAD_VALUE, np.uint8)
+    im = Image.fromarray(img[..., :3]) if (nw, nh) == (w, h) else Image.fromarray(img[..., :3]).resize(
+        (nw, nh), Image.BILINEAR)
+    out[:nh, :nw] = np.asarray(im)
+    K2 = K.copy()
+    K2[0, 0] *= r
+    K2[1, 1] *= r
+    K2[0, 1] *= r
+    K2[0, 2] = (K[0, 2] + 0.5) * r - 0.5  # pixel centres at integers before and after
+    K2[1, 2] = (K[1, 2] + 0.5) * r - 0.5
+    return out, K2, r
+
+
+def project(t: np.ndarray, K: np.ndarray) -> np.ndarray:
+    return np.array([K[0, 0] * t[0] / t[2] + K[0, 2], K[1, 1] * t[1] / t[2] + K[1, 2]])
+
+
+def sample_augmentation(rng: np.random.Generator, cfg: AugmentCfg, size) -> dict:
+    W, H = size
+    return {"theta": np.deg2rad(rng.uniform(-cfg.rotation_deg, cfg.rotation_deg)),
+            "scale": float(rng.uniform(*cfg.scale)),
+            "shift": np.array([rng.uniform(-cfg.translation, cfg.translation) * W,
+                               rng.uniform(-cfg.translation, cfg.translation) * H]),
+            "hsv": np.array([rng.uniform(-1, 1) * cfg.hsv[0], 1 + rng.uniform(-1, 1) * cfg.hsv[1],
+                             1 + rng.uniform(-1, 1) * cfg.hsv[2]])}
+
+
+def augment_affine(K: np.ndarray, a: dict) -> np.ndarray:
+    """The 2x3 image map p' = c + s Rot(theta) (p - c) + d, c the principal point."""
+    c = K[:2, 2]
+    ct, st = np.cos(a["theta"]), np.sin(a["theta"])
+    A = a["scale"] * np.array([[ct, -st], [st, ct]])
+    return np.concatenate([A, (c - A @ c + a["shift"])[:, None]], 1)
+
+
+def warp(img: np.ndarray, M: np.ndarray, fill=PAD_VALUE, nearest=False) -> np.ndarray:
+    """Apply a forward 2x3 affine map to an image (PIL wants the inverse, at pixel centres)."""
+    from PIL import Image
+
+    A, b = M[:, :2], M[:, 2]
+    Ai = np.linalg.inv(A)
+    bi = -Ai @ b
+    # PIL samples input at (a x + b y + c) for output pixel (x, y), with pixel centres at +0.5
+    off = Ai @ np.array([0.5, 0.5]) + bi - 0.5
+    coeffs = (Ai[0, 0], Ai[0, 1], off[0], Ai[1, 0], Ai[1, 1], off[1])
+    pil = Image.fromarray(img)
+    res = Image.NEAREST if nearest else Image.BILINEAR
+    fillc = fill if img.ndim == 2 else (fill,) * img.shape[2]
+    return np.asarray(pil.transform(pil.size, Image.AFFINE, coeffs, resample=res, fillcolor=fillc))
+
+
+def augment_pose(R: np.ndarray, t: np.ndarray, K: np.ndarray, a: dict):
+    """Pose after the image map: rotate about the optical axis, tz / scale, shift by the image shift."""
+    ct, st = np.cos(a["theta"]), np.sin(a["theta"])
+    Rz = np.array([[ct, -st, 0], [st, ct, 0], [0, 0, 1.0]])
+    R2 = Rz @ R
+    t2 = Rz @ t
+    t2 = np.array([t2[0], t2[1], t2[2] / a["scale"]])
+    # keep the projected centre where the image map sends it
+    c = K[:2, 2]
+    uv = project(Rz @ t, K)
+    uv2 = c + a["scale"] * (uv - c) + a["shift"]
+    t2[0] = (uv2[0] - K[0, 2]) * t2[2] / K[0, 0]
+    t2[1] = (uv2[1] - K[1, 2]) * t2[2] / K[1, 1]
+    return R2, t2
+
+
+def color_jitter(img: np.ndarray, hsv: np.ndarray) -> np.ndarray:
+    import colorsys  # noqa: F401  (documented transform: hue rotation, saturation and value scaling)
+
+    x = img.astype(np.float32) / 255.0
+    gray = x.mean(-1, keepdims=True)
+    x = gray + (x - gray) * hsv[1]  # saturation
+    x = x * hsv[2]  # value
+    if hsv[0] != 0:  # hue: rotate about the grey axis
+        ang = 2 * np.pi * hsv[0]
+        k = np.ones(3) / np.sqrt(3)
+        Kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+        Rh = np.eye(3) + np.sin(ang) * Kx + (1 - np.cos(ang)) * Kx @ Kx
+        x = x @ Rh.T
+    return (np.clip(x, 0, 1) * 255).astype(np.uint8)
+
+
+def box_after(box_xywh: np.ndarray, M: np.ndarray, size) -> np.ndarray:
+    """An [x, y, w, h] box mapped by M: the box of its four mapped corners, clipped (x1, y1, x2, y2)."""
+    x, y, w, h = box_xywh
+    pts = np.array([[x, y], [x + w, y], [x, y + h], [x + w, y + h]], float)
+    q = pts @ M[:, :2].T + M[:, 2]
+    W, H = size
+    return np.array([np.clip(q[:, 0].min(), 0, W), np.clip(q[:, 1].min(), 0, H), np.clip(q[:, 0].max(), 0, W),
+                     np.clip(q[:, 1].max(), 0, H)])
+
+
+class PoseDataset:
+    """Torch-style dataset of letterboxed (and optionally augmented) samples."""
+
+    def __init__(self, records: list[dict], size=(320, 256), obj_ids=None, augment: AugmentCfg | None = None,
+                 seed: int = 0):
+        self.records, self.size, self.augment, self.seed = records, tuple(size), augment, seed
+        ids = sorted({i["obj_id"] for r in records for i in r["instances"]}) if obj_ids is None else list(obj_ids)
+        self.obj_index = {o: k for k, o in enumerate(ids)}
+        self.epoch = 0
+
+    def __len__(self):
+        return len(self.records)
+
+    def load(self, i: int, rng: np.random.Generator | None = None):
+        r = self.records[i]
+        img = read_image(r["path"])
+        if img.ndim == 2:
+            img = np.repeat(img[..., None], 3, 2)
+        img, K, s = letterbox(img, r["K"], self.size)
+        M = np.array([[s, 0, 0.5 * s - 0.5], [0, s, 0.5 * s - 0.5]])  # letterbox map of box coordinates
+        insts = [dict(x) for x in r["instances"] if x["keep"]]
+        a = None
+        if self.augment is not None and rng is not None:
+            a = sample_augmentation(rng, self.augment, self.size)
+            A = augment_affine(K, a)
+            img = warp(img, A)
+            img = color_jitter(img, a["hsv"])
+            M = np.concatenate([A[:, :2] @ M[:, :2], (A[:, :2] @ M[:, 2] + A[:, 2])[:, None]], 1)
+        targets = []
+        for x in insts:
+            R, t = x["R"], x["t"]
+            if a is not None:
+                R, t = augment_pose(R, t, K, a)
+            b = box_after(x["bbox"], M, self.size)
+            if (b[2] - b[0]) < 2 or (b[3] - b[1]) < 2:
+                continue
+            uv = project(t, K)
+            targets.append(np.concatenate([[0.0], b, R.ravel(), t, uv, [self.obj_index.get(x["obj_id"], -1)]]))
+        tg = np.array(targets, np.float32).reshape(-1, 20)
+        return img, K.astype(np.float32), tg, r
+
+    def __getitem__(self, i):
+        import torch
+
+        rng = np.random.default_rng([self.seed, self.epoch, i]) if self.augment is not None else None
+        img, K, tg, _ = self.load(i, rng)
+        return (torch.from_numpy(img).permute(2, 0, 1).float().div_(255.0), torch.from_numpy(K),
+                torch.from_numpy(tg))
+
+
+def collate(batch):
+    import torch
+
+    imgs = torch.stack([b[0] for b in batch])
+    Ks = torch.stack([b[1] for b in batch])
+    n = max((len(b[2]) for b in batch), default=0)
+    tg = torch.zeros(len(batch), max(n, 1), 20)
+    valid = torch.zeros(len(batch), max(n, 1), dtype=torch.bool)
+    for i, b in enumerate(batch):
+        tg[i, : len(b[2])] = b[2]
+        valid[i, : len(b[2])] = True
+    return imgs, Ks, tg, valid
+
+
+def model_points(root: Path, obj_ids: list[int], n: int = 256, sub: str = "models_eval", seed: int = 0):
+    """(n_obj, n, 3) surface samples (mm), diameters and symmetry flags from models_info."""
+    from models.export import surface_samples
+
+    root = Path(root)
+    d = root / sub if (root / sub / "models_info.json").is_file() else root / "models"
+    info = read_json(d / "models_info.json")
+    pts, diam, sym = [], [], []
+    for o in obj_ids:
+        m = bop_io.load_ply(d / f"obj_{o:06d}.ply")
+        pts.append(surface_samples(np.asarray(m.vertices), np.asarray(m.faces), n, seed + o))
+        e = info[str(o)]
+        diam.append(float(e["diameter"]))
+        sym.append(bool(e.get("symmetries_continuous")))
+    return np.array(pts, np.float32), np.array(diam, np.float32), np.array(sym)

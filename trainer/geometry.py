@@ -1,0 +1,53 @@
+"""Pose math shared by the loss, the decoder and the evaluator (torch and numpy)."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+
+def rot6d_to_matrix(x: torch.Tensor) -> torch.Tensor:
+    """(..., 6) -> (..., 3, 3): the first two columns, Gram-Schmidt orthonormalised (Zhou et al. 2019)."""
+    a1, a2 = x[..., 0:3], x[..., 3:6]
+    b1 = torch.nn.functional.normalize(a1, dim=-1, eps=1e-8)
+    b2 = torch.nn.functional.normalize(a2 - (b1 * a2).sum(-1, keepdim=True) * b1, dim=-1, eps=1e-8)
+    b3 = torch.cross(b1, b2, dim=-1)
+    return torch.stack([b1, b2, b3], dim=-1)
+
+
+def matrix_to_rot6d(R: torch.Tensor) -> torch.Tensor:
+    return torch.cat([R[..., :, 0], R[..., :, 1]], dim=-1)
+
+
+def rot_z(angle: torch.Tensor) -> torch.Tensor:
+    c, s = torch.cos(angle), torch.sin(angle)
+    z, o = torch.zeros_like(c), torch.ones_like(c)
+    return torch.stack([torch.stack([c, -s, z], -1), torch.stack([s, c, z], -1), torch.stack([z, z, o], -1)], -2)
+
+
+def align_about_z(R_gt: torch.Tensor, R_pred: torch.Tensor) -> torch.Tensor:
+    """The member of {R_gt Rz(a)} closest to R_pred: the right target for a model symmetric about its z.
+
+    Maximising trace(R_pred^T R_gt Rz(a)) gives tan a = (m01 - m10) / (m00 + m11), M = R_gt^T R_pred.
+    """
+    M = R_gt.transpose(-1, -2) @ R_pred
+    a = torch.atan2(M[..., 1, 0] - M[..., 0, 1], M[..., 0, 0] + M[..., 1, 1])
+    return R_gt @ rot_z(a)
+
+
+def rotation_error_deg(R_gt: np.ndarray, R_pred: np.ndarray) -> float:
+    """The paper's rotation error: arccos((tr(R^T R^) - 1) / 2) in degrees."""
+    c = (np.trace(R_gt.T @ R_pred) - 1.0) / 2.0
+    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+
+
+def rotation_error_sym_deg(R_gt: np.ndarray, R_pred: np.ndarray) -> float:
+    """Symmetry-aware error for a model (nearly) symmetric about its z axis: the angle between the axes."""
+    c = float(R_gt[:, 2] @ R_pred[:, 2])
+    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+
+
+def backproject_centre(u, v, tz, K):
+    """Translation from the projected 3D centre (u, v) and its depth tz, for intrinsics K (..., 3, 3)."""
+    fx, fy, cx, cy = K[..., 0, 0], K[..., 1, 1], K[..., 0, 2], K[..., 1, 2]
+    return torch.stack([(u - cx) * tz / fx, (v - cy) * tz / fy, tz], -1)
