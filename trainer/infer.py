@@ -36,7 +36,7 @@ def predict_split(model, root: Path, split: str, size, conf=0.25, iou_thr=0.65, 
     """Predictions (BOP CSV rows) for every image of a split, with per-image wall time."""
     recs = list_images(root, split, scenes=scenes)
     ds = PoseDataset(recs, size)
-    dep = Deployable(model.eval())
+    dep = Deployable(model).eval()
     rows = []
     t_all = 0.0
     for i in range(len(ds)):
@@ -58,7 +58,7 @@ def predict_split(model, root: Path, split: str, size, conf=0.25, iou_thr=0.65, 
 
 
 def export_onnx(model, path: Path, size, opset: int = 17) -> Path:
-    dep = Deployable(model.eval())
+    dep = Deployable(model).eval()
     W, H = size
     img = torch.rand(1, 3, H, W)
     K = torch.tensor([[[500.0, 0, W / 2], [0, 500.0, H / 2], [0, 0, 1]]])
@@ -77,7 +77,7 @@ def benchmark(model, size, runs: int = 20, warmup: int = 3, onnx_path: Path | No
     if threads:
         torch.set_num_threads(threads)
     W, H = size
-    dep = Deployable(model.eval()).to(device)
+    dep = Deployable(model).eval().to(device)
     img = torch.rand(1, 3, H, W, device=device)
     K = torch.tensor([[[572.4, 0, W / 2], [0, 573.6, H / 2], [0, 0, 1]]], device=device)
     res = {"input": [W, H], "device": device}

@@ -118,30 +118,31 @@ def compute_loss(raw, grid, stride, K, targets, valid, points, diameters, symmet
         parts["iou"] = (1 - iou**2).sum() / n_pos
         cls_t = F.one_hot(tg[:, 0].long(), num_classes).float() * iou.detach().clamp(0, 1)[:, None]
         parts["cls"] = F.binary_cross_entropy_with_logits(cls_logits[bi, ai], cls_t, reduction="sum") / n_pos
-        R_gt = tg[:, 5:14].reshape(-1, 3, 3)
-        t_gt = tg[:, 14:17]
-        uv_gt = tg[:, 17:19]
         oi = tg[:, 19].long().clamp(min=0)
-        P = points[oi]  # (n, p, 3)
-        Rp, tp = R_pred[bi, ai], t_pred[bi, ai]
-        x_gt = P @ R_gt.transpose(1, 2) + t_gt[:, None]
-        x_pr = P @ Rp.transpose(1, 2) + tp[:, None]
-        sym = symmetric[oi]
-        add = (x_pr - x_gt).norm(dim=-1).mean(-1)
-        if sym.any():
-            d = torch.cdist(x_pr[sym], x_gt[sym]).min(-1).values.mean(-1)
-            add = add.clone()
-            add[sym] = d
-        parts["add"] = (add / diameters[oi]).sum() / n_pos
-        target_R = align_about_z(R_gt, Rp.detach()) if w.symmetric_rot else R_gt
-        parts["rot"] = (matrix_to_rot6d(Rp) - matrix_to_rot6d(target_R)).abs().mean(-1).sum() / n_pos
-        area = ((gb[:, 2] - gb[:, 0]) * (gb[:, 3] - gb[:, 1])).clamp(min=1.0)
-        d2 = ((uv_pred[bi, ai] - uv_gt) ** 2).sum(-1)
-        parts["oks"] = (1 - torch.exp(-d2 / (2 * area * w.oks_k**2))).sum() / n_pos
-        parts["ard"] = ((tp[:, 2] - t_gt[:, 2]).abs() / t_gt[:, 2].clamp(min=1.0)).sum() / n_pos
+        pose = pose_terms(R_pred[bi, ai], t_pred[bi, ai], uv_pred[bi, ai], tg[:, 5:14].reshape(-1, 3, 3),
+                          tg[:, 14:17], tg[:, 17:19], gb, points[oi], diameters[oi], symmetric[oi], w)
+        for k, v in pose.items():
+            parts[k] = v.sum() / n_pos
     total = (w.obj * parts["obj"] + w.cls * parts["cls"] + w.iou * parts["iou"] + w.add * parts["add"]
              + w.rot * parts["rot"] + w.oks * parts["oks"] + w.ard * parts["ard"])
     return total, {k: float(v.detach()) for k, v in parts.items()} | {"n_pos": n_pos}
+
+
+def pose_terms(Rp, tp, uvp, R_gt, t_gt, uv_gt, gt_box, P, diam, sym, w: LossWeights) -> dict:
+    """Per-instance pose losses (not yet summed): ADD(-S)/diameter, rot6d L1, OKS, ARD."""
+    x_gt = P @ R_gt.transpose(1, 2) + t_gt[:, None]
+    x_pr = P @ Rp.transpose(1, 2) + tp[:, None]
+    add = (x_pr - x_gt).norm(dim=-1).mean(-1)
+    if sym.any():
+        add = add.clone()
+        add[sym] = torch.cdist(x_gt[sym], x_pr[sym]).min(-1).values.mean(-1)
+    target_R = align_about_z(R_gt, Rp.detach()) if w.symmetric_rot else R_gt
+    rot = (matrix_to_rot6d(Rp) - matrix_to_rot6d(target_R)).abs().mean(-1)
+    area = ((gt_box[:, 2] - gt_box[:, 0]) * (gt_box[:, 3] - gt_box[:, 1])).clamp(min=1.0)
+    d2 = ((uvp - uv_gt) ** 2).sum(-1)
+    oks = 1 - torch.exp(-d2 / (2 * area * w.oks_k**2))
+    ard = (tp[:, 2] - t_gt[:, 2]).abs() / t_gt[:, 2].clamp(min=1.0)
+    return {"add": add / diam, "rot": rot, "oks": oks, "ard": ard}
 
 
 def _paired_iou(a, b):

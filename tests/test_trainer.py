@@ -1,0 +1,189 @@
+"""Trainer: pose math, loss terms against hand computations, augmentation consistency, evaluator, ONNX, smoke."""
+
+import json
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from bop_fixture import make_dataset  # noqa: E402
+from scipy.spatial.transform import Rotation  # noqa: E402
+
+from generator.raster import render_depth  # noqa: E402
+from trainer.data import (  # noqa: E402
+    AugmentCfg,
+    PoseDataset,
+    augment_affine,
+    augment_pose,
+    letterbox,
+    list_images,
+    warp,
+)
+from trainer.evaluate import evaluate, read_predictions_csv, write_predictions_csv  # noqa: E402
+from trainer.geometry import align_about_z, matrix_to_rot6d, rot6d_to_matrix, rot_z  # noqa: E402
+from trainer.loss import LossWeights, pose_terms  # noqa: E402
+from trainer.model import PoseNet  # noqa: E402
+from trainer.postprocess import nms  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def ds(tmp_path_factory):
+    return make_dataset(tmp_path_factory.mktemp("bop") / "ds")
+
+
+def test_rot6d_round_trip():
+    R = torch.from_numpy(Rotation.random(50, random_state=1).as_matrix()).float()
+    assert torch.allclose(rot6d_to_matrix(matrix_to_rot6d(R)), R, atol=1e-6)
+    # Gram-Schmidt makes any 6-vector a rotation
+    M = rot6d_to_matrix(torch.randn(20, 6))
+    assert torch.allclose(M.transpose(1, 2) @ M, torch.eye(3).expand(20, 3, 3), atol=1e-5)
+    assert torch.allclose(torch.det(M), torch.ones(20), atol=1e-5)
+
+
+def test_align_about_z_recovers_the_symmetric_equivalent():
+    R = torch.from_numpy(Rotation.random(10, random_state=2).as_matrix()).float()
+    a = torch.linspace(-3, 3, 10)
+    Rp = R @ rot_z(a)
+    assert torch.allclose(align_about_z(R, Rp), Rp, atol=1e-5)
+
+
+def _pose_case(dt=(3.0, 0.0, 0.0), rot_deg=0.0, sym=False, symmetric_rot=False):
+    P = torch.tensor([[[10.0, 0, 0], [-10.0, 0, 0], [0, 10.0, 0], [0, -10.0, 0]]])
+    R_gt = torch.eye(3)[None]
+    t_gt = torch.tensor([[0.0, 0.0, 400.0]])
+    Rp = R_gt @ rot_z(torch.tensor([np.deg2rad(rot_deg)], dtype=torch.float32))
+    tp = t_gt + torch.tensor([dt])
+    uv_gt = torch.tensor([[100.0, 100.0]])
+    uvp = uv_gt + torch.tensor([[3.0, 4.0]])
+    box = torch.tensor([[80.0, 80.0, 120.0, 130.0]])  # area 2000
+    w = LossWeights(symmetric_rot=symmetric_rot)
+    return pose_terms(Rp, tp, uvp, R_gt, t_gt, uv_gt, box, P, torch.tensor([20.0]), torch.tensor([sym]), w)
+
+
+def test_loss_terms_match_hand_computation():
+    t = _pose_case(dt=(3.0, 0.0, 8.0))
+    assert float(t["add"]) == pytest.approx(np.sqrt(9 + 64) / 20.0, rel=1e-5)  # every point moves by |dt|
+    assert float(t["ard"]) == pytest.approx(8.0 / 400.0, rel=1e-5)
+    assert float(t["oks"]) == pytest.approx(1 - np.exp(-25.0 / (2 * 2000 * 0.1**2)), rel=1e-5)
+    assert float(t["rot"]) == pytest.approx(0.0, abs=1e-7)
+    # a 90 deg turn about z: ADD counts it, ADD-S on these four points does not; rot6d L1 by hand
+    t = _pose_case(dt=(0, 0, 0), rot_deg=90)
+    assert float(t["add"]) == pytest.approx(np.sqrt(200) / 20.0, rel=1e-5)
+    # rot6d columns: (0,1,0) vs (1,0,0) and (-1,0,0) vs (0,1,0): |diffs| sum to 4 over 6 entries
+    assert float(t["rot"]) == pytest.approx(4 / 6, rel=1e-5)
+    t = _pose_case(dt=(0, 0, 0), rot_deg=90, sym=True, symmetric_rot=True)
+    assert float(t["add"]) == pytest.approx(0.0, abs=1e-6)
+    assert float(t["rot"]) == pytest.approx(0.0, abs=1e-6)  # symmetry-aware target does not fight ADD-S
+
+
+def test_augmented_pose_projects_onto_augmented_mask(ds):
+    import imageio.v3 as iio
+    from bop_fixture import models
+
+    recs = list_images(ds, "train_pbr")
+    ms = models()
+    rng = np.random.default_rng(0)
+    checked = 0
+    for r in recs:
+        img = iio.imread(r["path"])
+        for inst in r["instances"]:
+            mask = iio.imread(ds / "train_pbr/000000/mask" / f"{r['im_id']:06d}_{inst['gt_idx']:06d}.png")
+            if mask.sum() < 255 * 200:
+                continue
+            _, K, _ = letterbox(img, r["K"], (128, 96))
+            for _ in range(3):
+                a = {"theta": np.deg2rad(rng.uniform(-10, 10)), "scale": rng.uniform(0.9, 1.1),
+                     "shift": rng.uniform(-0.1, 0.1, 2) * [128, 96], "hsv": np.array([0, 1, 1.0])}
+                M = augment_affine(K, a)
+                m2 = warp(mask, M, fill=0, nearest=True) > 127
+                R2, t2 = augment_pose(inst["R"], inst["t"], K, a)
+                m = ms[inst["obj_id"]]
+                proj = render_depth(m.vertices, m.faces, R2, t2, K, 128, 96) > 0
+                iou = (proj & m2).sum() / (proj | m2).sum()
+                assert iou > 0.9, (r["im_id"], inst["gt_idx"], a, iou)
+                checked += 1
+    assert checked >= 6
+
+
+def test_dataset_samples_and_targets(ds):
+    recs = list_images(ds, "train_pbr")
+    d = PoseDataset(recs, (128, 96), augment=AugmentCfg())
+    img, K, tg = d[0]
+    assert img.shape == (3, 96, 128) and 0 <= float(img.min()) and float(img.max()) <= 1
+    assert tg.shape[1] == 20 and len(tg) >= 1
+    R = tg[0, 5:14].reshape(3, 3).numpy()
+    assert np.allclose(R.T @ R, np.eye(3), atol=1e-5)
+
+
+def test_evaluator_exact_and_perturbed(ds, tmp_path):
+    recs = list_images(ds, "train_pbr")
+    exact, pert = [], []
+    dR = Rotation.from_euler("x", 5, degrees=True).as_matrix()
+    for r in recs:
+        for g in r["instances"]:
+            base = {"scene_id": r["scene_id"], "im_id": r["im_id"], "obj_id": g["obj_id"], "score": 0.9, "time": 0.01}
+            exact.append(base | {"R": g["R"], "t": g["t"]})
+            pert.append(base | {"R": g["R"] @ dR, "t": g["t"] + np.array([3.0, 0, 0])})
+    res = evaluate(ds, "train_pbr", exact)
+    assert res["adds_recall"] == [1.0] * 5
+    assert res["rotation_error_deg_mean"] == pytest.approx(0.0, abs=1e-4)
+    assert res["translation_error_mm_mean"] == pytest.approx(0.0, abs=1e-6)
+    assert res["detection_precision"] == res["detection_recall"] == 1.0
+    write_predictions_csv(tmp_path / "p.csv", pert)
+    res = evaluate(ds, "train_pbr", read_predictions_csv(tmp_path / "p.csv"))
+    assert res["rotation_error_deg_mean"] == pytest.approx(5.0, abs=1e-3)
+    assert res["translation_error_mm_mean"] == pytest.approx(3.0, abs=1e-3)
+    assert res["matched"] == res["ground_truths"]
+
+
+def test_bad_predictions_csv(tmp_path):
+    from generator.errors import UserError
+
+    (tmp_path / "bad.csv").write_text("scene_id,im_id\n0,0\n")
+    with pytest.raises(UserError, match="missing columns"):
+        read_predictions_csv(tmp_path / "bad.csv")
+
+
+def test_nms_keeps_touching_neighbours():
+    boxes = np.array([[0, 0, 10, 10], [7, 0, 17, 10], [0.5, 0, 10.5, 10]], float)  # IoU 0.18 and 0.9
+    keep = nms(boxes, np.array([0.9, 0.8, 0.7]), 0.65)
+    assert list(keep) == [0, 1]
+
+
+def test_onnx_parity_with_intrinsics_as_input(tmp_path):
+    pytest.importorskip("onnxruntime")
+    import onnxruntime as ort
+
+    from trainer.infer import Deployable, export_onnx
+
+    torch.manual_seed(0)
+    net = PoseNet("nano").eval()
+    p = export_onnx(net, tmp_path / "m.onnx", (128, 96))
+    img = torch.rand(1, 3, 96, 128)
+    K = torch.tensor([[[150.0, 0, 60.0], [0, 151.0, 45.0], [0, 0, 1]]])  # not the export-time K
+    with torch.no_grad():
+        want = [x.numpy() for x in Deployable(net)(img, K)]
+    got = ort.InferenceSession(str(p), providers=["CPUExecutionProvider"]).run(None, {"image": img.numpy(),
+                                                                                        "K": K.numpy()})
+    for w, g in zip(want, got, strict=True):
+        assert np.allclose(w, g, rtol=1e-3, atol=1e-3)
+    K2 = K.clone()
+    K2[0, 0, 0] *= 2.0  # depth is predicted focal-normalised: doubling fx doubles tz in the same graph
+    got2 = ort.InferenceSession(str(p), providers=["CPUExecutionProvider"]).run(None, {"image": img.numpy(),
+                                                                                         "K": K2.numpy()})
+    assert np.allclose(got2[4][..., 2], 2.0 * got[4][..., 2], rtol=1e-4)
+
+
+def test_smoke_training_reduces_the_loss(ds, tmp_path):
+    from trainer.train import TrainCfg, train
+
+    cfg = TrainCfg(model="nano", input_size=(128, 96), epochs=60, batch_size=2, base_lr=0.5, warmup_epochs=3,
+                   ema=False, num_workers=0, augment={"enabled": False}, threads=2)
+    s = train(ds, tmp_path / "run", cfg)
+    assert s["steps"] == 60
+    rows = [json.loads(json.dumps(r)) for r in __import__("csv").DictReader(open(tmp_path / "run" / "loss_curve.csv"))]
+    first = np.mean([float(r["loss"]) for r in rows[:5]])
+    last = np.mean([float(r["loss"]) for r in rows[-5:]])
+    assert last < 0.8 * first, (first, last)
+    assert (tmp_path / "run" / "last.pt").is_file() and (tmp_path / "run" / "loss_curve.png").is_file()
