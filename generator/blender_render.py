@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+import os
+import sys
+
 import numpy as np
 
 
@@ -93,6 +97,25 @@ def set_camera_intrinsics(cam_obj, K: np.ndarray, width: int, height: int):
     cam.shift_y = (cy - (height - 1) / 2.0) * ay / max_res
     cam.clip_start = 0.01
     cam.clip_end = 20.0
+
+
+@contextlib.contextmanager
+def quiet_stdout(enabled: bool = True):
+    """Silence Cycles' per-frame progress lines (printed by C code on fd 1) so progress bars stay readable."""
+    if not enabled:
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
 
 
 def set_multilayer_exr(scene, half: bool = False):

@@ -64,6 +64,13 @@ def _cmd_generate(a):
     return generate_from_args(a)
 
 
+def _cmd_merge(a):
+    from .merge import merge
+
+    ok = merge(Path(a.out), [Path(p) for p in a.inputs], link=not a.copy, validate=not a.no_validate)
+    return 0 if ok else 1
+
+
 def _cmd_build_addon(a):
     from .build_addon import build_addon
 
@@ -90,6 +97,7 @@ def add_generate_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--samples", type=int, help="Cycles samples (overrides the config)")
     p.add_argument("--seed", type=int, help="base seed (overrides the config)")
     p.add_argument("--threads", type=int, default=0, help="render threads (0: all cores)")
+    p.add_argument("--workers", type=int, default=1, help="parallel processes, one bpy each; threads split")
     p.add_argument("--assets", help="strawberry_variants.json to use as the strawberry models "
                                     "(from export-models or the add-on); overrides strawberries.assets")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -122,6 +130,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--samples", type=int, default=64)
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(fn=_cmd_preview)
+
+    p = sub.add_parser("merge", help="combine shard outputs into one BOP dataset (then validate it)")
+    p.add_argument("out", help="new dataset folder")
+    p.add_argument("inputs", nargs="+", help="shard output folders")
+    p.add_argument("--copy", action="store_true", help="copy files instead of hard-linking them")
+    p.add_argument("--no-validate", action="store_true", help="skip validating the merged dataset")
+    p.set_defaults(fn=_cmd_merge)
 
     p = sub.add_parser("build-addon", help="build the installable Blender extension zip (project bundled)")
     p.add_argument("--out", required=True, help="folder for the zip")

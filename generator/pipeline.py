@@ -76,7 +76,11 @@ class ModelCache:
         from models.blender import MM, mesh_data
 
         me = self._bpy.get(obj_id)
-        if me is None or me.name not in bpy.data.meshes:
+        try:
+            alive = me is not None and me.name in bpy.data.meshes
+        except ReferenceError:  # freed by the next scene's reset
+            alive = False
+        if not alive:
             m = self.full(obj_id)
             me = mesh_data(f"strawberry_{obj_id:06d}", m.vertices, m.faces, m.part, m.uv)
             for _ in range(3):
@@ -106,7 +110,7 @@ class Intrinsics:
 # Output folder
 
 
-def prepare_output(out: Path, cfg: Config, cache: ModelCache, log=print) -> None:
+def prepare_output(out: Path, cfg: Config, cache: ModelCache, log=print, scene_ids=()) -> None:
     out = Path(out)
     digest = cfg.digest()
     man_p = out / MANIFEST
@@ -120,6 +124,9 @@ def prepare_output(out: Path, cfg: Config, cache: ModelCache, log=print) -> None
                             f"{man.get('config_digest')} vs {digest}); nothing was changed. Use the same config "
                             "and flags to resume, or choose another --out")
     out.mkdir(parents=True, exist_ok=True)
+    from .merge import record_requested
+
+    record_requested(out, scene_ids)  # before the manifest: a folder with a manifest always says what it owes
     if not man_p.is_file():
         bop_io.atomic_write_bytes(man_p, (json.dumps({
             "format_version": FORMAT_VERSION, "config_digest": digest,
@@ -208,14 +215,14 @@ def _visibility_fn(cache: ModelCache, spec: dict, settled: list, distractor_mesh
 
 
 def render_scene(cfg: Config, out: Path, scene_id: int, cache: ModelCache, on_view=None,
-                 write_instance_ids: bool = False) -> dict:
+                 write_instance_ids: bool = False, quiet: bool = True) -> dict:
     """Render one scene into its partial folder, then publish it. Returns timings (seconds)."""
     import bpy
     from mathutils import Matrix
 
     from materials.palette import linear_to_srgb
 
-    from .blender_render import read_exr_passes, set_camera_intrinsics, set_multilayer_exr
+    from .blender_render import quiet_stdout, read_exr_passes, set_camera_intrinsics, set_multilayer_exr
     from .scene_build import build_scene, settle
 
     final = scene_dir(out, cfg, scene_id)
@@ -256,7 +263,8 @@ def render_scene(cfg: Config, out: Path, scene_id: int, cache: ModelCache, on_vi
         cam.matrix_world = Matrix(w2c_to_blender_cam(view.R_w2c, view.t_w2c).tolist())
         exr = part / f".render_{im:06d}.exr"
         scene.render.filepath = str(exr)
-        bpy.ops.render.render(write_still=True)
+        with quiet_stdout(quiet):
+            bpy.ops.render.render(write_still=True)
         tim["render"] += time.perf_counter() - t0
         t0 = time.perf_counter()
         passes = read_exr_passes(exr)
@@ -361,7 +369,7 @@ def generate(cfg: Config, out: Path, scene_ids: range, progress: bool = True, lo
              write_instance_ids: bool = False) -> dict:
     out = Path(out)
     cache = ModelCache(cfg)
-    prepare_output(out, cfg, cache, log)
+    prepare_output(out, cfg, cache, log, scene_ids)
     split = out / cfg.dataset.split
     split.mkdir(exist_ok=True)
     todo = [s for s in scene_ids if not is_complete(out, cfg, s)]
@@ -403,6 +411,64 @@ def generate(cfg: Config, out: Path, scene_ids: range, progress: bool = True, lo
     return {"images": done[0], "seconds": el, "timings": totals}
 
 
+def count_done_views(out: Path, cfg: Config, scene_ids) -> int:
+    n = 0
+    for sid in scene_ids:
+        d = scene_dir(out, cfg, sid)
+        if d.is_dir():
+            n += cfg.dataset.views_per_scene
+        else:
+            n += len(list((d.parent / f".{d.name}.partial" / "views").glob("*.json")))
+    return n
+
+
+def generate_workers(cfg: Config, out: Path, scene_ids: range, workers: int, progress: bool = True,
+                     log=print) -> int:
+    """N processes (one bpy each), contiguous scene ranges, render threads split between them."""
+    import subprocess
+
+    out = Path(out)
+    prepare_output(out, cfg, ModelCache(cfg), log, scene_ids)
+    n = min(workers, len(scene_ids))
+    threads = max(1, (os.cpu_count() or 2) // n) if not cfg.render.threads else max(1, cfg.render.threads // n)
+    cfg_path = out / ".generate_config.json"
+    bop_io.atomic_write_bytes(cfg_path, json.dumps(cfg.model_dump(mode="json")).encode())
+    ids = list(scene_ids)
+    procs = []
+    for i in range(n):
+        lo, hi = len(ids) * i // n, len(ids) * (i + 1) // n
+        if lo == hi:
+            continue
+        cmd = [sys.executable, "-m", "generator", "generate", "--config", str(cfg_path), "--out", str(out),
+               "--scenes", f"{ids[lo]}:{ids[hi - 1] + 1}", "--threads", str(threads), "--quiet"]
+        procs.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True))
+    total = len(ids) * cfg.dataset.views_per_scene
+    log(f"generate: {len(procs)} workers x {threads} render threads over scenes {ids[0]}..{ids[-1]}")
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, unit="img", file=sys.stderr, dynamic_ncols=True,
+                   initial=count_done_views(out, cfg, ids))
+    t0 = time.perf_counter()
+    try:
+        while any(p.poll() is None for p in procs):
+            time.sleep(1.0)
+            if bar is not None:
+                bar.n = count_done_views(out, cfg, ids)
+                bar.refresh()
+    finally:
+        if bar is not None:
+            bar.n = count_done_views(out, cfg, ids)
+            bar.close()
+    bad = [(p.returncode, p.stderr.read()[-1500:]) for p in procs if p.returncode != 0]
+    if bad:
+        raise UserError("a worker failed (re-run the same command to resume):\n" + bad[0][1])
+    el = time.perf_counter() - t0
+    log(f"generate: {total} images with {len(procs)} workers in {el:.1f} s ({60 * total / max(el, 1e-9):.1f} images/min)")
+    return 0
+
+
 def generate_from_args(a) -> int:
     from .cli import _parse_resolution
 
@@ -422,6 +488,8 @@ def generate_from_args(a) -> int:
         ov["render.threads"] = a.threads
     cfg = load_config(a.config, ov)
     ids = parse_scene_range(a.scenes, getattr(a, "shard", None), cfg.dataset.scenes)
+    if getattr(a, "workers", 1) > 1:
+        return generate_workers(cfg, Path(a.out), ids, a.workers, progress=not a.quiet)
     generate(cfg, Path(a.out), ids, progress=not a.quiet,
              write_instance_ids=getattr(a, "debug_instance_ids", False))
     return 0

@@ -253,12 +253,13 @@ def test_generate_py_as_blender_calls_it(tmp_path):
     """``blender -b -P generate.py -- ARGS``: Blender leaves its own flags in sys.argv before ``--``."""
     out = tmp_path / "b"
     code = ("import runpy, sys; sys.argv = ['blender', '-b', '-P', 'generate.py', '--', '--config', "
-            f"{str(TINY)!r}, '--out', {str(out)!r}, '--quiet', '--views', '1']; "
+            f"{str(TINY)!r}, '--out', {str(out)!r}, '--quiet', '--views', '1', '--scenes', '2']; "
             "runpy.run_path('generate.py', run_name='__main__')")
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr[-2000:]
-    gt = json.loads((out / "train_pbr" / "000000" / "scene_gt.json").read_text())
-    assert list(gt) == ["0"]
+    for s in ("000000", "000001"):  # two scenes in one process: nothing leaks from one to the next
+        gt = json.loads((out / "train_pbr" / s / "scene_gt.json").read_text())
+        assert list(gt) == ["0"]
 
 
 def test_scene_range_and_shards():

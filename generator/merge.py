@@ -1,0 +1,138 @@
+"""`strawberry-synth merge OUT IN1 IN2 ...`: shard outputs into one BOP dataset, nothing lost or duplicated.
+
+Scene ids are global (a scene is a pure function of config, seed and scene index), so shards keep their
+numbering and the merge of any partition equals one unsharded run. Inputs are refused when they are not
+datasets of this generator, disagree on the config, camera.json or models, are incomplete (a scene still
+``.partial``, or a requested scene missing), or overlap. The result is written next to OUT and renamed
+into place when complete, then validated.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+from pathlib import Path
+
+from .errors import UserError
+
+MANIFEST = "strawberry_synth.json"
+REQUESTED = "requested_scenes.json"
+
+
+def _hash_tree(d: Path) -> dict:
+    if not d.is_dir():
+        return {}
+    return {str(p.relative_to(d)): hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(d.rglob("*"))
+            if p.is_file()}
+
+
+def record_requested(out: Path, ids) -> None:
+    """Remember which scenes were asked of this output folder (merge checks they all exist)."""
+    from .bop_io import atomic_write_bytes
+
+    p = Path(out) / REQUESTED
+    have = set(json.loads(p.read_text())) if p.is_file() else set()
+    have |= set(int(i) for i in ids)
+    atomic_write_bytes(p, (json.dumps(sorted(have)) + "\n").encode())
+
+
+def inspect(inp: Path) -> dict:
+    inp = Path(inp)
+    man_p = inp / MANIFEST
+    if not man_p.is_file():
+        raise UserError(f"{inp}: not a strawberry-synth dataset (no {MANIFEST})")
+    man = json.loads(man_p.read_text())
+    split = man["config"]["dataset"]["split"]
+    sdir = inp / split
+    partial = sorted(p.name for p in sdir.glob(".*.partial")) if sdir.is_dir() else []
+    scenes = sorted(int(p.name) for p in sdir.iterdir() if p.is_dir() and p.name.isdigit()) if sdir.is_dir() else []
+    req_p = inp / REQUESTED
+    if not req_p.is_file():
+        raise UserError(f"{inp}: incomplete: no {REQUESTED} (the run that made it did not get far)")
+    requested = json.loads(req_p.read_text())
+    if not (inp / "camera.json").is_file():
+        raise UserError(f"{inp}: incomplete: camera.json missing (killed while writing models?)")
+    return {"path": inp, "manifest": man, "split": split, "scenes": scenes, "partial": partial,
+            "requested": requested, "camera": (inp / "camera.json").read_bytes() if (inp / "camera.json").is_file()
+            else None}
+
+
+def _place(src: Path, dst: Path, link: bool) -> None:
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    if link:
+        try:
+            os.link(src, dst)
+            return
+        except OSError:
+            pass
+    shutil.copy2(src, dst)
+
+
+def merge(out: Path, inputs: list[Path], link: bool = True, validate: bool = True, log=print) -> bool:
+    out = Path(out)
+    if len(inputs) < 1:
+        raise UserError("merge needs at least one input folder")
+    if out.exists() and any(out.iterdir()):
+        raise UserError(f"{out}: output folder exists and is not empty; merge writes a new dataset")
+    infos = [inspect(Path(i)) for i in inputs]
+    base = infos[0]
+    for x in infos[1:]:
+        if x["manifest"]["config_digest"] != base["manifest"]["config_digest"]:
+            raise UserError(f"{x['path']}: made with a different config (digest {x['manifest']['config_digest']}) "
+                            f"than {base['path']} ({base['manifest']['config_digest']})")
+        if x["camera"] != base["camera"]:
+            raise UserError(f"{x['path']}/camera.json differs from {base['path']}/camera.json")
+    models = {}
+    for x in infos:
+        h = (_hash_tree(x["path"] / "models"), _hash_tree(x["path"] / "models_eval"))
+        if not h[0]:
+            raise UserError(f"{x['path']}/models: missing")
+        models[str(x["path"])] = h
+    ref = models[str(base["path"])]
+    for k, h in models.items():
+        if h != ref:
+            raise UserError(f"{k}/models differs from {base['path']}/models")
+    owner = {}
+    for x in infos:
+        if x["partial"]:
+            raise UserError(f"{x['path']}: incomplete: {', '.join(x['partial'][:3])} not finished; re-run its "
+                            "generate command to complete it")
+        missing = sorted(set(x["requested"]) - set(x["scenes"]))
+        if missing:
+            raise UserError(f"{x['path']}: incomplete: requested scenes {missing[:5]} are missing")
+        for s in x["scenes"]:
+            if s in owner:
+                raise UserError(f"scene {s:06d} is in both {owner[s]} and {x['path']}; inputs must not overlap")
+            owner[s] = x["path"]
+    tmp = out.parent / f".{out.name}.merging"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    split = base["split"]
+    for name in ("models", "models_eval"):
+        for p in sorted((base["path"] / name).rglob("*")):
+            if p.is_file():
+                _place(p, tmp / name / p.relative_to(base["path"] / name), link)
+    (tmp / "camera.json").write_bytes(base["camera"])
+    man = dict(base["manifest"])
+    man["merged_from"] = [str(x["path"]) for x in infos]
+    (tmp / MANIFEST).write_text(json.dumps(man, indent=2) + "\n")
+    (tmp / REQUESTED).write_text(json.dumps(sorted(owner)) + "\n")
+    n_files = 0
+    for s, src_root in sorted(owner.items()):
+        src = src_root / split / f"{s:06d}"
+        for p in sorted(src.rglob("*")):
+            if p.is_file():
+                _place(p, tmp / split / src.name / p.relative_to(src), link)
+                n_files += 1
+    if out.exists():
+        out.rmdir()
+    tmp.rename(out)
+    log(f"merge: {len(owner)} scenes from {len(infos)} inputs ({n_files} files) -> {out}")
+    if not validate:
+        return True
+    from .validate import validate_dataset
+
+    return validate_dataset(out, log=log)
