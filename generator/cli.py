@@ -98,6 +98,11 @@ def add_generate_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, help="base seed (overrides the config)")
     p.add_argument("--threads", type=int, default=0, help="render threads (0: all cores)")
     p.add_argument("--workers", type=int, default=1, help="parallel processes, one bpy each; threads split")
+    p.add_argument("--executor", choices=("local", "dask"), default="local",
+                   help="dask: submit scene ranges to a Dask cluster, then merge into --out")
+    p.add_argument("--address", default="local",
+                   help="with --executor dask: the scheduler address (local: a LocalCluster of --workers)")
+    p.add_argument("--scenes-per-task", type=int, default=1, help="with --executor dask")
     p.add_argument("--assets", help="strawberry_variants.json to use as the strawberry models "
                                     "(from export-models or the add-on); overrides strawberries.assets")
     p.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -488,6 +488,11 @@ def generate_from_args(a) -> int:
         ov["render.threads"] = a.threads
     cfg = load_config(a.config, ov)
     ids = parse_scene_range(a.scenes, getattr(a, "shard", None), cfg.dataset.scenes)
+    if getattr(a, "executor", "local") == "dask":
+        from .executors import run_dask
+
+        ok = run_dask(cfg, Path(a.out), ids, a.address, a.scenes_per_task, max(a.workers, 1))
+        return 0 if ok else 1
     if getattr(a, "workers", 1) > 1:
         return generate_workers(cfg, Path(a.out), ids, a.workers, progress=not a.quiet)
     generate(cfg, Path(a.out), ids, progress=not a.quiet,

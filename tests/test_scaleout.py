@@ -107,3 +107,49 @@ def test_kill9_at_a_random_moment_never_leaves_a_mergeable_shard(runs, tmp_path,
     for s in range(4):
         assert (tmp_path / "m" / "train_pbr" / f"{s:06d}" / "scene_gt.json").read_bytes() == (
             whole / "train_pbr" / f"{s:06d}" / "scene_gt.json").read_bytes()
+
+
+def test_dask_executor_survives_a_killed_worker(runs, tmp_path, monkeypatch):
+    """A LocalCluster; one worker is killed (SIGKILL) mid-task; the task is retried, output complete once."""
+    distributed = pytest.importorskip("distributed")
+    import threading
+
+    from generator.config import load_config
+    from generator.executors import run_dask
+
+    base, whole = runs
+    monkeypatch.setenv("STRAWBERRY_SYNTH_VIEW_DELAY_S", "4")
+    monkeypatch.setenv("PYTHONPATH", str(ROOT))
+    cfg = load_config(TINY)
+    out = tmp_path / "dask"
+    killed = {}
+    real_client = distributed.Client
+
+    class SpyClient(real_client):  # record the cluster's worker pids, then kill one mid-task
+        def __init__(self, *a, **kw):
+            super().__init__(*a, **kw)
+            pids = self.run(os.getpid)
+
+            def killer():
+                shards = tmp_path / "dask.shards"
+                t0 = time.time()
+                while time.time() - t0 < 120:
+                    if list(shards.glob("*/train_pbr/.*.partial/views/*.json")):
+                        victim = sorted(pids.values())[0]
+                        os.kill(victim, signal.SIGKILL)
+                        killed["pid"] = victim
+                        return
+                    time.sleep(0.1)
+
+            threading.Thread(target=killer, daemon=True).start()
+
+    monkeypatch.setattr(distributed, "Client", SpyClient)
+    ok = run_dask(cfg, out, range(0, 4), "local", scenes_per_task=1, local_workers=2, log=lambda *_: None)
+    assert killed, "no worker was killed"
+    assert ok
+    scenes = sorted(p.name for p in (out / "train_pbr").iterdir())
+    assert scenes == [f"{s:06d}" for s in range(4)]
+    for s in range(4):
+        for f in FILES:
+            assert (out / "train_pbr" / f"{s:06d}" / f).read_bytes() == (
+                whole / "train_pbr" / f"{s:06d}" / f).read_bytes(), (s, f)
