@@ -2,6 +2,7 @@
 
     python benchmarks/generate_bench.py timing --config configs/paper.yaml --views 25
     python benchmarks/generate_bench.py quality --resolution 320x240 --reference-samples 256
+    python benchmarks/generate_bench.py workers --scenes 4 --workers 2
 
 ``timing`` renders one scene with the given number of views through the real pipeline and splits the wall
 time per view into scene build, physics, camera sampling, path tracing, denoising, annotation and writing
@@ -205,6 +206,28 @@ def quality(args):
         Image.fromarray((np.clip(ref[0], 0, 1) * 255).astype(np.uint8)).save(args.save)
 
 
+def workers(args):
+    """Wall time of the same scenes with 1 and with N worker processes (render threads split)."""
+    import subprocess
+
+    rows = []
+    for n in (1, args.workers):
+        with tempfile.TemporaryDirectory() as tmp:
+            cmd = [sys.executable, "-m", "generator", "generate", "--out", str(Path(tmp) / "ds"), "--scenes",
+                   str(args.scenes), "--workers", str(n), "--quiet"]
+            if args.config:
+                cmd += ["--config", args.config]
+            if args.resolution:
+                cmd += ["--resolution", args.resolution]
+            t0 = time.perf_counter()
+            subprocess.run(cmd, check=True, cwd=ROOT, capture_output=True)
+            rows.append((n, time.perf_counter() - t0))
+    print(f"{args.scenes} scenes, config {args.config or 'quickstart'}")
+    for n, t in rows:
+        print(f"workers {n}: {t:7.1f} s")
+    print(f"speed-up of {args.workers} workers over 1: {rows[0][1] / rows[1][1]:.2f}x")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -222,8 +245,13 @@ def main():
     q.add_argument("--scene", type=int, default=0)
     q.add_argument("--reference-samples", type=int, default=256)
     q.add_argument("--save", help="write the first reference view as PNG here")
+    w = sub.add_parser("workers")
+    w.add_argument("--config")
+    w.add_argument("--scenes", type=int, default=4)
+    w.add_argument("--workers", type=int, default=2)
+    w.add_argument("--resolution")
     a = ap.parse_args()
-    timing(a) if a.cmd == "timing" else quality(a)
+    {"timing": timing, "quality": quality, "workers": workers}[a.cmd](a)
 
 
 if __name__ == "__main__":

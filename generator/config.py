@@ -118,9 +118,15 @@ class DistractorsCfg(Strict):
     bop_models: str | None = None  # a BOP models/ folder (e.g. YCB-V) to draw distractors from
     mesh_folder: str | None = None  # a folder of OBJ/PLY/GLB files
     mesh_fraction: Annotated[float, Field(ge=0, le=1)] = 0.5  # share of distractors taken from meshes
+    saturation: FloatRange = (0.0, 0.9)
+    value: FloatRange = (0.1, 0.95)
+    roughness: FloatRange = (0.1, 0.9)
+    metallic_fraction: Annotated[float, Field(ge=0, le=1)] = 0.2
+    pattern_fraction: Annotated[float, Field(ge=0, le=1)] = 0.4
 
     _c = field_validator("count")(_range(0, 200))
     _s = field_validator("size_m")(_range(0.001, 2.0))
+    _m = field_validator("saturation", "value", "roughness")(_range(0, 1))
 
 
 class BackgroundCfg(Strict):
@@ -129,8 +135,11 @@ class BackgroundCfg(Strict):
     cc_fraction: Annotated[float, Field(ge=0, le=1)] = 0.8
     room_half_size_m: Annotated[float, Field(gt=0.2)] = 1.0
     texture_scale: FloatRange = (1.0, 4.0)
+    roughness: FloatRange = (0.35, 0.9)
+    bump: FloatRange = (0.05, 0.35)
 
     _t = field_validator("texture_scale")(_range(0.01, 100))
+    _r = field_validator("roughness", "bump")(_range(0, 1))
 
 
 class LightsCfg(Strict):
@@ -138,12 +147,14 @@ class LightsCfg(Strict):
     ceiling_height_m: Annotated[float, Field(gt=0)] = 1.6
     point_strength_w: FloatRange = (5.0, 40.0)
     point_distance_m: FloatRange = (0.4, 1.2)
+    point_elevation_deg: FloatRange = (20.0, 85.0)
     color_saturation: FloatRange = (0.0, 0.25)
 
     _a = field_validator("ceiling_strength")(_range(0, 1000))
     _b = field_validator("point_strength_w")(_range(0, 100000))
     _c = field_validator("point_distance_m")(_range(0.05, 100))
     _d = field_validator("color_saturation")(_range(0, 1))
+    _e = field_validator("point_elevation_deg")(_range(-90, 90))
 
 
 class PhysicsCfg(Strict):

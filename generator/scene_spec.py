@@ -126,7 +126,8 @@ def sample_scene(cfg: Config, scene_id: int) -> dict:
     distractors = []
     for _ in range(n_d):
         d = {"size": float(rng.uniform(*dc.size_m)), "seed": int(rng.integers(0, 2**31 - 1)),
-             "material": sample_distractor_material(rng), "rotation_wxyz": _quat(rng)}
+             "material": sample_distractor_material(rng, dc.saturation, dc.value, dc.roughness,
+                                                  dc.metallic_fraction, dc.pattern_fraction), "rotation_wxyz": _quat(rng)}
         if mesh_pool and rng.random() < dc.mesh_fraction:
             path, is_bop = mesh_pool[int(rng.integers(len(mesh_pool)))]
             d.update({"kind": "mesh", "path": path, "bop_mm": is_bop, "keep_size": is_bop})
@@ -148,13 +149,13 @@ def sample_scene(cfg: Config, scene_id: int) -> dict:
               "scale": float(rng.uniform(*bc.texture_scale))}
     else:
         kind = str(bc.procedural[int(rng.integers(len(bc.procedural)))])
-        bg = sample_procedural(rng, kind, bc.texture_scale)
+        bg = sample_procedural(rng, kind, bc.texture_scale, bc.roughness, bc.bump)
     lights = {
         "ceiling_strength": float(rng.uniform(*lc.ceiling_strength)),
         "ceiling_color": _light_color(rng, lc.color_saturation),
         "point_strength": float(rng.uniform(*lc.point_strength_w)),
         "point_color": _light_color(rng, lc.color_saturation),
-        "point_location": _shell_point(rng, lc.point_distance_m, (20.0, 85.0)),
+        "point_location": _shell_point(rng, lc.point_distance_m, lc.point_elevation_deg),
     }
     return {"scene_id": int(scene_id), "seed": int(cfg.seed), "strawberries": berries, "distractors": distractors,
             "background": bg, "lights": lights, "cycles_seed": cycles_seed,

@@ -33,20 +33,22 @@ def _jitter_color(rng, rgb, hue=0.06, sat=0.25, val=0.3):
     return colorsys.hsv_to_rgb(h, s, v)
 
 
-def sample_procedural(rng: np.random.Generator, kind: str, scale_range=(1.0, 4.0)) -> dict:
+def sample_procedural(rng: np.random.Generator, kind: str, scale_range=(1.0, 4.0), roughness=(0.35, 0.9),
+                      bump=(0.05, 0.35)) -> dict:
     a, b = _TONES[kind]
     return {"kind": kind, "color_a": _jitter_color(rng, a), "color_b": _jitter_color(rng, b),
-            "scale": float(rng.uniform(*scale_range)), "roughness": float(rng.uniform(0.35, 0.9)),
-            "bump": float(rng.uniform(0.05, 0.35)), "seed": float(rng.uniform(0, 1000)),
+            "scale": float(rng.uniform(*scale_range)), "roughness": float(rng.uniform(*roughness)),
+            "bump": float(rng.uniform(*bump)), "seed": float(rng.uniform(0, 1000)),
             "rotation": float(rng.uniform(0, np.pi))}
 
 
-def sample_distractor_material(rng: np.random.Generator) -> dict:
+def sample_distractor_material(rng: np.random.Generator, saturation=(0.0, 0.9), value=(0.1, 0.95),
+                               roughness=(0.1, 0.9), metallic_fraction=0.2, pattern_fraction=0.4) -> dict:
     h = rng.random()
-    s = rng.uniform(0.0, 0.9)
-    v = rng.uniform(0.1, 0.95)
-    return {"color": colorsys.hsv_to_rgb(h, s, v), "roughness": float(rng.uniform(0.1, 0.9)),
-            "metallic": float(rng.random() < 0.2), "pattern": bool(rng.random() < 0.4),
+    s = rng.uniform(*saturation)
+    v = rng.uniform(*value)
+    return {"color": colorsys.hsv_to_rgb(h, s, v), "roughness": float(rng.uniform(*roughness)),
+            "metallic": float(rng.random() < metallic_fraction), "pattern": bool(rng.random() < pattern_fraction),
             "pattern_scale": float(rng.uniform(5, 60)), "color_b": colorsys.hsv_to_rgb((h + 0.5) % 1, s, v * 0.6)}
 
 
