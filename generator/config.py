@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from .errors import UserError
 
-EMBEDDED_DEFAULT = Path(__file__).resolve().parent.parent / "configs" / "quickstart.yaml"
+EMBEDDED_DEFAULT = Path(__file__).resolve().parent / "quickstart.yaml"  # configs/quickstart.yaml links here
 
 PROCEDURAL_BACKGROUNDS = ("wood", "concrete", "soil", "fabric", "tiles", "metal")
 DISTRACTOR_KINDS = ("box", "can", "bottle", "sphere", "torus", "leaf", "rock")
