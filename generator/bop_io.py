@@ -147,3 +147,15 @@ def calc_2d_bbox(xs: np.ndarray, ys: np.ndarray) -> list[int]:
         return [-1, -1, -1, -1]
     x0, y0 = int(xs.min()), int(ys.min())
     return [x0, y0, int(xs.max()) - x0 + 1, int(ys.max()) - y0 + 1]
+
+
+def read_scene(scene_dir: Path) -> dict:
+    """A scene's annotation files: gt, camera (required), info and our per-instance extras (or {})."""
+    import json as _json
+
+    sd = Path(scene_dir)
+    out = {"gt": read_json(sd / "scene_gt.json"), "camera": read_json(sd / "scene_camera.json"),
+           "info": read_json(sd / "scene_gt_info.json") if (sd / "scene_gt_info.json").is_file() else {}}
+    ex = sd / "scene_gt_strawberry.json"
+    out["extra"] = _json.loads(ex.read_text()) if ex.is_file() else {}
+    return out

@@ -230,12 +230,9 @@ def _allowed_keys(loc) -> list[str]:
     return list(model.model_fields)
 
 
-def load_config(path: str | Path | None = None, overrides: dict | None = None) -> Config:
-    """Load and validate a YAML config (default: the embedded quickstart), then apply overrides.
-
-    ``overrides`` maps dotted key paths ("render.samples") to values.
-    """
-    p = Path(path) if path else EMBEDDED_DEFAULT
+def read_yaml_mapping(p: Path) -> dict:
+    """A YAML file's top-level mapping, or a UserError naming the file."""
+    p = Path(p)
     if not p.is_file():
         raise UserError(f"{p}: config file does not exist")
     try:
@@ -244,6 +241,16 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None) -
         raise UserError(f"{p}: not valid YAML ({e})") from None
     if not isinstance(data, dict):
         raise UserError(f"{p}: top level must be a mapping of sections, got {type(data).__name__}")
+    return data
+
+
+def load_config(path: str | Path | None = None, overrides: dict | None = None) -> Config:
+    """Load and validate a YAML config (default: the embedded quickstart), then apply overrides.
+
+    ``overrides`` maps dotted key paths ("render.samples") to values.
+    """
+    p = Path(path) if path else EMBEDDED_DEFAULT
+    data = read_yaml_mapping(p)
     for key, val in (overrides or {}).items():
         node = data
         parts = key.split(".")

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from . import bop_io
-from .bop_io import pose_from_gt, read_json
+from .bop_io import pose_from_gt
 
 EXTRA_FILE = "scene_gt_strawberry.json"  # our per-instance extras, beside the BOP scene files
 
@@ -17,11 +17,8 @@ EXTRA_FILE = "scene_gt_strawberry.json"  # our per-instance extras, beside the B
 def collect(root: Path, split: str) -> dict:
     per_image, visib, dist, view, ripeness, variants = [], [], [], [], [], Counter()
     for sd in bop_io.scene_dirs(root, split):
-        gt_all = read_json(sd / "scene_gt.json")
-        info_p = sd / "scene_gt_info.json"
-        inf_all = read_json(info_p) if info_p.is_file() else {}
-        ex_p = sd / EXTRA_FILE
-        ex_all = json.loads(ex_p.read_text()) if ex_p.is_file() else {}
+        sc = bop_io.read_scene(sd)
+        gt_all, inf_all, ex_all = sc["gt"], sc["info"], sc["extra"]
         for k, gts in gt_all.items():
             per_image.append(len(gts))
             for gi, gt in enumerate(gts):

@@ -9,7 +9,6 @@ from __future__ import annotations
 import json
 import re
 import time
-from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -566,16 +565,3 @@ def _check_instance(sd, im, gi, sil, depth_obj, front, K, W, H, depth_mm, dist_s
             rep["geometry.bbox"].fail(f"{tag}: " + "; ".join(bad))
         else:
             rep["geometry.bbox"].ok()
-
-
-def iter_instances(root: Path, split: str) -> Iterable[tuple[Path, int, int, dict, dict, dict]]:
-    """Yield (scene_dir, im_id, gt_idx, gt, gt_info or {}, cam) over a split, one scene in memory at a time."""
-    for sd in bop_io.scene_dirs(root, split):
-        gt_all = read_json(sd / "scene_gt.json")
-        cam_all = read_json(sd / "scene_camera.json")
-        info_p = sd / "scene_gt_info.json"
-        info_all = read_json(info_p) if info_p.is_file() else {}
-        for k in sorted(gt_all, key=int):
-            for gi, gt in enumerate(gt_all[k]):
-                inf = info_all.get(k, [{}] * (gi + 1))
-                yield sd, int(k), gi, gt, inf[gi] if gi < len(inf) else {}, cam_all[k]

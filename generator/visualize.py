@@ -67,10 +67,8 @@ def visualize_dataset(root: Path, out: Path, split: str = "train_pbr", max_image
     info = read_json(root / "models" / "models_info.json")
     tiles = []
     for sd in bop_io.scene_dirs(root, split):
-        gt_all = read_json(sd / "scene_gt.json")
-        cam_all = read_json(sd / "scene_camera.json")
-        inf_p = sd / "scene_gt_info.json"
-        inf_all = read_json(inf_p) if inf_p.is_file() else {}
+        sc = bop_io.read_scene(sd)
+        gt_all, cam_all, inf_all = sc["gt"], sc["camera"], sc["info"]
         for k in sorted(gt_all, key=int):
             if len(tiles) >= max_images:
                 break

@@ -7,7 +7,6 @@ projected 3D centre and the obj_id (to look up model points).
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,12 +34,8 @@ def list_images(root: Path, split: str, scenes=None, min_visib: float = 0.1) -> 
     for sd in bop_io.scene_dirs(root, split):
         if scenes is not None and int(sd.name) not in scenes:
             continue
-        gt_all = read_json(sd / "scene_gt.json")
-        cam_all = read_json(sd / "scene_camera.json")
-        info_p = sd / "scene_gt_info.json"
-        info_all = read_json(info_p) if info_p.is_file() else {}
-        ex_p = sd / "scene_gt_strawberry.json"
-        ex_all = json.loads(ex_p.read_text()) if ex_p.is_file() else {}
+        sc = bop_io.read_scene(sd)
+        gt_all, cam_all, info_all, ex_all = sc["gt"], sc["camera"], sc["info"], sc["extra"]
         for k in sorted(gt_all, key=int):
             im = int(k)
             p = find_image(sd, "rgb", im)

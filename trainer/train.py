@@ -12,7 +12,6 @@ from typing import Annotated, Literal
 
 import numpy as np
 import torch
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from generator.errors import UserError
@@ -63,15 +62,9 @@ class TrainCfg(_S):
 
 
 def load_train_config(path: str | Path | None, overrides: dict | None = None) -> TrainCfg:
-    data = {}
-    if path:
-        p = Path(path)
-        if not p.is_file():
-            raise UserError(f"{p}: config file does not exist")
-        try:
-            data = yaml.safe_load(p.read_text()) or {}
-        except yaml.YAMLError as e:
-            raise UserError(f"{p}: not valid YAML ({e})") from None
+    from generator.config import read_yaml_mapping
+
+    data = read_yaml_mapping(Path(path)) if path else {}
     data.update({k: v for k, v in (overrides or {}).items() if v is not None})
     try:
         cfg = TrainCfg.model_validate(data)
