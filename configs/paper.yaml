@@ -32,7 +32,7 @@ distractors:
   count: [3, 8]
   size_m: [0.03, 0.12]
 lights:
-  ceiling_strength: [1.5, 5.0]
+  ceiling_strength: [1.0, 3.5]
   point_strength_w: [5, 40]
 physics:
   max_seconds: 4.0

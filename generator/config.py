@@ -143,7 +143,7 @@ class BackgroundCfg(Strict):
 
 
 class LightsCfg(Strict):
-    ceiling_strength: FloatRange = (1.5, 5.0)
+    ceiling_strength: FloatRange = (1.0, 3.5)
     ceiling_height_m: Annotated[float, Field(gt=0)] = 1.6
     point_strength_w: FloatRange = (5.0, 40.0)
     point_distance_m: FloatRange = (0.4, 1.2)

@@ -28,7 +28,7 @@ distractors:
 background:
   procedural: [wood, concrete, soil, fabric, tiles, metal]
 lights:
-  ceiling_strength: [1.5, 4.0]
+  ceiling_strength: [1.0, 3.0]
   point_strength_w: [5, 30]
 physics:
   max_seconds: 3.0
