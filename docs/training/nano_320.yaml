@@ -3,7 +3,7 @@
 # batch 16 (base_lr per 64 images = 0.04) because only a few epochs fit in the session.
 model: nano
 input_size: [320, 256]
-epochs: 6
+epochs: 20
 batch_size: 16
 base_lr: 0.04
 warmup_epochs: 0.5
