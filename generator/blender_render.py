@@ -22,7 +22,7 @@ def reset_scene():
 
 def configure_cycles(scene, width: int, height: int, samples: int, seed: int, denoise: bool = True,
                      denoiser_quality: str = "FAST", adaptive_threshold: float = 0.05, max_bounces: int = 4,
-                     threads: int = 0):
+                     threads: int = 0, light_tree: bool = False):
     """Cycles CPU set-up. ``denoiser_quality`` is Open Image Denoise's prefilter: NONE, FAST or ACCURATE."""
     scene.render.engine = "CYCLES"
     c = scene.cycles
@@ -46,6 +46,8 @@ def configure_cycles(scene, width: int, height: int, samples: int, seed: int, de
     c.caustics_reflective = False
     c.caustics_refractive = False
     c.use_auto_tile = False
+    # two lights (a point and an emissive ceiling): the light tree only costs time here (measured ~27 %)
+    c.use_light_tree = bool(light_tree)
     scene.render.resolution_x = int(width)
     scene.render.resolution_y = int(height)
     scene.render.resolution_percentage = 100

@@ -175,6 +175,7 @@ class RenderCfg(Strict):
     denoiser_quality: Literal["NONE", "FAST", "ACCURATE"] = "FAST"
     max_bounces: Annotated[int, Field(ge=0, le=64)] = 4
     subsurface_method: Literal["BURLEY", "RANDOM_WALK", "RANDOM_WALK_SKIN"] = "BURLEY"
+    light_tree: bool = False  # Cycles' light tree: pays off with many lights, not with our two
     threads: Annotated[int, Field(ge=0)] = 0
 
 
