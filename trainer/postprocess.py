@@ -10,25 +10,28 @@ import numpy as np
 
 
 def nms(boxes: np.ndarray, scores: np.ndarray, iou_thr: float) -> np.ndarray:
-    """Greedy NMS; returns kept indices in descending score order."""
+    """Greedy NMS; returns kept indices in descending score order.
+
+    The pairwise IoU matrix is computed once (candidates are few after the score threshold), so the
+    greedy pass is one boolean row operation per kept box.
+    """
     order = np.argsort(-scores, kind="stable")
-    boxes = boxes[order]
-    x1, y1, x2, y2 = boxes.T
+    x1, y1, x2, y2 = boxes[order].T
     area = np.maximum(x2 - x1, 0) * np.maximum(y2 - y1, 0)
-    alive = np.ones(len(order), bool)
+    w = np.minimum(x2[:, None], x2[None]) - np.maximum(x1[:, None], x1[None])  # 2-D broadcasts: ~10x faster
+    h = np.minimum(y2[:, None], y2[None]) - np.maximum(y1[:, None], y1[None])  # than (n, n, 2) ones
+    np.maximum(w, 0, out=w)
+    np.maximum(h, 0, out=h)
+    inter = w * h
+    over = inter > iou_thr * (area[:, None] + area[None, :] - inter + 1e-9)
+    n = len(order)
+    alive = np.ones(n, bool)
     keep = []
-    for i in range(len(order)):
-        if not alive[i]:
-            continue
-        keep.append(order[i])
-        xx1 = np.maximum(x1[i], x1[i + 1:])
-        yy1 = np.maximum(y1[i], y1[i + 1:])
-        xx2 = np.minimum(x2[i], x2[i + 1:])
-        yy2 = np.minimum(y2[i], y2[i + 1:])
-        inter = np.maximum(xx2 - xx1, 0) * np.maximum(yy2 - yy1, 0)
-        iou = inter / (area[i] + area[i + 1:] - inter + 1e-9)
-        alive[i + 1:] &= iou <= iou_thr
-    return np.array(keep, dtype=np.int64)
+    for i in range(n):
+        if alive[i]:
+            keep.append(i)
+            alive &= ~over[i]
+    return order[np.array(keep, dtype=np.int64)]
 
 
 def postprocess(boxes, scores, cls_id, R, t, conf: float = 0.25, iou_thr: float = 0.65, max_det: int = 100,
