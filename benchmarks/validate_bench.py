@@ -29,9 +29,9 @@ sys.path.insert(0, str(ROOT))
 def build(root: Path, n_images: int, n_inst: int, W=640, H=480, seed=0):
     from scipy.spatial.transform import Rotation
 
-    from generator import bop_io
-    from generator.annotate import annotate_instance, mask_png
-    from generator.raster import render_depth
+    from bop import io as bop_io
+    from bop.annotate import annotate_instance, mask_png
+    from bop.raster import render_depth
     from models.export import build_model, export_models
 
     export_models(root, n_variants=6, log=lambda *_: None)
@@ -85,7 +85,7 @@ def replicate(root: Path, n_scenes: int):
 
 def run_once(root: Path, scenes: list[int]) -> dict:
     code = (f"import json, resource, sys, time; sys.path.insert(0, {str(ROOT)!r})\n"
-            "from generator.validate import ValidateOptions, validate_dataset\n"
+            "from bop.validate import ValidateOptions, validate_dataset\n"
             "t = time.perf_counter(); lines = []\n"
             f"ok = validate_dataset({str(root)!r}, ValidateOptions(scenes={scenes!r}), log=lines.append)\n"
             "print(json.dumps({'ok': ok, 's': time.perf_counter() - t, 'rss_mb': "

@@ -15,7 +15,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from .errors import UserError
+from bop.errors import UserError
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -12,8 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bop.errors import UserError
+
 from .config import CameraCfg
-from .errors import UserError
 
 BLENDER_TO_OPENCV = np.diag([1.0, -1.0, -1.0, 1.0])
 

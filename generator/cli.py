@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .errors import UserError
+from bop.errors import UserError
 
 
 def _cmd_export_models(a):
@@ -29,7 +29,7 @@ def _cmd_preview(a):
 
 
 def _cmd_validate(a):
-    from .validate import ValidateOptions, validate_dataset
+    from bop.validate import ValidateOptions, validate_dataset
 
     opts = ValidateOptions(split=a.split, scenes=a.scenes, delta=a.delta, min_iou=a.min_iou,
                            max_depth_err_mm=a.max_depth_error, models_sub=a.models, max_images=a.max_images)
@@ -38,7 +38,7 @@ def _cmd_validate(a):
 
 
 def _cmd_visualize(a):
-    from .visualize import visualize_dataset
+    from bop.visualize import visualize_dataset
 
     n = visualize_dataset(Path(a.dataset), Path(a.out), split=a.split, max_images=a.max)
     print(f"wrote {n} overlays and a contact sheet to {a.out}")
@@ -52,7 +52,7 @@ def _cmd_stats(a):
 
 
 def _cmd_export_coco(a):
-    from .coco import export_coco
+    from bop.coco import export_coco
 
     n = export_coco(Path(a.dataset), Path(a.out), split=a.split)
     print(f"wrote {n} annotations to {a.out}")

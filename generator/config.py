@@ -14,7 +14,7 @@ from typing import Annotated, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from .errors import UserError
+from bop.errors import UserError
 
 EMBEDDED_DEFAULT = Path(__file__).resolve().parent / "quickstart.yaml"  # configs/quickstart.yaml links here
 

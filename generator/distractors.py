@@ -10,9 +10,8 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from bop.errors import UserError
 from models.strawberry import closed_sheet, grid_faces, orient_outward
-
-from .errors import UserError
 
 MESH_SUFFIXES = (".obj", ".ply", ".glb", ".gltf", ".stl", ".off")
 

@@ -19,8 +19,9 @@ import sys
 import time
 from pathlib import Path
 
+from bop.errors import UserError
+
 from .config import Config
-from .errors import UserError
 
 
 def _die_with_parent():  # runs in the child between fork and exec
@@ -50,7 +51,8 @@ def run_dask(cfg: Config, out: Path, scene_ids: range, address: str, scenes_per_
         from distributed import Client, LocalCluster, as_completed
     except ImportError:
         raise UserError("--executor dask needs Dask: pip install 'strawberry-synth[dask]'") from None
-    from .bop_io import atomic_write_bytes
+    from bop.io import atomic_write_bytes
+
     from .merge import merge
 
     out = Path(out)

@@ -15,7 +15,7 @@ import os
 import shutil
 from pathlib import Path
 
-from .errors import UserError
+from bop.errors import UserError
 
 MANIFEST = "strawberry_synth.json"
 REQUESTED = "requested_scenes.json"
@@ -30,7 +30,7 @@ def _hash_tree(d: Path) -> dict:
 
 def record_requested(out: Path, ids) -> None:
     """Remember which scenes were asked of this output folder (merge checks they all exist)."""
-    from .bop_io import atomic_write_bytes
+    from bop.io import atomic_write_bytes
 
     p = Path(out) / REQUESTED
     have = set(json.loads(p.read_text())) if p.is_file() else set()
@@ -133,6 +133,6 @@ def merge(out: Path, inputs: list[Path], link: bool = True, validate: bool = Tru
     log(f"merge: {len(owner)} scenes from {len(infos)} inputs ({n_files} files) -> {out}")
     if not validate:
         return True
-    from .validate import validate_dataset
+    from bop.validate import validate_dataset
 
     return validate_dataset(out, log=log)

@@ -18,12 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
-from . import bop_io
-from .annotate import annotate_instance, mask_png
+from bop import io as bop_io
+from bop.annotate import annotate_instance, mask_png
+from bop.errors import UserError
+from bop.raster import Silhouette, depth_to_dist, render_depth
+
 from .camera_sampling import SceneObject, sample_views, w2c_to_blender_cam
 from .config import Config, load_config
-from .errors import UserError
-from .raster import Silhouette, depth_to_dist, render_depth
 from .scene_spec import model_table, sample_scene
 from .stats import EXTRA_FILE
 

@@ -8,8 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
+from bop.errors import UserError
+
 from .config import Config
-from .errors import UserError
 
 MM = 0.001
 

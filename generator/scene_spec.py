@@ -34,9 +34,8 @@ class ModelEntry:
 
 def load_assets(path: str | Path) -> list[tuple[int, str, object]]:
     """(obj_id, name, params) from a strawberry_variants.json (written by export-models or the add-on)."""
+    from bop.errors import UserError
     from models.strawberry import StrawberryParams
-
-    from .errors import UserError
 
     p = Path(path)
     if not p.is_file():

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import bop_io
-from .bop_io import pose_from_gt
+from bop import io as bop_io
+from bop.io import pose_from_gt
 
 EXTRA_FILE = "scene_gt_strawberry.json"  # our per-instance extras, beside the BOP scene files
 

@@ -54,7 +54,7 @@ def sample_distractor_material(rng: np.random.Generator, saturation=(0.0, 0.9), 
 
 def find_cc_materials(folder: str | Path) -> list[Path]:
     """Sub-folders of an ambientCG / CC-Textures download that have at least a colour map."""
-    from generator.errors import UserError
+    from bop.errors import UserError
 
     p = Path(folder)
     if not p.is_dir():

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bop.model_info import models_info_entry, rotational_asymmetry
 from materials import palette
 
 from .strawberry import (
@@ -24,77 +25,6 @@ from .strawberry import (
 
 SYMMETRY_TOLERANCE = 0.01  # fraction of the diameter
 VARIANTS_FILE = "strawberry_variants.json"
-
-
-def diameter(vertices: np.ndarray) -> float:
-    """Largest vertex-to-vertex distance (exact: the maximum is attained between convex-hull vertices)."""
-    v = np.asarray(vertices, dtype=np.float64)
-    try:
-        from scipy.spatial import ConvexHull
-
-        hv = v[ConvexHull(v).vertices]
-    except Exception:  # no scipy (Blender's bundled Python), or a flat / degenerate point set
-        hv = v
-    best = 0.0
-    for i in range(0, len(hv), 512):
-        d = np.linalg.norm(hv[i:i + 512, None, :] - hv[None, :, :], axis=2)
-        best = max(best, float(d.max()))
-    return best
-
-
-def models_info_entry(vertices: np.ndarray) -> dict:
-    v = np.asarray(vertices, dtype=np.float64)
-    lo, hi = v.min(0), v.max(0)
-    size = hi - lo
-    return {
-        "diameter": diameter(v),
-        "min_x": float(lo[0]), "min_y": float(lo[1]), "min_z": float(lo[2]),
-        "size_x": float(size[0]), "size_y": float(size[1]), "size_z": float(size[2]),
-    }
-
-
-def rotation_about(axis, angle) -> np.ndarray:
-    a = np.asarray(axis, dtype=np.float64)
-    a = a / np.linalg.norm(a)
-    K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
-    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K
-
-
-def surface_samples(vertices, faces, n: int, seed: int) -> np.ndarray:
-    """Area-weighted uniform samples on the surface (deterministic for a seed)."""
-    rng = np.random.default_rng(seed)
-    v = np.asarray(vertices, dtype=np.float64)
-    tri = v[np.asarray(faces)]
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    f = rng.choice(len(tri), size=n, p=area / area.sum())
-    r1, r2 = rng.random(n), rng.random(n)
-    s = np.sqrt(r1)
-    return (1 - s)[:, None] * tri[f, 0] + (s * (1 - r2))[:, None] * tri[f, 1] + (s * r2)[:, None] * tri[f, 2]
-
-
-def rotational_asymmetry(vertices, faces, axis=(0, 0, 1), offset=(0, 0, 0), n_angles: int = 8,
-                         n_ref: int = 200_000, n_query: int = 5_000, seed: int = 0) -> dict:
-    """How far a model is from symmetric about an axis, as a fraction of its diameter.
-
-    Surface points are rotated about the axis by k * 360 / n_angles degrees; for each angle the mean
-    distance to the nearest point of a dense reference sample of the unrotated surface is measured.
-    ``floor`` is the same measure at angle 0 with an independent sample: the sampling noise.
-    """
-    from scipy.spatial import cKDTree
-
-    ref = surface_samples(vertices, faces, n_ref, seed)
-    tree = cKDTree(ref)
-    q = surface_samples(vertices, faces, n_query, seed + 1)
-    o = np.asarray(offset, dtype=np.float64)
-    d = diameter(vertices)
-    per_angle = []
-    for k in range(1, n_angles):
-        Rk = rotation_about(axis, 2 * np.pi * k / n_angles)
-        per_angle.append(float(tree.query((q - o) @ Rk.T + o)[0].mean()))
-    floor = float(tree.query(q)[0].mean())
-    worst = max(per_angle)
-    return {"asymmetry": (worst - floor) / d, "asymmetry_mm": worst - floor, "floor_mm": floor,
-            "per_angle_mm": per_angle, "diameter": d}
 
 
 def vertex_colors(mesh: StrawberryMesh, ripeness: float = 0.95) -> np.ndarray:
@@ -120,9 +50,8 @@ def _as_stored(mesh: StrawberryMesh) -> StrawberryMesh:
 
 
 def write_ply(path: Path, mesh: StrawberryMesh, ripeness: float = 0.95) -> None:
-    from generator.bop_io import atomic_write_bytes
-
-    from .ply import ply_bytes
+    from bop.io import atomic_write_bytes
+    from bop.ply import ply_bytes
 
     atomic_write_bytes(Path(path), ply_bytes(mesh.vertices, mesh.faces, vertex_colors(mesh, ripeness)))
 
@@ -173,7 +102,7 @@ def write_models(out_dir: Path, entries: list[ModelEntry], declare_symmetry: str
     ``declare_symmetry``: "auto" declares the continuous symmetry about +Z where the measured asymmetry is
     within ``tolerance`` of the diameter; "always" and "never" override the measurement.
     """
-    from generator.bop_io import atomic_write_bytes, write_json
+    from bop.io import atomic_write_bytes, write_json
 
     if declare_symmetry not in ("auto", "always", "never"):
         raise ValueError(f"declare_symmetry must be auto, always or never, got {declare_symmetry!r}")

@@ -8,9 +8,9 @@ import pycocotools.mask as cmask
 import pytest
 from bop_fixture import make_dataset
 
-from generator.coco import export_coco
+from bop.coco import export_coco
+from bop.visualize import visualize_dataset
 from generator.stats import dataset_stats
-from generator.visualize import visualize_dataset
 
 
 @pytest.fixture(scope="module")

@@ -152,7 +152,7 @@ def test_gt_info_matches_independent_recomputation(ds):
 
 
 def test_validator_passes_generated_data(ds):
-    from generator.validate import validate_dataset
+    from bop.validate import validate_dataset
 
     assert validate_dataset(ds, log=lambda *_: None)
 
@@ -270,7 +270,7 @@ def test_scene_range_and_shards():
     assert parse_scene_range(None, None, 2) == range(0, 2)
     parts = [parse_scene_range("0:10", f"{i}/4", 2) for i in range(4)]
     assert sum((list(p) for p in parts), []) == list(range(10))
-    from generator.errors import UserError
+    from bop.errors import UserError
 
     with pytest.raises(UserError):
         parse_scene_range("5:2", None, 2)

@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 import trimesh
 
+from bop.model_info import diameter, rotational_asymmetry
 from models.deform import falloff_weight, proportional_edit
-from models.export import diameter, export_models, rotational_asymmetry
+from models.export import export_models
 from models.strawberry import (
     CANONICAL_VARIANTS,
     PART_ACHENE,

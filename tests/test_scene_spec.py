@@ -7,6 +7,7 @@ import sys
 import numpy as np
 import pytest
 
+from bop.errors import UserError
 from generator.camera_sampling import (
     SceneObject,
     blender_cam_to_w2c,
@@ -15,7 +16,6 @@ from generator.camera_sampling import (
     w2c_to_blender_cam,
 )
 from generator.config import load_config
-from generator.errors import UserError
 from generator.scene_spec import STAGE_RANGES, model_table, sample_scene
 
 

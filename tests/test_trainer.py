@@ -10,7 +10,7 @@ torch = pytest.importorskip("torch")
 from bop_fixture import make_dataset  # noqa: E402
 from scipy.spatial.transform import Rotation  # noqa: E402
 
-from generator.raster import render_depth  # noqa: E402
+from bop.raster import render_depth  # noqa: E402
 from trainer.data import (  # noqa: E402
     AugmentCfg,
     PoseDataset,
@@ -138,7 +138,7 @@ def test_evaluator_exact_and_perturbed(ds, tmp_path):
 
 
 def test_bad_predictions_csv(tmp_path):
-    from generator.errors import UserError
+    from bop.errors import UserError
 
     (tmp_path / "bad.csv").write_text("scene_id,im_id\n0,0\n")
     with pytest.raises(UserError, match="missing columns"):

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from bop_fixture import make_dataset
 
-from generator.validate import Report, ValidateOptions, validate_dataset
+from bop.validate import Report, ValidateOptions, validate_dataset
 
 SD = Path("train_pbr/000000")
 

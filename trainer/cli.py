@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from generator.errors import UserError
+from bop.errors import UserError
 
 
 def _size(s):

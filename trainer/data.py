@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from generator import bop_io
-from generator.bop_io import K_from_cam, find_image, read_image, read_json
+from bop import io as bop_io
+from bop.io import K_from_cam, find_image, read_image, read_json
 
 PAD_VALUE = 114
 
@@ -222,7 +222,7 @@ def collate(batch):
 
 def model_points(root: Path, obj_ids: list[int], n: int = 256, sub: str = "models_eval", seed: int = 0):
     """(n_obj, n, 3) surface samples (mm), diameters and symmetry flags from models_info."""
-    from models.export import surface_samples
+    from bop.model_info import surface_samples
 
     root = Path(root)
     d = root / sub if (root / sub / "models_info.json").is_file() else root / "models"

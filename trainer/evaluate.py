@@ -35,7 +35,7 @@ def write_predictions_csv(path: Path, rows: list[dict]) -> None:
 
 
 def read_predictions_csv(path: Path) -> list[dict]:
-    from generator.errors import UserError
+    from bop.errors import UserError
 
     path = Path(path)
     if not path.is_file():

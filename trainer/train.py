@@ -14,7 +14,7 @@ import numpy as np
 import torch
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from generator.errors import UserError
+from bop.errors import UserError
 
 from .data import AugmentCfg, PoseDataset, collate, list_images, model_points
 from .loss import LossWeights, compute_loss

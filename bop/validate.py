@@ -14,9 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import bop_io
+from . import io as bop_io
 from .annotate import visible_mask
-from .bop_io import BopFormatError, K_from_cam, find_image, mask_path, pose_from_gt, read_image, read_json
+from .io import BopFormatError, K_from_cam, find_image, mask_path, pose_from_gt, read_image, read_json
 from .raster import Silhouette, depth_to_dist
 
 CHECKS = {
@@ -135,7 +135,7 @@ class _Models:
 
 
 def check_models(root: Path, rep: Report, opts: ValidateOptions, log=print) -> dict:
-    from models.export import diameter, rotational_asymmetry
+    from .model_info import diameter, rotational_asymmetry
 
     mdir = root / opts.models_sub
     info_path = mdir / "models_info.json"
@@ -215,7 +215,7 @@ def check_models(root: Path, rep: Report, opts: ValidateOptions, log=print) -> d
 def _transform_error(v, f, R, t, seed):
     from scipy.spatial import cKDTree
 
-    from models.export import surface_samples
+    from .model_info import surface_samples
 
     ref = cKDTree(surface_samples(v, f, 60_000, seed))
     q = surface_samples(v, f, 2_000, seed + 1)

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import bop_io
-from .bop_io import find_image, mask_path, read_image, read_json
+from . import io as bop_io
+from .io import find_image, mask_path, read_image, read_json
 
 
 def export_coco(root: Path, out: Path, split: str = "train_pbr", min_visib_px: int = 1) -> int:

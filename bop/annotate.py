@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .bop_io import calc_2d_bbox
+from .io import calc_2d_bbox
 from .raster import Silhouette, depth_to_dist
 
 

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import bop_io
-from .bop_io import K_from_cam, find_image, mask_path, pose_from_gt, read_image, read_json
+from . import io as bop_io
+from .io import K_from_cam, find_image, mask_path, pose_from_gt, read_image, read_json
 
 PALETTE = [(255, 80, 80), (80, 200, 255), (255, 210, 60), (140, 255, 120), (230, 120, 255), (255, 150, 60),
            (90, 255, 220), (255, 120, 180)]
