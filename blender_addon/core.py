@@ -53,9 +53,16 @@ def loads(s: str) -> StrawberryParams:
 
 def add_edit(p: StrawberryParams, vertices_mm: np.ndarray, rng: np.random.Generator, strength_mm: float,
              radius_mm: float, falloff: str = "smooth", center_mm=None) -> StrawberryParams:
-    """Record one proportional edit: centre a random vertex (or ``center_mm``), random direction."""
+    """Record one proportional edit: centre a random vertex (or ``center_mm``), random direction.
+
+    ``vertices_mm`` and ``center_mm`` are in the model frame (the mesh as built); edits are recorded in the
+    construction frame, which is the model frame shifted by ``model_origin(p)``.
+    """
+    from models.strawberry import model_origin
+
     if center_mm is None:
         center_mm = vertices_mm[int(rng.integers(len(vertices_mm)))]
+    center_mm = np.asarray(center_mm, dtype=np.float64) + model_origin(p)
     d = rng.normal(size=3)
     d = d / (np.linalg.norm(d) + 1e-12) * float(strength_mm)
     edit = (*[float(x) for x in center_mm], *[float(x) for x in d], float(radius_mm), str(falloff))

@@ -33,7 +33,17 @@ def _rebuild(obj, params):
     m = build_strawberry(params)
     if len(m.vertices) != len(obj.data.vertices):
         raise RuntimeError("the mesh's topology changed since it was made; add a new strawberry instead")
+    # the model frame's origin (bbox centre) moves with the shape: move the object by as much so the
+    # berry stays where the artist sees it
+    old = np.asarray(build_strawberry(core.loads(obj[core.PARAMS_KEY])).origin_mm) if core.PARAMS_KEY in obj else None
     set_object_vertices_mm(obj, m.vertices)
+    if old is not None:
+        from mathutils import Vector
+
+        from models.blender import MM
+
+        delta = obj.matrix_world.to_3x3() @ Vector([float(x) * MM for x in (m.origin_mm - old)])
+        obj.location = obj.location + delta
     obj[core.PARAMS_KEY] = core.dumps(params)
     return m
 
@@ -188,6 +198,7 @@ def export_objects(objs, directory: Path, symmetry: str = "auto") -> Path:
             raise RuntimeError(f"{o.name}: mesh topology changed since it was made; cannot export it as a strawberry")
         scale = np.array(o.scale)
         full.vertices = v * scale  # the object's current shape, object scale baked in
+        full.origin_mm = full.origin_mm * scale
         low = build_strawberry(p, EVAL_RES)
         low.vertices = low.vertices * scale
         entries.append(ModelEntry(i + 1, o.name, p, full, low, 1.0, -1))

@@ -1,4 +1,14 @@
-"""`strawberry-synth export-coco`: COCO instances (compressed RLE masks from mask_visib, boxes) from BOP."""
+"""`strawberry-synth export-coco`: COCO instances from a BOP split, as bop_toolkit's ``calc_gt_coco.py``.
+
+Per scene, ``scene_gt_coco.json`` (or ``scene_gt_coco_modal.json`` with modal boxes) in the format
+bop_toolkit writes and reads: image ids are BOP im_ids, file names relative to the scene folder,
+category ids are obj_ids, segmentations are uncompressed RLE of ``mask_visib/``, boxes are COCO boxes
+(w = x_max - x_min + 1, unlike BOP's) of the full silhouette inside the image (``mask/``, "amodal") or of
+the visible part ("modal"), and ``ignore`` is set below 10 % visibility. Instances with no visible pixel
+are left out, as bop_toolkit does.
+
+Optionally also one combined file for the whole split (compressed RLE, image ids scene * 100000 + im_id).
+"""
 
 from __future__ import annotations
 
@@ -10,43 +20,99 @@ import numpy as np
 from . import io as bop_io
 from .io import find_image, mask_path, read_image, read_json
 
+IGNORE_BELOW_VISIB = 0.1  # bop_toolkit: "ignore flag for objects smaller than 10% visible"
 
-def export_coco(root: Path, out: Path, split: str = "train_pbr", min_visib_px: int = 1) -> int:
-    """Write COCO JSON; returns the number of annotations. Images are referenced relative to ``root``."""
+
+def coco_bbox(mask: np.ndarray) -> list[int]:
+    """COCO box [x, y, w, h] of a binary mask: w and h count pixels (bop_toolkit's bbox_from_binary_mask)."""
+    rows, cols = np.any(mask, axis=1), np.any(mask, axis=0)
+    r = np.flatnonzero(rows)
+    c = np.flatnonzero(cols)
+    return [int(c[0]), int(r[0]), int(c[-1] - c[0] + 1), int(r[-1] - r[0] + 1)]
+
+
+def rle_uncompressed(mask: np.ndarray) -> dict:
+    """COCO's uncompressed RLE: run lengths in column-major order, starting with a run of zeros."""
+    flat = np.asarray(mask, dtype=bool).ravel(order="F")
+    counts: list[int] = []
+    if flat.size and flat[0]:
+        counts.append(0)
+    if flat.size:
+        edges = np.flatnonzero(np.concatenate(([True], flat[:-1] != flat[1:], [True])))
+        counts.extend(np.diff(edges).tolist())
+    return {"counts": counts, "size": [int(mask.shape[0]), int(mask.shape[1])]}
+
+
+def _read_mask(path: Path, shape) -> np.ndarray:
+    if not path.is_file():
+        raise bop_io.BopFormatError(f"{path}: missing")
+    m = read_image(path)
+    if m.ndim != 2 or m.shape != tuple(shape):
+        raise bop_io.BopFormatError(f"{path}: a mask must be one channel of the image's size {tuple(shape)}, "
+                                    f"got shape {m.shape}")
+    return m > 0
+
+
+def scene_coco(sd: Path, categories: list[dict], bbox_type: str = "amodal") -> dict:
+    """The scene_gt_coco.json content of one BOP scene folder."""
+    if bbox_type not in ("amodal", "modal"):
+        raise ValueError(f"bbox_type must be 'amodal' or 'modal', got {bbox_type!r}")
+    gt_all = read_json(sd / "scene_gt.json")
+    inf_all = read_json(sd / "scene_gt_info.json")
+    images, anns = [], []
+    for k in sorted(gt_all, key=int):
+        im = int(k)
+        p = find_image(sd, "rgb", im)
+        if p is None:
+            raise bop_io.BopFormatError(f"{sd / 'rgb'}/{im:06d}.png: missing")
+        h, w = read_image(p).shape[:2]
+        images.append({"id": im, "file_name": str(p.relative_to(sd)), "width": w, "height": h, "license": 1})
+        for gi, gt in enumerate(gt_all[k]):
+            visib = _read_mask(mask_path(sd, "mask_visib", im, gi), (h, w))
+            if visib.sum() < 1:
+                continue
+            box_mask = _read_mask(mask_path(sd, "mask", im, gi), (h, w)) if bbox_type == "amodal" else visib
+            if box_mask.sum() < 1:
+                continue
+            anns.append({"id": len(anns) + 1, "image_id": im, "category_id": int(gt["obj_id"]), "iscrowd": 0,
+                         "area": int(visib.sum()), "bbox": coco_bbox(box_mask),
+                         "segmentation": rle_uncompressed(visib), "width": w, "height": h,
+                         "ignore": bool(float(inf_all[k][gi]["visib_fract"]) < IGNORE_BELOW_VISIB)})
+    return {"info": {"description": f"{sd.parent.name}/{sd.name}", "version": "0.1.0"}, "licenses": [],
+            "categories": categories, "images": images, "annotations": anns}
+
+
+def export_coco(root: Path, out: Path | None = None, split: str = "train_pbr", bbox_type: str = "amodal",
+                scene_files: bool = True) -> int:
+    """Write scene_gt_coco.json into every scene (``scene_files``) and/or one combined COCO file ``out``.
+
+    Returns the number of annotations.
+    """
     import pycocotools.mask as cmask
 
     root = Path(root)
     info = read_json(root / "models" / "models_info.json")
     extras = _variant_names(root)
-    cats = [{"id": int(k), "name": extras.get(k, f"obj_{int(k):06d}"), "supercategory": "strawberry"}
+    cats = [{"id": int(k), "name": extras.get(k, str(int(k))), "supercategory": "strawberry"}
             for k in sorted(info, key=int)]
+    name = "scene_gt_coco.json" if bbox_type == "amodal" else "scene_gt_coco_modal.json"
     images, anns = [], []
     for sd in bop_io.scene_dirs(root, split):
-        gt_all = read_json(sd / "scene_gt.json")
-        inf_all = read_json(sd / "scene_gt_info.json")
-        for k in sorted(gt_all, key=int):
-            im = int(k)
-            p = find_image(sd, "rgb", im)
-            if p is None:
-                raise bop_io.BopFormatError(f"{sd / 'rgb'}/{im:06d}.png: missing")
-            h, w = read_image(p).shape[:2]
-            image_id = int(sd.name) * 100000 + im
-            images.append({"id": image_id, "file_name": str(p.relative_to(root)), "width": w, "height": h,
-                           "scene_id": int(sd.name), "im_id": im})
-            for gi, gt in enumerate(gt_all[k]):
-                e = inf_all[k][gi]
-                if e["px_count_visib"] < min_visib_px:
-                    continue
-                m = read_image(mask_path(sd, "mask_visib", im, gi)) > 0
-                rle = cmask.encode(np.asfortranarray(m.astype(np.uint8)))
-                area = float(cmask.area(rle))
-                rle["counts"] = rle["counts"].decode("ascii")
-                anns.append({"id": len(anns) + 1, "image_id": image_id, "category_id": int(gt["obj_id"]),
-                             "segmentation": rle, "area": area, "bbox": [float(x) for x in e["bbox_visib"]],
-                             "iscrowd": 0, "visib_fract": float(e["visib_fract"]), "bop_gt_idx": gi})
-    coco = {"info": {"description": f"COCO export of {root.name}/{split}"}, "images": images,
-            "annotations": anns, "categories": cats}
-    bop_io.atomic_write_bytes(Path(out), json.dumps(coco).encode())
+        sc = scene_coco(sd, cats, bbox_type)
+        if scene_files:
+            bop_io.atomic_write_bytes(sd / name, json.dumps(sc).encode())
+        base = int(sd.name) * 100000
+        for img in sc["images"]:
+            images.append({**img, "id": base + img["id"], "file_name": str((sd / img["file_name"]).relative_to(root)),
+                           "scene_id": int(sd.name), "im_id": img["id"]})
+        for a in sc["annotations"]:
+            rle = cmask.frPyObjects(a["segmentation"], *a["segmentation"]["size"])
+            rle["counts"] = rle["counts"].decode("ascii")
+            anns.append({**a, "id": len(anns) + 1, "image_id": base + a["image_id"], "segmentation": rle})
+    if out is not None:
+        coco = {"info": {"description": f"COCO export of {root.name}/{split}"}, "licenses": [], "images": images,
+                "annotations": anns, "categories": cats}
+        bop_io.atomic_write_bytes(Path(out), json.dumps(coco).encode())
     return len(anns)
 
 

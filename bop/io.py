@@ -142,11 +142,14 @@ def model_path(dataset: Path, obj_id: int, models_sub: str = "models") -> Path:
 
 
 def calc_2d_bbox(xs: np.ndarray, ys: np.ndarray) -> list[int]:
-    """BOP box [x, y, w, h] of pixel coordinates (inclusive extents)."""
+    """BOP box [x, y, w, h] of pixel coordinates, as bop_toolkit's ``misc.calc_2d_bbox``: w = x_max - x_min.
+
+    (So a one-pixel object has w = h = 0; boxes are not clipped to the image.)
+    """
     if len(xs) == 0:
         return [-1, -1, -1, -1]
     x0, y0 = int(xs.min()), int(ys.min())
-    return [x0, y0, int(xs.max()) - x0 + 1, int(ys.max()) - y0 + 1]
+    return [x0, y0, int(xs.max()) - x0, int(ys.max()) - y0]
 
 
 def read_scene(scene_dir: Path) -> dict:

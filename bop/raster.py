@@ -1,7 +1,8 @@
 """A vectorised numpy z-buffer rasteriser for BOP models (bpy-free).
 
-Pixel centres are at integer coordinates (OpenCV / BOP convention): pixel (x, y) is covered when the
-point (x, y) lies inside the projected triangle. Depth is interpolated perspective-correctly and returned
+bop_toolkit's pixel convention: pixel (x, y) is the square [x, x + 1) x [y, y + 1) and is covered when its
+centre (x + 0.5, y + 0.5) lies inside the projected triangle, with u = fx X / Z + cx, v = fy Y / Z + cy
+(the principal point measured from the image's corner), as bop_toolkit's renderers and Cycles do. Depth is interpolated perspective-correctly and returned
 as the camera-frame Z in the model's units (mm for BOP), 0 where nothing is hit.
 """
 
@@ -9,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+PIXEL_CENTRE = 0.5  # bop_toolkit: pixel x samples the image plane at u = x + 0.5
 _CHUNK = 3_000_000  # candidate pixels per batch: bounds memory on models with large triangles
 
 
@@ -34,8 +36,9 @@ def render_depth_window(vertices, faces, R, t, K, width, height, offset=(0, 0), 
     v = np.asarray(vertices, dtype=np.float64) @ np.asarray(R, dtype=np.float64).T + np.asarray(t).reshape(1, 3)
     z = v[:, 2]
     zs = np.where(z > near, z, np.nan)
-    u = K[0, 0] * v[:, 0] / zs + K[0, 1] * v[:, 1] / zs + K[0, 2] + offset[0]
-    w = K[1, 1] * v[:, 1] / zs + K[1, 2] + offset[1]
+    # in "pixel index" coordinates: the centre of pixel (x, y) is at (x + 0.5, y + 0.5) in the image plane
+    u = K[0, 0] * v[:, 0] / zs + K[0, 1] * v[:, 1] / zs + K[0, 2] + offset[0] - PIXEL_CENTRE
+    w = K[1, 1] * v[:, 1] / zs + K[1, 2] + offset[1] - PIXEL_CENTRE
     fin = np.isfinite(u) & np.isfinite(w)
     if not fin.any():
         return np.zeros((0, 0), np.float32), 0, 0
@@ -137,7 +140,11 @@ def _batch(idx, nx, cnt, x0, y0, fu, fv, fz, area, depth, width):
 
 
 def depth_to_dist(depth: np.ndarray, K: np.ndarray) -> np.ndarray:
-    """Planar depth (Z) -> distance from the camera centre along each pixel's ray."""
+    """Planar depth (Z) -> distance from the camera centre along each pixel's ray.
+
+    As bop_toolkit's ``depth_im_to_dist_im_fast`` (used by its calc_gt_info and visibility test), the ray of
+    pixel (x, y) is taken through (x - cx, y - cy): its definition, kept so that visib masks match.
+    """
     h, w = depth.shape
     xs = (np.arange(w) - K[0, 2]) / K[0, 0]
     ys = (np.arange(h) - K[1, 2]) / K[1, 1]

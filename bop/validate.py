@@ -34,6 +34,8 @@ CHECKS = {
     "image.depth": "depth is single-channel uint16 with the camera's size",
     "image.masks": "masks single-channel with values 0/255 only, the camera's size",
     "geometry.mask_iou": "model rendered at its pose matches mask/ (IoU)",
+    "geometry.pixel_convention": "masks in bop_toolkit's pixel convention (pixel (x, y) sampled at (x + 0.5, "
+                                 "y + 0.5)), not half a pixel off with integer pixel centres",
     "geometry.mask_visib_iou": "BOP delta visibility test recomputed matches mask_visib/ (IoU)",
     "geometry.depth_error": "median |depth image - model depth| over visible pixels (mm)",
     "geometry.gt_info": "scene_gt_info px counts and visib_fract recomputed",
@@ -87,6 +89,8 @@ class CheckResult:
 class Report:
     def __init__(self):
         self.results = {name: CheckResult(name) for name in CHECKS}
+        # masks failing mask IoU that match the model rendered with integer pixel centres instead
+        self.integer_centre_hits: list[str] = []
 
     def __getitem__(self, name) -> CheckResult:
         return self.results[name]
@@ -281,6 +285,7 @@ def validate_dataset(root: Path, opts: ValidateOptions | None = None, report: Pa
         ni, nn = _validate_scene(sd, rep, opts, info, models, cam_global)
         n_img += ni
         n_inst += nn
+    _conclude_pixel_convention(rep)
     elapsed = time.perf_counter() - t0
     for name, r in rep.results.items():
         if r.checked == 0:
@@ -471,15 +476,37 @@ def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, 
             rep["models.files"].fail(str(e))
             continue
         n += 1
-        pending.append((gi, Silhouette(v, f, R, t, K, W, H), gi_info))
+        pending.append((gi, Silhouette(v, f, R, t, K, W, H), gi_info, (v, f, R, t)))
     # the front-most ground-truth surface per pixel: the depth check compares only pixels where this object
     # is in front of the other annotated ones (BOP's delta test lets a pixel count as visible up to delta
     # behind another object, where the depth image shows that other object)
-    depths = [sil.in_image() for _, sil, _ in pending]
+    depths = [sil.in_image() for _, sil, _, _ in pending]
     front = np.min(np.stack([np.where(d > 0, d, np.inf) for d in depths]), 0) if depths else None
-    for (gi, sil, gi_info), d in zip(pending, depths, strict=True):
-        _check_instance(sd, im, gi, sil, d, front, K, W, H, depth_mm, dist_scene, gi_info, rep, opts)
+    for (gi, sil, gi_info, geo), d in zip(pending, depths, strict=True):
+        _check_instance(sd, im, gi, sil, d, front, K, W, H, depth_mm, dist_scene, gi_info, rep, opts, geo)
     return n
+
+
+def _conclude_pixel_convention(rep: Report) -> None:
+    """Name the half-pixel error when most failing masks are explained by integer pixel centres."""
+    iou, conv = rep["geometry.mask_iou"], rep["geometry.pixel_convention"]
+    hits = rep.integer_centre_hits
+    if iou.failed and len(hits) >= max(1, iou.failed // 2):
+        conv.fail(f"{len(hits)} of the {iou.failed} masks that fail geometry.mask_iou match the model rendered "
+                  "with integer pixel centres (pixel (x, y) sampled at (x, y)), i.e. they are half a pixel off "
+                  "bop_toolkit's convention, which samples (x + 0.5, y + 0.5) with the principal point measured "
+                  f"from the image's corner; first: {hits[0]}. Re-make the masks with bop_toolkit's convention "
+                  "(or, if the images follow the integer convention too, add 0.5 to cx and cy in cam_K)")
+    elif iou.checked:
+        conv.ok(iou.checked)
+
+
+def _integer_centre_iou(v, f, R, t, K, W, H, mask_file) -> float:
+    """IoU of ``mask_file`` with the model rendered as if pixel centres were at integer coordinates."""
+    K2 = np.array(K, dtype=np.float64)
+    K2[0, 2] += 0.5
+    K2[1, 2] += 0.5
+    return _iou(Silhouette(v, f, R, t, K2, W, H).in_image() > 0, mask_file)
 
 
 def _read_mask(path: Path, W: int, H: int, rep: Report):
@@ -500,7 +527,7 @@ def _read_mask(path: Path, W: int, H: int, rep: Report):
     return m > 0
 
 
-def _check_instance(sd, im, gi, sil, depth_obj, front, K, W, H, depth_mm, dist_scene, e, rep, opts):
+def _check_instance(sd, im, gi, sil, depth_obj, front, K, W, H, depth_mm, dist_scene, e, rep, opts, geo):
     tag = f"{sd.name}/{im:06d}_{gi:06d}"
     mask_r = depth_obj > 0
     m_file = _read_mask(mask_path(sd, "mask", im, gi), W, H, rep)
@@ -511,6 +538,9 @@ def _check_instance(sd, im, gi, sil, depth_obj, front, K, W, H, depth_mm, dist_s
         if iou < opts.min_iou:
             rep["geometry.mask_iou"].fail(f"{tag}: IoU {iou:.3f} < {opts.min_iou} between the model at its "
                                           "pose and mask/")
+            alt = _integer_centre_iou(*geo, K, W, H, m_file)
+            if alt >= opts.min_iou and alt > iou + 0.01:
+                rep.integer_centre_hits.append(f"{tag} (IoU {iou:.3f}, with integer pixel centres {alt:.3f})")
         else:
             rep["geometry.mask_iou"].ok()
     vis = None

@@ -22,7 +22,7 @@ def reset_scene():
 
 def configure_cycles(scene, width: int, height: int, samples: int, seed: int, denoise: bool = True,
                      denoiser_quality: str = "FAST", adaptive_threshold: float = 0.05, max_bounces: int = 4,
-                     threads: int = 0, light_tree: bool = False):
+                     threads: int = 0, light_tree: bool = False, filter_width: float = 1.5):
     """Cycles CPU set-up. ``denoiser_quality`` is Open Image Denoise's prefilter: NONE, FAST or ACCURATE."""
     scene.render.engine = "CYCLES"
     c = scene.cycles
@@ -48,6 +48,7 @@ def configure_cycles(scene, width: int, height: int, samples: int, seed: int, de
     c.use_auto_tile = False
     # two lights (a point and an emissive ceiling): the light tree only costs time here (measured ~27 %)
     c.use_light_tree = bool(light_tree)
+    c.filter_width = float(filter_width)
     scene.render.resolution_x = int(width)
     scene.render.resolution_y = int(height)
     scene.render.resolution_percentage = 100
@@ -64,10 +65,11 @@ def configure_cycles(scene, width: int, height: int, samples: int, seed: int, de
 
 
 def set_camera_intrinsics(cam_obj, K: np.ndarray, width: int, height: int):
-    """Make a Blender camera reproduce the OpenCV intrinsics K exactly (pixel centres at integers).
+    """Make a Blender camera reproduce the OpenCV intrinsics K exactly, in bop_toolkit's pixel convention.
 
-    Sensor fit is set to the larger image side; the principal point becomes a lens shift relative to the
-    image centre at ((W - 1) / 2, (H - 1) / 2); a non-square pixel (fx != fy) becomes the pixel aspect.
+    Sensor fit is set to the larger image side; the principal point (measured from the image's corner, so
+    that pixel (x, y) samples (x + 0.5, y + 0.5)) becomes a lens shift relative to the image centre at
+    (W / 2, H / 2), where Cycles puts the optical axis; a non-square pixel (fx != fy) becomes the pixel aspect.
     """
     import bpy  # noqa: F401
 
@@ -95,8 +97,8 @@ def set_camera_intrinsics(cam_obj, K: np.ndarray, width: int, height: int):
         cam.sensor_height = sensor
         cam.lens = fy * sensor / height
         max_res = h_eff
-    cam.shift_x = -(cx - (width - 1) / 2.0) * ax / max_res
-    cam.shift_y = (cy - (height - 1) / 2.0) * ay / max_res
+    cam.shift_x = -(cx - width / 2.0) * ax / max_res
+    cam.shift_y = (cy - height / 2.0) * ay / max_res
     cam.clip_start = 0.01
     cam.clip_end = 20.0
 

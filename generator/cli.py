@@ -54,8 +54,12 @@ def _cmd_stats(a):
 def _cmd_export_coco(a):
     from bop.coco import export_coco
 
-    n = export_coco(Path(a.dataset), Path(a.out), split=a.split)
-    print(f"wrote {n} annotations to {a.out}")
+    if a.no_scene_files and not a.out:
+        raise UserError("export-coco: --no-scene-files needs --out FILE.json (otherwise nothing would be written)")
+    n = export_coco(Path(a.dataset), Path(a.out) if a.out else None, split=a.split, bbox_type=a.bbox_type,
+                    scene_files=not a.no_scene_files)
+    where = [f"scene_gt_coco{'' if a.bbox_type == 'amodal' else '_modal'}.json in each scene"] * (not a.no_scene_files)
+    print(f"wrote {n} annotations to {' and '.join(where + ([a.out] if a.out else []))}")
 
 
 def _cmd_generate(a):
@@ -174,8 +178,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("export-coco", help="COCO instances (RLE masks) from a BOP split")
     p.add_argument("dataset")
-    p.add_argument("--out", required=True, help="JSON file to write")
+    p.add_argument("--out", help="also write one combined COCO JSON file for the whole split")
     p.add_argument("--split", default="train_pbr")
+    p.add_argument("--bbox-type", choices=("amodal", "modal"), default="amodal",
+                   help="boxes of the full silhouette in the image (amodal, bop_toolkit's default) or of the "
+                        "visible part (modal: scene_gt_coco_modal.json)")
+    p.add_argument("--no-scene-files", action="store_true",
+                   help="do not write scene_gt_coco.json into the scene folders (needs --out)")
     p.set_defaults(fn=_cmd_export_coco)
     return ap
 

@@ -63,7 +63,7 @@ class CameraCfg(Strict):
     height: Annotated[int, Field(ge=8, le=8192)] = 480
     fx: Annotated[float | None, Field(gt=0)] = None  # None: scaled with the width (572.4 at 640, as YCB-V)
     fy: Annotated[float | None, Field(gt=0)] = None
-    cx: float | None = None  # None: the image centre, (width - 1) / 2
+    cx: float | None = None  # None: the image centre, width / 2 (bop_toolkit's pixel convention)
     cy: float | None = None
     radius_m: FloatRange = (0.25, 0.55)
     elevation_deg: FloatRange = (25.0, 85.0)
@@ -81,8 +81,8 @@ class CameraCfg(Strict):
     def intrinsics(self) -> tuple[float, float, float, float]:
         f = 572.4 * self.width / 640.0
         return (self.fx or f, self.fy or self.fx or f,
-                (self.width - 1) / 2.0 if self.cx is None else self.cx,
-                (self.height - 1) / 2.0 if self.cy is None else self.cy)
+                self.width / 2.0 if self.cx is None else self.cx,
+                self.height / 2.0 if self.cy is None else self.cy)
 
 
 class StrawberriesCfg(Strict):
@@ -176,6 +176,8 @@ class RenderCfg(Strict):
     max_bounces: Annotated[int, Field(ge=0, le=64)] = 4
     subsurface_method: Literal["BURLEY", "RANDOM_WALK", "RANDOM_WALK_SKIN"] = "BURLEY"
     light_tree: bool = False  # Cycles' light tree: pays off with many lights, not with our two
+    # pixel filter width (px, Blackman-Harris); a tiny width makes every pass sample the pixel centre
+    filter_width: Annotated[float, Field(ge=0.01, le=10.0)] = 1.5
     threads: Annotated[int, Field(ge=0)] = 0
 
 

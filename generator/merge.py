@@ -17,6 +17,8 @@ from pathlib import Path
 
 from bop.errors import UserError
 
+from .dataset_format import check_format
+
 MANIFEST = "strawberry_synth.json"
 REQUESTED = "requested_scenes.json"
 
@@ -44,6 +46,7 @@ def inspect(inp: Path) -> dict:
     if not man_p.is_file():
         raise UserError(f"{inp}: not a strawberry-synth dataset (no {MANIFEST})")
     man = json.loads(man_p.read_text())
+    check_format(man, inp)
     split = man["config"]["dataset"]["split"]
     sdir = inp / split
     partial = sorted(p.name for p in sdir.glob(".*.partial")) if sdir.is_dir() else []
@@ -127,6 +130,10 @@ def merge(out: Path, inputs: list[Path], link: bool = True, validate: bool = Tru
             if p.is_file():
                 _place(p, tmp / split / src.name / p.relative_to(src), link)
                 n_files += 1
+    from bop.targets import is_test_split, write_test_targets
+
+    if is_test_split(split):  # the shards' targets files cover their own scenes only: enumerate them anew
+        write_test_targets(tmp, split)
     if out.exists():
         out.rmdir()
     tmp.rename(out)

@@ -25,12 +25,12 @@ from bop.raster import Silhouette, depth_to_dist, render_depth
 
 from .camera_sampling import SceneObject, sample_views, w2c_to_blender_cam
 from .config import Config, load_config
+from .dataset_format import FORMAT_VERSION, check_format
 from .scene_spec import model_table, sample_scene
 from .stats import EXTRA_FILE
 
 MANIFEST = "strawberry_synth.json"
 _VIEW_DELAY = float(os.environ.get("STRAWBERRY_SYNTH_VIEW_DELAY_S", "0") or 0)
-FORMAT_VERSION = 1
 
 
 class ModelCache:
@@ -47,14 +47,10 @@ class ModelCache:
         return self.table[obj_id]
 
     def _build(self, obj_id, res):
-        from models.export import _as_stored
-        from models.strawberry import build_strawberry
+        from models.export import stored_mesh
 
         e = self._entry(obj_id)
-        m = build_strawberry(e.params, res)
-        if e.scale != 1.0:
-            m.vertices = m.vertices * e.scale
-        return _as_stored(m)
+        return stored_mesh(e.params, e.scale, res)
 
     def full(self, obj_id):
         from models.strawberry import FULL_RES
@@ -120,6 +116,7 @@ def prepare_output(out: Path, cfg: Config, cache: ModelCache, log=print, scene_i
             raise UserError(f"{out}: folder exists, is not empty and is not a strawberry-synth dataset "
                             f"(no {MANIFEST}); choose another --out")
         man = json.loads(man_p.read_text())
+        check_format(man, out)
         if man.get("config_digest") != digest:
             raise UserError(f"{out}: holds a dataset made with a different config (digest "
                             f"{man.get('config_digest')} vs {digest}); nothing was changed. Use the same config "
@@ -181,8 +178,8 @@ def _visibility_fn(cache: ModelCache, spec: dict, settled: list, distractor_mesh
     K = intr.K.copy()
     K[0, 0] *= s
     K[1, 1] *= s
-    K[0, 2] = (K[0, 2] + 0.5) * s - 0.5
-    K[1, 2] = (K[1, 2] + 0.5) * s - 0.5
+    K[0, 2] *= s  # the principal point is measured from the image's corner: it scales with the image
+    K[1, 2] *= s
     nb = len(spec["strawberries"])
     geo = []
     for gi, b in enumerate(spec["strawberries"]):
@@ -404,6 +401,11 @@ def generate(cfg: Config, out: Path, scene_ids: range, progress: bool = True, lo
         if bar is not None:
             bar.close()
     el = time.perf_counter() - t_start
+    from bop.targets import is_test_split, write_test_targets
+
+    if is_test_split(cfg.dataset.split):
+        n19, _ = write_test_targets(out, cfg.dataset.split)
+        log(f"generate: test targets for the scenes in {out} ({n19} BOP19 targets)")
     if done[0]:
         log(f"generate: {done[0]} images in {el:.1f} s ({60 * done[0] / el:.1f} images/min); "
             + ", ".join(f"{k} {v:.1f} s" for k, v in totals.items() if k != "physics_frames"))

@@ -56,15 +56,21 @@ def write_ply(path: Path, mesh: StrawberryMesh, ripeness: float = 0.95) -> None:
     atomic_write_bytes(Path(path), ply_bytes(mesh.vertices, mesh.faces, vertex_colors(mesh, ripeness)))
 
 
-def build_model(variant_index: int, seed: int = 0, scale: float = 1.0, res=FULL_RES):
-    """(name, params, mesh) of one BOP model: variant ``variant_index`` scaled by ``scale``, as stored."""
-    name, p = variant_params(variant_index, seed)
+def stored_mesh(p: StrawberryParams, scale: float = 1.0, res=FULL_RES) -> StrawberryMesh:
+    """The mesh of ``p`` at ``scale`` in the model frame, vertices rounded to float32 as the PLY stores them."""
     m = build_strawberry(p, res)
     if scale != 1.0:
         m.vertices = m.vertices * scale
         m.achene_centers = m.achene_centers * scale
         m.sepal_tips = m.sepal_tips * scale
-    return name, p, _as_stored(m)
+        m.origin_mm = m.origin_mm * scale
+    return _as_stored(m)
+
+
+def build_model(variant_index: int, seed: int = 0, scale: float = 1.0, res=FULL_RES):
+    """(name, params, mesh) of one BOP model: variant ``variant_index`` scaled by ``scale``, as stored."""
+    name, p = variant_params(variant_index, seed)
+    return name, p, stored_mesh(p, scale, res)
 
 
 def export_models(out_dir: Path, n_variants: int = 6, seed: int = 0, declare_symmetry: str = "auto",
@@ -112,8 +118,11 @@ def write_models(out_dir: Path, entries: list[ModelEntry], declare_symmetry: str
         full, low, p = _as_stored(e.full), _as_stored(e.low), e.params
         write_ply(out_dir / "models" / f"obj_{e.obj_id:06d}.ply", full)
         write_ply(out_dir / "models_eval" / f"obj_{e.obj_id:06d}.ply", low)
+        # the berry's axis: +Z through the construction frame's origin, i.e. -origin in the model frame
+        axis_point = [float(x) for x in -np.asarray(full.origin_mm, dtype=np.float64)]
+        axis_point[2] = 0.0
         try:
-            asym = rotational_asymmetry(full.vertices, full.faces, seed=e.obj_id)
+            asym = rotational_asymmetry(full.vertices, full.faces, offset=axis_point, seed=e.obj_id)
         except ImportError:  # Blender's bundled Python has no scipy: do not claim a symmetry we cannot measure
             asym = None
         if declare_symmetry == "auto":
@@ -123,7 +132,7 @@ def write_models(out_dir: Path, entries: list[ModelEntry], declare_symmetry: str
         entry = models_info_entry(full.vertices)
         entry_eval = models_info_entry(low.vertices)
         if symmetric:
-            sym = [{"axis": [0.0, 0.0, 1.0], "offset": [0.0, 0.0, 0.0]}]
+            sym = [{"axis": [0.0, 0.0, 1.0], "offset": axis_point}]
             entry["symmetries_continuous"] = sym
             entry_eval["symmetries_continuous"] = sym
         info[str(e.obj_id)] = entry

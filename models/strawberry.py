@@ -2,7 +2,13 @@
 
 A strawberry is built from a plain parameter record (``StrawberryParams``) and is a pure function of it:
 the same parameters give bit-identical vertices in any process. All lengths are millimetres; the model's
-long axis is +Z (tip at -Z, calyx and stem at +Z) and the body is centred on the origin.
+long axis is +Z (tip at -Z, calyx and stem at +Z).
+
+Two frames: the *construction frame* has the body's axis on Z and its centre at the origin (parameters and
+recorded edits live there); the *model frame*, BOP's, which every built mesh is returned in, is the
+construction frame shifted so that the centre of the full-resolution model's 3D bounding box is the origin.
+``model_origin(p)`` is that centre in construction coordinates, the same for every resolution of one
+strawberry, so ``models/`` and ``models_eval/`` share a frame.
 
 Parts (per-face ``part`` ids, also the Blender material slots):
   0 skin (body), 1 achenes (seeds), 2 leaves (sepals and stem share one material).
@@ -11,6 +17,7 @@ Parts (per-face ``part`` ids, also the Blender material slots):
 from __future__ import annotations
 
 import dataclasses
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -124,6 +131,8 @@ class StrawberryMesh:
     params: StrawberryParams
     achene_centers: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     sepal_tips: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    # where the model frame's origin (3D bbox centre) lies in the construction frame, mm
+    origin_mm: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def part_mask(self, part: int) -> np.ndarray:
         return self.part == part
@@ -531,7 +540,34 @@ def orient_outward(verts, faces):
 
 
 def build_strawberry(p: StrawberryParams, res: Resolution = FULL_RES) -> StrawberryMesh:
-    """Build the mesh of a strawberry from its parameters (pure function of ``p`` and ``res``)."""
+    """Build the mesh of a strawberry from its parameters (pure function of ``p`` and ``res``).
+
+    The mesh is in the model frame: origin at the centre of the full-resolution model's 3D bounding box.
+    """
+    m = _build_construction(p, res)
+    origin = _bbox_centre(m.vertices) if res == FULL_RES else model_origin(p)
+    m.vertices = m.vertices - origin
+    m.achene_centers = m.achene_centers - origin
+    m.sepal_tips = m.sepal_tips - origin
+    m.origin_mm = origin
+    return m
+
+
+def _bbox_centre(v: np.ndarray) -> np.ndarray:
+    return 0.5 * (v.min(0) + v.max(0))
+
+
+@functools.lru_cache(maxsize=256)
+def _model_origin(p: StrawberryParams) -> tuple:
+    return tuple(float(x) for x in _bbox_centre(_build_construction(p, FULL_RES).vertices))
+
+
+def model_origin(p: StrawberryParams) -> np.ndarray:
+    """The model frame's origin (centre of the full-resolution 3D bounding box) in construction coordinates."""
+    return np.array(_model_origin(p))
+
+
+def _build_construction(p: StrawberryParams, res: Resolution) -> StrawberryMesh:
     p.validate()
     surf = BodySurface(p)
     sepal_rng = np.random.default_rng(np.random.SeedSequence([p.seed if p.sepal_seed < 0 else p.sepal_seed, 2]))

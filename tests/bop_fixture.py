@@ -1,7 +1,8 @@
 """A small BOP dataset built independently of the project's writer and rasteriser.
 
-Masks, depth and scene_gt_info come from trimesh ray casting through pixel centres (integer coordinates,
-BOP's convention), written with plain json/imageio. Used to test the validator, COCO export, etc.
+Masks, depth and scene_gt_info come from trimesh ray casting through pixel centres (pixel (x, y) at
+(x + 0.5, y + 0.5), bop_toolkit's convention), written with plain json/imageio; the distance images and
+boxes follow bop_toolkit's misc.depth_im_to_dist_im_fast and misc.calc_2d_bbox definitions. Used to test the validator, COCO export, etc.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import trimesh
 from trimesh.ray.ray_triangle import RayMeshIntersector
 
 W, H = 128, 96
-K = np.array([[200.0, 0, 63.5], [0, 200.0, 47.5], [0, 0, 1]])
+K = np.array([[200.0, 0, 64.0], [0, 200.0, 48.0], [0, 0, 1]])
 DEPTH_SCALE = 0.1
 BACKGROUND_Z = 700.0
 
@@ -55,7 +56,8 @@ def cast(mesh: trimesh.Trimesh, R, t, width, height, offset=(0, 0), K=K):
     if x1 < x0 or y1 < y0:
         return depth
     ys, xs = np.mgrid[y0:y1 + 1, x0:x1 + 1]
-    d = np.stack([(xs.ravel() - K[0, 2] - offset[0]) / K[0, 0], (ys.ravel() - K[1, 2] - offset[1]) / K[1, 1],
+    d = np.stack([(xs.ravel() + 0.5 - K[0, 2] - offset[0]) / K[0, 0],
+                  (ys.ravel() + 0.5 - K[1, 2] - offset[1]) / K[1, 1],
                   np.ones(xs.size)], 1)
     loc, ir, _ = RayMeshIntersector(m).intersects_location(np.zeros_like(d), d, multiple_hits=False)
     depth[ys.ravel()[ir], xs.ravel()[ir]] = loc[:, 2]
@@ -71,7 +73,7 @@ def dist(depth):
 def bbox(xs, ys):
     if len(xs) == 0:
         return [-1, -1, -1, -1]
-    return [int(xs.min()), int(ys.min()), int(xs.max() - xs.min() + 1), int(ys.max() - ys.min() + 1)]
+    return [int(xs.min()), int(ys.min()), int(xs.max() - xs.min()), int(ys.max() - ys.min())]
 
 
 def write_ply(path: Path, mesh: trimesh.Trimesh):

@@ -143,9 +143,9 @@ def test_gt_info_matches_independent_recomputation(ds):
             assert e["visib_fract"] == pytest.approx(e["px_count_visib"] / max(e["px_count_all"], 1))
             if vis.any():
                 ys, xs = np.nonzero(vis)
-                assert e["bbox_visib"] == [xs.min(), ys.min(), xs.max() - xs.min() + 1, ys.max() - ys.min() + 1]
+                assert e["bbox_visib"] == [xs.min(), ys.min(), xs.max() - xs.min(), ys.max() - ys.min()]
                 by, bx = np.nonzero(big > 0)
-                want = [bx.min() - 96, by.min() - 72, bx.max() - bx.min() + 1, by.max() - by.min() + 1]
+                want = [bx.min() - 96, by.min() - 72, bx.max() - bx.min(), by.max() - by.min()]
                 assert np.abs(np.array(e["bbox_obj"]) - want).max() <= 1
             else:
                 assert e["bbox_visib"] == [-1, -1, -1, -1] and e["bbox_obj"] == [-1, -1, -1, -1]

@@ -98,7 +98,8 @@ def _render_mean(tmp_path, ripeness):
     cam = bpy.data.objects.new("c", bpy.data.cameras.new("c"))
     cam.data.clip_start = 0.001
     scene.collection.objects.link(cam)
-    cam.matrix_world = Matrix(look_at_matrix((0, -0.09, 0.0), (0, 0, -0.005)).tolist())
+    zc = 0.5 * (zr[0] + zr[1])  # the body's middle (the model frame's origin is the bbox centre, stem included)
+    cam.matrix_world = Matrix(look_at_matrix((0, -0.09, zc + 0.005), (0, 0, zc)).tolist())
     scene.camera = cam
     set_multilayer_exr(scene)
     scene.render.filepath = str(tmp_path / f"r{ripeness}.exr")

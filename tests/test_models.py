@@ -41,7 +41,7 @@ def test_six_canonical_variants_with_distinct_shapes(canon):
         b = body_only(m)
         v = b.vertices
         z = (v[:, 2] - v[:, 2].min()) / np.ptp(v[:, 2])
-        r = np.linalg.norm(v[:, :2], axis=1)
+        r = np.linalg.norm(v[:, :2] + m.origin_mm[:2], axis=1)  # distance from the body's axis
         bins = np.clip((z * 10).astype(int), 0, 9)
         prof = np.array([r[bins == k].max() for k in range(10)]) / r.max()
         desc.append(prof)
@@ -213,8 +213,16 @@ def test_export_models_bop_rules(tmp_path):
         assert ("symmetries_continuous" in e) == (variants[oid]["asymmetry"] <= 0.01)
         low = trimesh.load(tmp_path / "models_eval" / f"obj_{int(oid):06d}.ply", process=False)
         assert len(low.faces) < len(m.faces) / 4
+        # BOP's model frame: the origin is the centre of the model's 3D bounding box (models_eval too)
+        assert np.abs(0.5 * (v.min(0) + v.max(0))).max() < 0.01
+        assert np.abs(0.5 * (low.vertices.min(0) + low.vertices.max(0))).max() < 0.6  # coarser, same frame
     forced = export_models(tmp_path / "f", n_variants=1, declare_symmetry="always", log=lambda *_: None)
-    assert forced["1"]["symmetries_continuous"] == [{"axis": [0.0, 0.0, 1.0], "offset": [0.0, 0.0, 0.0]}]
+    # the declared axis is the berry's: +Z through the body's centre line, which is off the bbox centre
+    o = build_strawberry(variant_params(0)[1]).origin_mm
+    sym = forced["1"]["symmetries_continuous"]
+    assert sym[0]["axis"] == [0.0, 0.0, 1.0]
+    assert sym[0]["offset"] == pytest.approx([-o[0], -o[1], 0.0], abs=1e-9)
+    assert np.hypot(o[0], o[1]) > 0.01 and abs(o[2]) > 3  # the stem and sepals shift the box centre
 
 
 def test_export_cli_errors(tmp_path):

@@ -71,8 +71,8 @@ def letterbox(img: np.ndarray, K: np.ndarray, size: tuple[int, int]):
     K2[0, 0] *= r
     K2[1, 1] *= r
     K2[0, 1] *= r
-    K2[0, 2] = (K[0, 2] + 0.5) * r - 0.5  # pixel centres at integers before and after
-    K2[1, 2] = (K[1, 2] + 0.5) * r - 0.5
+    K2[0, 2] = K[0, 2] * r  # bop_toolkit's convention: the principal point is measured from the corner
+    K2[1, 2] = K[1, 2] * r
     return out, K2, r
 
 
@@ -105,9 +105,9 @@ def warp(img: np.ndarray, M: np.ndarray, fill=PAD_VALUE, nearest=False) -> np.nd
     A, b = M[:, :2], M[:, 2]
     Ai = np.linalg.inv(A)
     bi = -Ai @ b
-    # PIL samples input at (a x + b y + c) for output pixel (x, y), with pixel centres at +0.5
-    off = Ai @ np.array([0.5, 0.5]) + bi - 0.5
-    coeffs = (Ai[0, 0], Ai[0, 1], off[0], Ai[1, 0], Ai[1, 1], off[1])
+    # PIL samples the input at (a, b, c) . (x + 0.5, y + 0.5, 1) for output pixel (x, y): continuous image
+    # coordinates with pixel centres at +0.5, bop_toolkit's convention, in which M is written
+    coeffs = (Ai[0, 0], Ai[0, 1], bi[0], Ai[1, 0], Ai[1, 1], bi[1])
     pil = Image.fromarray(img)
     res = Image.NEAREST if nearest else Image.BILINEAR
     fillc = fill if img.ndim == 2 else (fill,) * img.shape[2]
@@ -147,8 +147,12 @@ def color_jitter(img: np.ndarray, hsv: np.ndarray) -> np.ndarray:
 
 
 def box_after(box_xywh: np.ndarray, M: np.ndarray, size) -> np.ndarray:
-    """An [x, y, w, h] box mapped by M: the box of its four mapped corners, clipped (x1, y1, x2, y2)."""
+    """A BOP [x, y, w, h] box mapped by M: the box of its four mapped corners, clipped (x1, y1, x2, y2).
+
+    A BOP box covers pixels x .. x + w, i.e. the continuous span [x, x + w + 1) (w = x_max - x_min).
+    """
     x, y, w, h = box_xywh
+    w, h = w + 1, h + 1
     pts = np.array([[x, y], [x + w, y], [x, y + h], [x + w, y + h]], float)
     q = pts @ M[:, :2].T + M[:, 2]
     W, H = size
@@ -175,7 +179,7 @@ class PoseDataset:
         if img.ndim == 2:
             img = np.repeat(img[..., None], 3, 2)
         img, K, s = letterbox(img, r["K"], self.size)
-        M = np.array([[s, 0, 0.5 * s - 0.5], [0, s, 0.5 * s - 0.5]])  # letterbox map of box coordinates
+        M = np.array([[s, 0, 0.0], [0, s, 0.0]])  # letterbox map of continuous image coordinates
         insts = [dict(x) for x in r["instances"] if x["keep"]]
         a = None
         if self.augment is not None and rng is not None:
