@@ -16,7 +16,7 @@ import blender_addon  # noqa: E402
 from blender_addon import core, panel, prefs  # noqa: E402
 from blender_addon.operators import poll_preview_job, preview_job  # noqa: E402
 from models.blender import object_vertices_mm  # noqa: E402
-from models.strawberry import PART_LEAF, StrawberryParams, build_strawberry  # noqa: E402
+from models.strawberry import PART_LEAF, StrawberryParams, build_strawberry, model_origin  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -80,28 +80,42 @@ def test_same_geometry_as_the_generator(scene, tmp_path):
     assert np.abs(headless - in_blender).max() < 1e-6
 
 
+def world_mm(obj):
+    """The object's vertices in world coordinates, mm (what the artist sees)."""
+    v = object_vertices_mm(obj)
+    M = np.array(obj.matrix_world)
+    return (v * 1e-3) @ M[:3, :3].T * 1e3 + M[:3, 3] * 1e3
+
+
 def test_vary_shape_moves_vertices_near_the_centre_only(scene):
     obj = add(variant="globose")
-    before = object_vertices_mm(obj)
+    before = world_mm(obj)
+    local0 = object_vertices_mm(obj)
+    p0 = core.loads(obj[core.PARAMS_KEY])
     assert bpy.ops.strawberry.vary_shape(seed=5, strength_mm=3.0, radius_mm=6.0) == {"FINISHED"}
-    after = object_vertices_mm(obj)
+    after = world_mm(obj)
     moved = np.linalg.norm(after - before, axis=1)
     assert moved.max() == pytest.approx(3.0, rel=1e-3)
     p = core.loads(obj[core.PARAMS_KEY])
     assert len(p.edits) == 1
-    c = np.array(p.edits[0][:3])
-    far = np.linalg.norm(before - c, axis=1) > 6.0
+    # edits are recorded in the construction frame; in the model frame the centre is c - model_origin
+    c = np.array(p.edits[0][:3]) - model_origin(p0)
+    far = np.linalg.norm(local0 - c, axis=1) > 6.0
+    # the model frame's origin (bbox centre) moved with the shape, the object moved back by as much: far
+    # from the edit nothing moves in the world
     assert moved[far].max() < 1e-3
-    scene.cursor.location = obj.matrix_world @ __import__("mathutils").Vector(before[0] * 1e-3)
+    local1 = object_vertices_mm(obj)
+    scene.cursor.location = obj.matrix_world @ __import__("mathutils").Vector(local1[0] * 1e-3)
     assert bpy.ops.strawberry.vary_shape(center="CURSOR", strength_mm=1.0, radius_mm=4.0) == {"FINISHED"}
-    assert np.allclose(core.loads(obj[core.PARAMS_KEY]).edits[1][:3], before[0], atol=1e-3)
+    p2 = core.loads(obj[core.PARAMS_KEY])
+    assert np.allclose(np.array(p2.edits[1][:3]) - model_origin(p), local1[0], atol=1e-3)
 
 
 def test_randomize_sepals_changes_only_leaves(scene):
     obj = add(variant="conic")
-    before = object_vertices_mm(obj)
+    before = world_mm(obj)
     assert bpy.ops.strawberry.randomize_sepals(seed=9) == {"FINISHED"}
-    after = object_vertices_mm(obj)
+    after = world_mm(obj)
     m = build_strawberry(core.loads(obj[core.PARAMS_KEY]))
     changed = np.linalg.norm(after - before, axis=1) > 1e-4
     leaf_verts = np.zeros(len(m.vertices), bool)

@@ -1,0 +1,49 @@
+"""The modules that Blender's bundled Python loads (the add-on) import only numpy at import time.
+
+Run in a subprocess where scipy, trimesh, imageio, PIL, yaml, pydantic and torch cannot be imported, as in a
+stock Blender; the geometry and model writing that the add-on uses must work there.
+"""
+
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+BLOCKED = ("scipy", "trimesh", "imageio", "PIL", "yaml", "pydantic", "torch", "pycocotools", "matplotlib")
+MODULES = ("bop", "bop.errors", "bop.io", "bop.ply", "bop.model_info", "bop.raster", "bop.annotate", "bop.targets",
+           "models", "models.strawberry", "models.deform", "models.export", "materials.palette",
+           "blender_addon.core")
+
+SCRIPT = f"""
+import importlib.abc, sys
+BLOCKED = {BLOCKED!r}
+class Block(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in BLOCKED:
+            raise ImportError(f"blocked for this test: {{name}}")
+sys.meta_path.insert(0, Block())
+for m in {MODULES!r}:
+    importlib.import_module(m)
+leaked = sorted(n for n in sys.modules if n.split(".")[0] in BLOCKED)
+assert not leaked, leaked
+import numpy as np, tempfile, pathlib
+from models.strawberry import EVAL_RES, build_strawberry, canonical_params
+from models.export import models_info_entry, write_ply
+from bop.raster import render_depth
+m = build_strawberry(canonical_params("conic"), EVAL_RES)
+e = models_info_entry(m.vertices)
+assert 30 < e["diameter"] < 70, e
+d = render_depth(m.vertices, m.faces, np.eye(3), np.array([0, 0, 300.0]),
+                 np.array([[500.0, 0, 32], [0, 500.0, 24], [0, 0, 1]]), 64, 48)
+assert (d > 0).sum() > 100
+with tempfile.TemporaryDirectory() as t:
+    write_ply(pathlib.Path(t) / "obj_000001.ply", m)
+    assert (pathlib.Path(t) / "obj_000001.ply").stat().st_size > 1000
+print("ok")
+"""
+
+
+def test_blender_side_modules_import_with_numpy_only():
+    r = subprocess.run([sys.executable, "-c", SCRIPT], cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 0 and r.stdout.strip().endswith("ok"), r.stdout[-2000:] + r.stderr[-3000:]
