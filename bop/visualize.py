@@ -14,9 +14,15 @@ PALETTE = [(255, 80, 80), (80, 200, 255), (255, 210, 60), (140, 255, 120), (230,
 
 
 def project(points, R, t, K):
+    """Image-plane coordinates u = fx X / Z + cx (bop_toolkit's convention: pixel x spans [x, x + 1))."""
     c = points @ R.T + t
     uv = c[:, :2] / c[:, 2:3]
     return uv * [K[0, 0], K[1, 1]] + [K[0, 2], K[1, 2]]
+
+
+def to_pixel_index(uv):
+    """Image-plane coordinates -> the index coordinates PIL draws in (pixel centres at integers)."""
+    return np.asarray(uv) - 0.5
 
 
 def box_corners(e: dict) -> np.ndarray:
@@ -47,11 +53,11 @@ def overlay(rgb: np.ndarray, items: list[dict], K: np.ndarray, models_info: dict
         e = models_info.get(str(it["obj_id"]))
         if e is None or it["t"][2] <= 0:
             continue
-        c = project(box_corners(e), it["R"], it["t"], K)
+        c = to_pixel_index(project(box_corners(e), it["R"], it["t"], K))
         for a, b in BOX_EDGES:
             d.line([tuple(c[a]), tuple(c[b])], fill=col, width=1)
         L = 0.35 * float(e["diameter"])
-        ax = project(np.array([[0, 0, 0], [L, 0, 0], [0, L, 0], [0, 0, L]], float), it["R"], it["t"], K)
+        ax = to_pixel_index(project(np.array([[0, 0, 0], [L, 0, 0], [0, L, 0], [0, 0, L]], float), it["R"], it["t"], K))
         for k, ac in enumerate(((255, 0, 0), (0, 255, 0), (0, 90, 255))):
             d.line([tuple(ax[0]), tuple(ax[k + 1])], fill=ac, width=2)
         d.text((float(ax[0][0]) + 3, float(ax[0][1]) + 3), it["label"], fill=(255, 255, 255))
