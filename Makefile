@@ -8,7 +8,7 @@ $(BIN)/strawberry-synth: pyproject.toml
 	$(BIN)/pip install -q --upgrade pip
 	# torch first, pinned: anything else asking for torch would pull a multi-GB CUDA build.
 	$(BIN)/pip install -q torch==2.13.0
-	$(BIN)/pip install -q -e '.[train,dev,dask]'
+	$(BIN)/pip install -q -e '.[render,train,dev,dask]'
 	touch $@
 
 venv: $(BIN)/strawberry-synth

@@ -8,6 +8,19 @@ from pathlib import Path
 
 from bop.errors import UserError
 
+RENDER_MODULES = {"bpy": "bpy", "OpenEXR": "OpenEXR", "yaml": "pyyaml", "pydantic": "pydantic", "tqdm": "tqdm"}
+
+
+def require_render(cmd: str, modules=tuple(RENDER_MODULES)) -> None:
+    """Generation needs the `render` extra; say so by name (before anything is written) when it is missing."""
+    import importlib.util
+
+    missing = [RENDER_MODULES[m] for m in modules if importlib.util.find_spec(m) is None]
+    if missing:
+        raise UserError(f"{cmd} needs Blender's bpy module and the render extra ({', '.join(missing)} not "
+                        "installed): pip install 'strawberry-synth[render]' (Python 3.11; the BOP tools "
+                        "validate, visualize, stats, report, export-coco and merge work without it)")
+
 
 def _cmd_export_models(a):
     from models.export import export_models
@@ -21,6 +34,7 @@ def _cmd_export_models(a):
 
 
 def _cmd_preview(a):
+    require_render("preview-assets")
     from .preview import render_preview
 
     w, h = _parse_resolution(a.resolution)
@@ -29,11 +43,18 @@ def _cmd_preview(a):
 
 
 def _cmd_validate(a):
+    from bop.junit import detect_ci
     from bop.validate import ValidateOptions, validate_dataset
 
     opts = ValidateOptions(split=a.split, scenes=a.scenes, delta=a.delta, min_iou=a.min_iou,
-                           max_depth_err_mm=a.max_depth_error, models_sub=a.models, max_images=a.max_images)
-    ok = validate_dataset(Path(a.dataset), opts, report=Path(a.report) if a.report else None)
+                           max_depth_err_mm=a.max_depth_error, models_sub=a.models, max_images=a.max_images,
+                           sample=a.sample, seed=a.seed)
+    for flag, val in (("--junit", a.junit), ("--report", a.report)):
+        if val and Path(val).is_dir():
+            raise UserError(f"{flag} {val}: is a folder; give the file to write")
+    ci = detect_ci() if a.ci == "auto" else (None if a.ci == "none" else a.ci)
+    ok = validate_dataset(Path(a.dataset), opts, report=Path(a.report) if a.report else None,
+                          workers=a.workers, junit=Path(a.junit) if a.junit else None, ci=ci)
     return 0 if ok else 1
 
 
@@ -59,6 +80,7 @@ def _cmd_export_coco(a):
 
 
 def _cmd_generate(a):
+    require_render("generate")
     from .pipeline import generate_from_args
 
     return generate_from_args(a)
@@ -72,6 +94,7 @@ def _cmd_merge(a):
 
 
 def _cmd_build_addon(a):
+    require_render("build-addon", ("bpy",))
     from .build_addon import build_addon
 
     build_addon(Path(a.out))
@@ -157,6 +180,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--models", default="models", help="models folder inside the dataset")
     p.add_argument("--max-images", type=int, default=0, help="check at most this many images per scene")
     p.add_argument("--report", help="write a JSON report here")
+    p.add_argument("--junit", help="write a JUnit XML report here (one test case per check and scene)")
+    p.add_argument("--workers", type=int, default=1, help="processes (the report is the same for any number)")
+    p.add_argument("--sample", type=float, default=1.0,
+                   help="check a seeded fraction (0, 1] of each scene's images (reported as a sample)")
+    p.add_argument("--seed", type=int, default=0, help="seed of --sample")
+    p.add_argument("--ci", choices=("auto", "github", "gitlab", "none"), default="auto",
+                   help="annotations for that CI system (auto: GITHUB_ACTIONS / GITLAB_CI from the environment)")
+    p.epilog = "exit codes: 0 all checks passed, 1 some check failed, 2 bad input (no dataset, bad flag)"
     p.set_defaults(fn=_cmd_validate)
 
     p = sub.add_parser("visualize", help="overlays of masks, axes and ids, and a contact sheet")
