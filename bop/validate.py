@@ -7,6 +7,7 @@ refer to it. The dataset is read one image at a time; only the models are cached
 from __future__ import annotations
 
 import json
+import os
 import re
 import time
 from dataclasses import dataclass, field
@@ -16,6 +17,7 @@ import numpy as np
 
 from . import io as bop_io
 from .annotate import visible_mask
+from .errors import UserError
 from .io import BopFormatError, K_from_cam, find_image, mask_path, pose_from_gt, read_image, read_json
 from .raster import Silhouette, depth_to_dist
 
@@ -60,6 +62,8 @@ class ValidateOptions:
     symmetry_tol_frac: float = 0.01
     models_sub: str = "models"
     max_images: int = 0
+    sample: float = 1.0  # check a seeded fraction of each scene's images (at least one per scene)
+    seed: int = 0  # seed of that sample
 
 
 @dataclass
@@ -83,6 +87,13 @@ class CheckResult:
     def passed(self) -> bool:
         return self.failed == 0
 
+    def merge(self, other: CheckResult) -> None:
+        """Append another part's results (in order: the same as if they had been found here)."""
+        self.checked += other.checked
+        self.failed += other.failed
+        self.examples.extend(other.examples[: max(0, 10 - len(self.examples))])
+        self.values.extend(other.values)
+
 
 class Report:
     def __init__(self):
@@ -97,6 +108,10 @@ class Report:
 
     def failed_checks(self) -> list[str]:
         return [n for n, r in self.results.items() if not r.passed]
+
+    def merge(self, other: Report) -> None:
+        for n, r in self.results.items():
+            r.merge(other.results[n])
 
     def to_dict(self, extra: dict | None = None) -> dict:
         d = {"passed": self.passed, "checks": {}}
@@ -243,46 +258,95 @@ def _images_of(scene_dir: Path, sub: str) -> set[str]:
 _MASK_RE = re.compile(r"^(\d{6})_(\d{6})\.png$")
 
 
+@dataclass
+class Validation:
+    """The outcome of one run: the whole dataset's report and one report per scene (plus the dataset-level
+    checks: camera.json, models, the split listing under the key ``DATASET``)."""
+
+    root: Path
+    opts: ValidateOptions
+    report: Report
+    parts: dict[str, Report]
+    scenes: int
+    images: int
+    images_total: int
+    instances: int
+    seconds: float
+
+    @property
+    def passed(self) -> bool:
+        return self.report.passed
+
+    @property
+    def sampled(self) -> bool:
+        return self.opts.sample < 1.0
+
+    def summary_line(self) -> str:
+        verdict = "PASSED" if self.passed else f"FAILED ({', '.join(self.report.failed_checks())})"
+        imgs = f"{self.images} images"
+        if self.sampled:
+            imgs = (f"{self.images} of {self.images_total} images (a seeded sample: --sample {self.opts.sample:g} "
+                    f"--seed {self.opts.seed})")
+        return (f"validate: {verdict}: {self.scenes} scenes, {imgs}, {self.instances} instances in "
+                f"{self.seconds:.1f} s ({self.seconds / max(self.instances, 1):.3f} s per instance)")
+
+    def to_dict(self) -> dict:
+        extra = {"dataset": str(self.root), "split": self.opts.split, "scenes": self.scenes, "images": self.images,
+                 "instances": self.instances, "seconds": self.seconds, "options": dict(self.opts.__dict__)}
+        if self.sampled:
+            extra["sample"] = {"fraction": self.opts.sample, "seed": self.opts.seed, "images_checked": self.images,
+                               "images_total": self.images_total}
+        extra["per_scene"] = {
+            part: {n: {"passed": r.passed, "checked": r.checked, "failed": r.failed,
+                       **({"first": r.examples[0]} if r.examples else {})}
+                   for n, r in rep.results.items() if r.checked}
+            for part, rep in self.parts.items()}
+        return self.report.to_dict(extra)
+
+
+DATASET_PART = "DATASET"
+
+
+def sample_ids(ids: list[int], fraction: float, seed: int, scene_id: int) -> list[int]:
+    """A seeded sample of a scene's image ids: ceil(fraction * n), at least one, the same for any worker count
+    (its generator is derived from (seed, scene id) alone)."""
+    if fraction >= 1.0 or not ids:
+        return list(ids)
+    k = max(1, int(np.ceil(fraction * len(ids))))
+    rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(scene_id)]))
+    return sorted(int(i) for i in rng.choice(np.asarray(ids), size=k, replace=False))
+
+
 def validate_dataset(root: Path, opts: ValidateOptions | None = None, report: Path | None = None,
-                     log=print) -> bool:
-    opts = opts or ValidateOptions()
-    root = Path(root)
-    if not root.is_dir():
-        raise BopFormatError(f"{root}: dataset folder does not exist")
-    rep = Report()
-    t0 = time.perf_counter()
-    cam_path = root / "camera.json"
-    cam_global = None
-    if not cam_path.is_file():
-        rep["structure.files"].fail(f"{cam_path}: missing")
-    else:
-        try:
-            cam_global = read_json(cam_path)
-            need = ("cx", "cy", "fx", "fy", "width", "height", "depth_scale")
-            bad = [k for k in need if not isinstance(cam_global.get(k), (int, float))]
-            if bad:
-                rep["schema.camera"].fail(f"{cam_path}: missing or non-numeric {bad}")
-            else:
-                rep["schema.camera"].ok()
-        except BopFormatError as e:
-            rep["schema.camera"].fail(str(e))
-    info = check_models(root, rep, opts, log)
-    models = _Models(root, opts.models_sub)
-    n_inst = n_img = 0
-    try:
-        scenes = bop_io.scene_dirs(root, opts.split)
-    except BopFormatError as e:
-        rep["structure.files"].fail(str(e))
-        scenes = []
-    if opts.scenes:
-        want = set(opts.scenes)
-        scenes = [s for s in scenes if int(s.name) in want]
-    for sd in scenes:
-        ni, nn = _validate_scene(sd, rep, opts, info, models, cam_global)
-        n_img += ni
-        n_inst += nn
-    elapsed = time.perf_counter() - t0
-    for name, r in rep.results.items():
+                     log=print, workers: int = 1, junit: Path | None = None, ci: str | None = None) -> bool:
+    """Validate, print one line per check and a summary; write the JSON report (``report``) and a JUnit XML
+    file (``junit``); with ``ci`` ("github" or "gitlab") also print that CI system's annotations."""
+    res = run_validation(root, opts, workers=workers)
+    for line in summary_lines(res):
+        log(line)
+    if ci:
+        from .junit import ci_annotations
+
+        for line in ci_annotations(res, ci):
+            log(line)
+        summary = os.environ.get("GITHUB_STEP_SUMMARY") if ci == "github" else None
+        if summary:
+            from .junit import github_step_summary
+
+            with open(summary, "a", encoding="utf-8") as f:
+                f.write(github_step_summary(res))
+    if report:
+        bop_io.atomic_write_bytes(Path(report), (json.dumps(res.to_dict(), indent=2) + "\n").encode())
+    if junit:
+        from .junit import write_junit
+
+        write_junit(res, Path(junit))
+    return res.passed
+
+
+def summary_lines(res: Validation) -> list[str]:
+    out = []
+    for name, r in res.report.results.items():
         if r.checked == 0:
             continue
         status = "PASS" if r.passed else "FAIL"
@@ -293,19 +357,135 @@ def validate_dataset(root: Path, opts: ValidateOptions | None = None, report: Pa
         line = f"{status} {name:26s} {r.checked - r.failed}/{r.checked} ok{extra}"
         if not r.passed:
             line += f"; first: {r.examples[0]}"
-        log(line)
-    verdict = "PASSED" if rep.passed else f"FAILED ({', '.join(rep.failed_checks())})"
-    log(f"validate: {verdict}: {len(scenes)} scenes, {n_img} images, {n_inst} instances in {elapsed:.1f} s "
-        f"({elapsed / max(n_inst, 1):.3f} s per instance)")
-    if report:
-        extra = {"dataset": str(root), "split": opts.split, "scenes": len(scenes), "images": n_img,
-                 "instances": n_inst, "seconds": elapsed, "options": opts.__dict__}
-        bop_io.atomic_write_bytes(Path(report), (json.dumps(rep.to_dict(extra), indent=2) + "\n").encode())
-    return rep.passed
+        out.append(line)
+    out.append(res.summary_line())
+    return out
 
 
-def _validate_scene(sd: Path, rep: Report, opts: ValidateOptions, info: dict, models: _Models,
-                    cam_global: dict | None) -> tuple[int, int]:
+def _check_camera(root: Path, rep: Report) -> dict | None:
+    cam_path = root / "camera.json"
+    if not cam_path.is_file():
+        rep["structure.files"].fail(f"{cam_path}: missing")
+        return None
+    try:
+        cam_global = read_json(cam_path)
+    except BopFormatError as e:
+        rep["schema.camera"].fail(str(e))
+        return None
+    need = ("cx", "cy", "fx", "fy", "width", "height", "depth_scale")
+    bad = [k for k in need if not isinstance(cam_global.get(k), (int, float))]
+    if bad:
+        rep["schema.camera"].fail(f"{cam_path}: missing or non-numeric {bad}")
+    else:
+        rep["schema.camera"].ok()
+    return cam_global
+
+
+def _models_info(root: Path, opts: ValidateOptions) -> dict:
+    """models_info.json as check_models reads it ({} when missing or unreadable; check_models reports why)."""
+    p = root / opts.models_sub / "models_info.json"
+    try:
+        return read_json(p) if p.is_file() else {}
+    except BopFormatError:
+        return {}
+
+
+def _models_task(root: Path, opts: ValidateOptions) -> Report:
+    rep = Report()
+    check_models(root, rep, opts)
+    return rep
+
+
+# One context per worker process (set by the pool's initializer): the options and the model cache, so each
+# process loads each PLY once. Only worker processes write it.
+_WORKER: dict = {}
+
+
+def _worker_init(root: str, opts: ValidateOptions, info: dict, cam_global: dict | None) -> None:
+    _WORKER.update(opts=opts, info=info, cam=cam_global, models=_Models(Path(root), opts.models_sub))
+
+
+def _images_task(sd: str, ids: list[int]) -> tuple[Report, int]:
+    w = _WORKER
+    rep = Report()
+    files = _read_scene_files(Path(sd), Report())  # read (and reported) once by the parent already
+    return rep, _validate_images(Path(sd), ids, files, rep, w["opts"], w["info"], w["models"], w["cam"])
+
+
+def run_validation(root: Path, opts: ValidateOptions | None = None, workers: int = 1) -> Validation:
+    """Check the dataset; ``workers`` > 1 spreads the models check and chunks of images over that many
+    processes. Parts are merged in dataset order, so the report is the same for any number of workers."""
+    opts = opts or ValidateOptions()
+    root = Path(root)
+    if not root.is_dir():
+        raise BopFormatError(f"{root}: dataset folder does not exist")
+    if not (0.0 < opts.sample <= 1.0):
+        raise UserError(f"--sample must be a fraction in (0, 1], got {opts.sample}")
+    if workers < 1:
+        raise UserError(f"--workers must be at least 1, got {workers}")
+    t0 = time.perf_counter()
+    ds_rep = Report()
+    cam_global = _check_camera(root, ds_rep)
+    info = _models_info(root, opts)
+    try:
+        scenes = bop_io.scene_dirs(root, opts.split)
+    except BopFormatError as e:
+        scenes_err, scenes = str(e), []
+    else:
+        scenes_err = None
+    if opts.scenes:
+        want = set(opts.scenes)
+        scenes = [s for s in scenes if int(s.name) in want]
+    # scene-level checks here (cheap: JSON and folder listings), images in chunks
+    plans = []
+    n_total = 0
+    for sd in scenes:
+        srep = Report()
+        files = _read_scene_files(sd, srep)
+        ids = _scene_checks(sd, srep, opts, files)
+        n_total += len(ids)
+        ids = sample_ids(ids, opts.sample, opts.seed, int(sd.name))
+        plans.append((sd, srep, files, ids))
+    if workers == 1:
+        models_rep = _models_task(root, opts)
+        models = _Models(root, opts.models_sub)
+        image_parts = []
+        for sd, _, files, ids in plans:
+            r = Report()
+            image_parts.append([(r, _validate_images(sd, ids, files, r, opts, info, models, cam_global))])
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        chunk = 8
+        ctx = multiprocessing.get_context("spawn")  # no fork of a threaded parent; the same on every OS
+        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
+                                 initargs=(str(root), opts, info, cam_global)) as ex:
+            fut_models = ex.submit(_models_task, root, opts)
+            futs = [[ex.submit(_images_task, str(sd), ids[i:i + chunk]) for i in range(0, len(ids), chunk)]
+                    for sd, _, _, ids in plans]
+            models_rep = fut_models.result()
+            image_parts = [[f.result() for f in fs] for fs in futs]
+    # dataset order: camera, models, the split listing, then each scene (its files, then its images)
+    ds_rep.merge(models_rep)
+    if scenes_err:
+        ds_rep["structure.files"].fail(scenes_err)
+    parts = {DATASET_PART: ds_rep}
+    total = Report()
+    total.merge(ds_rep)
+    n_img = n_inst = 0
+    for (sd, srep, _, ids), chunks in zip(plans, image_parts, strict=True):
+        for r, n in chunks:
+            srep.merge(r)
+            n_inst += n
+        n_img += len(ids)
+        parts[sd.name] = srep
+        total.merge(srep)
+    return Validation(root=root, opts=opts, report=total, parts=parts, scenes=len(scenes), images=n_img,
+                      images_total=n_total, instances=n_inst, seconds=time.perf_counter() - t0)
+
+
+def _read_scene_files(sd: Path, rep: Report) -> dict:
     files = {}
     for fname in ("scene_gt.json", "scene_gt_info.json", "scene_camera.json"):
         p = sd / fname
@@ -317,11 +497,15 @@ def _validate_scene(sd: Path, rep: Report, opts: ValidateOptions, info: dict, mo
             rep["structure.files"].ok()
         except BopFormatError as e:
             rep["structure.files"].fail(str(e))
+    return files
+
+
+def _scene_checks(sd: Path, rep: Report, opts: ValidateOptions, files: dict) -> list[int]:
+    """Image ids and mask names of one scene; returns the ids of the images to check."""
     gt_all = files.get("scene_gt.json")
-    info_all = files.get("scene_gt_info.json")
     cam_all = files.get("scene_camera.json")
     if gt_all is None or cam_all is None:
-        return 0, 0
+        return []
     keysets = {k: set(v) for k, v in files.items()}
     if len({frozenset(s) for s in keysets.values()}) > 1:
         rep["schema.image_ids"].fail(f"{sd}: image ids differ between "
@@ -357,10 +541,26 @@ def _validate_scene(sd: Path, rep: Report, opts: ValidateOptions, info: dict, mo
             rep["structure.mask_names"].fail(f"{sd / kind}: {len(missing)} missing mask(s), e.g. {missing[:3]}")
         if not stray and not missing:
             rep["structure.mask_names"].ok(len(exp))
+    return ids
+
+
+def _validate_images(sd: Path, ids: list[int], files: dict, rep: Report, opts: ValidateOptions, info: dict,
+                     models: _Models, cam_global: dict | None) -> int:
+    gt_all, info_all, cam_all = (files.get(k) for k in ("scene_gt.json", "scene_gt_info.json", "scene_camera.json"))
+    if gt_all is None or cam_all is None:
+        return 0
     n_inst = 0
     for im in ids:
         n_inst += _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, cam_global)
-    return len(ids), n_inst
+    return n_inst
+
+
+def _validate_scene(sd: Path, rep: Report, opts: ValidateOptions, info: dict, models: _Models,
+                    cam_global: dict | None) -> tuple[int, int]:
+    """One scene in this process (scene-level checks, then its images)."""
+    files = _read_scene_files(sd, rep)
+    ids = _scene_checks(sd, rep, opts, files)
+    return len(ids), _validate_images(sd, ids, files, rep, opts, info, models, cam_global)
 
 
 def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, cam_global) -> int:

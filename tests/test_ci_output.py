@@ -1,0 +1,197 @@
+"""`validate` as a CI tool: JUnit XML against the schema CI systems read, GitHub/GitLab annotations, exit
+codes, --workers (the same report for any number) and --sample (seeded, reported as a sample)."""
+
+import json
+import math
+import os
+import shutil
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import numpy as np
+import pytest
+from bop_fixture import make_dataset
+
+from bop.validate import CHECKS, ValidateOptions, run_validation, sample_ids, validate_dataset
+
+ROOT = Path(__file__).resolve().parents[1]
+XSD = ROOT / "tests" / "data" / "junit.xsd"
+FIXTURE = ROOT / "tests" / "fixtures" / "blenderproc_primitives"
+
+
+def cli(*args, env=None, cwd=None):
+    e = dict(os.environ)
+    for k in ("GITHUB_ACTIONS", "GITLAB_CI", "GITHUB_STEP_SUMMARY"):
+        e.pop(k, None)
+    e["PYTHONPATH"] = str(ROOT) + os.pathsep + e.get("PYTHONPATH", "")
+    e.update(env or {})
+    return subprocess.run([sys.executable, "-m", "generator", "validate", *map(str, args)], capture_output=True,
+                          text=True, env=e, cwd=cwd or ROOT, stdin=subprocess.DEVNULL)
+
+
+@pytest.fixture(scope="module")
+def clean(tmp_path_factory):
+    return make_dataset(tmp_path_factory.mktemp("bop") / "ds")
+
+
+@pytest.fixture(scope="module")
+def multi(tmp_path_factory):
+    """The BlenderProc fixture with its scene copied to three scenes (12 images), one shifted pose in scene 1."""
+    root = tmp_path_factory.mktemp("multi") / "ds"
+    shutil.copytree(FIXTURE, root)
+    sd = root / "train_pbr" / "000000"
+    for s in (1, 2):
+        shutil.copytree(sd, root / "train_pbr" / f"{s:06d}")
+    p = root / "train_pbr" / "000001" / "scene_gt.json"
+    gt = json.loads(p.read_text())
+    gt["2"][1]["cam_t_m2c"][0] += 25.0
+    p.write_text(json.dumps(gt))
+    return root
+
+
+def _xsd():
+    xmlschema = pytest.importorskip("xmlschema")
+    return xmlschema.XMLSchema(XSD)
+
+
+def _strip_time(d):
+    d = json.loads(json.dumps(d))
+    d.pop("seconds")
+    return d
+
+
+def test_junit_is_valid_and_has_one_case_per_check_and_scene(multi, tmp_path):
+    junit = tmp_path / "junit.xml"
+    r = cli(multi, "--junit", junit, "--report", tmp_path / "r.json")
+    assert r.returncode == 1, r.stderr  # the fixture fails three geometry checks today, scene 1 a shifted pose
+    schema = _xsd()
+    schema.validate(junit)  # raises with the reason when invalid
+    rep = json.loads((tmp_path / "r.json").read_text())
+    tree = ET.parse(junit).getroot()
+    suites = tree.findall("testsuite")
+    assert [s.get("name") for s in suites] == ["ds/dataset", "ds/train_pbr/000000", "ds/train_pbr/000001",
+                                               "ds/train_pbr/000002"]
+    # every check that ran in a scene is one test case of that scene's suite, with the scene as its name
+    for s in suites[1:]:
+        scene = s.get("name").split("/")[-1]
+        want = {n for n, c in rep["per_scene"][scene].items() if c["checked"]}
+        cases = s.findall("testcase")
+        assert {c.get("classname") for c in cases} == want
+        assert len(cases) == len(want)
+        assert all(c.get("name") == f"train_pbr/{scene}" for c in cases)
+        assert int(s.get("tests")) == len(cases)
+        assert int(s.get("failures")) == sum(not rep["per_scene"][scene][n]["passed"] for n in want)
+    # the shifted pose fails geometry.mask_iou in scene 1: the failure message is its first offending instance
+    s1 = suites[2]
+    f = s1.find("testcase[@classname='geometry.mask_iou']/failure")
+    assert f is not None and f.get("type") == "geometry.mask_iou"
+    assert f.get("message") == rep["per_scene"]["000001"]["geometry.mask_iou"]["first"]
+    assert "000001/000002_000001" in f.text
+    # checks with nothing to check anywhere are skipped cases at dataset level
+    ran = {n for p in rep["per_scene"].values() for n in p}
+    skipped = {c.get("classname") for c in suites[0].findall("testcase") if c.find("skipped") is not None}
+    assert skipped == set(CHECKS) - ran
+    assert int(tree.get("tests")) == sum(int(s.get("tests")) for s in suites)
+    assert int(tree.get("failures")) == sum(int(s.get("failures")) for s in suites)
+
+
+def test_the_schema_rejects_broken_junit(tmp_path):
+    schema = _xsd()
+    bad = tmp_path / "bad.xml"
+    bad.write_text('<testsuites><testsuite name="x" tests="one" failures="0" errors="0">'
+                   "<testcase/></testsuite></testsuites>")
+    assert not schema.is_valid(bad)
+
+
+def test_exit_codes(clean, tmp_path):
+    assert cli(clean).returncode == 0
+    r = cli(tmp_path / "nothing_here")
+    assert r.returncode == 2 and "does not exist" in r.stderr and "Traceback" not in r.stderr
+    r = cli(clean, "--sample", "1.5")
+    assert r.returncode == 2 and "--sample" in r.stderr and "Traceback" not in r.stderr
+    r = cli(clean, "--workers", "0")
+    assert r.returncode == 2 and "--workers" in r.stderr
+    r = cli(clean, "--junit", tmp_path)
+    assert r.returncode == 2 and "--junit" in r.stderr
+    broken = tmp_path / "broken"
+    shutil.copytree(clean, broken)
+    (broken / "train_pbr" / "000000" / "scene_gt_info.json").unlink()
+    assert cli(broken).returncode == 1
+
+
+def test_github_annotations(multi, tmp_path):
+    ws = multi.parent
+    summary = tmp_path / "summary.md"
+    r = cli(multi, env={"GITHUB_ACTIONS": "true", "GITHUB_WORKSPACE": str(ws), "GITHUB_STEP_SUMMARY": str(summary)})
+    assert r.returncode == 1
+    ann = [ln for ln in r.stdout.splitlines() if ln.startswith("::error ")]
+    assert ann, r.stdout
+    rep = run_validation(multi)
+    n_fail = sum(1 for p in rep.parts.values() for c in p.results.values() if c.failed)
+    assert len(ann) == n_fail
+    for ln in ann:
+        props, msg = ln[len("::error "):].split("::", 1)
+        kv = dict(x.split("=", 1) for x in props.split(","))
+        assert not Path(kv["file"]).is_absolute()
+        assert (ws / kv["file"]).is_file(), kv["file"]  # a file of the dataset, relative to the workspace
+        assert "%3A" in kv["title"] and ":" not in kv["title"]  # property values escaped as GitHub wants
+    shifted = [ln for ln in ann if "title=geometry.mask_iou (train_pbr/000001)" in ln]
+    assert len(shifted) == 1 and "file=ds/train_pbr/000001/mask/" in shifted[0]
+    assert "| `geometry.mask_iou`" in summary.read_text()
+    # outside CI: no workflow commands
+    assert "::error" not in cli(multi).stdout
+
+
+def test_gitlab_section(multi):
+    r = cli(multi, env={"GITLAB_CI": "true"})
+    assert r.returncode == 1
+    assert "section_start:" in r.stdout and "section_end:" in r.stdout
+    assert "geometry.mask_iou (train_pbr/000001" in r.stdout
+
+
+def test_workers_give_the_same_report(multi, tmp_path):
+    opts = ValidateOptions()
+    one = run_validation(multi, opts, workers=1)
+    two = run_validation(multi, opts, workers=2)
+    assert one.report.results["geometry.mask_iou"].failed > 0
+    assert _strip_time(one.to_dict()) == _strip_time(two.to_dict())
+    assert one.images == 12 and one.instances == 60
+
+
+def test_sample_is_seeded_and_reported(multi, tmp_path):
+    ids = list(range(40))
+    a, b = sample_ids(ids, 0.25, 3, 7), sample_ids(ids, 0.25, 3, 7)
+    assert a == b and len(a) == 10 and len(set(a)) == 10 and set(a) <= set(ids)
+    assert sample_ids(ids, 0.25, 4, 7) != a and sample_ids(ids, 0.25, 3, 8) != a
+    assert sample_ids(ids, 1.0, 3, 7) == ids and len(sample_ids([5], 0.01, 0, 0)) == 1
+
+    junit, rp = tmp_path / "j.xml", tmp_path / "r.json"
+    r = cli(multi, "--sample", "0.5", "--seed", "11", "--junit", junit, "--report", rp, "--workers", "2")
+    assert r.returncode in (0, 1), r.stderr
+    rep = json.loads(rp.read_text())
+    assert rep["sample"] == {"fraction": 0.5, "seed": 11, "images_checked": 6, "images_total": 12}
+    assert rep["images"] == 6 and rep["options"]["sample"] == 0.5
+    assert "6 of 12 images (a seeded sample: --sample 0.5 --seed 11)" in r.stdout
+    root = ET.parse(junit).getroot()
+    assert "sample 0.5" in root.get("name")
+    props = {p.get("name"): p.get("value") for p in root.iter("property")}
+    assert props["sample"] == "0.5" and props["images"] == "6" and props["images_total"] == "12"
+    # the same sample again (one worker): the same report
+    rp2 = tmp_path / "r2.json"
+    cli(multi, "--sample", "0.5", "--seed", "11", "--report", rp2)
+    assert _strip_time(json.loads(rp2.read_text())) == _strip_time(rep)
+    # which images: ceil(0.5 * 4) per scene, chosen from (seed, scene id)
+    gt_ids = sorted(int(k) for k in json.loads((multi / "train_pbr/000000/scene_gt.json").read_text()))
+    assert math.ceil(0.5 * len(gt_ids)) == 2
+    assert np.all([len(sample_ids(gt_ids, 0.5, 11, s)) == 2 for s in range(3)])
+
+
+def test_validate_dataset_api_writes_junit(clean, tmp_path):
+    junit = tmp_path / "j.xml"
+    lines = []
+    assert validate_dataset(clean, junit=junit, log=lines.append)
+    _xsd().validate(junit)
+    assert ET.parse(junit).getroot().get("failures") == "0"
+    assert lines[-1].startswith("validate: PASSED")
