@@ -72,6 +72,39 @@ def _cmd_stats(a):
     print(summary)
 
 
+def _cmd_report(a):
+    import json
+    import tempfile
+
+    from bop.report import build_report
+    from bop.validate import ValidateOptions, run_validation
+
+    from .merge import MANIFEST
+    from .stats import dataset_stats
+
+    root = Path(a.dataset)
+    if not root.is_dir():
+        raise UserError(f"{root}: dataset folder does not exist")
+    val = None
+    if not a.no_validate:
+        val = run_validation(root, ValidateOptions(split=a.split, sample=a.sample, seed=a.seed), workers=a.workers)
+    config_text = None
+    man = root / MANIFEST
+    if man.is_file():
+        try:
+            config_text = json.dumps(json.loads(man.read_text()).get("config"), indent=2)
+        except (ValueError, AttributeError) as e:
+            config_text = f"{man}: unreadable ({e})"
+    with tempfile.TemporaryDirectory() as tmp:
+        summary = dataset_stats(root, Path(tmp), split=a.split)
+        index = build_report(root, Path(a.out), split=a.split, validation=val, max_overlays=a.max,
+                             plots=[("Statistics", Path(tmp) / "stats.png")], texts=[("Summary", summary)],
+                             config_text=config_text)
+    if val is not None:
+        print(val.summary_line())
+    print(f"wrote {index}")
+
+
 def _cmd_export_coco(a):
     from bop.coco import export_coco
 
@@ -202,6 +235,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True)
     p.add_argument("--split", default="train_pbr")
     p.set_defaults(fn=_cmd_stats)
+
+    p = sub.add_parser("report", help="one self-contained HTML page: validation, stats, overlays, scenes, config")
+    p.add_argument("dataset")
+    p.add_argument("--out", required=True, help="folder for index.html")
+    p.add_argument("--split", default="train_pbr")
+    p.add_argument("--max", type=int, default=12, help="overlays of at most this many images")
+    p.add_argument("--no-validate", action="store_true", help="leave the validation summary out")
+    p.add_argument("--workers", type=int, default=1, help="validation processes")
+    p.add_argument("--sample", type=float, default=1.0, help="validate a seeded fraction of the images")
+    p.add_argument("--seed", type=int, default=0, help="seed of --sample")
+    p.set_defaults(fn=_cmd_report)
 
     p = sub.add_parser("export-coco", help="COCO instances (RLE masks) from a BOP split")
     p.add_argument("dataset")
