@@ -58,6 +58,44 @@ def _cmd_validate(a):
     return 0 if ok else 1
 
 
+def dataset_targets(files) -> dict:
+    """{(dataset root, split): changed scene ids, or None for all} for files inside BOP datasets (the nearest
+    folder above a file that holds camera.json is its dataset); files elsewhere are ignored."""
+    targets: dict = {}
+    for f in files:
+        p = Path(f).resolve()
+        root = next((d for d in p.parents if (d / "camera.json").is_file()), None)
+        if root is None:
+            continue
+        rel = p.relative_to(root).parts
+        if len(rel) >= 3 and rel[1].isdigit():  # SPLIT/SCENE/...
+            key = (root, rel[0])
+            if targets.get(key, set()) is not None:
+                targets.setdefault(key, set()).add(int(rel[1]))
+            continue
+        # camera.json, models/...: every split of the dataset, every scene
+        splits = sorted(d.name for d in root.iterdir() if d.is_dir() and any(
+            (s / "scene_gt.json").is_file() for s in d.iterdir() if s.is_dir() and s.name.isdigit()))
+        for sp in splits or ["train_pbr"]:
+            targets[(root, sp)] = None
+    return targets
+
+
+def _cmd_validate_files(a):
+    from bop.junit import detect_ci
+    from bop.validate import ValidateOptions, validate_dataset
+
+    targets = dataset_targets(a.files)
+    rc = 0
+    for (root, split), scenes in sorted(targets.items(), key=lambda kv: (str(kv[0][0]), kv[0][1])):
+        print(f"== {root} ({split}" + (f", scenes {sorted(scenes)}" if scenes else ", all scenes") + ")")
+        opts = ValidateOptions(split=split, scenes=sorted(scenes) if scenes else None, sample=a.sample, seed=a.seed)
+        rc = max(rc, 0 if validate_dataset(root, opts, workers=a.workers, ci=detect_ci()) else 1)
+    if not targets:
+        print("validate-files: none of the files is inside a BOP dataset (a folder with camera.json); nothing to do")
+    return rc
+
+
 def _cmd_visualize(a):
     from bop.visualize import visualize_dataset
 
@@ -222,6 +260,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="annotations for that CI system (auto: GITHUB_ACTIONS / GITLAB_CI from the environment)")
     p.epilog = "exit codes: 0 all checks passed, 1 some check failed, 2 bad input (no dataset, bad flag)"
     p.set_defaults(fn=_cmd_validate)
+
+    p = sub.add_parser("validate-files", help="validate the BOP datasets and scenes that files belong to "
+                                             "(the pre-commit hook)")
+    p.add_argument("files", nargs="*", help="changed files; each one's dataset is the nearest folder above it "
+                                            "with camera.json")
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--sample", type=float, default=1.0)
+    p.add_argument("--seed", type=int, default=0)
+    p.epilog = "exit codes: 0 all checks passed, 1 some check failed, 2 bad input"
+    p.set_defaults(fn=_cmd_validate_files)
 
     p = sub.add_parser("visualize", help="overlays of masks, axes and ids, and a contact sheet")
     p.add_argument("dataset")
