@@ -160,7 +160,8 @@ def _cmd_generate(a):
 def _cmd_merge(a):
     from .merge import merge
 
-    ok = merge(Path(a.out), [Path(p) for p in a.inputs], link=not a.copy, validate=not a.no_validate)
+    ok = merge(Path(a.out), [Path(p) for p in a.inputs], link=not a.copy,
+               validate=not a.no_validate and a.validate != "none", sample=1.0 if a.validate == "all" else a.sample)
     return 0 if ok else 1
 
 
@@ -235,6 +236,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("inputs", nargs="+", help="shard output folders")
     p.add_argument("--copy", action="store_true", help="copy files instead of hard-linking them")
     p.add_argument("--no-validate", action="store_true", help="skip validating the merged dataset")
+    p.add_argument("--validate", choices=("sample", "all", "none"), default="sample",
+                   help="validate a seeded sample of the merged images (default), all of them, or none")
+    p.add_argument("--sample", type=float, default=0.1, help="the sampled fraction with --validate sample")
     p.set_defaults(fn=_cmd_merge)
 
     p = sub.add_parser("build-addon", help="build the installable Blender extension zip (project bundled)")

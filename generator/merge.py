@@ -4,7 +4,7 @@ Scene ids are global (a scene is a pure function of config, seed and scene index
 numbering and the merge of any partition equals one unsharded run. Inputs are refused when they are not
 datasets of this generator, disagree on the config, camera.json or models, are incomplete (a scene still
 ``.partial``, or a requested scene missing), or overlap. The result is written next to OUT and renamed
-into place when complete, then validated.
+into place when complete, then validated (a seeded sample of the images by default, or all of them).
 """
 
 from __future__ import annotations
@@ -70,7 +70,8 @@ def _place(src: Path, dst: Path, link: bool) -> None:
     shutil.copy2(src, dst)
 
 
-def merge(out: Path, inputs: list[Path], link: bool = True, validate: bool = True, log=print) -> bool:
+def merge(out: Path, inputs: list[Path], link: bool = True, validate: bool = True, log=print,
+          sample: float = 0.1) -> bool:
     out = Path(out)
     if len(inputs) < 1:
         raise UserError("merge needs at least one input folder")
@@ -133,6 +134,7 @@ def merge(out: Path, inputs: list[Path], link: bool = True, validate: bool = Tru
     log(f"merge: {len(owner)} scenes from {len(infos)} inputs ({n_files} files) -> {out}")
     if not validate:
         return True
-    from bop.validate import validate_dataset
+    from bop.validate import ValidateOptions, validate_dataset
 
-    return validate_dataset(out, log=log)
+    # a seeded sample of each scene's images by default (sample=1.0: all of them)
+    return validate_dataset(out, ValidateOptions(split=split, sample=sample), log=log)

@@ -195,3 +195,31 @@ def test_validate_dataset_api_writes_junit(clean, tmp_path):
     _xsd().validate(junit)
     assert ET.parse(junit).getroot().get("failures") == "0"
     assert lines[-1].startswith("validate: PASSED")
+
+
+def _shard(root: Path, scene: int) -> Path:
+    """A shard as the generator leaves it: a BOP dataset, its manifest and the scenes it was asked for."""
+    make_dataset(root)
+    if scene:
+        (root / "train_pbr" / "000000").rename(root / "train_pbr" / f"{scene:06d}")
+    (root / "strawberry_synth.json").write_text(json.dumps({"config": {"dataset": {"split": "train_pbr"}},
+                                                            "config_digest": "d"}))
+    (root / "requested_scenes.json").write_text(json.dumps([scene]))
+    return root
+
+
+@pytest.mark.parametrize("mode", ["sample", "all"])
+def test_merge_validates_a_sample_by_default(tmp_path, mode):
+    a, b = _shard(tmp_path / "a", 0), _shard(tmp_path / "b", 1)
+    args = [sys.executable, "-m", "generator", "merge", str(tmp_path / "out"), str(a), str(b)]
+    if mode == "all":
+        args += ["--validate", "all"]
+    e = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    r = subprocess.run(args, capture_output=True, text=True, env=e, stdin=subprocess.DEVNULL)
+    assert r.returncode == 0, r.stderr
+    last = r.stdout.strip().splitlines()[-1]
+    assert last.startswith("validate: PASSED: 2 scenes")
+    if mode == "sample":  # 10 % of 2 images per scene, rounded up: one per scene
+        assert "2 of 4 images (a seeded sample: --sample 0.1 --seed 0)" in last
+    else:
+        assert " 4 images" in last and "sample" not in last
