@@ -402,6 +402,9 @@ _WORKER: dict = {}
 
 
 def _worker_init(root: str, opts: ValidateOptions, info: dict, cam_global: dict | None) -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it cancels the rest and returns
     _WORKER.update(opts=opts, info=info, cam=cam_global, models=_Models(Path(root), opts.models_sub))
 
 
@@ -459,13 +462,18 @@ def run_validation(root: Path, opts: ValidateOptions | None = None, workers: int
 
         chunk = 8
         ctx = multiprocessing.get_context("spawn")  # no fork of a threaded parent; the same on every OS
-        with ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
-                                 initargs=(str(root), opts, info, cam_global)) as ex:
+        ex = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
+                                 initargs=(str(root), opts, info, cam_global))
+        try:
             fut_models = ex.submit(_models_task, root, opts)
             futs = [[ex.submit(_images_task, str(sd), ids[i:i + chunk]) for i in range(0, len(ids), chunk)]
                     for sd, _, _, ids in plans]
             models_rep = fut_models.result()
             image_parts = [[f.result() for f in fs] for fs in futs]
+        except BaseException:  # Ctrl-C or a worker's error: drop the queued chunks, do not wait for them
+            ex.shutdown(wait=False, cancel_futures=True)
+            raise
+        ex.shutdown()
     # dataset order: camera, models, the split listing, then each scene (its files, then its images)
     ds_rep.merge(models_rep)
     if scenes_err:

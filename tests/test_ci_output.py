@@ -223,3 +223,51 @@ def test_merge_validates_a_sample_by_default(tmp_path, mode):
         assert "2 of 4 images (a seeded sample: --sample 0.1 --seed 0)" in last
     else:
         assert " 4 images" in last and "sample" not in last
+
+
+def test_ctrl_c_stops_a_parallel_run_within_seconds(tmp_path):
+    import signal
+    import time
+
+    root = tmp_path / "ds"
+    shutil.copytree(FIXTURE, root)
+    sd = root / "train_pbr" / "000000"
+    for s in range(1, 12):  # 48 images: well over the time to the signal
+        for f in sd.rglob("*"):
+            if f.is_file():
+                g = root / "train_pbr" / f"{s:06d}" / f.relative_to(sd)
+                g.parent.mkdir(parents=True, exist_ok=True)
+                os.link(f, g)
+    e = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    p = subprocess.Popen([sys.executable, "-m", "generator", "validate", str(root), "--workers", "2",
+                          "--report", str(tmp_path / "r.json")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, env=e, start_new_session=True, stdin=subprocess.DEVNULL)
+    time.sleep(6)
+    assert p.poll() is None, "finished before the signal: make the dataset larger"
+    t = time.perf_counter()
+    os.killpg(p.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole process group
+    out, err = p.communicate(timeout=60)
+    assert time.perf_counter() - t < 15
+    assert p.returncode == 130, err
+    assert "Traceback" not in err and "interrupted" in err
+    assert not (tmp_path / "r.json").exists()  # no report of a run that did not finish
+
+
+def test_validate_files_finds_datasets_and_scenes(clean, tmp_path):
+    from generator.cli import dataset_targets
+
+    root = tmp_path / "repo" / "ds"
+    shutil.copytree(clean, root)
+    shutil.copytree(root / "train_pbr" / "000000", root / "train_pbr" / "000004")
+    r = root.resolve()
+    t = dataset_targets([root / "train_pbr/000004/scene_gt.json", root / "train_pbr/000004/mask/000000_000000.png",
+                         root / "train_pbr/000000/depth/000001.png", tmp_path / "repo" / "README.md"])
+    assert t == {(r, "train_pbr"): {0, 4}}
+    assert dataset_targets([root / "models" / "models_info.json", root / "train_pbr/000004/scene_gt.json"]) == {
+        (r, "train_pbr"): None}  # a model changed: every scene
+    assert dataset_targets([tmp_path / "elsewhere.json"]) == {}
+    e = dict(os.environ, PYTHONPATH=str(ROOT))
+    r2 = subprocess.run([sys.executable, "-m", "generator", "validate-files", str(root / "train_pbr/000004/rgb/x.png"),
+                         str(tmp_path / "nothing.txt")], capture_output=True, text=True, env=e)
+    assert r2.returncode == 0, r2.stdout + r2.stderr
+    assert "scenes [4]" in r2.stdout and "validate: PASSED: 1 scenes" in r2.stdout
