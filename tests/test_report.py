@@ -38,7 +38,7 @@ def _browser_or_skip():
 @pytest.fixture(scope="module")
 def page(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("report")
-    ds = tmp / "ds"
+    ds = tmp / "blenderproc_primitives"
     shutil.copytree(FIXTURE, ds)
     # a second scene with a shifted pose (fails in the page) and a generator manifest with a config
     shutil.copytree(ds / "train_pbr" / "000000", ds / "train_pbr" / "000001")
@@ -50,12 +50,12 @@ def page(tmp_path_factory):
                                                           "config_digest": "abc"}))
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     out = tmp / "html"
-    r = subprocess.run([sys.executable, "-m", "generator", "report", str(ds), "--out", str(out), "--max", "6"],
-                       capture_output=True, text=True, env=env, stdin=subprocess.DEVNULL)
+    r = subprocess.run([sys.executable, "-m", "generator", "report", ds.name, "--out", str(out), "--max", "6"],
+                       capture_output=True, text=True, env=env, stdin=subprocess.DEVNULL, cwd=tmp)
     assert r.returncode == 0, r.stderr
     rep = tmp / "validate.json"
-    subprocess.run([sys.executable, "-m", "generator", "validate", str(ds), "--report", str(rep)],
-                   capture_output=True, env=env, stdin=subprocess.DEVNULL)
+    subprocess.run([sys.executable, "-m", "generator", "validate", ds.name, "--report", str(rep)],
+                   capture_output=True, env=env, stdin=subprocess.DEVNULL, cwd=tmp)
     return out / "index.html", json.loads(rep.read_text())
 
 
