@@ -6,8 +6,10 @@ environment against the full one.
 
 ``workers`` builds a 640x480 BOP dataset of full-resolution procedural strawberries with the project's own
 annotation code (validate_bench.build: one scene, replicated with hard links to --scenes scenes), then runs
-``strawberry-synth validate`` once per worker count in a fresh process and prints wall time, the speed-up
-over the first count and whether the JSON reports are identical (timings aside).
+``strawberry-synth validate`` once per worker count in a fresh process and prints wall time, CPU time (all
+processes), the speed-up over the first count and whether the JSON reports are identical (timings aside).
+On a machine shared with other jobs the wall-time speed-up is bounded by the idle cores; equal CPU times
+say the parallel run does no extra work.
 ``install`` creates two virtual environments from a copy of this checkout and prints their install time
 and size on disk: ``pip install .`` (base) and what ``make`` installs (torch==2.13.0, then
 ``.[render,train,dev,dask]``). pip's cache and wheelhouse on the machine are used as they are (say so when
@@ -33,15 +35,20 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 PACKAGES = ("bop", "generator", "models", "materials", "trainer", "blender_addon")
 
 
-def _validate(root: Path, workers: int, report: Path) -> float:
+def _validate(root: Path, workers: int, report: Path) -> tuple[float, float]:
+    """Wall seconds and CPU seconds (user + system of the process and its workers)."""
+    import resource
+
     env = dict(os.environ, PYTHONPATH=str(ROOT))
+    u0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
     r = subprocess.run([sys.executable, "-m", "generator", "validate", str(root), "--workers", str(workers),
                         "--report", str(report)], capture_output=True, text=True, env=env)
     dt = time.perf_counter() - t
+    u1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if r.returncode not in (0, 1):
         raise SystemExit(r.stderr)
-    return dt
+    return dt, (u1.ru_utime - u0.ru_utime) + (u1.ru_stime - u0.ru_stime)
 
 
 def bench_workers(a):
@@ -56,17 +63,17 @@ def bench_workers(a):
         print(f"built {n_img} images ({a.scenes} scenes x {a.images}, {a.instances} strawberries each, 640x480) "
               f"in {time.perf_counter() - t0:.1f} s; {os.cpu_count()} CPUs, load average "
               f"{os.getloadavg()[0]:.2f}")
-        print(f"{'workers':>7s} {'seconds':>8s} {'img/s':>7s} {'speed-up':>8s}  report")
+        print(f"{'workers':>7s} {'seconds':>8s} {'cpu s':>7s} {'img/s':>7s} {'speed-up':>8s}  report")
         base_t = base_rep = None
         for w in a.workers:
             rp = Path(tmp) / f"r{w}.json"
-            dt = _validate(root, w, rp)
+            dt, cpu = _validate(root, w, rp)
             rep = json.loads(rp.read_text())
             rep.pop("seconds")
             if base_t is None:
                 base_t, base_rep = dt, rep
             same = "identical" if rep == base_rep else "DIFFERENT"
-            print(f"{w:7d} {dt:8.1f} {n_img / dt:7.2f} {base_t / dt:8.2f}x  {same}"
+            print(f"{w:7d} {dt:8.1f} {cpu:7.1f} {n_img / dt:7.2f} {base_t / dt:8.2f}x  {same}"
                   + ("" if rep["passed"] else " (validation failed: " + ", ".join(
                       n for n, c in rep["checks"].items() if not c["passed"]) + ")"))
 
