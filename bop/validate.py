@@ -415,6 +415,17 @@ def _images_task(sd: str, ids: list[int]) -> tuple[Report, int]:
     return rep, _validate_images(Path(sd), ids, files, rep, w["opts"], w["info"], w["models"], w["cam"])
 
 
+def _terminate(ex) -> None:
+    """Stop a ProcessPoolExecutor's workers at once (their running chunks are dropped)."""
+    if hasattr(ex, "terminate_workers"):  # Python 3.14+
+        ex.terminate_workers()
+        return
+    procs = list((getattr(ex, "_processes", None) or {}).values())  # before shutdown() forgets them
+    for proc in procs:
+        proc.terminate()
+    ex.shutdown(wait=False, cancel_futures=True)
+
+
 def run_validation(root: Path, opts: ValidateOptions | None = None, workers: int = 1) -> Validation:
     """Check the dataset; ``workers`` > 1 spreads the models check and chunks of images over that many
     processes. Parts are merged in dataset order, so the report is the same for any number of workers."""
@@ -470,8 +481,8 @@ def run_validation(root: Path, opts: ValidateOptions | None = None, workers: int
                     for sd, _, _, ids in plans]
             models_rep = fut_models.result()
             image_parts = [[f.result() for f in fs] for fs in futs]
-        except BaseException:  # Ctrl-C or a worker's error: drop the queued chunks, do not wait for them
-            ex.shutdown(wait=False, cancel_futures=True)
+        except BaseException:  # Ctrl-C, a worker's error or a killed worker: stop the workers now
+            _terminate(ex)
             raise
         ex.shutdown()
     # dataset order: camera, models, the split listing, then each scene (its files, then its images)

@@ -232,7 +232,7 @@ def test_ctrl_c_stops_a_parallel_run_within_seconds(tmp_path):
     root = tmp_path / "ds"
     shutil.copytree(FIXTURE, root)
     sd = root / "train_pbr" / "000000"
-    for s in range(1, 12):  # 48 images: well over the time to the signal
+    for s in range(1, 40):  # 160 images: far longer than the time to the signal
         for f in sd.rglob("*"):
             if f.is_file():
                 g = root / "train_pbr" / f"{s:06d}" / f.relative_to(sd)
@@ -242,7 +242,7 @@ def test_ctrl_c_stops_a_parallel_run_within_seconds(tmp_path):
     p = subprocess.Popen([sys.executable, "-m", "generator", "validate", str(root), "--workers", "2",
                           "--report", str(tmp_path / "r.json")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True, env=e, start_new_session=True, stdin=subprocess.DEVNULL)
-    time.sleep(6)
+    time.sleep(5)
     assert p.poll() is None, "finished before the signal: make the dataset larger"
     t = time.perf_counter()
     os.killpg(p.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole process group

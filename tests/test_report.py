@@ -69,8 +69,9 @@ def test_page_is_self_contained(page):
     assert "<script" not in text
 
 
-def test_page_in_headless_chromium(page, tmp_path):
+def test_page_in_headless_chromium(page, tmp_path, monkeypatch):
     chromium, driver_path = _browser_or_skip()
+    monkeypatch.setenv("SE_OFFLINE", "true")  # Selenium Manager never downloads: Debian's driver and browser
     from selenium import webdriver
     from selenium.webdriver.chrome.service import Service
     from selenium.webdriver.common.by import By
