@@ -8,6 +8,19 @@ from pathlib import Path
 
 from bop.errors import UserError
 
+RENDER_MODULES = {"bpy": "bpy", "OpenEXR": "OpenEXR", "yaml": "pyyaml", "pydantic": "pydantic", "tqdm": "tqdm"}
+
+
+def require_render(cmd: str, modules=tuple(RENDER_MODULES)) -> None:
+    """Generation needs the `render` extra; say so by name (before anything is written) when it is missing."""
+    import importlib.util
+
+    missing = [RENDER_MODULES[m] for m in modules if importlib.util.find_spec(m) is None]
+    if missing:
+        raise UserError(f"{cmd} needs Blender's bpy module and the render extra ({', '.join(missing)} not "
+                        "installed): pip install 'strawberry-synth[render]' (Python 3.11; the BOP tools "
+                        "validate, visualize, stats, report, export-coco and merge work without it)")
+
 
 def _cmd_export_models(a):
     from models.export import export_models
@@ -21,6 +34,7 @@ def _cmd_export_models(a):
 
 
 def _cmd_preview(a):
+    require_render("preview-assets")
     from .preview import render_preview
 
     w, h = _parse_resolution(a.resolution)
@@ -29,12 +43,57 @@ def _cmd_preview(a):
 
 
 def _cmd_validate(a):
+    from bop.junit import detect_ci
     from bop.validate import ValidateOptions, validate_dataset
 
     opts = ValidateOptions(split=a.split, scenes=a.scenes, delta=a.delta, min_iou=a.min_iou,
-                           max_depth_err_mm=a.max_depth_error, models_sub=a.models, max_images=a.max_images)
-    ok = validate_dataset(Path(a.dataset), opts, report=Path(a.report) if a.report else None)
+                           max_depth_err_mm=a.max_depth_error, models_sub=a.models, max_images=a.max_images,
+                           sample=a.sample, seed=a.seed)
+    for flag, val in (("--junit", a.junit), ("--report", a.report)):
+        if val and Path(val).is_dir():
+            raise UserError(f"{flag} {val}: is a folder; give the file to write")
+    ci = detect_ci() if a.ci == "auto" else (None if a.ci == "none" else a.ci)
+    ok = validate_dataset(Path(a.dataset), opts, report=Path(a.report) if a.report else None,
+                          workers=a.workers, junit=Path(a.junit) if a.junit else None, ci=ci)
     return 0 if ok else 1
+
+
+def dataset_targets(files) -> dict:
+    """{(dataset root, split): changed scene ids, or None for all} for files inside BOP datasets (the nearest
+    folder above a file that holds camera.json is its dataset); files elsewhere are ignored."""
+    targets: dict = {}
+    for f in files:
+        p = Path(f).resolve()
+        root = next((d for d in p.parents if (d / "camera.json").is_file()), None)
+        if root is None:
+            continue
+        rel = p.relative_to(root).parts
+        if len(rel) >= 3 and rel[1].isdigit():  # SPLIT/SCENE/...
+            key = (root, rel[0])
+            if targets.get(key, set()) is not None:
+                targets.setdefault(key, set()).add(int(rel[1]))
+            continue
+        # camera.json, models/...: every split of the dataset, every scene
+        splits = sorted(d.name for d in root.iterdir() if d.is_dir() and any(
+            (s / "scene_gt.json").is_file() for s in d.iterdir() if s.is_dir() and s.name.isdigit()))
+        for sp in splits or ["train_pbr"]:
+            targets[(root, sp)] = None
+    return targets
+
+
+def _cmd_validate_files(a):
+    from bop.junit import detect_ci
+    from bop.validate import ValidateOptions, validate_dataset
+
+    targets = dataset_targets(a.files)
+    rc = 0
+    for (root, split), scenes in sorted(targets.items(), key=lambda kv: (str(kv[0][0]), kv[0][1])):
+        print(f"== {root} ({split}" + (f", scenes {sorted(scenes)}" if scenes else ", all scenes") + ")")
+        opts = ValidateOptions(split=split, scenes=sorted(scenes) if scenes else None, sample=a.sample, seed=a.seed)
+        rc = max(rc, 0 if validate_dataset(root, opts, workers=a.workers, ci=detect_ci()) else 1)
+    if not targets:
+        print("validate-files: none of the files is inside a BOP dataset (a folder with camera.json); nothing to do")
+    return rc
 
 
 def _cmd_visualize(a):
@@ -51,6 +110,39 @@ def _cmd_stats(a):
     print(summary)
 
 
+def _cmd_report(a):
+    import json
+    import tempfile
+
+    from bop.report import build_report
+    from bop.validate import ValidateOptions, run_validation
+
+    from .merge import MANIFEST
+    from .stats import dataset_stats
+
+    root = Path(a.dataset)
+    if not root.is_dir():
+        raise UserError(f"{root}: dataset folder does not exist")
+    val = None
+    if not a.no_validate:
+        val = run_validation(root, ValidateOptions(split=a.split, sample=a.sample, seed=a.seed), workers=a.workers)
+    config_text = None
+    man = root / MANIFEST
+    if man.is_file():
+        try:
+            config_text = json.dumps(json.loads(man.read_text()).get("config"), indent=2)
+        except (ValueError, AttributeError) as e:
+            config_text = f"{man}: unreadable ({e})"
+    with tempfile.TemporaryDirectory() as tmp:
+        summary = dataset_stats(root, Path(tmp), split=a.split)
+        index = build_report(root, Path(a.out), split=a.split, validation=val, max_overlays=a.max,
+                             plots=[("Statistics", Path(tmp) / "stats.png")], texts=[("Summary", summary)],
+                             config_text=config_text)
+    if val is not None:
+        print(val.summary_line())
+    print(f"wrote {index}")
+
+
 def _cmd_export_coco(a):
     from bop.coco import export_coco
 
@@ -63,6 +155,7 @@ def _cmd_export_coco(a):
 
 
 def _cmd_generate(a):
+    require_render("generate")
     from .pipeline import generate_from_args
 
     return generate_from_args(a)
@@ -71,11 +164,13 @@ def _cmd_generate(a):
 def _cmd_merge(a):
     from .merge import merge
 
-    ok = merge(Path(a.out), [Path(p) for p in a.inputs], link=not a.copy, validate=not a.no_validate)
+    ok = merge(Path(a.out), [Path(p) for p in a.inputs], link=not a.copy,
+               validate=not a.no_validate and a.validate != "none", sample=1.0 if a.validate == "all" else a.sample)
     return 0 if ok else 1
 
 
 def _cmd_build_addon(a):
+    require_render("build-addon", ("bpy",))
     from .build_addon import build_addon
 
     build_addon(Path(a.out))
@@ -145,6 +240,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("inputs", nargs="+", help="shard output folders")
     p.add_argument("--copy", action="store_true", help="copy files instead of hard-linking them")
     p.add_argument("--no-validate", action="store_true", help="skip validating the merged dataset")
+    p.add_argument("--validate", choices=("sample", "all", "none"), default="sample",
+                   help="validate a seeded sample of the merged images (default), all of them, or none")
+    p.add_argument("--sample", type=float, default=0.1, help="the sampled fraction with --validate sample")
     p.set_defaults(fn=_cmd_merge)
 
     p = sub.add_parser("build-addon", help="build the installable Blender extension zip (project bundled)")
@@ -161,7 +259,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--models", default="models", help="models folder inside the dataset")
     p.add_argument("--max-images", type=int, default=0, help="check at most this many images per scene")
     p.add_argument("--report", help="write a JSON report here")
+    p.add_argument("--junit", help="write a JUnit XML report here (one test case per check and scene)")
+    p.add_argument("--workers", type=int, default=1, help="processes (the report is the same for any number)")
+    p.add_argument("--sample", type=float, default=1.0,
+                   help="check a seeded fraction (0, 1] of each scene's images (reported as a sample)")
+    p.add_argument("--seed", type=int, default=0, help="seed of --sample")
+    p.add_argument("--ci", choices=("auto", "github", "gitlab", "none"), default="auto",
+                   help="annotations for that CI system (auto: GITHUB_ACTIONS / GITLAB_CI from the environment)")
+    p.epilog = "exit codes: 0 all checks passed, 1 some check failed, 2 bad input (no dataset, bad flag)"
     p.set_defaults(fn=_cmd_validate)
+
+    p = sub.add_parser("validate-files", help="validate the BOP datasets and scenes that files belong to "
+                                             "(the pre-commit hook)")
+    p.add_argument("files", nargs="*", help="changed files; each one's dataset is the nearest folder above it "
+                                            "with camera.json")
+    p.add_argument("--workers", type=int, default=1)
+    p.add_argument("--sample", type=float, default=1.0)
+    p.add_argument("--seed", type=int, default=0)
+    p.epilog = "exit codes: 0 all checks passed, 1 some check failed, 2 bad input"
+    p.set_defaults(fn=_cmd_validate_files)
 
     p = sub.add_parser("visualize", help="overlays of masks, axes and ids, and a contact sheet")
     p.add_argument("dataset")
@@ -175,6 +291,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True)
     p.add_argument("--split", default="train_pbr")
     p.set_defaults(fn=_cmd_stats)
+
+    p = sub.add_parser("report", help="one self-contained HTML page: validation, stats, overlays, scenes, config")
+    p.add_argument("dataset")
+    p.add_argument("--out", required=True, help="folder for index.html")
+    p.add_argument("--split", default="train_pbr")
+    p.add_argument("--max", type=int, default=12, help="overlays of at most this many images")
+    p.add_argument("--no-validate", action="store_true", help="leave the validation summary out")
+    p.add_argument("--workers", type=int, default=1, help="validation processes")
+    p.add_argument("--sample", type=float, default=1.0, help="validate a seeded fraction of the images")
+    p.add_argument("--seed", type=int, default=0, help="seed of --sample")
+    p.set_defaults(fn=_cmd_report)
 
     p = sub.add_parser("export-coco", help="COCO instances (RLE masks) from a BOP split")
     p.add_argument("dataset")
