@@ -63,8 +63,8 @@ def read_json(path: Path):
     if not path.is_file():
         raise BopFormatError(f"{path}: file is missing")
     try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as e:
+        return json.loads(path.read_bytes().decode("utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as e:
         raise BopFormatError(f"{path}: not valid JSON ({e})") from None
 
 
@@ -81,9 +81,71 @@ def write_jpg(path: Path, img: np.ndarray, quality: int = 95) -> None:
 
 
 def read_image(path: Path) -> np.ndarray:
+    """Decode an image file; a missing, empty or undecodable file is a BopFormatError naming it."""
     import imageio.v3 as iio
 
-    return iio.imread(Path(path))
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+    except FileNotFoundError:
+        raise BopFormatError(f"{path}: image file is missing") from None
+    if path.is_dir():
+        raise BopFormatError(f"{path}: is a folder, an image file is expected")
+    if size == 0:
+        raise BopFormatError(f"{path}: empty (0-byte) image file")
+    try:
+        img = iio.imread(path)
+    except Exception as e:  # imageio/PIL raise many kinds (and suggest installing plugins) for non-images
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise BopFormatError(f"{path}: not a decodable image ({msg[:200]})") from None
+    if img.ndim not in (2, 3) or min(img.shape[:2]) < 1:
+        raise BopFormatError(f"{path}: not a 2-D image (array shape {img.shape})")
+    return img
+
+
+def _finite_list(x, n) -> bool:
+    return (isinstance(x, list) and len(x) == n
+            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in x))
+
+
+def check_scene_files(sd: Path, gt, camera, info=None) -> None:
+    """Structure of a scene's annotation files as BOP has it, or a BopFormatError naming file and key.
+
+    scene_gt: {im_id: [{obj_id: int, cam_R_m2c: 9 numbers, cam_t_m2c: 3 numbers}, ...]};
+    scene_camera: {im_id: {cam_K: 9 numbers, ...}}; scene_gt_info (optional): one dict per ground truth.
+    """
+    sd = Path(sd)
+    for name, d in (("scene_gt.json", gt), ("scene_camera.json", camera)) + (
+            (("scene_gt_info.json", info),) if info else ()):
+        if not isinstance(d, dict):
+            raise BopFormatError(f"{sd / name}: must be an object keyed by image id, got {type(d).__name__}")
+        bad = [k for k in d if not k.isdigit()]
+        if bad:
+            raise BopFormatError(f"{sd / name}: keys must be image ids such as \"0\", got {bad[:3]}")
+    for k, gts in gt.items():
+        w = f"{sd / 'scene_gt.json'} [{k}]"
+        if not isinstance(gts, list):
+            raise BopFormatError(f"{w}: must be a list of ground truths, got {type(gts).__name__}")
+        for gi, g in enumerate(gts):
+            if not (isinstance(g, dict) and isinstance(g.get("obj_id"), int) and not isinstance(g["obj_id"], bool)
+                    and _finite_list(g.get("cam_R_m2c"), 9) and _finite_list(g.get("cam_t_m2c"), 3)):
+                raise BopFormatError(f"{w}[{gi}]: needs obj_id (int), cam_R_m2c (9 finite numbers) and cam_t_m2c "
+                                     f"(3 finite numbers), got {str(g)[:120]}")
+        if k not in camera:
+            raise BopFormatError(f"{sd / 'scene_camera.json'}: no entry for image {k} of scene_gt.json")
+        c = camera[k]
+        if not (isinstance(c, dict) and _finite_list(c.get("cam_K"), 9)):
+            raise BopFormatError(f"{sd / 'scene_camera.json'} [{k}].cam_K: must be 9 finite numbers")
+        if info:
+            e = info.get(k)
+            if not (isinstance(e, list) and len(e) == len(gts) and all(isinstance(x, dict) for x in e)):
+                raise BopFormatError(f"{sd / 'scene_gt_info.json'} [{k}]: must list one object per ground truth "
+                                     f"({len(gts)})")
+            for gi, x in enumerate(e):
+                vf = x.get("visib_fract")
+                if vf is not None and not (isinstance(vf, (int, float)) and np.isfinite(vf)):
+                    raise BopFormatError(f"{sd / 'scene_gt_info.json'} [{k}][{gi}].visib_fract: must be a finite "
+                                         f"number, got {vf!r}")
 
 
 def depth_to_png(depth_mm: np.ndarray, depth_scale: float) -> np.ndarray:
@@ -151,11 +213,16 @@ def calc_2d_bbox(xs: np.ndarray, ys: np.ndarray) -> list[int]:
 
 def read_scene(scene_dir: Path) -> dict:
     """A scene's annotation files: gt, camera (required), info and our per-instance extras (or {})."""
-    import json as _json
-
     sd = Path(scene_dir)
     out = {"gt": read_json(sd / "scene_gt.json"), "camera": read_json(sd / "scene_camera.json"),
            "info": read_json(sd / "scene_gt_info.json") if (sd / "scene_gt_info.json").is_file() else {}}
     ex = sd / "scene_gt_strawberry.json"
-    out["extra"] = _json.loads(ex.read_text()) if ex.is_file() else {}
+    out["extra"] = read_json(ex) if ex.is_file() else {}
+    check_scene_files(sd, out["gt"], out["camera"], out["info"])
+    if out["extra"]:
+        ok = isinstance(out["extra"], dict) and all(
+            isinstance(out["extra"].get(k), list) and len(out["extra"][k]) == len(g)
+            and all(isinstance(x, dict) for x in out["extra"][k]) for k, g in out["gt"].items())
+        if not ok:
+            raise BopFormatError(f"{ex}: must list one object per ground truth of every image in scene_gt.json")
     return out

@@ -259,9 +259,10 @@ def validate_dataset(root: Path, opts: ValidateOptions | None = None, report: Pa
         try:
             cam_global = read_json(cam_path)
             need = ("cx", "cy", "fx", "fy", "width", "height", "depth_scale")
-            bad = [k for k in need if not isinstance(cam_global.get(k), (int, float))]
+            bad = [k for k in need if not _num_list([cam_global.get(k)], 1)] if isinstance(cam_global, dict) else need
             if bad:
-                rep["schema.camera"].fail(f"{cam_path}: missing or non-numeric {bad}")
+                rep["schema.camera"].fail(f"{cam_path}: missing, non-numeric or not finite {list(bad)}")
+                cam_global = None
             else:
                 rep["schema.camera"].ok()
         except BopFormatError as e:
@@ -276,7 +277,12 @@ def validate_dataset(root: Path, opts: ValidateOptions | None = None, report: Pa
         scenes = []
     if opts.scenes:
         want = set(opts.scenes)
+        missing = sorted(want - {int(s.name) for s in scenes})
+        if missing:  # checking nothing must not pass
+            raise BopFormatError(f"--scenes: scene(s) {missing[:10]} not found in {root / opts.split}")
         scenes = [s for s in scenes if int(s.name) in want]
+    if not scenes and rep["structure.files"].passed:
+        rep["structure.files"].fail(f"{root / opts.split}: no scene folders ({{scene_id:06d}}/) to check")
     for sd in scenes:
         ni, nn = _validate_scene(sd, rep, opts, info, models, cam_global)
         n_img += ni
@@ -373,7 +379,7 @@ def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, 
     if not _check_K(cam.get("cam_K"), where_cam, rep):
         return 0
     ds = cam.get("depth_scale")
-    if not isinstance(ds, (int, float)) or ds <= 0:
+    if not _num_list([ds], 1) or ds <= 0:
         rep["schema.depth_scale"].fail(f"{where_cam}.depth_scale: missing or not positive ({ds!r})")
         ds = None
     else:
@@ -387,7 +393,11 @@ def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, 
     if rgb_p is None:
         rep["structure.files"].fail(f"{sd / 'rgb'}/{im:06d}.(png|jpg): missing")
     else:
-        rgb = read_image(rgb_p)
+        try:
+            rgb = read_image(rgb_p)
+        except BopFormatError as e:
+            rep["image.rgb"].fail(str(e))
+            return 0
         if W and (rgb.shape[1], rgb.shape[0]) != (W, H):
             rep["image.rgb"].fail(f"{rgb_p}: size {rgb.shape[1]}x{rgb.shape[0]}, camera.json says {W}x{H}")
         else:
@@ -400,8 +410,14 @@ def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, 
         if (sd / "depth").is_dir():
             rep["structure.files"].fail(f"{sd / 'depth'}/{im:06d}.png: missing")
     else:
-        d = read_image(dp)
-        if d.ndim != 2 or d.dtype != np.uint16:
+        try:
+            d = read_image(dp)
+        except BopFormatError as e:
+            rep["image.depth"].fail(str(e))
+            d = np.zeros((0, 0), np.uint8)
+        if d.size == 0:
+            pass
+        elif d.ndim != 2 or d.dtype != np.uint16:
             rep["image.depth"].fail(f"{dp}: must be single-channel uint16, got {d.dtype} with shape {d.shape}")
         elif W and d.shape != (H, W):
             rep["image.depth"].fail(f"{dp}: size {d.shape[1]}x{d.shape[0]}, expected {W}x{H}")
@@ -485,7 +501,11 @@ def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, 
 def _read_mask(path: Path, W: int, H: int, rep: Report):
     if not path.is_file():
         return None
-    m = read_image(path)
+    try:
+        m = read_image(path)
+    except BopFormatError as e:
+        rep["image.masks"].fail(str(e))
+        return None
     if m.ndim != 2:
         rep["image.masks"].fail(f"{path}: must be single-channel, got shape {m.shape}")
         return None

@@ -65,6 +65,13 @@ def visualize_dataset(root: Path, out: Path, split: str = "train_pbr", max_image
     root, out = Path(root), Path(out)
     out.mkdir(parents=True, exist_ok=True)
     info = read_json(root / "models" / "models_info.json")
+    if not isinstance(info, dict) or not all(isinstance(v, dict) for v in info.values()):
+        raise bop_io.BopFormatError(f"{root / 'models' / 'models_info.json'}: must be an object of per-model objects")
+    for k, e in info.items():
+        if not all(bop_io._finite_list([e.get(f)], 1) for f in ("diameter", "min_x", "min_y", "min_z", "size_x",
+                                                                "size_y", "size_z")):
+            raise bop_io.BopFormatError(f"{root / 'models' / 'models_info.json'} [{k}]: needs finite diameter, "
+                                        "min_x/y/z and size_x/y/z")
     tiles = []
     for sd in bop_io.scene_dirs(root, split):
         sc = bop_io.read_scene(sd)
@@ -73,9 +80,9 @@ def visualize_dataset(root: Path, out: Path, split: str = "train_pbr", max_image
             if len(tiles) >= max_images:
                 break
             im = int(k)
-            p = find_image(sd, "rgb", im)
+            p = find_image(sd, "rgb", im) or find_image(sd, "gray", im)
             if p is None:
-                continue
+                raise bop_io.BopFormatError(f"{sd / 'rgb'}/{im:06d}.(png|jpg): image of scene_gt.json [{k}] is missing")
             rgb = read_image(p)
             K = K_from_cam(cam_all[k])
             items = []
@@ -83,6 +90,9 @@ def visualize_dataset(root: Path, out: Path, split: str = "train_pbr", max_image
                 R, t = pose_from_gt(gt)
                 mp = mask_path(sd, "mask_visib", im, gi)
                 m = read_image(mp) > 0 if mp.is_file() else np.zeros(rgb.shape[:2], bool)
+                if m.shape != rgb.shape[:2]:
+                    raise bop_io.BopFormatError(f"{mp}: mask is {m.shape[::-1]} (w, h) but its image is "
+                                                f"{rgb.shape[1::-1]}; masks must be single-channel, the image's size")
                 vf = inf_all.get(k, [{}] * (gi + 1))[gi].get("visib_fract") if inf_all else None
                 label = f"{gi}:{gt['obj_id']}" + (f" {vf:.2f}" if vf is not None else "")
                 items.append({"R": R, "t": t, "obj_id": gt["obj_id"], "mask": m, "label": label})
@@ -91,6 +101,8 @@ def visualize_dataset(root: Path, out: Path, split: str = "train_pbr", max_image
             tiles.append(ov)
         if len(tiles) >= max_images:
             break
+    if not tiles:
+        raise bop_io.BopFormatError(f"{root / split}: no annotated images to draw; no contact sheet written")
     if tiles:
         tw = 320
         th = int(round(tiles[0].size[1] * tw / tiles[0].size[0]))

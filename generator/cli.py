@@ -12,6 +12,9 @@ from bop.errors import UserError
 def _cmd_export_models(a):
     from models.export import export_models
 
+    from .preflight import check_export_target
+
+    check_export_target(Path(a.out), a.overwrite)
     try:
         export_models(Path(a.out), n_variants=a.variants, seed=a.seed, declare_symmetry=a.symmetry,
                       tolerance=a.symmetry_tolerance)
@@ -21,8 +24,12 @@ def _cmd_export_models(a):
 
 
 def _cmd_preview(a):
+    from .preflight import need_file
     from .preview import render_preview
 
+    need_file(Path(a.out), "--out")
+    if a.samples < 1:
+        raise UserError(f"--samples: must be at least 1, got {a.samples}")
     w, h = _parse_resolution(a.resolution)
     out = render_preview(Path(a.out), w, h, a.samples, a.seed)
     print(f"wrote {out}")
@@ -31,6 +38,9 @@ def _cmd_preview(a):
 def _cmd_validate(a):
     from bop.validate import ValidateOptions, validate_dataset
 
+    from .preflight import check_validate_flags
+
+    check_validate_flags(a)
     opts = ValidateOptions(split=a.split, scenes=a.scenes, delta=a.delta, min_iou=a.min_iou,
                            max_depth_err_mm=a.max_depth_error, models_sub=a.models, max_images=a.max_images)
     ok = validate_dataset(Path(a.dataset), opts, report=Path(a.report) if a.report else None)
@@ -40,13 +50,22 @@ def _cmd_validate(a):
 def _cmd_visualize(a):
     from bop.visualize import visualize_dataset
 
+    from .preflight import need_dataset, need_dir
+
+    need_dataset(Path(a.dataset))
+    need_dir(Path(a.out), "--out")
+    if a.max < 1:
+        raise UserError(f"--max: must be at least 1, got {a.max}")
     n = visualize_dataset(Path(a.dataset), Path(a.out), split=a.split, max_images=a.max)
     print(f"wrote {n} overlays and a contact sheet to {a.out}")
 
 
 def _cmd_stats(a):
+    from .preflight import need_dataset, need_dir
     from .stats import dataset_stats
 
+    need_dataset(Path(a.dataset))
+    need_dir(Path(a.out), "--out")
     summary = dataset_stats(Path(a.dataset), Path(a.out), split=a.split)
     print(summary)
 
@@ -54,6 +73,10 @@ def _cmd_stats(a):
 def _cmd_export_coco(a):
     from bop.coco import export_coco
 
+    from .preflight import need_dataset, need_file
+
+    need_dataset(Path(a.dataset))
+    need_file(Path(a.out), "--out")
     n = export_coco(Path(a.dataset), Path(a.out), split=a.split)
     print(f"wrote {n} annotations to {a.out}")
 
@@ -66,15 +89,32 @@ def _cmd_generate(a):
 
 def _cmd_merge(a):
     from .merge import merge
+    from .preflight import need_dir
 
+    need_dir(Path(a.out), "out")
     ok = merge(Path(a.out), [Path(p) for p in a.inputs], link=not a.copy, validate=not a.no_validate)
     return 0 if ok else 1
 
 
 def _cmd_build_addon(a):
     from .build_addon import build_addon
+    from .preflight import need_dir
 
+    need_dir(Path(a.out), "--out")
     build_addon(Path(a.out))
+
+
+def _os_error_message(e: OSError) -> str | None:
+    """Disk full, permissions and read-only file systems: the user's to fix, told without a traceback."""
+    import errno
+
+    where = e.filename or "a file"
+    if e.errno in (errno.ENOSPC, errno.EDQUOT):
+        return (f"disk full (or quota exceeded) while writing {where}; what was already written is complete "
+                "and kept: free space and re-run the same command to continue")
+    if e.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+        return f"{where}: {e.strerror}; choose a location you can write to"
+    return None
 
 
 def _parse_resolution(s: str) -> tuple[int, int]:
@@ -127,6 +167,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="declare symmetries_continuous about +Z: auto = where measured asymmetry is within "
                         "the tolerance")
     p.add_argument("--symmetry-tolerance", type=float, default=0.01, help="fraction of the diameter")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace models/ and models_eval/ in a folder that already has them")
     p.set_defaults(fn=_cmd_export_models)
 
     p = sub.add_parser("preview-assets", help="contact sheet: six variants x three ripeness stages (Cycles)")
@@ -180,17 +222,38 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, turned into an exception so that clean-ups run (generate ends at once instead)."""
+
+
+def _on_sigterm(signum, frame):
+    raise _Terminated()
+
+
 def main(argv: list[str] | None = None) -> int:
+    import signal
+    import threading
+
     ap = build_parser()
     a = ap.parse_args(argv)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         rc = a.fn(a)
     except UserError as e:
         print(f"strawberry-synth {a.cmd}: error: {e}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print("interrupted; re-run the same command to continue", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as e:
+        name = "SIGTERM" if isinstance(e, _Terminated) else "SIGINT"
+        print(f"\ninterrupted ({name}); nothing written is lost: re-run the same command to continue",
+              file=sys.stderr)
+        return 143 if isinstance(e, _Terminated) else 130
+    except OSError as e:
+        msg = _os_error_message(e)
+        if msg is None:
+            raise  # not something the user can fix: a bug, keep the traceback
+        print(f"strawberry-synth {a.cmd}: error: {msg}", file=sys.stderr)
+        return 2
     return int(rc or 0)
 
 

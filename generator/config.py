@@ -22,8 +22,11 @@ PROCEDURAL_BACKGROUNDS = ("wood", "concrete", "soil", "fabric", "tiles", "metal"
 DISTRACTOR_KINDS = ("box", "can", "bottle", "sphere", "torus", "leaf", "rock")
 
 
+SEED_MAX = 2**32 - 1  # scene_rngs seeds numpy's SeedSequence with 32 bits: larger seeds would alias smaller ones
+
+
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)  # NaN/inf never make sense here
 
 
 def _range(lo_bound: float | None = None, hi_bound: float | None = None):
@@ -88,7 +91,7 @@ class CameraCfg(Strict):
 class StrawberriesCfg(Strict):
     count: IntRange = (3, 7)
     variants: Annotated[int, Field(ge=1, le=200)] = 6
-    variant_seed: int = 0
+    variant_seed: Annotated[int, Field(ge=0, le=SEED_MAX)] = 0
     assets: str | None = None  # a strawberry_variants.json (add-on or export-models) instead of the variants
     ripeness_mix: dict[Literal["unripe", "turning", "ripe"], Annotated[float, Field(ge=0)]] = {
         "unripe": 0.2, "turning": 0.2, "ripe": 0.6}
@@ -180,7 +183,7 @@ class RenderCfg(Strict):
 
 
 class Config(Strict):
-    seed: int = 0
+    seed: Annotated[int, Field(ge=0, le=SEED_MAX)] = 0
     dataset: DatasetCfg = DatasetCfg()
     camera: CameraCfg = CameraCfg()
     strawberries: StrawberriesCfg = StrawberriesCfg()
@@ -204,10 +207,17 @@ class Config(Strict):
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def _format_error(path: str, e: ValidationError) -> str:
-    lines = [f"{path}: invalid config"]
-    for err in e.errors():
+def _format_error(path: str, e: ValidationError, flags: dict | None = None) -> str:
+    flags = flags or {}
+    errs = e.errors()
+    from_flags = [err for err in errs if _flag_of(err["loc"], flags)]
+    lines = [] if len(from_flags) == len(errs) else [f"{path}: invalid config"]
+    for err in errs:
         loc = ".".join(str(x) for x in err["loc"]) or "(top level)"
+        flag = _flag_of(err["loc"], flags)
+        if flag:  # the value came from a command-line flag, not from the file: say so
+            lines.append(f"{flag}: {err['msg']} (got {err.get('input')!r}; sets {loc})")
+            continue
         msg = err["msg"]
         if err["type"] == "extra_forbidden":
             msg = "unknown key"
@@ -219,6 +229,15 @@ def _format_error(path: str, e: ValidationError) -> str:
             msg = f"must be one of {err['ctx']['expected']}, got {err.get('input')!r}"
         lines.append(f"  {loc}: {msg}")
     return "\n".join(lines)
+
+
+def _flag_of(loc, flags: dict) -> str | None:
+    """The flag that set the value at ``loc`` (a key path), if any."""
+    key = ".".join(str(x) for x in loc)
+    for k, flag in flags.items():
+        if key == k or key.startswith(k + "."):
+            return flag
+    return None
 
 
 def _allowed_keys(loc) -> list[str]:
@@ -234,10 +253,16 @@ def _allowed_keys(loc) -> list[str]:
 def read_yaml_mapping(p: Path) -> dict:
     """A YAML file's top-level mapping, or a UserError naming the file."""
     p = Path(p)
+    if p.is_dir():
+        raise UserError(f"{p}: is a directory; --config needs a YAML file")
     if not p.is_file():
         raise UserError(f"{p}: config file does not exist")
     try:
-        data = yaml.safe_load(p.read_text()) or {}
+        data = yaml.safe_load(p.read_bytes().decode("utf-8")) or {}
+    except UnicodeDecodeError as e:
+        raise UserError(f"{p}: not UTF-8 text (byte {e.start}: {e.reason}); save the config as UTF-8") from None
+    except OSError as e:
+        raise UserError(f"{p}: cannot read config ({e.strerror})") from None
     except yaml.YAMLError as e:
         raise UserError(f"{p}: not valid YAML ({e})") from None
     if not isinstance(data, dict):
@@ -245,20 +270,25 @@ def read_yaml_mapping(p: Path) -> dict:
     return data
 
 
-def load_config(path: str | Path | None = None, overrides: dict | None = None) -> Config:
+def load_config(path: str | Path | None = None, overrides: dict | None = None, flags: dict | None = None) -> Config:
     """Load and validate a YAML config (default: the embedded quickstart), then apply overrides.
 
-    ``overrides`` maps dotted key paths ("render.samples") to values.
+    ``overrides`` maps dotted key paths ("render.samples") to values; ``flags`` maps the same key paths to
+    the command-line flags that set them, so an error in such a value names the flag, not the file.
     """
     p = Path(path) if path else EMBEDDED_DEFAULT
     data = read_yaml_mapping(p)
     for key, val in (overrides or {}).items():
         node = data
         parts = key.split(".")
-        for part in parts[:-1]:
+        for i, part in enumerate(parts[:-1]):
             node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                where = ".".join(parts[: i + 1])
+                raise UserError(f"{p}: invalid config\n  {where}: must be a mapping of keys, got "
+                                f"{type(node).__name__} {node!r}")
         node[parts[-1]] = val
     try:
         return Config.model_validate(data)
     except ValidationError as e:
-        raise UserError(_format_error(str(p), e)) from None
+        raise UserError(_format_error(str(p), e, flags)) from None

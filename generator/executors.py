@@ -58,6 +58,12 @@ def run_dask(cfg: Config, out: Path, scene_ids: range, address: str, scenes_per_
     out = Path(out)
     if out.exists() and any(out.iterdir()):
         raise UserError(f"{out}: exists and is not empty; the cluster run writes the merged dataset there")
+    if address != "local":  # reach the scheduler before anything is written
+        try:
+            client = Client(address, timeout=os.environ.get("STRAWBERRY_SYNTH_DASK_TIMEOUT", "20s"))
+        except (OSError, TimeoutError, ValueError) as e:
+            raise UserError(f"--address {address}: cannot reach a Dask scheduler there ({type(e).__name__}: "
+                            f"{str(e)[:200]}); nothing was written") from None
     work = out.with_name(out.name + ".shards")
     work.mkdir(parents=True, exist_ok=True)
     cfg_path = work / "config.json"
@@ -68,8 +74,6 @@ def run_dask(cfg: Config, out: Path, scene_ids: range, address: str, scenes_per_
     if address == "local":
         cluster = LocalCluster(n_workers=local_workers, threads_per_worker=1, processes=True)
         client = Client(cluster)
-    else:
-        client = Client(address)
     log(f"dask: {len(ranges)} tasks of up to {scenes_per_task} scenes on {client.dashboard_link or address}")
     try:
         futures = [client.submit(render_range, str(cfg_path), str(work / f"{a:06d}-{b:06d}"), a, b,

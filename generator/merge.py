@@ -43,20 +43,39 @@ def inspect(inp: Path) -> dict:
     man_p = inp / MANIFEST
     if not man_p.is_file():
         raise UserError(f"{inp}: not a strawberry-synth dataset (no {MANIFEST})")
-    man = json.loads(man_p.read_text())
-    split = man["config"]["dataset"]["split"]
+    man = _read_json(man_p)
+    try:
+        split = man["config"]["dataset"]["split"]
+        assert isinstance(split, str) and isinstance(man["config_digest"], str)
+    except (KeyError, TypeError, AssertionError):
+        raise UserError(f"{man_p}: corrupt manifest (no config.dataset.split / config_digest)") from None
     sdir = inp / split
     partial = sorted(p.name for p in sdir.glob(".*.partial")) if sdir.is_dir() else []
     scenes = sorted(int(p.name) for p in sdir.iterdir() if p.is_dir() and p.name.isdigit()) if sdir.is_dir() else []
     req_p = inp / REQUESTED
     if not req_p.is_file():
         raise UserError(f"{inp}: incomplete: no {REQUESTED} (the run that made it did not get far)")
-    requested = json.loads(req_p.read_text())
+    requested = _read_json(req_p)
+    if not (isinstance(requested, list) and all(isinstance(i, int) and not isinstance(i, bool) for i in requested)):
+        raise UserError(f"{req_p}: corrupt: must be a list of scene ids")
     if not (inp / "camera.json").is_file():
         raise UserError(f"{inp}: incomplete: camera.json missing (killed while writing models?)")
     return {"path": inp, "manifest": man, "split": split, "scenes": scenes, "partial": partial,
             "requested": requested, "camera": (inp / "camera.json").read_bytes() if (inp / "camera.json").is_file()
             else None}
+
+
+def _read_json(p: Path):
+    try:
+        return json.loads(p.read_bytes().decode("utf-8"))
+    except (ValueError, OSError) as e:
+        raise UserError(f"{p}: corrupt or unreadable ({e})") from None
+
+
+def _inside(a: Path, b: Path) -> bool:
+    """a is b or inside b (paths resolved, symlinks followed)."""
+    a, b = a.resolve(), b.resolve()
+    return a == b or b in a.parents
 
 
 def _place(src: Path, dst: Path, link: bool) -> None:
@@ -74,8 +93,23 @@ def merge(out: Path, inputs: list[Path], link: bool = True, validate: bool = Tru
     out = Path(out)
     if len(inputs) < 1:
         raise UserError("merge needs at least one input folder")
+    if out.exists() and not out.is_dir():
+        raise UserError(f"{out}: is a file; merge writes a new dataset folder")
     if out.exists() and any(out.iterdir()):
         raise UserError(f"{out}: output folder exists and is not empty; merge writes a new dataset")
+    for i in inputs:
+        if not Path(i).is_dir():
+            raise UserError(f"{i}: input is not a folder")
+        if _inside(out, Path(i)):
+            raise UserError(f"{out}: is inside the input {i} (or is it); merge never writes into its inputs")
+        if _inside(Path(i), out):
+            raise UserError(f"{i}: input is inside the output folder {out}")
+    seen = {}
+    for i in inputs:
+        r = Path(i).resolve()
+        if r in seen:
+            raise UserError(f"{i}: given twice (also as {seen[r]})")
+        seen[r] = i
     infos = [inspect(Path(i)) for i in inputs]
     base = infos[0]
     for x in infos[1:]:
@@ -106,10 +140,28 @@ def merge(out: Path, inputs: list[Path], link: bool = True, validate: bool = Tru
             if s in owner:
                 raise UserError(f"scene {s:06d} is in both {owner[s]} and {x['path']}; inputs must not overlap")
             owner[s] = x["path"]
-    tmp = out.parent / f".{out.name}.merging"
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir(parents=True)
+    import tempfile
+
+    out.parent.mkdir(parents=True, exist_ok=True)
+    # a fresh folder of our own beside OUT (never an existing one, never inside an input): removed on failure
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.merging-", dir=out.parent))
+    try:
+        n_files = _fill(tmp, base, infos, owner, link)
+        if out.exists():
+            out.rmdir()
+        tmp.rename(out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    log(f"merge: {len(owner)} scenes from {len(infos)} inputs ({n_files} files) -> {out}")
+    if not validate:
+        return True
+    from bop.validate import validate_dataset
+
+    return validate_dataset(out, log=log)
+
+
+def _fill(tmp: Path, base: dict, infos: list, owner: dict, link: bool) -> int:
     split = base["split"]
     for name in ("models", "models_eval"):
         for p in sorted((base["path"] / name).rglob("*")):
@@ -127,12 +179,4 @@ def merge(out: Path, inputs: list[Path], link: bool = True, validate: bool = Tru
             if p.is_file():
                 _place(p, tmp / split / src.name / p.relative_to(src), link)
                 n_files += 1
-    if out.exists():
-        out.rmdir()
-    tmp.rename(out)
-    log(f"merge: {len(owner)} scenes from {len(infos)} inputs ({n_files} files) -> {out}")
-    if not validate:
-        return True
-    from bop.validate import validate_dataset
-
-    return validate_dataset(out, log=log)
+    return n_files

@@ -8,6 +8,7 @@ only the views that are missing.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -30,6 +31,7 @@ from .stats import EXTRA_FILE
 
 MANIFEST = "strawberry_synth.json"
 _VIEW_DELAY = float(os.environ.get("STRAWBERRY_SYNTH_VIEW_DELAY_S", "0") or 0)
+_TRACE = os.environ.get("STRAWBERRY_SYNTH_TRACE_RENDER") == "1"
 FORMAT_VERSION = 1
 
 
@@ -231,6 +233,11 @@ def render_scene(cfg: Config, out: Path, scene_id: int, cache: ModelCache, on_vi
         return {}
     part = final.parent / f".{final.name}.partial"
     (part / "views").mkdir(parents=True, exist_ok=True)
+    from .interrupts import install
+
+    install()  # again after bpy's import, in case it replaced the handlers
+    for tmp in part.rglob(".*.tmp"):  # temporary files of a killed run (never renamed into place)
+        tmp.unlink()
     for sub in ("rgb", "depth", "mask", "mask_visib") + (("instance_id",) if write_instance_ids else ()):
         (part / sub).mkdir(exist_ok=True)
     intr = Intrinsics.from_cfg(cfg)
@@ -264,10 +271,17 @@ def render_scene(cfg: Config, out: Path, scene_id: int, cache: ModelCache, on_vi
         cam.matrix_world = Matrix(w2c_to_blender_cam(view.R_w2c, view.t_w2c).tolist())
         exr = part / f".render_{im:06d}.exr"
         scene.render.filepath = str(exr)
+        if _TRACE:  # for the interrupt tests: say when Cycles starts rendering
+            print(f"render: scene {scene_id} view {im} start", file=sys.stderr, flush=True)
         with quiet_stdout(quiet):
             bpy.ops.render.render(write_still=True)
         tim["render"] += time.perf_counter() - t0
         t0 = time.perf_counter()
+        if not exr.is_file():
+            free = shutil.disk_usage(part).free
+            raise UserError(f"{exr}: Cycles did not write its render (free space in {part.parent}: "
+                            f"{free / 1e6:.0f} MB{'; the disk is full' if free < 50e6 else ''}); "
+                            "free space and re-run the same command to continue")
         passes = read_exr_passes(exr)
         rgb_lin = np.stack([passes[f"ViewLayer.Combined.{c}"] for c in "RGB"], -1)
         rgb = np.round(linear_to_srgb(rgb_lin) * 255).astype(np.uint8)
@@ -370,6 +384,38 @@ def generate(cfg: Config, out: Path, scene_ids: range, progress: bool = True, lo
              write_instance_ids: bool = False) -> dict:
     out = Path(out)
     cache = ModelCache(cfg)
+    from .interrupts import install
+
+    install()
+    with _untouched_on_failure(out, cfg, scene_ids):
+        return _generate(cfg, out, scene_ids, cache, progress, log, write_instance_ids)
+
+
+@contextlib.contextmanager
+def _untouched_on_failure(out: Path, cfg: Config, scene_ids):
+    """Inputs are checked first; if the run still fails before any view is rendered, a folder that was empty
+    (or absent) before is put back that way, so the corrected command can use it (nothing is locked)."""
+    from .preflight import check_output_folder
+
+    check_output_folder(out)
+    fresh = not out.exists() or not any(out.iterdir())
+    existed = out.exists()
+    try:
+        yield
+    except Exception:
+        if fresh and out.is_dir() and count_done_views(out, cfg, scene_ids) == 0:
+            for p in list(out.iterdir()):
+                shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
+            if not existed:
+                out.rmdir()
+        raise
+
+
+def _generate(cfg: Config, out: Path, scene_ids: range, cache: ModelCache, progress: bool, log,
+              write_instance_ids: bool) -> dict:
+    from .preflight import preflight
+
+    preflight(cfg, cache, out)
     prepare_output(out, cfg, cache, log, scene_ids)
     split = out / cfg.dataset.split
     split.mkdir(exist_ok=True)
@@ -429,7 +475,14 @@ def generate_workers(cfg: Config, out: Path, scene_ids: range, workers: int, pro
     import subprocess
 
     out = Path(out)
-    prepare_output(out, cfg, ModelCache(cfg), log, scene_ids)
+    if len(scene_ids) == 0:  # an empty shard: nothing to render, nothing to start
+        generate(cfg, out, scene_ids, progress=False, log=log)
+        return 0
+    from .preflight import preflight
+
+    cache = ModelCache(cfg)
+    preflight(cfg, cache, out)
+    prepare_output(out, cfg, cache, log, scene_ids)
     n = min(workers, len(scene_ids))
     threads = max(1, (os.cpu_count() or 2) // n) if not cfg.render.threads else max(1, cfg.render.threads // n)
     cfg_path = out / ".generate_config.json"
@@ -459,6 +512,11 @@ def generate_workers(cfg: Config, out: Path, scene_ids: range, workers: int, pro
                 bar.n = count_done_views(out, cfg, ids)
                 bar.refresh()
     finally:
+        for p in procs:  # interrupted: stop the workers too (each resumes on the next run)
+            if p.poll() is None:
+                p.terminate()
+        for p in procs:
+            p.wait()
         if bar is not None:
             bar.n = count_done_views(out, cfg, ids)
             bar.close()
@@ -487,10 +545,19 @@ def generate_from_args(a) -> int:
         ov["strawberries.assets"] = str(Path(a.assets).resolve())
     if getattr(a, "threads", 0):
         ov["render.threads"] = a.threads
-    cfg = load_config(a.config, ov)
+    flags = {"dataset.views_per_scene": "--views", "camera.width": "--resolution", "camera.height": "--resolution",
+             "render.samples": "--samples", "seed": "--seed", "strawberries.assets": "--assets",
+             "render.threads": "--threads"}
+    from .preflight import check_run_flags
+
+    check_run_flags(a)
+    cfg = load_config(a.config, ov, flags={k: v for k, v in flags.items() if k in ov})
     ids = parse_scene_range(a.scenes, getattr(a, "shard", None), cfg.dataset.scenes)
     if getattr(a, "executor", "local") == "dask":
         from .executors import run_dask
+        from .preflight import preflight
+
+        preflight(cfg, ModelCache(cfg), Path(a.out))
 
         ok = run_dask(cfg, Path(a.out), ids, a.address, a.scenes_per_task, max(a.workers, 1))
         return 0 if ok else 1

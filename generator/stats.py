@@ -32,7 +32,11 @@ def collect(root: Path, split: str) -> dict:
                 if ex_all:
                     e = ex_all[k][gi]
                     if "ripeness" in e:
-                        ripeness.append(float(e["ripeness"]))
+                        r = e["ripeness"]
+                        if not (isinstance(r, (int, float)) and not isinstance(r, bool) and np.isfinite(r)):
+                            raise bop_io.BopFormatError(f"{sd / EXTRA_FILE} [{k}][{gi}].ripeness: must be a finite "
+                                                        f"number, got {r!r}")
+                        ripeness.append(float(r))
                     if "variant" in e:
                         variants[e["variant"]] += 1
     return {"per_image": per_image, "visib_fract": visib, "distance_mm": dist, "view_angle_deg": view,
@@ -48,6 +52,8 @@ def dataset_stats(root: Path, out: Path, split: str = "train_pbr") -> str:
     root, out = Path(root), Path(out)
     out.mkdir(parents=True, exist_ok=True)
     s = collect(root, split)
+    if not s["per_image"]:
+        raise bop_io.BopFormatError(f"{root / split}: no annotated images (scene_gt.json entries) to summarise")
     panels = [("per_image", "instances per image", None), ("visib_fract", "visible fraction", (0, 1)),
               ("distance_mm", "camera distance (mm)", None), ("view_angle_deg", "angle camera vs. berry axis (deg)",
                                                                (0, 180))]

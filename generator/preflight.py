@@ -1,0 +1,245 @@
+"""Checks that run before a generate run writes anything (bpy-free).
+
+Every path the config names is opened and decoded once here (strawberry assets, CC-Textures images,
+distractor meshes), flags are checked as flags, and the output folder is checked to be a folder this run
+may write into. A run that would fail on its inputs fails here, with the file, key or flag named, and the
+output folder is left exactly as it was.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+from bop.errors import UserError
+
+from .config import Config
+
+_SPLIT_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
+IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff", ".exr")
+
+
+def check_run_flags(a) -> None:
+    """Flags of `generate` that the config does not validate."""
+    for flag, attr, lo in (("--workers", "workers", 1), ("--scenes-per-task", "scenes_per_task", 1),
+                           ("--threads", "threads", 0)):
+        v = getattr(a, attr, None)
+        if v is not None and v < lo:
+            raise UserError(f"{flag}: must be at least {lo}, got {v}")
+    need_dir(Path(a.out), "--out")
+
+
+def need_dir(p: Path, flag: str) -> None:
+    """``p`` may be created as (or already is) a folder: it is not a file, nor inside one."""
+    p = Path(p)
+    if p.exists() and not p.is_dir():
+        raise UserError(f"{flag} {p}: is a file; a folder is needed here")
+    for parent in p.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise UserError(f"{flag} {p}: {parent} is a file, so no folder can be made in it")
+            break
+
+
+def need_file(p: Path, flag: str) -> None:
+    """``p`` may be written as a file: it is not a folder and its parent is (or can be) a folder."""
+    p = Path(p)
+    if p.is_dir():
+        raise UserError(f"{flag} {p}: is a folder; a file name is needed here")
+    need_dir(p.parent, flag)
+
+
+def check_output_folder(out: Path) -> None:
+    """An existing output folder's bookkeeping files must be readable before anything is added to it."""
+    from .merge import REQUESTED
+    from .pipeline import MANIFEST
+
+    out = Path(out)
+    need_dir(out, "--out")
+    if not out.is_dir():
+        return
+    man = out / MANIFEST
+    if man.exists():
+        try:
+            d = json.loads(man.read_bytes().decode("utf-8"))
+            if not isinstance(d, dict) or not isinstance(d.get("config_digest"), str):
+                raise ValueError("no config_digest")
+        except (ValueError, OSError) as e:
+            raise UserError(f"{man}: corrupt strawberry-synth manifest ({e}); this folder cannot be resumed "
+                            "safely and was left untouched: choose another --out") from None
+    req = out / REQUESTED
+    if req.exists():
+        try:
+            d = json.loads(req.read_bytes().decode("utf-8"))
+            if not (isinstance(d, list) and all(isinstance(i, int) and not isinstance(i, bool) and i >= 0
+                                                for i in d)):
+                raise ValueError("expected a list of scene ids")
+        except (ValueError, OSError) as e:
+            raise UserError(f"{req}: corrupt ({e}); the folder was left untouched: choose another --out") from None
+
+
+def decode_image(p: Path, what: str) -> None:
+    """Open and fully decode one image file, or raise a UserError naming it."""
+    p = Path(p)
+    try:
+        size = p.stat().st_size
+    except OSError as e:
+        raise UserError(f"{what}: cannot read {p} ({e.strerror})") from None
+    if size == 0:
+        raise UserError(f"{what}: {p} is an empty (0-byte) file")
+    try:
+        if p.suffix.lower() == ".exr":
+            import OpenEXR
+
+            with OpenEXR.File(str(p)) as f:
+                shape = next(iter(f.parts[0].channels.values())).pixels.shape
+        else:
+            from PIL import Image
+
+            with Image.open(p) as im:
+                im.load()
+                shape = (im.height, im.width)
+    except Exception as e:  # PIL and OpenEXR raise many kinds for corrupt data
+        raise UserError(f"{what}: {p} is not a readable image ({type(e).__name__}: {e})") from None
+    if min(shape[:2]) < 1:
+        raise UserError(f"{what}: {p} has no pixels")
+
+
+def check_cc_textures(folder: str) -> int:
+    from materials.backgrounds import cc_maps, find_cc_materials
+
+    n = 0
+    for d in find_cc_materials(folder):
+        for key, f in cc_maps(d).items():
+            decode_image(f, f"background.cc_textures ({d.name} {key} map)")
+            n += 1
+    return n
+
+
+def check_meshes(cfg: Config) -> int:
+    from .distractors import list_bop_models, list_mesh_files, load_mesh
+
+    dc, n = cfg.distractors, 0
+    for field, folder, lister, bop in (("distractors.bop_models", dc.bop_models, list_bop_models, True),
+                                       ("distractors.mesh_folder", dc.mesh_folder, list_mesh_files, False)):
+        if not folder:
+            continue
+        for p in lister(folder, field):
+            try:
+                load_mesh(p, 0.05, bop)
+            except UserError as e:
+                raise UserError(f"{field}: {e}") from None
+            n += 1
+    return n
+
+
+def check_models(cfg: Config, cache) -> None:
+    """Build every strawberry model once (low resolution) so bad asset parameters stop the run here."""
+    src = cfg.strawberries.assets
+    for obj_id, entry in sorted(cache.table.items()):
+        try:
+            entry.params.validate()
+            cache.low(obj_id)
+        except UserError:
+            raise
+        except (ValueError, TypeError, KeyError, IndexError, ZeroDivisionError, FloatingPointError) as e:
+            where = f"{src} (obj {obj_id}, {entry.variant})" if src else f"strawberries (variant {entry.variant})"
+            raise UserError(f"{where}: cannot build this strawberry: {e}") from None
+
+
+def check_split(cfg: Config) -> None:
+    s = cfg.dataset.split
+    if not _SPLIT_RE.match(s) or s in (".", ".."):
+        raise UserError(f"dataset.split: must be a plain folder name (letters, digits, _ . -), got {s!r}")
+
+
+PILE_FACTOR = 4  # objects per free slot of the drop volume beyond which a scene becomes a tall, slow pile
+
+
+def check_fits(cfg: Config) -> None:
+    """Refuse configs whose objects cannot be dropped and settled in bounded time.
+
+    Drop points are kept ``min_sep`` apart inside the drop volume (``drop_spread_m`` x ``drop_height_m``);
+    when there are more objects than slots the column grows upward, and hundreds of objects become a pile
+    metres high whose simulation makes no visible progress for minutes. Such counts are refused up front.
+    """
+    sc, dc = cfg.strawberries, cfg.distractors
+    n_b, n_d = sc.count[1], dc.count[1]
+    n = n_b + n_d
+    if n == 0:
+        return
+    room = 2 * cfg.background.room_half_size_m
+    area = n_b * 0.045 ** 2 + n_d * dc.size_m[1] ** 2
+    if area > 0.5 * room * room:
+        raise UserError(f"strawberries.count / distractors.count: up to {n_b} strawberries and {n_d} distractors "
+                        f"(about {area:.2f} m2 of footprint) do not fit on the {room:.1f} m x {room:.1f} m floor "
+                        "(background.room_half_size_m); lower the counts or enlarge the room")
+    sep = 0.9 * max(0.045 if n_b else 0.0, dc.size_m[1] if n_d else 0.0)
+    per_layer = int(2 * sc.drop_spread_m / sep + 1) ** 2
+    layers = int((sc.drop_height_m[1] - sc.drop_height_m[0]) / sep + 1)
+    cap = PILE_FACTOR * per_layer * layers
+    if n > cap:
+        raise UserError(f"strawberries.count / distractors.count: up to {n_b} strawberries and {n_d} distractors "
+                        f"do not fit the drop volume (strawberries.drop_spread_m {sc.drop_spread_m}, drop_height_m "
+                        f"{list(sc.drop_height_m)}: room for about {cap} objects {sep * 100:.0f} cm apart); lower "
+                        "the counts or raise drop_spread_m / drop_height_m")
+
+
+def preflight(cfg: Config, cache, out: Path) -> None:
+    """Everything a run needs from its inputs, checked before the output folder is touched."""
+    check_split(cfg)
+    check_output_folder(out)
+    check_fits(cfg)
+    check_models(cfg, cache)
+    if cfg.background.cc_textures:
+        check_cc_textures(cfg.background.cc_textures)
+    check_meshes(cfg)
+
+
+def need_dataset(p: Path) -> None:
+    p = Path(p)
+    if not p.exists():
+        raise UserError(f"DATASET {p}: does not exist")
+    if not p.is_dir():
+        raise UserError(f"DATASET {p}: is a file; a BOP dataset folder is needed")
+
+
+def check_export_target(out: Path, overwrite: bool) -> None:
+    """export-models writes models/ and models_eval/: refuse to replace ones already there unless asked."""
+    from .pipeline import MANIFEST
+
+    out = Path(out)
+    need_dir(out, "--out")
+    if overwrite or not out.is_dir():
+        return
+    if (out / MANIFEST).is_file():
+        raise UserError(f"--out {out}: is a dataset made by `generate`; its models belong to it and were left "
+                        "untouched (pass --overwrite to replace them anyway, which breaks that dataset)")
+    for sub in ("models", "models_eval"):
+        d = out / sub
+        if d.is_dir() and any(d.iterdir()):
+            raise UserError(f"--out {out}: {d} already holds files, left untouched; choose another --out or pass "
+                            "--overwrite to replace them")
+        if d.exists() and not d.is_dir():
+            raise UserError(f"--out {out}: {d} is a file; a folder is needed there")
+
+
+def check_validate_flags(a) -> None:
+    import math
+
+    need_dataset(Path(a.dataset))
+    if a.max_images < 0:
+        raise UserError(f"--max-images: must be 0 (all images) or a positive count, got {a.max_images}")
+    for flag, v, lo, hi in (("--delta", a.delta, 0.0, math.inf), ("--min-iou", a.min_iou, 0.0, 1.0),
+                            ("--max-depth-error", a.max_depth_error, 0.0, math.inf)):
+        if not (math.isfinite(v) and lo <= v <= hi):
+            raise UserError(f"{flag}: must be a finite number in [{lo}, {hi}], got {v}")
+    if a.scenes is not None:
+        if not a.scenes:
+            raise UserError("--scenes: give at least one scene id (or leave the flag out to check all)")
+        bad = [s for s in a.scenes if s < 0]
+        if bad:
+            raise UserError(f"--scenes: scene ids are >= 0, got {bad}")
+    if a.report:
+        need_file(Path(a.report), "--report")
