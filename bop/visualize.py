@@ -58,6 +58,15 @@ def overlay(rgb: np.ndarray, items: list[dict], K: np.ndarray, models_info: dict
     return im
 
 
+def _save_png(im, path: Path) -> None:
+    """Encode in memory, then write atomically (a full disk never leaves a truncated PNG behind)."""
+    import io
+
+    buf = io.BytesIO()
+    im.save(buf, format="PNG")
+    bop_io.atomic_write_bytes(path, buf.getvalue())
+
+
 def visualize_dataset(root: Path, out: Path, split: str = "train_pbr", max_images: int = 16,
                       sheet_cols: int = 4) -> int:
     from PIL import Image
@@ -97,7 +106,7 @@ def visualize_dataset(root: Path, out: Path, split: str = "train_pbr", max_image
                 label = f"{gi}:{gt['obj_id']}" + (f" {vf:.2f}" if vf is not None else "")
                 items.append({"R": R, "t": t, "obj_id": gt["obj_id"], "mask": m, "label": label})
             ov = overlay(rgb, items, K, info)
-            ov.save(out / f"{sd.name}_{im:06d}.png")
+            _save_png(ov, out / f"{sd.name}_{im:06d}.png")
             tiles.append(ov)
         if len(tiles) >= max_images:
             break
@@ -110,5 +119,5 @@ def visualize_dataset(root: Path, out: Path, split: str = "train_pbr", max_image
         sheet = Image.new("RGB", (sheet_cols * tw, rows * th), (30, 30, 30))
         for i, t in enumerate(tiles):
             sheet.paste(t.resize((tw, th)), ((i % sheet_cols) * tw, (i // sheet_cols) * th))
-        sheet.save(out / "contact_sheet.png")
+        _save_png(sheet, out / "contact_sheet.png")
     return len(tiles)

@@ -31,6 +31,9 @@ def _cmd_preview(a):
     if a.samples < 1:
         raise UserError(f"--samples: must be at least 1, got {a.samples}")
     w, h = _parse_resolution(a.resolution)
+    from .interrupts import install
+
+    install()  # Ctrl-C inside the Cycles render ends the command at once
     out = render_preview(Path(a.out), w, h, a.samples, a.seed)
     print(f"wrote {out}")
 
@@ -108,10 +111,10 @@ def _os_error_message(e: OSError) -> str | None:
     """Disk full, permissions and read-only file systems: the user's to fix, told without a traceback."""
     import errno
 
-    where = e.filename or "a file"
-    if e.errno in (errno.ENOSPC, errno.EDQUOT):
-        return (f"disk full (or quota exceeded) while writing {where}; what was already written is complete "
-                "and kept: free space and re-run the same command to continue")
+    where = e.filename2 or e.filename or "a file"  # copies name (source, destination)
+    if e.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
+        return (f"no space left (disk full, quota or file-size limit: {e.strerror}) while writing {where}; "
+                "what was already written is complete and kept: free space and re-run the same command to continue")
     if e.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
         return f"{where}: {e.strerror}; choose a location you can write to"
     return None

@@ -99,7 +99,7 @@ def merge(out: Path, inputs: list[Path], link: bool = True, validate: bool = Tru
         raise UserError(f"{out}: output folder exists and is not empty; merge writes a new dataset")
     for i in inputs:
         if not Path(i).is_dir():
-            raise UserError(f"{i}: input is not a folder")
+            raise UserError(f"{i}: not a strawberry-synth dataset (no such folder)")
         if _inside(out, Path(i)):
             raise UserError(f"{out}: is inside the input {i} (or is it); merge never writes into its inputs")
         if _inside(Path(i), out):

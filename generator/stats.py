@@ -70,7 +70,11 @@ def dataset_stats(root: Path, out: Path, split: str = "train_pbr") -> str:
         ax.set_title(title)
         ax.set_ylabel("count")
     fig.tight_layout()
-    fig.savefig(out / "stats.png", dpi=110)
+    import io
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    bop_io.atomic_write_bytes(out / "stats.png", buf.getvalue())
     plt.close(fig)
 
     def desc(v):
@@ -90,6 +94,6 @@ def dataset_stats(root: Path, out: Path, split: str = "train_pbr") -> str:
     if s["variants"]:
         lines.append("variants: " + ", ".join(f"{k} {v}" for k, v in sorted(s["variants"].items())))
     text = "\n".join(lines)
-    (out / "summary.txt").write_text(text + "\n")
-    (out / "stats.json").write_text(json.dumps(s) + "\n")
+    bop_io.atomic_write_bytes(out / "stats.json", (json.dumps(s) + "\n").encode())
+    bop_io.atomic_write_bytes(out / "summary.txt", (text + "\n").encode())  # last: its presence means complete
     return text

@@ -198,7 +198,7 @@ BAD_PATHS = [
     ("generate_config_missing", ["generate", "--config", "{dir}/nope.yaml", "--out", "{new}"],
      ["nope.yaml", "does not exist"]),
     ("merge_out_is_file", ["merge", "{file}", "{ds}"], ["{file}", "is a file"]),
-    ("merge_input_missing", ["merge", "{new}", "{dir}/nope"], ["nope", "not a folder"]),
+    ("merge_input_missing", ["merge", "{new}", "{dir}/nope"], ["nope", "no such folder"]),
     ("visualize_out_is_file", ["visualize", "{ds}", "--out", "{file}"], ["--out", "{file}"]),
     ("stats_out_is_file", ["stats", "{ds}", "--out", "{file}"], ["--out", "{file}"]),
     ("export_coco_out_is_dir", ["export-coco", "{ds}", "--out", "{dir}"], ["--out", "{dir}", "is a folder"]),
@@ -554,3 +554,41 @@ def test_workers_sigterm_stops_children(tmp_path):
     assert rc == 143 and "re-run the same command to continue" in rest and "Traceback" not in rest, rest
     time.sleep(1.0)
     assert not any(k.is_running() and k.status() != psutil.STATUS_ZOMBIE for k in kids), "a worker was left running"
+
+
+# ------------------------------------------------------------------------------------------------------------
+# 7. Disk full: a file-size limit (RLIMIT_FSIZE; writes then fail with EFBIG, as on a full disk with ENOSPC)
+# gives a message naming what was being written, no traceback, and nothing pre-existing changes
+
+
+def _limited(limit_bytes):
+    def pre():
+        import resource
+
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+    return pre
+
+
+DISK_FULL = [
+    # id, argv (DS / OUT placeholders), byte limit, what must not exist afterwards
+    ("export_coco", ["export-coco", "{DS}", "--out", "{OUT}.json"], 1000, "{OUT}.json"),
+    ("validate_report", ["validate", "{DS}", "--report", "{OUT}.json"], 1000, "{OUT}.json"),
+    ("visualize", ["visualize", "{DS}", "--out", "{OUT}"], 2000, "{OUT}/contact_sheet.png"),
+    ("stats", ["stats", "{DS}", "--out", "{OUT}"], 2000, "{OUT}/summary.txt"),
+    ("merge_copy", ["merge", "{OUT}", "{DS}", "--copy", "--no-validate"], 100_000, "{OUT}"),
+    ("generate_models", ["generate", "--config", str(TINY), "--out", "{OUT}", "--quiet"], 100_000, "{OUT}"),
+]
+
+
+@pytest.mark.parametrize("case", DISK_FULL, ids=[c[0] for c in DISK_FULL])
+def test_disk_full_message(case, tmp_path, ds):
+    _, argv, limit, absent = case
+    out = tmp_path / "out"
+    fill = lambda s: s.replace("{DS}", str(ds)).replace("{OUT}", str(out))  # noqa: E731
+    before = sha_tree(ds)
+    r = subprocess.run([sys.executable, "-m", "generator", *[fill(a) for a in argv]], cwd=ROOT, capture_output=True,
+                       text=True, preexec_fn=_limited(limit), stdin=subprocess.DEVNULL)
+    assert_refused(r, ["no space left", "while writing", str(tmp_path), "re-run the same command"])
+    assert not Path(fill(absent)).exists(), "a half-written result was left looking complete"
+    assert not list(tmp_path.glob(".*merging*")), "merge left its temporary folder behind"
+    assert sha_tree(ds) == before
