@@ -15,6 +15,8 @@ def _cmd_export_models(a):
     from .preflight import check_export_target
 
     check_export_target(Path(a.out), a.overwrite)
+    if not 0 <= a.symmetry_tolerance < 1:  # also false for NaN
+        raise UserError(f"--symmetry-tolerance: a fraction of the diameter in [0, 1), got {a.symmetry_tolerance}")
     try:
         export_models(Path(a.out), n_variants=a.variants, seed=a.seed, declare_symmetry=a.symmetry,
                       tolerance=a.symmetry_tolerance)

@@ -172,6 +172,8 @@ BAD_FLAGS = [
     ("validate_delta_nan", ["validate", "{ds}", "--delta", "nan"], ["--delta"]),
     ("visualize_max_0", ["visualize", "{ds}", "--out", "{out}", "--max", "0"], ["--max"]),
     ("preview_samples_0", ["preview-assets", "--out", "{out}.png", "--samples", "0"], ["--samples"]),
+    ("export_models_tolerance_nan", ["export-models", "--out", "{out}", "--symmetry-tolerance", "nan"],
+     ["--symmetry-tolerance"]),
 ]
 
 
