@@ -403,10 +403,21 @@ def _untouched_on_failure(out: Path, cfg: Config, scene_ids):
     try:
         yield
     except Exception:
-        if fresh and out.is_dir() and count_done_views(out, cfg, scene_ids) == 0:
-            for p in list(out.iterdir()):
-                shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
-            if not existed:
+        split = out / cfg.dataset.split
+        rendered = split.is_dir() and (any(p.name.isdigit() for p in split.iterdir())
+                                       or any(split.glob(".*.partial/views/*.json")))
+        if fresh and out.is_dir() and not rendered:
+            from .merge import REQUESTED
+
+            # only what a run creates before its first view (another process may share the folder)
+            for name in (MANIFEST, REQUESTED, "camera.json", ".generate_config.json", "models", "models_eval",
+                         cfg.dataset.split):
+                p = out / name
+                if p.is_dir() and not p.is_symlink():
+                    shutil.rmtree(p)
+                elif p.exists() or p.is_symlink():
+                    p.unlink()
+            if not existed and not any(out.iterdir()):
                 out.rmdir()
         raise
 
