@@ -594,3 +594,13 @@ def test_disk_full_message(case, tmp_path, ds):
     assert not Path(fill(absent)).exists(), "a half-written result was left looking complete"
     assert not list(tmp_path.glob(".*merging*")), "merge left its temporary folder behind"
     assert sha_tree(ds) == before
+
+
+def test_empty_shard_with_workers_is_a_noop(tmp_path):
+    """--shard 3/10 of 4 scenes is empty: with --workers it does nothing, says so, and exits 0 (no traceback)."""
+    out = tmp_path / "out"
+    r = cli("generate", "--config", TINY, "--out", out, "--scenes", "4", "--shard", "3/10", "--workers", "2",
+            "--quiet")
+    assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr[-3000:]
+    assert "nothing to do" in r.stdout
+    assert json.loads((out / "requested_scenes.json").read_text()) == []
