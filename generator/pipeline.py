@@ -427,6 +427,10 @@ def _generate(cfg: Config, out: Path, scene_ids: range, cache: ModelCache, progr
     from .preflight import preflight
 
     preflight(cfg, cache, out)
+    if (out / MANIFEST).is_file():  # ours: temporary files of a killed run (atomic writes never renamed)
+        for d in (out, out / "models", out / "models_eval"):
+            for tmp in d.glob(".*.tmp"):
+                tmp.unlink()
     prepare_output(out, cfg, cache, log, scene_ids)
     split = out / cfg.dataset.split
     split.mkdir(exist_ok=True)

@@ -604,3 +604,17 @@ def test_empty_shard_with_workers_is_a_noop(tmp_path):
     assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr[-3000:]
     assert "nothing to do" in r.stdout
     assert json.loads((out / "requested_scenes.json").read_text()) == []
+
+
+def test_rerun_clears_temporary_files_of_a_killed_run(tmp_path, ds):
+    """A kill during an atomic write leaves `.NAME.xxxx.tmp`; the re-run removes those (only those) so that
+    models/ compares equal across shards again."""
+    d = copy_ds(ds, tmp_path)
+    before = sha_tree(d)
+    stray = [d / "models" / ".obj_000001.ply.k1ll3d.tmp", d / ".camera.json.k1ll3d.tmp"]
+    for p in stray:
+        p.write_bytes(b"half")
+    r = cli("generate", "--config", TINY, "--out", d, "--quiet")
+    assert r.returncode == 0 and "nothing to do" in r.stdout, r.stderr[-3000:]
+    assert not any(p.exists() for p in stray)
+    assert sha_tree(d) == before
