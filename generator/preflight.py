@@ -98,6 +98,8 @@ def decode_image(p: Path, what: str) -> None:
             from PIL import Image
 
             with Image.open(p) as im:
+                if im.format == "JPEG":  # decode every block at 1/8 scale: truncation still shows, 10x faster
+                    im.draft("RGB", (max(1, im.width // 8), max(1, im.height // 8)))
                 im.load()
                 shape = (im.height, im.width)
     except Exception as e:  # PIL and OpenEXR raise many kinds for corrupt data
