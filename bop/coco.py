@@ -44,12 +44,17 @@ def rle_uncompressed(mask: np.ndarray) -> dict:
 
 
 def _read_mask(path: Path, shape) -> np.ndarray:
+    """A BOP mask: single channel, the image's size, values 0/255 only (a JPEG-damaged mask is refused)."""
     if not path.is_file():
         raise bop_io.BopFormatError(f"{path}: missing")
     m = read_image(path)
     if m.ndim != 2 or m.shape != tuple(shape):
         raise bop_io.BopFormatError(f"{path}: a mask must be one channel of the image's size {tuple(shape)}, "
                                     f"got shape {m.shape}")
+    vals = np.unique(m)
+    if not set(vals.tolist()) <= {0, 255}:
+        raise bop_io.BopFormatError(f"{path}: mask values must be 0/255 only, found {vals[:6].tolist()} "
+                                    "(lossy compression damage?)")
     return m > 0
 
 
@@ -57,8 +62,10 @@ def scene_coco(sd: Path, categories: list[dict], bbox_type: str = "amodal") -> d
     """The scene_gt_coco.json content of one BOP scene folder."""
     if bbox_type not in ("amodal", "modal"):
         raise ValueError(f"bbox_type must be 'amodal' or 'modal', got {bbox_type!r}")
-    gt_all = read_json(sd / "scene_gt.json")
-    inf_all = read_json(sd / "scene_gt_info.json")
+    if not (sd / "scene_gt_info.json").is_file():
+        raise bop_io.BopFormatError(f"{sd / 'scene_gt_info.json'}: file is missing (the ignore flags come from it)")
+    sc = bop_io.read_scene(sd)  # structure checked, errors name the file and key
+    gt_all, inf_all = sc["gt"], sc["info"]
     images, anns = [], []
     for k in sorted(gt_all, key=int):
         im = int(k)
@@ -68,6 +75,9 @@ def scene_coco(sd: Path, categories: list[dict], bbox_type: str = "amodal") -> d
         h, w = read_image(p).shape[:2]
         images.append({"id": im, "file_name": str(p.relative_to(sd)), "width": w, "height": h, "license": 1})
         for gi, gt in enumerate(gt_all[k]):
+            e = inf_all[k][gi]
+            if not isinstance(e.get("visib_fract"), (int, float)):
+                raise bop_io.BopFormatError(f"{sd / 'scene_gt_info.json'} [{k}][{gi}]: needs visib_fract (number)")
             visib = _read_mask(mask_path(sd, "mask_visib", im, gi), (h, w))
             if visib.sum() < 1:
                 continue
@@ -77,7 +87,7 @@ def scene_coco(sd: Path, categories: list[dict], bbox_type: str = "amodal") -> d
             anns.append({"id": len(anns) + 1, "image_id": im, "category_id": int(gt["obj_id"]), "iscrowd": 0,
                          "area": int(visib.sum()), "bbox": coco_bbox(box_mask),
                          "segmentation": rle_uncompressed(visib), "width": w, "height": h,
-                         "ignore": bool(float(inf_all[k][gi]["visib_fract"]) < IGNORE_BELOW_VISIB)})
+                         "ignore": bool(float(e["visib_fract"]) < IGNORE_BELOW_VISIB)})
     return {"info": {"description": f"{sd.parent.name}/{sd.name}", "version": "0.1.0"}, "licenses": [],
             "categories": categories, "images": images, "annotations": anns}
 
@@ -92,6 +102,8 @@ def export_coco(root: Path, out: Path | None = None, split: str = "train_pbr", b
 
     root = Path(root)
     info = read_json(root / "models" / "models_info.json")
+    if not isinstance(info, dict) or not all(k.isdigit() for k in info):
+        raise bop_io.BopFormatError(f"{root / 'models' / 'models_info.json'}: must be an object keyed by obj_id")
     extras = _variant_names(root)
     cats = [{"id": int(k), "name": extras.get(k, str(int(k))), "supercategory": "strawberry"}
             for k in sorted(info, key=int)]
@@ -120,4 +132,7 @@ def _variant_names(root: Path) -> dict:
     p = root / "models" / "strawberry_variants.json"
     if not p.is_file():
         return {}
-    return {k: v.get("name", k) for k, v in json.loads(p.read_text()).items()}
+    d = read_json(p)
+    if not isinstance(d, dict) or not all(isinstance(v, dict) for v in d.values()):
+        raise bop_io.BopFormatError(f"{p}: must be an object of {{obj_id: {{name, params}}}}")
+    return {k: str(v.get("name", k)) for k, v in d.items()}
