@@ -188,10 +188,31 @@ def check_fits(cfg: Config) -> None:
                         "the counts or raise drop_spread_m / drop_height_m")
 
 
+def check_choices(cfg: Config) -> None:
+    """Choices a scene samples from must not be empty, and every scene must be able to satisfy the camera."""
+    sc, dc, bc, cc = cfg.strawberries, cfg.distractors, cfg.background, cfg.camera
+    if dc.count[1] > 0 and not dc.kinds and not (dc.bop_models or dc.mesh_folder):
+        raise UserError("distractors.kinds: is empty and no distractors.bop_models / mesh_folder is given, but "
+                        f"distractors.count allows up to {dc.count[1]}; list kinds or set the count to [0, 0]")
+    if dc.count[1] > 0 and not dc.kinds and dc.mesh_fraction < 1:
+        raise UserError("distractors.kinds: is empty but distractors.mesh_fraction < 1 leaves some distractors to "
+                        "the procedural kinds; list kinds or set mesh_fraction: 1")
+    if not bc.procedural and not (bc.cc_textures and bc.cc_fraction >= 1):
+        raise UserError("background.procedural: is empty, so every background must come from CC-Textures: set "
+                        "background.cc_textures and cc_fraction: 1, or list procedural kinds")
+    if sc.count[0] < 1:
+        raise UserError(f"strawberries.count: the low end must be at least 1 (a view needs a strawberry to look at), "
+                        f"got {list(sc.count)}")
+    if cc.min_visible_strawberries > sc.count[0]:
+        raise UserError(f"camera.min_visible_strawberries: {cc.min_visible_strawberries} can never be met by a scene "
+                        f"with strawberries.count low end {sc.count[0]}; lower it to at most {sc.count[0]}")
+
+
 def preflight(cfg: Config, cache, out: Path) -> None:
     """Everything a run needs from its inputs, checked before the output folder is touched."""
     check_split(cfg)
     check_output_folder(out)
+    check_choices(cfg)
     check_fits(cfg)
     check_models(cfg, cache)
     if cfg.background.cc_textures:

@@ -38,6 +38,8 @@ def load_assets(path: str | Path) -> list[tuple[int, str, object]]:
     from models.strawberry import StrawberryParams
 
     p = Path(path)
+    if p.is_dir():
+        raise UserError(f"strawberries.assets: {p} is a folder; give its models/strawberry_variants.json")
     if not p.is_file():
         raise UserError(f"strawberries.assets: file {p} does not exist (expected a strawberry_variants.json "
                         "from `strawberry-synth export-models` or the add-on's BOP export)")

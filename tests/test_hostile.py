@@ -127,6 +127,11 @@ BAD_CONFIGS = [
      [], ["distractors.mesh_folder", "junk.ply"]),
     ("bop_model_empty", "distractors: {bop_models: '{X}'}", lambda t, d: _mesh_folder(t, "obj_000001.ply", b""), [],
      ["distractors.bop_models", "obj_000001.ply"]),
+    ("no_distractor_kinds", "distractors: {kinds: []}", None, [], ["distractors.kinds", "empty"]),
+    ("no_backgrounds", "background: {procedural: []}", None, [], ["background.procedural", "empty"]),
+    ("camera_wants_more_than_exist", "camera: {min_visible_strawberries: 9}\nstrawberries: {count: [3, 12]}", None,
+     [], ["camera.min_visible_strawberries", "never"]),
+    ("assets_is_a_folder", "seed: 1", None, ["--assets", "{D}"], ["strawberries.assets", "is a folder"]),
     ("assets_out_of_range", "seed: 1", None, ["--assets", "{A}"], ["variants.json", "length_mm"]),
     ("assets_not_json", "seed: 1", None, ["--assets", "{J}"], ["notjson.json"]),
 ]
@@ -142,7 +147,8 @@ def test_bad_config_refused_before_writing(case, tmp_path, ds):
     else:
         cfg.write_text(text.replace("{X}", str(x)))
     (tmp_path / "notjson.json").write_text("{")
-    subst = {"{A}": lambda: str(_bad_assets(tmp_path, ds)), "{J}": lambda: str(tmp_path / "notjson.json")}
+    subst = {"{A}": lambda: str(_bad_assets(tmp_path, ds)), "{J}": lambda: str(tmp_path / "notjson.json"),
+             "{D}": lambda: str(tmp_path)}
     flags = [subst[f]() if f in subst else f for f in flags]
     out = tmp_path / "out"
     r = cli("generate", "--config", cfg, "--out", out, "--quiet", *flags)
