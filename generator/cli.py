@@ -118,7 +118,7 @@ def _os_error_message(e: OSError) -> str | None:
         return (f"no space left (disk full, quota or file-size limit: {e.strerror}) while writing {where}; "
                 "what was already written is complete and kept: free space and re-run the same command to continue")
     if e.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
-        return f"{where}: {e.strerror}; choose a location you can write to"
+        return f"{where}: {e.strerror} (check its permissions, or choose another location)"
     return None
 
 
