@@ -225,6 +225,7 @@ def test_merge_validates_a_sample_by_default(tmp_path, mode):
         assert " 4 images" in last and "sample" not in last
 
 
+@pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="finds the worker processes in /proc")
 def test_ctrl_c_stops_a_parallel_run_within_seconds(tmp_path):
     import signal
     import time
@@ -242,7 +243,20 @@ def test_ctrl_c_stops_a_parallel_run_within_seconds(tmp_path):
     p = subprocess.Popen([sys.executable, "-m", "generator", "validate", str(root), "--workers", "2",
                           "--report", str(tmp_path / "r.json")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                          text=True, env=e, start_new_session=True, stdin=subprocess.DEVNULL)
-    time.sleep(5)
+    def workers_running():  # the pool's spawned processes (Linux /proc), i.e. the run is under way
+        n = 0
+        for d in Path("/proc").iterdir():
+            try:
+                if d.name.isdigit() and int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) == p.pid:
+                    n += b"spawn_main" in (d / "cmdline").read_bytes()
+            except (OSError, ValueError, IndexError):
+                continue
+        return n
+
+    t0 = time.perf_counter()
+    while workers_running() < 2 and p.poll() is None and time.perf_counter() - t0 < 120:
+        time.sleep(0.2)
+    time.sleep(2)  # the workers are inside their first chunks
     assert p.poll() is None, "finished before the signal: make the dataset larger"
     t = time.perf_counter()
     os.killpg(p.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole process group
