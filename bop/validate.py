@@ -415,6 +415,24 @@ def _images_task(sd: str, ids: list[int]) -> tuple[Report, int]:
     return rep, _validate_images(Path(sd), ids, files, rep, w["opts"], w["info"], w["models"], w["cam"])
 
 
+class _sigint_ignored:
+    """Ignore SIGINT while processes are started (an ignored signal stays ignored in a spawned Python)."""
+
+    def __enter__(self):
+        import signal
+
+        try:
+            self.old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+        except ValueError:  # not the main thread: leave it
+            self.old = None
+
+    def __exit__(self, *exc):
+        import signal
+
+        if self.old is not None:
+            signal.signal(signal.SIGINT, self.old)
+
+
 def _terminate(ex) -> None:
     """Stop a ProcessPoolExecutor's workers at once (their running chunks are dropped)."""
     if hasattr(ex, "terminate_workers"):  # Python 3.14+
@@ -476,7 +494,8 @@ def run_validation(root: Path, opts: ValidateOptions | None = None, workers: int
         ex = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
                                  initargs=(str(root), opts, info, cam_global))
         try:
-            fut_models = ex.submit(_models_task, root, opts)
+            with _sigint_ignored():  # the workers start with Ctrl-C ignored (it is the parent's to handle)
+                fut_models = ex.submit(_models_task, root, opts)  # (the first submit starts the workers)
             futs = [[ex.submit(_images_task, str(sd), ids[i:i + chunk]) for i in range(0, len(ids), chunk)]
                     for sd, _, _, ids in plans]
             models_rep = fut_models.result()
