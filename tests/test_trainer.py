@@ -1,7 +1,5 @@
 """Trainer: pose math, loss terms against hand computations, augmentation consistency, evaluator, ONNX, smoke."""
 
-import json
-
 import numpy as np
 import pytest
 
@@ -48,7 +46,7 @@ def test_align_about_z_recovers_the_symmetric_equivalent():
     assert torch.allclose(align_about_z(R, Rp), Rp, atol=1e-5)
 
 
-def _pose_case(dt=(3.0, 0.0, 0.0), rot_deg=0.0, sym=False, symmetric_rot=False):
+def _pose_case(dt=(3.0, 0.0, 0.0), rot_deg=0.0, sym=False, symmetric_rot=False, **kw):
     P = torch.tensor([[[10.0, 0, 0], [-10.0, 0, 0], [0, 10.0, 0], [0, -10.0, 0]]])
     R_gt = torch.eye(3)[None]
     t_gt = torch.tensor([[0.0, 0.0, 400.0]])
@@ -57,24 +55,52 @@ def _pose_case(dt=(3.0, 0.0, 0.0), rot_deg=0.0, sym=False, symmetric_rot=False):
     uv_gt = torch.tensor([[100.0, 100.0]])
     uvp = uv_gt + torch.tensor([[3.0, 4.0]])
     box = torch.tensor([[80.0, 80.0, 120.0, 130.0]])  # area 2000
-    w = LossWeights(symmetric_rot=symmetric_rot)
+    w = LossWeights(symmetric_rot=symmetric_rot, **kw)
     return pose_terms(Rp, tp, uvp, R_gt, t_gt, uv_gt, box, P, torch.tensor([20.0]), torch.tensor([sym]), w)
 
 
 def test_loss_terms_match_hand_computation():
     t = _pose_case(dt=(3.0, 0.0, 8.0))
     assert float(t["add"]) == pytest.approx(np.sqrt(9 + 64) / 20.0, rel=1e-5)  # every point moves by |dt|
-    assert float(t["ard"]) == pytest.approx(8.0 / 400.0, rel=1e-5)
-    assert float(t["oks"]) == pytest.approx(1 - np.exp(-25.0 / (2 * 2000 * 0.1**2)), rel=1e-5)
+    assert float(t["ard"]) == pytest.approx(8.0 / 20.0, rel=1e-5)  # depth error in diameters (reference)
+    assert float(t["oks"]) == pytest.approx(1 - np.exp(-25.0 / (2000 * 4 * 0.026**2)), rel=1e-5)  # sigma 0.026
     assert float(t["rot"]) == pytest.approx(0.0, abs=1e-7)
+    assert float(_pose_case(dt=(0, 0, 8.0), depth_norm="z")["ard"]) == pytest.approx(8.0 / 400.0, rel=1e-5)
     # a 90 deg turn about z: ADD counts it, ADD-S on these four points does not; rot6d L1 by hand
     t = _pose_case(dt=(0, 0, 0), rot_deg=90)
     assert float(t["add"]) == pytest.approx(np.sqrt(200) / 20.0, rel=1e-5)
-    # rot6d columns: (0,1,0) vs (1,0,0) and (-1,0,0) vs (0,1,0): |diffs| sum to 4 over 6 entries
-    assert float(t["rot"]) == pytest.approx(4 / 6, rel=1e-5)
+    # rot6d columns: (0,1,0) vs (1,0,0) and (-1,0,0) vs (0,1,0): |diffs| sum to 4 (summed, as the reference)
+    assert float(t["rot"]) == pytest.approx(4.0, rel=1e-5)
+    assert float(_pose_case(dt=(0, 0, 0), rot_deg=90, rot_reduction="mean")["rot"]) == pytest.approx(4 / 6, rel=1e-5)
+    assert float(t["axis"]) == pytest.approx(0.0, abs=1e-6)  # a turn about z keeps the axis
     t = _pose_case(dt=(0, 0, 0), rot_deg=90, sym=True, symmetric_rot=True)
     assert float(t["add"]) == pytest.approx(0.0, abs=1e-6)
     assert float(t["rot"]) == pytest.approx(0.0, abs=1e-6)  # symmetry-aware target does not fight ADD-S
+    # an object NOT declared symmetric keeps the full target even with symmetric_rot on: its spin is learned
+    t = _pose_case(dt=(0, 0, 0), rot_deg=90, sym=False, symmetric_rot=True)
+    assert float(t["rot"]) == pytest.approx(4.0, rel=1e-5)
+
+
+def test_axis_term_penalises_a_flipped_axis():
+    P = torch.tensor([[[10.0, 0, 0], [0, 0, 10.0]]])
+    R_gt = torch.eye(3)[None]
+    flip = torch.tensor([[[1.0, 0, 0], [0, -1.0, 0], [0, 0, -1.0]]])  # 180 deg about x: z -> -z
+    t = torch.tensor([[0.0, 0, 400.0]])
+    uv = torch.tensor([[10.0, 10.0]])
+    box = torch.tensor([[0.0, 0.0, 20.0, 20.0]])
+    out = pose_terms(flip, t, uv, R_gt, t, uv, box, P, torch.tensor([20.0]), torch.tensor([True]),
+                     LossWeights(symmetric_rot=True))
+    assert float(out["axis"]) == pytest.approx(2.0, rel=1e-6)  # |(0,0,-1) - (0,0,1)|_1
+
+
+def test_allocentric_round_trip():
+    from trainer.geometry import ray_rotation
+
+    d = torch.nn.functional.normalize(torch.tensor([[0.3, -0.2, 1.0], [0.0, 0.0, 1.0]]), dim=-1)
+    Q = ray_rotation(d)
+    assert torch.allclose(Q @ torch.tensor([0.0, 0, 1]), d, atol=1e-6)
+    assert torch.allclose(Q.transpose(1, 2) @ Q, torch.eye(3).expand(2, 3, 3), atol=1e-6)
+    assert torch.allclose(torch.det(Q), torch.ones(2), atol=1e-6)
 
 
 def test_augmented_pose_projects_onto_augmented_mask(ds):
@@ -141,7 +167,7 @@ def test_bad_predictions_csv(tmp_path):
     from bop.errors import UserError
 
     (tmp_path / "bad.csv").write_text("scene_id,im_id\n0,0\n")
-    with pytest.raises(UserError, match="missing columns"):
+    with pytest.raises(UserError, match="bad.csv: line 1: needs 7 comma-separated fields"):
         read_predictions_csv(tmp_path / "bad.csv")
 
 
@@ -173,17 +199,3 @@ def test_onnx_parity_with_intrinsics_as_input(tmp_path):
     got2 = ort.InferenceSession(str(p), providers=["CPUExecutionProvider"]).run(None, {"image": img.numpy(),
                                                                                          "K": K2.numpy()})
     assert np.allclose(got2[4][..., 2], 2.0 * got[4][..., 2], rtol=1e-4)
-
-
-def test_smoke_training_reduces_the_loss(ds, tmp_path):
-    from trainer.train import TrainCfg, train
-
-    cfg = TrainCfg(model="nano", input_size=(128, 96), epochs=60, batch_size=2, base_lr=0.5, warmup_epochs=3,
-                   ema=False, num_workers=0, augment={"enabled": False}, threads=2)
-    s = train(ds, tmp_path / "run", cfg)
-    assert s["steps"] == 60
-    rows = [json.loads(json.dumps(r)) for r in __import__("csv").DictReader(open(tmp_path / "run" / "loss_curve.csv"))]
-    first = np.mean([float(r["loss"]) for r in rows[:5]])
-    last = np.mean([float(r["loss"]) for r in rows[-5:]])
-    assert last < 0.8 * first, (first, last)
-    assert (tmp_path / "run" / "last.pt").is_file() and (tmp_path / "run" / "loss_curve.png").is_file()

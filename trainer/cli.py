@@ -9,22 +9,34 @@ from pathlib import Path
 
 from bop.errors import UserError
 
+DEFAULT_SPLIT = "test"  # predict and evaluate read the same split unless told otherwise
 
-def _size(s):
+
+def _size(s, flag="--input-size"):
+    from .train import check_input_size
+
     try:
         w, h = (int(x) for x in s.lower().split("x"))
     except ValueError:
-        raise UserError(f"size must look like 640x480, got {s!r}") from None
-    return w, h
+        raise UserError(f"{flag} must look like 640x480 (W x H, multiples of 32), got {s!r}") from None
+    return check_input_size((w, h), flag)
 
 
 def _cmd_train(a):
     from .train import load_train_config, train
 
     ov = {"model": a.model, "epochs": a.epochs, "batch_size": a.batch_size, "max_steps": a.max_steps,
-          "num_workers": a.workers}
+          "num_workers": a.workers, "val_every": a.val_every}
+    if a.input_size:
+        ov["input_size"] = list(_size(a.input_size))
+    if a.tensorboard:
+        ov["tensorboard"] = True
+    if a.no_amp:
+        ov["amp"] = False
     cfg = load_train_config(a.config, ov)
-    s = train(Path(a.dataset), Path(a.out), cfg, split=a.split, scenes=a.scenes)
+    s = train(Path(a.dataset), Path(a.out), cfg, split=a.split, scenes=a.scenes, resume=a.resume,
+              overwrite=a.overwrite, device=a.device, val_dataset=Path(a.val_dataset) if a.val_dataset else None,
+              val_split=a.val_split, val_scenes=a.val_scenes, args={k: v for k, v in vars(a).items() if k != "fn"})
     print(json.dumps(s, indent=2))
 
 
@@ -36,30 +48,78 @@ def _load(a):
     return model, ck, size
 
 
+def _check_out_file(p: Path, flag="--out"):
+    if p.is_dir():
+        raise UserError(f"{flag} {p}: is a folder; give a file name")
+    if not p.parent.is_dir():
+        raise UserError(f"{flag} {p}: folder {p.parent} does not exist")
+
+
 def _cmd_predict(a):
     from .evaluate import write_predictions_csv
-    from .infer import predict_split
+    from .infer import predict_records, predict_split, read_K, source_records
+    from .train import resolve_device
 
-    model, _, size = _load(a)
-    rows = predict_split(model, Path(a.dataset), a.split, size, a.conf, a.iou, scenes=a.scenes)
-    write_predictions_csv(Path(a.out), rows)
-    print(f"wrote {len(rows)} predictions to {a.out}")
+    if bool(a.source) == bool(a.dataset):
+        raise UserError("predict needs exactly one of --dataset DIR (a BOP split) or --source IMAGE_OR_FOLDER")
+    out = Path(a.out)
+    dev = resolve_device(a.device)
+    if a.dataset:
+        _check_out_file(out)
+        model, ck, size = _load(a)
+        rows = predict_split(model, Path(a.dataset), a.split, size, a.conf, a.iou, scenes=a.scenes,
+                             obj_ids=ck["obj_ids"], device=dev)
+        write_predictions_csv(out, rows)
+        print(f"wrote {len(rows)} predictions to {out}")
+        return
+    if not a.K:
+        raise UserError("--source needs --K (a JSON/text file with cam_K or fx,fy,cx,cy, or 'fx,fy,cx,cy')")
+    K = read_K(a.K)
+    recs = source_records(a.source, K)
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: with --source this is a folder for predictions.csv and drawn images")
+    model, ck, size = _load(a)
+    from .data import read_rgb
+    from .infer import draw_detections
+
+    rows = predict_records(model, recs, size, ck["obj_ids"], a.conf, a.iou, device=dev)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise UserError(f"--out {out}: cannot create ({e.strerror})") from None
+    import imageio.v3 as iio
+
+    for r in recs:
+        dets = [d for d in rows if d["im_id"] == r["im_id"]]
+        img = draw_detections(read_rgb(r["path"]), K, dets, ck.get("models_info", {}))
+        iio.imwrite(out / f"{Path(r['path']).stem}_pred.png", img)
+    lines = ["image,obj_id,score,R,t"] + [
+        f"{Path(d['path']).name},{d['obj_id']},{d['score']:.6f},"
+        + " ".join(f"{x:.8f}" for x in d["R"].ravel()) + "," + " ".join(f"{x:.4f}" for x in d["t"]) for d in rows]
+    (out / "predictions.csv").write_text("\n".join(lines) + "\n")
+    print(f"wrote {len(rows)} detections for {len(recs)} images to {out}/predictions.csv and {out}/*_pred.png")
 
 
 def _cmd_evaluate(a):
     from .evaluate import evaluate, format_table, read_predictions_csv, save_json, write_predictions_csv
     from .infer import predict_split
+    from .train import resolve_device
 
     if bool(a.predictions) == bool(a.weights):
         raise UserError("evaluate needs exactly one of --predictions FILE.csv or --weights FILE.pt")
+    if a.json:
+        _check_out_file(Path(a.json), "--json")
     if a.predictions:
         preds = read_predictions_csv(Path(a.predictions))
     else:
-        model, _, size = _load(a)
-        preds = predict_split(model, Path(a.dataset), a.split, size, a.conf, a.iou, scenes=a.scenes)
+        model, ck, size = _load(a)
+        preds = predict_split(model, Path(a.dataset), a.split, size, a.conf, a.iou, scenes=a.scenes,
+                              obj_ids=ck["obj_ids"], device=resolve_device(a.device))
         if a.save_predictions:
+            _check_out_file(Path(a.save_predictions), "--save-predictions")
             write_predictions_csv(Path(a.save_predictions), preds)
-    res = evaluate(Path(a.dataset), a.split, preds, min_visib=a.min_visib, scenes=a.scenes)
+    res = evaluate(Path(a.dataset), a.split, preds, min_visib=a.min_visib, scenes=a.scenes,
+                   class_agnostic=a.class_agnostic)
     print(format_table(res))
     if a.json:
         save_json(Path(a.json), res)
@@ -68,14 +128,18 @@ def _cmd_evaluate(a):
 def _cmd_export(a):
     from .infer import export_onnx
 
-    model, _, size = _load(a)
-    p = export_onnx(model, Path(a.out), size)
-    print(f"wrote {p} (inputs: image [N,3,{size[1]},{size[0]}] in 0..1, K [N,3,3])")
+    model, ck, size = _load(a)
+    _check_out_file(Path(a.out))
+    meta = {"class_names": [f"obj_{o:06d}" for o in ck["obj_ids"]], "obj_ids": ck["obj_ids"], "model": ck["size"]}
+    p = export_onnx(model, Path(a.out), size, metadata=meta)
+    print(f"wrote {p} (inputs: image [N,3,{size[1]},{size[0]}] in 0..1, K [N,3,3]; metadata: input_size, "
+          "K_convention, class_names)")
 
 
 def _cmd_benchmark(a):
     from .infer import benchmark, export_onnx
     from .model import PoseNet
+    from .train import resolve_device
 
     size = _size(a.input_size)
     if a.weights:
@@ -87,58 +151,89 @@ def _cmd_benchmark(a):
         import tempfile
 
         onnx = export_onnx(model, Path(tempfile.mkdtemp()) / "model.onnx", size)
-    res = benchmark(model, size, runs=a.runs, onnx_path=onnx, threads=a.threads, device=a.device)
+    res = benchmark(model, size, runs=a.runs, onnx_path=onnx, threads=a.threads, device=str(resolve_device(a.device)))
     if a.json:
         Path(a.json).write_text(json.dumps(res, indent=2) + "\n")
 
 
+def _scenes(p):
+    p.add_argument("--scenes", type=int, nargs="*", metavar="ID", help="only these scene ids (default: all)")
+
+
+def _device(p):
+    p.add_argument("--device", default="auto", help="auto (CUDA, else MPS, else CPU), cpu, cuda, cuda:N or mps")
+
+
 def build_parser():
-    ap = argparse.ArgumentParser(prog="strawberry-pose", description="6D strawberry pose: train and evaluate.")
+    fmt = argparse.ArgumentDefaultsHelpFormatter
+    ap = argparse.ArgumentParser(prog="strawberry-pose", description="6D strawberry pose: train and evaluate.",
+                                 formatter_class=fmt)
     sub = ap.add_subparsers(dest="cmd", required=True)
-    p = sub.add_parser("train", help="train on a BOP dataset")
-    p.add_argument("--dataset", required=True)
-    p.add_argument("--out", required=True, help="folder for checkpoints and the loss curve")
-    p.add_argument("--config", help="trainer YAML (configs/trainer_nano.yaml, ...)")
-    p.add_argument("--split", default="train_pbr")
-    p.add_argument("--scenes", type=int, nargs="*")
-    p.add_argument("--model", choices=("nano", "tiny", "s", "m"))
-    p.add_argument("--epochs", type=int)
-    p.add_argument("--batch-size", type=int)
-    p.add_argument("--max-steps", type=int)
-    p.add_argument("--workers", type=int)
+    p = sub.add_parser("train", help="train on a BOP dataset", formatter_class=fmt)
+    p.add_argument("--dataset", required=True, help="BOP dataset folder (camera.json, models/, the split)")
+    p.add_argument("--out", required=True, help="run folder: last.pt, best.pt, args.yaml, results.csv, loss curve; "
+                   "must be empty unless --resume or --overwrite")
+    p.add_argument("--config", help="trainer YAML (configs/trainer_nano.yaml, ...); default: built-in defaults")
+    p.add_argument("--split", default="train_pbr", help="split folder to train on")
+    _scenes(p)
+    p.add_argument("--model", choices=("nano", "tiny", "s", "m"), help="model size (overrides the config)")
+    p.add_argument("--input-size", help="network input WxH, multiples of 32 (overrides the config)")
+    p.add_argument("--epochs", type=int, help="epochs (overrides the config)")
+    p.add_argument("--batch-size", type=int, help="images per step (overrides the config)")
+    p.add_argument("--max-steps", type=int, help="stop after this many steps (overrides the config)")
+    p.add_argument("--workers", type=int, help="data loader worker processes (config num_workers)")
+    _device(p)
+    p.add_argument("--no-amp", action="store_true", help="no mixed precision on CUDA (AMP is on by default there)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last.pt (optimizer, "
+                   "EMA, schedule, epoch)")
+    p.add_argument("--overwrite", action="store_true", help="write a new run into a non-empty --out")
+    p.add_argument("--val-dataset", help="BOP dataset for validation during training (held-out scenes)")
+    p.add_argument("--val-split", default=DEFAULT_SPLIT, help="split of --val-dataset")
+    p.add_argument("--val-scenes", type=int, nargs="*", metavar="ID", help="only these validation scenes")
+    p.add_argument("--val-every", type=int, help="validate every N epochs, best.pt by ADD-S@0.1d (config val_every)")
+    p.add_argument("--tensorboard", action="store_true", help="also write TensorBoard scalars (needs the "
+                   "tensorboard package; skipped with a note when it is not importable)")
     p.set_defaults(fn=_cmd_train)
-    for name, fn, hlp in (("predict", _cmd_predict, "BOP CSV predictions for a split"),
-                          ("evaluate", _cmd_evaluate, "ADD-S recall, rotation/translation errors")):
-        p = sub.add_parser(name, help=hlp)
-        p.add_argument("--dataset", required=True)
-        p.add_argument("--split", default="test" if name == "evaluate" else "train_pbr")
-        p.add_argument("--scenes", type=int, nargs="*")
-        p.add_argument("--weights", required=name == "predict")
-        p.add_argument("--input-size")
-        p.add_argument("--conf", type=float, default=0.25)
-        p.add_argument("--iou", type=float, default=0.65, help="NMS IoU threshold")
+    for name, fn, hlp in (("predict", _cmd_predict, "BOP CSV predictions for a split, or drawn detections for images"),
+                          ("evaluate", _cmd_evaluate, "ADD-S recall, rotation/translation errors (bop_toolkit "
+                           "matching)")):
+        p = sub.add_parser(name, help=hlp, formatter_class=fmt)
+        p.add_argument("--dataset", required=name == "evaluate", help="BOP dataset folder")
+        p.add_argument("--split", default=DEFAULT_SPLIT, help="split folder (the same default for predict and "
+                       "evaluate)")
+        _scenes(p)
+        p.add_argument("--weights", required=name == "predict", help="checkpoint (.pt) from train")
+        p.add_argument("--input-size", help="network input WxH (default: the checkpoint's)")
+        p.add_argument("--conf", type=float, default=0.25, help="score threshold")
+        p.add_argument("--iou", type=float, default=0.65, help="NMS IoU threshold (class-aware)")
+        _device(p)
         if name == "predict":
-            p.add_argument("--out", required=True, help="CSV file")
+            p.add_argument("--out", required=True, help="CSV file (with --dataset) or a folder (with --source)")
+            p.add_argument("--source", help="an image or a folder of images (instead of --dataset); needs --K")
+            p.add_argument("--K", help="intrinsics for --source: JSON file (cam_K or fx/fy/cx/cy), text file of 9 "
+                           "numbers, or 'fx,fy,cx,cy'")
         else:
-            p.add_argument("--predictions", help="BOP CSV file")
+            p.add_argument("--predictions", help="BOP challenge CSV (scene_id,im_id,obj_id,score,R,t,time)")
             p.add_argument("--save-predictions", help="with --weights: also write the CSV here")
-            p.add_argument("--min-visib", type=float, default=0.1)
+            p.add_argument("--min-visib", type=float, default=0.1, help="targets: visib_fract at least this (BOP19)")
+            p.add_argument("--class-agnostic", action="store_true", help="headline numbers from matching any "
+                           "estimate to any strawberry, whatever its obj_id (both modes are in --json)")
             p.add_argument("--json", help="write the metrics as JSON here")
         p.set_defaults(fn=fn)
-    p = sub.add_parser("export-onnx", help="ONNX graph taking the image and the intrinsics K")
-    p.add_argument("--weights", required=True)
-    p.add_argument("--out", required=True)
-    p.add_argument("--input-size")
+    p = sub.add_parser("export-onnx", help="ONNX graph taking the image and the intrinsics K", formatter_class=fmt)
+    p.add_argument("--weights", required=True, help="checkpoint (.pt) from train")
+    p.add_argument("--out", required=True, help="ONNX file to write")
+    p.add_argument("--input-size", help="network input WxH (default: the checkpoint's)")
     p.set_defaults(fn=_cmd_export)
-    p = sub.add_parser("benchmark", help="forward and post-processing time per image")
-    p.add_argument("--weights")
-    p.add_argument("--model", default="s", choices=("nano", "tiny", "s", "m"))
-    p.add_argument("--input-size", default="640x480")
-    p.add_argument("--runs", type=int, default=20)
-    p.add_argument("--threads", type=int, default=0)
-    p.add_argument("--device", default="cpu")
+    p = sub.add_parser("benchmark", help="forward and post-processing time per image", formatter_class=fmt)
+    p.add_argument("--weights", help="checkpoint (default: an untrained --model)")
+    p.add_argument("--model", default="s", choices=("nano", "tiny", "s", "m"), help="model size without --weights")
+    p.add_argument("--input-size", default="640x480", help="network input WxH")
+    p.add_argument("--runs", type=int, default=20, help="timed runs")
+    p.add_argument("--threads", type=int, default=0, help="torch/ORT threads (0: library default)")
+    _device(p)
     p.add_argument("--onnx", action="store_true", help="also time ONNX Runtime")
-    p.add_argument("--json")
+    p.add_argument("--json", help="write the timings as JSON here")
     p.set_defaults(fn=_cmd_benchmark)
     return ap
 
@@ -150,6 +245,9 @@ def main(argv=None) -> int:
     except UserError as e:
         print(f"strawberry-pose {a.cmd}: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"strawberry-pose {a.cmd}: interrupted", file=sys.stderr)
+        return 130
     return 0
 
 

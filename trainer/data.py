@@ -27,10 +27,21 @@ class AugmentCfg:
     flip: bool = False  # a mirror flip would change the handedness of the pose: off
 
 
-def list_images(root: Path, split: str, scenes=None, min_visib: float = 0.1) -> list[dict]:
-    """One record per image with its ground truths (instances below ``min_visib`` are dropped)."""
+def list_images(root: Path, split: str, scenes=None, min_visib: float = 0.1, need_images: bool = True) -> list[dict]:
+    """One record per image with its ground truths (instances below ``min_visib`` are marked not kept).
+
+    An image named by scene_gt.json but missing from ``rgb/`` (or ``gray/``) is an error naming the files
+    (``need_images``); without it the record is kept with ``path`` None (scoring a CSV needs no images).
+    """
+    from bop.errors import UserError
+
     root = Path(root)
     out = []
+    missing = []
+    if not root.is_dir():
+        raise UserError(f"--dataset {root}: folder does not exist")
+    if not (root / split).is_dir():
+        raise UserError(f"{root / split}: split folder does not exist (--split)")
     for sd in bop_io.scene_dirs(root, split):
         if scenes is not None and int(sd.name) not in scenes:
             continue
@@ -38,9 +49,11 @@ def list_images(root: Path, split: str, scenes=None, min_visib: float = 0.1) -> 
         gt_all, cam_all, info_all, ex_all = sc["gt"], sc["camera"], sc["info"], sc["extra"]
         for k in sorted(gt_all, key=int):
             im = int(k)
-            p = find_image(sd, "rgb", im)
+            p = find_image(sd, "rgb", im) or find_image(sd, "gray", im)
             if p is None:
-                continue
+                missing.append(sd / "rgb" / f"{im:06d}.*")
+                if need_images:
+                    continue
             insts = []
             for gi, g in enumerate(gt_all[k]):
                 inf = info_all.get(k, [{}] * (gi + 1))[gi] if info_all else {}
@@ -50,8 +63,11 @@ def list_images(root: Path, split: str, scenes=None, min_visib: float = 0.1) -> 
                 insts.append({"gt_idx": gi, "obj_id": int(g["obj_id"]), "R": np.array(g["cam_R_m2c"]).reshape(3, 3),
                               "t": np.array(g["cam_t_m2c"], float), "bbox": np.array(box, float), "visib_fract": vf,
                               "ripeness_stage": ex.get("ripeness_stage"), "keep": vf >= min_visib and box[2] > 0})
-            out.append({"scene_id": int(sd.name), "im_id": im, "path": str(p), "K": K_from_cam(cam_all[k]),
-                        "instances": insts})
+            out.append({"scene_id": int(sd.name), "im_id": im, "path": str(p) if p else None,
+                        "K": K_from_cam(cam_all[k]), "instances": insts})
+    if missing and need_images:
+        names = ", ".join(str(m) for m in missing[:5]) + (f" and {len(missing) - 5} more" if len(missing) > 5 else "")
+        raise UserError(f"{root / split}: {len(missing)} image(s) named in scene_gt.json are missing: {names}")
     return out
 
 
@@ -156,6 +172,22 @@ def box_after(box_xywh: np.ndarray, M: np.ndarray, size) -> np.ndarray:
                      np.clip(q[:, 1].max(), 0, H)])
 
 
+def read_rgb(path) -> np.ndarray:
+    """An image as (H, W, 3) uint8; an unreadable file is a UserError naming it."""
+    from bop.errors import UserError
+
+    try:
+        img = read_image(path)
+    except Exception as e:  # imageio/PIL raise many types for a damaged or non-image file
+        raise UserError(f"{path}: cannot decode as an image ({type(e).__name__}: {str(e).splitlines()[0][:120] if str(e) else ''})"
+                        ) from None
+    if img.ndim == 2:
+        img = np.repeat(img[..., None], 3, 2)
+    if img.ndim != 3 or img.shape[2] < 3 or img.dtype != np.uint8:
+        raise UserError(f"{path}: expected an 8-bit grey, RGB or RGBA image, got shape {img.shape} {img.dtype}")
+    return img[..., :3]
+
+
 class PoseDataset:
     """Torch-style dataset of letterboxed (and optionally augmented) samples."""
 
@@ -171,9 +203,7 @@ class PoseDataset:
 
     def load(self, i: int, rng: np.random.Generator | None = None):
         r = self.records[i]
-        img = read_image(r["path"])
-        if img.ndim == 2:
-            img = np.repeat(img[..., None], 3, 2)
+        img = read_rgb(r["path"])
         img, K, s = letterbox(img, r["K"], self.size)
         M = np.array([[s, 0, 0.5 * s - 0.5], [0, s, 0.5 * s - 0.5]])  # letterbox map of box coordinates
         insts = [dict(x) for x in r["instances"] if x["keep"]]
@@ -193,7 +223,8 @@ class PoseDataset:
             if (b[2] - b[0]) < 2 or (b[3] - b[1]) < 2:
                 continue
             uv = project(t, K)
-            targets.append(np.concatenate([[0.0], b, R.ravel(), t, uv, [self.obj_index.get(x["obj_id"], -1)]]))
+            k = self.obj_index.get(x["obj_id"], -1)
+            targets.append(np.concatenate([[max(k, 0)], b, R.ravel(), t, uv, [k]]))
         tg = np.array(targets, np.float32).reshape(-1, 20)
         return img, K.astype(np.float32), tg, r
 
@@ -220,12 +251,22 @@ def collate(batch):
     return imgs, Ks, tg, valid
 
 
+def models_dir(root: Path, sub: str = "models_eval") -> Path:
+    """The dataset's ``models_eval/`` when it has a models_info.json, else ``models/``."""
+    root = Path(root)
+    return root / sub if (root / sub / "models_info.json").is_file() else root / "models"
+
+
 def model_points(root: Path, obj_ids: list[int], n: int = 256, sub: str = "models_eval", seed: int = 0):
-    """(n_obj, n, 3) surface samples (mm), diameters and symmetry flags from models_info."""
+    """(n_obj, n, 3) surface samples (mm), diameters and symmetry flags from models_info.
+
+    An object is symmetric when models_info declares continuous or discrete symmetries
+    (``bop.metrics.is_symmetric``, what bop_toolkit and the evaluation use).
+    """
+    from bop.metrics import is_symmetric
     from bop.model_info import surface_samples
 
-    root = Path(root)
-    d = root / sub if (root / sub / "models_info.json").is_file() else root / "models"
+    d = models_dir(root, sub)
     info = read_json(d / "models_info.json")
     pts, diam, sym = [], [], []
     for o in obj_ids:
@@ -233,5 +274,16 @@ def model_points(root: Path, obj_ids: list[int], n: int = 256, sub: str = "model
         pts.append(surface_samples(np.asarray(m.vertices), np.asarray(m.faces), n, seed + o))
         e = info[str(o)]
         diam.append(float(e["diameter"]))
-        sym.append(bool(e.get("symmetries_continuous")))
-    return np.array(pts, np.float32), np.array(diam, np.float32), np.array(sym)
+        sym.append(is_symmetric(e))
+    return np.array(pts, np.float32), np.array(diam, np.float32), np.array(sym, bool)
+
+
+def symmetry_axes(root: Path, obj_ids: list[int], sub: str = "models_eval") -> np.ndarray:
+    """(n_obj, 3): each object's first continuous symmetry axis (model frame), zeros where it has none."""
+    info = read_json(models_dir(root, sub) / "models_info.json")
+    out = np.zeros((len(obj_ids), 3), np.float32)
+    for k, o in enumerate(obj_ids):
+        sc = info[str(o)].get("symmetries_continuous") or []
+        if sc:
+            out[k] = np.asarray(sc[0]["axis"], np.float32)
+    return out

@@ -1,146 +1,187 @@
-"""Evaluation against BOP ground truth: ADD-S recall, rotation and translation errors, detection P/R.
+"""Evaluation against BOP ground truth, matched as bop_toolkit's ``eval_bop19_pose`` does.
 
-Predictions use the BOP challenge CSV format: ``scene_id,im_id,obj_id,score,R,t,time`` with R as nine
-space-separated numbers (row-major) and t as three (mm). Matching is one-to-one per image (Hungarian on
-ADD-S distance over the ground truths, whatever their number), so many strawberries per image are fine;
-a prediction counts as a detection when its ADD-S is within ``match_thr`` diameters.
+Predictions are BOP challenge CSV rows (``bop/results.py``). Matching (``bop/metrics.py``): per image and
+per object id, estimates greedy by decreasing score, each to the unmatched ground truth of the same id
+with the lowest error below the threshold; ground truths with visib_fract >= 0.1 are the targets (BOP19).
+``class_agnostic`` pools all ids ("strawberry of any variant", an extra score named as such). Both modes
+are always computed and written to the JSON (``modes``); the top level holds the requested one.
+
+Reported: ADD-S recall at 0.1-0.5 d (the paper's metric; a threshold gives its own matching, as in
+bop_toolkit), the recall of bop_toolkit's AD error (ADD, or ADD-S for objects declared symmetric), and the
+mean errors (full rotation error as the paper defines it, axis error, translation) over two sets side by
+side: ``matched`` (ground truths matched at ADD-S < 0.5 d) and ``estimated`` (every target that got an
+estimate: the same greedy matching without a threshold), overall and per object id.
 """
 
 from __future__ import annotations
 
-import csv
 import json
 from collections import defaultdict
 from pathlib import Path
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
-from scipy.spatial import cKDTree
 
-from .data import list_images, model_points
-from .geometry import rotation_error_deg, rotation_error_sym_deg
+from bop import metrics as M
+from bop.io import read_json
+from bop.results import read_bop_results, write_bop_results
+
+from .data import list_images, model_points, models_dir
 
 THRESHOLDS = (0.1, 0.2, 0.3, 0.4, 0.5)
-CSV_HEADER = ["scene_id", "im_id", "obj_id", "score", "R", "t", "time"]
+MATCH_THR = 0.5
+ERR_KEYS = ("rotation_error_deg", "axis_error_deg", "translation_error_mm", "adds_d")
 
 
 def write_predictions_csv(path: Path, rows: list[dict]) -> None:
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(CSV_HEADER)
-        for r in rows:
-            w.writerow([r["scene_id"], r["im_id"], r["obj_id"], f"{r['score']:.6f}",
-                        " ".join(f"{x:.8f}" for x in np.asarray(r["R"]).ravel()),
-                        " ".join(f"{x:.4f}" for x in np.asarray(r["t"]).ravel()), f"{r.get('time', -1):.6f}"])
+    write_bop_results(path, rows)
 
 
 def read_predictions_csv(path: Path) -> list[dict]:
-    from bop.errors import UserError
-
-    path = Path(path)
-    if not path.is_file():
-        raise UserError(f"{path}: predictions file does not exist")
-    rows = []
-    with open(path) as f:
-        reader = csv.DictReader(f)
-        missing = [c for c in CSV_HEADER[:6] if c not in (reader.fieldnames or [])]
-        if missing:
-            raise UserError(f"{path}: missing columns {missing}; BOP CSV needs {','.join(CSV_HEADER)}")
-        for i, r in enumerate(reader, start=2):
-            try:
-                R = np.array([float(x) for x in r["R"].split()]).reshape(3, 3)
-                t = np.array([float(x) for x in r["t"].split()]).reshape(3)
-                rows.append({"scene_id": int(r["scene_id"]), "im_id": int(r["im_id"]), "obj_id": int(r["obj_id"]),
-                             "score": float(r["score"]), "R": R, "t": t, "time": float(r.get("time") or -1)})
-            except ValueError as e:
-                raise UserError(f"{path}: line {i}: {e}") from None
-    return rows
+    return read_bop_results(path)
 
 
-def _adds(P, R1, t1, R2, t2):
-    """ADD-S: mean distance from each transformed ground-truth point to the closest predicted one."""
-    a = P @ R1.T + t1
-    b = P @ R2.T + t2
-    return float(cKDTree(b).query(a)[0].mean())
+def _means(errs: list[dict]) -> dict:
+    out = {"n": len(errs)}
+    for k in ERR_KEYS:
+        v = [e[k] for e in errs]
+        out[f"{k}_mean"] = float(np.mean(v)) if v else None
+        out[f"{k}_median"] = float(np.median(v)) if v else None
+    return out
 
 
-def evaluate(root: Path, split: str, predictions: list[dict], min_visib: float = 0.1, match_thr: float = 0.5,
-             scenes=None) -> dict:
-    recs = list_images(root, split, scenes=scenes, min_visib=min_visib)
+def _score(recs, by_img, pts, diam, oi, sym_ids, class_agnostic: bool) -> dict:
+    n_gt = n_est = 0
+    hits = {th: 0 for th in THRESHOLDS}
+    hits_ad = {th: 0 for th in THRESHOLDS}
+    per_obj_n = defaultdict(int)
+    per_obj_hits = defaultdict(lambda: {th: 0 for th in THRESHOLDS})
+    per_stage = defaultdict(lambda: {"n": 0, **{th: 0 for th in THRESHOLDS}})
+    matched, estimated = [], []
+    n_tp = 0
+    for r in recs:
+        gts = r["instances"]
+        valid = np.array([g["keep_eval"] for g in gts], bool)
+        n_gt += int(valid.sum())
+        for g in gts:
+            if g["keep_eval"]:
+                per_obj_n[g["obj_id"]] += 1
+                if g["ripeness_stage"]:
+                    per_stage[g["ripeness_stage"]]["n"] += 1
+        ests = by_img.get((r["scene_id"], r["im_id"]), [])
+        if not gts or not ests:
+            continue
+        grp = M.groups([g["obj_id"] for g in gts], [e["obj_id"] for e in ests], [e["score"] for e in ests], valid,
+                       class_agnostic)
+        for ei, gi in grp:
+            n_est += len(ei)
+            if not len(ei):
+                continue
+            E = {k: np.full((len(ei), len(gi)), np.inf) for k in ("adds", "ad")}
+            for a, e in enumerate(ei):
+                for b, g in enumerate(gi):
+                    gt = gts[g]
+                    if not gt["keep_eval"]:
+                        continue
+                    k = oi[gt["obj_id"]]
+                    s = M.adi(ests[e]["R"], ests[e]["t"], gt["R"], gt["t"], pts[k]) / diam[k]
+                    E["adds"][a, b] = s
+                    E["ad"][a, b] = s if gt["obj_id"] in sym_ids else (
+                        M.add(ests[e]["R"], ests[e]["t"], gt["R"], gt["t"], pts[k]) / diam[k])
+            scores = [ests[e]["score"] for e in ei]
+            vmask = valid[gi]
+            for th in THRESHOLDS:
+                m = M.match_poses(scores, E["adds"], th, vmask)
+                hits[th] += len(m)
+                for b in m.values():
+                    g = gts[gi[b]]
+                    per_obj_hits[g["obj_id"]][th] += 1
+                    if g["ripeness_stage"]:
+                        per_stage[g["ripeness_stage"]][th] += 1
+                hits_ad[th] += len(M.match_poses(scores, E["ad"], th, vmask))
+            for thr, sink in ((MATCH_THR, matched), (np.inf, estimated)):
+                for a, b in M.match_poses(scores, E["adds"], thr, vmask).items():
+                    e, g = ests[ei[a]], gts[gi[b]]
+                    sink.append({"obj_id": g["obj_id"], "adds_d": float(E["adds"][a, b]),
+                                 "rotation_error_deg": M.re(e["R"], g["R"]), "axis_error_deg": M.axis_error(e["R"], g["R"]),
+                                 "translation_error_mm": M.te(e["t"], g["t"])})
+            n_tp += len(M.match_poses(scores, E["adds"], MATCH_THR, vmask))
+    obj_ids = sorted(per_obj_n)
+    res = {
+        "ground_truths": n_gt, "estimates_considered": n_est, "matched": n_tp,
+        "adds_recall": [hits[th] / max(n_gt, 1) for th in THRESHOLDS], "adds_thresholds": list(THRESHOLDS),
+        "ad_recall": [hits_ad[th] / max(n_gt, 1) for th in THRESHOLDS],
+        "detection_precision": n_tp / max(n_est, 1), "detection_recall": n_tp / max(n_gt, 1),
+        "errors_matched": _means(matched), "errors_estimated": _means(estimated),
+        "per_object": {str(o): {"n": per_obj_n[o], "adds_recall": [per_obj_hits[o][th] / max(per_obj_n[o], 1)
+                                                                   for th in THRESHOLDS],
+                                "errors_matched": _means([x for x in matched if x["obj_id"] == o]),
+                                "errors_estimated": _means([x for x in estimated if x["obj_id"] == o])}
+                       for o in obj_ids},
+        "per_ripeness": {s: {"n": v["n"], "adds_recall": [v[th] / max(v["n"], 1) for th in THRESHOLDS]}
+                         for s, v in sorted(per_stage.items())},
+    }
+    # the older flat keys, over matched instances
+    em = res["errors_matched"]
+    res["rotation_error_deg_mean"] = em["rotation_error_deg_mean"]
+    res["rotation_error_sym_deg_mean"] = em["axis_error_deg_mean"]
+    res["translation_error_mm_mean"] = em["translation_error_mm_mean"]
+    return res
+
+
+def evaluate(root: Path, split: str, predictions: list[dict], min_visib: float = M.BOP19_VISIB_MIN,
+             scenes=None, class_agnostic: bool = False) -> dict:
+    recs = list_images(root, split, scenes=scenes, min_visib=min_visib, need_images=False)
+    for r in recs:
+        for g in r["instances"]:
+            g["keep_eval"] = g["visib_fract"] >= min_visib
     obj_ids = sorted({i["obj_id"] for r in recs for i in r["instances"]})
     pts, diam, _ = model_points(root, obj_ids, n=512)
+    sym_ids = M.symmetric_obj_ids(read_json(models_dir(root) / "models_info.json"))
     oi = {o: k for k, o in enumerate(obj_ids)}
     by_img = defaultdict(list)
     for p in predictions:
         by_img[(p["scene_id"], p["im_id"])].append(p)
-    n_gt = n_pred = n_tp = 0
-    hits = {th: 0 for th in THRESHOLDS}
-    rot_e, rot_es, tra_e = [], [], []
-    per_stage = defaultdict(lambda: {"n": 0, **{f"{th}": 0 for th in THRESHOLDS}})
-    times = []
-    for r in recs:
-        gts = [g for g in r["instances"] if g["keep"]]
-        preds = by_img.get((r["scene_id"], r["im_id"]), [])
-        n_gt += len(gts)
-        n_pred += len(preds)
-        times += [p["time"] for p in preds[:1] if p["time"] >= 0]
-        for g in gts:
-            if g["ripeness_stage"]:
-                per_stage[g["ripeness_stage"]]["n"] += 1
-        if not gts or not preds:
-            continue
-        C = np.zeros((len(gts), len(preds)))
-        for i, g in enumerate(gts):
-            k = oi[g["obj_id"]]
-            for j, p in enumerate(preds):
-                C[i, j] = _adds(pts[k], g["R"], g["t"], p["R"], p["t"]) / diam[k]
-        gi, pj = linear_sum_assignment(C)
-        for i, j in zip(gi, pj, strict=True):
-            e = C[i, j]
-            if e > match_thr:
-                continue
-            n_tp += 1
-            g, p = gts[i], preds[j]
-            for th in THRESHOLDS:
-                if e <= th:
-                    hits[th] += 1
-                    if g["ripeness_stage"]:
-                        per_stage[g["ripeness_stage"]][f"{th}"] += 1
-            rot_e.append(rotation_error_deg(g["R"], p["R"]))
-            rot_es.append(rotation_error_sym_deg(g["R"], p["R"]))
-            tra_e.append(float(np.linalg.norm(g["t"] - p["t"])))
-    res = {
-        "images": len(recs), "ground_truths": n_gt, "predictions": n_pred, "matched": n_tp,
-        "adds_recall": [hits[th] / max(n_gt, 1) for th in THRESHOLDS], "adds_thresholds": list(THRESHOLDS),
-        "rotation_error_deg_mean": float(np.mean(rot_e)) if rot_e else None,
-        "rotation_error_sym_deg_mean": float(np.mean(rot_es)) if rot_es else None,
-        "translation_error_mm_mean": float(np.mean(tra_e)) if tra_e else None,
-        "detection_precision": n_tp / max(n_pred, 1), "detection_recall": n_tp / max(n_gt, 1),
-        "per_ripeness": {s: {"n": v["n"], "adds_recall": [v[f"{th}"] / max(v["n"], 1) for th in THRESHOLDS]}
-                         for s, v in sorted(per_stage.items())},
-        "time_per_image_s": float(np.mean(times)) if times else None,
-    }
-    return res
+    times = [ps[0]["time"] for ps in by_img.values() if ps[0].get("time", -1) >= 0]
+    modes = {m: _score(recs, by_img, pts, diam, oi, sym_ids, m == "class_agnostic")
+             for m in ("per_object", "class_agnostic")}
+    mode = "class_agnostic" if class_agnostic else "per_object"
+    return {"images": len(recs), "predictions": len(predictions), "matching": mode, **modes[mode],
+            "symmetric_obj_ids": sorted(sym_ids), "min_visib": min_visib, "match_threshold_d": MATCH_THR,
+            "time_per_image_s": float(np.mean(times)) if times else None, "modes": modes}
 
 
 def format_table(res: dict) -> str:
     def f(x, nd=2):
         return "n/a" if x is None else f"{x:.{nd}f}"
 
-    lines = ["| ADD-S@0.1d | @0.2d | @0.3d | @0.4d | @0.5d | rot. err. (deg) | rot. err. sym. (deg) | transl. err. (mm) "
-             "| det. P | det. R |", "|" + "---|" * 10]
     a = res["adds_recall"]
-    lines.append(f"| {a[0]:.4f} | {a[1]:.4f} | {a[2]:.4f} | {a[3]:.4f} | {a[4]:.4f} | {f(res['rotation_error_deg_mean'])} "
-                 f"| {f(res['rotation_error_sym_deg_mean'])} | {f(res['translation_error_mm_mean'])} "
-                 f"| {res['detection_precision']:.3f} | {res['detection_recall']:.3f} |")
+    lines = [f"matching: {res['matching']} (bop_toolkit eval_bop19_pose style; targets visib_fract >= "
+             f"{res['min_visib']})", "",
+             "| ADD-S@0.1d | @0.2d | @0.3d | @0.4d | @0.5d | AD@0.1d | det. P | det. R |", "|" + "---|" * 8,
+             f"| {a[0]:.4f} | {a[1]:.4f} | {a[2]:.4f} | {a[3]:.4f} | {a[4]:.4f} | {res['ad_recall'][0]:.4f} "
+             f"| {res['detection_precision']:.3f} | {res['detection_recall']:.3f} |", "",
+             "| errors over | n | rot. err. mean (deg) | median | axis err. mean (deg) | median | transl. err. mean (mm) "
+             "| median |", "|" + "---|" * 8]
+
+    def erow(name, e):
+        return (f"| {name} | {e['n']} | {f(e['rotation_error_deg_mean'])} | {f(e['rotation_error_deg_median'])} "
+                f"| {f(e['axis_error_deg_mean'])} | {f(e['axis_error_deg_median'])} "
+                f"| {f(e['translation_error_mm_mean'])} | {f(e['translation_error_mm_median'])} |")
+
+    lines.append(erow("matched (ADD-S < 0.5 d), all", res["errors_matched"]))
+    lines.append(erow("every target with an estimate, all", res["errors_estimated"]))
+    for o, v in res["per_object"].items():
+        lines.append(erow(f"matched, obj {o}", v["errors_matched"]))
+        lines.append(erow(f"estimated, obj {o}", v["errors_estimated"]))
     if res["per_ripeness"]:
-        lines.append("")
-        lines.append("| ripeness | n | ADD-S@0.1d | @0.3d | @0.5d |")
-        lines.append("|---|---|---|---|---|")
+        lines += ["", "| ripeness | n | ADD-S@0.1d | @0.3d | @0.5d |", "|---|---|---|---|---|"]
         for s, v in res["per_ripeness"].items():
             r = v["adds_recall"]
             lines.append(f"| {s} | {v['n']} | {r[0]:.4f} | {r[2]:.4f} | {r[4]:.4f} |")
-    lines.append(f"\n{res['images']} images, {res['ground_truths']} ground truths, {res['predictions']} predictions, "
+    other = "class_agnostic" if res["matching"] == "per_object" else "per_object"
+    lines.append(f"\n{other} matching: ADD-S@0.1d {res['modes'][other]['adds_recall'][0]:.4f}, @0.5d "
+                 f"{res['modes'][other]['adds_recall'][4]:.4f}")
+    lines.append(f"{res['images']} images, {res['ground_truths']} targets, {res['predictions']} predictions, "
                  f"{res['matched']} matched")
     return "\n".join(lines)
 

@@ -35,6 +35,25 @@ def align_about_z(R_gt: torch.Tensor, R_pred: torch.Tensor) -> torch.Tensor:
     return R_gt @ rot_z(a)
 
 
+def align_about_axis(R_gt: torch.Tensor, R_pred: torch.Tensor, axis: torch.Tensor) -> torch.Tensor:
+    """As ``align_about_z`` for a symmetry axis ``axis`` (..., 3) given in the model frame."""
+    Q = ray_rotation(torch.nn.functional.normalize(axis, dim=-1))  # maps z onto the axis
+    return align_about_z(R_gt @ Q, R_pred @ Q) @ Q.transpose(-1, -2)
+
+
+def ray_rotation(d: torch.Tensor) -> torch.Tensor:
+    """The rotation (..., 3, 3) that takes the optical axis (0, 0, 1) onto the unit vector d (d_z > -1).
+
+    Rodrigues with v = z x d = (-d_y, d_x, 0): R = I + [v]x + [v]x^2 / (1 + d_z). Allocentric rotations are
+    R_allo = ray_rotation(t / |t|)^T R_ego: the rotation as seen looking straight at the object.
+    """
+    dx, dy, dz = d[..., 0], d[..., 1], d[..., 2]
+    z = torch.zeros_like(dx)
+    vx = torch.stack([torch.stack([z, z, dx], -1), torch.stack([z, z, dy], -1), torch.stack([-dx, -dy, z], -1)], -2)
+    eye = torch.eye(3, dtype=d.dtype, device=d.device).expand(vx.shape)
+    return eye + vx + (vx @ vx) / (1 + dz)[..., None, None].clamp(min=1e-6)
+
+
 def rotation_error_deg(R_gt: np.ndarray, R_pred: np.ndarray) -> float:
     """The paper's rotation error: arccos((tr(R^T R^) - 1) / 2) in degrees."""
     c = (np.trace(R_gt.T @ R_pred) - 1.0) / 2.0

@@ -22,7 +22,8 @@ class Deployable(torch.nn.Module):
 
     def forward(self, image, K):
         raw, grid, stride = self.net(image)
-        boxes, scores, cls_id, R, t, _ = decode(raw, grid, stride, K, self.net.num_classes)
+        boxes, scores, cls_id, R, t, _ = decode(raw, grid, stride, K, self.net.num_classes,
+                                                getattr(self.net, "allocentric", False))
         return boxes, scores, cls_id.float(), R.flatten(-2), t
 
 
@@ -31,33 +32,148 @@ def run_torch(dep, img, K):
         return [x.numpy() for x in dep(img, K)]
 
 
-def predict_split(model, root: Path, split: str, size, conf=0.25, iou_thr=0.65, scenes=None, obj_id_of=None,
-                  log=print) -> list[dict]:
-    """Predictions (BOP CSV rows) for every image of a split, with per-image wall time."""
-    recs = list_images(root, split, scenes=scenes)
+def predict_records(model, recs: list[dict], size, obj_ids=None, conf=0.25, iou_thr=0.65, log=print,
+                    device="cpu") -> list[dict]:
+    """Predictions (BOP CSV rows) for image records, with per-image wall time.
+
+    The class head has one class per training object id: class k is reported as ``obj_ids[k]``.
+    """
     ds = PoseDataset(recs, size)
-    dep = Deployable(model).eval()
+    dep = Deployable(model).eval().to(device)
+    obj_ids = list(obj_ids) if obj_ids else [1]
     rows = []
     t_all = 0.0
     for i in range(len(ds)):
         img, K, _, r = ds.load(i)
-        x = torch.from_numpy(img).permute(2, 0, 1)[None].float() / 255.0
-        Kt = torch.from_numpy(K)[None]
+        x = torch.from_numpy(img).permute(2, 0, 1)[None].float().div(255.0).to(device)
+        Kt = torch.from_numpy(K)[None].to(device)
         t0 = time.perf_counter()
-        boxes, scores, cls_id, R, t = run_torch(dep, x, Kt)
+        with torch.no_grad():
+            boxes, scores, cls_id, R, t = (v.cpu().numpy() for v in dep(x, Kt))
         dets = postprocess(boxes[0], scores[0], cls_id[0].astype(int), R[0].reshape(-1, 3, 3), t[0], conf, iou_thr)
         dt = time.perf_counter() - t0
         t_all += dt
         for d in dets:
-            # the network detects "strawberry"; BOP rows need an obj_id: the dataset's single id or the given one
-            rows.append({"scene_id": r["scene_id"], "im_id": r["im_id"],
-                         "obj_id": obj_id_of(d) if obj_id_of else 1, "score": d["score"], "R": d["R"], "t": d["t"],
-                         "time": dt})
+            rows.append({"scene_id": r["scene_id"], "im_id": r["im_id"], "obj_id": obj_ids[min(d["cls"], len(obj_ids) - 1)],
+                         "score": d["score"], "R": d["R"], "t": d["t"], "time": dt, "box": d["box"],
+                         "path": r["path"], "K_image": r["K"], "scale": 1.0})
     log(f"predict: {len(ds)} images, {len(rows)} detections, {t_all / max(len(ds), 1) * 1000:.1f} ms per image")
     return rows
 
 
-def export_onnx(model, path: Path, size, opset: int = 17) -> Path:
+def predict_split(model, root: Path, split: str, size, conf=0.25, iou_thr=0.65, scenes=None, obj_ids=None,
+                  log=print, device="cpu") -> list[dict]:
+    """Predictions for every image of a BOP split (missing images are an error naming them)."""
+    from bop.errors import UserError
+
+    recs = list_images(root, split, scenes=scenes)
+    if not recs:
+        raise UserError(f"{Path(root) / split}: no images to predict" + (f" in scenes {scenes}" if scenes else ""))
+    return predict_records(model, recs, size, obj_ids, conf, iou_thr, log, device)
+
+
+IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+
+
+def read_K(spec: str) -> np.ndarray:
+    """Intrinsics from ``--K``: a JSON file (``cam_K`` 9 numbers, or fx, fy, cx, cy as in camera.json), a text
+    file of 9 numbers, or 4 comma-separated numbers ``fx,fy,cx,cy`` / 9 row-major ones on the command line."""
+    import json
+
+    from bop.errors import UserError
+
+    p = Path(spec)
+    vals = None
+    if p.is_file():
+        try:
+            text = p.read_text()
+        except (OSError, UnicodeDecodeError) as e:
+            raise UserError(f"--K {p}: cannot read ({e})") from None
+        try:
+            d = json.loads(text)
+        except ValueError:
+            d = None
+        if isinstance(d, dict) and "cam_K" in d:
+            vals = d["cam_K"]
+        elif isinstance(d, dict) and all(k in d for k in ("fx", "fy", "cx", "cy")):
+            vals = [d["fx"], d["fy"], d["cx"], d["cy"]]
+        elif isinstance(d, list):
+            vals = np.asarray(d, dtype=object).ravel().tolist()
+        elif d is None:
+            vals = text.replace(",", " ").split()
+        what = f"--K {p}"
+    else:
+        if "," not in spec and not any(c.isdigit() for c in spec[:1]):
+            raise UserError(f"--K {spec}: no such file, and not 'fx,fy,cx,cy' or 9 numbers")
+        vals = spec.replace(",", " ").split()
+        what = f"--K {spec!r}"
+    try:
+        v = np.array([float(x) for x in vals], float)
+    except (TypeError, ValueError):
+        raise UserError(f"{what}: intrinsics must be numbers") from None
+    if v.size == 4:
+        v = np.array([v[0], 0, v[2], 0, v[1], v[3], 0, 0, 1.0])
+    if v.size != 9 or not np.isfinite(v).all():
+        raise UserError(f"{what}: need 9 row-major numbers (cam_K) or fx, fy, cx, cy, all finite; got {v.size}")
+    K = v.reshape(3, 3)
+    if K[0, 0] <= 0 or K[1, 1] <= 0 or not np.allclose(K[2], [0, 0, 1]):
+        raise UserError(f"{what}: fx and fy must be positive and the last row 0 0 1")
+    return K
+
+
+def source_records(source: str, K: np.ndarray) -> list[dict]:
+    from bop.errors import UserError
+
+    p = Path(source)
+    if p.is_dir():
+        files = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_EXTS and f.is_file())
+        if not files:
+            raise UserError(f"--source {p}: no images ({', '.join(IMAGE_EXTS)}) in the folder")
+    elif p.is_file():
+        files = [p]
+    else:
+        raise UserError(f"--source {p}: no such image or folder")
+    return [{"scene_id": 0, "im_id": k, "path": str(f), "K": K, "instances": []} for k, f in enumerate(files)]
+
+
+def draw_detections(img: np.ndarray, K: np.ndarray, dets: list[dict], models_info: dict) -> np.ndarray:
+    """The image with each detection's model axes (x red, y green, z blue), 3D box and score."""
+    from PIL import Image, ImageDraw
+
+    im = Image.fromarray(img)
+    dr = ImageDraw.Draw(im)
+
+    def proj(X):
+        x = X @ K.T
+        return x[:, :2] / np.maximum(x[:, 2:3], 1e-6)
+
+    for d in dets:
+        info = models_info.get(str(d["obj_id"]), {})
+        R, t = np.asarray(d["R"], float), np.asarray(d["t"], float)
+        if t[2] <= 0:
+            continue
+        if "size_x" in info:
+            mn = np.array([info["min_x"], info["min_y"], info["min_z"]], float)
+            sz = np.array([info["size_x"], info["size_y"], info["size_z"]], float)
+            c = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)], float) * sz + mn
+            q = proj(c @ R.T + t)
+            for a in range(8):
+                for b in range(a + 1, 8):
+                    if bin(a ^ b).count("1") == 1:
+                        dr.line([tuple(q[a]), tuple(q[b])], fill=(255, 255, 0), width=1)
+        L = 0.5 * float(info.get("diameter", 40.0))
+        o = proj(t[None])[0]
+        for k, col in enumerate(((255, 0, 0), (0, 255, 0), (0, 128, 255))):
+            e = proj((R[:, k] * L + t)[None])[0]
+            dr.line([tuple(o), tuple(e)], fill=col, width=2)
+        dr.text((float(o[0]) + 3, float(o[1]) + 3), f"{d['obj_id']}:{d['score']:.2f}", fill=(255, 255, 255))
+    return np.asarray(im)
+
+
+def export_onnx(model, path: Path, size, opset: int = 17, metadata: dict | None = None) -> Path:
+    """ONNX graph (image [N,3,H,W] in 0..1, K [N,3,3]) with metadata: input size, K convention, classes."""
+    import json
+
     dep = Deployable(model).eval()
     W, H = size
     img = torch.rand(1, 3, H, W)
@@ -68,6 +184,19 @@ def export_onnx(model, path: Path, size, opset: int = 17) -> Path:
                       dynamic_axes={"image": {0: "batch"}, "K": {0: "batch"}, "boxes": {0: "batch"},
                                     "scores": {0: "batch"}, "class_id": {0: "batch"}, "R": {0: "batch"},
                                     "t": {0: "batch"}}, dynamo=False)
+    import onnx
+
+    m = onnx.load(str(path))
+    meta = {"input_size": json.dumps([W, H]), "input_format": "RGB, float 0..1, NCHW, letterboxed (top-left, pad 114)",
+            "K_convention": ("3x3 intrinsics of the network input image (after letterbox), pixels, principal point "
+                             "measured from the image corner (bop_toolkit); depth output is focal-normalised"),
+            "outputs": "boxes x1y1x2y2 px, scores, class_id, R row-major model-to-camera, t mm (OpenCV camera)",
+            "allocentric": json.dumps(bool(getattr(model, "allocentric", False)))}
+    meta.update({k: (v if isinstance(v, str) else json.dumps(v)) for k, v in (metadata or {}).items()})
+    for k, v in meta.items():
+        e = m.metadata_props.add()
+        e.key, e.value = k, v
+    onnx.save(m, str(path))
     return path
 
 

@@ -1,10 +1,23 @@
-"""Label assignment (SimOTA) and the losses: detection as YOLOX, pose as in the paper.
+"""Label assignment (SimOTA) and the losses: detection as YOLOX, pose as YOLOX-6D-Pose.
 
-Pose terms per positive anchor: ADD(-S) over model points (normalised by the diameter), L1 on rot6d
-(symmetry-aware: the target is the ground truth rotated about the model's z axis to the nearest
-equivalent of the prediction, so it does not fight ADD-S on a near-symmetric strawberry), OKS on the
-projected centre and ARD (absolute relative difference) on the depth. Weights are configurable; 1 for the
-pose terms as in the paper.
+Pose terms per positive anchor, with the scales of the reference implementation
+(TexasInstruments/edgeai-yolox, ``yolox/models/yolo_object_pose_head.py``), each a config key:
+
+- ``add``: ADD over model points / diameter; ADD-S for objects declared symmetric in models_info (the
+  same objects bop_toolkit and our evaluation treat as symmetric).
+- ``rot``: L1 on rot6d, summed over the 6 components (``rot_reduction: sum``, the reference). The target
+  is the ground truth, except for objects declared continuously symmetric (turned about the declared axis
+  to the equivalent nearest the prediction), so the spin of a non-symmetric berry is supervised and a
+  symmetric one's does not fight ADD-S (``symmetric_rot``). Objects with only discrete symmetries get
+  ADD-S and the full rot6d target.
+- ``axis``: L1 between the predicted and ground-truth model z axes (third column of R), weight
+  ``axis``: keeps the berry's axis from flipping even where the rest of the target is relaxed.
+- ``oks``: 1 - exp(-d^2 / (4 sigma^2 area)) on the projected centre, sigma 0.026, weight 5 (reference).
+- ``ard``: depth error in diameters, |dz| / diameter (the reference's ``adds_loss_z``); ``depth_norm: z``
+  gives the older |dz| / z.
+With ``allocentric`` the rotation head predicts R_allo = ray(t)^T R (ray(t) turns the optical axis onto
+the object's viewing ray); the decoder turns it back with the predicted centre and K, and the rot6d loss
+compares allocentric rotations (target converted with the ground-truth ray).
 """
 
 from __future__ import annotations
@@ -14,7 +27,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
-from .geometry import align_about_z, matrix_to_rot6d
+from .geometry import align_about_axis, matrix_to_rot6d, ray_rotation
 
 
 @dataclass
@@ -24,10 +37,19 @@ class LossWeights:
     iou: float = 5.0  # YOLOX's box weight
     add: float = 1.0
     rot: float = 1.0
-    oks: float = 1.0
+    axis: float = 1.0  # L1 on the model z axis (third column of R): no axis flips
+    oks: float = 5.0  # the reference's reg_weight on the centre keypoint
     ard: float = 1.0
-    oks_k: float = 0.1  # OKS falloff, relative to sqrt(box area)
-    symmetric_rot: bool = True  # near-symmetry about the model's z axis (strawberries)
+    oks_sigma: float = 0.026  # the reference: sigmas = 0.26 / 10, falloff 4 sigma^2 area
+    rot_reduction: str = "sum"  # "sum" over the 6 rot6d components (reference) or "mean"
+    depth_norm: str = "diameter"  # |dz| / diameter (reference) or "z": |dz| / z
+    symmetric_rot: bool = True  # symmetry-aware target, only for objects declared symmetric
+
+    def __post_init__(self):
+        if self.rot_reduction not in ("sum", "mean"):
+            raise ValueError(f"rot_reduction must be 'sum' or 'mean', got {self.rot_reduction!r}")
+        if self.depth_norm not in ("diameter", "z"):
+            raise ValueError(f"depth_norm must be 'diameter' or 'z', got {self.depth_norm!r}")
 
 
 def box_iou(a, b):
@@ -84,12 +106,13 @@ def simota(pred_boxes, cls_logits, obj_logits, grid, stride, gt_boxes, gt_cls, r
 
 
 def compute_loss(raw, grid, stride, K, targets, valid, points, diameters, symmetric, num_classes: int,
-                 w: LossWeights):
+                 w: LossWeights, sym_axes=None, allocentric: bool = False):
     """raw (B, A, D) from PoseNet; targets (B, M, 20) from data.collate. Returns (total, parts dict)."""
     from .model import decode
 
     B = raw.shape[0]
-    boxes, _, _, R_pred, t_pred, uv_pred = decode(raw, grid, stride, K, num_classes)
+    boxes, _, _, R_pred, t_pred, uv_pred, R_head = decode(raw, grid, stride, K, num_classes, allocentric,
+                                                          with_head=True)
     obj_logits = raw[..., 4]
     cls_logits = raw[..., 5:5 + num_classes]
     obj_t = torch.zeros_like(obj_logits)
@@ -107,7 +130,8 @@ def compute_loss(raw, grid, stride, K, targets, valid, points, diameters, symmet
     n_pos = max(sum(len(p[1]) for p in pos), 1)
     loss_obj = F.binary_cross_entropy_with_logits(obj_logits, obj_t, reduction="sum") / n_pos
     zero = raw.sum() * 0.0
-    parts = {"obj": loss_obj, "cls": zero, "iou": zero, "add": zero, "rot": zero, "oks": zero, "ard": zero}
+    parts = {"obj": loss_obj, "cls": zero, "iou": zero, "add": zero, "rot": zero, "axis": zero, "oks": zero,
+             "ard": zero}
     if pos:
         bi = torch.cat([torch.full((len(a),), b, dtype=torch.long) for b, a, _ in pos])
         ai = torch.cat([a for _, a, _ in pos])
@@ -119,30 +143,49 @@ def compute_loss(raw, grid, stride, K, targets, valid, points, diameters, symmet
         cls_t = F.one_hot(tg[:, 0].long(), num_classes).float() * iou.detach().clamp(0, 1)[:, None]
         parts["cls"] = F.binary_cross_entropy_with_logits(cls_logits[bi, ai], cls_t, reduction="sum") / n_pos
         oi = tg[:, 19].long().clamp(min=0)
+        axes = sym_axes[oi] if sym_axes is not None else None
         pose = pose_terms(R_pred[bi, ai], t_pred[bi, ai], uv_pred[bi, ai], tg[:, 5:14].reshape(-1, 3, 3),
-                          tg[:, 14:17], tg[:, 17:19], gb, points[oi], diameters[oi], symmetric[oi], w)
+                          tg[:, 14:17], tg[:, 17:19], gb, points[oi], diameters[oi], symmetric[oi], w, axes,
+                          R_head[bi, ai] if allocentric else None)
         for k, v in pose.items():
             parts[k] = v.sum() / n_pos
     total = (w.obj * parts["obj"] + w.cls * parts["cls"] + w.iou * parts["iou"] + w.add * parts["add"]
-             + w.rot * parts["rot"] + w.oks * parts["oks"] + w.ard * parts["ard"])
+             + w.rot * parts["rot"] + w.axis * parts["axis"] + w.oks * parts["oks"] + w.ard * parts["ard"])
     return total, {k: float(v.detach()) for k, v in parts.items()} | {"n_pos": n_pos}
 
 
-def pose_terms(Rp, tp, uvp, R_gt, t_gt, uv_gt, gt_box, P, diam, sym, w: LossWeights) -> dict:
-    """Per-instance pose losses (not yet summed): ADD(-S)/diameter, rot6d L1, OKS, ARD."""
+def pose_terms(Rp, tp, uvp, R_gt, t_gt, uv_gt, gt_box, P, diam, sym, w: LossWeights, axes=None,
+               R_allo=None) -> dict:
+    """Per-instance pose losses (not yet summed): ADD(-S)/diameter, rot6d L1, axis L1, OKS, depth.
+
+    ``sym`` (N,) marks instances of objects declared symmetric (ADD-S); ``axes`` (N, 3) their continuous
+    symmetry axis in the model frame, zero where there is none (default: z for every symmetric one). ``R_allo``: the head's allocentric rotation when the model predicts one.
+    """
     x_gt = P @ R_gt.transpose(1, 2) + t_gt[:, None]
     x_pr = P @ Rp.transpose(1, 2) + tp[:, None]
     add = (x_pr - x_gt).norm(dim=-1).mean(-1)
     if sym.any():
         add = add.clone()
         add[sym] = torch.cdist(x_gt[sym], x_pr[sym]).min(-1).values.mean(-1)
-    target_R = align_about_z(R_gt, Rp.detach()) if w.symmetric_rot else R_gt
-    rot = (matrix_to_rot6d(Rp) - matrix_to_rot6d(target_R)).abs().mean(-1)
+    target_R = R_gt
+    ax = axes if axes is not None else R_gt.new_tensor([0.0, 0.0, 1.0]).expand(len(R_gt), 3)
+    cont = sym & (ax.norm(dim=-1) > 0)
+    if w.symmetric_rot and cont.any():
+        target_R = R_gt.clone()
+        target_R[cont] = align_about_axis(R_gt[cont], Rp[cont].detach(), ax[cont])
+    if R_allo is not None:
+        ray = ray_rotation(torch.nn.functional.normalize(t_gt, dim=-1))
+        d6 = matrix_to_rot6d(R_allo) - matrix_to_rot6d(ray.transpose(1, 2) @ target_R)
+    else:
+        d6 = matrix_to_rot6d(Rp) - matrix_to_rot6d(target_R)
+    rot = d6.abs().sum(-1) if w.rot_reduction == "sum" else d6.abs().mean(-1)
+    axis = (Rp[..., 2] - R_gt[..., 2]).abs().sum(-1)
     area = ((gt_box[:, 2] - gt_box[:, 0]) * (gt_box[:, 3] - gt_box[:, 1])).clamp(min=1.0)
     d2 = ((uvp - uv_gt) ** 2).sum(-1)
-    oks = 1 - torch.exp(-d2 / (2 * area * w.oks_k**2))
-    ard = (tp[:, 2] - t_gt[:, 2]).abs() / t_gt[:, 2].clamp(min=1.0)
-    return {"add": add / diam, "rot": rot, "oks": oks, "ard": ard}
+    oks = 1 - torch.exp(-d2 / (area * 4 * w.oks_sigma**2))
+    dz = (tp[:, 2] - t_gt[:, 2]).abs()
+    ard = dz / diam if w.depth_norm == "diameter" else dz / t_gt[:, 2].clamp(min=1.0)
+    return {"add": add / diam, "rot": rot, "axis": axis, "oks": oks, "ard": ard}
 
 
 def _paired_iou(a, b):

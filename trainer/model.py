@@ -175,15 +175,19 @@ class PoseHead(nn.Module):
 class PoseNet(nn.Module):
     """Raw per-level outputs, flattened to (B, N, 4 + 1 + C + 6 + 2 + 1) with the grid for decoding."""
 
-    def __init__(self, size: str = "nano", num_classes: int = 1):
+    def __init__(self, size: str = "nano", num_classes: int = 1, allocentric: bool = False,
+                 bn_eps: float = 1e-3, bn_momentum: float = 0.03):
         super().__init__()
         if size not in SIZES:
             raise ValueError(f"model size must be one of {list(SIZES)}, got {size!r}")
         depth, width = SIZES[size]
         dw = size == "nano"
-        self.size, self.num_classes = size, num_classes
+        self.size, self.num_classes, self.allocentric = size, num_classes, allocentric
         self.neck = PAFPN(depth, width, dw)
         self.head = PoseHead(self.neck.channels, num_classes, width, dw)
+        for m in self.modules():  # YOLOX's init_yolo: BN eps 1e-3, momentum 0.03
+            if isinstance(m, nn.BatchNorm2d):
+                m.eps, m.momentum = bn_eps, bn_momentum
 
     def forward(self, x):
         outs = self.head(self.neck(x))
@@ -197,9 +201,13 @@ class PoseNet(nn.Module):
         return torch.cat(flat, 1), torch.cat(grids, 0), torch.cat(strides, 0)
 
 
-def decode(raw, grid, stride, K, num_classes: int):
-    """Raw outputs -> boxes (x1 y1 x2 y2), scores, class ids, R (3x3), t (mm), per anchor. K: (B, 3, 3)."""
-    from .geometry import backproject_centre, rot6d_to_matrix
+def decode(raw, grid, stride, K, num_classes: int, allocentric: bool = False, with_head: bool = False):
+    """Raw outputs -> boxes (x1 y1 x2 y2), scores, class ids, R (3x3), t (mm), uv, per anchor. K: (B, 3, 3).
+
+    With ``allocentric`` the rotation head is R_allo and R = ray(t / |t|) R_allo with the predicted centre.
+    ``with_head`` also returns the head's own rotation (R_allo, or R).
+    """
+    from .geometry import backproject_centre, ray_rotation, rot6d_to_matrix
 
     xy = (raw[..., 0:2] + grid) * stride[:, None]
     wh = torch.exp(raw[..., 2:4].clamp(max=10.0)) * stride[:, None]
@@ -214,4 +222,9 @@ def decode(raw, grid, stride, K, num_classes: int):
     fx = K[:, 0, 0][:, None]
     tz = torch.exp(raw[..., o + 2].clamp(-10, 12)) * fx / F_REF
     t = backproject_centre(uv[..., 0], uv[..., 1], tz, K[:, None])
+    R_head = R
+    if allocentric:
+        R = ray_rotation(torch.nn.functional.normalize(t, dim=-1)) @ R_head
+    if with_head:
+        return boxes, scores, cls_id, R, t, uv, R_head
     return boxes, scores, cls_id, R, t, uv

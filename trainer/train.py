@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from bop.errors import UserError
 
-from .data import AugmentCfg, PoseDataset, collate, list_images, model_points
+from .data import AugmentCfg, PoseDataset, collate, list_images, model_points, symmetry_axes
 from .loss import LossWeights, compute_loss
 from .model import PoseNet
 
@@ -53,12 +53,19 @@ class TrainCfg(_S):
     augment: AugCfg = AugCfg()
     loss: dict = {}
     points: Annotated[int, Field(ge=16)] = 256
+    grad_clip: Annotated[float, Field(ge=0)] = 0.0  # max gradient norm; 0: none (the reference clips nothing)
+    bn_eps: Annotated[float, Field(gt=0)] = 1e-3  # YOLOX's BatchNorm settings
+    bn_momentum: Annotated[float, Field(gt=0, le=1)] = 0.03
+    allocentric: bool = False  # rotation head predicts the allocentric rotation
+    amp: bool = True  # mixed precision, on CUDA only
+    val_every: Annotated[int, Field(ge=0)] = 0  # validate every N epochs (0: never); best.pt by ADD-S@0.1d
+    tensorboard: bool = False  # write TensorBoard scalars when the tensorboard package is importable
 
     def weights(self) -> LossWeights:
         try:
             return LossWeights(**self.loss)
-        except TypeError as e:
-            raise UserError(f"loss: {e}; allowed: {list(LossWeights.__dataclass_fields__)}") from None
+        except (TypeError, ValueError) as e:
+            raise UserError(f"loss: {e}; allowed keys: {list(LossWeights.__dataclass_fields__)}") from None
 
 
 def load_train_config(path: str | Path | None, overrides: dict | None = None) -> TrainCfg:
@@ -102,22 +109,111 @@ def lr_at(step, total, warm, base, min_ratio):
     return base * (min_ratio + (1 - min_ratio) * 0.5 * (1 + math.cos(math.pi * p)))
 
 
-def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", scenes=None, log=print) -> dict:
-    torch.manual_seed(cfg.seed)
-    if cfg.threads:
-        torch.set_num_threads(cfg.threads)
+def check_input_size(size, what="input_size") -> tuple[int, int]:
+    W, H = (int(x) for x in size)
+    if W < 32 or H < 32 or W % 32 or H % 32 or W > 4096 or H > 4096:
+        raise UserError(f"{what} must be W x H, each a multiple of 32 between 32 and 4096 (the network's "
+                        f"stride), got {W}x{H}")
+    return W, H
+
+
+def resolve_device(name: str = "auto") -> torch.device:
+    """``auto``: CUDA if available, else Apple MPS, else CPU. An unavailable device is a UserError."""
+    name = (name or "auto").lower()
+    mps = getattr(torch.backends, "mps", None)
+    has_mps = bool(mps and mps.is_available())
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "mps" if has_mps else "cpu")
+    if name.startswith("cuda") and not torch.cuda.is_available():
+        raise UserError(f"--device {name}: CUDA is not available on this machine (torch {torch.__version__}); "
+                        "use --device cpu or auto")
+    if name == "mps" and not has_mps:
+        raise UserError("--device mps: Apple MPS is not available on this machine; use --device cpu or auto")
+    if name not in ("cpu", "mps") and not name.startswith("cuda"):
+        raise UserError(f"--device must be auto, cpu, cuda, cuda:N or mps, got {name!r}")
+    return torch.device(name)
+
+
+RUN_FILES = ("last.pt", "best.pt", "loss_curve.csv", "results.csv", "args.yaml", "train_summary.json",
+             "loss_curve.png")
+
+
+def prepare_out(out: Path, resume: bool, overwrite: bool) -> None:
+    """Refuse a non-empty run folder unless resuming or told to overwrite (what is not ours is kept)."""
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out}: is a file, not a folder")
+    if resume:
+        if not (out / "last.pt").is_file():
+            raise UserError(f"--resume: {out / 'last.pt'} does not exist (nothing to resume)")
+        return
+    if out.is_dir() and any(out.iterdir()) and not overwrite:
+        raise UserError(f"--out {out}: folder is not empty; pass --resume to continue the run in it or "
+                        "--overwrite to replace its run files")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise UserError(f"--out {out}: cannot create the folder ({e.strerror})") from None
+
+
+def _loader(ds, cfg: TrainCfg, epoch: int, device):
+    # a fresh generator per epoch: the order of epoch e is the same in a resumed and an uninterrupted run
+    gen = torch.Generator().manual_seed(cfg.seed * 100003 + epoch)
+    return torch.utils.data.DataLoader(ds, batch_size=cfg.batch_size, shuffle=True, collate_fn=collate,
+                                       num_workers=cfg.num_workers, drop_last=len(ds) > cfg.batch_size,
+                                       generator=gen, pin_memory=device.type == "cuda")
+
+
+def _write_yaml(path: Path, data: dict) -> None:
+    import yaml
+
+    def plain(o):
+        if isinstance(o, dict):
+            return {str(k): plain(v) for k, v in o.items()}
+        if isinstance(o, (list, tuple)):
+            return [plain(v) for v in o]
+        if isinstance(o, Path):
+            return str(o)
+        return o
+
+    path.write_text(yaml.safe_dump(plain(data), sort_keys=False))
+
+
+def _tensorboard(out: Path, enabled: bool, log):
+    if not enabled:
+        return None
+    try:
+        from torch.utils.tensorboard import SummaryWriter
+    except Exception:  # the tensorboard package is optional
+        log("tensorboard: the tensorboard package is not importable; scalars go to results.csv only")
+        return None
+    return SummaryWriter(str(out / "tensorboard"))
+
+
+def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", scenes=None, log=print,
+          resume: bool = False, overwrite: bool = False, device: str = "auto", val_dataset: Path | None = None,
+          val_split: str = "test", val_scenes=None, args: dict | None = None) -> dict:
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    check_input_size(cfg.input_size)
+    if cfg.val_every and val_dataset is None:
+        raise UserError("val_every is set but no validation dataset was given (--val-dataset)")
+    dev = resolve_device(device)
     recs = list_images(dataset, split, scenes=scenes, min_visib=cfg.min_visib)
     if not recs:
         raise UserError(f"{dataset}/{split}: no images")
+    prepare_out(out, resume, overwrite)  # every input checked before the run folder is touched
+    torch.manual_seed(cfg.seed)
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
     obj_ids = sorted({i["obj_id"] for r in recs for i in r["instances"]})
     aug = AugmentCfg(cfg.augment.rotation_deg, cfg.augment.translation, tuple(cfg.augment.scale),
                      tuple(cfg.augment.hsv)) if cfg.augment.enabled else None
     ds = PoseDataset(recs, cfg.input_size, obj_ids, aug, cfg.seed)
     pts, diam, sym = model_points(dataset, obj_ids, cfg.points)
-    pts_t, diam_t, sym_t = torch.from_numpy(pts), torch.from_numpy(diam), torch.from_numpy(sym)
-    model = PoseNet(cfg.model, 1)
+    axes = symmetry_axes(dataset, obj_ids)
+    minfo = _models_info(dataset, obj_ids)
+    pts_t, diam_t, sym_t, axes_t = (torch.from_numpy(x).to(dev) for x in (pts, diam, sym, axes))
+    nc = len(obj_ids)
+    model = PoseNet(cfg.model, nc, cfg.allocentric, cfg.bn_eps, cfg.bn_momentum).to(dev)
     g_bn, g_w, g_b = [], [], []
     for m in model.modules():
         if isinstance(m, torch.nn.BatchNorm2d):
@@ -129,96 +225,234 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
     opt = torch.optim.SGD([{"params": g_bn}, {"params": g_w, "weight_decay": cfg.weight_decay}, {"params": g_b}],
                           lr=lr, momentum=cfg.momentum, nesterov=True)
     ema = EMA(model, cfg.ema_decay) if cfg.ema else None
-    gen = torch.Generator().manual_seed(cfg.seed)
-    loader = torch.utils.data.DataLoader(ds, batch_size=cfg.batch_size, shuffle=True, collate_fn=collate,
-                                         num_workers=cfg.num_workers, drop_last=len(ds) > cfg.batch_size,
-                                         generator=gen, persistent_workers=False)
-    steps_per_epoch = max(len(loader), 1)
+    use_amp = cfg.amp and dev.type == "cuda"
+    scaler = torch.amp.GradScaler("cuda", enabled=use_amp)
+    steps_per_epoch = max(len(ds) // cfg.batch_size if len(ds) > cfg.batch_size else 1, 1)
     total = cfg.epochs * steps_per_epoch
     if cfg.max_steps:
         total = min(total, cfg.max_steps)
     warm = int(cfg.warmup_epochs * steps_per_epoch)
     w = cfg.weights()
-    curve_p = out / "loss_curve.csv"
-    fields = ["step", "epoch", "lr", "loss", "obj", "cls", "iou", "add", "rot", "oks", "ard", "n_pos", "sec"]
-    fh = open(curve_p, "w", newline="")  # noqa: SIM115
+    step, start_epoch, best, elapsed = 0, 0, -1.0, 0.0
+    if resume:
+        ck = _load_dict(out / "last.pt")
+        if ck.get("config") != cfg.model_dump(mode="json") or ck.get("obj_ids") != obj_ids:
+            raise UserError(f"--resume: {out / 'last.pt'} was made with another config or dataset; resume with "
+                            f"the same --config and --dataset (or start a new --out)")
+        model.load_state_dict(ck["train_model"])
+        opt.load_state_dict(ck["optimizer"])
+        if ema is not None:
+            ema.model.load_state_dict(ck["model"])
+            ema.updates = int(ck["ema_updates"])
+        if "scaler" in ck and use_amp:
+            scaler.load_state_dict(ck["scaler"])
+        step, start_epoch, best = int(ck["step"]), int(ck["epoch"]) + 1, float(ck.get("best", -1.0))
+        elapsed = float(ck.get("seconds", 0.0))
+        log(f"resume: {out / 'last.pt'} at epoch {start_epoch}, step {step}")
+    fields = ["step", "epoch", "lr", "loss", "obj", "cls", "iou", "add", "rot", "axis", "oks", "ard", "n_pos", "sec"]
+    rfields = ["epoch", "step", "lr", "loss", "add", "rot", "axis", "oks", "ard", "sec", "val_adds_0.1",
+               "val_adds_0.5", "val_rot_err_deg", "val_axis_err_deg", "val_transl_err_mm", "best"]
+    curve_p, res_p = out / "loss_curve.csv", out / "results.csv"
+    if resume:
+        _truncate_csv(curve_p, lambda r: int(r["step"]) < step)
+        _truncate_csv(res_p, lambda r: int(r["epoch"]) < start_epoch)
+    else:
+        _write_yaml(out / "args.yaml", {"dataset": str(dataset), "split": split, "scenes": scenes, "device": str(dev),
+                                        "val_dataset": str(val_dataset) if val_dataset else None,
+                                        "val_split": val_split, **(args or {}), "config": cfg.model_dump(mode="json")})
+    fh = open(curve_p, "a", newline="")  # noqa: SIM115
     wr = csv.DictWriter(fh, fieldnames=fields)
-    wr.writeheader()
-    step, t0 = 0, time.perf_counter()
-    log(f"train: {len(ds)} images, {sum(len(r['instances']) for r in recs)} instances, model {cfg.model} "
+    if fh.tell() == 0:
+        wr.writeheader()
+    rh = open(res_p, "a", newline="")  # noqa: SIM115
+    rwr = csv.DictWriter(rh, fieldnames=rfields)
+    if rh.tell() == 0:
+        rwr.writeheader()
+    tb = _tensorboard(out, cfg.tensorboard, log)
+    t0 = time.perf_counter() - elapsed
+    log(f"train: {len(ds)} images, {sum(len(r['instances']) for r in recs)} instances, {nc} classes "
+        f"(obj_ids {obj_ids}, symmetric {[o for o, f in zip(obj_ids, sym, strict=True) if f]}), model {cfg.model} "
         f"({sum(p.numel() for p in model.parameters()) / 1e6:.2f} M parameters), input {cfg.input_size}, "
-        f"{total} steps")
+        f"{total} steps on {dev}{' with AMP' if use_amp else ''}")
     history = []
+    val_recs = None
     try:
-        for epoch in range(cfg.epochs):
+        for epoch in range(start_epoch, cfg.epochs):
+            if step >= total:
+                break
             ds.epoch = epoch
             model.train()
-            for imgs, Ks, tg, valid in loader:
+            ep_rows = []
+            for imgs, Ks, tg, valid in _loader(ds, cfg, epoch, dev):
+                imgs, Ks, tg, valid = (x.to(dev, non_blocking=True) for x in (imgs, Ks, tg, valid))
                 cur = lr_at(step, total, warm, lr, cfg.min_lr_ratio)
                 for g in opt.param_groups:
                     g["lr"] = cur
-                raw, grid, stride = model(imgs)
-                loss, parts = compute_loss(raw, grid, stride, Ks, tg, valid, pts_t, diam_t, sym_t, 1, w)
+                with torch.autocast(dev.type, enabled=use_amp):
+                    raw, grid, stride = model(imgs)
+                loss, parts = compute_loss(raw.float(), grid.float(), stride.float(), Ks, tg, valid, pts_t, diam_t,
+                                           sym_t, nc, w, axes_t, cfg.allocentric)
+                if not torch.isfinite(loss):
+                    raise RuntimeError(f"non-finite loss at step {step}: {parts}")
                 opt.zero_grad(set_to_none=True)
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(model.parameters(), 10.0)
-                opt.step()
+                scaler.scale(loss).backward()
+                if cfg.grad_clip:
+                    scaler.unscale_(opt)
+                    torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+                scaler.step(opt)
+                scaler.update()
                 if ema:
                     ema.update(model)
                 row = {"step": step, "epoch": epoch, "lr": cur, "loss": float(loss.detach()),
-                       **{k: parts[k] for k in fields[4:12]}, "sec": time.perf_counter() - t0}
+                       **{k: parts[k] for k in fields[4:13]}, "sec": time.perf_counter() - t0}
                 wr.writerow(row)
                 history.append(row)
+                ep_rows.append(row)
+                if tb:
+                    for k in ("loss", "add", "rot", "axis", "oks", "ard", "iou", "obj", "lr"):
+                        tb.add_scalar(f"train/{k}", row[k], step)
                 if step % 20 == 0:
                     fh.flush()
                     log(f"step {step}/{total} epoch {epoch} lr {cur:.4g} loss {row['loss']:.3f} "
-                        f"(add {parts['add']:.3f} rot {parts['rot']:.3f} oks {parts['oks']:.3f} ard {parts['ard']:.3f}"
-                        f" iou {parts['iou']:.3f} obj {parts['obj']:.3f}) {row['sec']:.0f} s")
+                        f"(add {parts['add']:.3f} rot {parts['rot']:.3f} axis {parts['axis']:.3f} oks {parts['oks']:.3f}"
+                        f" ard {parts['ard']:.3f} iou {parts['iou']:.3f} obj {parts['obj']:.3f}) {row['sec']:.0f} s")
                 step += 1
                 if step >= total:
                     break
-            save_checkpoint(out / "last.pt", ema.model if ema else model, cfg, obj_ids, epoch, step)
-            if step >= total:
-                break
+            fh.flush()
+            net = ema.model if ema else model
+            rrow = {"epoch": epoch, "step": step, "lr": ep_rows[-1]["lr"] if ep_rows else None,
+                    **{k: float(np.mean([r[k] for r in ep_rows])) if ep_rows else None
+                       for k in ("loss", "add", "rot", "axis", "oks", "ard")}, "sec": time.perf_counter() - t0}
+            last_epoch = step >= total or epoch == cfg.epochs - 1
+            if cfg.val_every and ((epoch + 1) % cfg.val_every == 0 or last_epoch):
+                from .evaluate import evaluate
+                from .infer import predict_records
+
+                if val_recs is None:
+                    val_recs = list_images(val_dataset, val_split, scenes=val_scenes)
+                preds = predict_records(net, val_recs, cfg.input_size, obj_ids, log=lambda *_: None, device=dev)
+                ev = evaluate(val_dataset, val_split, preds, scenes=val_scenes)
+                em = ev["errors_matched"]
+                rrow.update({"val_adds_0.1": ev["adds_recall"][0], "val_adds_0.5": ev["adds_recall"][4],
+                             "val_rot_err_deg": em["rotation_error_deg_mean"],
+                             "val_axis_err_deg": em["axis_error_deg_mean"],
+                             "val_transl_err_mm": em["translation_error_mm_mean"]})
+                log(f"val epoch {epoch}: ADD-S@0.1d {ev['adds_recall'][0]:.4f} @0.5d {ev['adds_recall'][4]:.4f} "
+                    f"rot {em['rotation_error_deg_mean']} axis {em['axis_error_deg_mean']}")
+                if tb:
+                    tb.add_scalar("val/adds_0.1", ev["adds_recall"][0], step)
+                if ev["adds_recall"][0] > best:
+                    best = ev["adds_recall"][0]
+                    rrow["best"] = 1
+                    save_checkpoint(out / "best.pt", net, cfg, obj_ids, epoch, step, best=best, models_info=minfo)
+                model.train()
+            rwr.writerow(rrow)
+            rh.flush()
+            save_checkpoint(out / "last.pt", net, cfg, obj_ids, epoch, step, train_model=model, optimizer=opt,
+                            ema=ema, scaler=scaler if use_amp else None, best=best, seconds=time.perf_counter() - t0,
+                            models_info=minfo)
     finally:
         fh.close()
+        rh.close()
+        if tb:
+            tb.close()
     summary = {"steps": step, "seconds": time.perf_counter() - t0, "images": len(ds),
-               "parameters": sum(p.numel() for p in model.parameters()),
+               "parameters": sum(p.numel() for p in model.parameters()), "device": str(dev),
                "first_loss": float(np.mean([h["loss"] for h in history[:10]])) if history else None,
-               "last_loss": float(np.mean([h["loss"] for h in history[-10:]])) if history else None}
+               "last_loss": float(np.mean([h["loss"] for h in history[-10:]])) if history else None,
+               "best_val_adds_0.1": best if cfg.val_every else None}
     (out / "train_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    plot_curve(curve_p, out / "loss_curve.png")
+    plot_curve(curve_p, out / "loss_curve.png", res_p)
     return summary
 
 
-def save_checkpoint(path: Path, model, cfg: TrainCfg, obj_ids, epoch, step):
+def _models_info(dataset: Path, obj_ids) -> dict:
+    """The models_info entries (numbers and symmetry lists) of the trained objects, kept in checkpoints so
+    that predict can draw 3D boxes without the dataset."""
+    from bop.io import read_json
+
+    from .data import models_dir
+
+    info = read_json(models_dir(dataset) / "models_info.json")
+    return {str(o): {k: v for k, v in info[str(o)].items() if isinstance(v, (int, float, list))} for o in obj_ids}
+
+
+def _truncate_csv(path: Path, keep) -> None:
+    if not path.is_file():
+        return
+    with open(path, newline="") as f:
+        rd = csv.DictReader(f)
+        fields = rd.fieldnames or []
+        rows = [r for r in rd if keep(r)]
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=fields)
+        w.writeheader()
+        w.writerows(rows)
+
+
+def save_checkpoint(path: Path, model, cfg: TrainCfg, obj_ids, epoch, step, train_model=None, optimizer=None,
+                    ema=None, scaler=None, best=-1.0, seconds=0.0, models_info=None):
+    """Plain tensors and containers only, so ``torch.load(weights_only=True)`` reads it back."""
     tmp = Path(str(path) + ".tmp")
-    torch.save({"model": model.state_dict(), "size": cfg.model, "num_classes": 1, "config": cfg.model_dump(),
-                "obj_ids": obj_ids, "epoch": epoch, "step": step}, tmp)
+    ck = {"model": model.state_dict(), "size": cfg.model, "num_classes": len(obj_ids),
+          "allocentric": cfg.allocentric, "config": cfg.model_dump(mode="json"), "obj_ids": list(obj_ids),
+          "epoch": epoch, "step": step, "best": best, "seconds": seconds, "models_info": models_info or {}}
+    if train_model is not None:
+        ck["train_model"] = train_model.state_dict()
+        ck["optimizer"] = optimizer.state_dict()
+        ck["ema_updates"] = ema.updates if ema is not None else 0
+        if scaler is not None:
+            ck["scaler"] = scaler.state_dict()
+    torch.save(ck, tmp)
     tmp.replace(path)
+
+
+def _load_dict(path: Path) -> dict:
+    p = Path(path)
+    if not p.is_file():
+        raise UserError(f"{p}: weights file does not exist")
+    if p.stat().st_size == 0:
+        raise UserError(f"{p}: weights file is empty (0 bytes)")
+    try:
+        ck = torch.load(p, map_location="cpu", weights_only=True)
+    except Exception as e:  # corrupt zip, truncated file, or a pickle that asks for more than tensors
+        msg = str(e).strip().splitlines()[0][:200] if str(e).strip() else type(e).__name__
+        raise UserError(f"{p}: not a readable strawberry-pose checkpoint (loaded with weights_only=True, "
+                        f"which refuses arbitrary pickled objects): {msg}") from None
+    need = ("model", "size", "num_classes", "config", "obj_ids")
+    if not isinstance(ck, dict) or any(k not in ck for k in need):
+        raise UserError(f"{p}: not a strawberry-pose checkpoint (needs keys {list(need)})")
+    return ck
 
 
 def load_checkpoint(path: Path):
     p = Path(path)
-    if not p.is_file():
-        raise UserError(f"{p}: weights file does not exist")
-    ck = torch.load(p, map_location="cpu", weights_only=False)
-    model = PoseNet(ck["size"], ck["num_classes"])
-    model.load_state_dict(ck["model"])
+    ck = _load_dict(p)
+    try:
+        model = PoseNet(ck["size"], int(ck["num_classes"]), bool(ck.get("allocentric", False)))
+        model.load_state_dict(ck["model"])
+    except (ValueError, RuntimeError, TypeError, KeyError) as e:
+        raise UserError(f"{p}: weights do not fit the model it names ({str(e).splitlines()[0][:200]})") from None
     return model.eval(), ck
 
 
-def plot_curve(csv_path: Path, png: Path):
+def plot_curve(csv_path: Path, png: Path, results_csv: Path | None = None):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = list(csv.DictReader(open(csv_path)))
+    with open(csv_path, newline="") as f:
+        rows = list(csv.DictReader(f))
     if not rows:
         return
+    val = []
+    if results_csv is not None and Path(results_csv).is_file():
+        with open(results_csv, newline="") as f:
+            val = [r for r in csv.DictReader(f) if r.get("val_adds_0.1")]
     steps = np.array([int(r["step"]) for r in rows])
-    fig, ax = plt.subplots(1, 2, figsize=(11, 3.6))
+    fig, ax = plt.subplots(1, 3 if val else 2, figsize=(16 if val else 11, 3.6))
 
     def smooth(v, k=25):
         v = np.asarray(v, float)
@@ -230,12 +464,21 @@ def plot_curve(csv_path: Path, png: Path):
     ax[0].plot(steps[: len(smooth(tot))], smooth(tot), color="#c0392b")
     ax[0].set_title("total loss (moving average)")
     ax[0].set_xlabel("step")
-    for k in ("add", "rot", "oks", "ard", "iou", "obj"):
-        ax[1].plot(steps[: len(smooth([float(r[k]) for r in rows]))], smooth([float(r[k]) for r in rows]), label=k)
+    for k in ("add", "rot", "axis", "oks", "ard", "iou", "obj"):
+        v = smooth([float(r[k]) for r in rows])
+        ax[1].plot(steps[: len(v)], np.maximum(v, 1e-6), label=k)
     ax[1].set_yscale("log")
-    ax[1].legend(ncol=3, fontsize=8)
+    ax[1].legend(ncol=4, fontsize=8)
     ax[1].set_title("loss terms")
     ax[1].set_xlabel("step")
+    if val:
+        vs = [int(r["step"]) for r in val]
+        ax[2].plot(vs, [float(r["val_adds_0.1"]) for r in val], "o-", label="ADD-S@0.1d")
+        ax[2].plot(vs, [float(r["val_adds_0.5"]) for r in val], "o-", label="ADD-S@0.5d")
+        ax[2].set_ylim(0, 1)
+        ax[2].set_title("validation")
+        ax[2].set_xlabel("step")
+        ax[2].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(png, dpi=110)
     plt.close(fig)

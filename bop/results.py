@@ -1,0 +1,92 @@
+"""BOP challenge results CSV (bop_toolkit's ``inout.load_bop_results`` / ``save_bop_results``, "bop19").
+
+One estimate per line: ``scene_id,im_id,obj_id,score,R,t,time`` with R nine space-separated numbers
+(row-major, model to camera) and t three (mm); a header line is optional. Reading checks every line and
+names the file and the line of the first problem: seven fields, integer ids, finite numbers, R a rotation
+(orthonormal and det +1 within ``rot_tol``), t three finite numbers.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .errors import UserError
+
+HEADER = ["scene_id", "im_id", "obj_id", "score", "R", "t", "time"]
+ROT_TOL = 1e-3
+
+
+def write_bop_results(path, rows) -> None:
+    """Write estimates (dicts with scene_id, im_id, obj_id, score, R, t and optionally time) atomically."""
+    path = Path(path)
+    lines = [",".join(HEADER)]
+    for r in rows:
+        R = np.asarray(r["R"], float).ravel()
+        t = np.asarray(r["t"], float).ravel()
+        lines.append(f"{int(r['scene_id'])},{int(r['im_id'])},{int(r['obj_id'])},{float(r['score']):.6f},"
+                     + " ".join(f"{x:.8f}" for x in R) + "," + " ".join(f"{x:.4f}" for x in t)
+                     + f",{float(r.get('time', -1)):.6f}")
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text("\n".join(lines) + "\n")
+    tmp.replace(path)
+
+
+def _numbers(s: str, n: int, what: str) -> np.ndarray:
+    parts = s.split()
+    if len(parts) != n:
+        raise ValueError(f"{what} needs {n} space-separated numbers, got {len(parts)}")
+    v = np.array([float(x) for x in parts])
+    if not np.isfinite(v).all():
+        raise ValueError(f"{what} has a non-finite number ({s.strip()!r})")
+    return v
+
+
+def check_rotation(R: np.ndarray, tol: float = ROT_TOL) -> None:
+    err = float(np.abs(R.T @ R - np.eye(3)).max())
+    if err > tol:
+        raise ValueError(f"R is not orthonormal (max |R^T R - I| = {err:.3g}, allowed {tol:g})")
+    d = float(np.linalg.det(R))
+    if abs(d - 1.0) > tol:
+        raise ValueError(f"R has det {d:.4g}, a rotation has det +1 (tolerance {tol:g})")
+
+
+def read_bop_results(path, rot_tol: float = ROT_TOL) -> list[dict]:
+    path = Path(path)
+    if not path.is_file():
+        raise UserError(f"{path}: predictions file does not exist")
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as e:
+        raise UserError(f"{path}: cannot read as text ({e})") from None
+    rows = []
+    for ln, line in enumerate(text.splitlines(), start=1):
+        if not line.strip():
+            continue
+        if ln == 1 and ",".join(HEADER) in line.replace(" ", ""):
+            continue
+        f = line.split(",")
+        try:
+            if len(f) != 7:
+                raise ValueError(f"needs 7 comma-separated fields ({','.join(HEADER)}), got {len(f)}")
+            ids = []
+            for name, s in zip(HEADER[:3], f[:3], strict=True):
+                try:
+                    ids.append(int(s))
+                except ValueError:
+                    raise ValueError(f"{name} must be an integer, got {s.strip()!r}") from None
+            score = float(f[3])
+            tm = float(f[6])
+            if not (math.isfinite(score) and math.isfinite(tm)):
+                raise ValueError(f"score and time must be finite, got {f[3].strip()!r}, {f[6].strip()!r}")
+            R = _numbers(f[4], 9, "R").reshape(3, 3)
+            check_rotation(R, rot_tol)
+            t = _numbers(f[5], 3, "t")
+        except ValueError as e:
+            raise UserError(f"{path}: line {ln}: {e}") from None
+        rows.append({"scene_id": ids[0], "im_id": ids[1], "obj_id": ids[2], "score": score, "R": R, "t": t,
+                     "time": tm})
+    return rows

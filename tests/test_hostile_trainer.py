@@ -1,0 +1,220 @@
+"""Hostile input to `strawberry-pose` (issue 11, the trainer's part): table-driven.
+
+Each case runs the CLI and asserts exit code 2, a message naming the offending file / flag, no traceback,
+and (for refusals) that every pre-existing file is byte-identical (sha256) afterwards.
+"""
+
+import hashlib
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from bop_fixture import make_dataset  # noqa: E402
+
+from trainer.cli import main  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def env(tmp_path_factory):
+    from trainer.model import PoseNet
+    from trainer.train import TrainCfg, save_checkpoint
+
+    root = tmp_path_factory.mktemp("hostile")
+    ds = make_dataset(root / "ds")
+    torch.manual_seed(0)
+    cfg = TrainCfg(model="nano", input_size=(128, 96))
+    good = root / "good.pt"
+    save_checkpoint(good, PoseNet("nano", 2, bn_eps=cfg.bn_eps, bn_momentum=cfg.bn_momentum), cfg, [1, 2], 0, 0)
+    return {"root": root, "ds": ds, "good": good}
+
+
+def _sha(folder: Path) -> dict:
+    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def _run(argv, capsys):
+    try:
+        rc = main([str(a) for a in argv])
+    except SystemExit as e:  # argparse
+        rc = e.code
+    cap = capsys.readouterr()
+    return rc, cap.out + cap.err
+
+
+class Evil:
+    """A pickle that, when loaded without weights_only, creates the file ``marker``."""
+
+    def __init__(self, marker):
+        self.marker = str(marker)
+
+    def __reduce__(self):
+        return (exec, (f"open({self.marker!r}, 'w').close()",))
+
+
+def _bad_checkpoints(root: Path, good: Path) -> dict:
+    d = root / "bad_ck"
+    d.mkdir(exist_ok=True)
+    out = {}
+    out["empty"] = d / "empty.pt"
+    out["empty"].write_bytes(b"")
+    out["truncated"] = d / "truncated.pt"
+    out["truncated"].write_bytes(good.read_bytes()[: good.stat().st_size // 2])
+    out["garbage"] = d / "garbage.pt"
+    out["garbage"].write_bytes(np.random.default_rng(0).integers(0, 256, 5000, dtype=np.uint8).tobytes())
+    out["not_ours"] = d / "not_ours.pt"
+    torch.save({"weights": torch.zeros(3)}, out["not_ours"])
+    out["missing"] = d / "missing.pt"
+    out["evil"] = d / "evil.pt"
+    torch.save({"model": Evil(d / "PWNED"), "size": "nano", "num_classes": 1, "config": {}, "obj_ids": [1]},
+               out["evil"])
+    return out
+
+
+def test_crafted_pickle_would_run_code_but_is_refused(env, capsys):
+    bad = _bad_checkpoints(env["root"], env["good"])
+    marker = env["root"] / "bad_ck" / "PWNED"
+    # the payload is real: an unsafe load executes it (this is what weights_only prevents)
+    torch.load(bad["evil"], weights_only=False)
+    assert marker.exists()
+    marker.unlink()
+    for argv in (["export-onnx", "--weights", bad["evil"], "--out", env["root"] / "x.onnx"],
+                 ["predict", "--dataset", env["ds"], "--split", "train_pbr", "--weights", bad["evil"],
+                  "--out", env["root"] / "p.csv"],
+                 ["evaluate", "--dataset", env["ds"], "--split", "train_pbr", "--weights", bad["evil"]]):
+        rc, msg = _run(argv, capsys)
+        assert rc == 2, msg
+        assert str(bad["evil"]) in msg and "weights_only" in msg
+        assert "Traceback" not in msg
+        assert not marker.exists()
+    assert not (env["root"] / "x.onnx").exists() and not (env["root"] / "p.csv").exists()
+
+
+@pytest.mark.parametrize("kind,words", [("empty", "empty"), ("truncated", "not a readable"),
+                                        ("garbage", "not a readable"), ("not_ours", "not a strawberry-pose"),
+                                        ("missing", "does not exist")])
+@pytest.mark.parametrize("cmd", ["export-onnx", "predict", "evaluate", "benchmark"])
+def test_bad_checkpoints(env, capsys, kind, words, cmd):
+    bad = _bad_checkpoints(env["root"], env["good"])
+    p = bad[kind]
+    out = env["root"] / f"out_{kind}_{cmd}"
+    argv = {"export-onnx": ["export-onnx", "--weights", p, "--out", out],
+            "predict": ["predict", "--dataset", env["ds"], "--split", "train_pbr", "--weights", p, "--out", out],
+            "evaluate": ["evaluate", "--dataset", env["ds"], "--split", "train_pbr", "--weights", p],
+            "benchmark": ["benchmark", "--weights", p, "--input-size", "128x96", "--runs", "1"]}[cmd]
+    rc, msg = _run(argv, capsys)
+    assert rc == 2, msg
+    assert str(p) in msg and words in msg, msg
+    assert "Traceback" not in msg
+    assert not out.exists()
+
+
+def _bad_csv_rows(g):
+    R = " ".join(f"{x:.8f}" for x in np.eye(3).ravel())
+    return {
+        "all-zero rotation": ("0,0,1,0.9,0 0 0 0 0 0 0 0 0,1 2 400,0.1", "orthonormal"),
+        "reflection": ("0,0,1,0.9,1 0 0 0 1 0 0 0 -1,1 2 400,0.1", "det"),
+        "not orthonormal": ("0,0,1,0.9,1 0 0 0 2 0 0 0 1,1 2 400,0.1", "orthonormal"),
+        "nan translation": (f"0,0,1,0.9,{R},nan 2 400,0.1", "non-finite"),
+        "inf score": (f"0,0,1,inf,{R},1 2 400,0.1", "finite"),
+        "short row": (f"0,0,1,0.9,{R}", "7 comma-separated"),
+        "eight numbers in R": ("0,0,1,0.9,1 0 0 0 1 0 0 0,1 2 400,0.1", "9 space-separated"),
+        "non-integer obj_id": (f"0,0,one,0.9,{R},1 2 400,0.1", "obj_id must be an integer"),
+    }
+
+
+@pytest.mark.parametrize("case", list(_bad_csv_rows(None)))
+def test_bad_predictions_csv_named_by_line(env, capsys, case, tmp_path):
+    row, words = _bad_csv_rows(None)[case]
+    R = " ".join(f"{x:.8f}" for x in np.eye(3).ravel())
+    p = tmp_path / "preds.csv"
+    p.write_text(f"scene_id,im_id,obj_id,score,R,t,time\n0,0,1,0.5,{R},0 0 400,0.1\n{row}\n")
+    rc, msg = _run(["evaluate", "--dataset", env["ds"], "--split", "train_pbr", "--predictions", p], capsys)
+    assert rc == 2, msg
+    assert f"{p}: line 3" in msg and words in msg, msg
+    assert "Traceback" not in msg
+
+
+def test_all_zero_rotation_is_never_a_hit():
+    """Even bypassing the reader, an all-zero 'rotation' cannot be scored: the reader's check is the gate."""
+    from bop.results import check_rotation
+
+    with pytest.raises(ValueError, match="det|orthonormal"):
+        check_rotation(np.zeros((3, 3)))
+
+
+def test_train_refuses_non_empty_out(env, capsys):
+    out = env["root"] / "run_existing"
+    out.mkdir()
+    shutil.copy(env["good"], out / "last.pt")
+    (out / "notes.txt").write_text("mine")
+    before = _sha(out)
+    for argv, words in (
+            (["train", "--dataset", env["ds"], "--out", out, "--max-steps", "1"], "not empty"),
+            (["train", "--dataset", env["ds"], "--out", out / "notes.txt", "--max-steps", "1"], "is a file"),
+            (["train", "--dataset", env["ds"], "--out", env["root"] / "fresh", "--resume"], "nothing to resume"),
+            (["train", "--dataset", env["ds"], "--out", env["root"] / "fresh2", "--input-size", "100x96"],
+             "multiple of 32"),
+            (["train", "--dataset", env["ds"], "--out", env["root"] / "fresh3", "--device", "tpu"], "--device")):
+        rc, msg = _run(argv, capsys)
+        assert rc == 2, msg
+        assert words in msg and "Traceback" not in msg, msg
+    assert _sha(out) == before
+    assert not (env["root"] / "fresh2").exists() or not any((env["root"] / "fresh2").iterdir())
+
+
+@pytest.mark.parametrize("size", ["641x480", "0x0", "-32x32", "abc", "32x99999"])
+@pytest.mark.parametrize("cmd", ["export-onnx", "predict"])
+def test_odd_input_sizes(env, capsys, size, cmd):
+    out = env["root"] / f"odd_{cmd}"
+    argv = {"export-onnx": ["export-onnx", "--weights", env["good"], "--out", out, "--input-size", size],
+            "predict": ["predict", "--dataset", env["ds"], "--split", "train_pbr", "--weights", env["good"],
+                        "--out", out, "--input-size", size]}[cmd]
+    rc, msg = _run(argv, capsys)
+    assert rc == 2, msg
+    assert "--input-size" in msg and "Traceback" not in msg, msg
+    assert not out.exists()
+
+
+def test_predict_missing_images_is_an_error(env, capsys, tmp_path):
+    ds = tmp_path / "ds"
+    shutil.copytree(env["ds"], ds)
+    gone = ds / "train_pbr/000000/rgb/000001.png"
+    gone.unlink()
+    out = tmp_path / "p.csv"
+    rc, msg = _run(["predict", "--dataset", ds, "--split", "train_pbr", "--weights", env["good"], "--out", out],
+                   capsys)
+    assert rc == 2, msg
+    assert "000001" in msg and "missing" in msg and "Traceback" not in msg
+    assert not out.exists()
+    # a damaged image is named too
+    (ds / "train_pbr/000000/rgb/000001.png").write_bytes(b"not a png")
+    rc, msg = _run(["predict", "--dataset", ds, "--split", "train_pbr", "--weights", env["good"], "--out", out],
+                   capsys)
+    assert rc == 2 and "000001.png" in msg and "cannot decode" in msg and "Traceback" not in msg, msg
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("K,words", [("1,2,3", "9 row-major"), ("nope", "no such file"), ("0,100,10,10", "positive"),
+                                     ("nan,100,10,10", "finite")])
+def test_predict_source_bad_K(env, capsys, tmp_path, K, words):
+    rc, msg = _run(["predict", "--source", env["ds"] / "train_pbr/000000/rgb", "--K", K, "--weights", env["good"],
+                    "--out", tmp_path / "o"], capsys)
+    assert rc == 2 and "--K" in msg and words in msg and "Traceback" not in msg, msg
+    assert not (tmp_path / "o").exists()
+
+
+def test_real_cli_exit_code_and_no_traceback(env, tmp_path):
+    p = tmp_path / "empty.pt"
+    p.write_bytes(b"")
+    r = subprocess.run([sys.executable, "-m", "trainer", "export-onnx", "--weights", str(p), "--out",
+                        str(tmp_path / "m.onnx")], capture_output=True, text=True, timeout=300,
+                       cwd=Path(__file__).parent.parent)
+    assert r.returncode == 2, r.stderr
+    assert str(p) in r.stderr and "Traceback" not in r.stderr

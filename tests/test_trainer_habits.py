@@ -1,0 +1,204 @@
+"""Training habits (issue 12): the CI-sized overfit test, resume, best.pt, args.yaml/results.csv, predict on a
+folder of images with a K file, ONNX metadata, per-object vs class-agnostic matching."""
+
+import csv
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from bop_fixture import make_dataset  # noqa: E402
+
+from trainer.train import TrainCfg, train  # noqa: E402
+
+SIZE = (96, 64)
+
+
+@pytest.fixture(scope="module")
+def ds(tmp_path_factory):
+    return make_dataset(tmp_path_factory.mktemp("habits") / "ds")
+
+
+def _cfg(**kw):
+    base = dict(model="nano", input_size=SIZE, epochs=40, batch_size=2, base_lr=0.16, warmup_epochs=20, ema=True,
+                num_workers=0, augment={"enabled": False}, threads=2, points=64)
+    return TrainCfg(**(base | kw))
+
+
+def _curve(run):
+    with open(run / "loss_curve.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_overfit_rotation_beats_the_constant_baseline(ds, tmp_path):
+    """A few hundred steps on the two-image fixture: the per-instance rot6d L1 of the detections falls
+    clearly below that of the best constant rotation (per-component median) on the same instances."""
+    from trainer.data import list_images
+    from trainer.geometry import matrix_to_rot6d
+    from trainer.infer import predict_records
+    from trainer.train import load_checkpoint
+
+    d2 = tmp_path / "ds"
+    shutil.copytree(ds, d2)
+    info = json.loads((d2 / "models/models_info.json").read_text())
+    for v in info.values():  # full rotation targets for both objects
+        v.pop("symmetries_continuous", None)
+    (d2 / "models/models_info.json").write_text(json.dumps(info))
+    run = tmp_path / "run"
+    train(d2, run, _cfg(epochs=300, ema=False), log=lambda *_: None)
+    model, ck = load_checkpoint(run / "last.pt")
+    recs = list_images(d2, "train_pbr")
+    preds = predict_records(model, recs, SIZE, ck["obj_ids"], conf=0.01, log=lambda *_: None)
+    gts = [(r, g) for r in recs for g in r["instances"] if g["keep"]]
+    r6 = lambda R: matrix_to_rot6d(torch.as_tensor(np.asarray(R), dtype=torch.float64)).numpy()  # noqa: E731
+    T = np.stack([r6(g["R"]) for _, g in gts])
+    baseline = np.abs(T - np.median(T, 0)).sum(1).mean()
+    errs = []
+    for r, g in gts:
+        cand = [p for p in preds if p["im_id"] == r["im_id"]]
+        assert cand, "no detection"
+        p = min(cand, key=lambda p: np.linalg.norm(p["t"] - g["t"]))
+        errs.append(np.abs(r6(p["R"]) - r6(g["R"])).sum())
+    rows = _curve(run)
+    assert np.mean(errs) < 0.5 * baseline, (np.mean(errs), baseline)
+    assert np.mean([float(r["rot"]) for r in rows[-20:]]) < 0.5 * baseline
+
+
+def test_resume_reproduces_an_uninterrupted_run(ds, tmp_path):
+    full, cut = tmp_path / "full", tmp_path / "cut"
+    train(ds, full, _cfg(), log=lambda *_: None)
+
+    def stop(msg):
+        if msg.startswith("step 20/"):
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(ds, cut, _cfg(), log=stop)
+    ck = torch.load(cut / "last.pt", weights_only=True)
+    assert ck["epoch"] == 19 and ck["step"] == 20 and "optimizer" in ck and ck["ema_updates"] == 20
+    train(ds, cut, _cfg(), log=lambda *_: None, resume=True)
+    a, b = _curve(full), _curve(cut)
+    assert [int(r["step"]) for r in b] == list(range(40))
+    la, lb = np.array([float(r["loss"]) for r in a]), np.array([float(r["loss"]) for r in b])
+    assert np.allclose(la, lb, rtol=1e-3, atol=1e-4), np.abs(la - lb).max()
+    assert np.allclose([float(r["lr"]) for r in a], [float(r["lr"]) for r in b])
+    ea = torch.load(full / "last.pt", weights_only=True)["model"]
+    eb = torch.load(cut / "last.pt", weights_only=True)["model"]
+    assert max(float((ea[k].float() - eb[k].float()).abs().max()) for k in ea) < 1e-3  # EMA weights too
+
+
+def test_validation_writes_best_by_adds(ds, tmp_path):
+    import yaml
+
+    run = tmp_path / "run"
+    train(ds, run, _cfg(epochs=6, val_every=2), log=lambda *_: None, val_dataset=ds, val_split="train_pbr")
+    with open(run / "results.csv", newline="") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["epoch"]) for r in rows] == list(range(6))
+    val = [(int(r["epoch"]), float(r["val_adds_0.1"])) for r in rows if r["val_adds_0.1"]]
+    assert [e for e, _ in val] == [1, 3, 5]
+    best_epoch, best = max(val, key=lambda x: (x[1], -x[0]))
+    ck = torch.load(run / "best.pt", weights_only=True)
+    assert ck["best"] == pytest.approx(best) and ck["epoch"] == best_epoch
+    args = yaml.safe_load((run / "args.yaml").read_text())
+    assert args["config"]["val_every"] == 2 and args["val_split"] == "train_pbr"
+
+
+def test_predict_folder_with_K_file_draws_detections(ds, tmp_path):
+    import imageio.v3 as iio
+
+    from trainer.cli import main
+    from trainer.model import PoseNet
+    from trainer.train import save_checkpoint
+
+    cfg = _cfg()
+    torch.manual_seed(0)
+    info = json.loads((ds / "models/models_info.json").read_text())
+    save_checkpoint(tmp_path / "w.pt", PoseNet("nano", 2), cfg, [1, 2], 0, 0, models_info=info)
+    src = tmp_path / "imgs"
+    shutil.copytree(ds / "train_pbr/000000/rgb", src)
+    cam = json.loads((ds / "train_pbr/000000/scene_camera.json").read_text())["0"]
+    (tmp_path / "K.json").write_text(json.dumps({"cam_K": cam["cam_K"]}))
+    out = tmp_path / "pred"
+    rc = main(["predict", "--source", str(src), "--K", str(tmp_path / "K.json"), "--weights", str(tmp_path / "w.pt"),
+               "--out", str(out), "--conf", "0"])
+    assert rc == 0
+    rows = list(csv.DictReader(open(out / "predictions.csv")))
+    assert {r["image"] for r in rows} == {"000000.png", "000001.png"}
+    assert {int(r["obj_id"]) for r in rows} <= {1, 2}
+    for name in ("000000", "000001"):
+        drawn = iio.imread(out / f"{name}_pred.png")
+        orig = iio.imread(src / f"{name}.png")
+        assert drawn.shape == orig.shape and (drawn != orig).any()
+
+
+def test_onnx_metadata(tmp_path):
+    pytest.importorskip("onnxruntime")
+    import onnx
+
+    from trainer.cli import main
+    from trainer.model import PoseNet
+    from trainer.train import save_checkpoint
+
+    save_checkpoint(tmp_path / "w.pt", PoseNet("nano", 2), _cfg(), [3, 7], 0, 0)
+    assert main(["export-onnx", "--weights", str(tmp_path / "w.pt"), "--out", str(tmp_path / "m.onnx")]) == 0
+    meta = {p.key: p.value for p in onnx.load(str(tmp_path / "m.onnx")).metadata_props}
+    assert json.loads(meta["input_size"]) == list(SIZE)
+    assert json.loads(meta["class_names"]) == ["obj_000003", "obj_000007"]
+    assert json.loads(meta["obj_ids"]) == [3, 7]
+    assert "principal point" in meta["K_convention"]
+
+
+def test_cli_help_shows_defaults_on_every_flag(capsys):
+    from trainer.cli import build_parser
+
+    ap = build_parser()
+    for name, sp in ap._subparsers._group_actions[0].choices.items():
+        for act in sp._actions:
+            if act.dest == "help":
+                continue
+            assert act.help, f"{name} {act.option_strings} has no help text"
+    sub = ap._subparsers._group_actions[0].choices
+    assert sub["predict"].get_default("split") == sub["evaluate"].get_default("split")
+
+
+# ---- evaluation: per-object (bop_toolkit) vs class-agnostic matching on a two-object case ----
+
+def test_per_object_and_class_agnostic_matching_differ(ds):
+    """Image 0 has a sphere (obj 1) and a box (obj 2). One estimate labelled obj 1 sits exactly on the box:
+    per-object matching (bop_toolkit) may only pair it with the sphere (far: no hit), class-agnostic matching
+    pairs it with the box (a hit). A second, lower-scored estimate on the sphere labelled obj 1 is then cut by
+    the BOP19 inst_count rule per object (one sphere -> only the best obj-1 estimate counts)."""
+    from trainer.data import list_images
+    from trainer.evaluate import evaluate
+
+    recs = [r for r in list_images(ds, "train_pbr") if r["im_id"] == 0]
+    g = {x["obj_id"]: x for x in recs[0]["instances"]}
+    preds = [{"scene_id": 0, "im_id": 0, "obj_id": 1, "score": 0.9, "R": g[2]["R"], "t": g[2]["t"], "time": 0.1},
+             {"scene_id": 0, "im_id": 0, "obj_id": 1, "score": 0.5, "R": g[1]["R"], "t": g[1]["t"], "time": 0.1}]
+    res = evaluate(ds, "train_pbr", preds, scenes=[0])
+    n = res["ground_truths"]
+    po, ca = res["modes"]["per_object"], res["modes"]["class_agnostic"]
+    assert res["matching"] == "per_object" and n >= 2
+    # per object: the obj-1 estimate with the top score is on the box -> no sphere hit, box has no obj-2 estimate
+    assert po["adds_recall"][0] == 0.0 and po["estimates_considered"] == 1
+    assert po["adds_recall"][4] <= 1 / n  # at most the wrong pairing with the sphere, loosely
+    # class-agnostic: the top estimate matches the box and the second the sphere (image 0 has 2 targets)
+    assert ca["adds_recall"][0] == pytest.approx(2 / n) and ca["matched"] == 2
+    assert ca["errors_matched"]["rotation_error_deg_mean"] == pytest.approx(0.0, abs=1e-3)
+    res2 = evaluate(ds, "train_pbr", preds, scenes=[0], class_agnostic=True)
+    assert res2["matching"] == "class_agnostic" and res2["adds_recall"] == ca["adds_recall"]
+
+
+def test_greedy_matching_follows_bop_toolkit():
+    from bop.metrics import match_poses
+
+    # the higher-scored estimate takes the ground truth it is closest to, even if the other would fit better
+    E = np.array([[0.05, 0.08], [0.01, 0.3]])
+    assert match_poses([0.9, 0.8], E, 0.1) == {0: 0}  # estimate 1 only fits gt 0, already taken
+    assert match_poses([0.7, 0.8], E, 0.1) == {1: 0, 0: 1}
+    assert match_poses([0.9, 0.8], E, 0.05) == {1: 0}  # strictly below the threshold
+    assert match_poses([0.9], [[0.01, 0.02]], 0.1, valid=[False, True]) == {0: 1}
