@@ -17,4 +17,13 @@ augment:
   translation: 0.10
   scale: [0.9, 1.1]       # tz divided by the scale
   hsv: [0.015, 0.5, 0.35]
-loss: {obj: 1.0, cls: 1.0, iou: 5.0, add: 1.0, rot: 1.0, oks: 1.0, ard: 1.0, symmetric_rot: true}
+# loss scales of the reference (edgeai-yolox yolo_object_pose_head.py): rot6d L1 summed, centre OKS weight 5
+# with sigma 0.026, depth error in diameters; symmetry-aware rot target only for objects declared symmetric
+loss: {obj: 1.0, cls: 1.0, iou: 5.0, add: 1.0, rot: 1.0, axis: 1.0, oks: 5.0, oks_sigma: 0.026, ard: 1.0,
+       rot_reduction: sum, depth_norm: diameter, symmetric_rot: true}
+grad_clip: 0            # the reference does not clip
+bn_eps: 0.001           # YOLOX BatchNorm
+bn_momentum: 0.03
+allocentric: false
+amp: true               # CUDA only
+val_every: 0            # N > 0 with --val-dataset: validate every N epochs, best.pt by ADD-S@0.1d

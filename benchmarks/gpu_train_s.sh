@@ -1,0 +1,64 @@
+#!/usr/bin/env bash
+# Prepared for a session with a GPU (not run in the session that wrote it). Trains the `s` model at
+# 640x480 with AMP for a fixed step budget, then times forward and post-processing per image at 640x480.
+# The paper (RTX 3090): YOLOX-S 22.30 ms forward + 2.21 ms NMS per image.
+#
+#   OUT=/tmp/gpu_s SCENES=8 TEST_SCENES=2 STEPS=1500 bash benchmarks/gpu_train_s.sh
+#
+# Data: generated on the machine's CPUs (Cycles CPU, configs/paper.yaml at 640x480, few samples; the
+# device machine has no network, so nothing is downloaded). Everything goes under $OUT; the figures are
+# printed and written to $OUT/figures.json.
+set -euo pipefail
+OUT=${OUT:-/tmp/gpu_s}
+SCENES=${SCENES:-8}            # 25 views each
+TEST_SCENES=${TEST_SCENES:-2}  # held-out scenes after the training ones
+STEPS=${STEPS:-1500}
+BATCH=${BATCH:-32}
+SAMPLES=${SAMPLES:-4}
+PY=${PY:-python}
+mkdir -p "$OUT"
+cd "$(dirname "$0")/.."
+export PYTHONPATH=$PWD${PYTHONPATH:+:$PYTHONPATH}
+nvidia-smi --query-gpu=name,memory.total --format=csv,noheader | tee "$OUT/gpu.txt"
+t0=$(date +%s)
+$PY -m generator generate --config configs/paper.yaml --out "$OUT/train" --scenes 0:$SCENES --samples $SAMPLES \
+    --workers 4 --quiet
+sed 's/^  split: train_pbr/  split: test/' configs/paper.yaml > "$OUT/paper_test.yaml"
+$PY -m generator generate --config "$OUT/paper_test.yaml" --out "$OUT/test" \
+    --scenes $SCENES:$((SCENES + TEST_SCENES)) --samples $SAMPLES --workers 4 --quiet
+t1=$(date +%s)
+echo "data: $((t1 - t0)) s"
+cat > "$OUT/s_640.yaml" <<YAML
+model: s
+input_size: [640, 480]
+epochs: 1000
+max_steps: $STEPS
+batch_size: $BATCH
+base_lr: 0.01
+warmup_epochs: 2
+num_workers: 8
+val_every: 5
+amp: true
+YAML
+$PY -m trainer train --dataset "$OUT/train" --config "$OUT/s_640.yaml" --out "$OUT/run_s" --device cuda \
+    --val-dataset "$OUT/test" --val-split test
+t2=$(date +%s)
+echo "train: $((t2 - t1)) s"
+$PY -m trainer evaluate --dataset "$OUT/test" --split test --weights "$OUT/run_s/best.pt" --device cuda \
+    --json "$OUT/eval_test.json"
+$PY -m trainer benchmark --weights "$OUT/run_s/last.pt" --input-size 640x480 --device cuda --runs 200 --onnx \
+    --json "$OUT/bench_s_640.json"
+$PY - "$OUT" <<'PY'
+import json, sys
+from pathlib import Path
+o = Path(sys.argv[1])
+b = json.loads((o / "bench_s_640.json").read_text())
+e = json.loads((o / "eval_test.json").read_text())
+s = json.loads((o / "run_s" / "train_summary.json").read_text())
+fig = {"gpu": (o / "gpu.txt").read_text().strip(), "train_seconds": s["seconds"], "steps": s["steps"],
+       "forward_ms": b["torch_forward_ms"], "ort_forward_ms": b.get("onnxruntime_forward_ms"),
+       "postprocess_ms": b["postprocess_ms_100_candidates"], "adds_recall": e["adds_recall"],
+       "errors_matched": e["errors_matched"], "errors_estimated": e["errors_estimated"]}
+(o / "figures.json").write_text(json.dumps(fig, indent=2))
+print(json.dumps(fig, indent=2))
+PY
