@@ -41,7 +41,7 @@ def read_predictions_csv(path: Path) -> list[dict]:
 
 
 def _means(errs: list[dict]) -> dict:
-    out = {"n": len(errs)}
+    out = {"n": len(errs), "axis_flips": sum(e["axis_error_deg"] > 90.0 for e in errs)}  # axis pointing away
     for k in ERR_KEYS:
         v = [e[k] for e in errs]
         out[f"{k}_mean"] = float(np.mean(v)) if v else None
@@ -160,12 +160,12 @@ def format_table(res: dict) -> str:
              "| ADD-S@0.1d | @0.2d | @0.3d | @0.4d | @0.5d | AD@0.1d | det. P | det. R |", "|" + "---|" * 8,
              f"| {a[0]:.4f} | {a[1]:.4f} | {a[2]:.4f} | {a[3]:.4f} | {a[4]:.4f} | {res['ad_recall'][0]:.4f} "
              f"| {res['detection_precision']:.3f} | {res['detection_recall']:.3f} |", "",
-             "| errors over | n | rot. err. mean (deg) | median | axis err. mean (deg) | median | transl. err. mean (mm) "
-             "| median |", "|" + "---|" * 8]
+             "| errors over | n | rot. err. mean (deg) | median | axis err. mean (deg) | median | axis flips (> 90 deg) "
+             "| transl. err. mean (mm) | median |", "|" + "---|" * 9]
 
     def erow(name, e):
         return (f"| {name} | {e['n']} | {f(e['rotation_error_deg_mean'])} | {f(e['rotation_error_deg_median'])} "
-                f"| {f(e['axis_error_deg_mean'])} | {f(e['axis_error_deg_median'])} "
+                f"| {f(e['axis_error_deg_mean'])} | {f(e['axis_error_deg_median'])} | {e['axis_flips']} "
                 f"| {f(e['translation_error_mm_mean'])} | {f(e['translation_error_mm_median'])} |")
 
     lines.append(erow("matched (ADD-S < 0.5 d), all", res["errors_matched"]))

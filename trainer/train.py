@@ -236,7 +236,11 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
     step, start_epoch, best, elapsed = 0, 0, -1.0, 0.0
     if resume:
         ck = _load_dict(out / "last.pt")
-        if ck.get("config") != cfg.model_dump(mode="json") or ck.get("obj_ids") != obj_ids:
+        def same(c):  # threads, workers and validation do not change what a step computes
+            return {k: v for k, v in (c or {}).items() if k not in ("threads", "num_workers", "val_every",
+                                                                    "tensorboard")}
+
+        if same(ck.get("config")) != same(cfg.model_dump(mode="json")) or ck.get("obj_ids") != obj_ids:
             raise UserError(f"--resume: {out / 'last.pt'} was made with another config or dataset; resume with "
                             f"the same --config and --dataset (or start a new --out)")
         model.load_state_dict(ck["train_model"])

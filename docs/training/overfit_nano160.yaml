@@ -9,5 +9,5 @@ base_lr: 0.04            # per 64 images -> 0.0025 at batch 4
 warmup_epochs: 10
 ema: false               # evaluate the trained weights themselves
 num_workers: 0
-threads: 2
+threads: 1
 augment: {enabled: false}
