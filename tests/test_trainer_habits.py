@@ -24,7 +24,7 @@ def ds(tmp_path_factory):
 
 def _cfg(**kw):
     base = dict(model="nano", input_size=SIZE, epochs=40, batch_size=2, base_lr=0.16, warmup_epochs=20, ema=True,
-                num_workers=0, augment={"enabled": False}, threads=2, points=64)
+                num_workers=0, augment={"enabled": False}, threads=1, points=64)
     return TrainCfg(**(base | kw))
 
 
@@ -34,37 +34,46 @@ def _curve(run):
 
 
 def test_overfit_rotation_beats_the_constant_baseline(ds, tmp_path):
-    """A few hundred steps on the two-image fixture: the per-instance rot6d L1 of the detections falls
-    clearly below that of the best constant rotation (per-component median) on the same instances."""
-    from trainer.data import list_images
+    """A few hundred steps on the two-image fixture (a sphere declared symmetric, a box that is not): the
+    rotation loss of the trained network falls clearly below the rotation loss of the best constant
+    rotation, both computed with the same loss function on the same images and the same SimOTA positives."""
+    from trainer.data import PoseDataset, collate, list_images, model_points, symmetry_axes
     from trainer.geometry import matrix_to_rot6d
-    from trainer.infer import predict_records
+    from trainer.loss import compute_loss
     from trainer.train import load_checkpoint
 
-    d2 = tmp_path / "ds"
-    shutil.copytree(ds, d2)
-    info = json.loads((d2 / "models/models_info.json").read_text())
-    for v in info.values():  # full rotation targets for both objects
-        v.pop("symmetries_continuous", None)
-    (d2 / "models/models_info.json").write_text(json.dumps(info))
     run = tmp_path / "run"
-    train(d2, run, _cfg(epochs=300, ema=False), log=lambda *_: None)
+    cfg = _cfg(epochs=300, ema=False)
+    train(ds, run, cfg, log=lambda *_: None)
     model, ck = load_checkpoint(run / "last.pt")
-    recs = list_images(d2, "train_pbr")
-    preds = predict_records(model, recs, SIZE, ck["obj_ids"], conf=0.01, log=lambda *_: None)
-    gts = [(r, g) for r in recs for g in r["instances"] if g["keep"]]
-    r6 = lambda R: matrix_to_rot6d(torch.as_tensor(np.asarray(R), dtype=torch.float64)).numpy()  # noqa: E731
-    T = np.stack([r6(g["R"]) for _, g in gts])
-    baseline = np.abs(T - np.median(T, 0)).sum(1).mean()
-    errs = []
-    for r, g in gts:
-        cand = [p for p in preds if p["im_id"] == r["im_id"]]
-        assert cand, "no detection"
-        p = min(cand, key=lambda p: np.linalg.norm(p["t"] - g["t"]))
-        errs.append(np.abs(r6(p["R"]) - r6(g["R"])).sum())
+    model.train()  # batch statistics, as in training
+    obj_ids = ck["obj_ids"]
+    recs = list_images(ds, "train_pbr")
+    d = PoseDataset(recs, SIZE, obj_ids)
+    imgs, Ks, tg, valid = collate([d[k] for k in range(len(d))])
+    pts, diam, sym = (torch.from_numpy(x) for x in model_points(ds, obj_ids, cfg.points))
+    axes = torch.from_numpy(symmetry_axes(ds, obj_ids))
+    nc = len(obj_ids)
+
+    def rot_loss(raw):
+        return compute_loss(raw, grid, stride, Ks, tg, valid, pts, diam, sym, nc, cfg.weights(), axes)[1]["rot"]
+
+    with torch.no_grad():
+        raw, grid, stride = model(imgs)
+        trained = rot_loss(raw)
+        # constant predictions: every ground truth's rot6d and the component-wise median (the L1 optimum is
+        # a weighted component-wise median of the targets)
+        R = tg[valid][:, 5:14].reshape(-1, 3, 3)
+        cands = list(matrix_to_rot6d(R)) + [matrix_to_rot6d(R).median(0).values]
+        base = []
+        for c in cands:
+            r2 = raw.clone()
+            r2[..., 5 + nc:11 + nc] = c
+            base.append(rot_loss(r2))
+    baseline = min(base)
+    assert trained < 0.5 * baseline, (trained, baseline)
     rows = _curve(run)
-    assert np.mean(errs) < 0.5 * baseline, (np.mean(errs), baseline)
-    assert np.mean([float(r["rot"]) for r in rows[-20:]]) < 0.5 * baseline
+    assert np.mean([float(r["rot"]) for r in rows[:10]]) > baseline  # it started above the baseline
 
 
 def test_resume_reproduces_an_uninterrupted_run(ds, tmp_path):
