@@ -211,3 +211,23 @@ def test_greedy_matching_follows_bop_toolkit():
     assert match_poses([0.7, 0.8], E, 0.1) == {1: 0, 0: 1}
     assert match_poses([0.9, 0.8], E, 0.05) == {1: 0}  # strictly below the threshold
     assert match_poses([0.9], [[0.01, 0.02]], 0.1, valid=[False, True]) == {0: 1}
+
+
+def test_training_and_evaluation_agree_on_symmetric_objects(ds, tmp_path):
+    """The loss's symmetric flags (ADD-S, relaxed rot target) and the evaluation's symmetric ids (bop_toolkit's
+    AD error) come from the same models_info rule: continuous or discrete symmetries declared."""
+    from bop.metrics import symmetric_obj_ids
+    from trainer.data import model_points, symmetry_axes
+    from trainer.evaluate import evaluate
+
+    d2 = tmp_path / "ds"
+    shutil.copytree(ds, d2)
+    info = json.loads((d2 / "models/models_info.json").read_text())
+    info["2"]["symmetries_discrete"] = [[-1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]]  # box: 180 deg about z
+    (d2 / "models/models_info.json").write_text(json.dumps(info))
+    _, _, sym = model_points(d2, [1, 2], 16)
+    assert list(sym) == [True, True]
+    assert symmetric_obj_ids(info) == {1, 2}
+    assert evaluate(d2, "train_pbr", [])["symmetric_obj_ids"] == [1, 2]
+    # only the continuous one gets the axis-aligned rot6d target
+    assert symmetry_axes(d2, [1, 2]).tolist() == [[0.0, 0.0, 1.0], [0.0, 0.0, 0.0]]
