@@ -231,3 +231,21 @@ def test_training_and_evaluation_agree_on_symmetric_objects(ds, tmp_path):
     assert evaluate(d2, "train_pbr", [])["symmetric_obj_ids"] == [1, 2]
     # only the continuous one gets the axis-aligned rot6d target
     assert symmetry_axes(d2, [1, 2]).tolist() == [[0.0, 0.0, 1.0], [0.0, 0.0, 0.0]]
+
+
+def test_allocentric_head_decodes_to_egocentric(ds, tmp_path):
+    from trainer.geometry import ray_rotation
+    from trainer.model import PoseNet, decode
+
+    torch.manual_seed(0)
+    net = PoseNet("nano", 2, allocentric=True)
+    K = torch.tensor([[[200.0, 0, 47.5], [0, 200.0, 31.5], [0, 0, 1]]])
+    raw, grid, stride = net(torch.rand(1, 3, SIZE[1], SIZE[0]))
+    raw = raw.detach()
+    raw[..., 7:13] = torch.randn(raw.shape[1], 6)
+    _, _, _, R, t, _, R_head = decode(raw, grid, stride, K, 2, True, with_head=True)
+    want = ray_rotation(torch.nn.functional.normalize(t, dim=-1)) @ R_head
+    assert torch.allclose(R, want, atol=1e-5)
+    assert torch.allclose(torch.det(R), torch.ones_like(torch.det(R)), atol=1e-4)
+    s = train(ds, tmp_path / "run", _cfg(epochs=3, allocentric=True), log=lambda *_: None)
+    assert s["steps"] == 3 and np.isfinite(s["last_loss"])
