@@ -133,7 +133,7 @@ def compute_loss(raw, grid, stride, K, targets, valid, points, diameters, symmet
     parts = {"obj": loss_obj, "cls": zero, "iou": zero, "add": zero, "rot": zero, "axis": zero, "oks": zero,
              "ard": zero}
     if pos:
-        bi = torch.cat([torch.full((len(a),), b, dtype=torch.long) for b, a, _ in pos])
+        bi = torch.cat([torch.full((len(a),), b, dtype=torch.long, device=a.device) for b, a, _ in pos])
         ai = torch.cat([a for _, a, _ in pos])
         tg = torch.cat([t for _, _, t in pos])
         pb = boxes[bi, ai]
