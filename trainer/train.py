@@ -361,6 +361,8 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
         rh.close()
         if tb:
             tb.close()
+    with open(curve_p, newline="") as f:  # the whole run, also when resumed
+        history = [{"loss": float(r["loss"])} for r in csv.DictReader(f)]
     summary = {"steps": step, "seconds": time.perf_counter() - t0, "images": len(ds),
                "parameters": sum(p.numel() for p in model.parameters()), "device": str(dev),
                "first_loss": float(np.mean([h["loss"] for h in history[:10]])) if history else None,
