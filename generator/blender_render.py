@@ -142,3 +142,20 @@ def read_exr_passes(path) -> dict:
             for name, ch in part.channels.items():
                 out[name] = np.asarray(ch.pixels)
     return out
+
+
+def save_blend_file(path, cam_obj=None, view=None):
+    """Write the current (built, settled) scene as a .blend for inspection, camera at ``view`` if given."""
+    from pathlib import Path
+
+    import bpy
+    from mathutils import Matrix
+
+    from .camera_sampling import w2c_to_blender_cam
+
+    path = Path(path).resolve()
+    if cam_obj is not None and view is not None:
+        cam_obj.matrix_world = Matrix(w2c_to_blender_cam(view.R_w2c, view.t_w2c).tolist())
+    with quiet_stdout(True):
+        bpy.ops.wm.save_as_mainfile(filepath=str(path), copy=True, compress=True)
+    print(f"wrote {path} (the first built scene: settled objects, camera at its first view)")

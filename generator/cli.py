@@ -108,11 +108,20 @@ def add_generate_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.add_argument("--debug-instance-ids", action="store_true",
                    help="also write Cycles' object-index pass to instance_id/ (not part of BOP; for checks)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE", dest="set_",
+                   help="override one config key (YAML value), e.g. --set render.samples=64; repeatable")
+    p.add_argument("--dry-run", action="store_true",
+                   help="print the scenes and views this command would render, what is done, the config "
+                        "digest; write nothing (needs no Blender)")
+    p.add_argument("--save-blend", metavar="FILE.blend", help="also write the first built scene as a .blend")
 
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="strawberry-synth",
                                  description="Synthetic BOP data for 6D strawberry pose estimation.")
+    from .operators_view import version
+
+    ap.add_argument("--version", action="version", version=f"strawberry-synth {version()}")
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     p = sub.add_parser("generate", help="render a BOP dataset (physics drops, distractors, Cycles)")

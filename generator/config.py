@@ -177,6 +177,8 @@ class RenderCfg(Strict):
     subsurface_method: Literal["BURLEY", "RANDOM_WALK", "RANDOM_WALK_SKIN"] = "BURLEY"
     light_tree: bool = False  # Cycles' light tree: pays off with many lights, not with our two
     threads: Annotated[int, Field(ge=0)] = 0
+    # auto: the best GPU backend Cycles reports (OptiX, CUDA, HIP, oneAPI, Metal), else the CPU
+    device: Literal["auto", "cpu", "cuda", "optix", "hip", "oneapi", "metal"] = "auto"
 
 
 class Config(Strict):
@@ -198,6 +200,7 @@ class Config(Strict):
         """Hash of everything that changes the output (threads excluded: it changes only speed)."""
         d = self.model_dump(mode="json")
         d["render"].pop("threads", None)
+        d["render"].pop("device", None)  # CPU and GPU renders of a scene give the same annotation files
         d["dataset"].pop("scenes", None)  # more scenes extend a dataset; they do not change it
         if self.strawberries.assets and Path(self.strawberries.assets).is_file():
             d["strawberries"]["assets_sha256"] = hashlib.sha256(Path(self.strawberries.assets).read_bytes()).hexdigest()

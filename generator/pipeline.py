@@ -39,7 +39,7 @@ class ModelCache:
     def __init__(self, cfg: Config):
         self.cfg = cfg
         self.table = {m.obj_id: m for m in model_table(cfg)}
-        self._full, self._eval, self._bpy = {}, {}, {}
+        self._full, self._eval, self._bpy, self._proxy = {}, {}, {}, {}
 
     def _entry(self, obj_id):
         if obj_id not in self.table:
@@ -69,6 +69,14 @@ class ModelCache:
         if obj_id not in self._eval:
             self._eval[obj_id] = self._build(obj_id, EVAL_RES)
         return self._eval[obj_id]
+
+    def proxy(self, obj_id):
+        """The low-poly convex collision proxy (vertices mm, triangles) of the full mesh, built once."""
+        from .proxies import convex_proxy
+
+        if obj_id not in self._proxy:
+            self._proxy[obj_id] = convex_proxy(self.full(obj_id).vertices)
+        return self._proxy[obj_id]
 
     def blender_mesh(self, obj_id):
         """A bpy mesh shared by all instances of obj_id in the current .blend, and the body's z range (m)."""
@@ -216,7 +224,7 @@ def _visibility_fn(cache: ModelCache, spec: dict, settled: list, distractor_mesh
 
 
 def render_scene(cfg: Config, out: Path, scene_id: int, cache: ModelCache, on_view=None,
-                 write_instance_ids: bool = False, quiet: bool = True) -> dict:
+                 write_instance_ids: bool = False, quiet: bool = True, save_blend: Path | None = None) -> dict:
     """Render one scene into its partial folder, then publish it. Returns timings (seconds)."""
     import bpy
     from mathutils import Matrix
@@ -256,6 +264,10 @@ def render_scene(cfg: Config, out: Path, scene_id: int, cache: ModelCache, on_vi
     cam = built.camera
     set_camera_intrinsics(cam, K, W, H)
     set_multilayer_exr(scene)
+    if save_blend is not None:  # --save-blend: the built, settled scene, camera at its first view
+        from .blender_render import save_blend_file
+
+        save_blend_file(save_blend, cam, views[0] if views else None)
     for im, view in enumerate(views):
         vpath = part / "views" / f"{im:06d}.json"
         if vpath.is_file():
@@ -307,7 +319,7 @@ def render_scene(cfg: Config, out: Path, scene_id: int, cache: ModelCache, on_vi
                                                      "extra": extras}).encode())
         tim["write"] += tw + time.perf_counter() - t0
         if on_view:
-            on_view()
+            on_view(scene_id, im)
         if _VIEW_DELAY:  # fault-injection hook for the resume tests: widens the window for a kill
             time.sleep(_VIEW_DELAY)
     t0 = time.perf_counter()
@@ -367,14 +379,18 @@ def parse_scene_range(scenes: str | None, shard: str | None, default_n: int) -> 
 
 
 def generate(cfg: Config, out: Path, scene_ids: range, progress: bool = True, log=print,
-             write_instance_ids: bool = False) -> dict:
+             write_instance_ids: bool = False, progress_lines: bool | None = None,
+             save_blend: Path | None = None) -> dict:
     out = Path(out)
     cache = ModelCache(cfg)
+    from .devices import resolve_device
+
+    resolve_device(cfg.render.device, log)  # a named GPU backend that is absent stops here, before any write
     prepare_output(out, cfg, cache, log, scene_ids)
     split = out / cfg.dataset.split
     split.mkdir(exist_ok=True)
     todo = [s for s in scene_ids if not is_complete(out, cfg, s)]
-    n_views = len(todo) * cfg.dataset.views_per_scene
+    n_views = len(todo) * cfg.dataset.views_per_scene - count_done_views(out, cfg, todo)  # partials count
     log(f"generate: {len(scene_ids)} scenes ({len(scene_ids) - len(todo)} already complete), "
         f"{n_views} views to render at {cfg.camera.width}x{cfg.camera.height}, {cfg.render.samples} samples -> {out}")
     totals = {}
@@ -385,9 +401,15 @@ def generate(cfg: Config, out: Path, scene_ids: range, progress: bool = True, lo
 
         bar = tqdm(total=n_views, unit="img", file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
     done = [0]
+    from .operators_view import ProgressLines
 
-    def on_view():
+    if progress_lines is None:  # a farm log (stdout not a terminal) or no bar: one line per finished view
+        progress_lines = bar is None or not sys.stdout.isatty()
+    lines = ProgressLines(n_views, enabled=progress_lines)
+
+    def on_view(scene_id, im):
         done[0] += 1
+        lines.view_done(scene_id, im)
         if bar is not None:
             el = time.perf_counter() - t_start
             bar.set_postfix_str(f"{60 * done[0] / max(el, 1e-9):.1f} img/min")
@@ -395,7 +417,9 @@ def generate(cfg: Config, out: Path, scene_ids: range, progress: bool = True, lo
 
     try:
         for s in todo:
-            tim = render_scene(cfg, out, s, cache, on_view=on_view, write_instance_ids=write_instance_ids)
+            tim = render_scene(cfg, out, s, cache, on_view=on_view, write_instance_ids=write_instance_ids,
+                               save_blend=save_blend)
+            save_blend = None  # only the first scene built in this run
             for k, v in tim.items():
                 totals[k] = totals.get(k, 0.0) + v
             if bar is not None:
@@ -488,7 +512,18 @@ def generate_from_args(a) -> int:
     if getattr(a, "threads", 0):
         ov["render.threads"] = a.threads
     cfg = load_config(a.config, ov)
+    from .operators_view import apply_set_overrides, parse_set_args, plan, print_plan
+
+    cfg = apply_set_overrides(cfg, parse_set_args(getattr(a, "set_", None)))
     ids = parse_scene_range(a.scenes, getattr(a, "shard", None), cfg.dataset.scenes)
+    if getattr(a, "dry_run", False):
+        print_plan(plan(cfg, Path(a.out), ids), cfg)
+        return 0
+    save_blend = getattr(a, "save_blend", None)
+    if save_blend:
+        save_blend = Path(save_blend)
+        if save_blend.suffix != ".blend" or not save_blend.resolve().parent.is_dir():
+            raise UserError(f"--save-blend {save_blend}: must be a .blend file in an existing folder")
     if getattr(a, "executor", "local") == "dask":
         from .executors import run_dask
 
@@ -497,5 +532,5 @@ def generate_from_args(a) -> int:
     if getattr(a, "workers", 1) > 1:
         return generate_workers(cfg, Path(a.out), ids, a.workers, progress=not a.quiet)
     generate(cfg, Path(a.out), ids, progress=not a.quiet,
-             write_instance_ids=getattr(a, "debug_instance_ids", False))
+             write_instance_ids=getattr(a, "debug_instance_ids", False), save_blend=save_blend)
     return 0

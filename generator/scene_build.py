@@ -88,6 +88,9 @@ def build_scene(spec: dict, cfg: Config, model_cache) -> BuiltScene:
     configure_cycles(scene, W, H, r.samples, spec["cycles_seed"], denoise=r.denoise,
                      denoiser_quality=r.denoiser_quality, adaptive_threshold=r.adaptive_threshold,
                      max_bounces=r.max_bounces, threads=r.threads, light_tree=r.light_tree)
+    from .devices import apply_render_device
+
+    apply_render_device(scene, r.device)
     vl = scene.view_layers[0]
     vl.use_pass_z = True
     vl.use_pass_object_index = True

@@ -10,6 +10,9 @@ const JOB_TYPE = {
     { key: "output_dir", type: "string", subtype: "dir_path", required: true, description: "Output folder" },
     { key: "scenes", type: "int32", default: 8, required: true, description: "Number of scenes" },
     { key: "shards", type: "int32", default: 4, required: true, description: "Parallel shard tasks" },
+    { key: "device", type: "string", default: "auto", required: true,
+      choices: ["auto", "cpu", "cuda", "optix", "hip", "oneapi", "metal"],
+      description: "Cycles render device (auto: the best GPU Cycles reports, else the CPU)" },
     { key: "python", type: "string", default: "python", required: true, description: "Python with strawberry-synth" },
   ],
 };
@@ -22,7 +25,8 @@ function compileJob(job) {
     task.addCommand(author.Command("exec", {
       exe: s.python,
       args: ["-m", "generator", "generate", "--config", s.config, "--out", `${s.output_dir}/shards/${i}`,
-             "--scenes", `0:${s.scenes}`, "--shard", `${i}/${s.shards}`, "--quiet"],
+             "--scenes", `0:${s.scenes}`, "--shard", `${i}/${s.shards}`,
+             "--set", `render.device=${s.device}`, "--quiet"],
     }));
     job.addTask(task);
     renderTasks.push(task);

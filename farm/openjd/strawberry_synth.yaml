@@ -28,6 +28,11 @@ parameterDefinitions:
   type: STRING
   default: "0-3"
   description: Task range 0-(Shards-1); OpenJD has no arithmetic, so give it with Shards.
+- name: RenderDevice
+  type: STRING
+  default: auto
+  allowedValues: [auto, cpu, cuda, optix, hip, oneapi, metal]
+  description: Cycles backend (render.device); auto = the best GPU Cycles reports, else the CPU.
 - name: Python
   type: STRING
   default: python
@@ -45,7 +50,8 @@ steps:
         command: '{{Param.Python}}'
         args: ['-m', 'generator', 'generate', '--config', '{{Param.ConfigFile}}',
                '--out', '{{Param.OutputDir}}/shards/{{Task.Param.Shard}}',
-               '--scenes', '0:{{Param.SceneCount}}', '--shard', '{{Task.Param.Shard}}/{{Param.Shards}}', '--quiet']
+               '--scenes', '0:{{Param.SceneCount}}', '--shard', '{{Task.Param.Shard}}/{{Param.Shards}}',
+               '--set', 'render.device={{Param.RenderDevice}}', '--quiet']
 - name: Merge
   dependencies:
   - dependsOn: Render

@@ -1,0 +1,65 @@
+"""render.device: the selection logic (pure, no GPU needed) and what this machine's Cycles reports."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from bop.errors import UserError
+from generator.devices import choose_device
+
+ROOT = Path(__file__).resolve().parent.parent
+TINY = ROOT / "tests" / "data" / "tiny.yaml"
+NONE = {"CUDA": [], "OPTIX": [], "HIP": [], "METAL": [], "ONEAPI": []}
+
+
+def test_auto_prefers_optix_then_cuda_then_others_else_cpu():
+    assert choose_device("auto", NONE) == "CPU"
+    assert choose_device("auto", {}) == "CPU"
+    nv = dict(NONE, CUDA=["NVIDIA H100"], OPTIX=["NVIDIA H100"])
+    assert choose_device("auto", nv) == "OPTIX"
+    assert choose_device("auto", dict(NONE, CUDA=["GTX 1080"])) == "CUDA"
+    assert choose_device("auto", dict(NONE, HIP=["RX 7900"], ONEAPI=["Arc A770"])) == "HIP"
+    assert choose_device("auto", dict(NONE, ONEAPI=["Arc A770"])) == "ONEAPI"
+    assert choose_device("auto", dict(NONE, METAL=["Apple M2"])) == "METAL"
+
+
+def test_named_backends():
+    nv = dict(NONE, CUDA=["NVIDIA H100"], OPTIX=["NVIDIA H100"])
+    assert choose_device("cuda", nv) == "CUDA"
+    assert choose_device("OPTIX", nv) == "OPTIX"
+    assert choose_device("cpu", nv) == "CPU"
+    with pytest.raises(UserError, match=r"render.device: hip was asked for, but Cycles finds no HIP device.*"
+                                        r"found: cuda \(NVIDIA H100\), optix \(NVIDIA H100\)"):
+        choose_device("hip", nv)
+    with pytest.raises(UserError, match=r"no OptiX device on this machine \(GPU backends found: none\)"):
+        choose_device("optix", NONE)
+    with pytest.raises(UserError, match="must be one of auto, cpu, cuda"):
+        choose_device("vulkan", NONE)
+
+
+def _cycles_reports_gpu() -> bool:
+    code = ("from generator.devices import cycles_devices; import sys; "
+            "sys.exit(1 if any(cycles_devices().values()) else 0)")
+    return subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True).returncode == 1
+
+
+def test_on_this_machine(tmp_path):
+    """auto falls back to the CPU here; a named backend that is absent stops before anything is written."""
+    if _cycles_reports_gpu():
+        pytest.skip("this machine has a GPU backend")
+    r = subprocess.run([sys.executable, "-m", "generator", "generate", "--config", str(TINY), "--out",
+                        str(tmp_path / "o"), "--set", "render.device=cuda", "--quiet"], cwd=ROOT,
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "render.device: cuda was asked for, but Cycles finds no CUDA device" in r.stderr, r.stderr
+    assert not (tmp_path / "o").exists()
+    code = ("import bpy; from generator.devices import apply_render_device; "
+            "s = bpy.context.scene; s.render.engine = 'CYCLES'; print('->', apply_render_device(s, 'auto'), "
+            "s.cycles.device)")
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "render device: CPU (auto: Cycles reports no GPU backend)" in r.stdout
+    assert "-> CPU CPU" in r.stdout
+    assert "initialization failed" not in r.stdout  # CUEW/HIPEW probe warnings are filtered
