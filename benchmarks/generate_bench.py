@@ -3,6 +3,7 @@
     python benchmarks/generate_bench.py timing --config configs/paper.yaml --views 25
     python benchmarks/generate_bench.py quality --resolution 320x240 --reference-samples 256
     python benchmarks/generate_bench.py workers --scenes 4 --workers 2
+    python benchmarks/generate_bench.py physics --config configs/paper.yaml --scenes 10
 
 ``timing`` renders one scene with the given number of views through the real pipeline and splits the wall
 time per view into scene build, physics, camera sampling, path tracing, denoising, annotation and writing
@@ -228,6 +229,34 @@ def workers(args):
     print(f"speed-up of {args.workers} workers over 1: {rows[0][1] / rows[1][1]:.2f}x")
 
 
+def physics(args):
+    """Rigid-body settling per scene: build each scene, settle it, time settle() alone (proxy build included
+    the first time a model is used, as in a real run)."""
+    from generator.config import load_config
+    from generator.pipeline import ModelCache
+    from generator.scene_build import build_scene, settle
+    from generator.scene_spec import sample_scene
+
+    cfg = load_config(args.config)
+    cache = ModelCache(cfg)
+    for oid in cache.table:  # render meshes are built once per run in both old and new code: not timed
+        cache.full(oid)
+    rows = []
+    for s in range(args.scenes):
+        spec = sample_scene(cfg, s)
+        t0 = time.perf_counter()
+        built = build_scene(spec, cfg, cache)
+        tb = time.perf_counter() - t0
+        settle(built, cfg)
+        n = len(spec["strawberries"]) + len(spec["distractors"])
+        rows.append((tb, built.timings["physics"], built.timings["physics_frames"], n))
+        print(f"scene {s}: {n:2d} objects, build {tb:.3f} s, physics {rows[-1][1]:.3f} s, {rows[-1][2]} frames")
+    b = np.array(rows)
+    print(f"config {args.config}: {args.scenes} scenes; physics per scene mean {b[:, 1].mean():.3f} s, "
+          f"median {np.median(b[:, 1]):.3f} s, max {b[:, 1].max():.3f} s; build mean {b[:, 0].mean():.3f} s; "
+          f"frames mean {b[:, 2].mean():.0f}")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -250,8 +279,11 @@ def main():
     w.add_argument("--scenes", type=int, default=4)
     w.add_argument("--workers", type=int, default=2)
     w.add_argument("--resolution")
+    p = sub.add_parser("physics")
+    p.add_argument("--config", default=str(ROOT / "configs" / "paper.yaml"))
+    p.add_argument("--scenes", type=int, default=10)
     a = ap.parse_args()
-    {"timing": timing, "quality": quality, "workers": workers}[a.cmd](a)
+    {"timing": timing, "quality": quality, "workers": workers, "physics": physics}[a.cmd](a)
 
 
 if __name__ == "__main__":

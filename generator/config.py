@@ -181,6 +181,42 @@ class RenderCfg(Strict):
     device: Literal["auto", "cpu", "cuda", "optix", "hip", "oneapi", "metal"] = "auto"
 
 
+class WorldCfg(Strict):
+    """Per-scene world, chosen by weight: the closed room (walls, emissive ceiling, point light), Blender's
+    procedural sky with a sun lamp, or an HDR environment from ``hdr_folder`` (both: floor and point light
+    kept, walls invisible)."""
+
+    weights: dict[Literal["room", "sky", "hdr"], Annotated[float, Field(ge=0)]] = {"room": 1.0}
+    hdr_folder: str | None = None  # .hdr / .exr files (e.g. Poly Haven downloads), user-supplied, offline
+    hdr_strength: FloatRange = (0.6, 1.4)
+    sun_elevation_deg: FloatRange = (15.0, 75.0)
+    altitude_m: FloatRange = (0.0, 1000.0)
+    air_density: FloatRange = (0.5, 2.0)
+    aerosol_density: FloatRange = (0.2, 3.0)
+    ozone_density: FloatRange = (0.5, 2.0)
+    sky_strength: FloatRange = (0.08, 0.25)
+    sun_strength: FloatRange = (1.5, 4.0)  # sun lamp irradiance, W/m^2
+    sun_angle_deg: Annotated[float, Field(ge=0, le=30)] = 1.0
+
+    _e = field_validator("sun_elevation_deg")(_range(-10, 90))
+    _a = field_validator("altitude_m")(_range(0, 60000))
+    _d = field_validator("air_density", "aerosol_density", "ozone_density")(_range(0, 10))
+    _s = field_validator("hdr_strength", "sky_strength", "sun_strength")(_range(0, 1000))
+
+    @field_validator("weights")
+    @classmethod
+    def _w(cls, v):
+        if sum(v.values()) <= 0:
+            raise ValueError("weights must not all be zero")
+        return v
+
+    @model_validator(mode="after")
+    def _hdr(self):
+        if self.weights.get("hdr", 0) > 0 and not self.hdr_folder:
+            raise ValueError("weights.hdr > 0 needs world.hdr_folder (a folder of .hdr / .exr files)")
+        return self
+
+
 class Config(Strict):
     seed: int = 0
     dataset: DatasetCfg = DatasetCfg()
@@ -191,6 +227,7 @@ class Config(Strict):
     lights: LightsCfg = LightsCfg()
     physics: PhysicsCfg = PhysicsCfg()
     render: RenderCfg = RenderCfg()
+    world: WorldCfg = WorldCfg()
 
     @model_validator(mode="after")
     def _paths(self):

@@ -23,6 +23,22 @@ class BuiltScene:
     camera: object = None
     drop_matrices: list = field(default_factory=list)
     timings: dict = field(default_factory=dict)
+    bodies: list = field(default_factory=list)  # the rigid bodies: low-poly convex proxies, one per object
+
+
+def _proxy_body(name, verts_mm, faces, M, collection):
+    """A hidden, never-rendered object carrying the rigid body for a render object at matrix M."""
+    import bpy
+    from mathutils import Matrix
+
+    from models.blender import mesh_data
+
+    o = bpy.data.objects.new(name, mesh_data(name, verts_mm, faces, smooth=False))
+    collection.objects.link(o)
+    o.matrix_world = Matrix(M.tolist())
+    o.hide_render = True
+    o.display_type = "WIRE"
+    return o
 
 
 def _link_rigid(obj, kind: str, cfg: Config, shape: str = "CONVEX_HULL", mass: float = 0.02):
@@ -79,25 +95,28 @@ def build_scene(spec: dict, cfg: Config, model_cache) -> BuiltScene:
 
     from .blender_render import configure_cycles, reset_scene
     from .distractors import load_mesh, make_distractor
+    from .proxies import convex_proxy
 
     t0 = time.perf_counter()
     scene = reset_scene()
     col = scene.collection
     W, H = cfg.camera.width, cfg.camera.height
     r = cfg.render
+    from .devices import apply_render_device, resolve_device
+
+    resolve_device(r.device)  # probe first, quietly: Cycles prints CUEW/HIPEW warnings on its first probe
     configure_cycles(scene, W, H, r.samples, spec["cycles_seed"], denoise=r.denoise,
                      denoiser_quality=r.denoiser_quality, adaptive_threshold=r.adaptive_threshold,
                      max_bounces=r.max_bounces, threads=r.threads, light_tree=r.light_tree)
-    from .devices import apply_render_device
-
     apply_render_device(scene, r.device)
     vl = scene.view_layers[0]
     vl.use_pass_z = True
     vl.use_pass_object_index = True
-    world = bpy.data.worlds.new("world")
-    scene.world = world
-    world.use_nodes = True
-    world.node_tree.nodes["Background"].inputs["Strength"].default_value = 0.05
+    from .worlds import build_world
+
+    wspec = spec.get("world", {"kind": "room"})
+    build_world(wspec, scene, col)
+    outdoor = wspec["kind"] != "room"  # sky / HDR: floor only in view; walls stay as invisible colliders
 
     bg = spec["background"]
     if bg["kind"] == "cc":
@@ -110,6 +129,7 @@ def build_scene(spec: dict, cfg: Config, model_cache) -> BuiltScene:
     for i, (loc, rot) in enumerate((((0, hs, hs), (np.pi / 2, 0, 0)), ((0, -hs, hs), (-np.pi / 2, 0, 0)),
                                     ((hs, 0, hs), (0, -np.pi / 2, 0)), ((-hs, 0, hs), (0, np.pi / 2, 0)))):
         wall = _plane(f"wall{i}", 2 * hs, loc, rot, bg_mat, col)
+        wall.hide_render = outdoor
         _link_rigid(wall, "PASSIVE", cfg, shape="BOX")
 
     L = spec["lights"]
@@ -123,7 +143,8 @@ def build_scene(spec: dict, cfg: Config, model_cache) -> BuiltScene:
     e.inputs["Strength"].default_value = L["ceiling_strength"]
     out = nt.nodes.new("ShaderNodeOutputMaterial")
     nt.links.new(e.outputs["Emission"], out.inputs["Surface"])
-    _plane("ceiling", 2 * hs, (0, 0, cfg.lights.ceiling_height_m), (np.pi, 0, 0), em, col)
+    if not outdoor:
+        _plane("ceiling", 2 * hs, (0, 0, cfg.lights.ceiling_height_m), (np.pi, 0, 0), em, col)
     ld = bpy.data.lights.new("point", "POINT")
     ld.energy = L["point_strength"]
     ld.color = L["point_color"]
@@ -145,7 +166,10 @@ def build_scene(spec: dict, cfg: Config, model_cache) -> BuiltScene:
         o.pass_index = gi + 1
         M = _quat_matrix(b["drop_location"], b["rotation_wxyz"])
         o.matrix_world = Matrix(M.tolist())
-        _link_rigid(o, "ACTIVE", cfg, mass=0.02)
+        pv, pf = model_cache.proxy(b["obj_id"])  # built once per model
+        body = _proxy_body(f"berry{gi}_proxy", pv, pf, M, col)
+        _link_rigid(body, "ACTIVE", cfg, mass=0.02)
+        built.bodies.append(body)
         built.berries.append(o)
         built.drop_matrices.append(M)
     for di, d in enumerate(spec["distractors"]):
@@ -162,7 +186,10 @@ def build_scene(spec: dict, cfg: Config, model_cache) -> BuiltScene:
         o.pass_index = 1000 + di
         M = _quat_matrix(d["drop_location"], d["rotation_wxyz"])
         o.matrix_world = Matrix(M.tolist())
-        _link_rigid(o, "ACTIVE", cfg, mass=float(np.clip(tm.volume * 600, 0.005, 1.0)) if tm.is_volume else 0.05)
+        pv, pf = convex_proxy(np.asarray(tm.vertices) / MM)
+        body = _proxy_body(f"distractor{di}_proxy", pv, pf, M, col)
+        _link_rigid(body, "ACTIVE", cfg, mass=float(np.clip(tm.volume * 600, 0.005, 1.0)) if tm.is_volume else 0.05)
+        built.bodies.append(body)
         built.distractors.append(o)
         built.distractor_meshes.append(tm)
         built.drop_matrices.append(M)
@@ -192,24 +219,36 @@ def settle(built: BuiltScene, cfg: Config) -> list[np.ndarray]:
     world.point_cache.frame_start = 1
     world.point_cache.frame_end = n_frames + 1
     objs = built.berries + built.distractors
+    bodies = built.bodies or objs  # the proxies carry the rigid bodies; their poses go to the render objects
+    # Bake the whole range in one go (Bullet in C, ~2.4x faster than stepping frame_set from Python; the
+    # same frames bit for bit), then look for the first checked frame at rest in the cache.
+    from .blender_render import quiet_stdout
+
+    with quiet_stdout(True), bpy.context.temp_override(scene=scene, point_cache=world.point_cache):
+        bpy.ops.ptcache.bake(bake=True)
     prev = None
     frames = 0
     check_every = max(1, pc.fps // 10)
-    for f in range(1, n_frames + 1):
+    for f in list(range(check_every, n_frames + 1, check_every)) + [n_frames]:
         scene.frame_set(f)
         frames = f
-        if f % check_every == 0:
-            cur = np.array([np.array(o.matrix_world) for o in objs])
-            if prev is not None:
-                dt = check_every / pc.fps
-                speed = np.abs(cur[:, :3, 3] - prev[:, :3, 3]).max() / dt if len(objs) else 0.0
-                rot = np.abs(cur[:, :3, :3] - prev[:, :3, :3]).max() / dt if len(objs) else 0.0
-                if f > pc.fps // 2 and speed < pc.rest_speed_m_s and rot < 20 * pc.rest_speed_m_s:
-                    break
-            prev = cur
-    settled = [np.array(o.matrix_world, dtype=np.float64) for o in objs]
+        cur = np.array([np.array(o.matrix_world) for o in bodies])
+        if prev is not None and f % check_every == 0:
+            dt = check_every / pc.fps
+            speed = np.abs(cur[:, :3, 3] - prev[:, :3, 3]).max() / dt if len(objs) else 0.0
+            rot = np.abs(cur[:, :3, :3] - prev[:, :3, :3]).max() / dt if len(objs) else 0.0
+            if f > pc.fps // 2 and speed < pc.rest_speed_m_s and rot < 20 * pc.rest_speed_m_s:
+                break
+        prev = cur
+    settled = [np.array(o.matrix_world, dtype=np.float64) for o in bodies]
     # freeze: disable the simulation and keep the settled transforms as the objects' own
+    with bpy.context.temp_override(scene=scene, point_cache=world.point_cache):
+        bpy.ops.ptcache.free_bake()
     world.enabled = False
+    if built.bodies:
+        for b in built.bodies:
+            bpy.data.objects.remove(b, do_unlink=True)
+        built.bodies = []
     for o, M in zip(objs, settled, strict=True):
         o.matrix_world = Matrix(M.tolist())
     scene.frame_set(1)

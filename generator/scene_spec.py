@@ -156,8 +156,12 @@ def sample_scene(cfg: Config, scene_id: int) -> dict:
         "point_color": _light_color(rng, lc.color_saturation),
         "point_location": _shell_point(rng, lc.point_distance_m, lc.point_elevation_deg),
     }
+    from .worlds import sample_world
+
+    # its own child of the scene's SeedSequence (index 3): the other draws stay as they were
+    world_rng = np.random.default_rng(np.random.SeedSequence([int(cfg.seed) & 0xFFFFFFFF, int(scene_id)]).spawn(4)[3])
     return {"scene_id": int(scene_id), "seed": int(cfg.seed), "strawberries": berries, "distractors": distractors,
-            "background": bg, "lights": lights, "cycles_seed": cycles_seed,
+            "background": bg, "lights": lights, "world": sample_world(world_rng, cfg.world), "cycles_seed": cycles_seed,
             "camera_seed": int(cam_rng.integers(0, 2**63 - 1))}
 
 

@@ -1,0 +1,119 @@
+"""World lighting: the room (walls, emissive ceiling), Blender's procedural sky with a matching sun lamp, or
+an HDR environment image from a user folder. Sampling is bpy-free (part of the scene spec); ``build_world``
+is the bpy adapter.
+
+Blender 5.0's Sky Texture has the types SINGLE_SCATTERING, MULTIPLE_SCATTERING (the newer physical model
+that replaced "Nishita"), PREETHAM and HOSEK_WILKIE; the physical ones take sun elevation and rotation,
+altitude and air / aerosol / ozone densities. We render the sky without its sun disc and add a Sun lamp
+along the same direction instead: a lamp gives Cycles a sharp, well-sampled sun (and shadows) at a few spp.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from bop.errors import UserError
+
+WORLD_KINDS = ("room", "sky", "hdr")
+HDR_SUFFIXES = (".hdr", ".exr")
+
+
+def list_hdr_files(folder, key: str = "world.hdr_folder") -> list[Path]:
+    p = Path(folder)
+    if not p.is_dir():
+        raise UserError(f"{key}: folder {p} does not exist")
+    files = sorted(f for f in p.rglob("*") if f.suffix.lower() in HDR_SUFFIXES and f.is_file())
+    if not files:
+        raise UserError(f"{key}: {p} holds no .hdr or .exr files")
+    return files
+
+
+def sun_direction(elevation_rad: float, rotation_rad: float) -> np.ndarray:
+    """Unit vector towards the sun of Blender's Sky Texture (Cycles: spherical (pi/2 - elevation,
+    rotation + pi/2) with x = sin(theta) cos(phi), y = sin(theta) sin(phi), z = cos(theta))."""
+    th, ph = np.pi / 2 - elevation_rad, rotation_rad + np.pi / 2
+    return np.array([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)])
+
+
+def sample_world(rng: np.random.Generator, wc) -> dict:
+    """One scene's world: kind by weight, then its parameters from the config ranges (plain data)."""
+    kinds = [k for k in WORLD_KINDS if wc.weights.get(k, 0) > 0]
+    w = np.array([wc.weights[k] for k in kinds], dtype=np.float64)
+    kind = kinds[int(rng.choice(len(kinds), p=w / w.sum()))]
+    if kind == "room":
+        return {"kind": "room"}
+    if kind == "sky":
+        return {"kind": "sky", "sky_type": "MULTIPLE_SCATTERING",
+                "sun_elevation_deg": float(rng.uniform(*wc.sun_elevation_deg)),
+                "sun_rotation_deg": float(rng.uniform(0.0, 360.0)),
+                "altitude_m": float(rng.uniform(*wc.altitude_m)),
+                "air_density": float(rng.uniform(*wc.air_density)),
+                "aerosol_density": float(rng.uniform(*wc.aerosol_density)),
+                "ozone_density": float(rng.uniform(*wc.ozone_density)),
+                "sky_strength": float(rng.uniform(*wc.sky_strength)),
+                "sun_strength": float(rng.uniform(*wc.sun_strength)),
+                "sun_angle_deg": float(wc.sun_angle_deg)}
+    files = list_hdr_files(wc.hdr_folder)
+    return {"kind": "hdr", "path": str(files[int(rng.integers(len(files)))]),
+            "strength": float(rng.uniform(*wc.hdr_strength)), "rotation_deg": float(rng.uniform(0.0, 360.0))}
+
+
+def build_world(world_spec: dict, scene, collection):
+    """Set up ``scene.world`` for a sampled world; returns the sun lamp object (sky) or None."""
+    import bpy
+
+    world = bpy.data.worlds.new("world")
+    scene.world = world
+    world.use_nodes = True
+    nt = world.node_tree
+    bg = nt.nodes["Background"]
+    kind = world_spec.get("kind", "room")
+    if kind == "room":
+        bg.inputs["Strength"].default_value = 0.05
+        return None
+    if kind == "sky":
+        sky = nt.nodes.new("ShaderNodeTexSky")
+        sky.sky_type = world_spec["sky_type"]
+        sky.sun_disc = False  # the sun is the lamp below
+        el, rot = np.deg2rad(world_spec["sun_elevation_deg"]), np.deg2rad(world_spec["sun_rotation_deg"])
+        sky.sun_elevation, sky.sun_rotation = float(el), float(rot)
+        sky.altitude = world_spec["altitude_m"]
+        sky.air_density = world_spec["air_density"]
+        sky.aerosol_density = world_spec["aerosol_density"]
+        sky.ozone_density = world_spec["ozone_density"]
+        nt.links.new(sky.outputs["Color"], bg.inputs["Color"])
+        bg.inputs["Strength"].default_value = world_spec["sky_strength"]
+        from mathutils import Vector
+
+        ld = bpy.data.lights.new("sun", "SUN")
+        ld.energy = world_spec["sun_strength"]
+        ld.angle = float(np.deg2rad(world_spec["sun_angle_deg"]))
+        sun = bpy.data.objects.new("sun", ld)
+        collection.objects.link(sun)
+        # a sun lamp shines along its local -Z: point +Z at the sky's sun
+        sun.rotation_mode = "QUATERNION"
+        sun.rotation_quaternion = Vector(sun_direction(el, rot).tolist()).to_track_quat("Z", "Y")
+        return sun
+    if kind == "hdr":
+        p = Path(world_spec["path"])
+        try:
+            img = bpy.data.images.load(str(p), check_existing=True)
+            img.colorspace_settings.is_data = False
+            _ = img.size[0]
+        except RuntimeError as e:
+            raise UserError(f"world.hdr_folder: cannot load {p} ({e})") from None
+        if img.size[0] == 0:
+            raise UserError(f"world.hdr_folder: {p} is not a readable image")
+        env = nt.nodes.new("ShaderNodeTexEnvironment")
+        env.image = img
+        mapping = nt.nodes.new("ShaderNodeMapping")
+        coord = nt.nodes.new("ShaderNodeTexCoord")
+        mapping.inputs["Rotation"].default_value = (0.0, 0.0, float(np.deg2rad(world_spec["rotation_deg"])))
+        nt.links.new(coord.outputs["Generated"], mapping.inputs["Vector"])
+        nt.links.new(mapping.outputs["Vector"], env.inputs["Vector"])
+        nt.links.new(env.outputs["Color"], bg.inputs["Color"])
+        bg.inputs["Strength"].default_value = world_spec["strength"]
+        return None
+    raise UserError(f"world: unknown kind {kind!r} (allowed: {', '.join(WORLD_KINDS)})")
