@@ -31,10 +31,10 @@ def list_hdr_files(folder, key: str = "world.hdr_folder") -> list[Path]:
 
 
 def sun_direction(elevation_rad: float, rotation_rad: float) -> np.ndarray:
-    """Unit vector towards the sun of Blender's Sky Texture (Cycles: spherical (pi/2 - elevation,
-    rotation + pi/2) with x = sin(theta) cos(phi), y = sin(theta) sin(phi), z = cos(theta))."""
-    th, ph = np.pi / 2 - elevation_rad, rotation_rad + np.pi / 2
-    return np.array([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)])
+    """Unit vector towards the sun of Blender's Sky Texture: azimuth pi/2 - rotation from +X (rotation 0
+    puts the sun towards +Y), measured by rendering the sky's sun disc (tests/test_worlds.py)."""
+    ce = np.cos(elevation_rad)
+    return np.array([ce * np.sin(rotation_rad), ce * np.cos(rotation_rad), np.sin(elevation_rad)])
 
 
 def sample_world(rng: np.random.Generator, wc) -> dict:
