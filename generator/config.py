@@ -217,6 +217,14 @@ class WorldCfg(Strict):
         return self
 
 
+class OutputCfg(Strict):
+    """Extra per-view files next to the BOP ones (see generator/extra_outputs.py); all off by default."""
+
+    depth_exr: bool = False  # depth_exr/{im}.exr: float32 depth in mm, unquantised
+    normals: bool = False  # normals/{im}.exr: camera-space (OpenCV axes) unit normals
+    instance_id: bool = False  # instance_id/{im}.png: uint16, gt_idx + 1 per strawberry, 1000 + k per distractor
+
+
 class Config(Strict):
     seed: int = 0
     dataset: DatasetCfg = DatasetCfg()
@@ -228,6 +236,7 @@ class Config(Strict):
     physics: PhysicsCfg = PhysicsCfg()
     render: RenderCfg = RenderCfg()
     world: WorldCfg = WorldCfg()
+    output: OutputCfg = OutputCfg()
 
     @model_validator(mode="after")
     def _paths(self):

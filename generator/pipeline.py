@@ -239,7 +239,11 @@ def render_scene(cfg: Config, out: Path, scene_id: int, cache: ModelCache, on_vi
         return {}
     part = final.parent / f".{final.name}.partial"
     (part / "views").mkdir(parents=True, exist_ok=True)
-    for sub in ("rgb", "depth", "mask", "mask_visib") + (("instance_id",) if write_instance_ids else ()):
+    oc = cfg.output
+    write_instance_ids = write_instance_ids or oc.instance_id
+    extra_dirs = [d for d, on in (("instance_id", write_instance_ids), ("depth_exr", oc.depth_exr),
+                                  ("normals", oc.normals)) if on]
+    for sub in ("rgb", "depth", "mask", "mask_visib", *extra_dirs):
         (part / sub).mkdir(exist_ok=True)
     intr = Intrinsics.from_cfg(cfg)
     W, H, K = intr.width, intr.height, intr.K
@@ -264,6 +268,7 @@ def render_scene(cfg: Config, out: Path, scene_id: int, cache: ModelCache, on_vi
     cam = built.camera
     set_camera_intrinsics(cam, K, W, H)
     set_multilayer_exr(scene)
+    scene.view_layers[0].use_pass_normal = cfg.output.normals
     if save_blend is not None:  # --save-blend: the built, settled scene, camera at its first view
         from .blender_render import save_blend_file
 
@@ -292,9 +297,11 @@ def render_scene(cfg: Config, out: Path, scene_id: int, cache: ModelCache, on_vi
         else:
             bop_io.write_png(part / "rgb" / f"{im:06d}.png", rgb)
         bop_io.write_png(part / "depth" / f"{im:06d}.png", depth_png)
-        if write_instance_ids:
-            bop_io.write_png(part / "instance_id" / f"{im:06d}.png",
-                             np.round(passes["ViewLayer.Object Index.X"]).astype(np.uint16))
+        if extra_dirs:
+            from .extra_outputs import write_view_extras
+
+            write_view_extras(part, im, passes, np.where(depth_m < 1e5, depth_m * 1000.0, 0), view.R_w2c, oc,
+                              write_instance_ids)
         exr.unlink()
         tw = time.perf_counter() - t0
         t0 = time.perf_counter()

@@ -1,0 +1,92 @@
+"""output.depth_exr / output.normals / output.instance_id: shapes, units, agreement with the BOP files."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import imageio.v3 as iio
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+TINY = ROOT / "tests" / "data" / "tiny.yaml"
+
+
+def gen(out, *extra):
+    r = subprocess.run([sys.executable, "-m", "generator", "generate", "--config", str(TINY), "--out", str(out),
+                        "--quiet", *extra], cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-3000:]
+    return out / "train_pbr" / "000000"
+
+
+@pytest.fixture(scope="module")
+def sd(tmp_path_factory):
+    return gen(tmp_path_factory.mktemp("extra") / "ds", "--set", "output.depth_exr=true", "--set",
+               "output.normals=true", "--set", "output.instance_id=true")
+
+
+def test_off_by_default(tmp_path):
+    d = gen(tmp_path / "plain", "--views", "1")
+    assert not any((d / s).exists() for s in ("depth_exr", "normals", "instance_id"))
+
+
+def test_depth_exr_is_bop_depth_unquantised_mm(sd):
+    from generator.extra_outputs import read_exr
+
+    cams = json.loads((sd / "scene_camera.json").read_text())
+    for im, cam in cams.items():
+        z = read_exr(sd / "depth_exr" / f"{int(im):06d}.exr")["Z"]
+        png = iio.imread(sd / "depth" / f"{int(im):06d}.png").astype(np.float64) * cam["depth_scale"]
+        assert z.dtype == np.float32 and z.shape == png.shape == (72, 96)
+        hit = png > 0
+        assert hit.mean() > 0.9 and np.array_equal(hit, z > 0)
+        err = np.abs(z[hit] - png[hit])
+        assert err.max() <= cam["depth_scale"] / 2 + 1e-3  # within the PNG's quantisation
+        assert 100 < np.median(z[hit]) < 400  # millimetres at the tiny config's 0.14-0.2 m camera radius
+
+
+def test_normals_are_camera_space_unit_vectors(sd):
+    from generator.extra_outputs import read_exr
+
+    cams = json.loads((sd / "scene_camera.json").read_text())
+    for im, cam in cams.items():
+        n = read_exr(sd / "normals" / f"{int(im):06d}.exr")
+        n = np.stack([n["X"], n["Y"], n["Z"]], -1).astype(np.float64)
+        ids = iio.imread(sd / "instance_id" / f"{int(im):06d}.png")
+        assert n.shape == (72, 96, 3)
+        hit = np.linalg.norm(n, axis=-1) > 0.5
+        np.testing.assert_allclose(np.linalg.norm(n[hit], axis=-1), 1.0, atol=1e-3)
+        # visible surfaces face the camera: normal against the ray through the pixel
+        K = np.array(cam["cam_K"]).reshape(3, 3)
+        u, v = np.meshgrid(np.arange(96) + 0.5, np.arange(72) + 0.5)
+        rays = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)
+        facing = np.einsum("hwc,hwc->hw", n, rays)[hit]
+        assert (facing < 0.05).mean() > 0.95
+        # the floor (id 0, up = world +Z) has the normal R_w2c @ +Z
+        R = np.array(cam["cam_R_w2c"]).reshape(3, 3)
+        floor = hit & (ids == 0)
+        if floor.sum() > 50:
+            np.testing.assert_allclose(np.median(n[floor], axis=0), R[:, 2], atol=0.05)
+
+
+def test_instance_id_map_matches_gt_indices(sd):
+    gt = json.loads((sd / "scene_gt.json").read_text())
+    for im, objs in gt.items():
+        ids = iio.imread(sd / "instance_id" / f"{int(im):06d}.png")
+        assert ids.dtype == np.uint16 and ids.shape == (72, 96)
+        vals = set(np.unique(ids).tolist())
+        assert vals <= {0} | set(range(1, len(objs) + 1)) | set(range(1000, 1100))
+        for gi in range(len(objs)):
+            mv = iio.imread(sd / "mask_visib" / f"{int(im):06d}_{gi:06d}.png") > 0
+            mine = ids == gi + 1
+            if mv.sum() < 20:
+                continue
+            iou = (mine & mv).sum() / (mine | mv).sum()
+            assert iou > 0.8, (im, gi, iou)
+
+
+def test_validator_accepts_the_extra_folders(sd):
+    from bop.validate import validate_dataset
+
+    assert validate_dataset(sd.parent.parent, log=lambda *_: None)
