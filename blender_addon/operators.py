@@ -269,8 +269,36 @@ def poll_preview_job(job_id: str):
                     area.spaces.active.image = img
     else:
         job["error"] = Path(job["log"]).read_text()[-2000:] if Path(job["log"]).exists() else "no log"
+        job["message"] = preview_failure_message(job["error"], job["log"])
+        _show_in_ui(job["message"])
     job["done"] = True
+    wm = getattr(bpy.context, "window_manager", None)
+    if wm is not None:
+        wm["strawberry_preview_status"] = job.get("message") or f"preview loaded as '{job.get('image')}'"
     return None
+
+
+def preview_failure_message(log_text: str, log_path) -> str:
+    """One line for the UI from the generator's log: its error, plus what to do when a module is missing."""
+    lines = [ln.strip() for ln in (log_text or "").splitlines() if ln.strip()]
+    err = next((ln for ln in reversed(lines) if "error" in ln.lower()), lines[-1] if lines else "no output")
+    msg = f"Generate Preview failed: {err[-240:]}"
+    if "No module named" in err:
+        msg += (" - the generator needs its Python dependencies in the Python that runs it (pyyaml, pydantic, "
+                "scipy, trimesh, OpenEXR, imageio, tqdm): run generate.py once, it prints the pip command")
+    return msg + f" (log: {log_path})"
+
+
+def _show_in_ui(message: str) -> None:
+    """A timer cannot report(): show an error popup in the window, and print it to the console."""
+    print(message, file=sys.stderr)
+    wm = getattr(bpy.context, "window_manager", None)
+    if bpy.app.background or wm is None or not getattr(wm, "windows", None):
+        return  # no UI (a popup there crashes the bpy module); the panel shows the status line
+    try:
+        wm.popup_menu(lambda menu, _ctx: menu.layout.label(text=message[:300]), title="Strawberry", icon="ERROR")
+    except (RuntimeError, AttributeError):
+        pass
 
 
 class STRAWBERRY_OT_generate_preview(bpy.types.Operator):
@@ -320,7 +348,7 @@ class STRAWBERRY_OT_generate_preview(bpy.types.Operator):
             poll_preview_job(job_id)
             job = _JOBS[job_id]
             if job.get("error"):
-                self.report({"ERROR"}, f"generator failed (see {log}): {job['error'][-300:]}")
+                self.report({"ERROR"}, job["message"])
                 return {"CANCELLED"}
             self.report({"INFO"}, f"preview image loaded as '{job['image']}' ({out})")
         else:
@@ -336,4 +364,4 @@ def preview_job(job_id: str) -> dict | None:
 CLASSES = (STRAWBERRY_OT_add_strawberry, STRAWBERRY_OT_vary_shape, STRAWBERRY_OT_randomize_sepals,
            STRAWBERRY_OT_apply_material, STRAWBERRY_OT_export_bop_model, STRAWBERRY_OT_generate_preview)
 
-__all__ = ["CLASSES", "export_objects", "poll_preview_job", "preview_job"]
+__all__ = ["CLASSES", "export_objects", "poll_preview_job", "preview_failure_message", "preview_job"]

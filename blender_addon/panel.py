@@ -53,3 +53,6 @@ class VIEW3D_PT_strawberry(bpy.types.Panel):
         box.label(text="Generator", icon="RENDER_STILL")
         box.operator("strawberry.export_bop_model", icon="EXPORT")
         box.operator("strawberry.generate_preview", icon="RENDER_RESULT")
+        status = context.window_manager.get("strawberry_preview_status")
+        if status:
+            box.label(text=str(status)[:200], icon="ERROR" if "failed" in str(status) else "INFO")
