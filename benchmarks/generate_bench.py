@@ -237,7 +237,9 @@ def physics(args):
     from generator.scene_build import build_scene, settle
     from generator.scene_spec import sample_scene
 
-    cfg = load_config(args.config)
+    from generator.operators_view import apply_set_overrides, parse_set_args
+
+    cfg = apply_set_overrides(load_config(args.config), parse_set_args(args.set))
     cache = ModelCache(cfg)
     for oid in cache.table:  # render meshes are built once per run in both old and new code: not timed
         cache.full(oid)
@@ -252,7 +254,7 @@ def physics(args):
         rows.append((tb, built.timings["physics"], built.timings["physics_frames"], n))
         print(f"scene {s}: {n:2d} objects, build {tb:.3f} s, physics {rows[-1][1]:.3f} s, {rows[-1][2]} frames")
     b = np.array(rows)
-    print(f"config {args.config}: {args.scenes} scenes; physics per scene mean {b[:, 1].mean():.3f} s, "
+    print(f"config {args.config} {' '.join(args.set)}: {args.scenes} scenes; physics per scene mean {b[:, 1].mean():.3f} s, "
           f"median {np.median(b[:, 1]):.3f} s, max {b[:, 1].max():.3f} s; build mean {b[:, 0].mean():.3f} s; "
           f"frames mean {b[:, 2].mean():.0f}")
 
@@ -282,6 +284,7 @@ def main():
     p = sub.add_parser("physics")
     p.add_argument("--config", default=str(ROOT / "configs" / "paper.yaml"))
     p.add_argument("--scenes", type=int, default=10)
+    p.add_argument("--set", action="append", default=[], help="config override KEY=VALUE (repeatable)")
     a = ap.parse_args()
     {"timing": timing, "quality": quality, "workers": workers, "physics": physics}[a.cmd](a)
 
