@@ -233,11 +233,10 @@ def physics(args):
     """Rigid-body settling per scene: build each scene, settle it, time settle() alone (proxy build included
     the first time a model is used, as in a real run)."""
     from generator.config import load_config
+    from generator.operators_view import apply_set_overrides, parse_set_args
     from generator.pipeline import ModelCache
     from generator.scene_build import build_scene, settle
     from generator.scene_spec import sample_scene
-
-    from generator.operators_view import apply_set_overrides, parse_set_args
 
     cfg = apply_set_overrides(load_config(args.config), parse_set_args(args.set))
     cache = ModelCache(cfg)

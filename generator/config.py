@@ -160,8 +160,8 @@ class LightsCfg(Strict):
 class PhysicsCfg(Strict):
     max_seconds: Annotated[float, Field(gt=0, le=60)] = 4.0
     fps: Annotated[int, Field(ge=10, le=1000)] = 60
-    substeps: Annotated[int, Field(ge=1, le=100)] = 10
-    solver_iterations: Annotated[int, Field(ge=1, le=200)] = 20
+    substeps: Annotated[int, Field(ge=1, le=100)] = 5  # 300 Hz at 60 fps; with the convex proxies, half the cost of 10 (benchmarks: physics)
+    solver_iterations: Annotated[int, Field(ge=1, le=200)] = 10  # as BlenderProc
     rest_speed_m_s: Annotated[float, Field(gt=0)] = 0.002
     friction: Annotated[float, Field(ge=0)] = 0.8
     restitution: Annotated[float, Field(ge=0, le=1)] = 0.05
