@@ -24,6 +24,9 @@ def configure_cycles(scene, width: int, height: int, samples: int, seed: int, de
                      denoiser_quality: str = "FAST", adaptive_threshold: float = 0.05, max_bounces: int = 4,
                      threads: int = 0, light_tree: bool = False):
     """Cycles CPU set-up. ``denoiser_quality`` is Open Image Denoise's prefilter: NONE, FAST or ACCURATE."""
+    from .devices import probe_quietly
+
+    probe_quietly()  # no "CUEW/HIPEW initialization failed" lines on CPU-only machines
     scene.render.engine = "CYCLES"
     c = scene.cycles
     c.device = "CPU"

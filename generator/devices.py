@@ -87,13 +87,22 @@ def cycles_devices() -> dict[str, list[str]]:
 
 
 _CHOSEN: dict[str, tuple[str, list[str]]] = {}  # per process: the hardware does not change under us
+_PROBED: dict[str, list[str]] = {}
+
+
+def probe_quietly() -> dict[str, list[str]]:
+    """Probe Cycles' GPU backends once per process with the probe's warnings filtered; later probes (OIDN's
+    GPU check at the first denoised render, for one) then print nothing."""
+    if not _PROBED:
+        _PROBED.update(cycles_devices())
+    return dict(_PROBED)
 
 
 def resolve_device(requested: str, log=print) -> str:
     """The backend for ``render.device`` on this machine (probed once per process); prints the choice."""
     req = str(requested).lower()
     if req not in _CHOSEN:
-        avail = {} if req == "cpu" else cycles_devices()
+        avail = probe_quietly() if req != "cpu" else {}
         backend = choose_device(req, avail)
         names = avail.get(backend, []) if backend != "CPU" else []
         _CHOSEN[req] = (backend, names)

@@ -63,3 +63,11 @@ def test_on_this_machine(tmp_path):
     assert "render device: CPU (auto: Cycles reports no GPU backend)" in r.stdout
     assert "-> CPU CPU" in r.stdout
     assert "initialization failed" not in r.stdout  # CUEW/HIPEW probe warnings are filtered
+
+
+def test_no_gpu_probe_warnings_on_any_cycles_path(tmp_path):
+    """preview-assets sets up Cycles without the generator's device choice: still no CUEW/HIPEW lines."""
+    r = subprocess.run([sys.executable, "-m", "generator", "preview-assets", "--out", str(tmp_path / "p.png"),
+                        "--resolution", "64x36", "--samples", "1"], cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert "initialization failed" not in r.stdout + r.stderr
