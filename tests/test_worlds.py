@@ -27,6 +27,17 @@ def write_hdr_fixture(path: Path, w=128, h=64):
     return path
 
 
+def write_radiance_hdr(path: Path, w=64, h=32):
+    """A Radiance .hdr (RGBE, flat scanlines) written by hand from its format: header, then 4 bytes a pixel."""
+    rgb = np.ones((h, w, 3)) * np.array([0.5, 0.7, 1.5])
+    m = rgb.max(-1)
+    e = np.ceil(np.log2(m)).astype(int)
+    mant = rgb / (2.0 ** e)[..., None] * 256
+    px = np.concatenate([np.clip(mant, 0, 255).astype(np.uint8), (e + 128).astype(np.uint8)[..., None]], -1)
+    path.write_bytes(f"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y {h} +X {w}\n".encode() + px.tobytes())
+    return path
+
+
 def test_sampling_by_weight_and_errors():
     from bop.errors import UserError
     from generator.config import load_config
@@ -50,6 +61,7 @@ def test_sampling_by_weight_and_errors():
 def test_sun_lamp_points_where_the_sky_draws_its_sun(tmp_path):
     """Render the sky (with its sun disc) through a narrow camera along the lamp's +Z and the opposite way."""
     fixture = write_hdr_fixture(tmp_path / "env.exr")
+    radiance = write_radiance_hdr(tmp_path / "env.hdr")
     code = f"""
 import bpy, numpy as np, json
 from mathutils import Vector
@@ -80,6 +92,10 @@ for name, v in (("towards", d), ("away", d * np.array([-1, -1, 1]))):
     out[name] = float(np.mean(p["ViewLayer.Combined.R"]))
 img = bpy.data.images.load({str(fixture)!r})
 out["hdr_size"] = list(img.size)
+img2 = bpy.data.images.load({str(radiance)!r})
+out["rgbe_size"] = list(img2.size)
+px = np.array(img2.pixels[:]).reshape(-1, 4)
+out["rgbe_px"] = px[0, :3].tolist()
 print("RESULT", json.dumps(out))
 """
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
@@ -87,6 +103,8 @@ print("RESULT", json.dumps(out))
     res = json.loads(r.stdout.split("RESULT", 1)[1])
     assert res["towards"] > 20 * res["away"], res
     assert res["hdr_size"] == [128, 64]  # the generated EXR fixture loads in Blender
+    assert res["rgbe_size"] == [64, 32]  # and so does the .hdr, with its float values
+    np.testing.assert_allclose(res["rgbe_px"], [0.5, 0.7, 1.5], rtol=0.02)
 
 
 def _gen(out, *sets):
