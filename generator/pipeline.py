@@ -398,6 +398,8 @@ def generate(cfg: Config, out: Path, scene_ids: range, progress: bool = True, lo
     split.mkdir(exist_ok=True)
     todo = [s for s in scene_ids if not is_complete(out, cfg, s)]
     n_views = len(todo) * cfg.dataset.views_per_scene - count_done_views(out, cfg, todo)  # partials count
+    if save_blend is not None and not todo:
+        log(f"--save-blend {save_blend}: not written, every scene is complete (nothing is built)")
     log(f"generate: {len(scene_ids)} scenes ({len(scene_ids) - len(todo)} already complete), "
         f"{n_views} views to render at {cfg.camera.width}x{cfg.camera.height}, {cfg.render.samples} samples -> {out}")
     totals = {}
