@@ -194,8 +194,8 @@ class WorldCfg(Strict):
     air_density: FloatRange = (0.5, 2.0)
     aerosol_density: FloatRange = (0.2, 3.0)
     ozone_density: FloatRange = (0.5, 2.0)
-    sky_strength: FloatRange = (0.08, 0.25)
-    sun_strength: FloatRange = (1.5, 4.0)  # sun lamp irradiance, W/m^2
+    sky_strength: FloatRange = (0.03, 0.08)  # with the sun lamp and the point light (benchmarks/world_luminance.py)
+    sun_strength: FloatRange = (0.4, 1.4)  # sun lamp irradiance, W/m^2
     sun_angle_deg: Annotated[float, Field(ge=0, le=30)] = 1.0
 
     _e = field_validator("sun_elevation_deg")(_range(-10, 90))
