@@ -412,8 +412,8 @@ def generate(cfg: Config, out: Path, scene_ids: range, progress: bool = True, lo
     done = [0]
     from .operators_view import ProgressLines
 
-    if progress_lines is None:  # a farm log (stdout not a terminal) or no bar: one line per finished view
-        progress_lines = bar is None or not sys.stdout.isatty()
+    # one line per finished view for farm logs; the CLI turns it on (--quiet, or stdout not a terminal)
+    progress_lines = bool(progress_lines)
     lines = ProgressLines(n_views, enabled=progress_lines)
 
     def on_view(scene_id, im):
@@ -541,5 +541,6 @@ def generate_from_args(a) -> int:
     if getattr(a, "workers", 1) > 1:
         return generate_workers(cfg, Path(a.out), ids, a.workers, progress=not a.quiet)
     generate(cfg, Path(a.out), ids, progress=not a.quiet,
-             write_instance_ids=getattr(a, "debug_instance_ids", False), save_blend=save_blend)
+             write_instance_ids=getattr(a, "debug_instance_ids", False), save_blend=save_blend,
+             progress_lines=a.quiet or not sys.stdout.isatty())
     return 0
