@@ -24,6 +24,9 @@ def configure_cycles(scene, width: int, height: int, samples: int, seed: int, de
                      denoiser_quality: str = "FAST", adaptive_threshold: float = 0.05, max_bounces: int = 4,
                      threads: int = 0, light_tree: bool = False, filter_width: float = 1.5):
     """Cycles CPU set-up. ``denoiser_quality`` is Open Image Denoise's prefilter: NONE, FAST or ACCURATE."""
+    from .devices import probe_quietly
+
+    probe_quietly()  # no "CUEW/HIPEW initialization failed" lines on CPU-only machines
     scene.render.engine = "CYCLES"
     c = scene.cycles
     c.device = "CPU"
@@ -144,3 +147,20 @@ def read_exr_passes(path) -> dict:
             for name, ch in part.channels.items():
                 out[name] = np.asarray(ch.pixels)
     return out
+
+
+def save_blend_file(path, cam_obj=None, view=None):
+    """Write the current (built, settled) scene as a .blend for inspection, camera at ``view`` if given."""
+    from pathlib import Path
+
+    import bpy
+    from mathutils import Matrix
+
+    from .camera_sampling import w2c_to_blender_cam
+
+    path = Path(path).resolve()
+    if cam_obj is not None and view is not None:
+        cam_obj.matrix_world = Matrix(w2c_to_blender_cam(view.R_w2c, view.t_w2c).tolist())
+    with quiet_stdout(True):
+        bpy.ops.wm.save_as_mainfile(filepath=str(path), copy=True, compress=True)
+    print(f"wrote {path} (the first built scene: settled objects, camera at its first view)")

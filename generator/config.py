@@ -163,8 +163,8 @@ class LightsCfg(Strict):
 class PhysicsCfg(Strict):
     max_seconds: Annotated[float, Field(gt=0, le=60)] = 4.0
     fps: Annotated[int, Field(ge=10, le=1000)] = 60
-    substeps: Annotated[int, Field(ge=1, le=100)] = 10
-    solver_iterations: Annotated[int, Field(ge=1, le=200)] = 20
+    substeps: Annotated[int, Field(ge=1, le=100)] = 5  # 300 Hz at 60 fps; with the convex proxies, half the cost of 10 (benchmarks: physics)
+    solver_iterations: Annotated[int, Field(ge=1, le=200)] = 10  # as BlenderProc
     rest_speed_m_s: Annotated[float, Field(gt=0)] = 0.002
     friction: Annotated[float, Field(ge=0)] = 0.8
     restitution: Annotated[float, Field(ge=0, le=1)] = 0.05
@@ -182,6 +182,52 @@ class RenderCfg(Strict):
     # pixel filter width (px, Blackman-Harris); a tiny width makes every pass sample the pixel centre
     filter_width: Annotated[float, Field(ge=0.01, le=10.0)] = 1.5
     threads: Annotated[int, Field(ge=0)] = 0
+    # auto: the best GPU backend Cycles reports (OptiX, CUDA, HIP, oneAPI, Metal), else the CPU
+    device: Literal["auto", "cpu", "cuda", "optix", "hip", "oneapi", "metal"] = "auto"
+
+
+class WorldCfg(Strict):
+    """Per-scene world, chosen by weight: the closed room (walls, emissive ceiling, point light), Blender's
+    procedural sky with a sun lamp, or an HDR environment from ``hdr_folder`` (both: floor and point light
+    kept, walls invisible)."""
+
+    weights: dict[Literal["room", "sky", "hdr"], Annotated[float, Field(ge=0)]] = {"room": 1.0}
+    hdr_folder: str | None = None  # .hdr / .exr files (e.g. Poly Haven downloads), user-supplied, offline
+    hdr_strength: FloatRange = (0.6, 1.4)
+    sun_elevation_deg: FloatRange = (15.0, 75.0)
+    altitude_m: FloatRange = (0.0, 1000.0)
+    air_density: FloatRange = (0.5, 2.0)
+    aerosol_density: FloatRange = (0.2, 3.0)
+    ozone_density: FloatRange = (0.5, 2.0)
+    sky_strength: FloatRange = (0.03, 0.08)  # with the sun lamp and the point light (benchmarks/world_luminance.py)
+    sun_strength: FloatRange = (0.4, 1.4)  # sun lamp irradiance, W/m^2
+    sun_angle_deg: Annotated[float, Field(ge=0, le=30)] = 1.0
+
+    _e = field_validator("sun_elevation_deg")(_range(-10, 90))
+    _a = field_validator("altitude_m")(_range(0, 60000))
+    _d = field_validator("air_density", "aerosol_density", "ozone_density")(_range(0, 10))
+    _s = field_validator("hdr_strength", "sky_strength", "sun_strength")(_range(0, 1000))
+
+    @field_validator("weights")
+    @classmethod
+    def _w(cls, v):
+        if sum(v.values()) <= 0:
+            raise ValueError("weights must not all be zero")
+        return v
+
+    @model_validator(mode="after")
+    def _hdr(self):
+        if self.weights.get("hdr", 0) > 0 and not self.hdr_folder:
+            raise ValueError("weights.hdr > 0 needs world.hdr_folder (a folder of .hdr / .exr files)")
+        return self
+
+
+class OutputCfg(Strict):
+    """Extra per-view files next to the BOP ones (see generator/extra_outputs.py); all off by default."""
+
+    depth_exr: bool = False  # depth_exr/{im}.exr: float32 depth in mm, unquantised
+    normals: bool = False  # normals/{im}.exr: camera-space (OpenCV axes) unit normals
+    instance_id: bool = False  # instance_id/{im}.png: uint16, gt_idx + 1 per strawberry, 1000 + k per distractor
 
 
 class Config(Strict):
@@ -194,6 +240,8 @@ class Config(Strict):
     lights: LightsCfg = LightsCfg()
     physics: PhysicsCfg = PhysicsCfg()
     render: RenderCfg = RenderCfg()
+    world: WorldCfg = WorldCfg()
+    output: OutputCfg = OutputCfg()
 
     @model_validator(mode="after")
     def _paths(self):
@@ -203,6 +251,7 @@ class Config(Strict):
         """Hash of everything that changes the output (threads excluded: it changes only speed)."""
         d = self.model_dump(mode="json")
         d["render"].pop("threads", None)
+        d["render"].pop("device", None)  # CPU and GPU renders of a scene give the same annotation files
         d["dataset"].pop("scenes", None)  # more scenes extend a dataset; they do not change it
         if self.strawberries.assets and Path(self.strawberries.assets).is_file():
             d["strawberries"]["assets_sha256"] = hashlib.sha256(Path(self.strawberries.assets).read_bytes()).hexdigest()

@@ -41,7 +41,7 @@ class ModelCache:
     def __init__(self, cfg: Config):
         self.cfg = cfg
         self.table = {m.obj_id: m for m in model_table(cfg)}
-        self._full, self._eval, self._bpy = {}, {}, {}
+        self._full, self._eval, self._bpy, self._proxy = {}, {}, {}, {}
 
     def _entry(self, obj_id):
         if obj_id not in self.table:
@@ -67,6 +67,14 @@ class ModelCache:
         if obj_id not in self._eval:
             self._eval[obj_id] = self._build(obj_id, EVAL_RES)
         return self._eval[obj_id]
+
+    def proxy(self, obj_id):
+        """The low-poly convex collision proxy (vertices mm, triangles) of the full mesh, built once."""
+        from .proxies import convex_proxy
+
+        if obj_id not in self._proxy:
+            self._proxy[obj_id] = convex_proxy(self.full(obj_id).vertices)
+        return self._proxy[obj_id]
 
     def blender_mesh(self, obj_id):
         """A bpy mesh shared by all instances of obj_id in the current .blend, and the body's z range (m)."""
@@ -215,7 +223,7 @@ def _visibility_fn(cache: ModelCache, spec: dict, settled: list, distractor_mesh
 
 
 def render_scene(cfg: Config, out: Path, scene_id: int, cache: ModelCache, on_view=None,
-                 write_instance_ids: bool = False, quiet: bool = True) -> dict:
+                 write_instance_ids: bool = False, quiet: bool = True, save_blend: Path | None = None) -> dict:
     """Render one scene into its partial folder, then publish it. Returns timings (seconds)."""
     import bpy
     from mathutils import Matrix
@@ -235,7 +243,11 @@ def render_scene(cfg: Config, out: Path, scene_id: int, cache: ModelCache, on_vi
     install()  # again after bpy's import, in case it replaced the handlers
     for tmp in part.rglob(".*.tmp"):  # temporary files of a killed run (never renamed into place)
         tmp.unlink()
-    for sub in ("rgb", "depth", "mask", "mask_visib") + (("instance_id",) if write_instance_ids else ()):
+    oc = cfg.output
+    write_instance_ids = write_instance_ids or oc.instance_id
+    extra_dirs = [d for d, on in (("instance_id", write_instance_ids), ("depth_exr", oc.depth_exr),
+                                  ("normals", oc.normals)) if on]
+    for sub in ("rgb", "depth", "mask", "mask_visib", *extra_dirs):
         (part / sub).mkdir(exist_ok=True)
     intr = Intrinsics.from_cfg(cfg)
     W, H, K = intr.width, intr.height, intr.K
@@ -260,6 +272,11 @@ def render_scene(cfg: Config, out: Path, scene_id: int, cache: ModelCache, on_vi
     cam = built.camera
     set_camera_intrinsics(cam, K, W, H)
     set_multilayer_exr(scene)
+    scene.view_layers[0].use_pass_normal = cfg.output.normals
+    if save_blend is not None:  # --save-blend: the built, settled scene, camera at its first view
+        from .blender_render import save_blend_file
+
+        save_blend_file(save_blend, cam, views[0] if views else None)
     for im, view in enumerate(views):
         vpath = part / "views" / f"{im:06d}.json"
         if vpath.is_file():
@@ -291,9 +308,11 @@ def render_scene(cfg: Config, out: Path, scene_id: int, cache: ModelCache, on_vi
         else:
             bop_io.write_png(part / "rgb" / f"{im:06d}.png", rgb)
         bop_io.write_png(part / "depth" / f"{im:06d}.png", depth_png)
-        if write_instance_ids:
-            bop_io.write_png(part / "instance_id" / f"{im:06d}.png",
-                             np.round(passes["ViewLayer.Object Index.X"]).astype(np.uint16))
+        if extra_dirs:
+            from .extra_outputs import write_view_extras
+
+            write_view_extras(part, im, passes, np.where(depth_m < 1e5, depth_m * 1000.0, 0), view.R_w2c, oc,
+                              write_instance_ids)
         exr.unlink()
         tw = time.perf_counter() - t0
         t0 = time.perf_counter()
@@ -318,7 +337,7 @@ def render_scene(cfg: Config, out: Path, scene_id: int, cache: ModelCache, on_vi
                                                      "extra": extras}).encode())
         tim["write"] += tw + time.perf_counter() - t0
         if on_view:
-            on_view()
+            on_view(scene_id, im)
         if _VIEW_DELAY:  # fault-injection hook for the resume tests: widens the window for a kill
             time.sleep(_VIEW_DELAY)
     t0 = time.perf_counter()
@@ -378,14 +397,15 @@ def parse_scene_range(scenes: str | None, shard: str | None, default_n: int) -> 
 
 
 def generate(cfg: Config, out: Path, scene_ids: range, progress: bool = True, log=print,
-             write_instance_ids: bool = False) -> dict:
+             write_instance_ids: bool = False, progress_lines: bool | None = None,
+             save_blend: Path | None = None) -> dict:
     out = Path(out)
     cache = ModelCache(cfg)
     from .interrupts import install
 
     install()
     with _untouched_on_failure(out, cfg, scene_ids):
-        return _generate(cfg, out, scene_ids, cache, progress, log, write_instance_ids)
+        return _generate(cfg, out, scene_ids, cache, progress, log, write_instance_ids, progress_lines, save_blend)
 
 
 @contextlib.contextmanager
@@ -420,9 +440,11 @@ def _untouched_on_failure(out: Path, cfg: Config, scene_ids):
 
 
 def _generate(cfg: Config, out: Path, scene_ids: range, cache: ModelCache, progress: bool, log,
-              write_instance_ids: bool) -> dict:
+              write_instance_ids: bool, progress_lines: bool | None, save_blend: Path | None) -> dict:
+    from .devices import resolve_device
     from .preflight import preflight
 
+    resolve_device(cfg.render.device, log)  # a named GPU backend that is absent stops here, before any write
     preflight(cfg, cache, out)
     if (out / MANIFEST).is_file():  # ours: temporary files of a killed run (atomic writes never renamed)
         for d in (out, out / "models", out / "models_eval"):
@@ -432,7 +454,9 @@ def _generate(cfg: Config, out: Path, scene_ids: range, cache: ModelCache, progr
     split = out / cfg.dataset.split
     split.mkdir(exist_ok=True)
     todo = [s for s in scene_ids if not is_complete(out, cfg, s)]
-    n_views = len(todo) * cfg.dataset.views_per_scene
+    n_views = len(todo) * cfg.dataset.views_per_scene - count_done_views(out, cfg, todo)  # partials count
+    if save_blend is not None and not todo:
+        log(f"--save-blend {save_blend}: not written, every scene is complete (nothing is built)")
     log(f"generate: {len(scene_ids)} scenes ({len(scene_ids) - len(todo)} already complete), "
         f"{n_views} views to render at {cfg.camera.width}x{cfg.camera.height}, {cfg.render.samples} samples -> {out}")
     totals = {}
@@ -443,9 +467,15 @@ def _generate(cfg: Config, out: Path, scene_ids: range, cache: ModelCache, progr
 
         bar = tqdm(total=n_views, unit="img", file=sys.stderr, dynamic_ncols=True, smoothing=0.1)
     done = [0]
+    from .operators_view import ProgressLines
 
-    def on_view():
+    # one line per finished view for farm logs; the CLI turns it on (--quiet, or stdout not a terminal)
+    progress_lines = bool(progress_lines)
+    lines = ProgressLines(n_views, enabled=progress_lines)
+
+    def on_view(scene_id, im):
         done[0] += 1
+        lines.view_done(scene_id, im)
         if bar is not None:
             el = time.perf_counter() - t_start
             bar.set_postfix_str(f"{60 * done[0] / max(el, 1e-9):.1f} img/min")
@@ -453,7 +483,9 @@ def _generate(cfg: Config, out: Path, scene_ids: range, cache: ModelCache, progr
 
     try:
         for s in todo:
-            tim = render_scene(cfg, out, s, cache, on_view=on_view, write_instance_ids=write_instance_ids)
+            tim = render_scene(cfg, out, s, cache, on_view=on_view, write_instance_ids=write_instance_ids,
+                               save_blend=save_blend)
+            save_blend = None  # only the first scene built in this run
             for k, v in tim.items():
                 totals[k] = totals.get(k, 0.0) + v
             if bar is not None:
@@ -569,7 +601,18 @@ def generate_from_args(a) -> int:
 
     check_run_flags(a)
     cfg = load_config(a.config, ov, flags={k: v for k, v in flags.items() if k in ov})
+    from .operators_view import apply_set_overrides, parse_set_args, plan, print_plan
+
+    cfg = apply_set_overrides(cfg, parse_set_args(getattr(a, "set_", None)))
     ids = parse_scene_range(a.scenes, getattr(a, "shard", None), cfg.dataset.scenes)
+    if getattr(a, "dry_run", False):
+        print_plan(plan(cfg, Path(a.out), ids), cfg)
+        return 0
+    save_blend = getattr(a, "save_blend", None)
+    if save_blend:
+        save_blend = Path(save_blend)
+        if save_blend.suffix != ".blend" or not save_blend.resolve().parent.is_dir():
+            raise UserError(f"--save-blend {save_blend}: must be a .blend file in an existing folder")
     if getattr(a, "executor", "local") == "dask":
         from .executors import run_dask
         from .preflight import preflight
@@ -581,5 +624,6 @@ def generate_from_args(a) -> int:
     if getattr(a, "workers", 1) > 1:
         return generate_workers(cfg, Path(a.out), ids, a.workers, progress=not a.quiet)
     generate(cfg, Path(a.out), ids, progress=not a.quiet,
-             write_instance_ids=getattr(a, "debug_instance_ids", False))
+             write_instance_ids=getattr(a, "debug_instance_ids", False), save_blend=save_blend,
+             progress_lines=a.quiet or not sys.stdout.isatty())
     return 0
