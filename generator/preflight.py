@@ -11,10 +11,12 @@ from __future__ import annotations
 import json
 import re
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from bop.errors import UserError
 
-from .config import Config
+if TYPE_CHECKING:  # the BOP tools' path (need_dataset, need_file) must not import pydantic / pyyaml
+    from .config import Config
 
 _SPLIT_RE = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.-]*$")
 IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff", ".exr")
