@@ -70,6 +70,10 @@ class View:
     tries: int
 
 
+class NoViewError(UserError):
+    """No camera view of this scene shows enough strawberries (a property of the drop, not only the config)."""
+
+
 def sample_views(rng: np.random.Generator, cfg: CameraCfg, n_views: int, objects: list[SceneObject],
                  visib_fn: Callable[[np.ndarray, np.ndarray], list[float]]) -> list[View]:
     berries = [o for o in objects if o.is_strawberry]
@@ -98,7 +102,7 @@ def sample_views(rng: np.random.Generator, cfg: CameraCfg, n_views: int, objects
                 views.append(View(R, t, M, vis, tries))
                 break
         else:
-            raise UserError(f"camera: no view in {cfg.max_tries} tries showed {cfg.min_visible_strawberries} "
+            raise NoViewError(f"camera: no view in {cfg.max_tries} tries showed {cfg.min_visible_strawberries} "
                             f"strawberries with visib_fract >= {cfg.min_visib_fract}; widen camera.radius_m or "
                             "lower camera.min_visible_strawberries / min_visib_fract")
     return views

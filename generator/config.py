@@ -76,6 +76,8 @@ class CameraCfg(Strict):
     min_visible_strawberries: Annotated[int, Field(ge=0)] = 1
     min_visib_fract: Annotated[float, Field(ge=0, le=1)] = 0.3
     max_tries: Annotated[int, Field(ge=1)] = 200
+    # when no view of a scene's drop qualifies, drop the scene again (a new, deterministic attempt) this often
+    scene_retries: Annotated[int, Field(ge=0, le=100)] = 4
 
     _r = field_validator("radius_m")(_range(0.01, 100))
     _e = field_validator("elevation_deg")(_range(-90, 90))

@@ -24,7 +24,7 @@ from bop.annotate import annotate_instance, mask_png
 from bop.errors import UserError
 from bop.raster import Silhouette, depth_to_dist, render_depth
 
-from .camera_sampling import SceneObject, sample_views, w2c_to_blender_cam
+from .camera_sampling import NoViewError, SceneObject, sample_views, w2c_to_blender_cam
 from .config import Config, load_config
 from .dataset_format import FORMAT_VERSION, check_format
 from .scene_spec import model_table, sample_scene
@@ -252,21 +252,33 @@ def render_scene(cfg: Config, out: Path, scene_id: int, cache: ModelCache, on_vi
     intr = Intrinsics.from_cfg(cfg)
     W, H, K = intr.width, intr.height, intr.K
     ds = cfg.dataset
-    spec = sample_scene(cfg, scene_id)
     tim = {"build": 0.0, "physics": 0.0, "cameras": 0.0, "render": 0.0, "annotate": 0.0, "write": 0.0}
-
-    built = build_scene(spec, cfg, cache)
-    settled = settle(built, cfg)
-    tim["build"], tim["physics"] = built.timings["build"], built.timings["physics"]
-    t0 = time.perf_counter()
-    nb = len(spec["strawberries"])
-    objects = [SceneObject(settled[i][:3, 3], cache.radius_m(b["obj_id"]), True)
-               for i, b in enumerate(spec["strawberries"])]
-    objects += [SceneObject(settled[nb + i][:3, 3], float(np.linalg.norm(tm.vertices, axis=1).max()), False)
-                for i, tm in enumerate(built.distractor_meshes)]
-    vis_fn = _visibility_fn(cache, spec, settled, built.distractor_meshes, intr, ds.delta_mm)
-    views = sample_views(np.random.default_rng(spec["camera_seed"]), cfg.camera, ds.views_per_scene, objects, vis_fn)
-    tim["cameras"] = time.perf_counter() - t0
+    for attempt in range(cfg.camera.scene_retries + 1):
+        spec = sample_scene(cfg, scene_id, attempt)
+        built = build_scene(spec, cfg, cache)
+        settled = settle(built, cfg)
+        tim["build"] += built.timings["build"]
+        tim["physics"] += built.timings["physics"]
+        t0 = time.perf_counter()
+        nb = len(spec["strawberries"])
+        objects = [SceneObject(settled[i][:3, 3], cache.radius_m(b["obj_id"]), True)
+                   for i, b in enumerate(spec["strawberries"])]
+        objects += [SceneObject(settled[nb + i][:3, 3], float(np.linalg.norm(tm.vertices, axis=1).max()), False)
+                    for i, tm in enumerate(built.distractor_meshes)]
+        vis_fn = _visibility_fn(cache, spec, settled, built.distractor_meshes, intr, ds.delta_mm)
+        try:
+            views = sample_views(np.random.default_rng(spec["camera_seed"]), cfg.camera, ds.views_per_scene,
+                                 objects, vis_fn)
+        except NoViewError as e:
+            tim["cameras"] += time.perf_counter() - t0
+            if attempt == cfg.camera.scene_retries:
+                raise UserError(f"scene {scene_id}: {e} (also after {attempt} new drops of the scene, "
+                                "camera.scene_retries)") from None
+            print(f"scene {scene_id:06d}: no camera view qualifies ({str(e).split(';')[0]}); dropping the scene "
+                  f"again (attempt {attempt + 1} of {cfg.camera.scene_retries})", file=sys.stderr, flush=True)
+            continue
+        tim["cameras"] += time.perf_counter() - t0
+        break
 
     scene = bpy.context.scene
     cam = built.camera

@@ -77,9 +77,16 @@ def model_table(cfg: Config) -> list[ModelEntry]:
     return out
 
 
-def scene_rngs(cfg: Config, scene_id: int):
+def scene_seed_sequence(cfg: Config, scene_id: int, attempt: int = 0) -> np.random.SeedSequence:
+    """The root of a scene's randomness. ``attempt`` > 0: a fresh drop of the same scene index, used when no
+    camera view of the first one shows enough strawberries (deterministic: the same attempts every run)."""
+    key = [int(cfg.seed) & 0xFFFFFFFF, int(scene_id)] + ([int(attempt)] if attempt else [])
+    return np.random.SeedSequence(key)
+
+
+def scene_rngs(cfg: Config, scene_id: int, attempt: int = 0):
     """Independent generators for objects, cameras and render noise of one scene."""
-    ss = np.random.SeedSequence([int(cfg.seed) & 0xFFFFFFFF, int(scene_id)])
+    ss = scene_seed_sequence(cfg, scene_id, attempt)
     a, b, c = ss.spawn(3)
     return np.random.default_rng(a), np.random.default_rng(b), int(np.random.default_rng(c).integers(0, 2**31 - 1))
 
@@ -101,8 +108,8 @@ def _drop_positions(rng, n, spread, h_lo, h_hi, min_sep):
     return pts
 
 
-def sample_scene(cfg: Config, scene_id: int) -> dict:
-    rng, cam_rng, cycles_seed = scene_rngs(cfg, scene_id)
+def sample_scene(cfg: Config, scene_id: int, attempt: int = 0) -> dict:
+    rng, cam_rng, cycles_seed = scene_rngs(cfg, scene_id, attempt)
     sc, dc, bc, lc = cfg.strawberries, cfg.distractors, cfg.background, cfg.lights
     models = model_table(cfg)
     n_b = int(rng.integers(sc.count[0], sc.count[1] + 1))
@@ -161,8 +168,8 @@ def sample_scene(cfg: Config, scene_id: int) -> dict:
     from .worlds import sample_world
 
     # its own child of the scene's SeedSequence (index 3): the other draws stay as they were
-    world_rng = np.random.default_rng(np.random.SeedSequence([int(cfg.seed) & 0xFFFFFFFF, int(scene_id)]).spawn(4)[3])
-    return {"scene_id": int(scene_id), "seed": int(cfg.seed), "strawberries": berries, "distractors": distractors,
+    world_rng = np.random.default_rng(scene_seed_sequence(cfg, scene_id, attempt).spawn(4)[3])
+    return {"scene_id": int(scene_id), "seed": int(cfg.seed), "attempt": int(attempt), "strawberries": berries, "distractors": distractors,
             "background": bg, "lights": lights, "world": sample_world(world_rng, cfg.world), "cycles_seed": cycles_seed,
             "camera_seed": int(cam_rng.integers(0, 2**63 - 1))}
 
