@@ -458,10 +458,8 @@ def _generate(cfg: Config, out: Path, scene_ids: range, cache: ModelCache, progr
 
     resolve_device(cfg.render.device, log)  # a named GPU backend that is absent stops here, before any write
     preflight(cfg, cache, out)
-    if (out / MANIFEST).is_file():  # ours: temporary files of a killed run (atomic writes never renamed)
-        for d in (out, out / "models", out / "models_eval"):
-            for tmp in d.glob(".*.tmp"):
-                tmp.unlink()
+    if os.environ.get(_WORKER_ENV) != "1":  # a --workers child: its siblings may be writing there right now
+        _clear_stale_tmp(out)
     prepare_output(out, cfg, cache, log, scene_ids)
     split = out / cfg.dataset.split
     split.mkdir(exist_ok=True)
@@ -530,6 +528,20 @@ def count_done_views(out: Path, cfg: Config, scene_ids) -> int:
     return n
 
 
+_WORKER_ENV = "STRAWBERRY_SYNTH_WORKER"
+
+
+def _clear_stale_tmp(out: Path) -> None:
+    """Temporary files of a killed run (atomic writes never renamed) in the dataset's shared folders.
+
+    Only where no other process of this run writes: the parent of --workers clears them before starting its
+    workers, and the workers skip it (a sibling's atomic write in progress would otherwise be deleted)."""
+    if (out / MANIFEST).is_file():  # ours
+        for d in (out, out / "models", out / "models_eval"):
+            for tmp in d.glob(".*.tmp"):
+                tmp.unlink(missing_ok=True)
+
+
 def generate_workers(cfg: Config, out: Path, scene_ids: range, workers: int, progress: bool = True,
                      log=print) -> int:
     """N processes (one bpy each), contiguous scene ranges, render threads split between them."""
@@ -543,6 +555,7 @@ def generate_workers(cfg: Config, out: Path, scene_ids: range, workers: int, pro
 
     cache = ModelCache(cfg)
     preflight(cfg, cache, out)
+    _clear_stale_tmp(out)  # before any worker starts (the workers leave the shared folders alone)
     prepare_output(out, cfg, cache, log, scene_ids)
     n = min(workers, len(scene_ids))
     threads = max(1, (os.cpu_count() or 2) // n) if not cfg.render.threads else max(1, cfg.render.threads // n)
@@ -556,7 +569,8 @@ def generate_workers(cfg: Config, out: Path, scene_ids: range, workers: int, pro
             continue
         cmd = [sys.executable, "-m", "generator", "generate", "--config", str(cfg_path), "--out", str(out),
                "--scenes", f"{ids[lo]}:{ids[hi - 1] + 1}", "--threads", str(threads), "--quiet"]
-        procs.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True))
+        procs.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                                      env={**os.environ, _WORKER_ENV: "1"}))
     total = len(ids) * cfg.dataset.views_per_scene
     log(f"generate: {len(procs)} workers x {threads} render threads over scenes {ids[0]}..{ids[-1]}")
     bar = None
