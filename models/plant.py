@@ -1,0 +1,543 @@
+"""Procedural strawberry plant geometry, bpy-free (numpy only at import time).
+
+A plant is a pure function of ``PlantParams``: a crown at the origin (+Z up, ground at z = 0), petioles
+(curved tubes) each carrying a trifoliate leaf (three ovate, serrated leaflets, each a thin closed solid
+with a midrib fold and a gentle curl), and peduncles that branch into pedicels ending at *berry slots*:
+the pedicel's end point and its end direction (mm, pointing along the pedicel, roughly downwards), where a
+berry from ``models.strawberry`` hangs by its stem top.
+
+Parts (per-face ``part`` ids): 0 crown, 1 petiole, 2 leaf, 3 peduncle/pedicel.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .deform import proportional_edit
+from .strawberry import closed_sheet, grid_faces, orient_outward
+
+PART_CROWN, PART_PETIOLE, PART_LEAF, PART_PEDICEL = 0, 1, 2, 3
+PART_NAMES = ("crown", "petiole", "leaf", "pedicel")
+
+
+def _range(name: str, lo: float, hi: float):
+    return name, lo, hi
+
+
+# (field, lower bound, upper bound) for every numeric field; ranges (lo, hi) fields are checked per end.
+_SCALARS = (
+    _range("leaf_count", 1, 40),
+    _range("petiole_length_mm", 20.0, 400.0),
+    _range("petiole_radius_mm", 0.3, 5.0),
+    _range("leaflet_length_mm", 10.0, 150.0),
+    _range("leaflet_aspect", 0.3, 1.2),
+    _range("teeth", 3, 25),
+    _range("tooth_depth", 0.05, 0.3),
+    _range("fold_deg", 0.0, 60.0),
+    _range("curl", 0.0, 0.6),
+    _range("leaf_thickness_mm", 0.05, 2.0),
+    _range("truss_count", 0, 8),
+    _range("berries_per_truss", 1, 6),
+    _range("peduncle_length_mm", 20.0, 300.0),
+    _range("pedicel_length_mm", 5.0, 120.0),
+    _range("stalk_radius_mm", 0.3, 4.0),
+    _range("crown_radius_mm", 2.0, 40.0),
+    _range("leaf_lift_deg", -30.0, 80.0),
+)
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """Everything the plant's geometry depends on. Sampled by ``sample_plant_params``."""
+
+    leaf_count: int = 6
+    petiole_length_mm: float = 150.0
+    petiole_radius_mm: float = 1.4
+    leaflet_length_mm: float = 55.0
+    leaflet_aspect: float = 0.68  # width / length of the central leaflet
+    teeth: int = 12  # teeth on each side of a leaflet's margin
+    tooth_depth: float = 0.08  # tooth depth relative to the local half-width
+    fold_deg: float = 18.0  # midrib fold: each half rises by this angle (V shape)
+    curl: float = 0.18  # downward curl of the tip, relative to the leaflet length
+    leaf_thickness_mm: float = 0.3
+    truss_count: int = 2
+    berries_per_truss: int = 2
+    peduncle_length_mm: float = 90.0
+    pedicel_length_mm: float = 30.0
+    stalk_radius_mm: float = 1.1
+    crown_radius_mm: float = 9.0
+    leaf_lift_deg: float = 25.0  # leaf blade's pitch above horizontal at the petiole tip
+    seed: int = 0  # drives per-organ variation (azimuths, lengths, bends)
+
+    def replace(self, **kw) -> PlantParams:
+        return dataclasses.replace(self, **kw)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict) -> PlantParams:
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(d) - known
+        if unknown:
+            raise ValueError(f"unknown plant parameter(s) {sorted(unknown)}; allowed: {sorted(known)}")
+        return cls(**d)
+
+    def validate(self) -> None:
+        for name, lo, hi in _SCALARS:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise ValueError(f"plant parameter {name} must be a number in [{lo}, {hi}], got {v!r}")
+            if not np.isfinite(v) or not lo <= v <= hi:
+                raise ValueError(f"plant parameter {name} must be in [{lo}, {hi}], got {v}")
+        for name in ("leaf_count", "teeth", "truss_count", "berries_per_truss", "seed"):
+            if int(getattr(self, name)) != getattr(self, name):
+                raise ValueError(f"plant parameter {name} must be an integer, got {getattr(self, name)!r}")
+
+
+# Ranges of ``sample_plant_params`` (a day-neutral cultivar in a table-top gutter, literature-sized).
+DEFAULT_RANGES = {
+    "leaf_count": (4, 9),
+    "petiole_length_mm": (100.0, 190.0),
+    "leaflet_length_mm": (40.0, 65.0),
+    "leaflet_aspect": (0.6, 0.78),
+    "teeth": (9, 15),
+    "tooth_depth": (0.06, 0.12),
+    "fold_deg": (10.0, 28.0),
+    "curl": (0.08, 0.25),
+    "truss_count": (1, 3),
+    "berries_per_truss": (1, 3),
+    "peduncle_length_mm": (70.0, 120.0),
+    "pedicel_length_mm": (20.0, 40.0),
+    "leaf_lift_deg": (10.0, 40.0),
+}
+
+
+def sample_plant_params(rng: np.random.Generator, ranges: dict | None = None, seed: int | None = None) -> PlantParams:
+    """Draw a plant; ``ranges`` overrides entries of ``DEFAULT_RANGES`` (integers: inclusive ranges)."""
+    r = dict(DEFAULT_RANGES)
+    for k, v in (ranges or {}).items():
+        if k not in DEFAULT_RANGES:
+            raise ValueError(f"unknown plant range {k!r}; allowed: {sorted(DEFAULT_RANGES)}")
+        if len(v) != 2 or not v[0] <= v[1]:
+            raise ValueError(f"plant range {k} must be [lo, hi] with lo <= hi, got {v!r}")
+        r[k] = tuple(v)
+    ints = {"leaf_count", "teeth", "truss_count", "berries_per_truss"}
+    kw = {}
+    for k in sorted(r):
+        lo, hi = r[k]
+        kw[k] = int(rng.integers(int(lo), int(hi) + 1)) if k in ints else round(float(rng.uniform(lo, hi)), 3)
+    kw["seed"] = int(rng.integers(0, 2**31 - 1)) if seed is None else int(seed)
+    p = PlantParams(**kw)
+    p.validate()
+    return p
+
+
+@dataclass
+class BerrySlot:
+    point_mm: np.ndarray  # pedicel end (3,)
+    direction: np.ndarray  # unit tangent of the pedicel at its end, pointing out of the pedicel
+    truss: int = 0
+
+
+@dataclass
+class Leaflet:
+    face_range: tuple[int, int]  # [start, stop) into PlantMesh.faces
+    grid: np.ndarray  # (rows, cols) vertex indices of the upper sheet; column 0 and -1 are the margins
+    teeth: int = 0
+
+
+@dataclass
+class PlantMesh:
+    vertices: np.ndarray
+    faces: np.ndarray
+    part: np.ndarray
+    params: PlantParams
+    slots: list = field(default_factory=list)
+    leaflets: list = field(default_factory=list)
+    leaf_count: int = 0
+
+    def part_mask(self, part: int) -> np.ndarray:
+        return self.part == part
+
+    def submesh(self, face_mask):
+        import trimesh
+
+        f = self.faces[face_mask]
+        used = np.unique(f)
+        remap = np.full(len(self.vertices), -1)
+        remap[used] = np.arange(len(used))
+        return trimesh.Trimesh(self.vertices[used], remap[f], process=False)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Tubes
+
+
+def _bezier(p0, p1, p2, p3, s):
+    s = s[:, None]
+    return ((1 - s) ** 3) * p0 + 3 * ((1 - s) ** 2) * s * p1 + 3 * (1 - s) * s**2 * p2 + s**3 * p3
+
+
+def tube(centre: np.ndarray, radius, n_around: int = 8):
+    """A closed tube (capped) around a centreline (n, 3); radius scalar or (n,). Returns verts, faces."""
+    n = len(centre)
+    radius = np.broadcast_to(np.asarray(radius, dtype=np.float64), (n,))
+    tangent = np.gradient(centre, axis=0)
+    tangent /= np.linalg.norm(tangent, axis=1, keepdims=True)
+    ang = np.linspace(0, 2 * np.pi, n_around, endpoint=False)
+    ref = np.array([1.0, 0.0, 0.0]) if abs(tangent[0, 0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    rings = []
+    for i in range(n):
+        t = tangent[i]
+        u = ref - t * np.dot(ref, t)
+        u /= np.linalg.norm(u)
+        v = np.cross(t, u)
+        ref = u  # rotation-minimising frame, carried along
+        rings.append(centre[i] + radius[i] * (np.cos(ang)[:, None] * u + np.sin(ang)[:, None] * v))
+    verts = np.concatenate(rings + [centre[:1], centre[-1:]])
+    faces = [grid_faces(n, n_around, 0, wrap=True)]
+    j = np.arange(n_around)
+    b, e = len(verts) - 2, len(verts) - 1
+    faces.append(np.stack([np.full(n_around, b), (j + 1) % n_around, j], 1))
+    last = (n - 1) * n_around
+    faces.append(np.stack([last + j, last + (j + 1) % n_around, np.full(n_around, e)], 1))
+    faces = np.concatenate(faces)
+    return verts, orient_outward(verts, faces)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Leaflets
+
+
+TOOTH_SPAN = (0.28, 0.93)  # the serrated part of the margin, as a fraction of the leaflet's length
+
+
+def leaflet_halfwidth(s: np.ndarray, width: float, teeth: int, tooth_depth: float) -> np.ndarray:
+    """Half-width of an ovate leaflet along s in [0, 1] (base to tip), with ``teeth`` teeth on the margin.
+
+    The blade is cuneate at the base, widest a little above the middle, rounded to an acute tip; the teeth
+    bulge out from each notch and fall back into the next over the outer ~65 % of the margin (``TOOTH_SPAN``).
+    """
+    s = np.asarray(s, dtype=np.float64)
+    base = s**0.8 * (1.0 - s) ** 0.45
+    smax = 0.8 / 1.25
+    base = base / (smax**0.8 * (1 - smax) ** 0.45)
+    hw = 0.5 * width * base
+    s0, s1 = TOOTH_SPAN
+    u = np.clip((s - s0) / (s1 - s0), 0.0, 1.0) * teeth  # tooth coordinate
+    frac = u - np.floor(u)
+    # each tooth bulges out quickly from its notch and falls back into the next (crenate-serrate); the tooth
+    # height is a fraction of the blade's half-width, so teeth stay visible towards the narrowing tip
+    saw = np.where((s > s0) & (s < s1), np.sqrt(frac), 0.0)
+    amp = tooth_depth * 0.5 * width * np.sqrt(np.clip(base, 0.0, None))
+    hw = hw * (1.0 - tooth_depth) + 2.0 * amp * saw
+    return np.maximum(hw, 0.05)
+
+
+def _leaflet_sheet(length, width, p: PlantParams, rng):
+    """Upper and lower sheets (rows, cols, 3) of one leaflet in its local frame (x along, y across, z up)."""
+    teeth = int(p.teeth)
+    rows = 8 * teeth + 24
+    cols = 11
+    # rows: uniform in s, plus the exact tooth tips and notches so each tooth is resolved
+    s = np.linspace(0.0, 1.0, rows)
+    s0, s1 = TOOTH_SPAN
+    tips = s0 + (s1 - s0) * (np.arange(1, teeth + 1) - 1e-3) / teeth
+    notch = s0 + (s1 - s0) * (np.arange(1, teeth + 1)) / teeth
+    s = np.unique(np.concatenate([s, tips, notch + 1e-3]))
+    s = s[(s >= 0) & (s <= 1)]
+    hw = leaflet_halfwidth(s, width, teeth, p.tooth_depth)
+    w = np.linspace(-1.0, 1.0, cols)
+    x = (s * length)[:, None] * np.ones_like(w)[None]
+    y = hw[:, None] * w[None]
+    fold = np.tan(np.deg2rad(p.fold_deg))
+    # midrib fold (V, edges up), secondary-vein ripples near the margin, tip curling down
+    z = fold * np.abs(y) - p.curl * length * s[:, None] ** 2
+    z = z + 0.012 * length * np.sin(np.pi * s * (teeth + 1))[:, None] * np.abs(w[None]) ** 2
+    top = np.stack(np.broadcast_arrays(x, y, z), -1)
+    # one proportional edit for individuality, as on the sepals
+    flat = top.reshape(-1, 3)
+    c = top[int(rng.integers(len(s) // 3, len(s))), int(rng.integers(0, cols))]
+    d = rng.normal(size=3) * np.array([0.2, 0.2, 1.0])
+    d = d / (np.linalg.norm(d) + 1e-12) * 0.05 * length
+    flat = proportional_edit(flat, c, d, radius=0.5 * length)
+    top = flat.reshape(len(s), cols, 3)
+    nrm = np.cross(np.gradient(top, axis=0), np.gradient(top, axis=1))
+    nrm /= np.linalg.norm(nrm, axis=2, keepdims=True) + 1e-12
+    nrm *= np.sign(nrm[..., 2:3].mean() + 1e-12)
+    bottom = top - p.leaf_thickness_mm * nrm
+    return top, bottom
+
+
+def _rot_z(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+
+
+def _rot_y(a):
+    c, s = np.cos(a), np.sin(a)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+# ----------------------------------------------------------------------------------------------------------
+
+
+class _Builder:
+    def __init__(self):
+        self.V, self.F, self.P = [], [], []
+        self.n = 0
+        self.nf = 0
+
+    def add(self, v, f, part):
+        self.V.append(v)
+        self.F.append(f + self.n)
+        self.P.append(np.full(len(f), part, np.uint8))
+        start = self.nf
+        self.n += len(v)
+        self.nf += len(f)
+        return start, self.nf
+
+
+def build_plant(p: PlantParams) -> PlantMesh:
+    """Build a plant's mesh from its parameters (pure function of ``p``); mm, crown base at the origin."""
+    p.validate()
+    rng = np.random.default_rng(np.random.SeedSequence([int(p.seed), 11]))
+    b = _Builder()
+    leaflets: list[Leaflet] = []
+    slots: list[BerrySlot] = []
+
+    # crown: a squat, slightly bumpy ellipsoid at the base
+    from .strawberry import _ellipsoid
+
+    ev, ef = _ellipsoid(16)
+    cr = p.crown_radius_mm
+    ev = ev[:, [1, 2, 0]] * np.array([cr, cr, 0.9 * cr]) + np.array([0, 0, 0.9 * cr])
+    b.add(ev, orient_outward(ev, ef), PART_CROWN)
+    top_z = 1.6 * cr
+
+    # leaves: golden-angle azimuths so the rosette is even
+    phase = rng.uniform(0, 2 * np.pi)
+    golden = np.pi * (3 - np.sqrt(5))
+    for k in range(int(p.leaf_count)):
+        az = phase + k * golden + rng.normal(0, 0.1)
+        radial = np.array([np.cos(az), np.sin(az), 0.0])
+        L = p.petiole_length_mm * rng.uniform(0.8, 1.15)
+        lean = np.deg2rad(rng.uniform(15, 40))  # from vertical
+        p0 = radial * 0.5 * cr + np.array([0, 0, top_z * 0.8])
+        tip = p0 + L * (np.sin(lean) * radial + np.array([0, 0, np.cos(lean)]))
+        # arching: the petiole leans out more at the top
+        p1 = p0 + 0.35 * L * np.array([0, 0, 1.0]) + 0.05 * L * radial
+        p2 = tip - 0.3 * L * (np.sin(lean * 1.6) * radial + np.array([0, 0, np.cos(lean * 1.6)]))
+        centre = _bezier(p0, p1, p2, tip, np.linspace(0, 1, 28))
+        rad = p.petiole_radius_mm * (1.0 + 0.3 * (1 - np.linspace(0, 1, 28)))
+        tv, tf = tube(centre, rad, 8)
+        b.add(tv, tf, PART_PETIOLE)
+        # trifoliate blade frame at the tip: forward = radial, pitched up by leaf_lift
+        pitch = np.deg2rad(p.leaf_lift_deg + rng.normal(0, 6))
+        R_leaf = _rot_z(az) @ _rot_y(-pitch)
+        for j, yaw in enumerate((0.0, 1.0, -1.0)):
+            scale = 1.0 if j == 0 else rng.uniform(0.85, 0.95)
+            length = p.leaflet_length_mm * scale * rng.uniform(0.92, 1.08)
+            width = length * p.leaflet_aspect * (1.0 if j == 0 else rng.uniform(0.92, 1.02))
+            ang = yaw * np.deg2rad(rng.uniform(62, 75))
+            top, bottom = _leaflet_sheet(length, width, p, rng)
+            # laterals sit a little lower, and tilt outward around their own axis
+            roll = -yaw * np.deg2rad(rng.uniform(5, 15))
+            c, s_ = np.cos(roll), np.sin(roll)
+            R_roll = np.array([[1, 0, 0], [0, c, -s_], [0, s_, c]])
+            R = R_leaf @ _rot_z(ang) @ R_roll
+            offset = tip + R_leaf @ _rot_z(ang) @ np.array([4.0 if j == 0 else 3.0, 0.0, 0.0])
+            offset = offset + np.array([0.0, 0.0, 0.0 if j == 0 else -1.2])
+            top_w = top @ R.T + offset
+            bot_w = bottom @ R.T + offset
+            v, f = closed_sheet(top_w, bot_w)
+            f = orient_outward(v, f)
+            rows, cols = top.shape[:2]
+            first = b.n
+            fr = b.add(v, f, PART_LEAF)
+            leaflets.append(Leaflet(fr, first + np.arange(rows * cols).reshape(rows, cols), int(p.teeth)))
+            # a short petiolule joining the leaflet's base to the petiole tip
+            base = top_w[0, cols // 2]
+            pv, pf = tube(np.linspace(tip, base - (base - tip) * 0.0, 4), 0.7 * p.petiole_radius_mm, 6)
+            b.add(pv, pf, PART_PETIOLE)
+
+    # trusses: peduncles arch out and down from the crown, pedicels branch at their end and hang
+    t_phase = rng.uniform(0, 2 * np.pi)
+    for t in range(int(p.truss_count)):
+        az = t_phase + 2 * np.pi * (t + rng.uniform(-0.15, 0.15)) / max(int(p.truss_count), 1)
+        radial = np.array([np.cos(az), np.sin(az), 0.0])
+        side = np.array([-radial[1], radial[0], 0.0])
+        L = p.peduncle_length_mm * rng.uniform(0.85, 1.15)
+        p0 = radial * 0.6 * cr + np.array([0, 0, top_z * 0.6])
+        rise = np.deg2rad(rng.uniform(30, 50))
+        end = p0 + L * (0.8 * radial + np.array([0, 0, 0.5]))
+        p1 = p0 + 0.45 * L * (np.cos(rise) * radial + np.array([0, 0, np.sin(rise)]))
+        p2 = end + 0.3 * L * (-0.6 * radial + np.array([0, 0, 0.55]))
+        centre = _bezier(p0, p1, p2, end, np.linspace(0, 1, 24))
+        tv, tf = tube(centre, p.stalk_radius_mm * 1.15, 8)
+        b.add(tv, tf, PART_PEDICEL)
+        n_b = int(p.berries_per_truss)
+        for k in range(n_b):
+            spread = (k - (n_b - 1) / 2.0) * 0.9 + rng.normal(0, 0.15)
+            out = np.cos(spread) * radial + np.sin(spread) * side
+            Lp = p.pedicel_length_mm * rng.uniform(0.85, 1.15)
+            # hanging end: mostly down, a little outward
+            tilt = np.deg2rad(rng.uniform(5, 22))
+            d_end = -np.cos(tilt) * np.array([0, 0, 1.0]) + np.sin(tilt) * out
+            q3 = end + Lp * (0.55 * out + np.array([0, 0, -0.55]))
+            q1 = end + 0.4 * Lp * (0.7 * out + np.array([0, 0, 0.35]))
+            q2 = q3 - 0.35 * Lp * d_end
+            centre = _bezier(end, q1, q2, q3, np.linspace(0, 1, 16))
+            tv, tf = tube(centre, p.stalk_radius_mm, 8)
+            b.add(tv, tf, PART_PEDICEL)
+            tang = centre[-1] - centre[-2]
+            slots.append(BerrySlot(centre[-1].copy(), tang / np.linalg.norm(tang), t))
+
+    return PlantMesh(
+        vertices=np.concatenate(b.V).astype(np.float64),
+        faces=np.concatenate(b.F).astype(np.int64),
+        part=np.concatenate(b.P),
+        params=p,
+        slots=slots,
+        leaflets=leaflets,
+        leaf_count=int(p.leaf_count),
+    )
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Berries on the plant
+
+
+@dataclass
+class PlacedBerry:
+    slot: int  # index into plant.slots
+    berry: int  # index into the berry_meshes given to place_berries
+    R: np.ndarray  # (3, 3) model -> world (plant frame)
+    t: np.ndarray  # (3,) mm
+    penetration_mm: float = 0.0
+    swing_deg: float = 0.0  # how far it was swung off the hanging direction to clear the leaves
+
+
+def berry_stem_top(mesh) -> tuple[np.ndarray, np.ndarray]:
+    """(stem top point, unit direction base -> top of the stem) of a StrawberryMesh, model frame, mm.
+
+    ``build_strawberry`` appends the stem last; its last two vertices are the stem's base and top cap centres.
+    """
+    if not mesh.params.stem:
+        raise ValueError("a berry hung on a plant needs its stem (StrawberryParams.stem=True)")
+    top, base = mesh.vertices[-1], mesh.vertices[-2]
+    d = top - base
+    return top.copy(), d / np.linalg.norm(d)
+
+
+def _align(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """The smallest rotation taking unit vector a to unit vector b."""
+    v = np.cross(a, b)
+    c = float(np.dot(a, b))
+    if c < -1 + 1e-9:
+        axis = np.cross(a, [1.0, 0, 0])
+        if np.linalg.norm(axis) < 1e-6:
+            axis = np.cross(a, [0, 1.0, 0])
+        axis /= np.linalg.norm(axis)
+        return 2 * np.outer(axis, axis) - np.eye(3)
+    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + vx + vx @ vx / (1 + c)
+
+
+def _axis_angle(axis, ang):
+    axis = np.asarray(axis, dtype=np.float64)
+    axis = axis / np.linalg.norm(axis)
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    return np.eye(3) + np.sin(ang) * k + (1 - np.cos(ang)) * k @ k
+
+
+class _LeafIndex:
+    """The plant's leaf vertices, for penetration checks."""
+
+    def __init__(self, plant: PlantMesh):
+        used = np.unique(plant.faces[plant.part == PART_LEAF])
+        self.points = plant.vertices[used]
+
+
+def _body_world(mesh, R, t):
+    import trimesh
+
+    from .strawberry import PART_SKIN
+
+    f = mesh.faces[mesh.part == PART_SKIN]
+    used = np.unique(f)
+    remap = np.full(len(mesh.vertices), -1)
+    remap[used] = np.arange(len(used))
+    return trimesh.Trimesh(mesh.vertices[used] @ R.T + t, remap[f], process=False)
+
+
+def _penetration(body, leaf_points, margin=10.0) -> float:
+    """Signed clearance (mm) between a berry body and the leaves: negative = penetration depth.
+
+    Penetration: the deepest leaf vertex inside the (closed) body, measured to the body's surface. (A body
+    vertex inside a leaflet lies at most half the leaf's thickness, <= 1 mm, from its surface; a blade cutting
+    through a berry leaves some of its vertices inside the body, the rows being < 1 mm apart.) Clearance: the nearest leaf vertex to the body surface,
+    capped at ``margin`` when no leaf vertex lies within ``margin`` of the body's bounding box.
+    """
+    import trimesh
+
+    lo, hi = body.bounds[0] - margin, body.bounds[1] + margin
+    near = leaf_points[np.all((leaf_points >= lo) & (leaf_points <= hi), axis=1)]
+    if len(near) == 0:
+        return float(margin)
+    _, dist, _ = trimesh.proximity.closest_point(body, near)
+    inside = body.contains(near)
+    worst = -float(dist[inside].max()) if inside.any() else float(dist.min())
+    return min(worst, float(margin))
+
+
+# swing candidates (degrees away from the hanging direction, azimuth) tried in order when a berry hits a leaf
+_SWINGS = [(0, 0)] + [(sw, az) for sw in (12, 24, 36) for az in range(0, 360, 60)]
+
+
+def place_berries(plant: PlantMesh, berry_meshes, rng: np.random.Generator, max_penetration_mm: float = 1.0):
+    """Hang ``berry_meshes[i]`` on ``plant.slots[i]`` (as many as both allow): stem top on the pedicel end.
+
+    The berry's stem (base -> top) is aligned against the pedicel's end direction, so the berry hangs on
+    along the pedicel, tip down, with a random spin about that axis. If the body would penetrate a leaf by
+    more than ``max_penetration_mm``, the berry is swung about the pedicel end through a fixed list of
+    candidates; if none clears, the slot is skipped. Deterministic given ``rng``'s state.
+    Returns a list of ``PlacedBerry``.
+    """
+    idx = _LeafIndex(plant)
+    out = []
+    for i, (slot, mesh) in enumerate(zip(plant.slots, berry_meshes, strict=False)):
+        top, up = berry_stem_top(mesh)
+        spin = float(rng.uniform(0, 2 * np.pi))
+        d = slot.direction / np.linalg.norm(slot.direction)
+        R0 = _align(up, -d) @ _axis_angle(up, spin)
+        perp = np.cross(d, [1.0, 0, 0])
+        if np.linalg.norm(perp) < 1e-6:
+            perp = np.cross(d, [0, 1.0, 0])
+        perp /= np.linalg.norm(perp)
+        for sw, az in _SWINGS:
+            axis = _axis_angle(d, np.deg2rad(az)) @ perp
+            R = _axis_angle(axis, np.deg2rad(sw)) @ R0
+            t = slot.point_mm - R @ top
+            pen = _penetration(_body_world(mesh, R, t), idx.points)
+            if pen >= -max_penetration_mm:
+                out.append(PlacedBerry(i, i, R, t, max(0.0, -pen), float(sw)))
+                break
+    return out
+
+
+def min_clearance(plant: PlantMesh, berry_meshes, placed) -> float:
+    """The smallest signed clearance (mm) between any placed berry's body and the plant's leaves.
+
+    Negative values are penetration depths; positive ones the nearest leaf vertex's distance to a body
+    (capped at 10 mm). ``placed`` is what ``place_berries`` returned for the same ``berry_meshes``.
+    """
+    idx = _LeafIndex(plant)
+    worst = 10.0
+    for pb in placed:
+        worst = min(worst, _penetration(_body_world(berry_meshes[pb.berry], pb.R, pb.t), idx.points))
+    return worst

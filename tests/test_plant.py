@@ -1,0 +1,152 @@
+"""Procedural strawberry plant (models/plant.py): determinism, leaves, closed leaflets, teeth, berries."""
+
+import hashlib
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from models.plant import (
+    PART_LEAF,
+    PlantParams,
+    berry_stem_top,
+    build_plant,
+    min_clearance,
+    place_berries,
+    sample_plant_params,
+)
+from models.strawberry import EVAL_RES, build_strawberry, sample_params
+
+ROOT = Path(__file__).resolve().parent.parent
+
+HASH = """
+import hashlib, numpy as np
+from models.plant import build_plant, sample_plant_params
+m = build_plant(sample_plant_params(np.random.default_rng(7)))
+print(hashlib.sha256(np.ascontiguousarray(m.vertices).tobytes() + m.faces.tobytes()).hexdigest())
+"""
+
+
+def test_deterministic_across_processes():
+    out = [subprocess.run([sys.executable, "-c", HASH], capture_output=True, text=True, check=True, cwd=ROOT,
+                          env={"PYTHONPATH": str(ROOT), "PATH": ""}).stdout.strip() for _ in range(2)]
+    assert len(out[0]) == 64 and out[0] == out[1]
+    other = build_plant(sample_plant_params(np.random.default_rng(8)))
+    assert hashlib.sha256(np.ascontiguousarray(other.vertices).tobytes() + other.faces.tobytes()).hexdigest() != out[0]
+
+
+def _components_of_leaf(m):
+    import trimesh
+
+    leaf = m.submesh(m.part == PART_LEAF)
+    return trimesh.graph.split(leaf, only_watertight=False)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_leaf_count_in_range_and_each_leaflet_closed(seed):
+    ranges = {"leaf_count": (3, 8)}
+    p = sample_plant_params(np.random.default_rng(seed), ranges)
+    assert 3 <= p.leaf_count <= 8
+    m = build_plant(p)
+    comps = _components_of_leaf(m)
+    assert len(comps) == 3 * p.leaf_count  # trifoliate: three separate leaflets per leaf
+    for c in comps:
+        assert c.is_watertight
+        assert c.volume > 0  # outward-facing closed solid
+        # thin: volume is about area/2 * thickness
+        assert c.volume == pytest.approx(c.area / 2 * p.leaf_thickness_mm, rel=0.25)
+
+
+@pytest.mark.parametrize("teeth, depth", [(3, 0.3), (5, 0.05), (9, 0.1), (14, 0.08), (25, 0.12)])
+def test_margin_has_the_configured_teeth(teeth, depth):
+    m = build_plant(PlantParams(leaf_count=2, teeth=teeth, tooth_depth=depth, truss_count=0))
+    for lf in m.leaflets:
+        g = lf.grid
+        mid = g.shape[1] // 2
+        for col in (0, -1):
+            # half-width along the blade, measured on the built geometry (margin vertex to midrib vertex)
+            hw = np.linalg.norm(m.vertices[g[:, col]] - m.vertices[g[:, mid]], axis=1)
+            inner = hw[1:-1]
+            peaks = np.flatnonzero((inner > hw[:-2]) & (inner > hw[2:]))
+            assert len(peaks) == teeth, (len(peaks), teeth)
+
+
+def _plant_with_berries(seed):
+    rng = np.random.default_rng(seed)
+    p = sample_plant_params(rng, {"truss_count": (2, 3), "berries_per_truss": (2, 3)})
+    plant = build_plant(p)
+    berries = [build_strawberry(sample_params(rng), EVAL_RES) for _ in plant.slots]
+    return plant, berries, place_berries(plant, berries, rng)
+
+
+def test_pedicel_meets_stem_top_and_berries_hang():
+    plant, berries, placed = _plant_with_berries(3)
+    assert len(placed) >= 4
+    for pb in placed:
+        top, up = berry_stem_top(berries[pb.berry])
+        assert np.allclose(pb.R @ pb.R.T, np.eye(3), atol=1e-9) and np.linalg.det(pb.R) == pytest.approx(1.0)
+        assert np.linalg.norm(pb.R @ top + pb.t - plant.slots[pb.slot].point_mm) < 1.0
+        # hangs: the berry's axis (+Z, towards the stem) points up, its tip lies below the pedicel end
+        axis = pb.R @ np.array([0, 0, 1.0])
+        assert axis[2] > 0.5
+        v = berries[pb.berry].vertices @ pb.R.T + pb.t
+        assert v[:, 2].min() < plant.slots[pb.slot].point_mm[2] - 20
+        # the pedicel ends on the berry's stem: nearest pedicel vertex within 1 mm of the stem top
+        ped = plant.vertices[np.unique(plant.faces[plant.part == 3])]
+        assert np.linalg.norm(ped - (pb.R @ top + pb.t), axis=1).min() < 1.0
+
+
+def test_no_berry_leaf_penetration_over_20_plants():
+    worst = 10.0
+    total = swung = 0
+    for seed in range(20):
+        # low, drooping leaves so leaves and berries meet and the nudging has work to do
+        rng = np.random.default_rng(100 + seed)
+        p = sample_plant_params(rng, {"petiole_length_mm": (30, 50), "leaf_lift_deg": (-30, -10),
+                                      "truss_count": (2, 3), "berries_per_truss": (2, 3)})
+        plant = build_plant(p)
+        berries = [build_strawberry(sample_params(rng), EVAL_RES) for _ in plant.slots]
+        placed = place_berries(plant, berries, rng)
+        total += len(placed)
+        swung += sum(pb.swing_deg > 0 for pb in placed)
+        c = min_clearance(plant, berries, placed)
+        worst = min(worst, c)
+        assert c >= -1.0, (seed, c)
+    print(f"worst clearance over 20 plants: {worst:.3f} mm, {total} berries placed, {swung} swung clear")
+    assert total >= 40
+    assert swung >= 1  # these plants do put leaves in the berries' way: the nudging was exercised
+
+
+def test_penetration_is_detected():
+    plant, berries, placed = _plant_with_berries(3)
+    pb = placed[0]
+    # move the berry into a leaflet: centre of the first leaflet's blade
+    g = plant.leaflets[0].grid
+    target = plant.vertices[g[g.shape[0] // 2, g.shape[1] // 2]]
+    moved = type(pb)(pb.slot, pb.berry, pb.R, pb.t + (target - (pb.R @ berries[pb.berry].vertices.mean(0) + pb.t)))
+    assert min_clearance(plant, berries, [moved]) < -5.0
+
+
+@pytest.mark.parametrize("kw, msg", [
+    ({"leaf_count": 0}, "leaf_count must be in [1, 40]"),
+    ({"teeth": 100}, "teeth must be in [3, 25]"),
+    ({"leaflet_length_mm": float("nan")}, "leaflet_length_mm must be in"),
+    ({"curl": "a"}, "curl must be a number"),
+    ({"leaf_count": 2.5}, "leaf_count must be an integer"),
+])
+def test_params_validation(kw, msg):
+    with pytest.raises(ValueError, match=msg.replace("[", r"\[").replace("]", r"\]")):
+        build_plant(PlantParams(**kw))
+
+
+def test_params_roundtrip_and_unknown_keys():
+    p = sample_plant_params(np.random.default_rng(5))
+    assert PlantParams.from_dict(p.to_dict()) == p
+    with pytest.raises(ValueError, match="unknown plant parameter"):
+        PlantParams.from_dict({"leaves": 3})
+    with pytest.raises(ValueError, match="unknown plant range"):
+        sample_plant_params(np.random.default_rng(0), {"leaves": (1, 2)})
+    with pytest.raises(ValueError, match="lo <= hi"):
+        sample_plant_params(np.random.default_rng(0), {"leaf_count": (5, 2)})
