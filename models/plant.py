@@ -326,7 +326,7 @@ def build_plant(p: PlantParams) -> PlantMesh:
         az = phase + k * golden + rng.normal(0, 0.1)
         radial = np.array([np.cos(az), np.sin(az), 0.0])
         L = p.petiole_length_mm * rng.uniform(0.8, 1.15)
-        lean = np.deg2rad(rng.uniform(15, 40))  # from vertical
+        lean = np.deg2rad(rng.uniform(25, 50))  # from vertical
         p0 = radial * 0.5 * cr + np.array([0, 0, top_z * 0.8])
         tip = p0 + L * (np.sin(lean) * radial + np.array([0, 0, np.cos(lean)]))
         # arching: the petiole leans out more at the top
@@ -382,7 +382,7 @@ def build_plant(p: PlantParams) -> PlantMesh:
         b.add(tv, tf, PART_PEDICEL)
         n_b = int(p.berries_per_truss)
         for k in range(n_b):
-            spread = (k - (n_b - 1) / 2.0) * 0.9 + rng.normal(0, 0.15)
+            spread = (k - (n_b - 1) / 2.0) * 1.1 + rng.normal(0, 0.1)
             out = np.cos(spread) * radial + np.sin(spread) * side
             Lp = p.pedicel_length_mm * rng.uniform(0.85, 1.15)
             # hanging end: mostly down, a little outward
@@ -504,12 +504,13 @@ def place_berries(plant: PlantMesh, berry_meshes, rng: np.random.Generator, max_
 
     The berry's stem (base -> top) is aligned against the pedicel's end direction, so the berry hangs on
     along the pedicel, tip down, with a random spin about that axis. If the body would penetrate a leaf by
-    more than ``max_penetration_mm``, the berry is swung about the pedicel end through a fixed list of
+    more than ``max_penetration_mm`` (or an already hung berry), the berry is swung about the pedicel end through a fixed list of
     candidates; if none clears, the slot is skipped. Deterministic given ``rng``'s state.
-    Returns a list of ``PlacedBerry``.
+    Returns a list of ``PlacedBerry``. Pass ``EVAL_RES`` meshes for speed: a strawberry's resolutions share
+    one model frame and stem top, so the poses hold for its full-resolution mesh too.
     """
     idx = _LeafIndex(plant)
-    out = []
+    out, bodies = [], []
     for i, (slot, mesh) in enumerate(zip(plant.slots, berry_meshes, strict=False)):
         top, up = berry_stem_top(mesh)
         spin = float(rng.uniform(0, 2 * np.pi))
@@ -523,11 +524,37 @@ def place_berries(plant: PlantMesh, berry_meshes, rng: np.random.Generator, max_
             axis = _axis_angle(d, np.deg2rad(az)) @ perp
             R = _axis_angle(axis, np.deg2rad(sw)) @ R0
             t = slot.point_mm - R @ top
-            pen = _penetration(_body_world(mesh, R, t), idx.points)
+            body = _body_world(mesh, R, t)
+            if not _berries_clear(body, bodies, max_penetration_mm):
+                continue
+            pen = _penetration(body, idx.points)
             if pen >= -max_penetration_mm:
                 out.append(PlacedBerry(i, i, R, t, max(0.0, -pen), float(sw)))
+                bodies.append(body)
                 break
     return out
+
+
+def _berries_clear(body, others, tol: float) -> bool:
+    """No vertex of ``body`` lies deeper than ``tol`` inside another berry's body, nor the other way round.
+
+    Depth from the nearest vertex of the other body along its vertex normal (berry bodies are near-convex).
+    """
+    for o in others:
+        lo, hi = np.maximum(body.bounds[0], o.bounds[0]), np.minimum(body.bounds[1], o.bounds[1])
+        if np.any(lo > hi):
+            continue
+        for a, b in ((body, o), (o, body)):
+            v = a.vertices[np.all((a.vertices >= lo) & (a.vertices <= hi), axis=1)]
+            if not len(v):
+                continue
+            bv, bn = np.asarray(b.vertices), np.asarray(b.vertex_normals)
+            d2 = (v * v).sum(1)[:, None] + (bv * bv).sum(1)[None] - 2.0 * v @ bv.T
+            j = d2.argmin(1)
+            depth = -np.einsum("ij,ij->i", v - bv[j], bn[j])
+            if depth.max() > tol:
+                return False
+    return True
 
 
 def min_clearance(plant: PlantMesh, berry_meshes, placed) -> float:

@@ -12,7 +12,7 @@ ROOT = Path(__file__).resolve().parent.parent
 
 BLOCKED = ("scipy", "trimesh", "imageio", "PIL", "yaml", "pydantic", "torch", "pycocotools", "matplotlib")
 MODULES = ("bop", "bop.errors", "bop.io", "bop.ply", "bop.model_info", "bop.raster", "bop.annotate", "bop.targets",
-           "models", "models.strawberry", "models.deform", "models.export", "materials.palette",
+           "models", "models.strawberry", "models.deform", "models.export", "models.plant", "materials.palette",
            "blender_addon.core")
 
 SCRIPT = f"""
