@@ -1,4 +1,5 @@
-dataset: /work/data/test320
+# the run's arguments; paths relative to the working folder it was started from
+dataset: data/test320
 split: test
 scenes:
 - 40
@@ -6,7 +7,7 @@ device: cpu
 val_dataset: null
 val_split: test
 cmd: train
-out: /work/data/runs/overfit_lr01
+out: data/runs/overfit_lr01
 config:
   model: nano
   input_size:
