@@ -74,7 +74,7 @@ def test_default_render_settings_change_only_rgb(tmp_path, ref_dataset):
     quick = yaml.safe_load((ROOT / "generator" / "quickstart.yaml").read_text())
     cfg["render"] = quick["render"]  # today's defaults, whatever they are
     p = tmp_path / "new.yaml"
-    p.write_text(yaml.safe_dump(cfg))
+    p.write_text(yaml.safe_dump(cfg, sort_keys=False))  # key order is part of the config
     out = tmp_path / "ds"
     _generate(p, out)
     # strawberry_synth.json records the config (and so the render settings) and its digest
