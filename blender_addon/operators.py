@@ -243,16 +243,35 @@ class STRAWBERRY_OT_export_bop_model(bpy.types.Operator):
 _JOBS: dict[str, dict] = {}
 
 
-def preview_command(assets: Path, out: Path, config: str, views: int, resolution: str, samples: int) -> list[str]:
+def preview_site_dirs() -> list[str]:
+    """Where the preview's child finds the project and the extension's wheels: the folder this process
+    imported the project from (Blender installs an extension's wheels into one site-packages folder,
+    ``extensions/.local/lib/pythonX.Y/site-packages`` of the user's resources), then that folder itself."""
+    import models
+
+    dirs = [str(Path(models.__file__).resolve().parent.parent)]
+    try:
+        ext = Path(bpy.utils.user_resource("EXTENSIONS")) / ".local" / "lib" / (
+            "python{}.{}".format(*sys.version_info[:2])) / "site-packages"
+    except (RuntimeError, ValueError, TypeError):
+        ext = None
+    if ext is not None and ext.is_dir() and str(ext.resolve()) not in dirs:
+        dirs.append(str(ext.resolve()))
+    return dirs
+
+
+def preview_command(assets: Path, out: Path, config: str, views: int, resolution: str, samples: int,
+                    site_dirs=()) -> list[str]:
     args = ["--out", str(out), "--assets", str(assets), "--scenes", "1", "--views", str(views),
             "--resolution", resolution, "--samples", str(samples), "--quiet"]
     if config:
         args += ["--config", config]
     if bpy.app.binary_path:  # a Blender binary: run the generator in background Blender
-        expr = ("import sys; from generator.cli import main; "
+        # Blender's Python ignores PYTHONPATH unless --python-use-system-env: put the wheels' folder on sys.path
+        expr = (f"import sys; sys.path[:0] = {list(site_dirs)!r}; from generator.cli import main; "
                 "sys.exit(main(['generate'] + sys.argv[sys.argv.index('--') + 1:]))")
         return [bpy.app.binary_path, "-b", "--python-expr", expr, "--", *args]
-    return [sys.executable, "-m", "generator", "generate", *args]  # the bpy module from PyPI
+    return [sys.executable, "-m", "generator", "generate", *args]  # the bpy module from PyPI (PYTHONPATH)
 
 
 def poll_preview_job(job_id: str):
@@ -292,11 +311,14 @@ def poll_preview_job(job_id: str):
 def preview_failure_message(log_text: str, log_path) -> str:
     """One line for the UI from the generator's log: its error, plus what to do when a module is missing."""
     lines = [ln.strip() for ln in (log_text or "").splitlines() if ln.strip()]
-    err = next((ln for ln in reversed(lines) if "error" in ln.lower()), lines[-1] if lines else "no output")
-    msg = f"Generate Preview failed: {err[-240:]}"
+    at = next((i for i in range(len(lines) - 1, -1, -1) if "error" in lines[i].lower()), len(lines) - 1)
+    # the error line and the detail lines after it (a config error names the key on the next line)
+    err = "; ".join(lines[at:at + 4])[-400:] if lines else "no output"
+    msg = f"Generate Preview failed: {err}"
     if "No module named" in err:
-        msg += (" - the generator needs its Python dependencies in the Python that runs it (pyyaml, pydantic, "
-                "scipy, trimesh, OpenEXR, imageio, tqdm): run generate.py once, it prints the pip command")
+        msg += (" - the generator needs its Python dependencies (pyyaml, pydantic, scipy, trimesh, OpenEXR, "
+                "imageio, pillow, tqdm): install the extension zip that `strawberry-synth build-addon --platform "
+                "<this platform>` builds (it carries their wheels), or pip install them into this Blender's Python")
     return msg + f" (log: {log_path})"
 
 
@@ -340,15 +362,15 @@ class STRAWBERRY_OT_generate_preview(bpy.types.Operator):
         except (RuntimeError, OSError, ValueError) as e:
             self.report({"ERROR"}, str(e))
             return {"CANCELLED"}
+        # the child must find the project and its dependencies where this process found them (the add-on's wheels)
+        site_dirs = preview_site_dirs()
         cmd = preview_command(assets, out, bpy.path.abspath(prefs.config_path) if prefs.config_path else "",
-                              self.views, self.resolution, self.samples)
+                              self.views, self.resolution, self.samples, site_dirs)
         log = out.parent / "generator.log"
         fh = open(log, "w")  # noqa: SIM115 - the child process writes to it after we return
         env = dict(os.environ)
-        import models  # the child must find the project where this process found it (e.g. the add-on's wheel)
-
-        site = str(Path(models.__file__).resolve().parent.parent)
-        env["PYTHONPATH"] = os.pathsep.join([site] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+        env["PYTHONPATH"] = os.pathsep.join(site_dirs + [p for p in env.get("PYTHONPATH", "").split(os.pathsep)
+                                                         if p and p not in site_dirs])
         proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=env,
                                 cwd=tempfile.gettempdir())
         job_id = stamp

@@ -1,13 +1,20 @@
-"""`strawberry-synth build-addon`: the installable Blender extension zip, with the project bundled as a wheel.
+"""`strawberry-synth build-addon`: the installable Blender extension zip, self-contained.
 
-Steps: copy ``blender_addon/`` to a staging folder, build the project's wheel into ``wheels/`` (no
-dependencies: inside Blender the add-on needs only numpy, which Blender bundles), list it in the manifest,
-then let Blender's own extension tool (``blender_ext.py``, shipped in the bpy wheel) build and validate.
+The zip carries the project as a wheel plus the wheels of every third-party package the add-on's code paths
+import at run time, for CPython 3.11 (the Python that Blender 4.2 to 5.0 bundle) and the platforms asked
+for, one zip per platform. numpy is not bundled: Blender ships it.
+
+Steps: copy ``blender_addon/`` to a staging folder; build the project's wheel into ``wheels/``; put the
+pinned third-party wheels there (from a local cache, else ``pip download --only-binary=:all: --no-deps``
+for the target platform and cp311, from PyPI or whatever index pip is configured with); check that every
+wheel's requirements are bundled at the pinned version or are numpy in a range that Blender's numpy meets;
+list the wheels and platforms in the manifest; then let Blender's own extension tool (``blender_ext.py``,
+shipped in the bpy wheel) validate and build with ``--split-platforms``, and validate every zip.
 """
 
 from __future__ import annotations
 
-import importlib.util
+import os
 import re
 import shutil
 import subprocess
@@ -19,8 +26,65 @@ from bop.errors import UserError
 
 ROOT = Path(__file__).resolve().parent.parent
 
+PYTHON_VERSION = "3.11"  # Blender 4.2 to 5.0 bundle CPython 3.11
+# What the add-on's code paths import at run time besides the standard library, numpy, bpy and the project:
+# the preview runs the generator (`generator.cli generate`), which imports yaml and pydantic (config),
+# scipy, trimesh, imageio, PIL, OpenEXR and checks for tqdm (the render extra). Found by running the preview
+# under an import gate that admits only the standard library, numpy, bpy (with what bpy itself needs) and the
+# extension's own wheels; tests/test_addon_selfcontained.py repeats that run and also checks that every
+# bundled wheel is imported there (nothing bundled in vain).
+ROOTS = ("pyyaml", "pydantic", "scipy", "trimesh", "imageio", "pillow", "openexr", "tqdm")
+# Every bundled distribution (ROOTS and their dependencies on any platform), pinned to the versions the
+# project's environment was tested with, so that a build is reproducible.
+PINS = {
+    "pyyaml": "6.0.4",
+    "pydantic": "2.14.4",
+    "pydantic-core": "2.50.5",
+    "annotated-types": "0.8.0",
+    "typing-extensions": "4.16.0",
+    "typing-inspection": "0.4.5",
+    "scipy": "1.17.1",
+    "trimesh": "5.2.5",
+    "imageio": "2.38.2",
+    "pillow": "13.0.0",
+    "openexr": "3.5.3",
+    "tqdm": "4.70.1",
+    "colorama": "0.4.6",  # tqdm's dependency on Windows only
+}
+# Provided by Blender itself, never bundled; each wheel's requirement on it must accept all these versions
+# (the bpy 4.5 and 5.0 wheels require numpy >=1.26,<2; numpy 2 for Blenders that move on).
+PROVIDED = {"numpy": ("1.26.4", "2.0.0")}
+
+# Blender platform -> the wheel platform tags pip may pick for it (newest first). Linux: Blender 4.2+ needs
+# glibc 2.28; macOS: 11.2 (pip also takes older macOS and universal2 wheels for a macosx_11_0 target).
+_MANYLINUX = [f"manylinux_2_{v}" for v in range(28, 16, -1)] + ["manylinux2014"]
+PLATFORM_TAGS = {
+    "linux-x64": [f"{m}_x86_64" for m in _MANYLINUX],
+    "linux-arm64": [f"{m}_aarch64" for m in _MANYLINUX],
+    "macos-x64": ["macosx_11_0_x86_64"],
+    "macos-arm64": ["macosx_11_0_arm64"],
+    "windows-x64": ["win_amd64"],
+    "windows-arm64": ["win_arm64"],
+}
+# the marker environment of each platform's Blender Python (PEP 508)
+_MARKER_ENV = {
+    "linux-x64": ("linux", "Linux", "x86_64", "posix"),
+    "linux-arm64": ("linux", "Linux", "aarch64", "posix"),
+    "macos-x64": ("darwin", "Darwin", "x86_64", "posix"),
+    "macos-arm64": ("darwin", "Darwin", "arm64", "posix"),
+    "windows-x64": ("win32", "Windows", "AMD64", "nt"),
+    "windows-arm64": ("win32", "Windows", "ARM64", "nt"),
+}
+
+_NETWORK_ERRORS = ("NewConnectionError", "Failed to establish a new connection", "Temporary failure in name "
+                   "resolution", "Name or service not known", "Network is unreachable", "Connection refused",
+                   "ConnectTimeout", "Read timed out", "ProxyError", "No route to host", "getaddrinfo failed",
+                   "connection broken", "Could not fetch URL")
+
 
 def blender_ext_tool() -> Path:
+    import importlib.util
+
     spec = importlib.util.find_spec("bpy")
     if spec is None or not spec.submodule_search_locations:
         raise UserError("build-addon needs the bpy module (pip install bpy==5.0.1) for Blender's extension tool")
@@ -31,6 +95,31 @@ def blender_ext_tool() -> Path:
     return hits[-1]
 
 
+def this_platform() -> str:
+    """This machine's platform in Blender's spelling (``linux-x64``, ``macos-arm64``, ``windows-x64``...)."""
+    import platform
+
+    system = {"darwin": "macos"}.get(platform.system().lower(), platform.system().lower())
+    machine = {"x86_64": "x64", "amd64": "x64", "aarch64": "arm64"}.get(platform.machine().lower(),
+                                                                        platform.machine().lower())
+    return f"{system}-{machine}"
+
+
+def default_wheel_cache() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "strawberry-synth" / "addon-wheels"
+
+
+def check_platforms(platforms) -> list[str]:
+    out = []
+    for p in platforms or [this_platform()]:
+        if p not in PLATFORM_TAGS:
+            raise UserError(f"--platform: unknown platform {p!r}; allowed: {', '.join(PLATFORM_TAGS)}")
+        if p not in out:
+            out.append(p)
+    return out
+
+
 def _run(cmd, what):
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode != 0:
@@ -38,29 +127,162 @@ def _run(cmd, what):
     return r.stdout
 
 
-def build_addon(out_dir: Path, log=print) -> Path:
+def _norm(name: str) -> str:
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def _wheel_dist(filename: str) -> tuple[str, str]:
+    """(normalised distribution name, version) from a wheel's file name."""
+    parts = filename[:-4].split("-")
+    return _norm(parts[0]), parts[1]
+
+
+def _pip_error(out: str, platform: str, wanted: list[str]) -> UserError:
+    m = re.search(r"No matching distribution found for (\S+)", out)
+    if m:
+        return UserError(f"no CPython {PYTHON_VERSION} wheel of {m.group(1)} for platform {platform} on the package "
+                         f"index (build-addon bundles binary wheels only; pick another --platform)")
+    m = re.search(r"Could not find a version that satisfies the requirement (\S+)", out)
+    if m:
+        return UserError(f"no CPython {PYTHON_VERSION} wheel of {m.group(1)} for platform {platform} on the package "
+                         f"index (build-addon bundles binary wheels only; pick another --platform)")
+    if any(s.lower() in out.lower() for s in _NETWORK_ERRORS):
+        return UserError(f"cannot reach the package index to download the add-on's wheels for {platform} "
+                         f"({', '.join(wanted)}): check the network or proxy, or fill the wheel cache on a "
+                         f"machine that has one (--wheel-cache DIR). pip said: {out.strip().splitlines()[-1][-300:]}")
+    return UserError(f"pip download of the add-on's wheels for {platform} failed:\n{out[-2000:]}")
+
+
+def fetch_wheels(platform: str, dists: list[str], cache: Path, log=print) -> dict[str, Path]:
+    """The pinned wheel of each distribution for ``platform`` (CPython 3.11): from the cache, else downloaded
+    with pip into it. Returns {normalised name: wheel path}."""
+    found: dict[str, Path] = {}
+    missing = []
+    for d in dists:
+        slot = cache / platform / f"{d}-{PINS[d]}"
+        whl = sorted(slot.glob("*.whl")) if slot.is_dir() else []
+        if len(whl) == 1:
+            found[d] = whl[0]
+        else:
+            missing.append(d)
+    if not missing:
+        return found
+    wanted = [f"{d}=={PINS[d]}" for d in missing]
+    log(f"downloading {len(wanted)} wheel(s) for {platform}: {' '.join(wanted)}")
+    cache.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=cache) as tmp:
+        cmd = [sys.executable, "-m", "pip", "download", "--only-binary=:all:", "--no-deps", "--python-version",
+               PYTHON_VERSION, "--implementation", "cp", "-d", tmp, "--disable-pip-version-check", "--retries", "2"]
+        for tag in PLATFORM_TAGS[platform]:
+            cmd += ["--platform", tag]
+        r = subprocess.run(cmd + wanted, capture_output=True, text=True, stdin=subprocess.DEVNULL)
+        if r.returncode != 0:
+            raise _pip_error(r.stdout + r.stderr, platform, wanted)
+        for w in Path(tmp).glob("*.whl"):
+            d, v = _wheel_dist(w.name)
+            if d not in missing or v != PINS[d]:
+                continue
+            slot = cache / platform / f"{d}-{v}"
+            slot.mkdir(parents=True, exist_ok=True)
+            for old in slot.glob("*.whl"):
+                old.unlink()
+            os.replace(w, slot / w.name)  # same file system: atomic, a killed build leaves no half file
+            found[d] = slot / w.name
+    lost = [d for d in missing if d not in found]
+    if lost:
+        raise UserError(f"pip download for {platform} did not produce the wheel of {', '.join(lost)}")
+    return found
+
+
+def _marker_env(platform: str) -> dict:
+    sys_platform, system, machine, os_name = _MARKER_ENV[platform]
+    return {"python_version": PYTHON_VERSION, "python_full_version": PYTHON_VERSION + ".0", "sys_platform":
+            sys_platform, "platform_system": system, "platform_machine": machine, "os_name": os_name,
+            "implementation_name": "cpython", "platform_python_implementation": "CPython", "extra": ""}
+
+
+def _requirements(whl: Path) -> list[str]:
+    import zipfile
+
+    with zipfile.ZipFile(whl) as z:
+        meta = next(n for n in z.namelist() if n.count("/") == 1 and n.endswith(".dist-info/METADATA"))
+        text = z.read(meta).decode("utf-8")
+    head = text.split("\n\n", 1)[0]
+    return [ln.split(":", 1)[1].strip() for ln in head.splitlines() if ln.startswith("Requires-Dist:")]
+
+
+def resolve_wheels(platform: str, cache: Path, log=print) -> dict[str, Path]:
+    """ROOTS and their run-time dependencies for ``platform`` (markers evaluated for Blender's Python there),
+    every requirement checked against the pinned versions and Blender's numpy."""
+    from packaging.requirements import Requirement
+    from packaging.version import Version
+
+    env = _marker_env(platform)
+    wheels: dict[str, Path] = {}
+    todo = [_norm(d) for d in ROOTS]
+    while todo:
+        batch = [d for d in dict.fromkeys(todo) if d not in wheels]
+        todo = []
+        for d, whl in fetch_wheels(platform, batch, cache, log).items():
+            wheels[d] = whl
+            for line in _requirements(whl):
+                req = Requirement(line)
+                if req.marker is not None and not req.marker.evaluate(env):
+                    continue
+                name = _norm(req.name)
+                if name in PROVIDED:
+                    bad = [v for v in PROVIDED[name] if not req.specifier.contains(Version(v), prereleases=True)]
+                    if bad:
+                        raise UserError(f"{whl.name} requires {req}, which Blender's {name} {', '.join(bad)} does "
+                                        f"not meet: pin another version of {d} in generator/build_addon.py")
+                    continue
+                if name not in PINS:
+                    raise UserError(f"{whl.name} requires {req} on {platform}, which build-addon does not bundle: "
+                                    "add it to PINS in generator/build_addon.py")
+                if not req.specifier.contains(Version(PINS[name]), prereleases=True):
+                    raise UserError(f"{whl.name} requires {req}, but build-addon pins {name}=={PINS[name]}")
+                todo.append(name)
+    return wheels
+
+
+def build_addon(out_dir: Path, platforms=None, wheel_cache: Path | None = None, log=print) -> list[Path]:
+    """Build one validated extension zip per platform (default: this machine's) into ``out_dir``."""
     out_dir = Path(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    platforms = check_platforms(platforms)
+    cache = Path(wheel_cache) if wheel_cache is not None else default_wheel_cache()
     tool = blender_ext_tool()
+    third_party = {p: resolve_wheels(p, cache, log) for p in platforms}
+    out_dir.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory() as tmp:
         stage = Path(tmp) / "strawberry_synth"
         shutil.copytree(ROOT / "blender_addon", stage, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
         wheels = stage / "wheels"
         _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(wheels),
               str(ROOT)], "building the project wheel")
-        names = sorted(p.name for p in wheels.glob("*.whl"))
-        if not names:
+        if not list(wheels.glob("*.whl")):
             raise UserError("building the project wheel produced no .whl file")
+        for per_platform in third_party.values():
+            for whl in per_platform.values():
+                shutil.copy2(whl, wheels / whl.name)  # a pure-Python wheel shared by platforms: copied once
+        names = sorted(p.name for p in wheels.glob("*.whl"))
         man = stage / "blender_manifest.toml"
-        text = re.sub(r"^wheels = \[.*?\]", "wheels = [" + ", ".join(f'"./wheels/{n}"' for n in names) + "]",
-                      man.read_text(), flags=re.S | re.M)
+        listed = ("wheels = [" + ", ".join(f'"./wheels/{n}"' for n in names) + "]\n"
+                  "platforms = [" + ", ".join(f'"{p}"' for p in platforms) + "]")
+        text = re.sub(r"^wheels = \[.*?\]", lambda _m: listed, man.read_text(), flags=re.S | re.M)
         man.write_text(text)
         _run([sys.executable, str(tool), "validate", str(stage)], "validating the manifest")
-        _run([sys.executable, str(tool), "build", "--source-dir", str(stage), "--output-dir", str(out_dir)],
-             "building the extension")
-    zips = sorted(out_dir.glob("strawberry_synth-*.zip"), key=lambda p: p.stat().st_mtime)
-    if not zips:
-        raise UserError(f"no extension zip was written to {out_dir}")
-    _run([sys.executable, str(tool), "validate", str(zips[-1])], "validating the built zip")
-    log(f"wrote {zips[-1]} (validated with {tool.name})")
-    return zips[-1]
+        before = {p: p.stat().st_mtime_ns for p in out_dir.glob("strawberry_synth-*.zip")}
+        _run([sys.executable, str(tool), "build", "--split-platforms", "--source-dir", str(stage),
+              "--output-dir", str(out_dir)], "building the extension")
+    zips = []
+    for p in platforms:
+        hits = [z for z in out_dir.glob(f"strawberry_synth-*-{p.replace('-', '_')}.zip")
+                if before.get(z) != z.stat().st_mtime_ns]
+        if len(hits) != 1:
+            raise UserError(f"the extension tool wrote no zip for {p} to {out_dir}")
+        _run([sys.executable, str(tool), "validate", str(hits[0])], f"validating {hits[0].name}")
+        zips.append(hits[0])
+        size = hits[0].stat().st_size / 2**20
+        log(f"wrote {hits[0]} ({size:.1f} MiB, {len(third_party[p])} third-party wheels for {p}; validated with "
+            f"{tool.name})")
+    return zips

@@ -206,7 +206,7 @@ def _cmd_build_addon(a):
     from .preflight import need_dir
 
     need_dir(Path(a.out), "--out")
-    build_addon(Path(a.out))
+    build_addon(Path(a.out), platforms=a.platform, wheel_cache=Path(a.wheel_cache) if a.wheel_cache else None)
 
 
 def _os_error_message(e: OSError) -> str | None:
@@ -302,8 +302,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sample", type=float, default=0.1, help="the sampled fraction with --validate sample")
     p.set_defaults(fn=_cmd_merge)
 
-    p = sub.add_parser("build-addon", help="build the installable Blender extension zip (project bundled)")
+    p = sub.add_parser("build-addon", help="build the installable Blender extension zip (project and the wheels "
+                       "it needs bundled, one zip per platform)")
     p.add_argument("--out", required=True, help="folder for the zip")
+    p.add_argument("--platform", action="append", metavar="PLATFORM",
+                   help="a Blender platform to build for (repeatable: linux-x64, linux-arm64, macos-x64, "
+                        "macos-arm64, windows-x64, windows-arm64; default: this machine's)")
+    p.add_argument("--wheel-cache", metavar="DIR",
+                   help="where downloaded wheels are kept between builds (default ~/.cache/strawberry-synth/"
+                        "addon-wheels); a filled cache builds offline")
     p.set_defaults(fn=_cmd_build_addon)
 
     p = sub.add_parser("validate", help="check a BOP dataset's files and annotations (any BOP dataset)")

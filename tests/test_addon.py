@@ -1,9 +1,6 @@
 """The Blender add-on: operators in the bpy module, same geometry as the generator, the built zip installs."""
 
 import json
-import subprocess
-import sys
-import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -178,36 +175,3 @@ def test_params_from_properties():
     with pytest.raises(ValueError, match="variant must be one of"):
         core.params_for("banana")
     assert isinstance(core.loads(core.dumps(p)), StrawberryParams)
-
-
-INSTALL_SCRIPT = textwrap.dedent("""
-    import sys
-    # make sure the project comes from the installed extension, not from this checkout
-    sys.meta_path[:] = [f for f in sys.meta_path if "editable" not in type(f).__name__.lower()
-                        and "editable" not in getattr(f, "__name__", "").lower()]
-    sys.path[:] = [p for p in sys.path if p not in ("", {root!r})]
-    import bpy
-    bpy.ops.wm.read_homefile(use_empty=True)
-    r = bpy.ops.extensions.package_install_files(filepath={zip!r}, repo="user_default", enable_on_install=True)
-    assert r == {{"FINISHED"}}, r
-    import models
-    assert {root!r} not in models.__file__, models.__file__
-    assert bpy.ops.strawberry.add_strawberry(variant="heart") == {{"FINISHED"}}
-    obj = bpy.context.active_object
-    assert bpy.ops.strawberry.vary_shape(seed=1) == {{"FINISHED"}}
-    assert bpy.ops.strawberry.export_bop_model(directory={out!r}) == {{"FINISHED"}}
-    print("INSTALLED_OK", models.__file__, len(obj.data.vertices))
-""")
-
-
-def test_built_zip_installs_into_a_clean_user_folder(tmp_path):
-    from generator.build_addon import build_addon
-
-    z = build_addon(tmp_path / "dist", log=lambda *_: None)
-    script = tmp_path / "install.py"
-    script.write_text(INSTALL_SCRIPT.format(root=str(ROOT), zip=str(z), out=str(tmp_path / "bop")))
-    env = {"BLENDER_USER_RESOURCES": str(tmp_path / "user"), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path)}
-    r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env, cwd=tmp_path)
-    assert "INSTALLED_OK" in r.stdout, r.stdout[-2000:] + r.stderr[-3000:]
-    assert str(tmp_path / "user") in r.stdout  # models imported from the extension's wheel
-    assert (tmp_path / "bop" / "models" / "obj_000001.ply").is_file()
