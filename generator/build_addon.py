@@ -56,13 +56,15 @@ PINS = {
 PROVIDED = {"numpy": ("1.26.4", "2.0.0")}
 
 # Blender platform -> the wheel platform tags pip may pick for it (newest first). Linux: Blender 4.2+ needs
-# glibc 2.28; macOS: 11.2 (pip also takes older macOS and universal2 wheels for a macosx_11_0 target).
+# glibc 2.28. macOS: Blender needs 11.2, but scipy 1.17.1 has no arm64 wheel for macOS 11 (its oldest is
+# macosx_12_0_arm64), so the macos-arm64 zip needs macOS 12 or later; pip also takes older macOS and
+# universal2 wheels for a macosx_X_0 target.
 _MANYLINUX = [f"manylinux_2_{v}" for v in range(28, 16, -1)] + ["manylinux2014"]
 PLATFORM_TAGS = {
     "linux-x64": [f"{m}_x86_64" for m in _MANYLINUX],
     "linux-arm64": [f"{m}_aarch64" for m in _MANYLINUX],
     "macos-x64": ["macosx_11_0_x86_64"],
-    "macos-arm64": ["macosx_11_0_arm64"],
+    "macos-arm64": ["macosx_12_0_arm64"],
     "windows-x64": ["win_amd64"],
     "windows-arm64": ["win_arm64"],
 }
@@ -138,18 +140,17 @@ def _wheel_dist(filename: str) -> tuple[str, str]:
 
 
 def _pip_error(out: str, platform: str, wanted: list[str]) -> UserError:
-    m = re.search(r"No matching distribution found for (\S+)", out)
-    if m:
-        return UserError(f"no CPython {PYTHON_VERSION} wheel of {m.group(1)} for platform {platform} on the package "
-                         f"index (build-addon bundles binary wheels only; pick another --platform)")
-    m = re.search(r"Could not find a version that satisfies the requirement (\S+)", out)
-    if m:
-        return UserError(f"no CPython {PYTHON_VERSION} wheel of {m.group(1)} for platform {platform} on the package "
-                         f"index (build-addon bundles binary wheels only; pick another --platform)")
+    # an unreachable index also ends in "No matching distribution": look for the connection errors first
     if any(s.lower() in out.lower() for s in _NETWORK_ERRORS):
+        last = [ln for ln in out.strip().splitlines() if ln.strip()][-1][-300:]
         return UserError(f"cannot reach the package index to download the add-on's wheels for {platform} "
                          f"({', '.join(wanted)}): check the network or proxy, or fill the wheel cache on a "
-                         f"machine that has one (--wheel-cache DIR). pip said: {out.strip().splitlines()[-1][-300:]}")
+                         f"machine that has one (--wheel-cache DIR). pip said: {last}")
+    m = re.search(r"No matching distribution found for (\S+)", out) or re.search(
+        r"Could not find a version that satisfies the requirement (\S+)", out)
+    if m:
+        return UserError(f"no CPython {PYTHON_VERSION} wheel of {m.group(1)} for platform {platform} on the package "
+                         f"index (build-addon bundles binary wheels only; pick another --platform)")
     return UserError(f"pip download of the add-on's wheels for {platform} failed:\n{out[-2000:]}")
 
 
@@ -246,43 +247,47 @@ def resolve_wheels(platform: str, cache: Path, log=print) -> dict[str, Path]:
 
 
 def build_addon(out_dir: Path, platforms=None, wheel_cache: Path | None = None, log=print) -> list[Path]:
-    """Build one validated extension zip per platform (default: this machine's) into ``out_dir``."""
+    """Build one validated extension zip per platform (default: this machine's) into ``out_dir``; each zip
+    carries exactly that platform's wheels (a Windows-only dependency stays out of the Linux zip)."""
     out_dir = Path(out_dir)
     platforms = check_platforms(platforms)
     cache = Path(wheel_cache) if wheel_cache is not None else default_wheel_cache()
     tool = blender_ext_tool()
-    third_party = {p: resolve_wheels(p, cache, log) for p in platforms}
+    third_party = {p: resolve_wheels(p, cache, log) for p in platforms}  # every download before any write
     out_dir.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory() as tmp:
-        stage = Path(tmp) / "strawberry_synth"
-        shutil.copytree(ROOT / "blender_addon", stage, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
-        wheels = stage / "wheels"
-        _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(wheels),
-              str(ROOT)], "building the project wheel")
-        if not list(wheels.glob("*.whl")):
-            raise UserError("building the project wheel produced no .whl file")
-        for per_platform in third_party.values():
-            for whl in per_platform.values():
-                shutil.copy2(whl, wheels / whl.name)  # a pure-Python wheel shared by platforms: copied once
-        names = sorted(p.name for p in wheels.glob("*.whl"))
-        man = stage / "blender_manifest.toml"
-        listed = ("wheels = [" + ", ".join(f'"./wheels/{n}"' for n in names) + "]\n"
-                  "platforms = [" + ", ".join(f'"{p}"' for p in platforms) + "]")
-        text = re.sub(r"^wheels = \[.*?\]", lambda _m: listed, man.read_text(), flags=re.S | re.M)
-        man.write_text(text)
-        _run([sys.executable, str(tool), "validate", str(stage)], "validating the manifest")
-        before = {p: p.stat().st_mtime_ns for p in out_dir.glob("strawberry_synth-*.zip")}
-        _run([sys.executable, str(tool), "build", "--split-platforms", "--source-dir", str(stage),
-              "--output-dir", str(out_dir)], "building the extension")
     zips = []
-    for p in platforms:
-        hits = [z for z in out_dir.glob(f"strawberry_synth-*-{p.replace('-', '_')}.zip")
-                if before.get(z) != z.stat().st_mtime_ns]
-        if len(hits) != 1:
-            raise UserError(f"the extension tool wrote no zip for {p} to {out_dir}")
-        _run([sys.executable, str(tool), "validate", str(hits[0])], f"validating {hits[0].name}")
-        zips.append(hits[0])
-        size = hits[0].stat().st_size / 2**20
-        log(f"wrote {hits[0]} ({size:.1f} MiB, {len(third_party[p])} third-party wheels for {p}; validated with "
-            f"{tool.name})")
+    with tempfile.TemporaryDirectory() as tmp:
+        own = Path(tmp) / "own"
+        _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(own),
+              str(ROOT)], "building the project wheel")
+        if not list(own.glob("*.whl")):
+            raise UserError("building the project wheel produced no .whl file")
+        for p in platforms:
+            stage = Path(tmp) / p / "strawberry_synth"
+            shutil.copytree(ROOT / "blender_addon", stage, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+            wheels = stage / "wheels"
+            shutil.copytree(own, wheels)
+            for whl in third_party[p].values():
+                shutil.copy2(whl, wheels / whl.name)
+            names = sorted(w.name for w in wheels.glob("*.whl"))
+            man = stage / "blender_manifest.toml"
+            listed = ("wheels = [" + ", ".join(f'"./wheels/{n}"' for n in names) + "]\n"
+                      f'platforms = ["{p}"]')
+            man.write_text(re.sub(r"^wheels = \[.*?\]", lambda _m, s=listed: s, man.read_text(), flags=re.S | re.M))
+            _run([sys.executable, str(tool), "validate", str(stage)], f"validating the manifest for {p}")
+            built = Path(tmp) / p / "out"
+            built.mkdir()
+            # --split-platforms with one platform: Blender's own naming, strawberry_synth-VERSION-linux_x64.zip
+            _run([sys.executable, str(tool), "build", "--split-platforms", "--source-dir", str(stage),
+                  "--output-dir", str(built)], f"building the extension for {p}")
+            hits = sorted(built.glob(f"strawberry_synth-*-{p.replace('-', '_')}.zip"))
+            if len(hits) != 1:
+                raise UserError(f"the extension tool wrote no zip for {p}")
+            _run([sys.executable, str(tool), "validate", str(hits[0])], f"validating {hits[0].name}")
+            dest = out_dir / hits[0].name
+            shutil.move(str(hits[0]), str(dest.with_suffix(".zip.part")))
+            os.replace(dest.with_suffix(".zip.part"), dest)  # a zip at its name is always complete
+            zips.append(dest)
+            log(f"wrote {dest} ({dest.stat().st_size / 2**20:.1f} MiB, {len(third_party[p])} third-party wheels "
+                f"for {p}: {', '.join(f'{d}=={PINS[d]}' for d in sorted(third_party[p]))}; validated with {tool.name})")
     return zips
