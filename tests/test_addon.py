@@ -175,3 +175,26 @@ def test_params_from_properties():
     with pytest.raises(ValueError, match="variant must be one of"):
         core.params_for("banana")
     assert isinstance(core.loads(core.dumps(p)), StrawberryParams)
+
+
+def test_preview_failure_message_keeps_the_detail_lines():
+    from blender_addon.operators import preview_failure_message
+
+    log = ("render device: CPU\nstrawberry-synth generate: error: cfg.yaml: invalid config\n"
+           "  render.samplez: unknown key (allowed: samples, denoise)\n")
+    msg = preview_failure_message(log, "/x/generator.log")
+    assert msg == ("Generate Preview failed: strawberry-synth generate: error: cfg.yaml: invalid config; "
+                   "render.samplez: unknown key (allowed: samples, denoise) (log: /x/generator.log)")
+    tb = "Traceback (most recent call last):\n  File \"x.py\", line 1\nModuleNotFoundError: No module named 'yaml'\n"
+    msg = preview_failure_message(tb, "l")
+    assert msg.startswith("Generate Preview failed: ModuleNotFoundError: No module named 'yaml' - ")
+    assert "build-addon --platform" in msg and msg.endswith("(log: l)")
+    assert preview_failure_message("", "l") == "Generate Preview failed: no output (log: l)"
+
+
+def test_preview_child_finds_the_project_where_this_process_did():
+    import models
+    from blender_addon.operators import preview_site_dirs
+
+    dirs = preview_site_dirs()
+    assert dirs[0] == str(Path(models.__file__).resolve().parent.parent)
