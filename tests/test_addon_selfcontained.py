@@ -168,6 +168,11 @@ SCRIPT = textwrap.dedent("""
     while ops.poll_preview_job(job_id) is not None:
         ops.preview_job(job_id)["proc"].wait(timeout=300)
     result["failed"] = [ops.preview_job(job_id)["returncode"], wm["strawberry_preview_status"]]
+    try:  # blocking, for scripts: the operator reports the same message as an error
+        bpy.ops.strawberry.generate_preview(views=1, resolution="64x48", samples=1, wait=True)
+        result["failed_wait"] = "no error"
+    except RuntimeError as e:
+        result["failed_wait"] = str(e)
     print("RESULT", json.dumps(result))
 """)
 
@@ -310,12 +315,13 @@ def test_installed_zip_runs_every_operator_with_only_numpy_and_bpy(addon_zip, tm
 
     rc, status = res["failed"]
     assert rc == 2 and status.startswith("Generate Preview failed") and "samplez" in status, status
+    assert res["failed_wait"].startswith("Error: Generate Preview failed") and "samplez" in res["failed_wait"]
 
     # the gate was active in this process and in the preview's children, which took the project and every
     # bundled wheel from the extension's site-packages (nothing bundled in vain)
     logs = [json.loads(p.read_text()) for p in log_dir.glob("gate-*.json")]
     children = [g for g in logs if "generate" in g["argv"]]
-    assert len(logs) >= 4 and len(children) == 3, [g["argv"] for g in logs]
+    assert len(logs) >= 5 and len(children) == 4, [g["argv"] for g in logs]
     site = user / "extensions" / ".local" / "lib" / f"python{sys.version_info[0]}.{sys.version_info[1]}" / \
         "site-packages"
     loaded = set()
