@@ -121,3 +121,20 @@ def test_requirement_that_the_bundle_cannot_meet(tmp_path, monkeypatch, offline_
 
 def test_pins_cover_every_bundled_root():
     assert set(ba.ROOTS) <= set(ba.PINS) and "numpy" not in ba.PINS
+
+
+def test_pins_meet_the_projects_own_requirements():
+    """A pinned wheel must satisfy what pyproject.toml asks of that package (base and render extra)."""
+    tomllib = pytest.importorskip("tomllib")
+    from packaging.requirements import Requirement
+    from packaging.version import Version
+
+    proj = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    checked = set()
+    for line in proj["dependencies"] + proj["optional-dependencies"]["render"]:
+        req = Requirement(line)
+        name = ba._norm(req.name)
+        if name in ba.PINS:
+            assert req.specifier.contains(Version(ba.PINS[name])), (line, ba.PINS[name])
+            checked.add(name)
+    assert {"pyyaml", "pydantic", "scipy", "trimesh", "imageio", "pillow", "openexr", "tqdm"} <= checked
