@@ -205,9 +205,12 @@ def _marker_env(platform: str) -> dict:
 def _requirements(whl: Path) -> list[str]:
     import zipfile
 
-    with zipfile.ZipFile(whl) as z:
-        meta = next(n for n in z.namelist() if n.count("/") == 1 and n.endswith(".dist-info/METADATA"))
-        text = z.read(meta).decode("utf-8")
+    try:
+        with zipfile.ZipFile(whl) as z:
+            meta = next(n for n in z.namelist() if n.count("/") == 1 and n.endswith(".dist-info/METADATA"))
+            text = z.read(meta).decode("utf-8")
+    except (zipfile.BadZipFile, StopIteration, UnicodeDecodeError, OSError) as e:
+        raise UserError(f"{whl}: not a readable wheel ({type(e).__name__}); delete it and build again") from None
     head = text.split("\n\n", 1)[0]
     return [ln.split(":", 1)[1].strip() for ln in head.splitlines() if ln.startswith("Requires-Dist:")]
 

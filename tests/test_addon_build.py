@@ -138,3 +138,13 @@ def test_pins_meet_the_projects_own_requirements():
             assert req.specifier.contains(Version(ba.PINS[name])), (line, ba.PINS[name])
             checked.add(name)
     assert {"pyyaml", "pydantic", "scipy", "trimesh", "imageio", "pillow", "openexr", "tqdm"} <= checked
+
+
+def test_a_broken_cached_wheel_is_named(tmp_path, offline_pip, monkeypatch):
+    monkeypatch.setattr(ba, "ROOTS", ("tqdm",))
+    slot = tmp_path / "linux-x64" / f"tqdm-{ba.PINS['tqdm']}"
+    slot.mkdir(parents=True)
+    bad = slot / f"tqdm-{ba.PINS['tqdm']}-py3-none-any.whl"
+    bad.write_bytes(b"")  # e.g. a disk that filled up
+    with pytest.raises(UserError, match=r"tqdm-.*\.whl: not a readable wheel \(BadZipFile\); delete it"):
+        ba.resolve_wheels("linux-x64", tmp_path, log=lambda *_: None)

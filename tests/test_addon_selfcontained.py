@@ -243,7 +243,8 @@ def test_built_zip_lists_its_wheels_and_platform(addon_zip):
     dists = {w.split("-")[0].lower().replace("_", "-"): w.split("-")[1] for w in wheels}
     assert "numpy" not in dists  # Blender's own
     assert dists.pop("strawberry-synth") == "0.1.0"
-    assert dists == {d: v for d, v in PINS.items() if d != "colorama"}  # colorama: Windows only
+    windows = this_platform().startswith("windows")
+    assert dists == {d: v for d, v in PINS.items() if d != "colorama" or windows}  # colorama: Windows only
     for w in wheels:  # CPython 3.11 (or pure Python) builds for this platform
         py, abi, plat = w[:-4].split("-")[-3:]
         assert py in ("py3", "cp311") and abi in ("none", "cp311", "abi3"), w
