@@ -215,7 +215,8 @@ def addon_zip(request, tmp_path_factory):
     from bop.errors import UserError
     from generator.build_addon import PINS, ROOTS, build_addon, check_platforms, this_platform
 
-    cache = Path(request.config.cache.mkdir("addon_wheels"))
+    pytest_cache = getattr(request.config, "cache", None)  # None with -p no:cacheprovider
+    cache = Path(pytest_cache.mkdir("addon_wheels")) if pytest_cache else tmp_path_factory.mktemp("addon_wheels")
     try:
         check_platforms([this_platform()])
     except UserError as e:
