@@ -4,6 +4,7 @@
     python benchmarks/generate_bench.py quality --resolution 320x240 --reference-samples 256
     python benchmarks/generate_bench.py workers --scenes 4 --workers 2
     python benchmarks/generate_bench.py physics --config configs/paper.yaml --scenes 10
+    python benchmarks/generate_bench.py whole --tree ../previous-commit --tree . --config configs/paper.yaml
 
 ``timing`` renders one scene with the given number of views through the real pipeline and splits the wall
 time per view into scene build, physics, camera sampling, path tracing, denoising, annotation and writing
@@ -258,6 +259,59 @@ def physics(args):
           f"frames mean {b[:, 2].mean():.0f}")
 
 
+def whole(args):
+    """Whole runs of `generate` from several source trees (e.g. a checkout of the previous commit and this
+    one), alternated, each with its own copy of the config: wall and CPU seconds per image, and the images'
+    PSNR between the trees (same scene, same views; only rgb/ should differ)."""
+    import resource
+    import subprocess
+
+    trees = [Path(t).resolve() for t in args.tree]
+    rows = {t: [] for t in trees}
+    outs = {}
+    tmp = Path(tempfile.mkdtemp())
+    for rep in range(args.repeat):
+        for i, t in enumerate(trees):
+            out = tmp / f"t{i}_r{rep}"
+            cmd = [sys.executable, "-m", "generator", "generate", "--config", str(t / args.config), "--out", str(out),
+                   "--scenes", f"{args.scene}:{args.scene + 1}", "--quiet"]
+            if args.views:
+                cmd += ["--set", f"dataset.views_per_scene={args.views}"]
+            env = dict(__import__("os").environ, PYTHONPATH=str(t))
+            r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            t0 = time.perf_counter()
+            subprocess.run(cmd, check=True, cwd=t, env=env, capture_output=True)
+            wall = time.perf_counter() - t0
+            r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+            cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
+            n = len(list(out.glob("*/*/rgb/*")))
+            rows[t].append((wall, cpu, n))
+            outs[t] = out
+            print(f"{t}: run {rep}: {n} images, {wall:.1f} s wall ({wall / n:.2f} s/image), {cpu:.1f} s CPU "
+                  f"({cpu / n:.2f} CPU s/image)", flush=True)
+    base = trees[0]
+    for t in trees:
+        w = np.mean([r[0] / r[2] for r in rows[t]])
+        c = np.mean([r[1] / r[2] for r in rows[t]])
+        wb = np.mean([r[0] / r[2] for r in rows[base]])
+        cb = np.mean([r[1] / r[2] for r in rows[base]])
+        print(f"{t}: {w:.2f} s/image wall ({w / wb:.2f}x the first tree), {c:.2f} CPU s/image ({c / cb:.2f}x)")
+    if len(trees) == 2:  # annotation identity between the two trees
+        a, b = outs[trees[0]], outs[trees[1]]
+        same = diff = 0
+        for p in sorted(a.glob("*/*/*")):
+            if p.is_dir() and p.name != "rgb":
+                for f in p.iterdir():
+                    q = b / f.relative_to(a)
+                    same += q.is_file() and q.read_bytes() == f.read_bytes()
+                    diff += not (q.is_file() and q.read_bytes() == f.read_bytes())
+            elif p.is_file() and p.name != "scene_spec.json":
+                q = b / p.relative_to(a)
+                same += q.is_file() and q.read_bytes() == p.read_bytes()
+                diff += not (q.is_file() and q.read_bytes() == p.read_bytes())
+        print(f"annotation files (all but rgb/ and scene_spec.json) identical between the trees: {same}, differing: {diff}")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -284,8 +338,14 @@ def main():
     p.add_argument("--config", default=str(ROOT / "configs" / "paper.yaml"))
     p.add_argument("--scenes", type=int, default=10)
     p.add_argument("--set", action="append", default=[], help="config override KEY=VALUE (repeatable)")
+    wh = sub.add_parser("whole")
+    wh.add_argument("--tree", action="append", required=True, help="a source tree (repeatable; the first is the baseline)")
+    wh.add_argument("--config", default="configs/paper.yaml", help="relative to each tree")
+    wh.add_argument("--scene", type=int, default=0)
+    wh.add_argument("--views", type=int, help="override dataset.views_per_scene")
+    wh.add_argument("--repeat", type=int, default=1)
     a = ap.parse_args()
-    {"timing": timing, "quality": quality, "workers": workers, "physics": physics}[a.cmd](a)
+    {"whole": whole, "timing": timing, "quality": quality, "workers": workers, "physics": physics}[a.cmd](a)
 
 
 if __name__ == "__main__":
