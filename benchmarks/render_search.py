@@ -43,6 +43,7 @@ TODAY = {
     "transmission_bounces": 4, "transparent_max_bounces": 4, "use_light_tree": False,
     "sample_clamp_direct": 0.0, "sample_clamp_indirect": 10.0, "blur_glossy": 1.0,
     "debug_use_spatial_splits": False, "use_auto_tile": False, "sss": "BURLEY", "exr_codec": "ZIP",
+    "use_guiding": False, "auto_scrambling_distance": False,
 }
 
 REFERENCE = dict(TODAY, samples=256, use_adaptive_sampling=False, use_denoising=False, max_bounces=12,
@@ -86,6 +87,12 @@ def candidates(today: dict) -> list[tuple[str, dict]]:
            glossy_bounces=1),
         _c("10 spp, accurate, adaptive 0.1 min 4", samples=10, denoising_prefilter="ACCURATE", adaptive_threshold=0.1,
            adaptive_min_samples=4),
+        # path guiding (CPU only): learns where light comes from, for the indirect light of the room
+        _c("16 spp, path guiding", use_guiding=True),
+        _c("8 spp, path guiding", samples=8, use_guiding=True),
+        _c("8 spp, accurate, path guiding", samples=8, denoising_prefilter="ACCURATE", use_guiding=True),
+        _c("12 spp, prefilter accurate", samples=12, denoising_prefilter="ACCURATE"),
+        _c("16 spp, scrambling distance auto", auto_scrambling_distance=True),
         _c("today, again (drift check)"),
     ]
 
@@ -240,6 +247,7 @@ def main():
     ap.add_argument("--only", action="append", default=[], help="run only candidates whose label contains this")
     ap.add_argument("--today", action="append", default=[], metavar="ATTR=VALUE",
                     help="change the baseline ('today') setting that every candidate starts from")
+    ap.add_argument("--append", action="store_true", help="merge these rows into --out/results.json")
     ap.add_argument("--out", default=str(ROOT / "docs" / "render_settings"))
     ap.add_argument("--machine", default="this machine")
     a = ap.parse_args()
@@ -294,6 +302,17 @@ def main():
         print(f"{label:42s} {np.mean(cpu):8.2f} {np.mean(secs):8.2f} {p:8.2f} {s:7.4f}", flush=True)
     if not rows:
         return
+    cmd = "python benchmarks/render_search.py " + " ".join(sys.argv[1:])
+    when = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    for r in rows:
+        r["run"] = when
+    prev = out / "results.json"
+    if a.append and prev.is_file():  # add these rows to an earlier search (same reference), by label
+        old = json.loads(prev.read_text())
+        mine = {r["label"] for r in rows}
+        rows = [r for r in old["rows"] if r["label"] not in mine] + rows
+        rows.sort(key=lambda r: (not r["label"].startswith("today ("), "again" in r["label"]))
+        cmd = old["meta"]["command"] + "; then " + cmd
     today = rows[0] if rows[0]["label"].startswith("today") else None
     chosen = choose(rows, today["psnr_db"]) if today else None
     if today:
@@ -305,8 +324,11 @@ def main():
             print(f"chosen (cheapest within 0.5 dB of today's {today['psnr_db']:.2f} dB): {chosen['label']}: "
                   f"{chosen['s_per_image']:.2f} CPU s/image ({chosen['s_per_image'] / today['s_per_image']:.2f}x today), "
                   f"{chosen['psnr_db']:.2f} dB, SSIM {chosen['ssim']:.4f}", flush=True)
-    meta = {"command": "python benchmarks/render_search.py " + " ".join(sys.argv[1:]),
-            "when": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "machine": a.machine,
+            for r in (today, chosen):  # the crops need both images
+                if r["label"] not in imgs_by_label:
+                    apply_setting(scene, skin, r["setting"])
+                    imgs_by_label[r["label"]] = render_views(scene, built.camera, views[:1], tmp)[0]
+    meta = {"command": cmd, "when": when, "machine": a.machine,
             "resolution": f"{w}x{h}", "views": len(views), "scene": a.scene, "reference": reference}
     if today:
         write_outputs(out, rows, meta, imgs_by_label, ref, chosen)
