@@ -43,7 +43,7 @@ TODAY = {
     "transmission_bounces": 4, "transparent_max_bounces": 4, "use_light_tree": False,
     "sample_clamp_direct": 0.0, "sample_clamp_indirect": 10.0, "blur_glossy": 1.0,
     "debug_use_spatial_splits": False, "use_auto_tile": False, "sss": "BURLEY", "exr_codec": "ZIP",
-    "use_guiding": False, "auto_scrambling_distance": False,
+    "use_guiding": False, "auto_scrambling_distance": False, "material_override": None,
 }
 
 REFERENCE = dict(TODAY, samples=256, use_adaptive_sampling=False, use_denoising=False, max_bounces=12,
@@ -93,8 +93,32 @@ def candidates(today: dict) -> list[tuple[str, dict]]:
         _c("8 spp, accurate, path guiding", samples=8, denoising_prefilter="ACCURATE", use_guiding=True),
         _c("12 spp, prefilter accurate", samples=12, denoising_prefilter="ACCURATE"),
         _c("16 spp, scrambling distance auto", auto_scrambling_distance=True),
+        _c("13 spp", samples=13),
+        _c("14 spp", samples=14),
+        _c("14 spp, EXR uncompressed", samples=14, exr_codec="NONE"),
+        # diagnostics (never chosen): where a sample's time goes
+        _c("diagnostic: 16 spp, every material plain grey", material_override="grey"),
+        _c("diagnostic: 16 spp, no subsurface scattering", sss="NONE"),
         _c("today, again (drift check)"),
     ]
+
+
+_SSS_WEIGHTS: dict = {}
+
+
+def _set_subsurface_weight(skin_group, off: bool):
+    """Zero (or restore) the subsurface weight every skin material feeds into the shared skin group."""
+    import bpy
+
+    for mat in bpy.data.materials:
+        if not mat.use_nodes:
+            continue
+        for n in mat.node_tree.nodes:
+            if n.bl_idname == "ShaderNodeGroup" and n.node_tree == skin_group and "Subsurface Weight" in n.inputs:
+                key = (mat.name, n.name)
+                sock = n.inputs["Subsurface Weight"]
+                _SSS_WEIGHTS.setdefault(key, sock.default_value)
+                sock.default_value = 0.0 if off else _SSS_WEIGHTS[key]
 
 
 def apply_setting(scene, skin_group, setting: dict):
@@ -103,7 +127,18 @@ def apply_setting(scene, skin_group, setting: dict):
     c = scene.cycles
     for k, v in setting.items():
         if k == "sss":
-            set_subsurface_method(skin_group, v)
+            _set_subsurface_weight(skin_group, off=(v == "NONE"))  # NONE: diagnostic, no subsurface at all
+            if v != "NONE":
+                set_subsurface_method(skin_group, v)
+        elif k == "material_override":
+            import bpy
+
+            mat = None
+            if v:
+                mat = bpy.data.materials.get("search_grey") or bpy.data.materials.new("search_grey")
+                mat.use_nodes = True
+                mat.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = (0.5, 0.5, 0.5, 1)
+            scene.view_layers[0].material_override = mat
         elif k == "exr_codec":
             scene.render.image_settings.exr_codec = v
         else:
@@ -168,7 +203,8 @@ def pareto_front(rows):
 
 
 def choose(rows, today_psnr: float, tolerance_db: float = 0.5):
-    ok = [r for r in rows if r["psnr_db"] >= today_psnr - tolerance_db and not r["label"].startswith("today")]
+    ok = [r for r in rows if r["psnr_db"] >= today_psnr - tolerance_db and not r["label"].startswith("today")
+          and not r["label"].startswith("diagnostic")]
     return min(ok, key=lambda r: r["s_per_image"]) if ok else None
 
 
@@ -179,7 +215,7 @@ def write_outputs(out: Path, rows, meta, imgs_by_label, ref_imgs, chosen):
     import matplotlib.pyplot as plt
 
     out.mkdir(parents=True, exist_ok=True)
-    front = pareto_front([r for r in rows if "again" not in r["label"]])
+    front = pareto_front([r for r in rows if "again" not in r["label"] and not r["label"].startswith("diagnostic")])
     front_labels = {r["label"] for r in front}
     (out / "results.json").write_text(json.dumps({"meta": meta, "rows": rows,
                                                   "pareto_front": [r["label"] for r in front],
