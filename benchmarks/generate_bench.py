@@ -280,8 +280,9 @@ def whole(args):
             env = dict(__import__("os").environ, PYTHONPATH=str(t))
             r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
             t0 = time.perf_counter()
-            subprocess.run(cmd, check=True, cwd=t, env=env, capture_output=True)
+            proc = subprocess.run(cmd, check=True, cwd=t, env=env, capture_output=True, text=True)
             wall = time.perf_counter() - t0
+            summary = [ln for ln in proc.stdout.splitlines() if ln.startswith("generate:")]
             r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
             cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
             n = len(list(out.glob("*/*/rgb/*")))
@@ -289,6 +290,8 @@ def whole(args):
             outs[t] = out
             print(f"{t}: run {rep}: {n} images, {wall:.1f} s wall ({wall / n:.2f} s/image), {cpu:.1f} s CPU "
                   f"({cpu / n:.2f} CPU s/image)", flush=True)
+            if summary:  # the generator's own split of the wall time: build, physics, cameras, render, ...
+                print(f"  {summary[-1]}", flush=True)
     base = trees[0]
     for t in trees:
         w = np.mean([r[0] / r[2] for r in rows[t]])

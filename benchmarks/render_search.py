@@ -93,6 +93,8 @@ def candidates(today: dict) -> list[tuple[str, dict]]:
         _c("8 spp, accurate, path guiding", samples=8, denoising_prefilter="ACCURATE", use_guiding=True),
         _c("12 spp, prefilter accurate", samples=12, denoising_prefilter="ACCURATE"),
         _c("16 spp, scrambling distance auto", auto_scrambling_distance=True),
+        _c("12 spp, random-walk SSS", samples=12, sss="RANDOM_WALK"),
+        _c("10 spp, random-walk SSS", samples=10, sss="RANDOM_WALK"),
         _c("13 spp", samples=13),
         _c("14 spp", samples=14),
         _c("14 spp, EXR uncompressed", samples=14, exr_codec="NONE"),
@@ -229,12 +231,13 @@ def write_outputs(out: Path, rows, meta, imgs_by_label, ref_imgs, chosen):
              "|---|---|---|---|---|---|---|"]
     t_today = rows[0]["s_per_image"]
     for r in rows:
+        t_ref = r.get("batch_today_s", t_today)  # merged searches: against today's row of the same batch
         mark = "yes" if r["label"] in front_labels else ""
         if chosen and r["label"] == chosen["label"]:
             mark += " **chosen**"
-        lines.append(f"| {r['label']} | {r['s_per_image']:.2f} | {r['wall_s_per_image']:.2f} | {r['psnr_db']:.2f} | "
+        lines.append(f"| {r['label']} | {r.get('s_per_image_measured', r['s_per_image']):.2f} | {r['wall_s_per_image']:.2f} | {r['psnr_db']:.2f} | "
                      f"{r['ssim']:.4f} | "
-                     f"{r['s_per_image'] / t_today:.2f}x | {mark} |")
+                     f"{r['s_per_image'] / t_ref:.2f}x | {mark} |")
     (out / "results.md").write_text("\n".join(lines) + "\n")
 
     fig, ax = plt.subplots(figsize=(8, 5.5), dpi=110)
@@ -273,6 +276,33 @@ def write_outputs(out: Path, rows, meta, imgs_by_label, ref_imgs, chosen):
         Image.fromarray((strip * 255 + 0.5).astype(np.uint8)).save(out / "crops.png")
 
 
+def merge(dirs: list[Path], out: Path):
+    """Combine the results.json of several searches over the same reference (run one after the other or side
+    by side) into one table; each row's time ratio is taken against today's row of its own batch, because the
+    machine's load (and so even the CPU time) drifts between batches."""
+    rows, cmds, meta = [], [], None
+    for b, d in enumerate(dirs):
+        res = json.loads((Path(d) / "results.json").read_text())
+        meta = meta or res["meta"]
+        cmds.append(res["meta"]["command"])
+        today = next(r for r in res["rows"] if r["label"].startswith("today ("))
+        for r in res["rows"]:
+            r = dict(r, batch=b, batch_today_s=today["s_per_image"])
+            if r["label"].startswith("today") and b > 0:
+                r["label"] = f"{r['label']} [batch {b}]"
+            rows.append(r)
+    # one scale for the plot: every batch's times rescaled to batch 0's today
+    t0 = rows[0]["batch_today_s"]
+    for r in rows:
+        r["s_per_image_measured"] = r["s_per_image"]
+        r["s_per_image"] = r["s_per_image"] / r["batch_today_s"] * t0
+    today = rows[0]
+    chosen = choose([r for r in rows if not r["label"].startswith("today")], today["psnr_db"])
+    meta = dict(meta, command=" ; ".join(cmds) + f" ; python benchmarks/render_search.py --merge {' '.join(map(str, dirs))}")
+    write_outputs(out, rows, meta, {}, None, chosen)
+    print(f"merged {len(rows)} rows from {len(dirs)} searches into {out}; chosen: {chosen['label'] if chosen else None}")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--config", default=str(ROOT / "configs" / "paper.yaml"))
@@ -286,7 +316,11 @@ def main():
     ap.add_argument("--append", action="store_true", help="merge these rows into --out/results.json")
     ap.add_argument("--out", default=str(ROOT / "docs" / "render_settings"))
     ap.add_argument("--machine", default="this machine")
+    ap.add_argument("--merge", nargs="+", metavar="DIR", help="only merge earlier searches' results.json into --out")
     a = ap.parse_args()
+    if a.merge:
+        merge([Path(d) for d in a.merge], Path(a.out))
+        return
     w, h = (int(x) for x in a.resolution.split("x"))
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
