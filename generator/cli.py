@@ -185,9 +185,57 @@ def _cmd_export_coco(a):
 
 def _cmd_generate(a):
     require_render("generate")
-    from .pipeline import generate_from_args
-
     return generate_from_args(a)
+
+
+# flag -> config key path of the `generate` flags that override the config
+_GENERATE_OVERRIDES = {"--views": ("dataset.views_per_scene",), "--resolution": ("camera.width", "camera.height"),
+                       "--samples": ("render.samples",), "--seed": ("seed",), "--assets": ("strawberries.assets",),
+                       "--threads": ("render.threads",)}
+
+
+def generate_config(a):
+    """The run's config: the file, then the override flags, then --set (errors name the flag)."""
+    from .config import load_config
+    from .operators_view import apply_set_overrides, parse_set_args
+
+    vals = {"--views": a.views, "--samples": a.samples, "--seed": a.seed,
+            "--assets": str(Path(a.assets).resolve()) if a.assets else None, "--threads": a.threads or None,
+            "--resolution": _parse_resolution(a.resolution) if a.resolution else None}
+    ov, flags = {}, {}
+    for flag, keys in _GENERATE_OVERRIDES.items():
+        if vals[flag] is None:
+            continue
+        for k, v in zip(keys, vals[flag] if len(keys) > 1 else (vals[flag],), strict=True):
+            ov[k], flags[k] = v, flag
+    cfg = load_config(a.config, ov, flags=flags)
+    return apply_set_overrides(cfg, parse_set_args(a.set_))
+
+
+def generate_from_args(a) -> int:
+    """`generate`: parse the flags into a config and a scene range, then hand them to a runner."""
+    from .preflight import check_run_flags
+    from .runners import generate, generate_dask, generate_workers, parse_scene_range
+
+    check_run_flags(a)
+    cfg = generate_config(a)
+    out = Path(a.out)
+    ids = parse_scene_range(a.scenes, a.shard, cfg.dataset.scenes)
+    if a.dry_run:
+        from .operators_view import plan, print_plan
+
+        print_plan(plan(cfg, out, ids), cfg)
+        return 0
+    save_blend = Path(a.save_blend) if a.save_blend else None
+    if save_blend and (save_blend.suffix != ".blend" or not save_blend.resolve().parent.is_dir()):
+        raise UserError(f"--save-blend {save_blend}: must be a .blend file in an existing folder")
+    if a.executor == "dask":
+        return generate_dask(cfg, out, ids, a.address, a.scenes_per_task, a.workers)
+    if a.workers > 1:
+        return generate_workers(cfg, out, ids, a.workers, progress=not a.quiet)
+    generate(cfg, out, ids, progress=not a.quiet, write_instance_ids=a.debug_instance_ids, save_blend=save_blend,
+             progress_lines=a.quiet or not sys.stdout.isatty())
+    return 0
 
 
 def _cmd_merge(a):

@@ -12,7 +12,15 @@ from pathlib import Path
 from typing import Annotated, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_serializer,
+    model_validator,
+)
 
 from bop.errors import UserError
 
@@ -224,6 +232,59 @@ class WorldCfg(Strict):
         return self
 
 
+class FieldCfg(Strict):
+    """The ``field`` scene kind (generator/field_scene.py): a row of strawberry plants on a table-top gutter
+    or a raised bed, seen from the aisle as a harvesting robot's camera sees it. A config with a ``field:``
+    section makes field scenes; without one, scenes are the table-top drops."""
+
+    supports: dict[Literal["gutter", "bed"], Annotated[float, Field(ge=0)]] = {"gutter": 1.0, "bed": 1.0}
+    gutter_surfaces: tuple[Literal["substrate", "plastic"], ...] = ("substrate", "plastic")
+    bed_surfaces: tuple[Literal["mulch", "straw", "soil"], ...] = ("mulch", "straw", "soil")
+    structure: dict[Literal["greenhouse", "open"], Annotated[float, Field(ge=0)]] = {"greenhouse": 1.0, "open": 1.0}
+    plants_per_row: IntRange = (4, 6)
+    plant_spacing_m: FloatRange = (0.2, 0.3)
+    gutter_height_m: FloatRange = (0.7, 1.0)  # top of the gutter above the aisle floor
+    gutter_width_m: FloatRange = (0.18, 0.26)
+    bed_height_m: FloatRange = (0.2, 0.35)
+    bed_width_m: FloatRange = (0.6, 0.9)
+    back_row: Annotated[float, Field(ge=0, le=1)] = 0.6  # chance of a second row (without fruit) behind the aisle
+    aisle_width_m: FloatRange = (0.8, 1.2)
+    fruiting_fraction: Annotated[float, Field(ge=0, le=1)] = 0.8  # share of plants that carry fruit
+    pedicel_cut_mm: Annotated[float, Field(gt=0, le=60)] = 10.0  # cutting point: arc length up the pedicel
+    camera_distance_m: FloatRange = (0.2, 0.6)  # from the camera to the fruit it looks at
+    camera_pitch_deg: FloatRange = (-30.0, 15.0)  # negative: looking down
+    camera_yaw_deg: FloatRange = (-25.0, 25.0)  # from facing the row square-on
+    camera_roll_deg: FloatRange = (-5.0, 5.0)
+    flash: Annotated[float, Field(ge=0, le=1)] = 0.5  # chance of a ring flash at the camera
+    flash_strength_w: FloatRange = (2.0, 8.0)
+    plant: dict[str, FloatRange] = {}  # models.plant.DEFAULT_RANGES overrides, e.g. {truss_count: [2, 3]}
+
+    _d = field_validator("camera_distance_m")(_range(0.05, 5))
+    _p = field_validator("camera_pitch_deg", "camera_yaw_deg", "camera_roll_deg")(_range(-60, 60))
+    _s = field_validator("plant_spacing_m", "gutter_height_m", "gutter_width_m", "bed_height_m", "bed_width_m",
+                         "aisle_width_m")(_range(0.01, 10))
+    _n = field_validator("plants_per_row")(_range(1, 30))
+
+    @field_validator("supports", "structure")
+    @classmethod
+    def _w(cls, v):
+        if sum(v.values()) <= 0:
+            raise ValueError("weights must not all be zero")
+        return v
+
+    @field_validator("plant")
+    @classmethod
+    def _plant(cls, v):
+        from models.plant import RANGE_KEYS
+
+        for k, r in v.items():
+            if k not in RANGE_KEYS:
+                raise ValueError(f"unknown plant range {k!r}; allowed: {', '.join(RANGE_KEYS)}")
+            if r[0] > r[1]:
+                raise ValueError(f"plant.{k}: low {r[0]} is greater than high {r[1]}")
+        return v
+
+
 class OutputCfg(Strict):
     """Extra per-view files next to the BOP ones (see generator/extra_outputs.py); all off by default."""
 
@@ -244,10 +305,19 @@ class Config(Strict):
     render: RenderCfg = RenderCfg()
     world: WorldCfg = WorldCfg()
     output: OutputCfg = OutputCfg()
+    field: FieldCfg | None = None  # present: field scenes (see FieldCfg)
 
     @model_validator(mode="after")
     def _paths(self):
         return self
+
+    @model_serializer(mode="wrap")
+    def _without_absent_kinds(self, handler):
+        # a config without a ``field:`` section dumps (and hashes) exactly as before scene kinds existed
+        d = handler(self)
+        if isinstance(d, dict) and d.get("field", 0) is None:
+            del d["field"]
+        return d
 
     def digest(self) -> str:
         """Hash of everything that changes the output (threads excluded: it changes only speed)."""

@@ -11,7 +11,6 @@ retried after its worker died continues the same shard; the child is tied to its
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -35,8 +34,9 @@ def _die_with_parent():  # runs in the child between fork and exec
 
 def render_range(config_json: str, shard: str, start: int, end: int) -> dict:
     """Dask task: render scenes [start, end) into ``shard`` (resumes a half-finished shard)."""
-    cmd = [sys.executable, "-m", "generator", "generate", "--config", config_json, "--out", shard,
-           "--scenes", f"{start}:{end}", "--quiet"]
+    from .runners import worker_command
+
+    cmd = worker_command(config_json, shard, start, end)
     t0 = time.time()
     r = subprocess.run(cmd, capture_output=True, text=True,
                        preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
@@ -51,9 +51,8 @@ def run_dask(cfg: Config, out: Path, scene_ids: range, address: str, scenes_per_
         from distributed import Client, LocalCluster, as_completed
     except ImportError:
         raise UserError("--executor dask needs Dask: pip install 'strawberry-synth[dask]'") from None
-    from bop.io import atomic_write_bytes
-
     from .merge import merge
+    from .runners import write_resolved_config
 
     out = Path(out)
     if out.exists() and any(out.iterdir()):
@@ -66,8 +65,7 @@ def run_dask(cfg: Config, out: Path, scene_ids: range, address: str, scenes_per_
                             f"{str(e)[:200]}); nothing was written") from None
     work = out.with_name(out.name + ".shards")
     work.mkdir(parents=True, exist_ok=True)
-    cfg_path = work / "config.json"
-    atomic_write_bytes(cfg_path, json.dumps(cfg.model_dump(mode="json")).encode())
+    cfg_path = write_resolved_config(cfg, work / "config.json")
     ids = list(scene_ids)
     ranges = [(ids[i], ids[min(i + scenes_per_task, len(ids)) - 1] + 1) for i in range(0, len(ids), scenes_per_task)]
     cluster = None

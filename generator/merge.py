@@ -18,9 +18,7 @@ from pathlib import Path
 from bop.errors import UserError
 
 from .dataset_format import check_format
-
-MANIFEST = "strawberry_synth.json"
-REQUESTED = "requested_scenes.json"
+from .dataset_layout import MANIFEST, REQUESTED  # noqa: F401  (importable from here, as before)
 
 
 def _hash_tree(d: Path) -> dict:

@@ -87,7 +87,7 @@ def apply_set_overrides(cfg, sets: dict):
 
 def plan(cfg, out: Path, scene_ids) -> dict:
     """Which views of which scenes are done and which are missing, from the files alone (no bpy)."""
-    from .pipeline import MANIFEST
+    from .dataset_layout import MANIFEST
 
     out = Path(out)
     n = cfg.dataset.views_per_scene

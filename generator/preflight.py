@@ -54,8 +54,8 @@ def need_file(p: Path, flag: str) -> None:
 
 def check_output_folder(out: Path) -> None:
     """An existing output folder's bookkeeping files must be readable before anything is added to it."""
+    from .dataset_layout import MANIFEST
     from .merge import REQUESTED
-    from .pipeline import MANIFEST
 
     out = Path(out)
     need_dir(out, "--out")
@@ -232,7 +232,7 @@ def need_dataset(p: Path) -> None:
 
 def check_export_target(out: Path, overwrite: bool) -> None:
     """export-models writes models/ and models_eval/: refuse to replace ones already there unless asked."""
-    from .pipeline import MANIFEST
+    from .dataset_layout import MANIFEST
 
     out = Path(out)
     need_dir(out, "--out")

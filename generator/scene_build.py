@@ -1,4 +1,9 @@
-"""Build a sampled scene in Blender and settle it with rigid-body physics (the bpy adapter)."""
+"""Build a sampled scene in Blender and settle it with rigid-body physics (the bpy adapter).
+
+One builder per scene kind (``BUILDERS``); each returns a ``BuiltScene`` whose objects (``SceneItem``) carry
+their own spec, Blender object, local mesh and world pose: the pose settled by physics travels with the
+object, so no index arithmetic ties strawberries and distractors to a shared list.
+"""
 
 from __future__ import annotations
 
@@ -16,14 +21,49 @@ MM = 0.001
 
 
 @dataclass
+class SceneItem:
+    """One object of a built scene: what it is (spec), its Blender object and where it is."""
+
+    spec: object  # StrawberrySpec / a Distractor of the scene spec
+    obj: object  # the bpy object that is rendered
+    vertices_mm: np.ndarray  # the (low-poly) local mesh for visibility checks, mm
+    faces: np.ndarray
+    radius_m: float  # bounding-sphere radius about the local origin
+    drop: np.ndarray | None = None  # 4x4 world matrix before physics (metres)
+    pose: np.ndarray | None = None  # 4x4 world matrix as rendered (settled, or placed on a plant)
+    body: object = None  # the hidden rigid-body proxy while physics runs
+    trimesh: object = None  # distractors: the local mesh (metres)
+
+
+@dataclass
 class BuiltScene:
-    berries: list = field(default_factory=list)  # bpy objects, in spec order
-    distractors: list = field(default_factory=list)
-    distractor_meshes: list = field(default_factory=list)  # trimesh, metres, local frame
+    strawberries: list = field(default_factory=list)  # SceneItem, in spec order (gt index order)
+    distractors: list = field(default_factory=list)  # SceneItem
+    occluders: list = field(default_factory=list)  # (vertices mm world, faces) of static scene geometry
     camera: object = None
-    drop_matrices: list = field(default_factory=list)
     timings: dict = field(default_factory=dict)
-    bodies: list = field(default_factory=list)  # the rigid bodies: low-poly convex proxies, one per object
+    harvest_extras: object = None  # field scenes: (view, rendered, masks, K) -> per-berry extras
+
+    @property
+    def items(self) -> list:
+        return self.strawberries + self.distractors
+
+    # the names the benchmarks read
+    @property
+    def berries(self) -> list:
+        return [it.obj for it in self.strawberries]
+
+    @property
+    def distractor_meshes(self) -> list:
+        return [it.trimesh for it in self.distractors]
+
+    @property
+    def drop_matrices(self) -> list:
+        return [it.drop for it in self.items if it.drop is not None]
+
+    @property
+    def bodies(self) -> list:
+        return [it.body for it in self.items if it.body is not None]
 
 
 def _proxy_body(name, verts_mm, faces, M, collection):
@@ -84,7 +124,50 @@ def _plane(name, size, loc, rot_euler, material, collection):
     return o
 
 
-def build_scene(spec: dict, cfg: Config, model_cache) -> BuiltScene:
+def build_scene(spec, cfg: Config, model_cache) -> BuiltScene:
+    """Build a scene spec (typed, or its JSON log) with the builder of its kind."""
+    from .scene_spec import SceneSpec, parse_spec
+
+    spec = spec if isinstance(spec, SceneSpec) else parse_spec(spec)
+    if spec.kind == "field":
+        from .field_build import build_field
+
+        return build_field(spec, cfg, model_cache)
+    return build_table_top(spec, cfg, model_cache)
+
+
+def new_render_scene(spec, cfg: Config):
+    """An empty scene with Cycles, the render device and the passes the annotation reads, and the world."""
+    from .blender_render import configure_cycles, reset_scene
+    from .devices import apply_render_device, resolve_device
+    from .worlds import build_world
+
+    scene = reset_scene()
+    W, H = cfg.camera.width, cfg.camera.height
+    r = cfg.render
+    resolve_device(r.device)  # probe first, quietly: Cycles prints CUEW/HIPEW warnings on its first probe
+    configure_cycles(scene, W, H, r.samples, spec.cycles_seed, denoise=r.denoise,
+                     denoiser_quality=r.denoiser_quality, adaptive_threshold=r.adaptive_threshold,
+                     max_bounces=r.max_bounces, threads=r.threads, light_tree=r.light_tree,
+                     filter_width=r.filter_width)
+    apply_render_device(scene, r.device)
+    vl = scene.view_layers[0]
+    vl.use_pass_z = True
+    vl.use_pass_object_index = True
+    build_world(spec.world, scene, scene.collection)
+    return scene
+
+
+def add_camera(scene, built: BuiltScene) -> None:
+    import bpy
+
+    cam = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
+    scene.collection.objects.link(cam)
+    scene.camera = cam
+    built.camera = cam
+
+
+def build_table_top(spec, cfg: Config, model_cache) -> BuiltScene:
     """Room, background, lights, strawberries and distractors at their drop poses (not yet settled)."""
     import bpy
     from mathutils import Matrix
@@ -93,37 +176,21 @@ def build_scene(spec: dict, cfg: Config, model_cache) -> BuiltScene:
     from materials.strawberry import strawberry_materials
     from models.blender import mesh_data
 
-    from .blender_render import configure_cycles, reset_scene
     from .distractors import load_mesh, make_distractor
     from .proxies import convex_proxy
+    from .scene_spec import CCBackground, MeshDistractor
 
     t0 = time.perf_counter()
-    scene = reset_scene()
+    scene = new_render_scene(spec, cfg)
     col = scene.collection
-    W, H = cfg.camera.width, cfg.camera.height
     r = cfg.render
-    from .devices import apply_render_device, resolve_device
+    outdoor = spec.world["kind"] != "room"  # sky / HDR: floor only in view; walls stay as invisible colliders
 
-    resolve_device(r.device)  # probe first, quietly: Cycles prints CUEW/HIPEW warnings on its first probe
-    configure_cycles(scene, W, H, r.samples, spec["cycles_seed"], denoise=r.denoise,
-                     denoiser_quality=r.denoiser_quality, adaptive_threshold=r.adaptive_threshold,
-                     max_bounces=r.max_bounces, threads=r.threads, light_tree=r.light_tree,
-                     filter_width=r.filter_width)
-    apply_render_device(scene, r.device)
-    vl = scene.view_layers[0]
-    vl.use_pass_z = True
-    vl.use_pass_object_index = True
-    from .worlds import build_world
-
-    wspec = spec.get("world", {"kind": "room"})
-    build_world(wspec, scene, col)
-    outdoor = wspec["kind"] != "room"  # sky / HDR: floor only in view; walls stay as invisible colliders
-
-    bg = spec["background"]
-    if bg["kind"] == "cc":
-        bg_mat = build_cc("background", Path(bg["folder"]), bg["scale"])
+    bg = spec.background
+    if isinstance(bg, CCBackground):
+        bg_mat = build_cc("background", Path(bg.folder), bg.scale)
     else:
-        bg_mat = build_procedural("background", bg)
+        bg_mat = build_procedural("background", bg.model_dump())
     hs = cfg.background.room_half_size_m
     floor = _plane("floor", 2 * hs, (0, 0, 0), (0, 0, 0), bg_mat, col)
     _link_rigid(floor, "PASSIVE", cfg, shape="BOX")
@@ -133,7 +200,7 @@ def build_scene(spec: dict, cfg: Config, model_cache) -> BuiltScene:
         wall.hide_render = outdoor
         _link_rigid(wall, "PASSIVE", cfg, shape="BOX")
 
-    L = spec["lights"]
+    L = spec.lights.model_dump()
     em = bpy.data.materials.new("ceiling")
     em.use_nodes = True
     nt = em.node_tree
@@ -155,9 +222,9 @@ def build_scene(spec: dict, cfg: Config, model_cache) -> BuiltScene:
     lo.location = L["point_location"]
 
     built = BuiltScene()
-    for gi, b in enumerate(spec["strawberries"]):
-        me, zr = model_cache.blender_mesh(b["obj_id"])
-        mats = strawberry_materials(f"berry{gi}", b["ripeness"], zr, seed=b["instance_seed"],
+    for gi, b in enumerate(spec.strawberries):
+        me, zr = model_cache.blender_mesh(b.obj_id)
+        mats = strawberry_materials(f"berry{gi}", b.ripeness, zr, seed=b.instance_seed,
                                     subsurface_method=r.subsurface_method)
         o = bpy.data.objects.new(f"berry{gi}", me)
         col.objects.link(o)
@@ -165,51 +232,54 @@ def build_scene(spec: dict, cfg: Config, model_cache) -> BuiltScene:
             o.material_slots[k].link = "OBJECT"
             o.material_slots[k].material = m
         o.pass_index = gi + 1
-        M = _quat_matrix(b["drop_location"], b["rotation_wxyz"])
+        M = _quat_matrix(b.drop_location, b.rotation_wxyz)
         o.matrix_world = Matrix(M.tolist())
-        pv, pf = model_cache.proxy(b["obj_id"])  # built once per model
+        pv, pf = model_cache.proxy(b.obj_id)  # built once per model
         body = _proxy_body(f"berry{gi}_proxy", pv, pf, M, col)
         _link_rigid(body, "ACTIVE", cfg, mass=0.02)
-        built.bodies.append(body)
-        built.berries.append(o)
-        built.drop_matrices.append(M)
-    for di, d in enumerate(spec["distractors"]):
-        rng = np.random.default_rng(d["seed"])
-        if d["kind"] == "mesh":
-            tm = load_mesh(Path(d["path"]), None if d.get("keep_size") else d["size"], bop_mm=d.get("bop_mm", False))
+        low = model_cache.low(b.obj_id)
+        built.strawberries.append(SceneItem(b, o, low.vertices, low.faces, model_cache.radius_m(b.obj_id), drop=M,
+                                            body=body))
+    for di, d in enumerate(spec.distractors):
+        rng = np.random.default_rng(d.seed)
+        if isinstance(d, MeshDistractor):
+            tm = load_mesh(Path(d.path), None if d.keep_size else d.size, bop_mm=d.bop_mm)
         else:
-            tm = make_distractor(d["kind"], d["size"], rng)
-        me = mesh_data(f"distractor{di}", np.asarray(tm.vertices) / MM, np.asarray(tm.faces), smooth=d["kind"] in
+            tm = make_distractor(d.kind, d.size, rng)
+        me = mesh_data(f"distractor{di}", np.asarray(tm.vertices) / MM, np.asarray(tm.faces), smooth=d.kind in
                        ("can", "bottle", "sphere", "torus", "rock", "mesh"))
-        me.materials.append(build_distractor_material(f"distractor{di}", d["material"]))
+        me.materials.append(build_distractor_material(f"distractor{di}", d.material.model_dump()))
         o = bpy.data.objects.new(f"distractor{di}", me)
         col.objects.link(o)
         o.pass_index = 1000 + di
-        M = _quat_matrix(d["drop_location"], d["rotation_wxyz"])
+        M = _quat_matrix(d.drop_location, d.rotation_wxyz)
         o.matrix_world = Matrix(M.tolist())
         pv, pf = convex_proxy(np.asarray(tm.vertices) / MM)
         body = _proxy_body(f"distractor{di}_proxy", pv, pf, M, col)
         _link_rigid(body, "ACTIVE", cfg, mass=float(np.clip(tm.volume * 600, 0.005, 1.0)) if tm.is_volume else 0.05)
-        built.bodies.append(body)
-        built.distractors.append(o)
-        built.distractor_meshes.append(tm)
-        built.drop_matrices.append(M)
-    cam = bpy.data.objects.new("camera", bpy.data.cameras.new("camera"))
-    col.objects.link(cam)
-    scene.camera = cam
-    built.camera = cam
+        built.distractors.append(SceneItem(d, o, np.asarray(tm.vertices) * 1000.0, np.asarray(tm.faces),
+                                           float(np.linalg.norm(tm.vertices, axis=1).max()), drop=M, body=body,
+                                           trimesh=tm))
+    add_camera(scene, built)
     built.timings["build"] = time.perf_counter() - t0
     return built
 
 
 def settle(built: BuiltScene, cfg: Config) -> list[np.ndarray]:
-    """Step the rigid-body world until everything rests (or the time cap); return settled 4x4 matrices."""
+    """Step the rigid-body world until everything rests (or the time cap); each item's ``pose`` becomes its
+    settled 4x4 matrix (also returned, strawberries then distractors). A scene without rigid bodies (its
+    objects placed, not dropped) is left as built."""
     import bpy
     from mathutils import Matrix
 
     t0 = time.perf_counter()
     scene = bpy.context.scene
     pc = cfg.physics
+    items = built.items
+    if not built.bodies:
+        built.timings.setdefault("physics", 0.0)
+        built.timings.setdefault("physics_frames", 0)
+        return [it.pose for it in items]
     world = scene.rigidbody_world
     if world is None:
         raise UserError("physics: no rigid-body world was created")
@@ -219,8 +289,8 @@ def settle(built: BuiltScene, cfg: Config) -> list[np.ndarray]:
     n_frames = int(pc.max_seconds * pc.fps)
     world.point_cache.frame_start = 1
     world.point_cache.frame_end = n_frames + 1
-    objs = built.berries + built.distractors
-    bodies = built.bodies or objs  # the proxies carry the rigid bodies; their poses go to the render objects
+    objs = [it.obj for it in items]
+    bodies = built.bodies  # the proxies carry the rigid bodies; their poses go to the render objects
     # Bake the whole range in one go (Bullet in C, ~2.4x faster than stepping frame_set from Python; the
     # same frames bit for bit), then look for the first checked frame at rest in the cache.
     from .blender_render import quiet_stdout
@@ -246,10 +316,10 @@ def settle(built: BuiltScene, cfg: Config) -> list[np.ndarray]:
     with bpy.context.temp_override(scene=scene, point_cache=world.point_cache):
         bpy.ops.ptcache.free_bake()
     world.enabled = False
-    if built.bodies:
-        for b in built.bodies:
-            bpy.data.objects.remove(b, do_unlink=True)
-        built.bodies = []
+    for it, M in zip(items, settled, strict=True):
+        bpy.data.objects.remove(it.body, do_unlink=True)
+        it.body = None
+        it.pose = M
     for o, M in zip(objs, settled, strict=True):
         o.matrix_world = Matrix(M.tolist())
     scene.frame_set(1)
@@ -258,3 +328,4 @@ def settle(built: BuiltScene, cfg: Config) -> list[np.ndarray]:
     built.timings["physics"] = time.perf_counter() - t0
     built.timings["physics_frames"] = frames
     return settled
+

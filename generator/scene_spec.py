@@ -1,8 +1,11 @@
 """Scene sampling as data (bpy-free): a scene is a pure function of (config, base seed, scene index).
 
-``sample_scene`` returns a plain JSON-able dict describing everything before physics: which strawberry
-models with which ripeness, the distractors, the background, the lights, and the seeds for the camera
-sampler and Cycles. It is logged beside each scene and can be diffed, unit-tested and replayed.
+``sample_spec`` returns a typed ``SceneSpec`` (pydantic) describing everything before physics: which
+strawberry models with which ripeness, the distractors (a tagged union: primitives or mesh files), the
+background, the lights and world, and the seeds for the camera sampler and Cycles. One sampler per scene
+kind (``table_top``: the paper's drop on a floor). ``SceneSpec.log()`` is the plain JSON written to each
+scene's ``scene_spec.json`` (diffable, replayable: ``parse_spec`` reads it back); ``sample_scene`` returns
+that log directly.
 """
 
 from __future__ import annotations
@@ -10,8 +13,10 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated, Any, Literal
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Discriminator, Tag
 from scipy.spatial.transform import Rotation
 
 from materials.backgrounds import find_cc_materials, sample_distractor_material, sample_procedural
@@ -21,6 +26,143 @@ from .config import Config
 from .distractors import list_bop_models, list_mesh_files
 
 STAGE_RANGES = {"unripe": (0.0, 0.32), "turning": (0.33, 0.74), "ripe": (0.75, 1.0)}
+
+Vec3 = tuple[float, float, float]
+Quat = tuple[float, float, float, float]
+
+
+class _Spec(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class StrawberrySpec(_Spec):
+    """One strawberry instance: its BOP model, ripeness and where it starts (a drop, or a plant's slot)."""
+
+    obj_id: int
+    variant: str
+    scale: float
+    ripeness: float
+    ripeness_stage: Literal["unripe", "turning", "ripe"]
+    instance_seed: int
+    rotation_wxyz: Quat | None = None  # table_top: the drop pose
+    drop_location: Vec3 | None = None
+    location: Vec3 | None = None  # field: placed, not dropped (world metres, with rotation_wxyz)
+    plant: int | None = None  # field: the plant and its berry slot it hangs from
+    slot: int | None = None
+
+
+class DistractorMaterial(_Spec):
+    color: Vec3
+    roughness: float
+    metallic: float
+    pattern: bool
+    pattern_scale: float
+    color_b: Vec3
+
+
+class _DistractorBase(_Spec):
+    size: float
+    seed: int
+    material: DistractorMaterial
+    rotation_wxyz: Quat
+
+
+class PrimitiveDistractor(_DistractorBase):
+    kind: Literal["box", "can", "bottle", "sphere", "torus", "leaf", "rock"]
+    drop_location: Vec3 | None = None
+
+
+class MeshDistractor(_DistractorBase):
+    kind: Literal["mesh"]
+    path: str
+    bop_mm: bool  # a BOP model in mm (else metres, scaled to ``size``)
+    keep_size: bool
+    drop_location: Vec3 | None = None
+
+
+Distractor = Annotated[Annotated[PrimitiveDistractor, Tag("primitive")] | Annotated[MeshDistractor, Tag("mesh")],
+                       Discriminator(lambda d: "mesh" if (d.get("kind") if isinstance(d, dict) else d.kind) == "mesh"
+                                     else "primitive")]
+
+
+class ProceduralBackground(_Spec):
+    kind: Literal["wood", "concrete", "soil", "fabric", "tiles", "metal"]
+    color_a: Vec3
+    color_b: Vec3
+    scale: float
+    roughness: float
+    bump: float
+    seed: float
+    rotation: float
+
+
+class CCBackground(_Spec):
+    kind: Literal["cc"]
+    folder: str
+    scale: float
+
+
+Background = Annotated[Annotated[ProceduralBackground, Tag("procedural")] | Annotated[CCBackground, Tag("cc")],
+                       Discriminator(lambda d: "cc" if (d.get("kind") if isinstance(d, dict) else d.kind) == "cc"
+                                     else "procedural")]
+
+
+class RoomLights(_Spec):
+    ceiling_strength: float
+    ceiling_color: Vec3
+    point_strength: float
+    point_color: Vec3
+    point_location: Vec3
+
+
+class SceneSpec(_Spec):
+    """Everything a scene is made of before it is built; ``log()`` is its JSON form. One subclass per kind;
+    each has ``world``, ``cycles_seed`` and ``camera_seed`` (declared last, as in the logs)."""
+
+    kind: str
+    scene_id: int
+    seed: int
+    attempt: int
+    strawberries: list[StrawberrySpec]
+
+    def log(self) -> dict:
+        return self.model_dump(mode="json", exclude_none=True)
+
+
+class TableTopSpec(SceneSpec):
+    """The paper's scenes: strawberries and distractors dropped on a floor in a room (or under a sky)."""
+
+    kind: Literal["table_top"] = "table_top"
+    distractors: list[Distractor]
+    background: Background
+    lights: RoomLights
+    world: dict[str, Any] = {"kind": "room"}  # generator.worlds.sample_world: {"kind": "room"/"sky"/"hdr", ...}
+    cycles_seed: int
+    camera_seed: int
+
+    def log(self) -> dict:
+        """The JSON-able log. The table-top kind leaves ``kind`` out: its logs stay as they were before
+        scene kinds existed (a log without ``kind`` is a table-top scene)."""
+        d = self.model_dump(mode="json", exclude_none=True)
+        if d.get("kind") == "table_top":
+            del d["kind"]
+        return d
+
+
+def parse_spec(d: dict) -> SceneSpec:
+    """A spec from its log (``scene_spec.json``, extra keys such as the settled poses ignored)."""
+    kind = d.get("kind", "table_top")
+    kinds = _spec_kinds()
+    cls = kinds.get(kind)
+    if cls is None:
+        raise ValueError(f"scene spec kind {kind!r} unknown; allowed: {sorted(kinds)}")
+    return cls.model_validate({k: v for k, v in d.items() if k in cls.model_fields})
+
+
+def _spec_kinds() -> dict[str, type[SceneSpec]]:
+    from .field_spec import FieldSpec
+
+    return {"table_top": TableTopSpec, "field": FieldSpec}
 
 
 @dataclass(frozen=True)
@@ -109,6 +251,27 @@ def _drop_positions(rng, n, spread, h_lo, h_hi, min_sep):
 
 
 def sample_scene(cfg: Config, scene_id: int, attempt: int = 0) -> dict:
+    """The scene's spec as its plain JSON log (what ``scene_spec.json`` starts with)."""
+    return sample_spec(cfg, scene_id, attempt).log()
+
+
+def sample_spec(cfg: Config, scene_id: int, attempt: int = 0, cache=None) -> SceneSpec:
+    """The scene's typed spec, from the sampler of the config's scene kind (``cache``: the run's
+    ModelCache, for kinds that place berries by their meshes)."""
+    if scene_kind(cfg) == "field":
+        from .field_spec import sample_field
+
+        return sample_field(cfg, scene_id, attempt, cache)
+    return sample_table_top(cfg, scene_id, attempt)
+
+
+def scene_kind(cfg: Config) -> str:
+    """``field`` when the config has a ``field:`` section, else ``table_top``."""
+    return "field" if cfg.field is not None else "table_top"
+
+
+def sample_table_top(cfg: Config, scene_id: int, attempt: int = 0) -> TableTopSpec:
+    """The paper's set-up: strawberries and distractors dropped on a textured floor in a lit room."""
     rng, cam_rng, cycles_seed = scene_rngs(cfg, scene_id, attempt)
     sc, dc, bc, lc = cfg.strawberries, cfg.distractors, cfg.background, cfg.lights
     models = model_table(cfg)
@@ -169,9 +332,10 @@ def sample_scene(cfg: Config, scene_id: int, attempt: int = 0) -> dict:
 
     # its own child of the scene's SeedSequence (index 3): the other draws stay as they were
     world_rng = np.random.default_rng(scene_seed_sequence(cfg, scene_id, attempt).spawn(4)[3])
-    return {"scene_id": int(scene_id), "seed": int(cfg.seed), "attempt": int(attempt), "strawberries": berries, "distractors": distractors,
-            "background": bg, "lights": lights, "world": sample_world(world_rng, cfg.world), "cycles_seed": cycles_seed,
-            "camera_seed": int(cam_rng.integers(0, 2**63 - 1))}
+    return TableTopSpec(scene_id=int(scene_id), seed=int(cfg.seed), attempt=int(attempt), strawberries=berries,
+                     distractors=distractors, background=bg, lights=lights, world=sample_world(world_rng, cfg.world),
+                     cycles_seed=cycles_seed, camera_seed=int(cam_rng.integers(0, 2**63 - 1)))
+
 
 
 def _light_color(rng, sat_range):
@@ -187,5 +351,7 @@ def _shell_point(rng, r_range, el_range_deg):
     return [float(r * np.cos(el) * np.cos(az)), float(r * np.cos(el) * np.sin(az)), float(r * np.sin(el))]
 
 
-def spec_paths(spec: dict) -> list[Path]:
-    return [Path(d["path"]) for d in spec["distractors"] if d["kind"] == "mesh"]
+def spec_paths(spec) -> list[Path]:
+    """The mesh files a spec (typed, or its log) reads."""
+    spec = spec if isinstance(spec, SceneSpec) else parse_spec(spec)
+    return [Path(d.path) for d in getattr(spec, "distractors", []) if isinstance(d, MeshDistractor)]

@@ -46,6 +46,9 @@ _SCALARS = (
     _range("stalk_radius_mm", 0.3, 4.0),
     _range("crown_radius_mm", 2.0, 40.0),
     _range("leaf_lift_deg", -30.0, 80.0),
+    _range("truss_droop", 0.0, 1.5),
+    _range("truss_fan_deg", 0.0, 360.0),
+    _range("petiole_spread_deg", 0.0, 40.0),
 )
 
 
@@ -70,6 +73,9 @@ class PlantParams:
     stalk_radius_mm: float = 1.1
     crown_radius_mm: float = 9.0
     leaf_lift_deg: float = 25.0  # leaf blade's pitch above horizontal at the petiole tip
+    truss_droop: float = 0.0  # 0: peduncles rise from the crown; 1: they arch over and hang ~0.8 length down
+    truss_fan_deg: float = 360.0  # trusses spread evenly around the crown (360) or fan out to one side
+    petiole_spread_deg: float = 0.0  # added to each petiole's lean from vertical (25-50 deg): a wider, lower rosette
     seed: int = 0  # drives per-organ variation (azimuths, lengths, bends)
 
     def replace(self, **kw) -> PlantParams:
@@ -116,12 +122,18 @@ DEFAULT_RANGES = {
 }
 
 
+# Ranges drawn only when given (so the default draws, and the plants they make, stay as they were).
+OPTIONAL_RANGES = {"truss_droop": (0.0, 0.0), "truss_fan_deg": (360.0, 360.0), "petiole_spread_deg": (0.0, 0.0)}
+RANGE_KEYS = tuple(sorted(set(DEFAULT_RANGES) | set(OPTIONAL_RANGES)))
+
+
 def sample_plant_params(rng: np.random.Generator, ranges: dict | None = None, seed: int | None = None) -> PlantParams:
-    """Draw a plant; ``ranges`` overrides entries of ``DEFAULT_RANGES`` (integers: inclusive ranges)."""
+    """Draw a plant; ``ranges`` overrides entries of ``DEFAULT_RANGES`` or adds ``OPTIONAL_RANGES`` ones
+    (integers: inclusive ranges)."""
     r = dict(DEFAULT_RANGES)
     for k, v in (ranges or {}).items():
-        if k not in DEFAULT_RANGES:
-            raise ValueError(f"unknown plant range {k!r}; allowed: {sorted(DEFAULT_RANGES)}")
+        if k not in RANGE_KEYS:
+            raise ValueError(f"unknown plant range {k!r}; allowed: {list(RANGE_KEYS)}")
         if len(v) != 2 or not v[0] <= v[1]:
             raise ValueError(f"plant range {k} must be [lo, hi] with lo <= hi, got {v!r}")
         r[k] = tuple(v)
@@ -141,6 +153,22 @@ class BerrySlot:
     point_mm: np.ndarray  # pedicel end (3,)
     direction: np.ndarray  # unit tangent of the pedicel at its end, pointing out of the pedicel
     truss: int = 0
+    face_range: tuple[int, int] = (0, 0)  # the pedicel tube's faces [start, stop) in PlantMesh.faces
+    centreline: np.ndarray | None = None  # (n, 3) the pedicel's centreline, from the peduncle to this end
+
+    def point_from_end(self, d_mm: float) -> tuple[np.ndarray, np.ndarray]:
+        """The centreline point ``d_mm`` (arc length) back from the pedicel's end, and the unit tangent
+        there (pointing towards the end): where a harvester cuts the pedicel, and along which axis."""
+        c = self.centreline
+        seg = np.linalg.norm(np.diff(c, axis=0), axis=1)
+        back = np.concatenate([[0.0], np.cumsum(seg[::-1])])  # arc length from the end, per reversed point
+        k = int(np.searchsorted(back, d_mm))
+        k = min(max(k, 1), len(c) - 1)
+        a, b = c[::-1][k - 1], c[::-1][k]  # a nearer the end
+        f = (d_mm - back[k - 1]) / max(back[k] - back[k - 1], 1e-12)
+        f = float(np.clip(f, 0.0, 1.0))
+        tang = a - b
+        return a + f * (b - a), tang / np.linalg.norm(tang)
 
 
 @dataclass
@@ -326,7 +354,7 @@ def build_plant(p: PlantParams) -> PlantMesh:
         az = phase + k * golden + rng.normal(0, 0.1)
         radial = np.array([np.cos(az), np.sin(az), 0.0])
         L = p.petiole_length_mm * rng.uniform(0.8, 1.15)
-        lean = np.deg2rad(rng.uniform(25, 50))  # from vertical
+        lean = np.deg2rad(rng.uniform(25, 50) + p.petiole_spread_deg)  # from vertical
         p0 = radial * 0.5 * cr + np.array([0, 0, top_z * 0.8])
         tip = p0 + L * (np.sin(lean) * radial + np.array([0, 0, np.cos(lean)]))
         # arching: the petiole leans out more at the top
@@ -368,13 +396,17 @@ def build_plant(p: PlantParams) -> PlantMesh:
     # trusses: peduncles arch out and down from the crown, pedicels branch at their end and hang
     t_phase = rng.uniform(0, 2 * np.pi)
     for t in range(int(p.truss_count)):
-        az = t_phase + 2 * np.pi * (t + rng.uniform(-0.15, 0.15)) / max(int(p.truss_count), 1)
+        if p.truss_fan_deg >= 360.0:
+            az = t_phase + 2 * np.pi * (t + rng.uniform(-0.15, 0.15)) / max(int(p.truss_count), 1)
+        else:  # fanned out to one side (as growers lay trusses over a gutter's edge), centred on t_phase
+            n_t = max(int(p.truss_count), 1)
+            az = t_phase + np.deg2rad(p.truss_fan_deg) * (t - (n_t - 1) / 2 + rng.uniform(-0.15, 0.15)) / n_t
         radial = np.array([np.cos(az), np.sin(az), 0.0])
         side = np.array([-radial[1], radial[0], 0.0])
         L = p.peduncle_length_mm * rng.uniform(0.85, 1.15)
         p0 = radial * 0.6 * cr + np.array([0, 0, top_z * 0.6])
         rise = np.deg2rad(rng.uniform(30, 50))
-        end = p0 + L * (0.8 * radial + np.array([0, 0, 0.5]))
+        end = p0 + L * (0.8 * radial + np.array([0, 0, 0.5 - 1.3 * p.truss_droop]))
         p1 = p0 + 0.45 * L * (np.cos(rise) * radial + np.array([0, 0, np.sin(rise)]))
         p2 = end + 0.3 * L * (-0.6 * radial + np.array([0, 0, 0.55]))
         centre = _bezier(p0, p1, p2, end, np.linspace(0, 1, 24))
@@ -393,9 +425,9 @@ def build_plant(p: PlantParams) -> PlantMesh:
             q2 = q3 - 0.35 * Lp * d_end
             centre = _bezier(end, q1, q2, q3, np.linspace(0, 1, 16))
             tv, tf = tube(centre, p.stalk_radius_mm, 8)
-            b.add(tv, tf, PART_PEDICEL)
+            fr = b.add(tv, tf, PART_PEDICEL)
             tang = centre[-1] - centre[-2]
-            slots.append(BerrySlot(centre[-1].copy(), tang / np.linalg.norm(tang), t))
+            slots.append(BerrySlot(centre[-1].copy(), tang / np.linalg.norm(tang), t, fr, centre.copy()))
 
     return PlantMesh(
         vertices=np.concatenate(b.V).astype(np.float64),
@@ -456,11 +488,14 @@ def _axis_angle(axis, ang):
 
 
 class _LeafIndex:
-    """The plant's leaf vertices, for penetration checks."""
+    """The plant's leaf vertices, for penetration checks (computed once per plant)."""
 
     def __init__(self, plant: PlantMesh):
-        used = np.unique(plant.faces[plant.part == PART_LEAF])
-        self.points = plant.vertices[used]
+        pts = getattr(plant, "_leaf_points", None)
+        if pts is None:
+            pts = plant.vertices[np.unique(plant.faces[plant.part == PART_LEAF])]
+            plant._leaf_points = pts
+        self.points = pts
 
 
 def _body_world(mesh, R, t):
@@ -555,6 +590,22 @@ def _berries_clear(body, others, tol: float) -> bool:
             if depth.max() > tol:
                 return False
     return True
+
+
+def berry_body(mesh, R: np.ndarray, t_mm: np.ndarray):
+    """A strawberry's closed body (skin) at pose (R, t mm), as a trimesh: for clearance checks."""
+    return _body_world(mesh, np.asarray(R, dtype=np.float64), np.asarray(t_mm, dtype=np.float64))
+
+
+def berries_clear(body, others, tol_mm: float = 1.0) -> bool:
+    """``body`` (from ``berry_body``) lies no deeper than ``tol_mm`` in any of ``others``, nor they in it."""
+    return _berries_clear(body, others, tol_mm)
+
+
+def leaf_clearance(plant: PlantMesh, mesh, R: np.ndarray, t_mm: np.ndarray) -> float:
+    """Signed clearance (mm) between a strawberry at pose (R, t mm, plant frame) and the plant's leaves:
+    negative values are penetration depths; capped at 10 mm."""
+    return _penetration(berry_body(mesh, R, t_mm), _LeafIndex(plant).points)
 
 
 def min_clearance(plant: PlantMesh, berry_meshes, placed) -> float:

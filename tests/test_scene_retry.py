@@ -24,17 +24,18 @@ SCRIPT = """
 import sys, json
 from pathlib import Path
 import generator.pipeline as pl
+import generator.scene_stages as stages
 from generator.camera_sampling import NoViewError
 from generator.config import load_config
 fail_first = int(sys.argv[2])
 calls = []
-real = pl.sample_views
+real = stages.sample_views
 def fake(*a, **k):
     calls.append(1)
     if len(calls) <= fail_first:
         raise NoViewError("camera: no view in 200 tries showed 2 strawberries; widen camera.radius_m")
     return real(*a, **k)
-pl.sample_views = fake
+stages.sample_views = fake
 cfg = load_config(sys.argv[3], {"dataset.views_per_scene": 1})
 try:
     pl.generate(cfg, Path(sys.argv[1]), range(0, 1), progress=False)

@@ -1,0 +1,175 @@
+"""Dataset layout and run bookkeeping: every file name of an output folder, in one place.
+
+Each scene is rendered into ``{split}/.{scene:06d}.partial/`` and renamed to ``{scene:06d}/`` only when
+every view is written, so a folder with a plain scene name is always complete. Inside the partial folder
+each finished view leaves ``views/{im:06d}.json``; a re-run rebuilds the (deterministic) scene and renders
+only the views that are missing.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import shutil
+from pathlib import Path
+
+from bop import io as bop_io
+from bop.errors import UserError
+
+from .dataset_format import FORMAT_VERSION, check_format
+from .stats import EXTRA_FILE as SCENE_EXTRA  # noqa: F401  (per-berry extras; the stats tool reads them)
+
+MANIFEST = "strawberry_synth.json"  # format version, config digest and config of the folder
+REQUESTED = "requested_scenes.json"  # every scene id ever asked of the folder (merge checks them)
+CAMERA = "camera.json"
+WORKER_CONFIG = ".generate_config.json"  # the resolved config handed to --workers children
+MODEL_DIRS = ("models", "models_eval")
+SCENE_GT, SCENE_GT_INFO, SCENE_CAMERA = "scene_gt.json", "scene_gt_info.json", "scene_camera.json"
+SCENE_SPEC = "scene_spec.json"  # the scene's spec, settled poses, views and timings: a diffable log
+VIEW_DIRS = ("rgb", "depth", "mask", "mask_visib")
+WORKER_ENV = "STRAWBERRY_SYNTH_WORKER"  # set to "1" in --workers children
+
+
+class SceneFiles:
+    """File names inside one scene's folder (the partial one while it renders)."""
+
+    def __init__(self, root: Path):
+        self.root = Path(root)
+
+    @property
+    def views(self) -> Path:
+        return self.root / "views"
+
+    def view_record(self, im: int) -> Path:
+        return self.views / f"{im:06d}.json"
+
+    def render_exr(self, im: int) -> Path:
+        return self.root / f".render_{im:06d}.exr"
+
+    def rgb(self, im: int, ext: str) -> Path:
+        return self.root / "rgb" / f"{im:06d}.{ext}"
+
+    def depth(self, im: int) -> Path:
+        return self.root / "depth" / f"{im:06d}.png"
+
+    def mask(self, kind: str, im: int, gt_idx: int) -> Path:
+        return bop_io.mask_path(self.root, kind, im, gt_idx)
+
+    def file(self, name: str) -> Path:
+        return self.root / name
+
+
+def split_dir(out: Path, cfg) -> Path:
+    return Path(out) / cfg.dataset.split
+
+
+def scene_dir(out: Path, cfg, scene_id: int) -> Path:
+    return split_dir(out, cfg) / f"{scene_id:06d}"
+
+
+def partial_dir(out: Path, cfg, scene_id: int) -> Path:
+    d = scene_dir(out, cfg, scene_id)
+    return d.parent / f".{d.name}.partial"
+
+
+def is_complete(out: Path, cfg, scene_id: int) -> bool:
+    return scene_dir(out, cfg, scene_id).is_dir()
+
+
+def count_done_views(out: Path, cfg, scene_ids) -> int:
+    n = 0
+    for sid in scene_ids:
+        if is_complete(out, cfg, sid):
+            n += cfg.dataset.views_per_scene
+        else:
+            n += len(list(SceneFiles(partial_dir(out, cfg, sid)).views.glob("*.json")))
+    return n
+
+
+def prepare_output(out: Path, cfg, cache, log=print, scene_ids=()) -> None:
+    """Check (or create) the output folder: manifest, requested scenes, models, camera.json."""
+    out = Path(out)
+    digest = cfg.digest()
+    man_p = out / MANIFEST
+    if out.exists() and any(out.iterdir()):
+        if not man_p.is_file():
+            raise UserError(f"{out}: folder exists, is not empty and is not a strawberry-synth dataset "
+                            f"(no {MANIFEST}); choose another --out")
+        man = json.loads(man_p.read_text())
+        check_format(man, out)
+        if man.get("config_digest") != digest:
+            raise UserError(f"{out}: holds a dataset made with a different config (digest "
+                            f"{man.get('config_digest')} vs {digest}); nothing was changed. Use the same config "
+                            "and flags to resume, or choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    from .merge import record_requested
+
+    record_requested(out, scene_ids)  # before the manifest: a folder with a manifest always says what it owes
+    if not man_p.is_file():
+        bop_io.atomic_write_bytes(man_p, (json.dumps({
+            "format_version": FORMAT_VERSION, "config_digest": digest,
+            "config": cfg.model_dump(mode="json")}, indent=2) + "\n").encode())
+    _ensure_models(out, cfg, cache, log)
+    from .model_cache import Intrinsics
+
+    intr = Intrinsics.from_cfg(cfg)
+    cam = {"cx": intr.K[0, 2], "cy": intr.K[1, 2], "fx": intr.K[0, 0], "fy": intr.K[1, 1], "width": intr.width,
+           "height": intr.height, "depth_scale": cfg.dataset.depth_scale}
+    bop_io.atomic_write_bytes(out / CAMERA, (json.dumps(cam, indent=2) + "\n").encode())
+
+
+def _ensure_models(out: Path, cfg, cache, log) -> None:
+    from models.export import ModelEntry, write_models
+
+    table = list(cache.table.values())
+    need = [out / d / f"obj_{m.obj_id:06d}.ply" for m in table for d in MODEL_DIRS]
+    need += [out / d / "models_info.json" for d in MODEL_DIRS]
+    if all(p.is_file() for p in need):
+        return
+    entries = [ModelEntry(m.obj_id, m.variant, m.params, cache.full(m.obj_id), cache.low(m.obj_id), m.scale,
+                          m.variant_index) for m in table]
+    write_models(out, entries, declare_symmetry=cfg.strawberries.symmetry, log=log)
+
+
+def clear_stale_tmp(out: Path) -> None:
+    """Temporary files of a killed run (atomic writes never renamed) in the dataset's shared folders.
+
+    Only where no other process of this run writes: the parent of --workers clears them before starting its
+    workers, and the workers skip it (a sibling's atomic write in progress would otherwise be deleted)."""
+    if (out / MANIFEST).is_file():  # ours
+        for d in (out, *(out / m for m in MODEL_DIRS)):
+            for tmp in d.glob(".*.tmp"):
+                tmp.unlink(missing_ok=True)
+
+
+def is_worker() -> bool:
+    return os.environ.get(WORKER_ENV) == "1"
+
+
+@contextlib.contextmanager
+def untouched_on_failure(out: Path, cfg):
+    """Inputs are checked first; if the run still fails before any view is rendered, a folder that was empty
+    (or absent) before is put back that way, so the corrected command can use it (nothing is locked)."""
+    from .preflight import check_output_folder
+
+    check_output_folder(out)
+    fresh = not out.exists() or not any(out.iterdir())
+    existed = out.exists()
+    try:
+        yield
+    except Exception:
+        split = split_dir(out, cfg)
+        rendered = split.is_dir() and (any(p.name.isdigit() for p in split.iterdir())
+                                       or any(split.glob(".*.partial/views/*.json")))
+        if fresh and out.is_dir() and not rendered:
+            # only what a run creates before its first view (another process may share the folder)
+            for name in (MANIFEST, REQUESTED, CAMERA, WORKER_CONFIG, *MODEL_DIRS, cfg.dataset.split):
+                p = out / name
+                if p.is_dir() and not p.is_symlink():
+                    shutil.rmtree(p)
+                elif p.exists() or p.is_symlink():
+                    p.unlink()
+            if not existed and not any(out.iterdir()):
+                out.rmdir()
+        raise

@@ -1,0 +1,311 @@
+"""The ``field`` scene kind, bpy-free: a row of strawberry plants (models/plant.py) on a table-top gutter or a
+raised bed, in a greenhouse or in the open, seen from the aisle as a harvesting robot's camera sees it.
+
+World frame (metres): the row runs along +x; the support (gutter or bed) is centred on y = 0 with its top at
+z = height; the aisle, where the camera is, lies at y < -width / 2; the floor is z = 0. Plants stand on the
+support near its aisle edge, turned so that their trusses hang over the edge into the aisle. Berries hang
+from their pedicels (``models.plant.place_berries``); a berry that would cut into the support, the floor, a
+neighbouring plant's leaves or another berry is left off its slot. The sampler places them: each berry's
+world pose is part of the spec (``rotation_wxyz`` and ``location``), so the scene is built as logged.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from .config import Config
+from .scene_spec import (
+    STAGE_RANGES,
+    ProceduralBackground,
+    SceneSpec,
+    StrawberrySpec,
+    Vec3,
+    _Spec,
+    scene_rngs,
+    scene_seed_sequence,
+)
+
+# sRGB tones (two per surface) and the procedural texture each surface is drawn with
+SURFACES = {
+    "substrate": ("soil", (0.24, 0.15, 0.08), (0.12, 0.07, 0.04)),  # coir / peat slab
+    "plastic": ("concrete", (0.88, 0.88, 0.86), (0.70, 0.71, 0.70)),  # white-on-black gutter foil
+    "mulch": ("concrete", (0.06, 0.06, 0.065), (0.03, 0.03, 0.035)),  # black plastic mulch
+    "straw": ("fabric", (0.78, 0.66, 0.38), (0.55, 0.43, 0.20)),
+    "soil": ("soil", (0.33, 0.23, 0.14), (0.18, 0.12, 0.07)),
+    "concrete": ("concrete", (0.55, 0.55, 0.53), (0.42, 0.42, 0.40)),
+    "groundcover": ("fabric", (0.85, 0.86, 0.84), (0.70, 0.71, 0.70)),  # white woven floor cover
+    "steel": ("metal", (0.70, 0.70, 0.72), (0.55, 0.55, 0.58)),
+    "gutter": ("concrete", (0.90, 0.90, 0.88), (0.78, 0.78, 0.76)),  # the gutter's sides (white)
+    "bed_side": ("soil", (0.30, 0.21, 0.13), (0.17, 0.11, 0.07)),
+}
+
+
+class Surface(_Spec):
+    name: str
+    material: ProceduralBackground
+
+
+class PlantSpec(_Spec):
+    params: dict[str, Any]  # models.plant.PlantParams.to_dict()
+    location: Vec3  # crown base, world metres
+    yaw_deg: float  # rotation about +z of the plant's frame
+    row: int  # 0: the row the robot works; 1: the row across the aisle
+    fruit: bool
+
+
+class FieldSpec(SceneSpec):
+    kind: Literal["field"] = "field"
+    support: Literal["gutter", "bed"]
+    structure: Literal["greenhouse", "open"]
+    support_height_m: float
+    support_width_m: float
+    row_length_m: float
+    aisle_width_m: float
+    top: Surface  # the surface the plants stand in (substrate, plastic, mulch, straw, soil)
+    side: Surface
+    ground: Surface
+    plants: list[PlantSpec]
+    pedicel_cut_mm: float = 10.0  # the cutting point's arc length up the pedicel from the berry's stem
+    flash_strength_w: float = 0.0  # a point light at the camera (0: none)
+    world: dict[str, Any] = {"kind": "sky"}
+    cycles_seed: int
+    camera_seed: int
+    placement: dict[str, Any] = {}  # what placement dropped, and the worst clearances (mm)
+
+    def log(self) -> dict:
+        return self.model_dump(mode="json", exclude_none=True)
+
+
+def _surface(rng, name: str) -> Surface:
+    from materials.backgrounds import _jitter_color
+
+    kind, a, b = SURFACES[name]
+    mat = {"kind": kind, "color_a": _jitter_color(rng, a, 0.02, 0.15, 0.15),
+           "color_b": _jitter_color(rng, b, 0.02, 0.15, 0.15), "scale": float(rng.uniform(2.0, 5.0)),
+           "roughness": float(rng.uniform(0.3, 0.6) if name in ("plastic", "mulch", "gutter") else rng.uniform(0.7, 0.95)),
+           "bump": float(rng.uniform(0.02, 0.08) if name in ("plastic", "mulch", "gutter", "steel") else rng.uniform(0.2, 0.5)),
+           "seed": float(rng.uniform(0, 1000)), "rotation": float(rng.uniform(0, np.pi))}
+    return Surface(name=name, material=ProceduralBackground(**mat))
+
+
+def _pick(rng, weights: dict) -> str:
+    keys = [k for k, w in weights.items() if w > 0]
+    w = np.array([weights[k] for k in keys], dtype=np.float64)
+    return keys[int(rng.choice(len(keys), p=w / w.sum()))]
+
+
+def plant_matrix(p: PlantSpec) -> np.ndarray:
+    """Plant frame (mm) -> world (metres), as a 4x4 acting on metres: world = M @ [x_mm / 1000, 1]."""
+    M = np.eye(4)
+    M[:3, :3] = Rotation.from_euler("z", p.yaw_deg, degrees=True).as_matrix()
+    M[:3, 3] = p.location
+    return M
+
+
+def _support_box(spec_like) -> tuple[np.ndarray, np.ndarray]:
+    h, w, L = spec_like["height"], spec_like["width"], spec_like["length"]
+    return np.array([-L / 2, -w / 2, 0.0]), np.array([L / 2, w / 2, h])
+
+
+def sample_field(cfg: Config, scene_id: int, attempt: int = 0, cache=None) -> FieldSpec:
+    from models.plant import build_plant, sample_plant_params
+
+    from .model_cache import ModelCache
+    from .worlds import sample_world
+
+    fc = cfg.field
+    sc = cfg.strawberries
+    models_cache = cache if cache is not None else ModelCache(cfg)
+    rng, cam_rng, cycles_seed = scene_rngs(cfg, scene_id, attempt)
+    world_rng = np.random.default_rng(scene_seed_sequence(cfg, scene_id, attempt).spawn(4)[3])
+    support = _pick(rng, fc.supports)
+    structure = _pick(rng, fc.structure)
+    if support == "gutter":
+        height = float(rng.uniform(*fc.gutter_height_m))
+        width = float(rng.uniform(*fc.gutter_width_m))
+        top = _surface(rng, str(fc.gutter_surfaces[int(rng.integers(len(fc.gutter_surfaces)))]))
+        side = _surface(rng, "gutter")
+        inset = (0.02, 0.045)
+    else:
+        height = float(rng.uniform(*fc.bed_height_m))
+        width = float(rng.uniform(*fc.bed_width_m))
+        top = _surface(rng, str(fc.bed_surfaces[int(rng.integers(len(fc.bed_surfaces)))]))
+        side = top if top.name != "straw" else _surface(rng, "soil")  # straw lies on top of a soil bed
+        inset = (0.03, 0.06)
+    ground = _surface(rng, ("groundcover" if rng.random() < 0.6 else "concrete") if structure == "greenhouse"
+                      else "soil")
+    aisle = float(rng.uniform(*fc.aisle_width_m))
+    n = int(rng.integers(fc.plants_per_row[0], fc.plants_per_row[1] + 1))
+    spacing = float(rng.uniform(*fc.plant_spacing_m))
+    length = n * spacing + 0.5
+    models = list(models_cache.table.values())
+    stages = list(sc.ripeness_mix)
+    w = np.array([sc.ripeness_mix[s] for s in stages], dtype=np.float64)
+    w /= w.sum()
+    lo, hi = _support_box({"height": height, "width": width, "length": length})
+
+    plants, meshes = [], []
+    plant_cache = {}  # handed to the builder through the model cache: the same meshes, not built twice
+    rows = [(0, -width / 2)] + ([(1, -width / 2 - aisle)] if rng.random() < fc.back_row else [])
+    for row, edge in rows:
+        for k in range(n):
+            params = sample_plant_params(rng, dict(fc.plant))
+            fruit = row == 0 and rng.random() < fc.fruiting_fraction
+            if not fruit:
+                params = params.replace(truss_count=0)
+            x = (k - (n - 1) / 2) * spacing + float(rng.normal(0, 0.015))
+            if row == 0:
+                y = edge + float(rng.uniform(*inset))
+                face = -90.0  # trusses towards the aisle (-y)
+            else:  # across the aisle: the mirror image, its own support
+                y = edge - float(rng.uniform(*inset))
+                face = 90.0
+            mesh = build_plant(params)
+            if mesh.slots:  # turn the plant so the mean truss direction faces the aisle, give or take 40 deg
+                d = np.mean([s.point_mm[:2] for s in mesh.slots], axis=0)
+                yaw = face - float(np.degrees(np.arctan2(d[1], d[0]))) + float(rng.uniform(-40, 40))
+            else:
+                yaw = float(rng.uniform(0, 360))
+            plant_cache[params] = mesh
+            plants.append(PlantSpec(params=params.to_dict(), location=(float(x), float(y), float(height - 0.005)),
+                                    yaw_deg=yaw, row=row, fruit=fruit))
+            meshes.append(mesh)
+
+    berries, dropped, worst = _place(rng, cfg, plants, meshes, models, models_cache, stages, w, (lo, hi))
+    if cache is not None:
+        cache.plants = plant_cache
+    flash = float(rng.uniform(*fc.flash_strength_w)) if rng.random() < fc.flash else 0.0
+    return FieldSpec(scene_id=int(scene_id), seed=int(cfg.seed), attempt=int(attempt), strawberries=berries,
+                     support=support, structure=structure, support_height_m=height, support_width_m=width,
+                     row_length_m=length, aisle_width_m=aisle, top=top, side=side, ground=ground, plants=plants,
+                     pedicel_cut_mm=float(fc.pedicel_cut_mm), flash_strength_w=flash, world=sample_world(world_rng, cfg.world), cycles_seed=cycles_seed,
+                     camera_seed=int(cam_rng.integers(0, 2**63 - 1)),
+                     placement={"dropped": dropped, "worst_leaf_clearance_mm": worst})
+
+
+def _place(rng, cfg, plants, meshes, models, cache, stages, w, box):
+    """Hang berries on every fruiting plant; keep those clear of the support, the floor, other plants' leaves
+    and the other berries (1 mm). Returns (StrawberrySpec list, {reason: count}, worst leaf clearance mm)."""
+    from models.plant import berries_clear, berry_body, leaf_clearance, place_berries
+
+    sc = cfg.strawberries
+    lo, hi = box
+    dropped = {"support": 0, "floor": 0, "leaves": 0, "berries": 0}
+    bodies, out = [], []
+    worst = 10.0
+    mats = [plant_matrix(p) for p in plants]
+    for pi, (p, mesh) in enumerate(zip(plants, meshes, strict=True)):
+        if not p.fruit or not mesh.slots:
+            continue
+        picks = [models[int(rng.integers(len(models)))] for _ in mesh.slots]
+        # one stage per truss, jittered per berry: a truss ripens from its first fruit outwards
+        truss_stage = {}
+        placed = place_berries(mesh, [cache.low(m.obj_id) for m in picks], rng)
+        M = mats[pi]
+        for pb in placed:
+            m = picks[pb.berry]
+            low = cache.low(m.obj_id)
+            R_w = M[:3, :3] @ pb.R
+            t_w = M[:3, :3] @ (pb.t * 1e-3) + M[:3, 3]
+            body = berry_body(low, R_w * 1.0, t_w * 1000.0)  # world, mm
+            v = low.vertices * 1e-3 @ R_w.T + t_w  # the whole berry: body, sepals and stem
+            if np.any(v[:, 2] < 0.001):
+                dropped["floor"] += 1
+                continue
+            inside = np.all((v > lo + 0.001) & (v < hi - 0.001), axis=1)
+            if inside.any():
+                dropped["support"] += 1
+                continue
+            clear = 10.0
+            for qi, (q, qmesh) in enumerate(zip(plants, meshes, strict=True)):
+                if abs(q.location[0] - p.location[0]) > 0.45 or abs(q.location[1] - p.location[1]) > 0.45:
+                    continue
+                # the berry in plant q's frame (mm)
+                Mq = mats[qi]
+                Rq = Mq[:3, :3].T @ R_w
+                tq = Mq[:3, :3].T @ (t_w - Mq[:3, 3]) * 1000.0
+                clear = min(clear, leaf_clearance(qmesh, low, Rq, tq))
+            if clear < -1.0:
+                dropped["leaves"] += 1
+                continue
+            if not berries_clear(body, bodies, 1.0):
+                dropped["berries"] += 1
+                continue
+            worst = min(worst, clear)
+            bodies.append(body)
+            slot = mesh.slots[pb.slot]
+            if slot.truss not in truss_stage:
+                truss_stage[slot.truss] = stages[int(rng.choice(len(stages), p=w))]
+            stage = truss_stage[slot.truss] if rng.random() < 0.7 else stages[int(rng.choice(len(stages), p=w))]
+            slo, shi = STAGE_RANGES[stage]
+            from materials.palette import RIPENESS_STAGES
+
+            r = float(np.clip(RIPENESS_STAGES[stage] + rng.uniform(-sc.ripeness_jitter, sc.ripeness_jitter), slo, shi))
+            q = Rotation.from_matrix(R_w).as_quat(scalar_first=True)
+            out.append(StrawberrySpec(obj_id=m.obj_id, variant=m.variant, scale=m.scale, ripeness=round(r, 4),
+                                      ripeness_stage=stage, instance_seed=int(rng.integers(0, 2**31 - 1)),
+                                      rotation_wxyz=tuple(float(x) for x in q),
+                                      location=tuple(float(x) for x in t_w), plant=pi, slot=int(pb.slot)))
+    return out, dropped, round(float(worst), 3)
+
+
+def berry_matrix(b: StrawberrySpec) -> np.ndarray:
+    M = np.eye(4)
+    M[:3, :3] = Rotation.from_quat(b.rotation_wxyz, scalar_first=True).as_matrix()
+    M[:3, 3] = b.location
+    return M
+
+
+def cut_point_world(spec: FieldSpec, b: StrawberrySpec, plant_mesh) -> tuple[np.ndarray, np.ndarray]:
+    """The pedicel's cutting point (world, metres) and the unit pedicel direction there (towards the berry)."""
+    p_mm, d = plant_mesh.slots[b.slot].point_from_end(spec.pedicel_cut_mm)
+    M = plant_matrix(spec.plants[b.plant])
+    return M[:3, :3] @ (p_mm * 1e-3) + M[:3, 3], M[:3, :3] @ d
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Cameras
+
+
+def sample_field_views(rng, cfg: Config, spec: FieldSpec, built, make_vis) -> list:
+    """A harvesting robot's views: from the aisle, ``field.camera_distance_m`` from a berry it looks at,
+    square to the row give or take ``camera_yaw_deg``, pitched ``camera_pitch_deg`` (negative: down)."""
+    from scipy.spatial import cKDTree
+
+    from .camera_sampling import NoViewError, View, blender_cam_to_w2c, look_at_blender
+
+    fc, cc = cfg.field, cfg.camera
+    if not built.strawberries:
+        raise NoViewError("camera: no berry could be hung on the plants of this scene (field.*: more plants, "
+                          "trusses or spacing)")
+    pts = np.concatenate([v[::7] for v, _ in built.occluders]) * 1e-3 if built.occluders else np.zeros((1, 3))
+    tree = cKDTree(pts)
+    w2 = spec.support_width_m / 2
+    views = []
+    for _ in range(cfg.dataset.views_per_scene):
+        for tries in range(1, cc.max_tries + 1):
+            it = built.strawberries[int(rng.integers(len(built.strawberries)))]
+            target = it.pose[:3, 3] + rng.normal(0, 0.015, 3)
+            d = rng.uniform(*fc.camera_distance_m)
+            yaw = np.deg2rad(rng.uniform(*fc.camera_yaw_deg))
+            pitch = np.deg2rad(rng.uniform(*fc.camera_pitch_deg))
+            fwd = np.array([np.cos(pitch) * np.sin(yaw), np.cos(pitch) * np.cos(yaw), np.sin(pitch)])
+            loc = target - d * fwd
+            if loc[1] > -w2 - 0.03 or loc[2] < 0.05:  # in the aisle, above the floor
+                continue
+            if tree.query(loc)[0] < 0.06:  # not inside the foliage
+                continue
+            M = look_at_blender(loc, target, np.deg2rad(rng.uniform(*fc.camera_roll_deg)))
+            R, t = blender_cam_to_w2c(M)
+            vis = make_vis(target)(R, t)
+            if sum(v >= cc.min_visib_fract for v in vis) >= cc.min_visible_strawberries:
+                views.append(View(R, t, M, vis, tries))
+                break
+        else:
+            raise NoViewError(f"camera: no view in {cc.max_tries} tries showed {cc.min_visible_strawberries} "
+                              f"strawberries with visib_fract >= {cc.min_visib_fract}; widen field.camera_distance_m "
+                              "or lower camera.min_visible_strawberries / min_visib_fract")
+    return views

@@ -1,0 +1,328 @@
+"""The stages of one scene: prepare (sample, build, settle, choose views) -> render view -> annotate view ->
+write view, then publish. ``render_scene`` runs them into the scene's partial folder; benchmarks call the
+stages one by one.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from bop import io as bop_io
+from bop.annotate import annotate_instance, mask_png
+from bop.errors import UserError
+from bop.raster import Silhouette, depth_to_dist, render_depth
+
+from .camera_sampling import NoViewError, SceneObject, View, sample_views, w2c_to_blender_cam
+from .config import Config
+from .dataset_layout import (
+    SCENE_CAMERA,
+    SCENE_EXTRA,
+    SCENE_GT,
+    SCENE_GT_INFO,
+    SCENE_SPEC,
+    VIEW_DIRS,
+    SceneFiles,
+    partial_dir,
+    scene_dir,
+)
+from .model_cache import Intrinsics, ModelCache
+from .scene_spec import SceneSpec, sample_spec
+
+_VIEW_DELAY = float(os.environ.get("STRAWBERRY_SYNTH_VIEW_DELAY_S", "0") or 0)
+_TRACE = os.environ.get("STRAWBERRY_SYNTH_TRACE_RENDER") == "1"
+
+TIMING_KEYS = ("build", "physics", "cameras", "render", "annotate", "write")
+
+
+def pose_m2c(R_w2c, t_w2c_m, M_world):
+    """Model-to-camera (R, t in mm) of an object at world matrix ``M_world`` (metres)."""
+    R = R_w2c @ M_world[:3, :3]
+    # re-orthonormalise (float32 matrices from Blender) so det(R) = +1 to full precision
+    u, _, vt = np.linalg.svd(R)
+    R = u @ vt
+    t = (R_w2c @ M_world[:3, 3] + t_w2c_m) * 1000.0
+    return R, t
+
+
+def visibility_fn(built, intr: Intrinsics, delta: float, max_width: int = 160):
+    """visib_fract of each strawberry for a camera, from a quick low-resolution rasterisation of the built
+    scene (strawberries, distractors and any static occluders)."""
+    s = min(1.0, max_width / intr.width)
+    w, h = max(8, int(round(intr.width * s))), max(8, int(round(intr.height * s)))
+    K = intr.K.copy()
+    K[0, 0] *= s
+    K[1, 1] *= s
+    K[0, 2] *= s  # the principal point is measured from the image's corner: it scales with the image
+    K[1, 2] *= s
+    nb = len(built.strawberries)
+    geo = [(it.vertices_mm, it.faces, it.pose) for it in built.strawberries + built.distractors]
+    geo += [(v, f, np.eye(4)) for v, f in built.occluders]
+
+    def fn(R_w2c, t_w2c):
+        depths, n_all = [], []
+        for k, (v, f, M) in enumerate(geo):
+            R, t = pose_m2c(R_w2c, t_w2c, M)
+            if k < nb:
+                sil = Silhouette(v, f, R, t, K, w, h)
+                n_all.append(sil.px_count_all)
+                depths.append(sil.in_image())
+            else:
+                depths.append(render_depth(v, f, R, t, K, w, h))
+        stack = np.stack([np.where(d > 0, d, np.inf) for d in depths])
+        scene = stack.min(0)
+        scene[~np.isfinite(scene)] = 0
+        dscene = depth_to_dist(scene, K)
+        out = []
+        for k in range(nb):
+            dobj = depth_to_dist(depths[k], K)
+            vis = (dobj > 0) & ((dobj - dscene <= delta) | (dscene == 0))
+            out.append(float(vis.sum() / n_all[k]) if n_all[k] else 0.0)
+        return out
+
+    return fn
+
+
+@dataclass
+class PreparedScene:
+    spec: SceneSpec
+    built: object  # scene_build.BuiltScene, settled
+    views: list  # camera_sampling.View
+    timings: dict = field(default_factory=dict)
+
+
+def choose_views(cfg: Config, spec: SceneSpec, built, intr: Intrinsics) -> list[View]:
+    """Camera views of a built scene with the sampler of its kind (raises NoViewError)."""
+    rng = np.random.default_rng(spec.camera_seed)
+    if spec.kind == "field":  # a harvesting robot's views from the aisle
+        from .field_build import make_visibility
+        from .field_spec import sample_field_views
+
+        return sample_field_views(rng, cfg, spec, built, make_visibility(built, intr, cfg.dataset.delta_mm))
+    # table_top: the shell around the dropped objects
+    vis_fn = visibility_fn(built, intr, cfg.dataset.delta_mm)
+    objects = [SceneObject(it.pose[:3, 3], it.radius_m, True) for it in built.strawberries]
+    objects += [SceneObject(it.pose[:3, 3], it.radius_m, False) for it in built.distractors]
+    return sample_views(rng, cfg.camera, cfg.dataset.views_per_scene, objects, vis_fn)
+
+
+def prepare_scene(cfg: Config, scene_id: int, cache: ModelCache) -> PreparedScene:
+    """Sample, build and settle the scene and choose its views; a drop with no qualifying view is dropped
+    again (``camera.scene_retries`` deterministic attempts)."""
+    from .scene_build import build_scene, settle
+
+    intr = Intrinsics.from_cfg(cfg)
+    tim = dict.fromkeys(TIMING_KEYS, 0.0)
+    for attempt in range(cfg.camera.scene_retries + 1):
+        spec = sample_spec(cfg, scene_id, attempt, cache)
+        built = build_scene(spec, cfg, cache)
+        settle(built, cfg)
+        tim["build"] += built.timings["build"]
+        tim["physics"] += built.timings["physics"]
+        t0 = time.perf_counter()
+        try:
+            views = choose_views(cfg, spec, built, intr)
+        except NoViewError as e:
+            tim["cameras"] += time.perf_counter() - t0
+            if attempt == cfg.camera.scene_retries:
+                raise UserError(f"scene {scene_id}: {e} (also after {attempt} new drops of the scene, "
+                                "camera.scene_retries)") from None
+            print(f"scene {scene_id:06d}: no camera view qualifies ({str(e).split(';')[0]}); dropping the scene "
+                  f"again (attempt {attempt + 1} of {cfg.camera.scene_retries})", file=sys.stderr, flush=True)
+            continue
+        tim["cameras"] += time.perf_counter() - t0
+        return PreparedScene(spec, built, views, tim)
+    raise AssertionError("unreachable")
+
+
+def setup_camera(cfg: Config, prepared: PreparedScene) -> None:
+    """The built camera's intrinsics and the render outputs (multilayer EXR with the passes)."""
+    import bpy
+
+    from .blender_render import set_camera_intrinsics, set_multilayer_exr
+
+    intr = Intrinsics.from_cfg(cfg)
+    set_camera_intrinsics(prepared.built.camera, intr.K, intr.width, intr.height)
+    scene = bpy.context.scene
+    set_multilayer_exr(scene)
+    scene.view_layers[0].use_pass_normal = cfg.output.normals
+
+
+@dataclass
+class RenderedView:
+    passes: dict  # the EXR's passes, float arrays
+    rgb: np.ndarray  # uint8 sRGB (H, W, 3)
+    depth_png: np.ndarray  # uint16, x depth_scale = mm
+    depth_q: np.ndarray  # the depth as written (mm, quantised): what the annotation compares against
+    depth_mm: np.ndarray  # unquantised, 0 where nothing was hit
+
+
+def render_view(cfg: Config, prepared: PreparedScene, view: View, exr: Path, quiet: bool = True,
+                label: str = "") -> RenderedView:
+    """One Cycles render of a view into ``exr`` (read, then deleted)."""
+    import bpy
+    from mathutils import Matrix
+
+    from materials.palette import linear_to_srgb
+
+    from .blender_render import quiet_stdout, read_exr_passes
+
+    scene = bpy.context.scene
+    prepared.built.camera.matrix_world = Matrix(w2c_to_blender_cam(view.R_w2c, view.t_w2c).tolist())
+    scene.render.filepath = str(exr)
+    if _TRACE:  # for the interrupt tests: say when Cycles starts rendering
+        print(f"render: {label} start", file=sys.stderr, flush=True)
+    with quiet_stdout(quiet):
+        bpy.ops.render.render(write_still=True)
+    if not exr.is_file():
+        free = shutil.disk_usage(exr.parent).free
+        raise UserError(f"{exr}: Cycles did not write its render (free space in {exr.parent.parent}: "
+                        f"{free / 1e6:.0f} MB{'; the disk is full' if free < 50e6 else ''}); "
+                        "free space and re-run the same command to continue")
+    passes = read_exr_passes(exr)
+    exr.unlink()
+    ds = cfg.dataset
+    rgb_lin = np.stack([passes[f"ViewLayer.Combined.{c}"] for c in "RGB"], -1)
+    rgb = np.round(linear_to_srgb(rgb_lin) * 255).astype(np.uint8)
+    depth_m = passes["ViewLayer.Depth.Z"]
+    depth_mm = np.where(depth_m < 1e5, depth_m * 1000.0, 0)
+    depth_png = bop_io.depth_to_png(depth_mm, ds.depth_scale)
+    return RenderedView(passes, rgb, depth_png, depth_png.astype(np.float64) * ds.depth_scale, depth_mm)
+
+
+@dataclass
+class AnnotatedView:
+    gt: list
+    gt_info: list
+    camera: dict
+    extra: list
+    masks: list  # (mask, mask_visib) per gt
+
+
+def annotate_view(cfg: Config, prepared: PreparedScene, view: View, rendered: RenderedView,
+                  cache: ModelCache) -> AnnotatedView:
+    """BOP ground truth of every strawberry: pose, masks and visibility against the rendered depth."""
+    intr = Intrinsics.from_cfg(cfg)
+    W, H, K = intr.width, intr.height, intr.K
+    ds = cfg.dataset
+    gts, infos, extras, masks = [], [], [], []
+    for it in prepared.built.strawberries:
+        b = it.spec
+        R, t = pose_m2c(view.R_w2c, view.t_w2c, it.pose)
+        m = cache.full(b.obj_id)
+        ann = annotate_instance(m.vertices, m.faces, R, t, K, W, H, rendered.depth_q, ds.delta_mm)
+        gts.append({"cam_R_m2c": R.ravel().tolist(), "cam_t_m2c": t.tolist(), "obj_id": int(b.obj_id)})
+        infos.append(ann.info)
+        extras.append({"variant": b.variant, "ripeness": b.ripeness, "ripeness_stage": b.ripeness_stage,
+                       "scale": b.scale, "instance_seed": b.instance_seed})
+        masks.append((ann.mask, ann.mask_visib))
+    harvest = getattr(prepared.built, "harvest_extras", None)
+    if harvest is not None:  # field scenes: cutting points, occluder types, pedicel visibility
+        for e, h in zip(extras, harvest(view, rendered, masks, K), strict=True):
+            e.update(h)
+    cam_entry = {"cam_K": K.ravel().tolist(), "depth_scale": ds.depth_scale,
+                 "cam_R_w2c": view.R_w2c.ravel().tolist(), "cam_t_w2c": (view.t_w2c * 1000.0).tolist()}
+    return AnnotatedView(gts, infos, cam_entry, extras, masks)
+
+
+def write_view(cfg: Config, files: SceneFiles, im: int, view: View, rendered: RenderedView, ann: AnnotatedView,
+               write_instance_ids: bool) -> None:
+    """The view's images and masks, then its record (the record's presence marks the view done)."""
+    ds, oc = cfg.dataset, cfg.output
+    if ds.rgb_format == "jpg":
+        bop_io.write_jpg(files.rgb(im, "jpg"), rendered.rgb, ds.jpg_quality)
+    else:
+        bop_io.write_png(files.rgb(im, "png"), rendered.rgb)
+    bop_io.write_png(files.depth(im), rendered.depth_png)
+    if write_instance_ids or oc.depth_exr or oc.normals:
+        from .extra_outputs import write_view_extras
+
+        write_view_extras(files.root, im, rendered.passes, rendered.depth_mm, view.R_w2c, oc, write_instance_ids)
+    for gi, (mk, mv) in enumerate(ann.masks):
+        bop_io.write_png(files.mask("mask", im, gi), mask_png(mk))
+        bop_io.write_png(files.mask("mask_visib", im, gi), mask_png(mv))
+    bop_io.atomic_write_bytes(files.view_record(im), json.dumps({"gt": ann.gt, "gt_info": ann.gt_info,
+                                                                 "camera": ann.camera, "extra": ann.extra}).encode())
+
+
+def scene_log(prepared: PreparedScene, tim: dict) -> dict:
+    """``scene_spec.json``: the spec's log, then the settled and dropped poses, the views and the timings."""
+    built = prepared.built
+    log = prepared.spec.log()
+    log["settled_world"] = [np.asarray(it.pose).tolist() for it in built.items]
+    log["drop_world"] = [np.asarray(M).tolist() for M in built.drop_matrices]
+    log["views"] = [{"cam2world_blender": v.cam2world_blender.tolist(), "visib_fract_check": v.visib,
+                     "tries": v.tries} for v in prepared.views]
+    log.update(getattr(built, "log_extra", {}))
+    log["timings_s"] = tim
+    return log
+
+
+def publish(files: SceneFiles, final: Path, prepared: PreparedScene, tim: dict) -> None:
+    """Gather the view records into the scene files, write the log and rename the partial folder."""
+    gt, info, cam, extra = {}, {}, {}, {}
+    for im in range(len(prepared.views)):
+        v = json.loads(files.view_record(im).read_text())
+        gt[str(im)], info[str(im)], cam[str(im)], extra[str(im)] = v["gt"], v["gt_info"], v["camera"], v["extra"]
+    bop_io.write_json(files.file(SCENE_GT), gt)
+    bop_io.write_json(files.file(SCENE_GT_INFO), info)
+    bop_io.write_json(files.file(SCENE_CAMERA), cam)
+    bop_io.write_json(files.file(SCENE_EXTRA), extra)
+    bop_io.atomic_write_bytes(files.file(SCENE_SPEC), (json.dumps(scene_log(prepared, tim), indent=1) + "\n").encode())
+    shutil.rmtree(files.views)
+    files.root.rename(final)
+
+
+def render_scene(cfg: Config, out: Path, scene_id: int, cache: ModelCache, on_view=None,
+                 write_instance_ids: bool = False, quiet: bool = True, save_blend: Path | None = None) -> dict:
+    """Render one scene into its partial folder, then publish it. Returns timings (seconds)."""
+    final = scene_dir(out, cfg, scene_id)
+    if final.is_dir():
+        return {}
+    files = SceneFiles(partial_dir(out, cfg, scene_id))
+    files.views.mkdir(parents=True, exist_ok=True)
+    from .interrupts import install
+
+    install()  # again after bpy's import, in case it replaced the handlers
+    for tmp in files.root.rglob(".*.tmp"):  # temporary files of a killed run (never renamed into place)
+        tmp.unlink()
+    oc = cfg.output
+    write_instance_ids = write_instance_ids or oc.instance_id
+    extra_dirs = [d for d, on in (("instance_id", write_instance_ids), ("depth_exr", oc.depth_exr),
+                                  ("normals", oc.normals)) if on]
+    for sub in (*VIEW_DIRS, *extra_dirs):
+        (files.root / sub).mkdir(exist_ok=True)
+    prepared = prepare_scene(cfg, scene_id, cache)
+    tim = prepared.timings
+    setup_camera(cfg, prepared)
+    if save_blend is not None:  # --save-blend: the built, settled scene, camera at its first view
+        from .blender_render import save_blend_file
+
+        save_blend_file(save_blend, prepared.built.camera, prepared.views[0] if prepared.views else None)
+    for im, view in enumerate(prepared.views):
+        if files.view_record(im).is_file():
+            continue
+        t0 = time.perf_counter()
+        rendered = render_view(cfg, prepared, view, files.render_exr(im), quiet, f"scene {scene_id} view {im}")
+        tim["render"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        ann = annotate_view(cfg, prepared, view, rendered, cache)
+        tim["annotate"] += time.perf_counter() - t0
+        t0 = time.perf_counter()
+        write_view(cfg, files, im, view, rendered, ann, write_instance_ids)
+        tim["write"] += time.perf_counter() - t0
+        if on_view:
+            on_view(scene_id, im)
+        if _VIEW_DELAY:  # fault-injection hook for the resume tests: widens the window for a kill
+            time.sleep(_VIEW_DELAY)
+    t0 = time.perf_counter()
+    publish(files, final, prepared, tim)
+    tim["write"] += time.perf_counter() - t0
+    return tim
