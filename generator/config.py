@@ -250,6 +250,7 @@ class FieldCfg(Strict):
     back_row: Annotated[float, Field(ge=0, le=1)] = 0.6  # chance of a second row (without fruit) behind the aisle
     aisle_width_m: FloatRange = (0.8, 1.2)
     fruiting_fraction: Annotated[float, Field(ge=0, le=1)] = 0.8  # share of plants that carry fruit
+    flower_fraction: Annotated[float, Field(ge=0, le=1)] = 0.5  # empty truss slots given a flower or small fruit
     pedicel_cut_mm: Annotated[float, Field(gt=0, le=60)] = 10.0  # cutting point: arc length up the pedicel
     camera_distance_m: FloatRange = (0.2, 0.6)  # from the camera to the fruit it looks at
     camera_pitch_deg: FloatRange = (-30.0, 15.0)  # negative: looking down

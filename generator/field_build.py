@@ -3,7 +3,8 @@ of each berry from the rendered passes.
 
 Object-index pass (``pass_index``; ``instance_id/`` with --debug-instance-ids): ``gt_idx + 1`` per berry,
 ``2000 + plant`` for a plant's crown, petioles, leaves and peduncles, ``3000 + gt_idx`` for the pedicel
-carrying berry gt_idx, ``4000`` for the support, the floor and the greenhouse structure.
+carrying berry gt_idx, ``4000`` for the support, the floor and the greenhouse structure, ``5000 + k`` for
+flower k and ``6000 + k`` for small green fruit k (on the plants, not annotated).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ import numpy as np
 from .config import Config
 from .field_spec import FieldSpec, berry_matrix, cut_point_world, plant_matrix
 
-PLANT_ID, PEDICEL_ID, STRUCTURE_ID = 2000, 3000, 4000
+PLANT_ID, PEDICEL_ID, STRUCTURE_ID, FLOWER_ID, FRUITLET_ID = 2000, 3000, 4000, 5000, 6000
 MM = 0.001
 
 
@@ -74,7 +75,7 @@ def build_field(spec: FieldSpec, cfg: Config, model_cache):
     ground = build_procedural("ground", spec.ground.material.model_dump())
     steel = build_procedural("steel", {"kind": "metal", "color_a": (0.7, 0.7, 0.72), "color_b": (0.55, 0.55, 0.58),
                                        "scale": 2.0, "roughness": 0.5, "bump": 0.02, "seed": 1.0, "rotation": 0.0})
-    L, w, h = spec.row_length_m, spec.support_width_m, spec.support_height_m
+    L, w, h, dep = spec.row_length_m, spec.support_width_m, spec.support_height_m, spec.support_depth_m
     structure = []  # (vertices mm, faces) of everything static, for the camera checks
 
     def add_box(name, lo, hi, mats, flags=True):
@@ -89,10 +90,13 @@ def build_field(spec: FieldSpec, cfg: Config, model_cache):
     rows = sorted({p.row for p in spec.plants})
     for r in rows:
         y0 = -w / 2 if r == 0 else -w / 2 - spec.aisle_width_m - w  # the back support mirrors the front one
-        add_box(f"support{r}", (-L / 2, y0, 0.0), (L / 2, y0 + w, h), [side, top])
-        if spec.support == "gutter":  # the gutter's rims stand a little above the substrate
+        add_box(f"support{r}", (-L / 2, y0, h - dep), (L / 2, y0 + w, h), [side, top])
+        if spec.support == "gutter":  # the gutter's rims stand a little above the substrate; it hangs on legs
             for k, yy in enumerate((y0, y0 + w - 0.012)):
                 add_box(f"rim{r}_{k}", (-L / 2, yy, h - 0.03), (L / 2, yy + 0.012, h + 0.018), [side], flags=False)
+            for k, xx in enumerate(np.arange(-L / 2 + 0.3, L / 2, 1.2)):
+                add_box(f"leg{r}_{k}", (xx - 0.015, y0 + w / 2 - 0.015, 0.0), (xx + 0.015, y0 + w / 2 + 0.015, h - dep),
+                        [steel], flags=False)
     if spec.structure == "greenhouse":  # heating pipes on the aisle floor (the pipe rail) and steel posts
         ya = -w / 2 - spec.aisle_width_m / 2
         for k, yy in enumerate((ya - 0.22, ya + 0.22)):
@@ -101,10 +105,28 @@ def build_field(spec: FieldSpec, cfg: Config, model_cache):
             add_box(f"post{k}", (xx - 0.03, -w / 2 - spec.aisle_width_m - w - 0.2, 0.0),
                     (xx + 0.03, -w / 2 - spec.aisle_width_m - w - 0.14, 3.0), [steel], flags=False)
             add_box(f"truss{k}", (xx - 0.03, -3.0, 2.9), (xx + 0.03, 3.0, 2.96), [steel], flags=False)
+        # the roof: whitewashed glass (mostly transparent to the sky light) on purlins
+        glass = bpy.data.materials.new("glass")
+        glass.use_nodes = True
+        nt = glass.node_tree
+        for nd in list(nt.nodes):
+            nt.nodes.remove(nd)
+        tr, df = nt.nodes.new("ShaderNodeBsdfTransparent"), nt.nodes.new("ShaderNodeBsdfDiffuse")
+        df.inputs["Color"].default_value = (0.9, 0.9, 0.9, 1.0)
+        mix, mo = nt.nodes.new("ShaderNodeMixShader"), nt.nodes.new("ShaderNodeOutputMaterial")
+        mix.inputs["Fac"].default_value = 0.12
+        nt.links.new(tr.outputs["BSDF"], mix.inputs[1])
+        nt.links.new(df.outputs["BSDF"], mix.inputs[2])
+        nt.links.new(mix.outputs["Shader"], mo.inputs["Surface"])
+        roof = _plane("roof", 12.0, (0, 0, 3.6), (np.pi, 0, 0), glass, col)
+        roof.pass_index = STRUCTURE_ID
+        for k, xx in enumerate(np.arange(-4.0, 4.01, 0.8)):
+            add_box(f"purlin{k}", (xx - 0.02, -6.0, 3.5), (xx + 0.02, 6.0, 3.56), [steel], flags=False)
 
     _, _, leaf_g = ensure_groups()
     r = cfg.render
     berry_of_slot = {(b.plant, b.slot): gi for gi, b in enumerate(spec.strawberries)}
+    dressed = {(f.plant, f.slot) for f in spec.flowers}  # slots with a flower or fruitlet keep their pedicel
     plant_meshes = getattr(model_cache, "plants", {})
     meshes = []
     for pi, p in enumerate(spec.plants):
@@ -121,7 +143,7 @@ def build_field(spec: FieldSpec, cfg: Config, model_cache):
         keep = np.ones(len(mesh.faces), bool)
         for si, s in enumerate(mesh.slots):  # pedicels: their own objects (with a berry) or gone (without)
             a, b = s.face_range
-            keep[a:b] = False
+            keep[a:b] = (pi, si) in dressed
             gi = berry_of_slot.get((pi, si))
             if gi is None:
                 continue
@@ -151,6 +173,39 @@ def build_field(spec: FieldSpec, cfg: Config, model_cache):
         o.matrix_world = Matrix(M.tolist())
         low = model_cache.low(b.obj_id)
         built.strawberries.append(SceneItem(b, o, low.vertices, low.faces, model_cache.radius_m(b.obj_id), pose=M))
+    petal = bpy.data.materials.new("petal")
+    petal.use_nodes = True
+    pb = petal.node_tree.nodes["Principled BSDF"]
+    pb.inputs["Base Color"].default_value = (0.85, 0.85, 0.8, 1.0)
+    pb.inputs["Subsurface Weight"].default_value = 0.3
+    pb.inputs["Roughness"].default_value = 0.5
+    centre = bpy.data.materials.new("flower_centre")
+    centre.use_nodes = True
+    centre.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = (0.75, 0.55, 0.02, 1.0)
+    from scipy.spatial.transform import Rotation
+
+    from models.plant import build_flower
+
+    for k, fl in enumerate(spec.flowers):
+        M = np.eye(4)
+        M[:3, :3] = Rotation.from_quat(fl.rotation_wxyz, scalar_first=True).as_matrix()
+        M[:3, 3] = fl.location
+        if fl.kind == "flower":
+            v, f, part = build_flower(np.random.default_rng(fl.seed), fl.size)
+            o = _object(f"flower{k}", v, f, part, [petal, centre], col, FLOWER_ID + k, smooth=True)
+        else:
+            me, zr = model_cache.blender_mesh(fl.obj_id)
+            mats = strawberry_materials(f"fruitlet{k}", 0.0, zr, seed=fl.seed, subsurface_method=r.subsurface_method)
+            o = bpy.data.objects.new(f"fruitlet{k}", me)
+            col.objects.link(o)
+            for j, m in enumerate(mats):
+                o.material_slots[j].link = "OBJECT"
+                o.material_slots[j].material = m
+            o.pass_index = FRUITLET_ID + k
+            M[:3, :3] = M[:3, :3] * fl.size
+            v, f = model_cache.low(fl.obj_id).vertices, model_cache.low(fl.obj_id).faces
+        o.matrix_world = Matrix(M.tolist())
+        structure.append((v @ M[:3, :3].T + M[:3, 3] / MM, f))
     built.occluders = structure
     add_camera(scene, built)
     if spec.flash_strength_w > 0:  # a ring flash beside the lens, moving with the camera
@@ -191,7 +246,7 @@ def _harvest_fn(spec: FieldSpec, plant_meshes):
             hidden = mask.astype(bool) & ~vis.astype(bool)
             n_px = max(int(mask.astype(bool).sum()), 1)
             hid = ids[hidden]
-            fruit = int(((hid >= 1) & (hid < 1000) & (hid != gi + 1)).sum())
+            fruit = int((((hid >= 1) & (hid < 1000) & (hid != gi + 1)) | ((hid >= FRUITLET_ID) & (hid < 7000))).sum())
             leaves = int(((hid >= PLANT_ID) & (hid < STRUCTURE_ID)).sum())
             other = int(hidden.sum()) - fruit - leaves
             out.append({"plant": int(spec.strawberries[gi].plant),

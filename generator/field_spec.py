@@ -56,11 +56,25 @@ class PlantSpec(_Spec):
     fruit: bool
 
 
+class PlantDistractor(_Spec):
+    """A flower or a small green fruit on an empty truss slot: on the plant, not annotated."""
+
+    kind: Literal["flower", "fruitlet"]
+    plant: int
+    slot: int
+    rotation_wxyz: tuple[float, float, float, float]
+    location: Vec3
+    size: float  # flower: diameter (mm); fruitlet: scale of its strawberry model
+    obj_id: int | None = None  # fruitlet: the strawberry model it is a small copy of
+    seed: int
+
+
 class FieldSpec(SceneSpec):
     kind: Literal["field"] = "field"
     support: Literal["gutter", "bed"]
     structure: Literal["greenhouse", "open"]
     support_height_m: float
+    support_depth_m: float  # gutter: the channel's depth under its top (it hangs on legs); bed: its height
     support_width_m: float
     row_length_m: float
     aisle_width_m: float
@@ -68,6 +82,7 @@ class FieldSpec(SceneSpec):
     side: Surface
     ground: Surface
     plants: list[PlantSpec]
+    flowers: list[PlantDistractor] = []
     pedicel_cut_mm: float = 10.0  # the cutting point's arc length up the pedicel from the berry's stem
     flash_strength_w: float = 0.0  # a point light at the camera (0: none)
     world: dict[str, Any] = {"kind": "sky"}
@@ -128,12 +143,14 @@ def sample_field(cfg: Config, scene_id: int, attempt: int = 0, cache=None) -> Fi
         width = float(rng.uniform(*fc.gutter_width_m))
         top = _surface(rng, str(fc.gutter_surfaces[int(rng.integers(len(fc.gutter_surfaces)))]))
         side = _surface(rng, "gutter")
+        depth = float(rng.uniform(0.12, 0.18))
         inset = (0.02, 0.045)
     else:
         height = float(rng.uniform(*fc.bed_height_m))
         width = float(rng.uniform(*fc.bed_width_m))
         top = _surface(rng, str(fc.bed_surfaces[int(rng.integers(len(fc.bed_surfaces)))]))
         side = top if top.name != "straw" else _surface(rng, "soil")  # straw lies on top of a soil bed
+        depth = height
         inset = (0.03, 0.06)
     ground = _surface(rng, ("groundcover" if rng.random() < 0.6 else "concrete") if structure == "greenhouse"
                       else "soil")
@@ -146,6 +163,7 @@ def sample_field(cfg: Config, scene_id: int, attempt: int = 0, cache=None) -> Fi
     w = np.array([sc.ripeness_mix[s] for s in stages], dtype=np.float64)
     w /= w.sum()
     lo, hi = _support_box({"height": height, "width": width, "length": length})
+    lo[2] = height - depth
 
     plants, meshes = [], []
     plant_cache = {}  # handed to the builder through the model cache: the same meshes, not built twice
@@ -175,13 +193,15 @@ def sample_field(cfg: Config, scene_id: int, attempt: int = 0, cache=None) -> Fi
             meshes.append(mesh)
 
     berries, dropped, worst = _place(rng, cfg, plants, meshes, models, models_cache, stages, w, (lo, hi))
+    flowers = _flowers(rng, fc, plants, meshes, berries, models, models_cache, (lo, hi))
     if cache is not None:
         cache.plants = plant_cache
     flash = float(rng.uniform(*fc.flash_strength_w)) if rng.random() < fc.flash else 0.0
     return FieldSpec(scene_id=int(scene_id), seed=int(cfg.seed), attempt=int(attempt), strawberries=berries,
-                     support=support, structure=structure, support_height_m=height, support_width_m=width,
-                     row_length_m=length, aisle_width_m=aisle, top=top, side=side, ground=ground, plants=plants,
-                     pedicel_cut_mm=float(fc.pedicel_cut_mm), flash_strength_w=flash, world=sample_world(world_rng, cfg.world), cycles_seed=cycles_seed,
+                     support=support, structure=structure, support_height_m=height, support_depth_m=depth,
+                     support_width_m=width, row_length_m=length, aisle_width_m=aisle, top=top, side=side,
+                     ground=ground, plants=plants, flowers=flowers, pedicel_cut_mm=float(fc.pedicel_cut_mm),
+                     flash_strength_w=flash, world=sample_world(world_rng, cfg.world), cycles_seed=cycles_seed,
                      camera_seed=int(cam_rng.integers(0, 2**63 - 1)),
                      placement={"dropped": dropped, "worst_leaf_clearance_mm": worst})
 
@@ -250,6 +270,43 @@ def _place(rng, cfg, plants, meshes, models, cache, stages, w, box):
                                       rotation_wxyz=tuple(float(x) for x in q),
                                       location=tuple(float(x) for x in t_w), plant=pi, slot=int(pb.slot)))
     return out, dropped, round(float(worst), 3)
+
+
+def _flowers(rng, fc, plants, meshes, berries, models, cache, box):
+    """Flowers and small green fruit on the slots no berry took (``field.flower_fraction`` of them), where
+    they clear the support and the floor."""
+    from models.plant import _align, berry_stem_top
+
+    lo, hi = box
+    taken = {(b.plant, b.slot) for b in berries}
+    out = []
+    for pi, (p, mesh) in enumerate(zip(plants, meshes, strict=True)):
+        M = plant_matrix(p)
+        for si, slot in enumerate(mesh.slots):
+            if (pi, si) in taken or rng.random() >= fc.flower_fraction:
+                continue
+            d = M[:3, :3] @ slot.direction
+            end = M[:3, :3] @ (slot.point_mm * 1e-3) + M[:3, 3]
+            if rng.random() < 0.6:
+                kind, size, obj_id = "flower", float(rng.uniform(20.0, 30.0)), None
+                R = _align(np.array([0.0, 0.0, 1.0]), d)
+                t = end
+                reach = 0.016
+            else:
+                m = models[int(rng.integers(len(models)))]
+                kind, size, obj_id = "fruitlet", float(rng.uniform(0.3, 0.45)), m.obj_id
+                top, up = berry_stem_top(cache.low(m.obj_id))
+                R = _align(up, -d)
+                t = end - R @ (top * 1e-3 * size)
+                reach = 0.012
+            c = end + d * reach  # the bulk of it, for the clearance checks
+            if c[2] - reach < 0.001 or np.all((c > lo - reach) & (c < hi + reach)):
+                continue
+            q = Rotation.from_matrix(R).as_quat(scalar_first=True)
+            out.append(PlantDistractor(kind=kind, plant=pi, slot=si, rotation_wxyz=tuple(float(x) for x in q),
+                                       location=tuple(float(x) for x in t), size=size, obj_id=obj_id,
+                                       seed=int(rng.integers(0, 2**31 - 1))))
+    return out
 
 
 def berry_matrix(b: StrawberrySpec) -> np.ndarray:

@@ -67,7 +67,7 @@ def test_field_spec_hangs_berries_on_their_pedicels(tmp_path):
     assert spec.log() == again.log()  # a pure function of (config, seed, scene index)
     assert json.loads(json.dumps(spec.log())) == parse_spec(spec.log()).log()  # the log replays
     assert spec.kind == "field" and spec.strawberries
-    lo = np.array([-spec.row_length_m / 2, -spec.support_width_m / 2, 0.0])
+    lo = np.array([-spec.row_length_m / 2, -spec.support_width_m / 2, spec.support_height_m - spec.support_depth_m])
     hi = np.array([spec.row_length_m / 2, spec.support_width_m / 2, spec.support_height_m])
     for b in spec.strawberries:
         plant = build_plant(PlantParams.from_dict(spec.plants[b.plant].params))
@@ -169,7 +169,7 @@ def test_leaves_occlude_in_mask_visib_and_are_reported(field_ds):
             hid = m & ~mv
             n = max(int(m.sum()), 1)
             leaves = int((hid & (ids >= 2000) & (ids < 4000)).sum())
-            fruit = int((hid & (ids >= 1) & (ids < 1000) & (ids != gi + 1)).sum())
+            fruit = int((hid & (((ids >= 1) & (ids < 1000) & (ids != gi + 1)) | ((ids >= 6000) & (ids < 7000)))).sum())
             assert e["occlusion"]["leaves"] == pytest.approx(leaves / n, abs=1e-4)
             assert e["occlusion"]["fruit"] == pytest.approx(fruit / n, abs=1e-4)
             hidden_by_plants += leaves
