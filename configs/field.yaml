@@ -39,9 +39,9 @@ field:
   plants_per_row: [4, 6]
   plant_spacing_m: [0.2, 0.3]
   camera_distance_m: [0.2, 0.6]
-  camera_pitch_deg: [-30, 15]
+  camera_pitch_deg: [-35, 15]
   camera_yaw_deg: [-25, 25]
   pedicel_cut_mm: 10.0
-  plant: {truss_count: [2, 3], berries_per_truss: [2, 3], truss_droop: [0.6, 1.1],
+  plant: {truss_count: [2, 3], berries_per_truss: [2, 3], truss_droop: [0.2, 1.1],
          truss_fan_deg: [60, 140],
          petiole_spread_deg: [5, 30], leaf_lift_deg: [-15, 25]}

@@ -157,7 +157,7 @@ def sample_field(cfg: Config, scene_id: int, attempt: int = 0, cache=None) -> Fi
     aisle = float(rng.uniform(*fc.aisle_width_m))
     n = int(rng.integers(fc.plants_per_row[0], fc.plants_per_row[1] + 1))
     spacing = float(rng.uniform(*fc.plant_spacing_m))
-    length = n * spacing + 0.5
+    length = n * spacing + 6.0  # the support runs on 3 m past the plants: its ends stay out of view
     models = list(models_cache.table.values())
     stages = list(sc.ripeness_mix)
     w = np.array([sc.ripeness_mix[s] for s in stages], dtype=np.float64)
