@@ -92,7 +92,7 @@ def stats_plot(field: Path, table: Path, out: Path):
     x = np.arange(len(cats))
     for k, (name, (_, _, occ)) in enumerate(data.items()):
         ax[2].bar(x + (k - 0.5) * 0.38, [occ[c] for c in cats], 0.38, label=name)
-    ax[2].set_xticks(x, cats)
+    ax[2].set_xticks(x, [c.replace("/", "/\n") for c in cats], fontsize=8)
     ax[2].set_ylabel("share of hidden berry pixels")
     ax[2].legend()
     fig.tight_layout()

@@ -341,6 +341,7 @@ def sample_field_views(rng, cfg: Config, spec: FieldSpec, built, make_vis) -> li
     pts = np.concatenate([v[::7] for v, _ in built.occluders]) * 1e-3 if built.occluders else np.zeros((1, 3))
     tree = cKDTree(pts)
     w2 = spec.support_width_m / 2
+    centres = np.array([it.pose[:3, 3] for it in built.strawberries])
     views = []
     for _ in range(cfg.dataset.views_per_scene):
         for tries in range(1, cc.max_tries + 1):
@@ -357,6 +358,8 @@ def sample_field_views(rng, cfg: Config, spec: FieldSpec, built, make_vis) -> li
                 continue
             M = look_at_blender(loc, target, np.deg2rad(rng.uniform(*fc.camera_roll_deg)))
             R, t = blender_cam_to_w2c(M)
+            if (centres @ R.T + t)[:, 2].min() < 0.05:  # every annotated berry in front of the camera
+                continue
             vis = make_vis(target)(R, t)
             if sum(v >= cc.min_visib_fract for v in vis) >= cc.min_visible_strawberries:
                 views.append(View(R, t, M, vis, tries))
