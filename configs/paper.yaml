@@ -37,9 +37,12 @@ lights:
 physics:
   max_seconds: 4.0
 render:
-  samples: 16
-  adaptive_threshold: 0.05
+  # The cheapest setting within 0.5 dB PSNR of the former 16 spp + Burley against a 256-spp random-walk
+  # reference (docs/render_settings: -0.23 dB, about 0.8x the path-tracing time). Random-walk subsurface
+  # scattering is closer to the reference and buys back most of what 4 fewer samples lose.
+  samples: 12
+  adaptive_threshold: 0.05   # no effect at 12-16 spp (Cycles starts adaptive stopping later); kept for clarity
   denoise: true
-  denoiser_quality: FAST
+  denoiser_quality: FAST     # OIDN's prefilter; ACCURATE costs ~4 CPU s per 640x480 image for ~0.4 dB
   max_bounces: 4
-  subsurface_method: BURLEY
+  subsurface_method: RANDOM_WALK

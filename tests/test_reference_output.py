@@ -2,7 +2,8 @@
 
 1. The same config (every render setting pinned) gives the same files, byte for byte, RGB included: a
    refactor of the generator or a new scene kind must not change today's table-top scenes.
-2. The current default render settings (the quickstart's ``render:`` section) change only pixels of rgb/:
+2. The current default render settings (the ``render:`` sections of the quickstart and of
+   configs/paper.yaml, which the render-settings search of docs/render_settings changed) change only pixels of rgb/:
    depth, masks, poses, gt_info and the camera files stay byte-identical to those made with the old
    settings, so speeding rendering up never changes the annotations.
 """
@@ -69,10 +70,11 @@ def test_table_top_output_is_byte_identical_to_the_reference(tmp_path, ref_datas
     assert n >= 60  # rgb, depth, masks, json files of 2 scenes x 2 views
 
 
-def test_default_render_settings_change_only_rgb(tmp_path, ref_dataset):
+@pytest.mark.parametrize("defaults", ["generator/quickstart.yaml", "configs/paper.yaml"])
+def test_default_render_settings_change_only_rgb(tmp_path, ref_dataset, defaults):
     cfg = yaml.safe_load((FIX / "config.yaml").read_text())
-    quick = yaml.safe_load((ROOT / "generator" / "quickstart.yaml").read_text())
-    cfg["render"] = quick["render"]  # today's defaults, whatever they are
+    quick = yaml.safe_load((ROOT / defaults).read_text())
+    cfg["render"] = dict(quick["render"], device="cpu")  # today's defaults, whatever they are
     p = tmp_path / "new.yaml"
     p.write_text(yaml.safe_dump(cfg, sort_keys=False))  # key order is part of the config
     out = tmp_path / "ds"
