@@ -5,7 +5,8 @@ Errors (bop_toolkit's ``pose_error``): ADD (mean distance of corresponding model
 arccos((tr(R_est R_gt^-1) - 1) / 2) in degrees and the translation error ||t_est - t_gt||. ``ad`` is
 bop_toolkit's "AD" error: ADD for objects without declared symmetries, ADD-S for symmetric ones. The axis
 error is the angle between the model's z axes (the long axis of a strawberry), which a turn about that
-axis does not change.
+axis does not change. ``re_sym`` is the rotation error minimised over the symmetries an object declares
+in models_info (the ambiguity-invariant form, as bop_toolkit's MSSD/MSPD): ``re`` for objects without any.
 
 Matching (bop_toolkit's ``pose_matching.match_poses`` with the BOP19 settings of ``eval_bop19_pose``):
 in each image and for each object id, the estimates of that id (the ``inst_count`` best by score, i.e.
@@ -61,6 +62,30 @@ def axis_error(R_est, R_gt, axis=(0.0, 0.0, 1.0)) -> float:
     a = a / np.linalg.norm(a)
     c = float((np.asarray(R_est, float) @ a) @ (np.asarray(R_gt, float) @ a))
     return math.degrees(math.acos(min(1.0, max(-1.0, c))))
+
+
+def re_sym(R_est, R_gt, info_entry: dict | None = None) -> float:
+    """Symmetry-aware rotation error in degrees: the smallest ``re`` over the poses the models_info entry
+    declares equivalent (R_gt S for each declared symmetry S, the identity included), as bop_toolkit's
+    ambiguity-invariant errors (MSSD, MSPD) take the minimum over ``get_symmetry_transformations``.
+
+    With one continuous symmetry axis a (any discrete ones combined with it) the minimum over the spin
+    about a is the angle between R_est a and R_gt S a; with two or more continuous axes every rotation is
+    equivalent (0). Without declared symmetries this is ``re``.
+    """
+    info_entry = info_entry or {}
+    R_est, R_gt = np.asarray(R_est, float), np.asarray(R_gt, float)
+    disc = [np.eye(3)] + [np.asarray(m, float).reshape(4, 4)[:3, :3]
+                          for m in info_entry.get("symmetries_discrete") or []]
+    cont = info_entry.get("symmetries_continuous") or []
+    if len(cont) >= 2:
+        return 0.0
+    if cont:
+        a = np.asarray(cont[0]["axis"], float)
+        a = a / np.linalg.norm(a)
+        cs = [float((R_est @ a) @ (R_gt @ S @ a)) for S in disc]
+        return math.degrees(math.acos(min(1.0, max(-1.0, max(cs)))))
+    return min(re(R_est, R_gt @ S) for S in disc)
 
 
 def is_symmetric(info_entry: dict) -> bool:

@@ -43,6 +43,28 @@ def test_errors_against_hand_computation():
     assert M.symmetric_obj_ids(info) == {1, 2}
 
 
+def test_symmetry_aware_rotation_error_against_brute_force_over_the_declared_symmetries():
+    rng = np.random.default_rng(3)
+    spins = [Rotation.from_euler("z", a, degrees=True).as_matrix() for a in np.arange(0, 360, 0.05)]
+    flip_x = np.diag([1.0, -1.0, -1.0])  # 180 deg about the model x axis
+    cont = {"symmetries_continuous": [{"axis": [0, 0, 1], "offset": [0, 0, 0]}]}
+    disc = {"symmetries_discrete": [list(np.block([[flip_x, np.zeros((3, 1))], [np.zeros((1, 3)), 1]]).ravel())]}
+    for _ in range(5):
+        R_gt, R_est = Rotation.random(2, random_state=rng.integers(1 << 30)).as_matrix()
+        brute = min(M.re(R_est, R_gt @ S) for S in spins)  # the minimum over the spin, searched
+        assert M.re_sym(R_est, R_gt, cont) == pytest.approx(brute, abs=0.05)
+        assert M.re_sym(R_est, R_gt, cont) == pytest.approx(M.axis_error(R_est, R_gt), abs=1e-6)
+        assert M.re_sym(R_est, R_gt, disc) == pytest.approx(min(M.re(R_est, R_gt), M.re(R_est, R_gt @ flip_x)))
+        assert M.re_sym(R_est, R_gt, {}) == pytest.approx(M.re(R_est, R_gt))
+        assert M.re_sym(R_est, R_gt, None) == pytest.approx(M.re(R_est, R_gt))
+    # a pure spin about the declared axis costs nothing; a tilt of the axis costs its angle
+    Rz = Rotation.from_euler("z", 70, degrees=True).as_matrix()
+    Rx = Rotation.from_euler("x", 12, degrees=True).as_matrix()
+    assert M.re(Rz, np.eye(3)) == pytest.approx(70.0)
+    assert M.re_sym(Rz, np.eye(3), cont) == pytest.approx(0.0, abs=1e-6)
+    assert M.re_sym(Rx @ Rz, np.eye(3), cont) == pytest.approx(12.0)
+
+
 def test_groups_keep_inst_count_best_estimates_per_object():
     g = M.groups([1, 1, 2], [1, 1, 1, 2, 3], [0.1, 0.9, 0.5, 0.3, 0.99], [True, False, True])
     # obj 1 has one valid gt -> its best estimate only (index 1); obj 2 -> estimate 3; obj 3 has no gt

@@ -29,7 +29,7 @@ from .data import list_images, model_points, models_dir
 
 THRESHOLDS = (0.1, 0.2, 0.3, 0.4, 0.5)
 MATCH_THR = 0.5
-ERR_KEYS = ("rotation_error_deg", "axis_error_deg", "translation_error_mm", "adds_d")
+ERR_KEYS = ("rotation_error_deg", "rotation_error_sym_deg", "axis_error_deg", "translation_error_mm", "adds_d")
 
 
 def write_predictions_csv(path: Path, rows: list[dict]) -> None:
@@ -49,7 +49,7 @@ def _means(errs: list[dict]) -> dict:
     return out
 
 
-def _score(recs, by_img, pts, diam, oi, sym_ids, class_agnostic: bool) -> dict:
+def _score(recs, by_img, pts, diam, oi, sym_ids, class_agnostic: bool, info=None) -> dict:
     n_gt = n_est = 0
     hits = {th: 0 for th in THRESHOLDS}
     hits_ad = {th: 0 for th in THRESHOLDS}
@@ -102,7 +102,9 @@ def _score(recs, by_img, pts, diam, oi, sym_ids, class_agnostic: bool) -> dict:
                 for a, b in M.match_poses(scores, E["adds"], thr, vmask).items():
                     e, g = ests[ei[a]], gts[gi[b]]
                     sink.append({"obj_id": g["obj_id"], "adds_d": float(E["adds"][a, b]),
-                                 "rotation_error_deg": M.re(e["R"], g["R"]), "axis_error_deg": M.axis_error(e["R"], g["R"]),
+                                 "rotation_error_deg": M.re(e["R"], g["R"]),
+                                 "rotation_error_sym_deg": M.re_sym(e["R"], g["R"], (info or {}).get(str(g["obj_id"]))),
+                                 "axis_error_deg": M.axis_error(e["R"], g["R"]),
                                  "translation_error_mm": M.te(e["t"], g["t"])})
             n_tp += len(M.match_poses(scores, E["adds"], MATCH_THR, vmask))
     obj_ids = sorted(per_obj_n)
@@ -123,7 +125,7 @@ def _score(recs, by_img, pts, diam, oi, sym_ids, class_agnostic: bool) -> dict:
     # the older flat keys, over matched instances
     em = res["errors_matched"]
     res["rotation_error_deg_mean"] = em["rotation_error_deg_mean"]
-    res["rotation_error_sym_deg_mean"] = em["axis_error_deg_mean"]
+    res["rotation_error_sym_deg_mean"] = em["rotation_error_sym_deg_mean"]  # min over declared symmetries
     res["translation_error_mm_mean"] = em["translation_error_mm_mean"]
     return res
 
@@ -136,13 +138,14 @@ def evaluate(root: Path, split: str, predictions: list[dict], min_visib: float =
             g["keep_eval"] = g["visib_fract"] >= min_visib
     obj_ids = sorted({i["obj_id"] for r in recs for i in r["instances"]})
     pts, diam, _ = model_points(root, obj_ids, n=512)
-    sym_ids = M.symmetric_obj_ids(read_json(models_dir(root) / "models_info.json"))
+    info = read_json(models_dir(root) / "models_info.json")
+    sym_ids = M.symmetric_obj_ids(info)
     oi = {o: k for k, o in enumerate(obj_ids)}
     by_img = defaultdict(list)
     for p in predictions:
         by_img[(p["scene_id"], p["im_id"])].append(p)
     times = [ps[0]["time"] for ps in by_img.values() if ps[0].get("time", -1) >= 0]
-    modes = {m: _score(recs, by_img, pts, diam, oi, sym_ids, m == "class_agnostic")
+    modes = {m: _score(recs, by_img, pts, diam, oi, sym_ids, m == "class_agnostic", info)
              for m in ("per_object", "class_agnostic")}
     mode = "class_agnostic" if class_agnostic else "per_object"
     return {"images": len(recs), "predictions": len(predictions), "matching": mode, **modes[mode],
@@ -160,11 +163,13 @@ def format_table(res: dict) -> str:
              "| ADD-S@0.1d | @0.2d | @0.3d | @0.4d | @0.5d | AD@0.1d | det. P | det. R |", "|" + "---|" * 8,
              f"| {a[0]:.4f} | {a[1]:.4f} | {a[2]:.4f} | {a[3]:.4f} | {a[4]:.4f} | {res['ad_recall'][0]:.4f} "
              f"| {res['detection_precision']:.3f} | {res['detection_recall']:.3f} |", "",
-             "| errors over | n | rot. err. mean (deg) | median | axis err. mean (deg) | median | axis flips (> 90 deg) "
-             "| transl. err. mean (mm) | median |", "|" + "---|" * 9]
+             "| errors over | n | rot. err. mean (deg) | median | sym.-aware rot. err. mean (deg) | median "
+             "| axis err. mean (deg) | median | axis flips (> 90 deg) | transl. err. mean (mm) | median |",
+             "|" + "---|" * 11]
 
     def erow(name, e):
         return (f"| {name} | {e['n']} | {f(e['rotation_error_deg_mean'])} | {f(e['rotation_error_deg_median'])} "
+                f"| {f(e['rotation_error_sym_deg_mean'])} | {f(e['rotation_error_sym_deg_median'])} "
                 f"| {f(e['axis_error_deg_mean'])} | {f(e['axis_error_deg_median'])} | {e['axis_flips']} "
                 f"| {f(e['translation_error_mm_mean'])} | {f(e['translation_error_mm_median'])} |")
 

@@ -253,7 +253,8 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
         step, start_epoch, best = int(ck["step"]), int(ck["epoch"]) + 1, float(ck.get("best", -1.0))
         elapsed = float(ck.get("seconds", 0.0))
         log(f"resume: {out / 'last.pt'} at epoch {start_epoch}, step {step}")
-    fields = ["step", "epoch", "lr", "loss", "obj", "cls", "iou", "add", "rot", "axis", "oks", "ard", "n_pos", "sec"]
+    fields = ["step", "epoch", "lr", "loss", "obj", "cls", "iou", "add", "rot", "axis", "oks", "ard", "n_pos", "sec",
+              "grad_norm"]
     rfields = ["epoch", "step", "lr", "loss", "add", "rot", "axis", "oks", "ard", "sec", "val_adds_0.1",
                "val_adds_0.5", "val_rot_err_deg", "val_axis_err_deg", "val_transl_err_mm", "best"]
     curve_p, res_p = out / "loss_curve.csv", out / "results.csv"
@@ -300,15 +301,18 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
                     raise RuntimeError(f"non-finite loss at step {step}: {parts}")
                 opt.zero_grad(set_to_none=True)
                 scaler.scale(loss).backward()
+                scaler.unscale_(opt)  # the total gradient norm is logged (how often would grad_clip bite?)
                 if cfg.grad_clip:
-                    scaler.unscale_(opt)
-                    torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
+                    gnorm = float(torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip))
+                else:
+                    gnorm = float(torch.nn.utils.get_total_norm([p.grad for p in model.parameters()
+                                                                 if p.grad is not None]))
                 scaler.step(opt)
                 scaler.update()
                 if ema:
                     ema.update(model)
                 row = {"step": step, "epoch": epoch, "lr": cur, "loss": float(loss.detach()),
-                       **{k: parts[k] for k in fields[4:13]}, "sec": time.perf_counter() - t0}
+                       **{k: parts[k] for k in fields[4:13]}, "sec": time.perf_counter() - t0, "grad_norm": gnorm}
                 wr.writerow(row)
                 history.append(row)
                 ep_rows.append(row)
