@@ -59,6 +59,34 @@ def _pose_case(dt=(3.0, 0.0, 0.0), rot_deg=0.0, sym=False, symmetric_rot=False, 
     return pose_terms(Rp, tp, uvp, R_gt, t_gt, uv_gt, box, P, torch.tensor([20.0]), torch.tensor([sym]), w)
 
 
+def test_log_depth_loss_keeps_a_gradient_on_a_collapsed_depth_output():
+    from trainer.model import F_REF, decode
+
+    # log form: |ln tz^ - ln tz| tz / diameter, equal to |dz| / diameter to first order
+    lg = float(_pose_case(dt=(0, 0, 8.0), depth_space="log")["ard"])
+    assert lg == pytest.approx(abs(np.log(408.0 / 400.0)) * 400.0 / 20.0, rel=1e-5)
+    assert lg == pytest.approx(8.0 / 20.0, rel=0.02)
+    with pytest.raises(ValueError, match="depth_space"):
+        LossWeights(depth_space="cubic")
+    K = torch.tensor([[[300.0, 0, 50], [0, 300.0, 50], [0, 0, 1]]])
+    grads = {}
+    for space in ("linear", "log"):
+        raw = torch.zeros(1, 1, 15)  # one anchor, one class: box 4, obj 1, cls 1, rot6d 6, uv 2, depth 1
+        raw[0, 0, 6:12] = torch.tensor([1.0, 0, 0, 0, 1.0, 0])
+        raw[0, 0, 14] = -20.0  # far below the decoder's bound of -10: predicted tz ~ 0
+        raw.requires_grad_(True)
+        _, _, _, R, t, uv = decode(raw, torch.zeros(1, 2), torch.ones(1), K, 1)
+        assert float(t[0, 0, 2]) == pytest.approx(np.exp(-10.0) * 300.0 / F_REF, rel=1e-4)  # forward bounded
+        P = torch.tensor([[[10.0, 0, 0], [-10.0, 0, 0]]])
+        terms = pose_terms(R[0], t[0], uv[0], torch.eye(3)[None], torch.tensor([[0.0, 0.0, 400.0]]), uv[0].detach(),
+                           torch.tensor([[40.0, 40.0, 60.0, 60.0]]), P, torch.tensor([20.0]), torch.tensor([False]),
+                           LossWeights(depth_space=space))
+        terms["ard"].sum().backward()
+        grads[space] = float(raw.grad[0, 0, 14])
+    assert abs(grads["linear"]) < 1e-4  # d|tz^ - tz|/d raw = tz^ / diameter ~ 0: the anchor never recovers
+    assert grads["log"] == pytest.approx(-400.0 / 20.0, rel=1e-4)  # pulls ln tz^ up at full strength
+
+
 def test_loss_terms_match_hand_computation():
     t = _pose_case(dt=(3.0, 0.0, 8.0))
     assert float(t["add"]) == pytest.approx(np.sqrt(9 + 64) / 20.0, rel=1e-5)  # every point moves by |dt|

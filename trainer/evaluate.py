@@ -8,7 +8,8 @@ are always computed and written to the JSON (``modes``); the top level holds the
 
 Reported: ADD-S recall at 0.1-0.5 d (the paper's metric; a threshold gives its own matching, as in
 bop_toolkit), the recall of bop_toolkit's AD error (ADD, or ADD-S for objects declared symmetric), and the
-mean errors (full rotation error as the paper defines it, axis error, translation) over two sets side by
+mean errors (full rotation error as the paper defines it, the symmetry-aware rotation error: the minimum
+over the symmetries the object declares, the axis error, translation and its depth part) over two sets side by
 side: ``matched`` (ground truths matched at ADD-S < 0.5 d) and ``estimated`` (every target that got an
 estimate: the same greedy matching without a threshold), overall and per object id.
 """
@@ -29,7 +30,8 @@ from .data import list_images, model_points, models_dir
 
 THRESHOLDS = (0.1, 0.2, 0.3, 0.4, 0.5)
 MATCH_THR = 0.5
-ERR_KEYS = ("rotation_error_deg", "rotation_error_sym_deg", "axis_error_deg", "translation_error_mm", "adds_d")
+ERR_KEYS = ("rotation_error_deg", "rotation_error_sym_deg", "axis_error_deg", "translation_error_mm",
+            "depth_error_mm", "adds_d")
 
 
 def write_predictions_csv(path: Path, rows: list[dict]) -> None:
@@ -105,7 +107,8 @@ def _score(recs, by_img, pts, diam, oi, sym_ids, class_agnostic: bool, info=None
                                  "rotation_error_deg": M.re(e["R"], g["R"]),
                                  "rotation_error_sym_deg": M.re_sym(e["R"], g["R"], (info or {}).get(str(g["obj_id"]))),
                                  "axis_error_deg": M.axis_error(e["R"], g["R"]),
-                                 "translation_error_mm": M.te(e["t"], g["t"])})
+                                 "translation_error_mm": M.te(e["t"], g["t"]),
+                                 "depth_error_mm": abs(float(e["t"][2]) - float(g["t"][2]))})
             n_tp += len(M.match_poses(scores, E["adds"], MATCH_THR, vmask))
     obj_ids = sorted(per_obj_n)
     res = {
@@ -164,14 +167,15 @@ def format_table(res: dict) -> str:
              f"| {a[0]:.4f} | {a[1]:.4f} | {a[2]:.4f} | {a[3]:.4f} | {a[4]:.4f} | {res['ad_recall'][0]:.4f} "
              f"| {res['detection_precision']:.3f} | {res['detection_recall']:.3f} |", "",
              "| errors over | n | rot. err. mean (deg) | median | sym.-aware rot. err. mean (deg) | median "
-             "| axis err. mean (deg) | median | axis flips (> 90 deg) | transl. err. mean (mm) | median |",
-             "|" + "---|" * 11]
+             "| axis err. mean (deg) | median | axis flips (> 90 deg) | transl. err. mean (mm) | median "
+             "| depth err. mean (mm) | median |", "|" + "---|" * 13]
 
     def erow(name, e):
         return (f"| {name} | {e['n']} | {f(e['rotation_error_deg_mean'])} | {f(e['rotation_error_deg_median'])} "
                 f"| {f(e['rotation_error_sym_deg_mean'])} | {f(e['rotation_error_sym_deg_median'])} "
                 f"| {f(e['axis_error_deg_mean'])} | {f(e['axis_error_deg_median'])} | {e['axis_flips']} "
-                f"| {f(e['translation_error_mm_mean'])} | {f(e['translation_error_mm_median'])} |")
+                f"| {f(e['translation_error_mm_mean'])} | {f(e['translation_error_mm_median'])} "
+                f"| {f(e['depth_error_mm_mean'])} | {f(e['depth_error_mm_median'])} |")
 
     lines.append(erow("matched (ADD-S < 0.5 d), all", res["errors_matched"]))
     lines.append(erow("every target with an estimate, all", res["errors_estimated"]))

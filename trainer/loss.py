@@ -14,7 +14,10 @@ Pose terms per positive anchor, with the scales of the reference implementation
   ``axis``: keeps the berry's axis from flipping even where the rest of the target is relaxed.
 - ``oks``: 1 - exp(-d^2 / (4 sigma^2 area)) on the projected centre, sigma 0.026, weight 5 (reference).
 - ``ard``: depth error in diameters, |dz| / diameter (the reference's ``adds_loss_z``); ``depth_norm: z``
-  gives the older |dz| / z.
+  gives the older |dz| / z. ``depth_space: log`` measures the same error in log depth,
+  |ln tz^ - ln tz| * tz / diameter (equal to |dz| / diameter to first order): the depth head outputs
+  ln tz, so the gradient on that output is tz / diameter at any error, where the linear form's
+  (tz^ / diameter) vanishes for an anchor whose predicted depth collapsed towards 0.
 With ``allocentric`` the rotation head predicts R_allo = ray(t)^T R (ray(t) turns the optical axis onto
 the object's viewing ray); the decoder turns it back with the predicted centre and K, and the rot6d loss
 compares allocentric rotations (target converted with the ground-truth ray).
@@ -44,12 +47,15 @@ class LossWeights:
     rot_reduction: str = "sum"  # "sum" over the 6 rot6d components (reference) or "mean"
     depth_norm: str = "diameter"  # |dz| / diameter (reference) or "z": |dz| / z
     symmetric_rot: bool = True  # symmetry-aware target, only for objects declared symmetric
+    depth_space: str = "linear"  # "linear": |dz| (reference); "log": |ln tz^ - ln tz| tz (same to first order)
 
     def __post_init__(self):
         if self.rot_reduction not in ("sum", "mean"):
             raise ValueError(f"rot_reduction must be 'sum' or 'mean', got {self.rot_reduction!r}")
         if self.depth_norm not in ("diameter", "z"):
             raise ValueError(f"depth_norm must be 'diameter' or 'z', got {self.depth_norm!r}")
+        if self.depth_space not in ("linear", "log"):
+            raise ValueError(f"depth_space must be 'linear' or 'log', got {self.depth_space!r}")
 
 
 def box_iou(a, b):
@@ -183,7 +189,11 @@ def pose_terms(Rp, tp, uvp, R_gt, t_gt, uv_gt, gt_box, P, diam, sym, w: LossWeig
     area = ((gt_box[:, 2] - gt_box[:, 0]) * (gt_box[:, 3] - gt_box[:, 1])).clamp(min=1.0)
     d2 = ((uvp - uv_gt) ** 2).sum(-1)
     oks = 1 - torch.exp(-d2 / (area * 4 * w.oks_sigma**2))
-    dz = (tp[:, 2] - t_gt[:, 2]).abs()
+    if w.depth_space == "log":
+        zg = t_gt[:, 2].clamp(min=1.0)
+        dz = (torch.log(tp[:, 2].clamp(min=1e-30)) - torch.log(zg)).abs() * zg
+    else:
+        dz = (tp[:, 2] - t_gt[:, 2]).abs()
     ard = dz / diam if w.depth_norm == "diameter" else dz / t_gt[:, 2].clamp(min=1.0)
     return {"add": add / diam, "rot": rot, "axis": axis, "oks": oks, "ard": ard}
 
