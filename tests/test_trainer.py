@@ -68,32 +68,45 @@ def test_log_depth_loss_keeps_a_gradient_on_a_collapsed_depth_output():
     assert lg == pytest.approx(8.0 / 20.0, rel=0.02)
     with pytest.raises(ValueError, match="depth_space"):
         LossWeights(depth_space="cubic")
-    K = torch.tensor([[[300.0, 0, 50], [0, 300.0, 50], [0, 0, 1]]])
+    # one anchor, one class, through compute_loss: its predicted box is the ground truth's, so SimOTA makes it
+    # the positive; its depth output (ln tz) sits far below the decoder's bound of -10: tz ~ 0
+    from trainer.loss import compute_loss
+
+    K = torch.tensor([[[300.0, 0, 0.5], [0, 300.0, 0.5], [0, 0, 1]]])
+    tg = torch.zeros(1, 1, 20)
+    tg[0, 0, 1:5] = torch.tensor([0.0, 0.0, 1.0, 1.0])
+    tg[0, 0, 5:14] = torch.eye(3).reshape(9)
+    tg[0, 0, 14:17] = torch.tensor([0.0, 0.0, 400.0])
+    tg[0, 0, 17:19] = torch.tensor([0.5, 0.5])
+    P = torch.tensor([[[10.0, 0, 0], [-10.0, 0, 0], [0, 0, 5.0]]])
     grads = {}
     for space in ("linear", "log"):
-        raw = torch.zeros(1, 1, 15)  # one anchor, one class: box 4, obj 1, cls 1, rot6d 6, uv 2, depth 1
+        raw = torch.zeros(1, 1, 15)  # box 4, obj 1, cls 1, rot6d 6, uv 2, depth 1
+        raw[0, 0, :2] = 0.5
         raw[0, 0, 6:12] = torch.tensor([1.0, 0, 0, 0, 1.0, 0])
-        raw[0, 0, 14] = -20.0  # far below the decoder's bound of -10: predicted tz ~ 0
+        raw[0, 0, 12:14] = 0.5
+        raw[0, 0, 14] = -20.0
         raw.requires_grad_(True)
-        _, _, _, R, t, uv = decode(raw, torch.zeros(1, 2), torch.ones(1), K, 1)
+        _, _, _, _, t, _ = decode(raw, torch.zeros(1, 2), torch.ones(1), K, 1)
         assert float(t[0, 0, 2]) == pytest.approx(np.exp(-10.0) * 300.0 / F_REF, rel=1e-4)  # forward bounded
-        P = torch.tensor([[[10.0, 0, 0], [-10.0, 0, 0]]])
-        terms = pose_terms(R[0], t[0], uv[0], torch.eye(3)[None], torch.tensor([[0.0, 0.0, 400.0]]), uv[0].detach(),
-                           torch.tensor([[40.0, 40.0, 60.0, 60.0]]), P, torch.tensor([20.0]), torch.tensor([False]),
-                           LossWeights(depth_space=space))
-        terms["ard"].sum().backward()
+        w = LossWeights(depth_space=space, obj=0, cls=0, iou=0, add=1, rot=0, axis=0, oks=0, ard=1)
+        total, parts = compute_loss(raw, torch.zeros(1, 2), torch.ones(1), K, tg, torch.ones(1, 1, dtype=torch.bool),
+                                    P, torch.tensor([20.0]), torch.tensor([False]), 1, w)
+        assert parts["n_pos"] == 1
+        total.backward()
         grads[space] = float(raw.grad[0, 0, 14])
-    assert abs(grads["linear"]) < 1e-4  # d|tz^ - tz|/d raw = tz^ / diameter ~ 0: the anchor never recovers
-    assert grads["log"] == pytest.approx(-400.0 / 20.0, rel=1e-4)  # pulls ln tz^ up at full strength
+    assert abs(grads["linear"]) < 1e-6  # neither ADD nor |dz| moves a collapsed depth: the anchor never recovers
+    assert grads["log"] == pytest.approx(-400.0 / 20.0, rel=1e-4)  # the log term pulls ln tz up at full strength
 
 
 def test_loss_terms_match_hand_computation():
-    t = _pose_case(dt=(3.0, 0.0, 8.0))
+    t = _pose_case(dt=(3.0, 0.0, 8.0), depth_space="linear")
     assert float(t["add"]) == pytest.approx(np.sqrt(9 + 64) / 20.0, rel=1e-5)  # every point moves by |dt|
     assert float(t["ard"]) == pytest.approx(8.0 / 20.0, rel=1e-5)  # depth error in diameters (reference)
     assert float(t["oks"]) == pytest.approx(1 - np.exp(-25.0 / (2000 * 4 * 0.026**2)), rel=1e-5)  # sigma 0.026
     assert float(t["rot"]) == pytest.approx(0.0, abs=1e-7)
-    assert float(_pose_case(dt=(0, 0, 8.0), depth_norm="z")["ard"]) == pytest.approx(8.0 / 400.0, rel=1e-5)
+    assert float(_pose_case(dt=(0, 0, 8.0), depth_norm="z", depth_space="linear")["ard"]) == pytest.approx(8.0 / 400.0,
+                                                                                                  rel=1e-5)
     # a 90 deg turn about z: ADD counts it, ADD-S on these four points does not; rot6d L1 by hand
     t = _pose_case(dt=(0, 0, 0), rot_deg=90)
     assert float(t["add"]) == pytest.approx(np.sqrt(200) / 20.0, rel=1e-5)

@@ -16,8 +16,10 @@ Pose terms per positive anchor, with the scales of the reference implementation
 - ``ard``: depth error in diameters, |dz| / diameter (the reference's ``adds_loss_z``); ``depth_norm: z``
   gives the older |dz| / z. ``depth_space: log`` measures the same error in log depth,
   |ln tz^ - ln tz| * tz / diameter (equal to |dz| / diameter to first order): the depth head outputs
-  ln tz, so the gradient on that output is tz / diameter at any error, where the linear form's
-  (tz^ / diameter) vanishes for an anchor whose predicted depth collapsed towards 0.
+  ln tz, read here before the decoder's bound, so the gradient on that output is tz / diameter at any
+  error and on either side of the bound, where the linear form's (tz^ / diameter, and 0 beyond the bound)
+  vanishes for an anchor whose predicted depth collapsed towards 0 (docs/training,
+  overfit runs 4 and 5); ``depth_space: linear`` (default, the reference) is |dz| itself.
 With ``allocentric`` the rotation head predicts R_allo = ray(t)^T R (ray(t) turns the optical axis onto
 the object's viewing ray); the decoder turns it back with the predicted centre and K, and the rot6d loss
 compares allocentric rotations (target converted with the ground-truth ray).
@@ -47,7 +49,9 @@ class LossWeights:
     rot_reduction: str = "sum"  # "sum" over the 6 rot6d components (reference) or "mean"
     depth_norm: str = "diameter"  # |dz| / diameter (reference) or "z": |dz| / z
     symmetric_rot: bool = True  # symmetry-aware target, only for objects declared symmetric
-    depth_space: str = "linear"  # "linear": |dz| (reference); "log": |ln tz^ - ln tz| tz (same to first order)
+    # "linear": |dz| (reference); "log": |ln tz^ - ln tz| tz, |dz| to first order with a gradient that does
+    # not vanish on the head's ln tz output (docs/training, overfit runs 4-5)
+    depth_space: str = "linear"
 
     def __post_init__(self):
         if self.rot_reduction not in ("sum", "mean"):
@@ -150,9 +154,13 @@ def compute_loss(raw, grid, stride, K, targets, valid, points, diameters, symmet
         parts["cls"] = F.binary_cross_entropy_with_logits(cls_logits[bi, ai], cls_t, reduction="sum") / n_pos
         oi = tg[:, 19].long().clamp(min=0)
         axes = sym_axes[oi] if sym_axes is not None else None
+        from .model import F_REF
+
+        # the depth head's output is ln(tz F_REF / fx), read unbounded (the decoder clamps it)
+        logz = raw[bi, ai, 13 + num_classes] + torch.log(K[bi, 0, 0] / F_REF)
         pose = pose_terms(R_pred[bi, ai], t_pred[bi, ai], uv_pred[bi, ai], tg[:, 5:14].reshape(-1, 3, 3),
                           tg[:, 14:17], tg[:, 17:19], gb, points[oi], diameters[oi], symmetric[oi], w, axes,
-                          R_head[bi, ai] if allocentric else None)
+                          R_head[bi, ai] if allocentric else None, logz)
         for k, v in pose.items():
             parts[k] = v.sum() / n_pos
     total = (w.obj * parts["obj"] + w.cls * parts["cls"] + w.iou * parts["iou"] + w.add * parts["add"]
@@ -161,11 +169,12 @@ def compute_loss(raw, grid, stride, K, targets, valid, points, diameters, symmet
 
 
 def pose_terms(Rp, tp, uvp, R_gt, t_gt, uv_gt, gt_box, P, diam, sym, w: LossWeights, axes=None,
-               R_allo=None) -> dict:
+               R_allo=None, logz=None) -> dict:
     """Per-instance pose losses (not yet summed): ADD(-S)/diameter, rot6d L1, axis L1, OKS, depth.
 
     ``sym`` (N,) marks instances of objects declared symmetric (ADD-S); ``axes`` (N, 3) their continuous
     symmetry axis in the model frame, zero where there is none (default: z for every symmetric one). ``R_allo``: the head's allocentric rotation when the model predicts one.
+    ``logz``: the predicted ln tz before the decoder's bound (default: ln of ``tp``'s z), for ``depth_space: log``.
     """
     x_gt = P @ R_gt.transpose(1, 2) + t_gt[:, None]
     x_pr = P @ Rp.transpose(1, 2) + tp[:, None]
@@ -191,7 +200,8 @@ def pose_terms(Rp, tp, uvp, R_gt, t_gt, uv_gt, gt_box, P, diam, sym, w: LossWeig
     oks = 1 - torch.exp(-d2 / (area * 4 * w.oks_sigma**2))
     if w.depth_space == "log":
         zg = t_gt[:, 2].clamp(min=1.0)
-        dz = (torch.log(tp[:, 2].clamp(min=1e-30)) - torch.log(zg)).abs() * zg
+        lz = logz if logz is not None else torch.log(tp[:, 2].clamp(min=1e-30))
+        dz = (lz - torch.log(zg)).abs() * zg
     else:
         dz = (tp[:, 2] - t_gt[:, 2]).abs()
     ard = dz / diam if w.depth_norm == "diameter" else dz / t_gt[:, 2].clamp(min=1.0)

@@ -220,11 +220,8 @@ def decode(raw, grid, stride, K, num_classes: int, allocentric: bool = False, wi
     o = 11 + num_classes
     uv = (raw[..., o:o + 2] + grid) * stride[:, None]
     fx = K[:, 0, 0][:, None]
-    zr = raw[..., o + 2]
-    # bounded in the forward pass, straight through in the backward one: a hard clamp would give a depth
-    # output pushed below the bound no gradient ever again (a dead anchor predicting tz ~ 0)
-    zr = zr + (zr.clamp(-10, 12) - zr).detach()
-    tz = torch.exp(zr) * fx / F_REF
+    # ln tz bounded (no gradient outside the bound: the log-depth loss reads the raw output, see loss.py)
+    tz = torch.exp(raw[..., o + 2].clamp(-10, 12)) * fx / F_REF
     t = backproject_centre(uv[..., 0], uv[..., 1], tz, K[:, None])
     R_head = R
     if allocentric:
