@@ -76,6 +76,21 @@ def test_overfit_rotation_beats_the_constant_baseline(ds, tmp_path):
     assert np.mean([float(r["rot"]) for r in rows[:10]]) > baseline  # it started above the baseline
 
 
+def test_loss_curve_logs_the_gradient_norm_before_clipping(ds, tmp_path):
+    """grad_norm is the total norm before clipping (how often would grad_clip bite?): the same first step
+    logs the same norm with and without a clip, and a tiny clip limits the update, not the logged value."""
+    runs = {}
+    for name, clip in (("free", 0.0), ("clip", 1e-3)):
+        train(ds, tmp_path / name, _cfg(epochs=3, ema=False, grad_clip=clip), log=lambda *_: None)
+        runs[name] = _curve(tmp_path / name)
+    g_free = [float(r["grad_norm"]) for r in runs["free"]]
+    g_clip = [float(r["grad_norm"]) for r in runs["clip"]]
+    assert all(np.isfinite(g_free)) and min(g_free) > 1e-3
+    assert g_clip[0] == pytest.approx(g_free[0], rel=1e-4)  # same weights, same batch: same norm
+    # later steps differ: with the clip the weights moved by far less
+    assert float(runs["clip"][-1]["loss"]) != pytest.approx(float(runs["free"][-1]["loss"]), rel=1e-4)
+
+
 def test_resume_reproduces_an_uninterrupted_run(ds, tmp_path):
     full, cut = tmp_path / "full", tmp_path / "cut"
     train(ds, full, _cfg(), log=lambda *_: None)
