@@ -14,7 +14,12 @@ Pose terms per positive anchor, with the scales of the reference implementation
   ``axis``: keeps the berry's axis from flipping even where the rest of the target is relaxed.
 - ``oks``: 1 - exp(-d^2 / (4 sigma^2 area)) on the projected centre, sigma 0.026, weight 5 (reference).
 - ``ard``: depth error in diameters, |dz| / diameter (the reference's ``adds_loss_z``); ``depth_norm: z``
-  gives the older |dz| / z.
+  gives the older |dz| / z. ``depth_space: log`` measures the same error in log depth,
+  |ln tz^ - ln tz| * tz / diameter (equal to |dz| / diameter to first order): the depth head outputs
+  ln tz, read here before the decoder's bound, so the gradient on that output is tz / diameter at any
+  error and on either side of the bound, where the linear form's (tz^ / diameter, and 0 beyond the bound)
+  vanishes for an anchor whose predicted depth collapsed towards 0 (docs/training,
+  overfit runs 4 and 5); ``depth_space: linear`` (default, the reference) is |dz| itself.
 With ``allocentric`` the rotation head predicts R_allo = ray(t)^T R (ray(t) turns the optical axis onto
 the object's viewing ray); the decoder turns it back with the predicted centre and K, and the rot6d loss
 compares allocentric rotations (target converted with the ground-truth ray).
@@ -44,12 +49,17 @@ class LossWeights:
     rot_reduction: str = "sum"  # "sum" over the 6 rot6d components (reference) or "mean"
     depth_norm: str = "diameter"  # |dz| / diameter (reference) or "z": |dz| / z
     symmetric_rot: bool = True  # symmetry-aware target, only for objects declared symmetric
+    # "linear": |dz| (reference); "log": |ln tz^ - ln tz| tz, |dz| to first order with a gradient that does
+    # not vanish on the head's ln tz output (docs/training, overfit runs 4-5)
+    depth_space: str = "linear"
 
     def __post_init__(self):
         if self.rot_reduction not in ("sum", "mean"):
             raise ValueError(f"rot_reduction must be 'sum' or 'mean', got {self.rot_reduction!r}")
         if self.depth_norm not in ("diameter", "z"):
             raise ValueError(f"depth_norm must be 'diameter' or 'z', got {self.depth_norm!r}")
+        if self.depth_space not in ("linear", "log"):
+            raise ValueError(f"depth_space must be 'linear' or 'log', got {self.depth_space!r}")
 
 
 def box_iou(a, b):
@@ -144,9 +154,13 @@ def compute_loss(raw, grid, stride, K, targets, valid, points, diameters, symmet
         parts["cls"] = F.binary_cross_entropy_with_logits(cls_logits[bi, ai], cls_t, reduction="sum") / n_pos
         oi = tg[:, 19].long().clamp(min=0)
         axes = sym_axes[oi] if sym_axes is not None else None
+        from .model import F_REF
+
+        # the depth head's output is ln(tz F_REF / fx), read unbounded (the decoder clamps it)
+        logz = raw[bi, ai, 13 + num_classes] + torch.log(K[bi, 0, 0] / F_REF)
         pose = pose_terms(R_pred[bi, ai], t_pred[bi, ai], uv_pred[bi, ai], tg[:, 5:14].reshape(-1, 3, 3),
                           tg[:, 14:17], tg[:, 17:19], gb, points[oi], diameters[oi], symmetric[oi], w, axes,
-                          R_head[bi, ai] if allocentric else None)
+                          R_head[bi, ai] if allocentric else None, logz)
         for k, v in pose.items():
             parts[k] = v.sum() / n_pos
     total = (w.obj * parts["obj"] + w.cls * parts["cls"] + w.iou * parts["iou"] + w.add * parts["add"]
@@ -155,11 +169,12 @@ def compute_loss(raw, grid, stride, K, targets, valid, points, diameters, symmet
 
 
 def pose_terms(Rp, tp, uvp, R_gt, t_gt, uv_gt, gt_box, P, diam, sym, w: LossWeights, axes=None,
-               R_allo=None) -> dict:
+               R_allo=None, logz=None) -> dict:
     """Per-instance pose losses (not yet summed): ADD(-S)/diameter, rot6d L1, axis L1, OKS, depth.
 
     ``sym`` (N,) marks instances of objects declared symmetric (ADD-S); ``axes`` (N, 3) their continuous
     symmetry axis in the model frame, zero where there is none (default: z for every symmetric one). ``R_allo``: the head's allocentric rotation when the model predicts one.
+    ``logz``: the predicted ln tz before the decoder's bound (default: ln of ``tp``'s z), for ``depth_space: log``.
     """
     x_gt = P @ R_gt.transpose(1, 2) + t_gt[:, None]
     x_pr = P @ Rp.transpose(1, 2) + tp[:, None]
@@ -183,7 +198,12 @@ def pose_terms(Rp, tp, uvp, R_gt, t_gt, uv_gt, gt_box, P, diam, sym, w: LossWeig
     area = ((gt_box[:, 2] - gt_box[:, 0]) * (gt_box[:, 3] - gt_box[:, 1])).clamp(min=1.0)
     d2 = ((uvp - uv_gt) ** 2).sum(-1)
     oks = 1 - torch.exp(-d2 / (area * 4 * w.oks_sigma**2))
-    dz = (tp[:, 2] - t_gt[:, 2]).abs()
+    if w.depth_space == "log":
+        zg = t_gt[:, 2].clamp(min=1.0)
+        lz = logz if logz is not None else torch.log(tp[:, 2].clamp(min=1e-30))
+        dz = (lz - torch.log(zg)).abs() * zg
+    else:
+        dz = (tp[:, 2] - t_gt[:, 2]).abs()
     ard = dz / diam if w.depth_norm == "diameter" else dz / t_gt[:, 2].clamp(min=1.0)
     return {"add": add / diam, "rot": rot, "axis": axis, "oks": oks, "ard": ard}
 

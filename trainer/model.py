@@ -220,6 +220,7 @@ def decode(raw, grid, stride, K, num_classes: int, allocentric: bool = False, wi
     o = 11 + num_classes
     uv = (raw[..., o:o + 2] + grid) * stride[:, None]
     fx = K[:, 0, 0][:, None]
+    # ln tz bounded (no gradient outside the bound: the log-depth loss reads the raw output, see loss.py)
     tz = torch.exp(raw[..., o + 2].clamp(-10, 12)) * fx / F_REF
     t = backproject_centre(uv[..., 0], uv[..., 1], tz, K[:, None])
     R_head = R
