@@ -225,24 +225,30 @@ def write_outputs(out: Path, rows, meta, imgs_by_label, ref_imgs, chosen):
     lines = [f"Made with `{meta['command']}` ({meta['when']}, {meta['machine']}).", "",
              f"Reference: {meta['reference']}. {meta['views']} views of scene {meta['scene']} of "
              f"`configs/paper.yaml` at {meta['resolution']}. CPU s/image: the CPU time of the Cycles render call per view "
-             "(path tracing, denoising, writing the EXR), summed over its threads: unlike wall time it does not grow "
-             "when other processes share the machine. Wall s/image: as measured in this run, under that load.", "",
+             "(path tracing, denoising, writing the EXR), summed over its threads; it grows far less than wall time when "
+             "other processes share the machine, but it still drifts with the load (compare the `today` rows), so the "
+             "ratio column compares each row with today's setting in the same batch at that row's turn (linear between "
+             "the batch's first rendering of today's setting and its drift check). Wall s/image: as measured, under "
+             "that load.", "",
              "| setting | CPU s/image | wall s/image | PSNR dB | SSIM | CPU time vs today | Pareto |",
              "|---|---|---|---|---|---|---|"]
     t_today = rows[0]["s_per_image"]
     for r in rows:
-        t_ref = r.get("batch_today_s", t_today)  # merged searches: against today's row of the same batch
+        # merged searches: against today's time in the same batch at this row's turn (drift-corrected)
+        t_ref = r.get("batch_today_s", t_today)
+        t_row = r.get("s_per_image_measured", r["s_per_image"])
         mark = "yes" if r["label"] in front_labels else ""
         if chosen and r["label"] == chosen["label"]:
             mark += " **chosen**"
         lines.append(f"| {r['label']} | {r.get('s_per_image_measured', r['s_per_image']):.2f} | {r['wall_s_per_image']:.2f} | {r['psnr_db']:.2f} | "
                      f"{r['ssim']:.4f} | "
-                     f"{r['s_per_image'] / t_ref:.2f}x | {mark} |")
+                     f"{t_row / t_ref:.2f}x | {mark} |")
     (out / "results.md").write_text("\n".join(lines) + "\n")
 
     fig, ax = plt.subplots(figsize=(8, 5.5), dpi=110)
-    xs = [r["s_per_image"] for r in rows]
-    ys = [r["psnr_db"] for r in rows]
+    shown = [r for r in rows if not r["label"].startswith("diagnostic")]  # diagnostics change the look
+    xs = [r["s_per_image"] for r in shown]
+    ys = [r["psnr_db"] for r in shown]
     ax.scatter(xs, ys, s=18, color="#888888", label="candidates")
     ax.plot([r["s_per_image"] for r in front], [r["psnr_db"] for r in front], "-o", color="#c0392b", ms=5,
             label="Pareto front")
@@ -284,10 +290,15 @@ def merge(dirs: list[Path], out: Path):
     for b, d in enumerate(dirs):
         res = json.loads((Path(d) / "results.json").read_text())
         meta = meta or res["meta"]
-        cmds.append(res["meta"]["command"])
-        today = next(r for r in res["rows"] if r["label"].startswith("today ("))
-        for r in res["rows"]:
-            r = dict(r, batch=b, batch_today_s=today["s_per_image"])
+        cmds.append(res["meta"]["command"].replace(str(Path(d)), Path(d).name))
+        batch = res["rows"]
+        start = next(r for r in batch if r["label"].startswith("today ("))["s_per_image"]
+        again = [r for r in batch if "again" in r["label"]]
+        end = again[0]["s_per_image"] if again else start
+        for i, r in enumerate(batch):
+            # today's time at this row's turn: linear between the first and the drift-check rendering
+            t_ref = start + (end - start) * i / max(1, len(batch) - 1)
+            r = dict(r, batch=b, batch_today_s=t_ref)
             if r["label"].startswith("today") and b > 0:
                 r["label"] = f"{r['label']} [batch {b}]"
             rows.append(r)
@@ -296,9 +307,10 @@ def merge(dirs: list[Path], out: Path):
     for r in rows:
         r["s_per_image_measured"] = r["s_per_image"]
         r["s_per_image"] = r["s_per_image"] / r["batch_today_s"] * t0
+        r["wall_s_per_image"] = r.get("wall_s_per_image", float("nan"))
     today = rows[0]
     chosen = choose([r for r in rows if not r["label"].startswith("today")], today["psnr_db"])
-    meta = dict(meta, command=" ; ".join(cmds) + f" ; python benchmarks/render_search.py --merge {' '.join(map(str, dirs))}")
+    meta = dict(meta, command=" ; ".join(cmds) + f" ; python benchmarks/render_search.py --merge {' '.join(d.name for d in dirs)}")
     write_outputs(out, rows, meta, {}, None, chosen)
     print(f"merged {len(rows)} rows from {len(dirs)} searches into {out}; chosen: {chosen['label'] if chosen else None}")
 
