@@ -64,7 +64,7 @@ def build_field(spec: FieldSpec, cfg: Config, model_cache):
     from materials.strawberry import ensure_groups, strawberry_materials
     from models.plant import PART_LEAF, PlantParams, build_plant
 
-    from .scene_build import BuiltScene, SceneItem, add_camera, new_render_scene
+    from .scene_build import BuiltScene, SceneItem, add_berry_object, add_camera, new_render_scene
 
     t0 = time.perf_counter()
     scene = new_render_scene(spec, cfg)
@@ -160,17 +160,8 @@ def build_field(spec: FieldSpec, cfg: Config, model_cache):
         structure.append(((v * MM) @ M[:3, :3].T / MM + M[:3, 3] / MM, f))
 
     for gi, b in enumerate(spec.strawberries):
-        me, zr = model_cache.blender_mesh(b.obj_id)
-        mats = strawberry_materials(f"berry{gi}", b.ripeness, zr, seed=b.instance_seed,
-                                    subsurface_method=r.subsurface_method)
-        o = bpy.data.objects.new(f"berry{gi}", me)
-        col.objects.link(o)
-        for k, m in enumerate(mats):
-            o.material_slots[k].link = "OBJECT"
-            o.material_slots[k].material = m
-        o.pass_index = gi + 1
         M = berry_matrix(b)
-        o.matrix_world = Matrix(M.tolist())
+        o = add_berry_object(col, model_cache, gi, b, r.subsurface_method, M)
         low = model_cache.low(b.obj_id)
         built.strawberries.append(SceneItem(b, o, low.vertices, low.faces, model_cache.radius_m(b.obj_id), pose=M))
     petal = bpy.data.materials.new("petal")

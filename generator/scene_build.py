@@ -98,6 +98,27 @@ def _link_rigid(obj, kind: str, cfg: Config, shape: str = "CONVEX_HULL", mass: f
         rb.angular_damping = 0.2
 
 
+def add_berry_object(col, model_cache, gi: int, b, subsurface_method: str, M: np.ndarray):
+    """The render object of strawberry ``gi`` (pass index gi + 1): the model's shared mesh with per-instance
+    materials (ripeness, seed), placed at the 4x4 world matrix ``M``."""
+    import bpy
+    from mathutils import Matrix
+
+    from materials.strawberry import strawberry_materials
+
+    me, zr = model_cache.blender_mesh(b.obj_id)
+    mats = strawberry_materials(f"berry{gi}", b.ripeness, zr, seed=b.instance_seed,
+                                subsurface_method=subsurface_method)
+    o = bpy.data.objects.new(f"berry{gi}", me)
+    col.objects.link(o)
+    for k, m in enumerate(mats):  # per-instance materials on a shared mesh
+        o.material_slots[k].link = "OBJECT"
+        o.material_slots[k].material = m
+    o.pass_index = gi + 1
+    o.matrix_world = Matrix(M.tolist())
+    return o
+
+
 def _quat_matrix(loc, wxyz) -> np.ndarray:
     from scipy.spatial.transform import Rotation
 
@@ -173,7 +194,6 @@ def build_table_top(spec, cfg: Config, model_cache) -> BuiltScene:
     from mathutils import Matrix
 
     from materials.backgrounds import build_cc, build_distractor_material, build_procedural
-    from materials.strawberry import strawberry_materials
     from models.blender import mesh_data
 
     from .distractors import load_mesh, make_distractor
@@ -223,17 +243,8 @@ def build_table_top(spec, cfg: Config, model_cache) -> BuiltScene:
 
     built = BuiltScene()
     for gi, b in enumerate(spec.strawberries):
-        me, zr = model_cache.blender_mesh(b.obj_id)
-        mats = strawberry_materials(f"berry{gi}", b.ripeness, zr, seed=b.instance_seed,
-                                    subsurface_method=r.subsurface_method)
-        o = bpy.data.objects.new(f"berry{gi}", me)
-        col.objects.link(o)
-        for k, m in enumerate(mats):  # per-instance materials on a shared mesh
-            o.material_slots[k].link = "OBJECT"
-            o.material_slots[k].material = m
-        o.pass_index = gi + 1
         M = _quat_matrix(b.drop_location, b.rotation_wxyz)
-        o.matrix_world = Matrix(M.tolist())
+        o = add_berry_object(col, model_cache, gi, b, r.subsurface_method, M)
         pv, pf = model_cache.proxy(b.obj_id)  # built once per model
         body = _proxy_body(f"berry{gi}_proxy", pv, pf, M, col)
         _link_rigid(body, "ACTIVE", cfg, mass=0.02)
