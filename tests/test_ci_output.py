@@ -258,7 +258,7 @@ def test_ctrl_c_stops_a_parallel_run_within_seconds(tmp_path):
     t0 = time.perf_counter()
     while workers_running() < 2 and p.poll() is None and time.perf_counter() - t0 < 120:
         time.sleep(0.2)
-    time.sleep(0.5)  # the workers are inside their first chunks
+    time.sleep(2)  # the workers are inside their first chunks
     assert p.poll() is None, "finished before the signal: make the dataset larger"
     t = time.perf_counter()
     os.killpg(p.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole process group
