@@ -502,12 +502,10 @@ def run_validation(root: Path, opts: ValidateOptions | None = None, workers: int
         ex = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
                                  initargs=(str(root), opts, info, cam_global))
         try:
-            # the workers start with Ctrl-C ignored (it is the parent's to handle); with the spawn context the
-            # pool starts them one per submit, as needed (Python 3.9+), so every submit is covered
-            with _sigint_ignored():
-                fut_models = ex.submit(_models_task, root, opts)
-                futs = [[ex.submit(_images_task, str(sd), ids[i:i + chunk]) for i in range(0, len(ids), chunk)]
-                        for sd, _, _, ids in plans]
+            with _sigint_ignored():  # the workers start with Ctrl-C ignored (it is the parent's to handle)
+                fut_models = ex.submit(_models_task, root, opts)  # (the first submit starts the workers)
+            futs = [[ex.submit(_images_task, str(sd), ids[i:i + chunk]) for i in range(0, len(ids), chunk)]
+                    for sd, _, _, ids in plans]
             models_rep = fut_models.result()
             image_parts = [[f.result() for f in fs] for fs in futs]
         except BaseException:  # Ctrl-C, a worker's error or a killed worker: stop the workers now
