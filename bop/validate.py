@@ -382,6 +382,14 @@ def _check_camera(root: Path, rep: Report) -> dict | None:
     if bad:
         rep["schema.camera"].fail(f"{cam_path}: missing, non-numeric or not finite {list(bad)}")
         return None
+    # image size: whole pixels, at least one; focal lengths and depth_scale: positive
+    bad = [f"{k} = {cam_global[k]!r}" for k in ("width", "height")
+           if float(cam_global[k]) != int(cam_global[k]) or int(cam_global[k]) < 1]
+    bad += [f"{k} = {cam_global[k]!r}" for k in ("fx", "fy", "depth_scale") if cam_global[k] <= 0]
+    if bad:
+        rep["schema.camera"].fail(f"{cam_path}: out of range: {', '.join(bad)} (width and height are whole pixels"
+                                  " >= 1; fx, fy and depth_scale are positive)")
+        return None
     rep["schema.camera"].ok()
     return cam_global
 

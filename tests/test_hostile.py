@@ -299,6 +299,13 @@ def _inf_camera(d: Path):
     p.write_text(json.dumps(c))  # json writes Infinity, as the old generator did
 
 
+def _camera_edit(**kw):
+    def f(d: Path):
+        p = d / "camera.json"
+        p.write_text(json.dumps(json.loads(p.read_text()) | kw))
+    return f
+
+
 BAD_FILES = [
     # id, command (DS / OUT placeholders), corruption, needles, exit code
     ("gt_is_list", "visualize", _write(SCENE / "scene_gt.json", b"[]"), ["scene_gt.json", "keyed by image id"], 2),
@@ -321,6 +328,10 @@ BAD_FILES = [
     ("depth_not_image", "validate", _write(SCENE / "depth" / "000000.png", b"\x00" * 100),
      ["FAIL image.depth", "depth/000000.png"], 1),
     ("camera_depth_scale_inf", "validate", _inf_camera, ["FAIL schema.camera", "camera.json", "depth_scale"], 1),
+    ("camera_width_zero", "validate", _camera_edit(width=0), ["FAIL schema.camera", "camera.json", "width = 0"], 1),
+    ("camera_height_fraction", "validate", _camera_edit(height=240.5),
+     ["FAIL schema.camera", "camera.json", "height = 240.5"], 1),
+    ("camera_fx_negative", "validate", _camera_edit(fx=-500.0), ["FAIL schema.camera", "camera.json", "fx = -500.0"], 1),
     ("rgb_missing", "visualize", lambda d: (d / SCENE / "rgb" / "000000.png").unlink(), ["rgb/000000"], 2),
     ("empty_split", "visualize", _empty_split, ["train_pbr", "no annotated images"], 2),
     ("empty_split_stats", "stats", _empty_split, ["train_pbr", "no annotated images"], 2),
