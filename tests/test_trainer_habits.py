@@ -264,3 +264,34 @@ def test_allocentric_head_decodes_to_egocentric(ds, tmp_path):
     assert torch.allclose(torch.det(R), torch.ones_like(torch.det(R)), atol=1e-4)
     s = train(ds, tmp_path / "run", _cfg(epochs=3, allocentric=True), log=lambda *_: None)
     assert s["steps"] == 3 and np.isfinite(s["last_loss"])
+
+
+def test_single_class_mode_trains_one_class_and_scores_class_agnostic(ds, tmp_path):
+    """classes: single (one "strawberry" class, as the paper's robot sees it): the head has one class, every
+    target is class 0 while the pose terms keep each target's own model (column 19), predictions carry
+    obj_id 0, evaluate switches to class-agnostic matching for such a checkpoint, and obj_id-0 predictions
+    refuse per-object scoring with a message naming the flag."""
+    from bop.errors import UserError
+    from trainer.cli import main
+    from trainer.data import PoseDataset, list_images
+    from trainer.evaluate import evaluate, read_predictions_csv
+    from trainer.train import load_checkpoint
+
+    recs = list_images(ds, "train_pbr")
+    obj_ids = sorted({i["obj_id"] for r in recs for i in r["instances"]})
+    assert len(obj_ids) == 2
+    tg = np.concatenate([PoseDataset(recs, SIZE, obj_ids, single_class=True)[k][2].numpy() for k in range(len(recs))])
+    assert set(tg[:, 0].tolist()) == {0.0} and set(tg[:, 19].tolist()) == {0.0, 1.0}
+    run = tmp_path / "run"
+    train(ds, run, _cfg(epochs=2, classes="single"), log=lambda *_: None)
+    model, ck = load_checkpoint(run / "last.pt")
+    assert ck["num_classes"] == 1 and model.num_classes == 1 and ck["obj_ids"] == obj_ids
+    csv_p, js = tmp_path / "p.csv", tmp_path / "e.json"
+    assert main(["evaluate", "--dataset", str(ds), "--split", "train_pbr", "--weights", str(run / "last.pt"),
+                 "--conf", "0", "--save-predictions", str(csv_p), "--json", str(js)]) == 0
+    preds = read_predictions_csv(csv_p)
+    assert preds and {p["obj_id"] for p in preds} == {0}
+    assert json.loads(js.read_text())["matching"] == "class_agnostic"
+    with pytest.raises(UserError, match="--class-agnostic"):
+        evaluate(ds, "train_pbr", preds)
+    assert evaluate(ds, "train_pbr", preds, class_agnostic=True)["estimates_considered"] > 0

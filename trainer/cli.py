@@ -48,6 +48,16 @@ def _load(a):
     return model, ck, size
 
 
+def _single_class(ck) -> bool:
+    return ck.get("config", {}).get("classes", "per_object") == "single"
+
+
+def _class_obj_ids(ck) -> list[int]:
+    from .train import checkpoint_class_obj_ids
+
+    return checkpoint_class_obj_ids(ck)
+
+
 def _check_out_file(p: Path, flag="--out"):
     if p.is_dir():
         raise UserError(f"{flag} {p}: is a folder; give a file name")
@@ -68,7 +78,7 @@ def _cmd_predict(a):
         _check_out_file(out)
         model, ck, size = _load(a)
         rows = predict_split(model, Path(a.dataset), a.split, size, a.conf, a.iou, scenes=a.scenes,
-                             obj_ids=ck["obj_ids"], device=dev)
+                             obj_ids=_class_obj_ids(ck), device=dev)
         write_predictions_csv(out, rows)
         print(f"wrote {len(rows)} predictions to {out}")
         return
@@ -82,7 +92,7 @@ def _cmd_predict(a):
     from .data import read_rgb
     from .infer import draw_detections
 
-    rows = predict_records(model, recs, size, ck["obj_ids"], a.conf, a.iou, device=dev)
+    rows = predict_records(model, recs, size, _class_obj_ids(ck), a.conf, a.iou, device=dev)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -114,12 +124,16 @@ def _cmd_evaluate(a):
     else:
         model, ck, size = _load(a)
         preds = predict_split(model, Path(a.dataset), a.split, size, a.conf, a.iou, scenes=a.scenes,
-                              obj_ids=ck["obj_ids"], device=resolve_device(a.device))
+                              obj_ids=_class_obj_ids(ck), device=resolve_device(a.device))
         if a.save_predictions:
             _check_out_file(Path(a.save_predictions), "--save-predictions")
             write_predictions_csv(Path(a.save_predictions), preds)
+    agnostic = a.class_agnostic
+    if a.weights and _single_class(ck) and not agnostic:
+        print("evaluate: a single-class model (config classes: single): class-agnostic matching", file=sys.stderr)
+        agnostic = True
     res = evaluate(Path(a.dataset), a.split, preds, min_visib=a.min_visib, scenes=a.scenes,
-                   class_agnostic=a.class_agnostic)
+                   class_agnostic=agnostic)
     print(format_table(res))
     if a.json:
         save_json(Path(a.json), res)
@@ -130,7 +144,8 @@ def _cmd_export(a):
 
     model, ck, size = _load(a)
     _check_out_file(Path(a.out))
-    meta = {"class_names": [f"obj_{o:06d}" for o in ck["obj_ids"]], "obj_ids": ck["obj_ids"], "model": ck["size"]}
+    names = ["strawberry"] if _single_class(ck) else [f"obj_{o:06d}" for o in ck["obj_ids"]]
+    meta = {"class_names": names, "class_obj_ids": _class_obj_ids(ck), "obj_ids": ck["obj_ids"], "model": ck["size"]}
     p = export_onnx(model, Path(a.out), size, metadata=meta)
     print(f"wrote {p} (inputs: image [N,3,{size[1]},{size[0]}] in 0..1, K [N,3,3]; metadata: input_size, "
           "K_convention, class_names)")

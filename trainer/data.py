@@ -196,8 +196,9 @@ class PoseDataset:
     """Torch-style dataset of letterboxed (and optionally augmented) samples."""
 
     def __init__(self, records: list[dict], size=(320, 256), obj_ids=None, augment: AugmentCfg | None = None,
-                 seed: int = 0):
+                 seed: int = 0, single_class: bool = False):
         self.records, self.size, self.augment, self.seed = records, tuple(size), augment, seed
+        self.single_class = single_class  # class 0 for every target; the obj index (column 19) stays
         ids = sorted({i["obj_id"] for r in records for i in r["instances"]}) if obj_ids is None else list(obj_ids)
         self.obj_index = {o: k for k, o in enumerate(ids)}
         self.epoch = 0
@@ -228,7 +229,8 @@ class PoseDataset:
                 continue
             uv = project(t, K)
             k = self.obj_index.get(x["obj_id"], -1)
-            targets.append(np.concatenate([[max(k, 0)], b, R.ravel(), t, uv, [k]]))
+            cls = 0 if self.single_class else max(k, 0)
+            targets.append(np.concatenate([[cls], b, R.ravel(), t, uv, [k]]))
         tg = np.array(targets, np.float32).reshape(-1, 20)
         return img, K.astype(np.float32), tg, r
 

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from bop import metrics as M
+from bop.errors import UserError
 from bop.io import read_json
 from bop.results import read_bop_results, write_bop_results
 
@@ -135,6 +136,9 @@ def _score(recs, by_img, pts, diam, oi, sym_ids, class_agnostic: bool, info=None
 
 def evaluate(root: Path, split: str, predictions: list[dict], min_visib: float = M.BOP19_VISIB_MIN,
              scenes=None, class_agnostic: bool = False) -> dict:
+    if not class_agnostic and any(int(p["obj_id"]) == 0 for p in predictions):
+        raise UserError("predictions with obj_id 0 (\"any strawberry\": a single-class model) can only be "
+                        "scored class-agnostic: add --class-agnostic")
     recs = list_images(root, split, scenes=scenes, min_visib=min_visib, need_images=False)
     for r in recs:
         for g in r["instances"]:

@@ -57,6 +57,10 @@ class TrainCfg(_S):
     bn_eps: Annotated[float, Field(gt=0)] = 1e-3  # YOLOX's BatchNorm settings
     bn_momentum: Annotated[float, Field(gt=0, le=1)] = 0.03
     allocentric: bool = False  # rotation head predicts the allocentric rotation
+    # "per_object": one class per obj_id (BOP's per-object matching); "single": one class, "strawberry" of any
+    # variant (the old trainer; predictions carry obj_id 0 and are scored class-agnostic, each against the
+    # matched target's own model). The pose terms use each target's own model in both.
+    classes: Literal["per_object", "single"] = "per_object"
     amp: bool = True  # mixed precision, on CUDA only
     val_every: Annotated[int, Field(ge=0)] = 0  # validate every N epochs (0: never); best.pt by ADD-S@0.1d
     tensorboard: bool = False  # write TensorBoard scalars when the tensorboard package is importable
@@ -207,12 +211,12 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
     obj_ids = sorted({i["obj_id"] for r in recs for i in r["instances"]})
     aug = AugmentCfg(cfg.augment.rotation_deg, cfg.augment.translation, tuple(cfg.augment.scale),
                      tuple(cfg.augment.hsv)) if cfg.augment.enabled else None
-    ds = PoseDataset(recs, cfg.input_size, obj_ids, aug, cfg.seed)
+    ds = PoseDataset(recs, cfg.input_size, obj_ids, aug, cfg.seed, single_class=cfg.classes == "single")
     pts, diam, sym = model_points(dataset, obj_ids, cfg.points)
     axes = symmetry_axes(dataset, obj_ids)
     minfo = _models_info(dataset, obj_ids)
     pts_t, diam_t, sym_t, axes_t = (torch.from_numpy(x).to(dev) for x in (pts, diam, sym, axes))
-    nc = len(obj_ids)
+    nc = 1 if cfg.classes == "single" else len(obj_ids)
     model = PoseNet(cfg.model, nc, cfg.allocentric, cfg.bn_eps, cfg.bn_momentum).to(dev)
     g_bn, g_w, g_b = [], [], []
     for m in model.modules():
@@ -339,8 +343,10 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
 
                 if val_recs is None:
                     val_recs = list_images(val_dataset, val_split, scenes=val_scenes)
-                preds = predict_records(net, val_recs, cfg.input_size, obj_ids, log=lambda *_: None, device=dev)
-                ev = evaluate(val_dataset, val_split, preds, scenes=val_scenes)
+                preds = predict_records(net, val_recs, cfg.input_size, class_obj_ids(cfg.classes, obj_ids),
+                                        log=lambda *_: None, device=dev)
+                ev = evaluate(val_dataset, val_split, preds, scenes=val_scenes,
+                              class_agnostic=cfg.classes == "single")
                 em = ev["errors_matched"]
                 rrow.update({"val_adds_0.1": ev["adds_recall"][0], "val_adds_0.5": ev["adds_recall"][4],
                              "val_rot_err_deg": em["rotation_error_deg_mean"],
@@ -401,11 +407,22 @@ def _truncate_csv(path: Path, keep) -> None:
         w.writerows(rows)
 
 
+def class_obj_ids(classes: str, obj_ids) -> list[int]:
+    """The obj_id reported for each class of the head: the training obj_ids, or [0] ("any variant") for a
+    single-class model."""
+    return [0] if classes == "single" else list(obj_ids)
+
+
+def checkpoint_class_obj_ids(ck: dict) -> list[int]:
+    return class_obj_ids(ck.get("config", {}).get("classes", "per_object"), ck["obj_ids"])
+
+
 def save_checkpoint(path: Path, model, cfg: TrainCfg, obj_ids, epoch, step, train_model=None, optimizer=None,
                     ema=None, scaler=None, best=-1.0, seconds=0.0, models_info=None):
     """Plain tensors and containers only, so ``torch.load(weights_only=True)`` reads it back."""
     tmp = Path(str(path) + ".tmp")
-    ck = {"model": model.state_dict(), "size": cfg.model, "num_classes": len(obj_ids),
+    ck = {"model": model.state_dict(), "size": cfg.model,
+          "num_classes": 1 if cfg.classes == "single" else len(obj_ids),
           "allocentric": cfg.allocentric, "config": cfg.model_dump(mode="json"), "obj_ids": list(obj_ids),
           "epoch": epoch, "step": step, "best": best, "seconds": seconds, "models_info": models_info or {}}
     if train_model is not None:
