@@ -407,9 +407,9 @@ _WORKER: dict = {}
 
 
 def _worker_init(root: str, opts: ValidateOptions, info: dict, cam_global: dict | None) -> None:
-    import signal
+    from .pool_signals import worker_ignores_sigint
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it cancels the rest and returns
+    worker_ignores_sigint()  # Ctrl-C is the parent's: it stops the workers and returns (see bop/pool_signals.py)
     _WORKER.update(opts=opts, info=info, cam=cam_global, models=_Models(Path(root), opts.models_sub))
 
 
@@ -420,22 +420,20 @@ def _images_task(sd: str, ids: list[int]) -> tuple[Report, int]:
     return rep, _validate_images(Path(sd), ids, files, rep, w["opts"], w["info"], w["models"], w["cam"])
 
 
-class _sigint_ignored:
-    """Ignore SIGINT while processes are started (an ignored signal stays ignored in a spawned Python)."""
+def _results_or_signal(futs: list, sigs, poll: float = 0.1) -> list | None:
+    """The futures' results in order, or None as soon as ``sigs`` recorded a signal (seen within ``poll``
+    seconds: the handler only sets a flag, so the wait is not interrupted by it). A worker's error is raised."""
+    from concurrent.futures import wait
 
-    def __enter__(self):
-        import signal
-
-        try:
-            self.old = signal.signal(signal.SIGINT, signal.SIG_IGN)
-        except ValueError:  # not the main thread: leave it
-            self.old = None
-
-    def __exit__(self, *exc):
-        import signal
-
-        if self.old is not None:
-            signal.signal(signal.SIGINT, self.old)
+    out = []
+    for f in futs:
+        while not wait([f], timeout=poll).done:
+            if sigs.caught is not None:
+                return None
+        if sigs.caught is not None:
+            return None
+        out.append(f.result())
+    return out
 
 
 def _terminate(ex) -> None:
@@ -497,21 +495,42 @@ def run_validation(root: Path, opts: ValidateOptions | None = None, workers: int
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
+        from .pool_signals import DeferredSignals, sigint_blocked
+
         chunk = 8
         ctx = multiprocessing.get_context("spawn")  # no fork of a threaded parent; the same on every OS
-        ex = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
-                                 initargs=(str(root), opts, info, cam_global))
-        try:
-            with _sigint_ignored():  # the workers start with Ctrl-C ignored (it is the parent's to handle)
-                fut_models = ex.submit(_models_task, root, opts)  # (the first submit starts the workers)
-            futs = [[ex.submit(_images_task, str(sd), ids[i:i + chunk]) for i in range(0, len(ids), chunk)]
-                    for sd, _, _, ids in plans]
-            models_rep = fut_models.result()
-            image_parts = [[f.result() for f in fs] for fs in futs]
-        except BaseException:  # Ctrl-C, a worker's error or a killed worker: stop the workers now
-            _terminate(ex)
-            raise
+        ex = None
+        stopped = False
+        sigs = DeferredSignals()  # until the pool is stopped, Ctrl-C and SIGTERM are only recorded (see there)
+        with sigs:
+            try:
+                with sigint_blocked():  # every worker (submit starts them on demand) starts with SIGINT blocked
+                    ex = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
+                                             initargs=(str(root), opts, info, cam_global))
+                    futs = [ex.submit(_models_task, root, opts)]
+                    n_chunks = [0] * len(plans)
+                    for k, (sd, _, _, ids) in enumerate(plans):
+                        for i in range(0, len(ids), chunk):
+                            futs.append(ex.submit(_images_task, str(sd), ids[i:i + chunk]))
+                            n_chunks[k] += 1
+                results = _results_or_signal(futs, sigs)
+            except BaseException:  # a worker's error or a killed worker: stop the workers now
+                if ex is not None:
+                    _terminate(ex)
+                    stopped = True
+                if sigs.caught is None:
+                    raise
+                # else: the workers died of the same signal (a SIGTERM to the group); the signal is raised below
+            if sigs.caught is not None and ex is not None and not stopped:
+                _terminate(ex)  # the one place where a signal stops the run: the workers first, ...
+                stopped = True
+        if sigs.caught is not None:  # ... then, with the handlers restored, the signal itself
+            if ex is not None and not stopped:  # (it came as the handlers were restored)
+                _terminate(ex)
+            sigs.raise_caught()  # KeyboardInterrupt (the CLI exits 130), the CLI's SIGTERM exception (143)
         ex.shutdown()
+        models_rep, rest = results[0], iter(results[1:])
+        image_parts = [[next(rest) for _ in range(n)] for n in n_chunks]
     # dataset order: camera, models, the split listing, then each scene (its files, then its images)
     ds_rep.merge(models_rep)
     if scenes_err:

@@ -227,49 +227,97 @@ def test_merge_validates_a_sample_by_default(tmp_path, mode):
         assert " 4 images" in last and "sample" not in last
 
 
-@pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="finds the worker processes in /proc")
-@pytest.mark.xfail(strict=False, reason="known defect: in 3 of 7 clean-clone CI runs a Ctrl-C on a parallel validate "
-                   "was lost (exit 0) or took 35-39 s; never reproduced alone. Open: the pool's start/shutdown path")
-def test_ctrl_c_stops_a_parallel_run_within_seconds(tmp_path):
-    import signal
-    import time
-
-    root = tmp_path / "ds"
+def _copies_of_the_fixture(root: Path, scenes: int) -> Path:
+    """The BlenderProc fixture's scene ``scenes`` times over (hard links: 4 images per scene)."""
     shutil.copytree(FIXTURE, root)
     sd = root / "train_pbr" / "000000"
-    for s in range(1, 40):  # 160 images: far longer than the time to the signal
+    for s in range(1, scenes):
         for f in sd.rglob("*"):
             if f.is_file():
                 g = root / "train_pbr" / f"{s:06d}" / f.relative_to(sd)
                 g.parent.mkdir(parents=True, exist_ok=True)
                 os.link(f, g)
+    return root
+
+
+def _validate_in_a_terminal(root: Path, report: Path) -> subprocess.Popen:
+    """`validate --workers 2` in its own session (so that a signal to its process group is a terminal's
+    Ctrl-C), with SIGINT at its default as in a terminal's foreground job. A pytest started as a shell's
+    background job (`make test &`, many CI runners) inherits SIGINT *ignored*, and an ignored SIGINT stays
+    ignored in its children: validate then rightly ignores the Ctrl-C and runs to the end (exit 0)."""
+    import signal
+
     e = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    p = subprocess.Popen([sys.executable, "-m", "generator", "validate", str(root), "--workers", "2",
-                          "--report", str(tmp_path / "r.json")], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                         text=True, env=e, start_new_session=True, stdin=subprocess.DEVNULL)
-    def workers_running():  # the pool's spawned processes (Linux /proc), i.e. the run is under way
-        n = 0
-        for d in Path("/proc").iterdir():
-            try:
-                if d.name.isdigit() and int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) == p.pid:
-                    n += b"spawn_main" in (d / "cmdline").read_bytes()
-            except (OSError, ValueError, IndexError):
-                continue
-        return n
+    old = signal.getsignal(signal.SIGINT)
+    if old is not None:  # a signal handled here is back at its default in the child (exec resets it)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return subprocess.Popen([sys.executable, "-m", "generator", "validate", str(root), "--workers", "2",
+                                 "--report", str(report)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                text=True, env=e, start_new_session=True, stdin=subprocess.DEVNULL)
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGINT, old)
+
+
+def _workers_started(p: subprocess.Popen) -> int:
+    """How many of the pool's spawned processes exist (Linux /proc), from their exec on."""
+    n = 0
+    for d in Path("/proc").iterdir():
+        try:
+            if d.name.isdigit() and int((d / "stat").read_text().rsplit(")", 1)[1].split()[1]) == p.pid:
+                n += b"spawn_main" in (d / "cmdline").read_bytes()
+        except (OSError, ValueError, IndexError):
+            continue
+    return n
+
+
+def _interrupt(p: subprocess.Popen, report: Path, sig, workers: int, delay: float, poll: float):
+    """Wait until ``workers`` pool processes exist, then ``delay`` s; send ``sig`` to the process group and
+    check the stop: within 15 s, exit 128 + signal, the one-line message, no traceback, no report."""
+    import time
 
     t0 = time.perf_counter()
-    while workers_running() < 2 and p.poll() is None and time.perf_counter() - t0 < 120:
-        time.sleep(0.2)
-    time.sleep(2)  # the workers are inside their first chunks
+    while _workers_started(p) < workers and p.poll() is None and time.perf_counter() - t0 < 120:
+        time.sleep(poll)
+    time.sleep(delay)
     if p.poll() is not None:  # a fast machine validated everything before the signal: nothing to interrupt
+        p.communicate()
         pytest.skip("validate finished before the signal could be sent")
     t = time.perf_counter()
-    os.killpg(p.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole process group
-    out, err = p.communicate(timeout=60)
-    assert time.perf_counter() - t < 15
-    assert p.returncode == 130, err
-    assert "Traceback" not in err and "interrupted" in err
-    assert not (tmp_path / "r.json").exists()  # no report of a run that did not finish
+    os.killpg(p.pid, sig)
+    try:
+        _, err = p.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, 9)
+        p.communicate()
+        raise
+    assert time.perf_counter() - t < 15, err
+    assert p.returncode == 128 + sig, err
+    assert "Traceback" not in err and f"interrupted ({sig.name})" in err, err
+    assert not report.exists()  # no report of a run that did not finish
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="finds the worker processes in /proc")
+def test_ctrl_c_stops_a_parallel_run_within_seconds(tmp_path):
+    import signal
+
+    root = _copies_of_the_fixture(tmp_path / "ds", 120)  # 480 images: far longer than the time to the signal
+    p = _validate_in_a_terminal(root, tmp_path / "r.json")
+    _interrupt(p, tmp_path / "r.json", signal.SIGINT, workers=2, delay=2, poll=0.2)  # workers in their chunks
+
+
+@pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="finds the worker processes in /proc")
+@pytest.mark.parametrize("sig,workers", [("SIGINT", 1), ("SIGINT", 2), ("SIGTERM", 2)])
+def test_a_signal_while_the_workers_start_stops_the_run(tmp_path, sig, workers):
+    """The signal as soon as the first (second) worker process exists: the parent is still starting the
+    pool and the worker is importing (a worker that took the Ctrl-C there printed its traceback; one sent
+    while the parent started the first worker was lost)."""
+    import signal
+
+    root = _copies_of_the_fixture(tmp_path / "ds", 40)
+    p = _validate_in_a_terminal(root, tmp_path / "r.json")
+    _interrupt(p, tmp_path / "r.json", getattr(signal, sig), workers=workers, delay=0, poll=0.005)
 
 
 def test_validate_files_finds_datasets_and_scenes(clean, tmp_path):
