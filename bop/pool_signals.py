@@ -1,11 +1,12 @@
 """Ctrl-C and SIGTERM around a process pool: taken at one known point in the parent, never in a worker.
 
 Python raises KeyboardInterrupt (or whatever a SIGTERM handler raises) at an arbitrary bytecode of the main
-thread: inside the executor's ``submit`` while it updates its tables, or inside a finalizer, where it is
-printed as "Exception ignored in ..." and the interrupt is gone. So for the lifetime of a pool the parent's
-handlers only record the signal (``DeferredSignals``); the code that waits for the pool polls that record,
-stops the workers, restores the handlers and then delivers the signal as if it had just arrived
-(``raise_caught``: KeyboardInterrupt for Ctrl-C, the CLI's SIGTERM exception, or the default action).
+thread: it can land inside the executor's ``submit`` while that updates its tables, or inside a finalizer,
+where it is printed as "Exception ignored in ..." and the interrupt is gone. So for the lifetime of a pool
+the parent's handlers only record the signal (``DeferredSignals``); the code that waits for the pool polls
+that record, stops the workers, restores the handlers and then delivers the signal as if it had just
+arrived (``raise_caught``: KeyboardInterrupt for Ctrl-C, the CLI's SIGTERM exception, or the default action).
+Whichever thread of the parent the kernel hands the signal to, the main thread runs the recording handler.
 
 A spawned worker is a fresh interpreter that installs Python's own SIGINT handler at start-up, so a Ctrl-C
 (which a terminal sends to the whole process group) during its imports raises KeyboardInterrupt there and
@@ -13,8 +14,8 @@ prints a worker traceback. ``sigint_blocked`` blocks SIGINT in the parent's thre
 processes: the mask is inherited by fork and kept across exec (CPython's ``_posixsubprocess``, which the
 spawn start method uses, gives the child the parent thread's mask), so a worker is born with SIGINT blocked,
 a Ctrl-C stays pending in it, and ``worker_ignores_sigint`` (the pool initializer) ignores SIGINT, which
-discards the pending one, before unblocking it. The pool's threads started in that window (the manager and
-the queue feeder thread) keep SIGINT blocked, so in the parent a Ctrl-C goes to a thread that handles it.
+discards the pending one, before unblocking it. (Ignoring SIGINT in the parent instead, as before, protects
+only the workers started inside that window and loses a Ctrl-C that arrives in it.)
 A signal ignored when the pool starts (a shell's background job inherits SIGINT ignored) stays ignored.
 POSIX only where noted; elsewhere (Windows) the parent part works and workers ignore SIGINT from their
 initializer on.
