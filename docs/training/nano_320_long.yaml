@@ -1,10 +1,10 @@
 # The longer CPU run of issue 12: nano_320_v4.yaml (the 1,000-image budget run's recipe: one class, the
 # reference loss scales with oks_sigma 0.05 and the log-depth term; same data and held-out validation
-# scenes) for 45 epochs instead of 20 (2,790 steps of batch 16: what fits the rest of the session on one core
+# scenes) for 30 epochs instead of 20 (1,860 steps of batch 16: what fits the rest of the session on one core
 # of this 2-core machine beside the other runs); the cosine schedule is stretched to match.
 model: nano
 input_size: [320, 256]
-epochs: 45
+epochs: 30
 batch_size: 16
 base_lr: 0.16            # per 64 images -> 0.04 at batch 16
 warmup_epochs: 1
