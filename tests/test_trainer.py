@@ -46,7 +46,7 @@ def test_align_about_z_recovers_the_symmetric_equivalent():
     assert torch.allclose(align_about_z(R, Rp), Rp, atol=1e-5)
 
 
-def _pose_case(dt=(3.0, 0.0, 0.0), rot_deg=0.0, sym=False, symmetric_rot=False, **kw):
+def _pose_case(dt=(3.0, 0.0, 0.0), rot_deg=0.0, sym=False, symmetric_rot=False, axis_only=False, **kw):
     P = torch.tensor([[[10.0, 0, 0], [-10.0, 0, 0], [0, 10.0, 0], [0, -10.0, 0]]])
     R_gt = torch.eye(3)[None]
     t_gt = torch.tensor([[0.0, 0.0, 400.0]])
@@ -56,7 +56,8 @@ def _pose_case(dt=(3.0, 0.0, 0.0), rot_deg=0.0, sym=False, symmetric_rot=False, 
     uvp = uv_gt + torch.tensor([[3.0, 4.0]])
     box = torch.tensor([[80.0, 80.0, 120.0, 130.0]])  # area 2000
     w = LossWeights(symmetric_rot=symmetric_rot, **kw)
-    return pose_terms(Rp, tp, uvp, R_gt, t_gt, uv_gt, box, P, torch.tensor([20.0]), torch.tensor([sym]), w)
+    return pose_terms(Rp, tp, uvp, R_gt, t_gt, uv_gt, box, P, torch.tensor([20.0]), torch.tensor([sym]), w,
+                      axis_only=axis_only)
 
 
 def test_log_depth_loss_keeps_a_gradient_on_a_collapsed_depth_output():
@@ -120,6 +121,28 @@ def test_loss_terms_match_hand_computation():
     # an object NOT declared symmetric keeps the full target even with symmetric_rot on: its spin is learned
     t = _pose_case(dt=(0, 0, 0), rot_deg=90, sym=False, symmetric_rot=True)
     assert float(t["rot"]) == pytest.approx(4.0, rel=1e-5)
+
+
+def test_axis_only_target_drops_the_spin_of_every_berry_and_keeps_the_axis():
+    # a non-symmetric berry turned 90 deg about its axis: the full target counts the spin (4, by hand above)
+    assert float(_pose_case(dt=(0, 0, 0), rot_deg=90)["rot"]) == pytest.approx(4.0, rel=1e-5)
+    t = _pose_case(dt=(0, 0, 0), rot_deg=90, axis_only=True)
+    assert float(t["rot"]) == pytest.approx(0.0, abs=1e-5)  # axis only: the spin is not supervised by rot6d
+    assert float(t["add"]) == pytest.approx(np.sqrt(200) / 20.0, rel=1e-5)  # ADD still sees it
+    # a tilt of the axis is still penalised: 30 deg about x, target the ground truth turned about z only
+    P = torch.tensor([[[10.0, 0, 0], [0, 0, 10.0]]])
+    R_gt = torch.eye(3)[None]
+    a = np.deg2rad(30.0)
+    tilt = torch.tensor([[[1.0, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]]], dtype=torch.float32)
+    t0 = torch.tensor([[0.0, 0, 400.0]])
+    uv = torch.tensor([[10.0, 10.0]])
+    box = torch.tensor([[0.0, 0.0, 20.0, 20.0]])
+    out = pose_terms(tilt, t0, uv, R_gt, t0, uv, box, P, torch.tensor([20.0]), torch.tensor([False]),
+                     LossWeights(), axis_only=True)
+    full = pose_terms(tilt, t0, uv, R_gt, t0, uv, box, P, torch.tensor([20.0]), torch.tensor([False]), LossWeights())
+    # the tilt leaves the x column; the nearest turn about z cannot undo it, so rot6d stays > 0 (though below full)
+    assert 0.0 < float(out["rot"]) <= float(full["rot"]) + 1e-6
+    assert float(out["axis"]) == pytest.approx(float(full["axis"]), rel=1e-6)
 
 
 def test_axis_term_penalises_a_flipped_axis():

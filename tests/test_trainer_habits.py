@@ -266,6 +266,25 @@ def test_allocentric_head_decodes_to_egocentric(ds, tmp_path):
     assert s["steps"] == 3 and np.isfinite(s["last_loss"])
 
 
+def test_axis_only_epochs_switch_to_the_per_object_target_on_schedule(ds, tmp_path, monkeypatch):
+    import trainer.train as tt
+
+    seen = []
+    real = tt.compute_loss
+
+    def spy(*a, axis_only=False, **kw):
+        seen.append(axis_only)
+        return real(*a, axis_only=axis_only, **kw)
+
+    monkeypatch.setattr(tt, "compute_loss", spy)
+    cfg = _cfg(epochs=4, ema=False, axis_only_epochs=2)
+    spe = len(tt.list_images(ds, "train_pbr", min_visib=cfg.min_visib)) // cfg.batch_size
+    train(ds, tmp_path / "run", cfg, log=lambda *_: None)
+    assert seen == [True] * (2 * spe) + [False] * (2 * spe)  # epochs 0-1 axis only, then the per-object target
+    with pytest.raises(Exception, match="axis_only_epochs"):
+        TrainCfg(axis_only_epochs=-1)
+
+
 def test_single_class_mode_trains_one_class_and_scores_class_agnostic(ds, tmp_path):
     """classes: single (one "strawberry" class, as the paper's robot sees it): the head has one class, every
     target is class 0 while the pose terms keep each target's own model (column 19), predictions carry

@@ -116,8 +116,13 @@ def simota(pred_boxes, cls_logits, obj_logits, grid, stride, gt_boxes, gt_cls, r
 
 
 def compute_loss(raw, grid, stride, K, targets, valid, points, diameters, symmetric, num_classes: int,
-                 w: LossWeights, sym_axes=None, allocentric: bool = False):
-    """raw (B, A, D) from PoseNet; targets (B, M, 20) from data.collate. Returns (total, parts dict)."""
+                 w: LossWeights, sym_axes=None, allocentric: bool = False, axis_only: bool = False):
+    """raw (B, A, D) from PoseNet; targets (B, M, 20) from data.collate. Returns (total, parts dict).
+
+    ``axis_only``: turn every berry's rotation target about its model axis (the declared symmetry axis, z
+    where none is declared), so the rot6d term supervises only the axis, as the old trainer did for all
+    objects (the trainer's ``axis_only_epochs``).
+    """
     from .model import decode
 
     B = raw.shape[0]
@@ -160,7 +165,7 @@ def compute_loss(raw, grid, stride, K, targets, valid, points, diameters, symmet
         logz = raw[bi, ai, 13 + num_classes] + torch.log(K[bi, 0, 0] / F_REF)
         pose = pose_terms(R_pred[bi, ai], t_pred[bi, ai], uv_pred[bi, ai], tg[:, 5:14].reshape(-1, 3, 3),
                           tg[:, 14:17], tg[:, 17:19], gb, points[oi], diameters[oi], symmetric[oi], w, axes,
-                          R_head[bi, ai] if allocentric else None, logz)
+                          R_head[bi, ai] if allocentric else None, logz, axis_only)
         for k, v in pose.items():
             parts[k] = v.sum() / n_pos
     total = (w.obj * parts["obj"] + w.cls * parts["cls"] + w.iou * parts["iou"] + w.add * parts["add"]
@@ -169,12 +174,13 @@ def compute_loss(raw, grid, stride, K, targets, valid, points, diameters, symmet
 
 
 def pose_terms(Rp, tp, uvp, R_gt, t_gt, uv_gt, gt_box, P, diam, sym, w: LossWeights, axes=None,
-               R_allo=None, logz=None) -> dict:
+               R_allo=None, logz=None, axis_only: bool = False) -> dict:
     """Per-instance pose losses (not yet summed): ADD(-S)/diameter, rot6d L1, axis L1, OKS, depth.
 
     ``sym`` (N,) marks instances of objects declared symmetric (ADD-S); ``axes`` (N, 3) their continuous
     symmetry axis in the model frame, zero where there is none (default: z for every symmetric one). ``R_allo``: the head's allocentric rotation when the model predicts one.
     ``logz``: the predicted ln tz before the decoder's bound (default: ln of ``tp``'s z), for ``depth_space: log``.
+    ``axis_only``: the rot6d target of every instance is turned about its axis (z where none is declared).
     """
     x_gt = P @ R_gt.transpose(1, 2) + t_gt[:, None]
     x_pr = P @ Rp.transpose(1, 2) + tp[:, None]
@@ -185,7 +191,11 @@ def pose_terms(Rp, tp, uvp, R_gt, t_gt, uv_gt, gt_box, P, diam, sym, w: LossWeig
     target_R = R_gt
     ax = axes if axes is not None else R_gt.new_tensor([0.0, 0.0, 1.0]).expand(len(R_gt), 3)
     cont = sym & (ax.norm(dim=-1) > 0)
-    if w.symmetric_rot and cont.any():
+    if axis_only:
+        z = R_gt.new_tensor([0.0, 0.0, 1.0]).expand(len(R_gt), 3)
+        ax = torch.where(cont[:, None], ax, z)
+        cont = torch.ones_like(cont)
+    if (w.symmetric_rot or axis_only) and cont.any():
         target_R = R_gt.clone()
         target_R[cont] = align_about_axis(R_gt[cont], Rp[cont].detach(), ax[cont])
     if R_allo is not None:

@@ -57,6 +57,10 @@ class TrainCfg(_S):
     bn_eps: Annotated[float, Field(gt=0)] = 1e-3  # YOLOX's BatchNorm settings
     bn_momentum: Annotated[float, Field(gt=0, le=1)] = 0.03
     allocentric: bool = False  # rotation head predicts the allocentric rotation
+    # for the first N epochs the rotation target of every berry is turned about its axis (only the axis is
+    # supervised, as the old trainer did for all; ADD still sees the spin of non-symmetric ones), then the
+    # per-object target; a curriculum for short budgets (docs/training, budget run v6)
+    axis_only_epochs: Annotated[float, Field(ge=0)] = 0.0
     # "per_object": one class per obj_id (BOP's per-object matching); "single": one class, "strawberry" of any
     # variant (the old trainer; predictions carry obj_id 0 and are scored class-agnostic, each against the
     # matched target's own model). The pose terms use each target's own model in both.
@@ -300,7 +304,8 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
                 with torch.autocast(dev.type, enabled=use_amp):
                     raw, grid, stride = model(imgs)
                 loss, parts = compute_loss(raw.float(), grid.float(), stride.float(), Ks, tg, valid, pts_t, diam_t,
-                                           sym_t, nc, w, axes_t, cfg.allocentric)
+                                           sym_t, nc, w, axes_t, cfg.allocentric,
+                                           axis_only=step < cfg.axis_only_epochs * steps_per_epoch)
                 if not torch.isfinite(loss):
                     raise RuntimeError(f"non-finite loss at step {step}: {parts}")
                 opt.zero_grad(set_to_none=True)
