@@ -285,6 +285,16 @@ def test_axis_only_epochs_switch_to_the_per_object_target_on_schedule(ds, tmp_pa
         TrainCfg(axis_only_epochs=-1)
 
 
+def test_checkpoint_loads_with_the_batchnorm_eps_it_was_trained_with(ds, tmp_path):
+    from trainer.train import load_checkpoint
+
+    run = tmp_path / "run"
+    train(ds, run, _cfg(epochs=1, max_steps=1, bn_eps=1e-5, bn_momentum=0.1), log=lambda *_: None)
+    model, _ = load_checkpoint(run / "last.pt")
+    bns = [m for m in model.modules() if isinstance(m, torch.nn.BatchNorm2d)]
+    assert bns and all(m.eps == 1e-5 and m.momentum == 0.1 for m in bns)  # not the 1e-3 default
+
+
 def test_single_class_mode_trains_one_class_and_scores_class_agnostic(ds, tmp_path):
     """classes: single (one "strawberry" class, as the paper's robot sees it): the head has one class, every
     target is class 0 while the pose terms keep each target's own model (column 19), predictions carry

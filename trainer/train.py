@@ -462,7 +462,9 @@ def load_checkpoint(path: Path):
     p = Path(path)
     ck = _load_dict(p)
     try:
-        model = PoseNet(ck["size"], int(ck["num_classes"]), bool(ck.get("allocentric", False)))
+        c = ck.get("config") or {}  # the BatchNorm eps the weights were trained with (momentum: training only)
+        model = PoseNet(ck["size"], int(ck["num_classes"]), bool(ck.get("allocentric", False)),
+                        bn_eps=float(c.get("bn_eps", 1e-3)), bn_momentum=float(c.get("bn_momentum", 0.03)))
         model.load_state_dict(ck["model"])
     except (ValueError, RuntimeError, TypeError, KeyError) as e:
         raise UserError(f"{p}: weights do not fit the model it names ({str(e).splitlines()[0][:200]})") from None
