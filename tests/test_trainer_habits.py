@@ -324,3 +324,35 @@ def test_single_class_mode_trains_one_class_and_scores_class_agnostic(ds, tmp_pa
     with pytest.raises(UserError, match="--class-agnostic"):
         evaluate(ds, "train_pbr", preds)
     assert evaluate(ds, "train_pbr", preds, class_agnostic=True)["estimates_considered"] > 0
+
+
+def test_rot_tower_keeps_rotation_gradients_out_of_the_centre_and_depth_features(ds, tmp_path):
+    """rot_tower: the rot6d outputs are computed from a tower of their own, so a loss on the rotation sends
+    no gradient into the tower that feeds the centre and depth, and a loss on those none into the rotation
+    tower; a checkpoint trained with it loads with the same layout (the weights would not fit otherwise)."""
+    from trainer.model import PoseNet
+    from trainer.train import load_checkpoint
+
+    torch.manual_seed(0)
+    net = PoseNet("nano", 1, rot_tower=True).train()
+    with torch.no_grad():  # the rotation and depth outputs start with zero weights: give them some
+        for m in list(net.head.rot) + list(net.head.dep):
+            m.weight.normal_(0, 0.1)
+    x = torch.rand(2, 3, 64, 64)
+    o = 11 + 1  # columns: box 4, obj 1, cls 1, rot 6 (6..11), centre 2 and depth 1 (12..14)
+    for cols, quiet, busy in ((slice(6, 12), "pose_convs", "rot_convs"), (slice(o, o + 3), "rot_convs", "pose_convs")):
+        net.zero_grad(set_to_none=True)
+        raw, _, _ = net(x)
+        raw[..., cols].square().sum().backward()
+        grads = {k: 0.0 for k in ("pose_convs", "rot_convs")}
+        for name, p in net.head.named_parameters():
+            tower = name.split(".")[0]
+            if tower in grads and p.grad is not None:
+                grads[tower] += float(p.grad.abs().sum())
+        assert grads[quiet] == 0.0 and grads[busy] > 0.0, (cols, grads)
+    shared = PoseNet("nano", 1)
+    assert not hasattr(shared.head.rot_convs, "__len__")  # off by default: the rotation shares pose_convs
+    run = tmp_path / "run"
+    train(ds, run, _cfg(epochs=1, max_steps=1, rot_tower=True), log=lambda *_: None)
+    model, ck = load_checkpoint(run / "last.pt")
+    assert model.rot_tower and ck["config"]["rot_tower"] is True and len(model.head.rot_convs) == 3

@@ -133,7 +133,7 @@ class PAFPN(nn.Module):
 class PoseHead(nn.Module):
     """Decoupled head per level: a classification branch and a regression branch with pose outputs."""
 
-    def __init__(self, channels, num_classes, width, dw=False):
+    def __init__(self, channels, num_classes, width, dw=False, rot_tower: bool = False):
         super().__init__()
         hid = int(256 * width)
         self.stems = nn.ModuleList(ConvBNAct(c, hid, 1) for c in channels)
@@ -143,6 +143,10 @@ class PoseHead(nn.Module):
                                        for _ in channels)
         self.pose_convs = nn.ModuleList(nn.Sequential(ConvBNAct(hid, hid, 3, dw=dw), ConvBNAct(hid, hid, 3, dw=dw))
                                         for _ in channels)
+        # rot_tower: the rotation gets a tower of its own, so its gradients (the spin, hard to learn early)
+        # do not share features with the centre and depth outputs (docs/training, budget run v8)
+        self.rot_convs = nn.ModuleList(nn.Sequential(ConvBNAct(hid, hid, 3, dw=dw), ConvBNAct(hid, hid, 3, dw=dw))
+                                       for _ in channels) if rot_tower else None
         self.cls = nn.ModuleList(nn.Conv2d(hid, num_classes, 1) for _ in channels)
         self.box = nn.ModuleList(nn.Conv2d(hid, 4, 1) for _ in channels)
         self.obj = nn.ModuleList(nn.Conv2d(hid, 1, 1) for _ in channels)
@@ -167,7 +171,8 @@ class PoseHead(nn.Module):
             c = self.cls_convs[i](x)
             r = self.reg_convs[i](x)
             p = self.pose_convs[i](x)
-            outs.append(torch.cat([self.box[i](r), self.obj[i](r), self.cls[i](c), self.rot[i](p), self.ctr[i](p),
+            q = self.rot_convs[i](x) if self.rot_convs is not None else p
+            outs.append(torch.cat([self.box[i](r), self.obj[i](r), self.cls[i](c), self.rot[i](q), self.ctr[i](p),
                                    self.dep[i](p)], 1))
         return outs
 
@@ -176,15 +181,15 @@ class PoseNet(nn.Module):
     """Raw per-level outputs, flattened to (B, N, 4 + 1 + C + 6 + 2 + 1) with the grid for decoding."""
 
     def __init__(self, size: str = "nano", num_classes: int = 1, allocentric: bool = False,
-                 bn_eps: float = 1e-3, bn_momentum: float = 0.03):
+                 bn_eps: float = 1e-3, bn_momentum: float = 0.03, rot_tower: bool = False):
         super().__init__()
         if size not in SIZES:
             raise ValueError(f"model size must be one of {list(SIZES)}, got {size!r}")
         depth, width = SIZES[size]
         dw = size == "nano"
-        self.size, self.num_classes, self.allocentric = size, num_classes, allocentric
+        self.size, self.num_classes, self.allocentric, self.rot_tower = size, num_classes, allocentric, rot_tower
         self.neck = PAFPN(depth, width, dw)
-        self.head = PoseHead(self.neck.channels, num_classes, width, dw)
+        self.head = PoseHead(self.neck.channels, num_classes, width, dw, rot_tower)
         for m in self.modules():  # YOLOX's init_yolo: BN eps 1e-3, momentum 0.03
             if isinstance(m, nn.BatchNorm2d):
                 m.eps, m.momentum = bn_eps, bn_momentum

@@ -57,6 +57,7 @@ class TrainCfg(_S):
     bn_eps: Annotated[float, Field(gt=0)] = 1e-3  # YOLOX's BatchNorm settings
     bn_momentum: Annotated[float, Field(gt=0, le=1)] = 0.03
     allocentric: bool = False  # rotation head predicts the allocentric rotation
+    rot_tower: bool = False  # the rotation output gets its own head tower (not shared with centre and depth)
     # for the first N epochs the rotation target of every berry is turned about its axis (only the axis is
     # supervised, as the old trainer did for all; ADD still sees the spin of non-symmetric ones), then the
     # per-object target; a curriculum for short budgets (docs/training, budget run v6)
@@ -221,7 +222,7 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
     minfo = _models_info(dataset, obj_ids)
     pts_t, diam_t, sym_t, axes_t = (torch.from_numpy(x).to(dev) for x in (pts, diam, sym, axes))
     nc = 1 if cfg.classes == "single" else len(obj_ids)
-    model = PoseNet(cfg.model, nc, cfg.allocentric, cfg.bn_eps, cfg.bn_momentum).to(dev)
+    model = PoseNet(cfg.model, nc, cfg.allocentric, cfg.bn_eps, cfg.bn_momentum, cfg.rot_tower).to(dev)
     g_bn, g_w, g_b = [], [], []
     for m in model.modules():
         if isinstance(m, torch.nn.BatchNorm2d):
@@ -464,7 +465,8 @@ def load_checkpoint(path: Path):
     try:
         c = ck.get("config") or {}  # the BatchNorm eps the weights were trained with (momentum: training only)
         model = PoseNet(ck["size"], int(ck["num_classes"]), bool(ck.get("allocentric", False)),
-                        bn_eps=float(c.get("bn_eps", 1e-3)), bn_momentum=float(c.get("bn_momentum", 0.03)))
+                        bn_eps=float(c.get("bn_eps", 1e-3)), bn_momentum=float(c.get("bn_momentum", 0.03)),
+                        rot_tower=bool(c.get("rot_tower", False)))
         model.load_state_dict(ck["model"])
     except (ValueError, RuntimeError, TypeError, KeyError) as e:
         raise UserError(f"{p}: weights do not fit the model it names ({str(e).splitlines()[0][:200]})") from None
