@@ -356,3 +356,25 @@ def test_rot_tower_keeps_rotation_gradients_out_of_the_centre_and_depth_features
     train(ds, run, _cfg(epochs=1, max_steps=1, rot_tower=True), log=lambda *_: None)
     model, ck = load_checkpoint(run / "last.pt")
     assert model.rot_tower and ck["config"]["rot_tower"] is True and len(model.head.rot_convs) == 3
+
+
+def test_optimizer_adamw_is_used_and_resumes_with_its_own_state(ds, tmp_path):
+    """optimizer: adamw trains with AdamW (its moment estimates are in the checkpoint, with beta1 from
+    momentum and no weight decay on BatchNorm and biases); the default stays YOLOX's SGD."""
+    for name, key in (("adamw", "exp_avg_sq"), ("sgd", "momentum_buffer")):
+        run = tmp_path / name
+        train(ds, run, _cfg(epochs=1, max_steps=2, optimizer=name, momentum=0.937), log=lambda *_: None)
+        ck = torch.load(run / "last.pt", map_location="cpu", weights_only=True)
+        states = ck["optimizer"]["state"].values()
+        assert states and all(key in st for st in states), name
+        groups = ck["optimizer"]["param_groups"]
+        assert [g["weight_decay"] for g in groups] == [0.0, 5e-4, 0.0]
+        if name == "adamw":
+            assert all(g["betas"][0] == 0.937 for g in groups)
+    from bop.errors import UserError
+    from trainer.train import load_train_config
+
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("optimizer: adam\n")
+    with pytest.raises(UserError, match=r"bad.yaml: optimizer: .*'sgd' or 'adamw'"):
+        load_train_config(bad)

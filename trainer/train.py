@@ -39,6 +39,9 @@ class TrainCfg(_S):
     epochs: Annotated[int, Field(ge=1)] = 30
     batch_size: Annotated[int, Field(ge=1)] = 16
     base_lr: Annotated[float, Field(gt=0)] = 0.01  # per 64 images, scaled with the batch (YOLOX)
+    # "sgd": SGD with Nesterov momentum (YOLOX); "adamw": AdamW with beta1 = momentum, decoupled weight decay
+    # on the conv weights only (ultralytics picks it for short schedules; docs/training, budget run v9)
+    optimizer: Literal["sgd", "adamw"] = "sgd"
     momentum: float = 0.9
     weight_decay: float = 5e-4
     warmup_epochs: Annotated[float, Field(ge=0)] = 1.0
@@ -231,8 +234,12 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
             for n, p in m.named_parameters(recurse=False):
                 (g_b if n == "bias" else g_w).append(p)
     lr = cfg.base_lr * cfg.batch_size / 64
-    opt = torch.optim.SGD([{"params": g_bn}, {"params": g_w, "weight_decay": cfg.weight_decay}, {"params": g_b}],
-                          lr=lr, momentum=cfg.momentum, nesterov=True)
+    groups = [{"params": g_bn, "weight_decay": 0.0}, {"params": g_w, "weight_decay": cfg.weight_decay},
+              {"params": g_b, "weight_decay": 0.0}]
+    if cfg.optimizer == "adamw":
+        opt = torch.optim.AdamW(groups, lr=lr, betas=(cfg.momentum, 0.999))
+    else:
+        opt = torch.optim.SGD(groups, lr=lr, momentum=cfg.momentum, nesterov=True)
     ema = EMA(model, cfg.ema_decay) if cfg.ema else None
     use_amp = cfg.amp and dev.type == "cuda"
     scaler = torch.amp.GradScaler("cuda", enabled=use_amp)
