@@ -241,41 +241,6 @@ def test_nms_keeps_touching_neighbours():
     assert list(keep) == [0, 1]
 
 
-def test_fuse_averages_the_pose_over_the_suppressed_anchors_of_one_object():
-    """postprocess(fuse=True): the kept detection's translation is the score-weighted mean over the anchors
-    it suppressed (same class, IoU above the NMS threshold) and itself; its rotation is the weighted mean
-    rotation over those within 45 deg of its own (a flipped neighbour is left out); a neighbour object
-    (low IoU) and an anchor of another class stay out; box and score stay the kept anchor's; without fuse
-    the pose is the kept anchor's own."""
-    from scipy.spatial.transform import Rotation as Rot
-
-    from trainer.postprocess import postprocess
-
-    boxes = np.array([[0, 0, 10, 10], [0.5, 0, 10.5, 10], [0, 0.5, 10, 10.5], [0.2, 0, 10.2, 10],
-                      [0, 0.3, 10, 10.3], [7, 0, 17, 10]], float)
-    scores = np.array([0.9, 0.6, 0.3, 0.5, 0.8, 0.7])
-    cls_id = np.array([0, 0, 0, 0, 1, 0])
-    R = np.stack([Rot.from_rotvec([0, 0, 0.1]).as_matrix(), Rot.from_rotvec([0, 0, 0.3]).as_matrix(),
-                  Rot.from_rotvec([0, 0, 0.2]).as_matrix(), Rot.from_rotvec([np.pi, 0, 0]).as_matrix(),
-                  np.eye(3), np.eye(3)])
-    t = np.array([[0, 0, 300.0], [3, 0, 310.0], [0, 6, 290.0], [9, 9, 400.0], [50, 50, 900.0], [40, 0, 300.0]])
-    plain = postprocess(boxes, scores, cls_id, R, t, conf=0.1)
-    fused = postprocess(boxes, scores, cls_id, R, t, conf=0.1, fuse=True)
-    assert len(plain) == len(fused) == 3  # anchor 0 (with 1, 2, 3), the class-1 anchor 4, the neighbour 5
-    top = fused[0]
-    assert np.allclose(top["t"], (0.9 * t[0] + 0.6 * t[1] + 0.3 * t[2] + 0.5 * t[3]) / 2.3)
-    # the rotations about z by 0.1, 0.3, 0.2 rad (weights 0.9, 0.6, 0.3) average to about 0.1833 rad;
-    # the flipped anchor 3 is left out
-    ang = Rot.from_matrix(top["R"]).as_rotvec()
-    assert np.allclose(ang[:2], 0, atol=1e-9) and ang[2] == pytest.approx((0.09 + 0.18 + 0.06) / 1.8, abs=2e-3)
-    assert np.allclose(top["R"] @ top["R"].T, np.eye(3), atol=1e-9) and np.linalg.det(top["R"]) == pytest.approx(1)
-    assert top["score"] == 0.9 and np.array_equal(top["box"], boxes[0])
-    assert np.array_equal(plain[0]["t"], t[0]) and np.array_equal(plain[0]["R"], R[0])
-    for d in fused[1:]:  # alone in their clusters: unchanged
-        i = 4 if d["cls"] == 1 else 5
-        assert np.allclose(d["t"], t[i]) and np.allclose(d["R"], R[i])
-
-
 def test_onnx_parity_with_intrinsics_as_input(tmp_path):
     pytest.importorskip("onnxruntime")
     import onnxruntime as ort

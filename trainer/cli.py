@@ -78,7 +78,7 @@ def _cmd_predict(a):
         _check_out_file(out)
         model, ck, size = _load(a)
         rows = predict_split(model, Path(a.dataset), a.split, size, a.conf, a.iou, scenes=a.scenes,
-                             obj_ids=_class_obj_ids(ck), device=dev, fuse=a.fuse)
+                             obj_ids=_class_obj_ids(ck), device=dev)
         write_predictions_csv(out, rows)
         print(f"wrote {len(rows)} predictions to {out}")
         return
@@ -92,7 +92,7 @@ def _cmd_predict(a):
     from .data import read_rgb
     from .infer import draw_detections
 
-    rows = predict_records(model, recs, size, _class_obj_ids(ck), a.conf, a.iou, device=dev, fuse=a.fuse)
+    rows = predict_records(model, recs, size, _class_obj_ids(ck), a.conf, a.iou, device=dev)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -124,7 +124,7 @@ def _cmd_evaluate(a):
     else:
         model, ck, size = _load(a)
         preds = predict_split(model, Path(a.dataset), a.split, size, a.conf, a.iou, scenes=a.scenes,
-                              obj_ids=_class_obj_ids(ck), device=resolve_device(a.device), fuse=a.fuse)
+                              obj_ids=_class_obj_ids(ck), device=resolve_device(a.device))
         if a.save_predictions:
             _check_out_file(Path(a.save_predictions), "--save-predictions")
             write_predictions_csv(Path(a.save_predictions), preds)
@@ -221,8 +221,6 @@ def build_parser():
         p.add_argument("--input-size", help="network input WxH (default: the checkpoint's)")
         p.add_argument("--conf", type=float, default=0.25, help="score threshold")
         p.add_argument("--iou", type=float, default=0.65, help="NMS IoU threshold (class-aware)")
-        p.add_argument("--fuse", action="store_true", help="each detection's pose: the score-weighted mean over "
-                       "the anchors its NMS suppressed and itself (rotations within 45 deg of its own)")
         _device(p)
         if name == "predict":
             p.add_argument("--out", required=True, help="CSV file (with --dataset) or a folder (with --source)")

@@ -33,7 +33,7 @@ def run_torch(dep, img, K):
 
 
 def predict_records(model, recs: list[dict], size, obj_ids=None, conf=0.25, iou_thr=0.65, log=print,
-                    device="cpu", fuse: bool = False) -> list[dict]:
+                    device="cpu") -> list[dict]:
     """Predictions (BOP CSV rows) for image records, with per-image wall time.
 
     The class head has one class per training object id: class k is reported as ``obj_ids[k]``.
@@ -50,8 +50,7 @@ def predict_records(model, recs: list[dict], size, obj_ids=None, conf=0.25, iou_
         t0 = time.perf_counter()
         with torch.no_grad():
             boxes, scores, cls_id, R, t = (v.cpu().numpy() for v in dep(x, Kt))
-        dets = postprocess(boxes[0], scores[0], cls_id[0].astype(int), R[0].reshape(-1, 3, 3), t[0], conf, iou_thr,
-                           fuse=fuse)
+        dets = postprocess(boxes[0], scores[0], cls_id[0].astype(int), R[0].reshape(-1, 3, 3), t[0], conf, iou_thr)
         dt = time.perf_counter() - t0
         t_all += dt
         for d in dets:
@@ -63,14 +62,14 @@ def predict_records(model, recs: list[dict], size, obj_ids=None, conf=0.25, iou_
 
 
 def predict_split(model, root: Path, split: str, size, conf=0.25, iou_thr=0.65, scenes=None, obj_ids=None,
-                  log=print, device="cpu", fuse: bool = False) -> list[dict]:
+                  log=print, device="cpu") -> list[dict]:
     """Predictions for every image of a BOP split (missing images are an error naming them)."""
     from bop.errors import UserError
 
     recs = list_images(root, split, scenes=scenes)
     if not recs:
         raise UserError(f"{Path(root) / split}: no images to predict" + (f" in scenes {scenes}" if scenes else ""))
-    return predict_records(model, recs, size, obj_ids, conf, iou_thr, log, device, fuse)
+    return predict_records(model, recs, size, obj_ids, conf, iou_thr, log, device)
 
 
 IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
