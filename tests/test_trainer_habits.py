@@ -285,6 +285,25 @@ def test_axis_only_epochs_switch_to_the_per_object_target_on_schedule(ds, tmp_pa
         TrainCfg(axis_only_epochs=-1)
 
 
+def test_no_aug_epochs_turn_augmentation_off_for_the_last_epochs(ds, tmp_path, monkeypatch):
+    import trainer.train as tt
+
+    seen = []
+    real = tt._loader
+
+    def spy(d, cfg, epoch, dev):
+        seen.append(d.augment is not None)
+        return real(d, cfg, epoch, dev)
+
+    monkeypatch.setattr(tt, "_loader", spy)
+    msgs = []
+    train(ds, tmp_path / "run", _cfg(epochs=4, ema=False, augment={"enabled": True}, no_aug_epochs=1), log=msgs.append)
+    assert seen == [True, True, True, False]
+    assert any("augmentation off for the last 1 epochs" in m for m in msgs)
+    with pytest.raises(Exception, match="no_aug_epochs"):
+        TrainCfg(no_aug_epochs=-1)
+
+
 def test_checkpoint_loads_with_the_batchnorm_eps_it_was_trained_with(ds, tmp_path):
     from trainer.train import load_checkpoint
 

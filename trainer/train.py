@@ -65,6 +65,9 @@ class TrainCfg(_S):
     # supervised, as the old trainer did for all; ADD still sees the spin of non-symmetric ones), then the
     # per-object target; a curriculum for short budgets (docs/training, budget run v6)
     axis_only_epochs: Annotated[float, Field(ge=0)] = 0.0
+    # the last N epochs see the images without augmentation (YOLOX's no_aug_epochs, 15 of its 300): the
+    # final steps fit the undistorted appearance and K the test images have
+    no_aug_epochs: Annotated[int, Field(ge=0)] = 0
     # "per_object": one class per obj_id (BOP's per-object matching); "single": one class, "strawberry" of any
     # variant (the old trainer; predictions carry obj_id 0 and are scored class-agnostic, each against the
     # matched target's own model). The pose terms use each target's own model in both.
@@ -302,6 +305,9 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
             if step >= total:
                 break
             ds.epoch = epoch
+            ds.augment = None if epoch >= cfg.epochs - cfg.no_aug_epochs else aug
+            if aug is not None and cfg.no_aug_epochs and epoch == cfg.epochs - cfg.no_aug_epochs:
+                log(f"epoch {epoch}: augmentation off for the last {cfg.no_aug_epochs} epochs")
             model.train()
             ep_rows = []
             for imgs, Ks, tg, valid in _loader(ds, cfg, epoch, dev):
