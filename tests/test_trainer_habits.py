@@ -186,6 +186,11 @@ def test_cli_help_shows_defaults_on_every_flag(capsys):
                 continue
             assert act.help, f"{name} {act.option_strings} has no help text"
     sub = ap._subparsers._group_actions[0].choices
+    for name, sp in sub.items():
+        text = sp.format_help()
+        assert "(default: None)" not in text, name  # "None" tells a user nothing
+        assert "(default: all) (default" not in text, name  # a default the help names is not shown twice
+    assert "(default: train_pbr)" in sub["train"].format_help() and "(default: 0.25)" in sub["evaluate"].format_help()
     assert sub["predict"].get_default("split") == sub["evaluate"].get_default("split")
 
 

@@ -179,8 +179,18 @@ def _device(p):
     p.add_argument("--device", default="auto", help="auto (CUDA, else MPS, else CPU), cpu, cuda, cuda:N or mps")
 
 
+class _DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows a flag's default unless it has none (None: "the config's", "all", ...) or the help names it."""
+
+    def _get_help_string(self, action):
+        h = action.help or ""
+        if action.default is None or action.default is argparse.SUPPRESS or "default:" in h or action.required:
+            return h
+        return super()._get_help_string(action)
+
+
 def build_parser():
-    fmt = argparse.ArgumentDefaultsHelpFormatter
+    fmt = _DefaultsFormatter
     ap = argparse.ArgumentParser(prog="strawberry-pose", description="6D strawberry pose: train and evaluate.",
                                  formatter_class=fmt)
     sub = ap.add_subparsers(dest="cmd", required=True)
