@@ -1,0 +1,98 @@
+"""Which part of the estimated poses keeps targets out of ADD-S recall? An oracle breakdown.
+
+    strawberry-pose evaluate --dataset data/test320 --split test --weights runs/v11/last.pt \
+        --class-agnostic --save-predictions runs/v11/pred.csv
+    python benchmarks/oracle_errors.py --dataset data/test320 --split test --predictions runs/v11/pred.csv
+
+Each estimate is paired with the ground truth whose projected centre is nearest to its own (targets with
+visib_fract >= --min-visib, within --max-px pixels); then one part of the estimate is replaced by that
+ground truth's and the whole set is scored again, class-agnostic, with the evaluator of `strawberry-pose
+evaluate`:
+
+- ``depth``: the true depth along the estimated ray (t * z_gt / z),
+- ``centre``: the true ray at the estimated depth (t_gt * z / z_gt),
+- ``rotation``: the true rotation.
+
+A part whose oracle lifts recall most is what the network gets wrong. Also printed: the signed depth
+error ln(z / z_gt) per object id (mean and spread), for a bias by berry size.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from trainer.data import list_images  # noqa: E402
+from trainer.evaluate import evaluate, read_predictions_csv  # noqa: E402
+
+
+def _uv(K, t):
+    p = K @ np.asarray(t, float)
+    return p[:2] / p[2]
+
+
+def pair_with_ground_truth(root: Path, split: str, preds: list[dict], min_visib: float, max_px: float):
+    """For each estimate, the ground-truth instance nearest in the image (or None)."""
+    recs = {(r["scene_id"], r["im_id"]): r for r in list_images(root, split, min_visib=0.0, need_images=False)}
+    out = []
+    for p in preds:
+        r = recs.get((p["scene_id"], p["im_id"]))
+        gts = [g for g in (r["instances"] if r else []) if g["visib_fract"] >= min_visib]
+        if not gts:
+            out.append(None)
+            continue
+        d = [np.linalg.norm(_uv(r["K"], g["t"]) - _uv(r["K"], p["t"])) for g in gts]
+        out.append(gts[int(np.argmin(d))] if min(d) <= max_px else None)
+    return out
+
+
+def with_oracle(preds: list[dict], gts: list, part: str) -> list[dict]:
+    out = []
+    for p, g in zip(preds, gts, strict=True):
+        q = dict(p)
+        if g is not None:
+            t, tg = np.asarray(p["t"], float), np.asarray(g["t"], float)
+            if part == "depth":
+                q["t"] = t * tg[2] / t[2]
+            elif part == "centre":
+                q["t"] = tg * t[2] / tg[2]
+            elif part == "rotation":
+                q["R"] = np.asarray(g["R"], float)
+        out.append(q)
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--dataset", required=True, type=Path, help="BOP dataset folder")
+    ap.add_argument("--split", default="test", help="split folder")
+    ap.add_argument("--predictions", required=True, type=Path, help="BOP challenge CSV (evaluate --save-predictions)")
+    ap.add_argument("--conf", type=float, default=0.0, help="drop estimates scored below this")
+    ap.add_argument("--min-visib", type=float, default=0.1, help="targets: visib_fract at least this")
+    ap.add_argument("--max-px", type=float, default=10.0, help="pairing: at most this far from a projected centre")
+    a = ap.parse_args(argv)
+    preds = [p for p in read_predictions_csv(a.predictions) if p["score"] >= a.conf]
+    gts = pair_with_ground_truth(a.dataset, a.split, preds, a.min_visib, a.max_px)
+    print(f"{len(preds)} estimates, {sum(g is not None for g in gts)} paired with a target\n")
+    print("| oracle | ADD-S@0.1d | @0.2d | @0.3d | @0.4d | @0.5d |\n|---|---|---|---|---|---|")
+    for part in ("none", "depth", "centre", "rotation"):
+        res = evaluate(a.dataset, a.split, with_oracle(preds, gts, part), min_visib=a.min_visib, class_agnostic=True)
+        print(f"| {part} | " + " | ".join(f"{x:.4f}" for x in res["adds_recall"]) + " |")
+    by = defaultdict(list)
+    for p, g in zip(preds, gts, strict=True):
+        if g is not None:
+            by[g["obj_id"]].append(np.log(float(p["t"][2]) / float(g["t"][2])))
+    print("\n| obj_id | paired | mean ln(z / z_gt) | std | mean abs(z / z_gt - 1) |\n|---|---|---|---|---|")
+    for o in [*sorted(by), "all"]:
+        x = np.array(sum(by.values(), []) if o == "all" else by[o])
+        print(f"| {o} | {len(x)} | {x.mean():+.3f} | {x.std():.3f} | {np.abs(np.exp(x) - 1).mean():.3f} |")
+
+
+if __name__ == "__main__":
+    main()
