@@ -1,0 +1,19 @@
+# Budget run v16: v12 with the depth term at half weight (ard: 0.5): between v10 (|dz|/z, ~1/7 of v12's
+# at these depths) and v12, for v12's depth without its loss of rotation.
+model: nano
+input_size: [320, 256]
+epochs: 20
+batch_size: 16
+base_lr: 0.016           # per 64 images -> 0.004 at batch 16
+warmup_epochs: 0.5
+min_lr_ratio: 0.05
+ema: true
+min_visib: 0.1
+num_workers: 1
+threads: 1
+val_every: 5
+grad_clip: 150
+augment: {enabled: true, rotation_deg: 10, translation: 0.1, scale: [0.9, 1.1], hsv: [0.015, 0.5, 0.35]}
+loss: {ard: 0.5, oks: 1.0, oks_sigma: 0.0707, rot_reduction: mean, depth_norm: diameter, depth_space: log}
+classes: single
+optimizer: adamw
