@@ -77,6 +77,9 @@ def main(argv=None):
     ap.add_argument("--min-visib", type=float, default=0.1, help="targets: visib_fract at least this")
     ap.add_argument("--max-px", type=float, default=10.0, help="pairing: at most this far from a projected centre")
     a = ap.parse_args(argv)
+    for path in (a.predictions, a.dataset / a.split):
+        if not path.exists():
+            ap.error(f"{path}: no such file or folder")
     preds = [p for p in read_predictions_csv(a.predictions) if p["score"] >= a.conf]
     gts = pair_with_ground_truth(a.dataset, a.split, preds, a.min_visib, a.max_px)
     print(f"{len(preds)} estimates, {sum(g is not None for g in gts)} paired with a target\n")
