@@ -27,7 +27,10 @@ def main(argv=None):
         label, _, path = r.partition("=")
         if not path:
             ap.error(f"{r!r}: expected LABEL=PATH")
-        runs.append((label, json.loads(Path(path).read_text())))
+        try:
+            runs.append((label, json.loads(Path(path).read_text())))
+        except (OSError, ValueError) as e:
+            ap.error(f"{path}: cannot read an evaluate --json file ({e})")
     print("| run | targets | ADD-S@0.1d | @0.2d | @0.3d | @0.4d | @0.5d | AD@0.1d | det. P | det. R |")
     print("|---|---|---|---|---|---|---|---|---|---|")
     for label, d in runs:
