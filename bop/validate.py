@@ -450,9 +450,16 @@ def _terminate(ex) -> None:
         ex.terminate_workers()
         return
     procs = list((getattr(ex, "_processes", None) or {}).values())  # before shutdown() forgets them
+    manager = getattr(ex, "_executor_manager_thread", None)  # the same
     for proc in procs:
         proc.terminate()
     ex.shutdown(wait=False, cancel_futures=True)
+    # Let the pool's manager thread finish its teardown (it joins the dead workers and closes its wake-up
+    # pipe). Left running, it can close that pipe while the executor's exit hook (``_python_exit``, run
+    # as the interpreter exits) writes to it: Python 3.11 checks "closed" and writes without a lock, and
+    # prints "Exception ignored ... OSError: [Errno 9] Bad file descriptor" under the interrupt message.
+    if manager is not None and manager.is_alive():
+        manager.join(timeout=5.0)
 
 
 def run_validation(root: Path, opts: ValidateOptions | None = None, workers: int = 1) -> Validation:

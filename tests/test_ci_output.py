@@ -338,3 +338,26 @@ def test_validate_files_finds_datasets_and_scenes(clean, tmp_path):
                          str(tmp_path / "nothing.txt")], capture_output=True, text=True, env=e)
     assert r2.returncode == 0, r2.stdout + r2.stderr
     assert "scenes [4]" in r2.stdout and "validate: PASSED: 1 scenes" in r2.stdout
+
+
+def test_stopping_the_pool_waits_for_its_teardown():
+    """``_terminate`` returns once the pool's manager thread has joined the killed workers and closed its
+    wake-up pipe. Left running, that thread could close the pipe while the executor's exit hook wrote to it
+    (Python 3.11), printing "Exception ignored ... Bad file descriptor" under the interrupt message."""
+    import multiprocessing
+    import time
+    from concurrent.futures import ProcessPoolExecutor
+
+    from bop.validate import _terminate
+
+    ex = ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn"))
+    futs = [ex.submit(time.sleep, 30) for _ in range(4)]
+    t0 = time.perf_counter()
+    while len(getattr(ex, "_processes", None) or {}) < 2 and time.perf_counter() - t0 < 30:
+        time.sleep(0.01)
+    manager = getattr(ex, "_executor_manager_thread", None)
+    _terminate(ex)
+    assert time.perf_counter() - t0 < 30  # no worker ran its 30 s task to the end
+    if manager is not None:  # CPython's pool (3.9+): its teardown is over, the exit hook has nothing to race
+        assert not manager.is_alive()
+    assert all(f.done() for f in futs)  # cancelled, or failed with the broken pool: nobody waits on them
