@@ -14,7 +14,10 @@ evaluate`:
 - ``rotation``: the true rotation.
 
 A part whose oracle lifts recall most is what the network gets wrong. Also printed: the signed depth
-error ln(z / z_gt) per object id (mean and spread), for a bias by berry size.
+error ln(z / z_gt) per object id (mean and spread), for a bias by berry size, and the spin error about the
+model axis per object id (the angle of R_gt^T R turning the model x axis, over estimates whose axis is
+within 45 deg): its circular mean and resultant length, 1 where the spin is off by the same angle every
+time (the network applies one variant's spin convention to another), near 0 where it is scattered.
 """
 
 from __future__ import annotations
@@ -95,6 +98,27 @@ def main(argv=None):
     for o in [*sorted(by), "all"]:
         x = np.array(sum(by.values(), []) if o == "all" else by[o])
         print(f"| {o} | {len(x)} | {x.mean():+.3f} | {x.std():.3f} | {np.abs(np.exp(x) - 1).mean():.3f} |")
+    spins = defaultdict(list)
+    for p, g in zip(preds, gts, strict=True):
+        if g is not None:
+            s = spin_error(np.asarray(g["R"], float), np.asarray(p["R"], float))
+            if s is not None:
+                spins[g["obj_id"]].append(s)
+    print("\n| obj_id | axis within 45 deg | spin error circular mean (deg) | resultant length | mean abs spin "
+          "error (deg) |\n|---|---|---|---|---|")
+    for o in sorted(spins):
+        z = np.exp(1j * np.array(spins[o]))
+        print(f"| {o} | {len(z)} | {np.degrees(np.angle(z.mean())):+.1f} | {abs(z.mean()):.2f} "
+              f"| {np.degrees(np.abs(np.angle(z))).mean():.1f} |")
+
+
+def spin_error(R_gt, R, max_axis_deg: float = 45.0):
+    """The angle (rad, -pi..pi) by which R turns the model x axis about the model z axis against R_gt, or None
+    where the axes are more than ``max_axis_deg`` apart (the spin is not defined by a flipped axis)."""
+    rel = R_gt.T @ R
+    if np.degrees(np.arccos(np.clip(rel[2, 2], -1.0, 1.0))) > max_axis_deg:
+        return None
+    return float(np.arctan2(rel[1, 0], rel[0, 0]))
 
 
 if __name__ == "__main__":

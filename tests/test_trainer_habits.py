@@ -402,3 +402,86 @@ def test_optimizer_adamw_is_used_and_resumes_with_its_own_state(ds, tmp_path):
     bad.write_text("optimizer: adam\n")
     with pytest.raises(UserError, match=r"bad.yaml: optimizer: .*'sgd' or 'adamw'"):
         load_train_config(bad)
+
+
+def test_variant_experts_give_out_the_gated_rotation_and_depth():
+    """With ``variants`` the head mixes one rotation and one depth expert per variant by the softmax of its
+    variant logits: a gate sure of variant k gives out expert k's rot6d and depth; the layout before the
+    appended logits is the one-expert model's, so decode reads the same columns."""
+    from trainer.model import PoseNet, decode
+
+    torch.manual_seed(0)
+    V = 3
+    net = PoseNet("nano", 1, variants=V).eval()
+    plain = PoseNet("nano", 1).eval()
+    x = torch.rand(1, 3, SIZE[1], SIZE[0])
+    raw, grid, stride = net(x)
+    assert raw.shape[-1] == plain(x)[0].shape[-1] + V
+    h = net.head
+    experts6 = torch.tensor([[1.0, 0, 0, 0, 1.0, 0], [0, 1.0, 0, -1.0, 0, 0], [0, 0, 1.0, 1.0, 0, 0]])
+    with torch.no_grad():
+        for lvl in range(3):
+            h.rot[lvl].bias.copy_(experts6.reshape(-1))
+            h.dep[lvl].bias.copy_(torch.tensor([5.0, 6.0, 7.0]))
+            h.var[lvl].weight.zero_()
+            h.var[lvl].bias.copy_(torch.tensor([0.0, 30.0, 0.0]))  # the gate is sure: variant 1
+    with torch.no_grad():
+        raw, grid, stride = net(x)
+    K = torch.tensor([[[300.0, 0, SIZE[0] / 2], [0, 300.0, SIZE[1] / 2], [0, 0, 1]]])
+    _, _, _, R, t, _ = decode(raw, grid, stride, K, 1)
+    assert torch.allclose(raw[0, :, 6:12], experts6[1].expand(raw.shape[1], 6), atol=1e-5)
+    assert torch.allclose(raw[0, :, 14], torch.full((raw.shape[1],), 6.0), atol=1e-5)
+    assert torch.allclose(R[0, 0], torch.tensor([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]]), atol=1e-5)
+    assert torch.allclose(raw[0, 0, -V:], torch.tensor([0.0, 30.0, 0.0]))  # the logits, appended
+    with torch.no_grad():  # an unsure gate: the mean of the experts
+        for lvl in range(3):
+            h.var[lvl].bias.zero_()
+        raw, _, _ = net(x)
+    assert torch.allclose(raw[0, :, 14], torch.full((raw.shape[1],), 6.0), atol=1e-5)
+    assert torch.allclose(raw[0, 0, 6:12], experts6.mean(0), atol=1e-5)
+    with pytest.raises(ValueError, match="variants"):
+        PoseNet("nano", 1, variants=-1)
+
+
+def test_variant_gate_loss_is_the_cross_entropy_of_the_target_variant(tmp_path):
+    """The ``variant`` term is softmax cross-entropy of the positive anchors' logits against each target's
+    object index; a checkpoint of such a model loads back into the same model (config ``variant_experts``)."""
+    from trainer.loss import LossWeights, compute_loss
+    from trainer.model import decode
+    from trainer.train import load_checkpoint, save_checkpoint
+
+    V = 3
+    K = torch.tensor([[[300.0, 0, 0.5], [0, 300.0, 0.5], [0, 0, 1]]])
+    tg = torch.zeros(1, 1, 20)
+    tg[0, 0, 1:5] = torch.tensor([0.0, 0.0, 1.0, 1.0])
+    tg[0, 0, 5:14] = torch.eye(3).reshape(9)
+    tg[0, 0, 14:17] = torch.tensor([0.0, 0.0, 400.0])
+    tg[0, 0, 17:19] = torch.tensor([0.5, 0.5])
+    tg[0, 0, 19] = 2  # the target is variant (object index) 2
+    raw = torch.zeros(1, 1, 15 + V)
+    raw[0, 0, :2] = 0.5
+    raw[0, 0, 6:12] = torch.tensor([1.0, 0, 0, 0, 1.0, 0])
+    raw[0, 0, 12:14] = 0.5
+    raw[0, 0, 14] = 6.0
+    logits = torch.tensor([1.0, -0.5, 0.25])
+    raw[0, 0, 15:] = logits
+    P = torch.tensor([[[10.0, 0, 0], [-10.0, 0, 0], [0, 0, 5.0]]]).expand(V, 3, 3)
+    w = LossWeights(obj=0, cls=0, iou=0, add=0, rot=0, axis=0, oks=0, ard=0, variant=1.0)
+    args = (raw, torch.zeros(1, 2), torch.ones(1), K, tg, torch.ones(1, 1, dtype=torch.bool), P,
+            torch.full((V,), 20.0), torch.zeros(V, dtype=torch.bool), 1, w)
+    total, parts = compute_loss(*args, variants=V)
+    want = -float(torch.log_softmax(logits, 0)[2])
+    assert parts["n_pos"] == 1 and parts["variant"] == pytest.approx(want, rel=1e-5)
+    assert float(total) == pytest.approx(want, rel=1e-5)
+    assert compute_loss(*args)[1]["variant"] == 0.0  # a model without experts has no such term
+    assert decode(raw, torch.zeros(1, 2), torch.ones(1), K, 1)[4].shape == (1, 1, 3)
+
+    from trainer.model import PoseNet
+
+    torch.manual_seed(0)
+    net = PoseNet("nano", 1, variants=V).eval()
+    save_checkpoint(tmp_path / "w.pt", net, _cfg(classes="single", variant_experts=True), [1, 2, 3], 0, 0)
+    back, _ = load_checkpoint(tmp_path / "w.pt")
+    x = torch.rand(1, 3, SIZE[1], SIZE[0])
+    with torch.no_grad():
+        assert back.variants == V and torch.equal(back(x)[0], net(x)[0])

@@ -20,6 +20,9 @@ Pose terms per positive anchor, with the scales of the reference implementation
   error and on either side of the bound, where the linear form's (tz^ / diameter, and 0 beyond the bound)
   vanishes for an anchor whose predicted depth collapsed towards 0 (docs/training,
   overfit runs 4 and 5); ``depth_space: linear`` (default, the reference) is |dz| itself.
+- ``variant``: with the model's ``variants`` head (a mixture of rotation and depth experts, one per
+  variant), softmax cross-entropy of the variant logits against the target's object id on the positive
+  anchors: it teaches the gate which expert a berry's spin convention and size belong to.
 With ``allocentric`` the rotation head predicts R_allo = ray(t)^T R (ray(t) turns the optical axis onto
 the object's viewing ray); the decoder turns it back with the predicted centre and K, and the rot6d loss
 compares allocentric rotations (target converted with the ground-truth ray).
@@ -45,6 +48,7 @@ class LossWeights:
     axis: float = 1.0  # L1 on the model z axis (third column of R): no axis flips
     oks: float = 5.0  # the reference's reg_weight on the centre keypoint
     ard: float = 1.0
+    variant: float = 1.0  # cross-entropy of the variant gate (models with ``variants`` only)
     oks_sigma: float = 0.026  # the reference: sigmas = 0.26 / 10, falloff 4 sigma^2 area
     rot_reduction: str = "sum"  # "sum" over the 6 rot6d components (reference) or "mean"
     depth_norm: str = "diameter"  # |dz| / diameter (reference) or "z": |dz| / z
@@ -116,8 +120,12 @@ def simota(pred_boxes, cls_logits, obj_logits, grid, stride, gt_boxes, gt_cls, r
 
 
 def compute_loss(raw, grid, stride, K, targets, valid, points, diameters, symmetric, num_classes: int,
-                 w: LossWeights, sym_axes=None, allocentric: bool = False, axis_only: bool = False):
+                 w: LossWeights, sym_axes=None, allocentric: bool = False, axis_only: bool = False,
+                 variants: int = 0):
     """raw (B, A, D) from PoseNet; targets (B, M, 20) from data.collate. Returns (total, parts dict).
+
+    ``variants``: the model's number of rotation/depth experts (its last ``variants`` outputs are the gate's
+    logits; 0: none, and no ``variant`` term).
 
     ``axis_only``: turn every berry's rotation target about its model axis (the declared symmetry axis, z
     where none is declared), so the rot6d term supervises only the axis, as the old trainer did for all
@@ -146,7 +154,7 @@ def compute_loss(raw, grid, stride, K, targets, valid, points, diameters, symmet
     loss_obj = F.binary_cross_entropy_with_logits(obj_logits, obj_t, reduction="sum") / n_pos
     zero = raw.sum() * 0.0
     parts = {"obj": loss_obj, "cls": zero, "iou": zero, "add": zero, "rot": zero, "axis": zero, "oks": zero,
-             "ard": zero}
+             "ard": zero, "variant": zero}
     if pos:
         bi = torch.cat([torch.full((len(a),), b, dtype=torch.long, device=a.device) for b, a, _ in pos])
         ai = torch.cat([a for _, a, _ in pos])
@@ -168,8 +176,12 @@ def compute_loss(raw, grid, stride, K, targets, valid, points, diameters, symmet
                           R_head[bi, ai] if allocentric else None, logz, axis_only)
         for k, v in pose.items():
             parts[k] = v.sum() / n_pos
+        if variants:
+            var_logits = raw[bi, ai, raw.shape[-1] - variants:]
+            parts["variant"] = F.cross_entropy(var_logits, oi.clamp(max=variants - 1), reduction="sum") / n_pos
     total = (w.obj * parts["obj"] + w.cls * parts["cls"] + w.iou * parts["iou"] + w.add * parts["add"]
-             + w.rot * parts["rot"] + w.axis * parts["axis"] + w.oks * parts["oks"] + w.ard * parts["ard"])
+             + w.rot * parts["rot"] + w.axis * parts["axis"] + w.oks * parts["oks"] + w.ard * parts["ard"]
+             + w.variant * parts["variant"])
     return total, {k: float(v.detach()) for k, v in parts.items()} | {"n_pos": n_pos}
 
 

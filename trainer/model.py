@@ -3,6 +3,12 @@
 Per level (strides 8, 16, 32) and grid cell the head predicts: class logits, box (dx, dy, log w, log h) in
 stride units, objectness, rot6d (6), projected-centre offset (du, dv) in stride units, and depth as
 log(tz * f_ref / f) so the output does not depend on the focal length (the decoder takes K as an input).
+
+With ``variants`` = V > 0 (one per training object id) the rotation and depth outputs are a mixture of V
+experts: the head predicts V rot6d and V depth outputs and V variant logits (from the classification
+tower), and gives out the softmax-weighted sum, so each variant's spin convention and size has its own
+output while detection stays one class. The variant logits are appended after the depth output (the
+layout before them is unchanged, so the decoder and the ONNX graph read the same columns).
 """
 
 from __future__ import annotations
@@ -133,9 +139,11 @@ class PAFPN(nn.Module):
 class PoseHead(nn.Module):
     """Decoupled head per level: a classification branch and a regression branch with pose outputs."""
 
-    def __init__(self, channels, num_classes, width, dw=False, rot_tower: bool = False):
+    def __init__(self, channels, num_classes, width, dw=False, rot_tower: bool = False, variants: int = 0):
         super().__init__()
         hid = int(256 * width)
+        self.variants = int(variants)
+        nv = max(self.variants, 1)
         self.stems = nn.ModuleList(ConvBNAct(c, hid, 1) for c in channels)
         self.cls_convs = nn.ModuleList(nn.Sequential(ConvBNAct(hid, hid, 3, dw=dw), ConvBNAct(hid, hid, 3, dw=dw))
                                        for _ in channels)
@@ -150,16 +158,18 @@ class PoseHead(nn.Module):
         self.cls = nn.ModuleList(nn.Conv2d(hid, num_classes, 1) for _ in channels)
         self.box = nn.ModuleList(nn.Conv2d(hid, 4, 1) for _ in channels)
         self.obj = nn.ModuleList(nn.Conv2d(hid, 1, 1) for _ in channels)
-        self.rot = nn.ModuleList(nn.Conv2d(hid, 6, 1) for _ in channels)
+        self.rot = nn.ModuleList(nn.Conv2d(hid, 6 * nv, 1) for _ in channels)
         self.ctr = nn.ModuleList(nn.Conv2d(hid, 2, 1) for _ in channels)
-        self.dep = nn.ModuleList(nn.Conv2d(hid, 1, 1) for _ in channels)
+        self.dep = nn.ModuleList(nn.Conv2d(hid, nv, 1) for _ in channels)
+        # variant logits (mixture weights of the rotation and depth experts), from the classification tower
+        self.var = nn.ModuleList(nn.Conv2d(hid, self.variants, 1) for _ in channels) if self.variants else None
         prior = -4.6  # sigmoid ~ 0.01
         for m in list(self.cls) + list(self.obj):
             nn.init.constant_(m.bias, prior)
         for m in self.rot:  # start near the identity rotation
             nn.init.zeros_(m.weight)
             with torch.no_grad():
-                m.bias.copy_(torch.tensor([1.0, 0, 0, 0, 1.0, 0]))
+                m.bias.copy_(torch.tensor([1.0, 0, 0, 0, 1.0, 0]).repeat(nv))
         for m in self.dep:
             nn.init.zeros_(m.weight)
             nn.init.constant_(m.bias, 6.0)  # exp(6) ~ 400 mm at F_REF
@@ -172,24 +182,35 @@ class PoseHead(nn.Module):
             r = self.reg_convs[i](x)
             p = self.pose_convs[i](x)
             q = self.rot_convs[i](x) if self.rot_convs is not None else p
-            outs.append(torch.cat([self.box[i](r), self.obj[i](r), self.cls[i](c), self.rot[i](q), self.ctr[i](p),
-                                   self.dep[i](p)], 1))
+            rot, dep, extra = self.rot[i](q), self.dep[i](p), []
+            if self.variants:
+                v = self.var[i](c)
+                g = torch.softmax(v, 1)  # (B, V, H, W)
+                b, _, h, w = rot.shape
+                rot = (rot.reshape(b, self.variants, 6, h, w) * g[:, :, None]).sum(1)
+                dep = (dep * g).sum(1, keepdim=True)
+                extra = [v]
+            outs.append(torch.cat([self.box[i](r), self.obj[i](r), self.cls[i](c), rot, self.ctr[i](p), dep,
+                                   *extra], 1))
         return outs
 
 
 class PoseNet(nn.Module):
-    """Raw per-level outputs, flattened to (B, N, 4 + 1 + C + 6 + 2 + 1) with the grid for decoding."""
+    """Raw per-level outputs, flattened to (B, N, 4 + 1 + C + 6 + 2 + 1 [+ V]) with the grid for decoding."""
 
     def __init__(self, size: str = "nano", num_classes: int = 1, allocentric: bool = False,
-                 bn_eps: float = 1e-3, bn_momentum: float = 0.03, rot_tower: bool = False):
+                 bn_eps: float = 1e-3, bn_momentum: float = 0.03, rot_tower: bool = False, variants: int = 0):
         super().__init__()
         if size not in SIZES:
             raise ValueError(f"model size must be one of {list(SIZES)}, got {size!r}")
         depth, width = SIZES[size]
         dw = size == "nano"
+        if variants < 0:
+            raise ValueError(f"variants must be >= 0, got {variants}")
         self.size, self.num_classes, self.allocentric, self.rot_tower = size, num_classes, allocentric, rot_tower
+        self.variants = int(variants)
         self.neck = PAFPN(depth, width, dw)
-        self.head = PoseHead(self.neck.channels, num_classes, width, dw, rot_tower)
+        self.head = PoseHead(self.neck.channels, num_classes, width, dw, rot_tower, variants)
         for m in self.modules():  # YOLOX's init_yolo: BN eps 1e-3, momentum 0.03
             if isinstance(m, nn.BatchNorm2d):
                 m.eps, m.momentum = bn_eps, bn_momentum

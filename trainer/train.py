@@ -72,6 +72,10 @@ class TrainCfg(_S):
     # variant (the old trainer; predictions carry obj_id 0 and are scored class-agnostic, each against the
     # matched target's own model). The pose terms use each target's own model in both.
     classes: Literal["per_object", "single"] = "per_object"
+    # one rotation and one depth expert per training object id, mixed by a variant gate learnt with
+    # cross-entropy (loss.variant): each variant's spin convention and size get their own output while
+    # detection keeps ``classes`` (docs/training, budget runs v24-v25)
+    variant_experts: bool = False
     amp: bool = True  # mixed precision, on CUDA only
     val_every: Annotated[int, Field(ge=0)] = 0  # validate every N epochs (0: never); best.pt by ADD-S@0.1d
     tensorboard: bool = False  # write TensorBoard scalars when the tensorboard package is importable
@@ -228,7 +232,8 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
     minfo = _models_info(dataset, obj_ids)
     pts_t, diam_t, sym_t, axes_t = (torch.from_numpy(x).to(dev) for x in (pts, diam, sym, axes))
     nc = 1 if cfg.classes == "single" else len(obj_ids)
-    model = PoseNet(cfg.model, nc, cfg.allocentric, cfg.bn_eps, cfg.bn_momentum, cfg.rot_tower).to(dev)
+    nv = len(obj_ids) if cfg.variant_experts else 0
+    model = PoseNet(cfg.model, nc, cfg.allocentric, cfg.bn_eps, cfg.bn_momentum, cfg.rot_tower, nv).to(dev)
     g_bn, g_w, g_b = [], [], []
     for m in model.modules():
         if isinstance(m, torch.nn.BatchNorm2d):
@@ -273,7 +278,7 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
         elapsed = float(ck.get("seconds", 0.0))
         log(f"resume: {out / 'last.pt'} at epoch {start_epoch}, step {step}")
     fields = ["step", "epoch", "lr", "loss", "obj", "cls", "iou", "add", "rot", "axis", "oks", "ard", "n_pos", "sec",
-              "grad_norm"]
+              "grad_norm"] + (["variant"] if nv else [])
     rfields = ["epoch", "step", "lr", "loss", "add", "rot", "axis", "oks", "ard", "sec", "val_adds_0.1",
                "val_adds_0.5", "val_rot_err_deg", "val_axis_err_deg", "val_transl_err_mm", "best"]
     curve_p, res_p = out / "loss_curve.csv", out / "results.csv"
@@ -319,7 +324,7 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
                     raw, grid, stride = model(imgs)
                 loss, parts = compute_loss(raw.float(), grid.float(), stride.float(), Ks, tg, valid, pts_t, diam_t,
                                            sym_t, nc, w, axes_t, cfg.allocentric,
-                                           axis_only=step < cfg.axis_only_epochs * steps_per_epoch)
+                                           axis_only=step < cfg.axis_only_epochs * steps_per_epoch, variants=nv)
                 if not torch.isfinite(loss):
                     raise RuntimeError(f"non-finite loss at step {step}: {parts}")
                 opt.zero_grad(set_to_none=True)
@@ -336,6 +341,8 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
                     ema.update(model)
                 row = {"step": step, "epoch": epoch, "lr": cur, "loss": float(loss.detach()),
                        **{k: parts[k] for k in fields[4:13]}, "sec": time.perf_counter() - t0, "grad_norm": gnorm}
+                if nv:
+                    row["variant"] = parts["variant"]
                 wr.writerow(row)
                 history.append(row)
                 ep_rows.append(row)
@@ -344,9 +351,11 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
                         tb.add_scalar(f"train/{k}", row[k], step)
                 if step % 20 == 0:
                     fh.flush()
+                    var_txt = f" variant {parts['variant']:.3f}" if nv else ""
                     log(f"step {step}/{total} epoch {epoch} lr {cur:.4g} loss {row['loss']:.3f} "
                         f"(add {parts['add']:.3f} rot {parts['rot']:.3f} axis {parts['axis']:.3f} oks {parts['oks']:.3f}"
-                        f" ard {parts['ard']:.3f} iou {parts['iou']:.3f} obj {parts['obj']:.3f}) {row['sec']:.0f} s")
+                        f" ard {parts['ard']:.3f} iou {parts['iou']:.3f} obj {parts['obj']:.3f}{var_txt})"
+                        f" {row['sec']:.0f} s")
                 step += 1
                 if step >= total:
                     break
@@ -479,7 +488,8 @@ def load_checkpoint(path: Path):
         c = ck.get("config") or {}  # the BatchNorm eps the weights were trained with (momentum: training only)
         model = PoseNet(ck["size"], int(ck["num_classes"]), bool(ck.get("allocentric", False)),
                         bn_eps=float(c.get("bn_eps", 1e-3)), bn_momentum=float(c.get("bn_momentum", 0.03)),
-                        rot_tower=bool(c.get("rot_tower", False)))
+                        rot_tower=bool(c.get("rot_tower", False)),
+                        variants=len(ck["obj_ids"]) if c.get("variant_experts") else 0)
         model.load_state_dict(ck["model"])
     except (ValueError, RuntimeError, TypeError, KeyError) as e:
         raise UserError(f"{p}: weights do not fit the model it names ({str(e).splitlines()[0][:200]})") from None
