@@ -71,15 +71,11 @@ def test_log_depth_loss_keeps_a_gradient_on_a_collapsed_depth_output():
         LossWeights(depth_space="cubic")
     # one anchor, one class, through compute_loss: its predicted box is the ground truth's, so SimOTA makes it
     # the positive; its depth output (ln tz) sits far below the decoder's bound of -10: tz ~ 0
+    from trainer_cases import one_anchor_case
+
     from trainer.loss import compute_loss
 
-    K = torch.tensor([[[300.0, 0, 0.5], [0, 300.0, 0.5], [0, 0, 1]]])
-    tg = torch.zeros(1, 1, 20)
-    tg[0, 0, 1:5] = torch.tensor([0.0, 0.0, 1.0, 1.0])
-    tg[0, 0, 5:14] = torch.eye(3).reshape(9)
-    tg[0, 0, 14:17] = torch.tensor([0.0, 0.0, 400.0])
-    tg[0, 0, 17:19] = torch.tensor([0.5, 0.5])
-    P = torch.tensor([[[10.0, 0, 0], [-10.0, 0, 0], [0, 0, 5.0]]])
+    K, tg, P = one_anchor_case()
     grads = {}
     for space in ("linear", "log"):
         raw = torch.zeros(1, 1, 15)  # box 4, obj 1, cls 1, rot6d 6, uv 2, depth 1

@@ -451,12 +451,9 @@ def test_variant_gate_loss_is_the_cross_entropy_of_the_target_variant(tmp_path):
     from trainer.train import load_checkpoint, save_checkpoint
 
     V = 3
-    K = torch.tensor([[[300.0, 0, 0.5], [0, 300.0, 0.5], [0, 0, 1]]])
-    tg = torch.zeros(1, 1, 20)
-    tg[0, 0, 1:5] = torch.tensor([0.0, 0.0, 1.0, 1.0])
-    tg[0, 0, 5:14] = torch.eye(3).reshape(9)
-    tg[0, 0, 14:17] = torch.tensor([0.0, 0.0, 400.0])
-    tg[0, 0, 17:19] = torch.tensor([0.5, 0.5])
+    from trainer_cases import one_anchor_case
+
+    K, tg, P = one_anchor_case()
     tg[0, 0, 19] = 2  # the target is variant (object index) 2
     raw = torch.zeros(1, 1, 15 + V)
     raw[0, 0, :2] = 0.5
@@ -465,7 +462,7 @@ def test_variant_gate_loss_is_the_cross_entropy_of_the_target_variant(tmp_path):
     raw[0, 0, 14] = 6.0
     logits = torch.tensor([1.0, -0.5, 0.25])
     raw[0, 0, 15:] = logits
-    P = torch.tensor([[[10.0, 0, 0], [-10.0, 0, 0], [0, 0, 5.0]]]).expand(V, 3, 3)
+    P = P.expand(V, 3, 3)
     w = LossWeights(obj=0, cls=0, iou=0, add=0, rot=0, axis=0, oks=0, ard=0, variant=1.0)
     args = (raw, torch.zeros(1, 2), torch.ones(1), K, tg, torch.ones(1, 1, dtype=torch.bool), P,
             torch.full((V,), 20.0), torch.zeros(V, dtype=torch.bool), 1, w)
