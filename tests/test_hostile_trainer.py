@@ -169,6 +169,24 @@ def test_train_refuses_non_empty_out(env, capsys):
     assert not (env["root"] / "fresh2").exists() or not any((env["root"] / "fresh2").iterdir())
 
 
+@pytest.mark.parametrize("loss,words", [("{variant: -1x}", "variant must be a finite number"),
+                                        ("{rot: -2}", "rot must be a finite number >= 0"),
+                                        ("{ard: .nan}", "ard must be a finite number"),
+                                        ("{axis: true}", "axis must be a finite number"),
+                                        ("{oks_sigma: 0}", "oks_sigma must be > 0"),
+                                        ("{symmetric_rot: 3}", "symmetric_rot must be true or false"),
+                                        ("{rott: 1}", "allowed keys")])
+def test_bad_loss_keys_are_named_with_the_file(env, capsys, tmp_path, loss, words):
+    """A loss weight that is not a number >= 0 was passed on into the loss and ended in a torch traceback."""
+    cfg = tmp_path / "t.yaml"
+    cfg.write_text(f"epochs: 1\nloss: {loss}\n")
+    out = tmp_path / "run"
+    rc, msg = _run(["train", "--dataset", env["ds"], "--out", out, "--config", cfg, "--max-steps", "1"], capsys)
+    assert rc == 2, msg
+    assert str(cfg) in msg and words in msg and "Traceback" not in msg, msg
+    assert not out.exists() or not any(out.iterdir())
+
+
 @pytest.mark.parametrize("size", ["641x480", "0x0", "-32x32", "abc", "32x99999"])
 @pytest.mark.parametrize("cmd", ["export-onnx", "predict"])
 def test_odd_input_sizes(env, capsys, size, cmd):

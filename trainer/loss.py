@@ -58,6 +58,18 @@ class LossWeights:
     depth_space: str = "linear"
 
     def __post_init__(self):
+        import math
+
+        for name, f in self.__dataclass_fields__.items():  # the weights and sigma: finite numbers, >= 0 (sigma > 0)
+            v = getattr(self, name)
+            if isinstance(f.default, float):
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
+                    raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+                if name == "oks_sigma" and v == 0:
+                    raise ValueError(f"oks_sigma must be > 0, got {v!r}")
+                setattr(self, name, float(v))
+        if not isinstance(self.symmetric_rot, bool):
+            raise ValueError(f"symmetric_rot must be true or false, got {self.symmetric_rot!r}")
         if self.rot_reduction not in ("sum", "mean"):
             raise ValueError(f"rot_reduction must be 'sum' or 'mean', got {self.rot_reduction!r}")
         if self.depth_norm not in ("diameter", "z"):

@@ -99,6 +99,10 @@ def load_train_config(path: str | Path | None, overrides: dict | None = None) ->
         raise UserError(f"{path or 'trainer config'}: {msg}") from None
     if cfg.input_size[0] % 32 or cfg.input_size[1] % 32:
         raise UserError(f"{path}: input_size must be multiples of 32, got {list(cfg.input_size)}")
+    try:
+        cfg.weights()  # the loss keys, checked here so the message names the file
+    except UserError as e:
+        raise UserError(f"{path or 'trainer config'}: {e}") from None
     return cfg
 
 
@@ -523,7 +527,7 @@ def plot_curve(csv_path: Path, png: Path, results_csv: Path | None = None):
     ax[0].plot(steps[: len(smooth(tot))], smooth(tot), color="#c0392b")
     ax[0].set_title("total loss (moving average)")
     ax[0].set_xlabel("step")
-    for k in ("add", "rot", "axis", "oks", "ard", "iou", "obj"):
+    for k in ("add", "rot", "axis", "oks", "ard", "iou", "obj") + (("variant",) if "variant" in rows[0] else ()):
         v = smooth([float(r[k]) for r in rows])
         ax[1].plot(steps[: len(v)], np.maximum(v, 1e-6), label=k)
     ax[1].set_yscale("log")
