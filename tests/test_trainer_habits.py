@@ -174,6 +174,7 @@ def test_onnx_metadata(tmp_path):
     assert json.loads(meta["class_names"]) == ["obj_000003", "obj_000007"]
     assert json.loads(meta["obj_ids"]) == [3, 7]
     assert "principal point" in meta["K_convention"]
+    assert json.loads(meta["box_depth_mm"]) == 0.0  # the depth output is not relative to the box
 
 
 def test_cli_help_shows_defaults_on_every_flag(capsys):
@@ -482,3 +483,67 @@ def test_variant_gate_loss_is_the_cross_entropy_of_the_target_variant(tmp_path):
     x = torch.rand(1, 3, SIZE[1], SIZE[0])
     with torch.no_grad():
         assert back.variants == V and torch.equal(back(x)[0], net(x)[0])
+
+
+def test_box_depth_reads_depth_from_the_box_size_without_moving_the_box():
+    """With the box prior (config ``box_depth``) depth output 0 decodes to tz = fx S / max(w, h); the same output
+    for a box half as big is twice as far; the depth loss sends no gradient into the box outputs."""
+    from trainer_cases import one_anchor_case
+
+    from trainer.loss import LossWeights, compute_loss
+    from trainer.model import decode, log_depth_offset
+
+    K, tg, P = one_anchor_case()
+    S, fx = 50.0, float(K[0, 0, 0])
+    raw = torch.zeros(1, 2, 15)
+    raw[0, :, 2:4] = torch.log(torch.tensor([[30.0, 20.0], [15.0, 10.0]]))  # boxes 30x20 and 15x10 px (stride 1)
+    grid, stride = torch.zeros(2, 2), torch.ones(2)
+    t = decode(raw, grid, stride, K.expand(1, 3, 3), 1, box_depth_mm=S)[4]
+    assert t[0, 0, 2] == pytest.approx(fx * S / 30.0) and t[0, 1, 2] == pytest.approx(2 * fx * S / 30.0)
+    assert torch.allclose(log_depth_offset(raw, stride, K, S)[0], torch.log(fx * S / torch.tensor([30.0, 15.0])))
+    base = decode(raw, grid, stride, K, 1)[4][0, 0, 2]  # no prior: exp(out) fx / F_REF, whatever the box
+    assert float(base) == pytest.approx(fx / 600.0)
+
+    one = torch.zeros(1, 1, 15, requires_grad=True)  # the depth term alone, at the one-anchor case's ground truth
+    with torch.no_grad():
+        one[0, 0, :2] = 0.5
+        one[0, 0, 6:12] = torch.tensor([1.0, 0, 0, 0, 1.0, 0])
+        one[0, 0, 12:14] = 0.5
+        one[0, 0, 14] = 0.3  # 35 % too far
+    w = LossWeights(obj=0, cls=0, iou=0, add=0, rot=0, axis=0, oks=0, ard=1.0)
+    total, parts = compute_loss(one, torch.zeros(1, 2), torch.ones(1), K, tg, torch.ones(1, 1, dtype=torch.bool),
+                                P, torch.full((1,), 20.0), torch.zeros(1, dtype=torch.bool), 1, w,
+                                box_depth_mm=400.0 / 300.0)  # box 1 px: the prior puts the berry at 400 mm
+    assert parts["ard"] == pytest.approx(400.0 * (np.exp(0.3) - 1) / 20.0, rel=1e-4)
+    total.backward()
+    assert one.grad[0, 0, 14] > 0 and torch.all(one.grad[0, 0, 2:4] == 0)
+
+
+def test_box_depth_model_trains_and_loads_back_with_its_size(ds, tmp_path):
+    """``box_depth: true`` takes S = the mean diameter of the training models; the checkpoint keeps it, so a
+    loaded model's deployable graph decodes with it; a run without the key has none."""
+    from trainer.data import model_points
+    from trainer.infer import Deployable
+    from trainer.model import box_depth_of, decode
+    from trainer.train import load_checkpoint
+
+    run = tmp_path / "run"
+    train(ds, run, _cfg(epochs=1, max_steps=2, box_depth=True), log=lambda *_: None)
+    model, ck = load_checkpoint(run / "last.pt")
+    _, diam, _ = model_points(ds, ck["obj_ids"], 16)
+    assert box_depth_of(model) == pytest.approx(float(np.mean(diam)), rel=1e-6) and box_depth_of(model) > 1
+    x = torch.rand(1, 3, SIZE[1], SIZE[0])
+    K = torch.tensor([[[80.0, 0, 48], [0, 80.0, 32], [0, 0, 1]]])
+    with torch.no_grad():
+        t = Deployable(model)(x, K)[4]
+        raw, grid, stride = model(x)
+    assert torch.allclose(t, decode(raw, grid, stride, K, model.num_classes, box_depth_mm=box_depth_of(model))[4])
+    assert not torch.allclose(t, decode(raw, grid, stride, K, model.num_classes)[4])
+    plain, _ = load_checkpoint(_plain_run(ds, tmp_path))
+    assert box_depth_of(plain) == 0.0
+
+
+def _plain_run(ds, tmp_path):
+    run = tmp_path / "plain"
+    train(ds, run, _cfg(epochs=1, max_steps=1), log=lambda *_: None)
+    return run / "last.pt"

@@ -9,7 +9,7 @@ import numpy as np
 import torch
 
 from .data import PoseDataset, list_images
-from .model import decode
+from .model import box_depth_of, decode
 from .postprocess import postprocess
 
 
@@ -23,7 +23,8 @@ class Deployable(torch.nn.Module):
     def forward(self, image, K):
         raw, grid, stride = self.net(image)
         boxes, scores, cls_id, R, t, _ = decode(raw, grid, stride, K, self.net.num_classes,
-                                                getattr(self.net, "allocentric", False))
+                                                getattr(self.net, "allocentric", False),
+                                                box_depth_mm=box_depth_of(self.net))
         return boxes, scores, cls_id.float(), R.flatten(-2), t
 
 
@@ -191,7 +192,8 @@ def export_onnx(model, path: Path, size, opset: int = 17, metadata: dict | None 
             "K_convention": ("3x3 intrinsics of the network input image (after letterbox), pixels, principal point "
                              "measured from the image corner (bop_toolkit); depth output is focal-normalised"),
             "outputs": "boxes x1y1x2y2 px, scores, class_id, R row-major model-to-camera, t mm (OpenCV camera)",
-            "allocentric": json.dumps(bool(getattr(model, "allocentric", False)))}
+            "allocentric": json.dumps(bool(getattr(model, "allocentric", False))),
+            "box_depth_mm": json.dumps(box_depth_of(model))}
     meta.update({k: (v if isinstance(v, str) else json.dumps(v)) for k, v in (metadata or {}).items()})
     for k, v in meta.items():
         e = m.metadata_props.add()

@@ -133,21 +133,21 @@ def simota(pred_boxes, cls_logits, obj_logits, grid, stride, gt_boxes, gt_cls, r
 
 def compute_loss(raw, grid, stride, K, targets, valid, points, diameters, symmetric, num_classes: int,
                  w: LossWeights, sym_axes=None, allocentric: bool = False, axis_only: bool = False,
-                 variants: int = 0):
+                 variants: int = 0, box_depth_mm: float = 0.0):
     """raw (B, A, D) from PoseNet; targets (B, M, 20) from data.collate. Returns (total, parts dict).
 
     ``variants``: the model's number of rotation/depth experts (its last ``variants`` outputs are the gate's
-    logits; 0: none, and no ``variant`` term).
+    logits; 0: none, and no ``variant`` term). ``box_depth_mm``: the model's box prior for depth (0: none).
 
     ``axis_only``: turn every berry's rotation target about its model axis (the declared symmetry axis, z
     where none is declared), so the rot6d term supervises only the axis, as the old trainer did for all
     objects (the trainer's ``axis_only_epochs``).
     """
-    from .model import decode
+    from .model import decode, log_depth_offset
 
     B = raw.shape[0]
     boxes, _, _, R_pred, t_pred, uv_pred, R_head = decode(raw, grid, stride, K, num_classes, allocentric,
-                                                          with_head=True)
+                                                          with_head=True, box_depth_mm=box_depth_mm)
     obj_logits = raw[..., 4]
     cls_logits = raw[..., 5:5 + num_classes]
     obj_t = torch.zeros_like(obj_logits)
@@ -179,10 +179,8 @@ def compute_loss(raw, grid, stride, K, targets, valid, points, diameters, symmet
         parts["cls"] = F.binary_cross_entropy_with_logits(cls_logits[bi, ai], cls_t, reduction="sum") / n_pos
         oi = tg[:, 19].long().clamp(min=0)
         axes = sym_axes[oi] if sym_axes is not None else None
-        from .model import F_REF
-
-        # the depth head's output is ln(tz F_REF / fx), read unbounded (the decoder clamps it)
-        logz = raw[bi, ai, 13 + num_classes] + torch.log(K[bi, 0, 0] / F_REF)
+        # ln tz from the depth head's output read unbounded (the decoder clamps it)
+        logz = raw[bi, ai, 13 + num_classes] + log_depth_offset(raw, stride, K, box_depth_mm)[bi, ai]
         pose = pose_terms(R_pred[bi, ai], t_pred[bi, ai], uv_pred[bi, ai], tg[:, 5:14].reshape(-1, 3, 3),
                           tg[:, 14:17], tg[:, 17:19], gb, points[oi], diameters[oi], symmetric[oi], w, axes,
                           R_head[bi, ai] if allocentric else None, logz, axis_only)

@@ -9,6 +9,12 @@ experts: the head predicts V rot6d and V depth outputs and V variant logits (fro
 tower), and gives out the softmax-weighted sum, so each variant's spin convention and size has its own
 output while detection stays one class. The variant logits are appended after the depth output (the
 layout before them is unchanged, so the decoder and the ONNX graph read the same columns).
+
+With ``box_depth_mm`` = S > 0 the depth output is relative to the detected box (a geometric prior, as
+monocular 3D detectors use): tz = exp(out) * fx * S / max(w, h), with the box size in pixels taken without
+gradient, so a berry of diameter S whose box spans it is at out = 0, and the output reads the same for the
+same berry at any distance (its box scales with 1 / tz). S (the mean diameter of the training models) is a
+buffer of the model, saved with its weights.
 """
 
 from __future__ import annotations
@@ -199,8 +205,11 @@ class PoseNet(nn.Module):
     """Raw per-level outputs, flattened to (B, N, 4 + 1 + C + 6 + 2 + 1 [+ V]) with the grid for decoding."""
 
     def __init__(self, size: str = "nano", num_classes: int = 1, allocentric: bool = False,
-                 bn_eps: float = 1e-3, bn_momentum: float = 0.03, rot_tower: bool = False, variants: int = 0):
+                 bn_eps: float = 1e-3, bn_momentum: float = 0.03, rot_tower: bool = False, variants: int = 0,
+                 box_depth_mm: float = 0.0):
         super().__init__()
+        if not box_depth_mm >= 0:
+            raise ValueError(f"box_depth_mm must be >= 0, got {box_depth_mm}")
         if size not in SIZES:
             raise ValueError(f"model size must be one of {list(SIZES)}, got {size!r}")
         depth, width = SIZES[size]
@@ -211,6 +220,10 @@ class PoseNet(nn.Module):
         self.variants = int(variants)
         self.neck = PAFPN(depth, width, dw)
         self.head = PoseHead(self.neck.channels, num_classes, width, dw, rot_tower, variants)
+        if box_depth_mm:
+            self.register_buffer("box_depth_mm", torch.tensor(float(box_depth_mm)))
+            for m in self.head.dep:  # the box prior is right on average: start at ratio 1
+                nn.init.constant_(m.bias, 0.0)
         for m in self.modules():  # YOLOX's init_yolo: BN eps 1e-3, momentum 0.03
             if isinstance(m, nn.BatchNorm2d):
                 m.eps, m.momentum = bn_eps, bn_momentum
@@ -227,11 +240,28 @@ class PoseNet(nn.Module):
         return torch.cat(flat, 1), torch.cat(grids, 0), torch.cat(strides, 0)
 
 
-def decode(raw, grid, stride, K, num_classes: int, allocentric: bool = False, with_head: bool = False):
+def box_depth_of(net) -> float:
+    """The model's box-depth size S in mm (0: the depth output is not relative to the box)."""
+    b = getattr(net, "box_depth_mm", None)
+    return float(b) if b is not None else 0.0
+
+
+def log_depth_offset(raw, stride, K, box_depth_mm: float = 0.0):
+    """ln tz - depth output, per anchor: ln(fx / F_REF), or ln(fx S / max(w, h)) with the box prior."""
+    fx = K[:, 0, 0][:, None]
+    if not box_depth_mm:
+        return torch.log(fx / F_REF).expand(raw.shape[:2])
+    wh = torch.exp(raw[..., 2:4].detach().clamp(max=10.0)) * stride[:, None]
+    return torch.log(fx * box_depth_mm / wh.amax(-1).clamp(min=1.0))
+
+
+def decode(raw, grid, stride, K, num_classes: int, allocentric: bool = False, with_head: bool = False,
+           box_depth_mm: float = 0.0):
     """Raw outputs -> boxes (x1 y1 x2 y2), scores, class ids, R (3x3), t (mm), uv, per anchor. K: (B, 3, 3).
 
     With ``allocentric`` the rotation head is R_allo and R = ray(t / |t|) R_allo with the predicted centre.
-    ``with_head`` also returns the head's own rotation (R_allo, or R).
+    ``with_head`` also returns the head's own rotation (R_allo, or R). ``box_depth_mm``: the model's box prior
+    (see the module notes; 0: none).
     """
     from .geometry import backproject_centre, ray_rotation, rot6d_to_matrix
 
@@ -245,9 +275,8 @@ def decode(raw, grid, stride, K, num_classes: int, allocentric: bool = False, wi
     R = rot6d_to_matrix(raw[..., 5 + num_classes:11 + num_classes])
     o = 11 + num_classes
     uv = (raw[..., o:o + 2] + grid) * stride[:, None]
-    fx = K[:, 0, 0][:, None]
     # ln tz bounded (no gradient outside the bound: the log-depth loss reads the raw output, see loss.py)
-    tz = torch.exp(raw[..., o + 2].clamp(-10, 12)) * fx / F_REF
+    tz = torch.exp(raw[..., o + 2].clamp(-10, 12) + log_depth_offset(raw, stride, K, box_depth_mm))
     t = backproject_centre(uv[..., 0], uv[..., 1], tz, K[:, None])
     R_head = R
     if allocentric:

@@ -18,7 +18,7 @@ from bop.errors import UserError
 
 from .data import AugmentCfg, PoseDataset, collate, list_images, model_points, symmetry_axes
 from .loss import LossWeights, compute_loss
-from .model import PoseNet
+from .model import PoseNet, box_depth_of
 
 
 class _S(BaseModel):
@@ -76,6 +76,9 @@ class TrainCfg(_S):
     # cross-entropy (loss.variant): each variant's spin convention and size get their own output while
     # detection keeps ``classes`` (docs/training, budget runs v24-v25)
     variant_experts: bool = False
+    # the depth output is relative to the detected box: tz = exp(out) fx S / max(w, h), S the mean diameter
+    # of the training models (a geometric prior; docs/training, budget runs v26-v28)
+    box_depth: bool = False
     amp: bool = True  # mixed precision, on CUDA only
     val_every: Annotated[int, Field(ge=0)] = 0  # validate every N epochs (0: never); best.pt by ADD-S@0.1d
     tensorboard: bool = False  # write TensorBoard scalars when the tensorboard package is importable
@@ -237,7 +240,8 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
     pts_t, diam_t, sym_t, axes_t = (torch.from_numpy(x).to(dev) for x in (pts, diam, sym, axes))
     nc = 1 if cfg.classes == "single" else len(obj_ids)
     nv = len(obj_ids) if cfg.variant_experts else 0
-    model = PoseNet(cfg.model, nc, cfg.allocentric, cfg.bn_eps, cfg.bn_momentum, cfg.rot_tower, nv).to(dev)
+    model = PoseNet(cfg.model, nc, cfg.allocentric, cfg.bn_eps, cfg.bn_momentum, cfg.rot_tower, nv,
+                    box_depth_mm=float(np.mean(diam)) if cfg.box_depth else 0.0).to(dev)
     g_bn, g_w, g_b = [], [], []
     for m in model.modules():
         if isinstance(m, torch.nn.BatchNorm2d):
@@ -328,7 +332,8 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
                     raw, grid, stride = model(imgs)
                 loss, parts = compute_loss(raw.float(), grid.float(), stride.float(), Ks, tg, valid, pts_t, diam_t,
                                            sym_t, nc, w, axes_t, cfg.allocentric,
-                                           axis_only=step < cfg.axis_only_epochs * steps_per_epoch, variants=nv)
+                                           axis_only=step < cfg.axis_only_epochs * steps_per_epoch, variants=nv,
+                                           box_depth_mm=box_depth_of(model))
                 if not torch.isfinite(loss):
                     raise RuntimeError(f"non-finite loss at step {step}: {parts}")
                 opt.zero_grad(set_to_none=True)
@@ -493,7 +498,8 @@ def load_checkpoint(path: Path):
         model = PoseNet(ck["size"], int(ck["num_classes"]), bool(ck.get("allocentric", False)),
                         bn_eps=float(c.get("bn_eps", 1e-3)), bn_momentum=float(c.get("bn_momentum", 0.03)),
                         rot_tower=bool(c.get("rot_tower", False)),
-                        variants=len(ck["obj_ids"]) if c.get("variant_experts") else 0)
+                        variants=len(ck["obj_ids"]) if c.get("variant_experts") else 0,
+                        box_depth_mm=1.0 if c.get("box_depth") else 0.0)  # S itself: from the weights
         model.load_state_dict(ck["model"])
     except (ValueError, RuntimeError, TypeError, KeyError) as e:
         raise UserError(f"{p}: weights do not fit the model it names ({str(e).splitlines()[0][:200]})") from None
