@@ -547,3 +547,31 @@ def _plain_run(ds, tmp_path):
     run = tmp_path / "plain"
     train(ds, run, _cfg(epochs=1, max_steps=1), log=lambda *_: None)
     return run / "last.pt"
+
+
+def test_ema_ramp_follows_ema_tau():
+    """The EMA weight of update n is decay (1 - exp(-n / ema_tau)): YOLOX's 2,000 by default, shorter with the key."""
+    import math
+
+    from trainer.train import EMA
+
+    def after(tau, n):
+        net = torch.nn.Linear(1, 1, bias=False)
+        with torch.no_grad():
+            net.weight.zero_()
+        ema = EMA(net, 0.99, tau) if tau else EMA(net, 0.99)
+        with torch.no_grad():
+            net.weight.fill_(1.0)
+        for _ in range(n):
+            ema.update(net)
+        return float(ema.model.weight)
+
+    def want(tau, n):  # closed form: 1 - prod(d_k)
+        return 1 - math.prod(0.99 * (1 - math.exp(-k / tau)) for k in range(1, n + 1))
+
+    assert after(None, 50) == pytest.approx(want(2000.0, 50), rel=1e-5)
+    assert after(10.0, 50) == pytest.approx(want(10.0, 50), rel=1e-5)
+    assert after(10.0, 50) < after(None, 50)  # a shorter ramp averages more of the past
+    assert _cfg().ema_tau == 2000.0
+    with pytest.raises(ValueError, match="ema_tau"):
+        _cfg(ema_tau=0)

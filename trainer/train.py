@@ -48,6 +48,9 @@ class TrainCfg(_S):
     min_lr_ratio: float = 0.05
     ema: bool = True
     ema_decay: float = 0.9998
+    # the EMA decay ramps up as decay (1 - exp(-updates / ema_tau)) (YOLOX: 2,000 updates, which leaves it
+    # near 0.46 at the end of a 1,240-step run; a short run averages its last epochs with a smaller tau)
+    ema_tau: Annotated[float, Field(gt=0)] = 2000.0
     min_visib: Annotated[float, Field(ge=0, le=1)] = 0.1
     num_workers: Annotated[int, Field(ge=0)] = 2
     threads: Annotated[int, Field(ge=0)] = 0
@@ -110,16 +113,16 @@ def load_train_config(path: str | Path | None, overrides: dict | None = None) ->
 
 
 class EMA:
-    def __init__(self, model, decay):
+    def __init__(self, model, decay, tau: float = 2000.0):
         self.model = copy.deepcopy(model).eval()
-        self.decay, self.updates = decay, 0
+        self.decay, self.tau, self.updates = decay, tau, 0
         for p in self.model.parameters():
             p.requires_grad_(False)
 
     @torch.no_grad()
     def update(self, model):
         self.updates += 1
-        d = self.decay * (1 - math.exp(-self.updates / 2000.0))
+        d = self.decay * (1 - math.exp(-self.updates / self.tau))
         msd = model.state_dict()
         for k, v in self.model.state_dict().items():
             if v.dtype.is_floating_point:
@@ -256,7 +259,7 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
         opt = torch.optim.AdamW(groups, lr=lr, betas=(cfg.momentum, 0.999))
     else:
         opt = torch.optim.SGD(groups, lr=lr, momentum=cfg.momentum, nesterov=True)
-    ema = EMA(model, cfg.ema_decay) if cfg.ema else None
+    ema = EMA(model, cfg.ema_decay, cfg.ema_tau) if cfg.ema else None
     use_amp = cfg.amp and dev.type == "cuda"
     scaler = torch.amp.GradScaler("cuda", enabled=use_amp)
     steps_per_epoch = max(len(ds) // cfg.batch_size if len(ds) > cfg.batch_size else 1, 1)
