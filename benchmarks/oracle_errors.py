@@ -14,9 +14,10 @@ evaluate`:
 - ``rotation``: the true rotation.
 
 A part whose oracle lifts recall most is what the network gets wrong. Also printed: the signed depth
-error ln(z / z_gt) per object id (mean and spread), for a bias by berry size, and the spin error about the
-model axis per object id (the angle of R_gt^T R turning the model x axis, over estimates whose axis is
-within 45 deg): its circular mean and resultant length, 1 where the spin is off by the same angle every
+error ln(z / z_gt) per object id (mean and spread), for a bias by berry size, then by quartile of the true
+depth and by visib_fract (a pull towards the middle of the depth range shows as + near and - far), and the
+spin error about the model axis per object id (the angle of R_gt^T R turning the model x axis, over
+estimates whose axis is within 45 deg): its circular mean and resultant length, 1 where the spin is off by the same angle every
 time (the network applies one variant's spin convention to another), near 0 where it is scattered.
 """
 
@@ -98,6 +99,7 @@ def main(argv=None):
     for o in [*sorted(by), "all"]:
         x = np.array(sum(by.values(), []) if o == "all" else by[o])
         print(f"| {o} | {len(x)} | {x.mean():+.3f} | {x.std():.3f} | {np.abs(np.exp(x) - 1).mean():.3f} |")
+    print_depth_bins(preds, gts)
     spins = defaultdict(list)
     for p, g in zip(preds, gts, strict=True):
         if g is not None:
@@ -110,6 +112,29 @@ def main(argv=None):
         z = np.exp(1j * np.array(spins[o]))
         print(f"| {o} | {len(z)} | {np.degrees(np.angle(z.mean())):+.1f} | {abs(z.mean()):.2f} "
               f"| {np.degrees(np.abs(np.angle(z))).mean():.1f} |")
+
+
+def depth_bins(preds: list[dict], gts: list) -> list[tuple[str, np.ndarray]]:
+    """The paired estimates' ln(z / z_gt), by quartile of the true depth and by the target's visib_fract."""
+    a = np.array([(np.log(float(p["t"][2]) / float(g["t"][2])), float(g["t"][2]), float(g["visib_fract"]))
+                  for p, g in zip(preds, gts, strict=True) if g is not None]).reshape(-1, 3)
+    out = []
+    if len(a):
+        q = np.quantile(a[:, 1], [0.25, 0.5, 0.75])
+        for lo, hi in zip([-np.inf, *q], [*q, np.inf], strict=True):
+            name = f"true depth {lo:.0f}-{hi:.0f} mm" if np.isfinite(lo) and np.isfinite(hi) else (
+                f"true depth < {hi:.0f} mm" if np.isfinite(hi) else f"true depth >= {lo:.0f} mm")
+            out.append((name, a[(a[:, 1] >= lo) & (a[:, 1] < hi), 0]))
+        for lo, hi in ((0.0, 0.5), (0.5, 0.8), (0.8, 0.95), (0.95, 1.01)):
+            out.append((f"visib_fract {lo:.2f}-{min(hi, 1.0):.2f}", a[(a[:, 2] >= lo) & (a[:, 2] < hi), 0]))
+    return out
+
+
+def print_depth_bins(preds, gts):
+    print("\n| paired estimates | n | mean ln(z / z_gt) | std | mean abs(z / z_gt - 1) |\n|---|---|---|---|---|")
+    for name, x in depth_bins(preds, gts):
+        if len(x):
+            print(f"| {name} | {len(x)} | {x.mean():+.3f} | {x.std():.3f} | {np.abs(np.exp(x) - 1).mean():.3f} |")
 
 
 def spin_error(R_gt, R, max_axis_deg: float = 45.0):

@@ -1,0 +1,43 @@
+"""benchmarks/oracle_errors.py: the depth and spin breakdowns docs/training reads its conclusions from."""
+
+import importlib.util
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+_spec = importlib.util.spec_from_file_location("oracle_errors",
+                                               Path(__file__).parents[1] / "benchmarks" / "oracle_errors.py")
+oracle = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(oracle)
+
+
+def _rz(deg):
+    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+
+
+def test_depth_bins_split_by_true_depth_quartile_and_visibility():
+    z_gt = np.array([200.0, 250, 300, 350, 400, 450, 500, 550])
+    ratio = np.array([1.2, 1.2, 1.0, 1.0, 1.0, 1.0, 0.9, 0.9])  # near too far, far too near
+    vis = [0.3, 1.0, 1.0, 1.0, 0.9, 1.0, 1.0, 0.6]
+    gts = [{"t": [0, 0, z], "visib_fract": v} for z, v in zip(z_gt, vis, strict=True)] + [None]
+    preds = [{"t": [0, 0, z * r]} for z, r in zip(z_gt, ratio, strict=True)] + [{"t": [0, 0, 100.0]}]
+    bins = dict(oracle.depth_bins(preds, gts))
+    depth = [(k, v) for k, v in bins.items() if k.startswith("true depth")]
+    assert [len(v) for _, v in depth] == [2, 2, 2, 2]  # quartiles of the 8 paired (the unpaired one left out)
+    assert depth[0][0].startswith("true depth <") and depth[-1][0].startswith("true depth >=")
+    assert np.allclose(depth[0][1], np.log(1.2)) and np.allclose(depth[-1][1], np.log(0.9))
+    assert np.allclose(depth[1][1], 0) and np.allclose(depth[2][1], 0)
+    assert len(bins["visib_fract 0.00-0.50"]) == 1 and len(bins["visib_fract 0.95-1.00"]) == 5
+    assert len(bins["visib_fract 0.50-0.80"]) == 1 and len(bins["visib_fract 0.80-0.95"]) == 1
+    assert oracle.depth_bins([{"t": [0, 0, 1.0]}], [None]) == []
+
+
+@pytest.mark.parametrize("spin", [-170.0, -30.0, 0.0, 75.0, 179.0])
+def test_spin_error_is_the_turn_about_the_model_axis(spin):
+    R_gt = _rz(20.0) @ np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])  # any ground truth
+    assert math.degrees(oracle.spin_error(R_gt, R_gt @ _rz(spin))) == pytest.approx(spin, abs=1e-9)
+    tilt = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])  # the model axis turned by 90 deg: no spin defined
+    assert oracle.spin_error(R_gt, R_gt @ tilt) is None
