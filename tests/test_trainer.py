@@ -16,6 +16,7 @@ from trainer.data import (  # noqa: E402
     augment_pose,
     letterbox,
     list_images,
+    sample_augmentation,
     warp,
 )
 from trainer.evaluate import evaluate, read_predictions_csv, write_predictions_csv  # noqa: E402
@@ -190,6 +191,60 @@ def test_augmented_pose_projects_onto_augmented_mask(ds):
                 assert iou > 0.9, (r["im_id"], inst["gt_idx"], a, iou)
                 checked += 1
     assert checked >= 6
+
+
+def test_flipped_pose_projects_the_mirrored_model_onto_the_flipped_mask(ds):
+    """augment.flip: the mirrored image is the model reflected through its y-z plane at (F R F, F t)."""
+    import imageio.v3 as iio
+    from bop_fixture import models
+
+    recs = list_images(ds, "train_pbr")
+    ms = models()
+    rng = np.random.default_rng(1)
+    checked = 0
+    for r in recs:
+        img = iio.imread(r["path"])
+        for inst in r["instances"]:
+            mask = iio.imread(ds / "train_pbr/000000/mask" / f"{r['im_id']:06d}_{inst['gt_idx']:06d}.png")
+            if mask.sum() < 255 * 200:
+                continue
+            _, K, _ = letterbox(img, r["K"], (128, 96))
+            m = ms[inst["obj_id"]]
+            mirrored = np.asarray(m.vertices) * [-1.0, 1.0, 1.0]
+            for theta in (0.0, rng.uniform(-10, 10)):
+                a = {"theta": np.deg2rad(theta), "scale": rng.uniform(0.9, 1.1),
+                     "shift": rng.uniform(-0.1, 0.1, 2) * [128, 96], "hsv": np.array([0, 1, 1.0]), "flip": True}
+                m2 = warp(mask, augment_affine(K, a), fill=0, nearest=True) > 127
+                R2, t2 = augment_pose(inst["R"], inst["t"], K, a)
+                assert np.isclose(np.linalg.det(R2), 1.0) and np.allclose(R2.T @ R2, np.eye(3), atol=1e-9)
+                proj = render_depth(mirrored, m.faces, R2, t2, K, 128, 96) > 0
+                iou = (proj & m2).sum() / (proj | m2).sum()
+                assert iou > 0.9, (r["im_id"], inst["gt_idx"], a, iou)
+                # and it is a mirror: the unflipped pose does not fit the flipped mask as well
+                a0 = a | {"flip": False}
+                m0 = warp(mask, augment_affine(K, a0), fill=0, nearest=True) > 127
+                assert (m0 ^ m2).sum() > 0
+                checked += 1
+    assert checked >= 6
+
+
+def test_flip_probability_and_random_stream():
+    """flip 0 draws nothing (old configs keep their augmentation stream); flip p flips about p of samples."""
+    base = sample_augmentation(np.random.default_rng(5), AugmentCfg(), (320, 256))
+    again = sample_augmentation(np.random.default_rng(5), AugmentCfg(flip=0.0), (320, 256))
+    assert base["flip"] is False and all(np.allclose(base[k], again[k]) for k in ("theta", "scale", "shift", "hsv"))
+    rng = np.random.default_rng(0)
+    flips = [sample_augmentation(rng, AugmentCfg(flip=0.5), (320, 256))["flip"] for _ in range(400)]
+    assert 160 < sum(flips) < 240
+    assert not any(sample_augmentation(rng, AugmentCfg(flip=1e-9), (320, 256))["flip"] for _ in range(50))
+
+
+def test_flip_is_a_config_probability(tmp_path):
+    from trainer.train import TrainCfg
+
+    assert TrainCfg.model_validate({"augment": {"flip": 0.5}}).augment.flip == 0.5
+    with pytest.raises(Exception, match="flip"):
+        TrainCfg.model_validate({"augment": {"flip": 1.5}})
 
 
 def test_dataset_samples_and_targets(ds):

@@ -24,7 +24,7 @@ class AugmentCfg:
     translation: float = 0.10  # fraction of the image size
     scale: tuple = (0.9, 1.1)  # tz is divided by the scale
     hsv: tuple = (0.015, 0.5, 0.35)  # hue shift, saturation and value jitter
-    flip: bool = False  # a mirror flip would change the handedness of the pose: off
+    flip: float = 0.0  # probability of a mirror flip about the principal point's column (see augment_pose)
 
 
 def list_images(root: Path, split: str, scenes=None, min_visib: float = 0.1, need_images: bool = True) -> list[dict]:
@@ -103,14 +103,19 @@ def sample_augmentation(rng: np.random.Generator, cfg: AugmentCfg, size) -> dict
             "shift": np.array([rng.uniform(-cfg.translation, cfg.translation) * W,
                                rng.uniform(-cfg.translation, cfg.translation) * H]),
             "hsv": np.array([rng.uniform(-1, 1) * cfg.hsv[0], 1 + rng.uniform(-1, 1) * cfg.hsv[1],
-                             1 + rng.uniform(-1, 1) * cfg.hsv[2]])}
+                             1 + rng.uniform(-1, 1) * cfg.hsv[2]]),
+            # drawn only when enabled, so that configs without it keep their random stream
+            "flip": bool(rng.uniform() < cfg.flip) if cfg.flip > 0 else False}
 
 
 def augment_affine(K: np.ndarray, a: dict) -> np.ndarray:
-    """The 2x3 image map p' = c + s Rot(theta) (p - c) + d, c the principal point."""
+    """The 2x3 image map p' = c + s Rot(theta) F (p - c) + d, c the principal point, F the optional mirror
+    x -> -x about c (``a["flip"]``)."""
     c = K[:2, 2]
     ct, st = np.cos(a["theta"]), np.sin(a["theta"])
     A = a["scale"] * np.array([[ct, -st], [st, ct]])
+    if a.get("flip"):
+        A = A @ np.diag([-1.0, 1.0])
     return np.concatenate([A, (c - A @ c + a["shift"])[:, None]], 1)
 
 
@@ -131,9 +136,19 @@ def warp(img: np.ndarray, M: np.ndarray, fill=PAD_VALUE, nearest=False) -> np.nd
 
 
 def augment_pose(R: np.ndarray, t: np.ndarray, K: np.ndarray, a: dict):
-    """Pose after the image map: rotate about the optical axis, tz / scale, shift by the image shift."""
+    """Pose after the image map: mirror, rotate about the optical axis, tz / scale, shift by the image shift.
+
+    The mirror (``a["flip"]``) reflects the scene through the camera's y-z plane, F = diag(-1, 1, 1): the
+    image shows the model reflected through its own y-z plane at the pose (F R F, F t), a proper rotation.
+    For a berry mirror-symmetric about a plane through its axis (the model's y-z plane; exact for a solid
+    of revolution about z) that is the berry itself; for the others the spin label is that of the mirror
+    image, so the flip is off by default (``augment.flip``, a probability).
+    """
     ct, st = np.cos(a["theta"]), np.sin(a["theta"])
     Rz = np.array([[ct, -st, 0], [st, ct, 0], [0, 0, 1.0]])
+    if a.get("flip"):
+        F = np.diag([-1.0, 1.0, 1.0])
+        R, t = F @ R @ F, F @ t
     R2 = Rz @ R
     t2 = Rz @ t
     t2 = np.array([t2[0], t2[1], t2[2] / a["scale"]])

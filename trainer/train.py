@@ -31,6 +31,7 @@ class AugCfg(_S):
     translation: Annotated[float, Field(ge=0, le=0.5)] = 0.10
     scale: tuple[float, float] = (0.9, 1.1)
     hsv: tuple[float, float, float] = (0.015, 0.5, 0.35)
+    flip: Annotated[float, Field(ge=0, le=1)] = 0.0  # probability of a mirror flip (trainer.data.augment_pose)
 
 
 class TrainCfg(_S):
@@ -235,7 +236,7 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
         torch.set_num_threads(cfg.threads)
     obj_ids = sorted({i["obj_id"] for r in recs for i in r["instances"]})
     aug = AugmentCfg(cfg.augment.rotation_deg, cfg.augment.translation, tuple(cfg.augment.scale),
-                     tuple(cfg.augment.hsv)) if cfg.augment.enabled else None
+                     tuple(cfg.augment.hsv), cfg.augment.flip) if cfg.augment.enabled else None
     ds = PoseDataset(recs, cfg.input_size, obj_ids, aug, cfg.seed, single_class=cfg.classes == "single")
     pts, diam, sym = model_points(dataset, obj_ids, cfg.points)
     axes = symmetry_axes(dataset, obj_ids)
