@@ -80,6 +80,8 @@ def main(argv=None):
     ap.add_argument("--conf", type=float, default=0.0, help="drop estimates scored below this")
     ap.add_argument("--min-visib", type=float, default=0.1, help="targets: visib_fract at least this")
     ap.add_argument("--max-px", type=float, default=10.0, help="pairing: at most this far from a projected centre")
+    ap.add_argument("--scenes", type=int, nargs="*", default=None,
+                    help="score only these scene ids (the ones the CSV was predicted on; default: all)")
     a = ap.parse_args(argv)
     for path in (a.predictions, a.dataset / a.split):
         if not path.exists():
@@ -89,7 +91,8 @@ def main(argv=None):
     print(f"{len(preds)} estimates, {sum(g is not None for g in gts)} paired with a target\n")
     print("| oracle | ADD-S@0.1d | @0.2d | @0.3d | @0.4d | @0.5d |\n|---|---|---|---|---|---|")
     for part in ("none", "depth", "centre", "rotation"):
-        res = evaluate(a.dataset, a.split, with_oracle(preds, gts, part), min_visib=a.min_visib, class_agnostic=True)
+        res = evaluate(a.dataset, a.split, with_oracle(preds, gts, part), min_visib=a.min_visib, class_agnostic=True,
+                       scenes=a.scenes)
         print(f"| {part} | " + " | ".join(f"{x:.4f}" for x in res["adds_recall"]) + " |")
     by = defaultdict(list)
     for p, g in zip(preds, gts, strict=True):

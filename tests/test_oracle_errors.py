@@ -41,3 +41,29 @@ def test_spin_error_is_the_turn_about_the_model_axis(spin):
     assert math.degrees(oracle.spin_error(R_gt, R_gt @ _rz(spin))) == pytest.approx(spin, abs=1e-9)
     tilt = np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]])  # the model axis turned by 90 deg: no spin defined
     assert oracle.spin_error(R_gt, R_gt @ tilt) is None
+
+
+def test_scenes_scores_only_the_scenes_the_csv_covers(tmp_path, capsys):
+    """--scenes: estimates for scene 0 of a two-scene split score 1.0 there, 0.5 over the whole split."""
+    import shutil
+
+    from bop_fixture import make_dataset
+
+    from trainer.data import list_images
+    from trainer.evaluate import write_predictions_csv
+
+    ds = make_dataset(tmp_path / "ds")
+    shutil.copytree(ds / "train_pbr" / "000000", ds / "train_pbr" / "000001")
+    rows = [{"scene_id": 0, "im_id": r["im_id"], "obj_id": g["obj_id"], "score": 0.9, "R": g["R"], "t": g["t"],
+             "time": 0.01}
+            for r in list_images(ds, "train_pbr", scenes=[0]) for g in r["instances"] if g["keep"]]
+    csv = tmp_path / "pred.csv"
+    write_predictions_csv(csv, rows)
+
+    def none_row(*extra):
+        oracle.main(["--dataset", str(ds), "--split", "train_pbr", "--predictions", str(csv), *extra])
+        line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith("| none |"))
+        return [float(v) for v in line.strip("|").split("|")[1:]]
+
+    assert none_row("--scenes", "0") == [1.0] * 5
+    assert none_row() == [0.5] * 5
