@@ -159,6 +159,49 @@ def test_predict_folder_with_K_file_draws_detections(ds, tmp_path):
         assert drawn.shape == orig.shape and (drawn != orig).any()
 
 
+def test_threads_flag_of_predict_and_evaluate(ds, tmp_path, capsys):
+    """--threads N sets torch's CPU threads (on a shared machine torch's default of one per core can be 100x
+    slower); a negative count is an error naming the flag, before anything is read or written."""
+    from trainer.cli import main
+    from trainer.model import PoseNet
+    from trainer.train import save_checkpoint
+
+    save_checkpoint(tmp_path / "w.pt", PoseNet("nano", 2), _cfg(), [1, 2], 0, 0)
+    before = torch.get_num_threads()
+    n = str(before + 1)  # a count torch is not already at
+    try:
+        out = tmp_path / "p.csv"
+        assert main(["predict", "--dataset", str(ds), "--split", "train_pbr", "--weights", str(tmp_path / "w.pt"),
+                     "--out", str(out), "--threads", n]) == 0
+        assert torch.get_num_threads() == before + 1 and out.is_file()
+        torch.set_num_threads(before)
+        assert main(["evaluate", "--dataset", str(ds), "--split", "train_pbr", "--predictions", str(out),
+                     "--threads", n]) == 0
+        assert torch.get_num_threads() == before + 1
+        torch.set_num_threads(before)
+        capsys.readouterr()
+        bad = tmp_path / "bad.csv"
+        assert main(["predict", "--dataset", str(ds), "--split", "train_pbr", "--weights", str(tmp_path / "w.pt"),
+                     "--out", str(bad), "--threads", "-1"]) == 2
+        assert "--threads must be >= 0" in capsys.readouterr().err and not bad.exists()
+        assert torch.get_num_threads() == before
+    finally:
+        torch.set_num_threads(before)
+
+
+def test_train_threads_flag_overrides_the_config(tmp_path):
+    from trainer.train import load_train_config
+
+    cfgf = tmp_path / "c.yaml"
+    cfgf.write_text("threads: 2\n")
+    assert load_train_config(cfgf, {"threads": 1}).threads == 1
+    assert load_train_config(cfgf, {"threads": None}).threads == 2
+    from bop.errors import UserError
+
+    with pytest.raises(UserError, match="threads"):
+        load_train_config(cfgf, {"threads": -1})
+
+
 def test_onnx_metadata(tmp_path):
     pytest.importorskip("onnxruntime")
     import onnx

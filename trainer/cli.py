@@ -26,7 +26,7 @@ def _cmd_train(a):
     from .train import load_train_config, train
 
     ov = {"model": a.model, "epochs": a.epochs, "batch_size": a.batch_size, "max_steps": a.max_steps,
-          "num_workers": a.workers, "val_every": a.val_every}
+          "num_workers": a.workers, "val_every": a.val_every, "threads": a.threads}
     if a.input_size:
         ov["input_size"] = list(_size(a.input_size))
     if a.tensorboard:
@@ -72,6 +72,7 @@ def _cmd_predict(a):
 
     if bool(a.source) == bool(a.dataset):
         raise UserError("predict needs exactly one of --dataset DIR (a BOP split) or --source IMAGE_OR_FOLDER")
+    _set_threads(a.threads)
     out = Path(a.out)
     dev = resolve_device(a.device)
     if a.dataset:
@@ -117,6 +118,7 @@ def _cmd_evaluate(a):
 
     if bool(a.predictions) == bool(a.weights):
         raise UserError("evaluate needs exactly one of --predictions FILE.csv or --weights FILE.pt")
+    _set_threads(a.threads)
     if a.json:
         _check_out_file(Path(a.json), "--json")
     if a.predictions:
@@ -179,6 +181,22 @@ def _device(p):
     p.add_argument("--device", default="auto", help="auto (CUDA, else MPS, else CPU), cpu, cuda, cuda:N or mps")
 
 
+def _threads(p, default=None, hlp="torch CPU threads (0: torch's default, one per core); 1 on a machine that "
+             "other jobs share, where more threads wait on each other"):
+    p.add_argument("--threads", type=int, default=default, help=hlp)
+
+
+def _set_threads(n):
+    """torch.set_num_threads for --threads N > 0 (a negative count is an error naming the flag)."""
+    if n is None or n == 0:
+        return
+    if n < 0:
+        raise UserError(f"--threads must be >= 0, got {n}")
+    import torch
+
+    torch.set_num_threads(int(n))
+
+
 class _DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
     """Shows a flag's default unless it has none (None: "the config's", "all", ...) or the help names it."""
 
@@ -207,6 +225,7 @@ def build_parser():
     p.add_argument("--batch-size", type=int, help="images per step (overrides the config)")
     p.add_argument("--max-steps", type=int, help="stop after this many steps (overrides the config)")
     p.add_argument("--workers", type=int, help="data loader worker processes (config num_workers)")
+    _threads(p, hlp="torch CPU threads (config threads; 0: torch's default)")
     _device(p)
     p.add_argument("--no-amp", action="store_true", help="no mixed precision on CUDA (AMP is on by default there)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last.pt (optimizer, "
@@ -232,6 +251,7 @@ def build_parser():
         p.add_argument("--conf", type=float, default=0.25, help="score threshold")
         p.add_argument("--iou", type=float, default=0.65, help="NMS IoU threshold (class-aware)")
         _device(p)
+        _threads(p, 0)
         if name == "predict":
             p.add_argument("--out", required=True, help="CSV file (with --dataset) or a folder (with --source)")
             p.add_argument("--source", help="an image or a folder of images (instead of --dataset); needs --K")
