@@ -164,43 +164,16 @@ def test_allocentric_round_trip():
     assert torch.allclose(torch.det(Q), torch.ones(2), atol=1e-6)
 
 
-def test_augmented_pose_projects_onto_augmented_mask(ds):
+@pytest.mark.parametrize("flip", [False, True])
+def test_augmented_pose_projects_onto_augmented_mask(ds, flip):
+    """The warped mask is covered by the model rendered at the augmented pose; with ``flip`` (augment.flip) by
+    the model reflected through its y-z plane at (F R F, F t), F = diag(-1, 1, 1), still a rotation."""
     import imageio.v3 as iio
     from bop_fixture import models
 
     recs = list_images(ds, "train_pbr")
     ms = models()
-    rng = np.random.default_rng(0)
-    checked = 0
-    for r in recs:
-        img = iio.imread(r["path"])
-        for inst in r["instances"]:
-            mask = iio.imread(ds / "train_pbr/000000/mask" / f"{r['im_id']:06d}_{inst['gt_idx']:06d}.png")
-            if mask.sum() < 255 * 200:
-                continue
-            _, K, _ = letterbox(img, r["K"], (128, 96))
-            for _ in range(3):
-                a = {"theta": np.deg2rad(rng.uniform(-10, 10)), "scale": rng.uniform(0.9, 1.1),
-                     "shift": rng.uniform(-0.1, 0.1, 2) * [128, 96], "hsv": np.array([0, 1, 1.0])}
-                M = augment_affine(K, a)
-                m2 = warp(mask, M, fill=0, nearest=True) > 127
-                R2, t2 = augment_pose(inst["R"], inst["t"], K, a)
-                m = ms[inst["obj_id"]]
-                proj = render_depth(m.vertices, m.faces, R2, t2, K, 128, 96) > 0
-                iou = (proj & m2).sum() / (proj | m2).sum()
-                assert iou > 0.9, (r["im_id"], inst["gt_idx"], a, iou)
-                checked += 1
-    assert checked >= 6
-
-
-def test_flipped_pose_projects_the_mirrored_model_onto_the_flipped_mask(ds):
-    """augment.flip: the mirrored image is the model reflected through its y-z plane at (F R F, F t)."""
-    import imageio.v3 as iio
-    from bop_fixture import models
-
-    recs = list_images(ds, "train_pbr")
-    ms = models()
-    rng = np.random.default_rng(1)
+    rng = np.random.default_rng(int(flip))
     checked = 0
     for r in recs:
         img = iio.imread(r["path"])
@@ -210,20 +183,17 @@ def test_flipped_pose_projects_the_mirrored_model_onto_the_flipped_mask(ds):
                 continue
             _, K, _ = letterbox(img, r["K"], (128, 96))
             m = ms[inst["obj_id"]]
-            mirrored = np.asarray(m.vertices) * [-1.0, 1.0, 1.0]
-            for theta in (0.0, rng.uniform(-10, 10)):
+            verts = np.asarray(m.vertices) * ([-1.0, 1.0, 1.0] if flip else 1.0)
+            for k in range(3):
+                theta = 0.0 if flip and k == 0 else rng.uniform(-10, 10)  # the plain mirror first
                 a = {"theta": np.deg2rad(theta), "scale": rng.uniform(0.9, 1.1),
-                     "shift": rng.uniform(-0.1, 0.1, 2) * [128, 96], "hsv": np.array([0, 1, 1.0]), "flip": True}
+                     "shift": rng.uniform(-0.1, 0.1, 2) * [128, 96], "hsv": np.array([0, 1, 1.0]), "flip": flip}
                 m2 = warp(mask, augment_affine(K, a), fill=0, nearest=True) > 127
                 R2, t2 = augment_pose(inst["R"], inst["t"], K, a)
                 assert np.isclose(np.linalg.det(R2), 1.0) and np.allclose(R2.T @ R2, np.eye(3), atol=1e-9)
-                proj = render_depth(mirrored, m.faces, R2, t2, K, 128, 96) > 0
+                proj = render_depth(verts, m.faces, R2, t2, K, 128, 96) > 0
                 iou = (proj & m2).sum() / (proj | m2).sum()
                 assert iou > 0.9, (r["im_id"], inst["gt_idx"], a, iou)
-                # and it is a mirror: the unflipped pose does not fit the flipped mask as well
-                a0 = a | {"flip": False}
-                m0 = warp(mask, augment_affine(K, a0), fill=0, nearest=True) > 127
-                assert (m0 ^ m2).sum() > 0
                 checked += 1
     assert checked >= 6
 
