@@ -618,3 +618,44 @@ def test_ema_ramp_follows_ema_tau():
     assert _cfg().ema_tau == 2000.0
     with pytest.raises(ValueError, match="ema_tau"):
         _cfg(ema_tau=0)
+
+
+def test_channels_last_trains_the_same_network_in_the_nhwc_layout(ds, tmp_path):
+    """channels_last is a speed setting: the same function of the weights (outputs and gradients agree with the
+    default layout to float rounding), the same first loss, weights stored NHWC that load into the default layout,
+    and a run may resume with the other layout (like threads)."""
+    import copy
+
+    from trainer.model import PoseNet
+    from trainer.train import load_checkpoint
+
+    torch.manual_seed(0)
+    a = PoseNet("nano", 1).train()
+    b = copy.deepcopy(a).to(memory_format=torch.channels_last)
+    x = torch.rand(2, 3, SIZE[1], SIZE[0])
+    ya, yb = a(x)[0], b(x.contiguous(memory_format=torch.channels_last))[0]
+    assert torch.allclose(ya, yb, rtol=1e-3, atol=1e-3)
+    ya.square().mean().backward()
+    yb.square().mean().backward()
+    for p, q in zip(a.parameters(), b.parameters(), strict=True):
+        assert torch.allclose(p.grad, q.grad, rtol=1e-2, atol=1e-3 * float(p.grad.abs().max()) + 1e-8)
+
+    run, plain = tmp_path / "nhwc", tmp_path / "plain"
+
+    def stop(msg):
+        if msg.startswith("step 20/"):
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        train(ds, run, _cfg(epochs=24, channels_last=True), log=stop)
+    train(ds, plain, _cfg(epochs=1), log=lambda *_: None)
+    loss, loss0 = (np.array([float(r["loss"]) for r in _curve(r)]) for r in (run, plain))
+    assert len(loss) == 21 and np.isfinite(loss).all() and loss[0] == pytest.approx(loss0[0], rel=1e-3)
+    sd = torch.load(run / "last.pt", weights_only=True)["train_model"]
+    convs = [k for k, v in sd.items() if v.ndim == 4 and v.shape[1] > 1 and v.shape[2] > 1]
+    assert convs and all(sd[k].is_contiguous(memory_format=torch.channels_last) for k in convs)
+    net, _ = load_checkpoint(run / "last.pt")
+    with torch.no_grad():
+        assert torch.isfinite(net(x)[0]).all()
+    train(ds, run, _cfg(epochs=24), log=lambda *_: None, resume=True)  # the layout does not block a resume
+    assert [int(r["step"]) for r in _curve(run)] == list(range(24))

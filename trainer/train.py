@@ -84,6 +84,9 @@ class TrainCfg(_S):
     # of the training models (a geometric prior; docs/training, budget runs v26-v28)
     box_depth: bool = False
     amp: bool = True  # mixed precision, on CUDA only
+    # weights and images in the channels-last (NHWC) memory layout: the same computation, faster convolutions on
+    # CPU (docs/training, twelfth session) and on CUDA with AMP; a speed setting like threads
+    channels_last: bool = False
     val_every: Annotated[int, Field(ge=0)] = 0  # validate every N epochs (0: never); best.pt by ADD-S@0.1d
     tensorboard: bool = False  # write TensorBoard scalars when the tensorboard package is importable
 
@@ -246,6 +249,8 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
     nv = len(obj_ids) if cfg.variant_experts else 0
     model = PoseNet(cfg.model, nc, cfg.allocentric, cfg.bn_eps, cfg.bn_momentum, cfg.rot_tower, nv,
                     box_depth_mm=float(np.mean(diam)) if cfg.box_depth else 0.0).to(dev)
+    layout = torch.channels_last if cfg.channels_last else torch.contiguous_format
+    model = model.to(memory_format=layout)
     g_bn, g_w, g_b = [], [], []
     for m in model.modules():
         if isinstance(m, torch.nn.BatchNorm2d):
@@ -274,7 +279,7 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
         ck = _load_dict(out / "last.pt")
         def same(c):  # threads, workers and validation do not change what a step computes
             return {k: v for k, v in (c or {}).items() if k not in ("threads", "num_workers", "val_every",
-                                                                    "tensorboard")}
+                                                                    "tensorboard", "channels_last")}
 
         if same(ck.get("config")) != same(cfg.model_dump(mode="json")) or ck.get("obj_ids") != obj_ids:
             raise UserError(f"--resume: {out / 'last.pt'} was made with another config or dataset; resume with "
@@ -329,6 +334,7 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
             ep_rows = []
             for imgs, Ks, tg, valid in _loader(ds, cfg, epoch, dev):
                 imgs, Ks, tg, valid = (x.to(dev, non_blocking=True) for x in (imgs, Ks, tg, valid))
+                imgs = imgs.contiguous(memory_format=layout)
                 cur = lr_at(step, total, warm, lr, cfg.min_lr_ratio)
                 for g in opt.param_groups:
                     g["lr"] = cur
