@@ -217,6 +217,26 @@ def test_flip_is_a_config_probability(tmp_path):
         TrainCfg.model_validate({"augment": {"flip": 1.5}})
 
 
+def test_color_jitter_is_hue_rotation_saturation_and_value():
+    """Against per-pixel arithmetic: saturation pulls each pixel towards its channel mean, value scales, and a
+    hue step of 1/3 turns pure red into pure green and green into blue (a 120 deg turn about the grey axis)."""
+    from trainer.data import color_jitter
+
+    rng = np.random.default_rng(0)
+    img = rng.integers(0, 256, (7, 5, 3), dtype=np.uint8)
+    x = img.astype(float)
+    g = x.mean(-1, keepdims=True)
+    for s, v in [(1.0, 1.0), (0.5, 1.0), (1.4, 0.8), (0.0, 1.2)]:
+        want = np.clip((g + (x - g) * s) * v, 0, 255)
+        got = color_jitter(img, np.array([0.0, s, v]))
+        assert got.dtype == np.uint8 and got.shape == img.shape
+        assert np.abs(got.astype(float) - want).max() <= 1.0  # the cast truncates
+    assert np.array_equal(color_jitter(img, np.array([0.0, 1.0, 1.0])), img)  # the identity is exact
+    rgb = np.array([[[200, 0, 0], [0, 200, 0], [90, 90, 90]]], np.uint8)
+    turned = color_jitter(rgb, np.array([1 / 3, 1.0, 1.0])).astype(int)
+    assert np.abs(turned - [[[0, 200, 0], [0, 0, 200], [90, 90, 90]]]).max() <= 1
+
+
 def test_dataset_samples_and_targets(ds):
     recs = list_images(ds, "train_pbr")
     d = PoseDataset(recs, (128, 96), augment=AugmentCfg())

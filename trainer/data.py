@@ -124,7 +124,7 @@ def warp(img: np.ndarray, M: np.ndarray, fill=PAD_VALUE, nearest=False) -> np.nd
     from PIL import Image
 
     A, b = M[:, :2], M[:, 2]
-    Ai = np.linalg.inv(A)
+    Ai = np.array([[A[1, 1], -A[0, 1]], [-A[1, 0], A[0, 0]]]) / (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0])
     bi = -Ai @ b
     # PIL samples the input at (a, b, c) . (x + 0.5, y + 0.5, 1) for output pixel (x, y): continuous image
     # coordinates with pixel centres at +0.5, bop_toolkit's convention, in which M is written
@@ -162,19 +162,18 @@ def augment_pose(R: np.ndarray, t: np.ndarray, K: np.ndarray, a: dict):
 
 
 def color_jitter(img: np.ndarray, hsv: np.ndarray) -> np.ndarray:
-    import colorsys  # noqa: F401  (documented transform: hue rotation, saturation and value scaling)
-
-    x = img.astype(np.float32) / 255.0
-    gray = x.mean(-1, keepdims=True)
-    x = gray + (x - gray) * hsv[1]  # saturation
-    x = x * hsv[2]  # value
-    if hsv[0] != 0:  # hue: rotate about the grey axis
+    """Hue rotation about the grey axis (by 2 pi hsv[0]), saturation scaled by hsv[1] (towards the pixel's grey,
+    the mean of its channels) and value by hsv[2]: all three are linear in RGB, so one 3x3 matrix per image."""
+    J = np.full((3, 3), 1.0 / 3.0)  # x -> its grey (the channel mean) in every channel
+    M = hsv[2] * (hsv[1] * np.eye(3) + (1.0 - hsv[1]) * J)
+    if hsv[0] != 0:
         ang = 2 * np.pi * hsv[0]
         k = np.ones(3) / np.sqrt(3)
         Kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-        Rh = np.eye(3) + np.sin(ang) * Kx + (1 - np.cos(ang)) * Kx @ Kx
-        x = x @ Rh.T
-    return (np.clip(x, 0, 1) * 255).astype(np.uint8)
+        M = (np.eye(3) + np.sin(ang) * Kx + (1 - np.cos(ang)) * Kx @ Kx) @ M  # Rodrigues about the grey axis
+    x = img.reshape(-1, 3).astype(np.float32) @ M.T.astype(np.float32)
+    np.clip(x, 0, 255, out=x)
+    return x.astype(np.uint8).reshape(img.shape)
 
 
 def box_after(box_xywh: np.ndarray, M: np.ndarray, size) -> np.ndarray:
