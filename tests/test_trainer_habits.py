@@ -659,3 +659,41 @@ def test_channels_last_trains_the_same_network_in_the_nhwc_layout(ds, tmp_path):
         assert torch.isfinite(net(x)[0]).all()
     train(ds, run, _cfg(epochs=24), log=lambda *_: None, resume=True)  # the layout does not block a resume
     assert [int(r["step"]) for r in _curve(run)] == list(range(24))
+
+
+def test_early_input_size_trains_the_first_epochs_smaller_with_K_scaled(ds, tmp_path, monkeypatch):
+    """Progressive resizing: the first early_epochs see early_input_size (images and the K of those images), the rest
+    input_size; a config that would end at the small size or names no size is refused, naming the field."""
+    import trainer.train as tt
+    from bop.errors import UserError
+    from trainer.data import list_images, read_rgb
+
+    seen = []
+    real = tt._loader
+
+    def spy(d, cfg, epoch, dev):
+        imgs, Ks, _, _ = next(iter(real(d, cfg, epoch, dev)))
+        seen.append((tuple(imgs.shape[2:]), float(Ks[0, 0, 0]), float(Ks[0, 1, 2])))
+        return real(d, cfg, epoch, dev)
+
+    monkeypatch.setattr(tt, "_loader", spy)
+    msgs = []
+    s = train(ds, tmp_path / "run", _cfg(epochs=3, early_input_size=(64, 32), early_epochs=2, batch_size=100),
+              log=msgs.append)
+    assert [x[0] for x in seen] == [(32, 64), (32, 64), (64, 96)]
+    r = list_images(ds, "train_pbr")[0]  # one batch of every image: the K of the first image after shuffling
+    h, w = read_rgb(r["path"]).shape[:2]
+    ratio = min(64 / w, 32 / h) / min(SIZE[0] / w, SIZE[1] / h)
+    fx = {x[1] for x in seen[:2]}, {x[1] for x in seen[2:]}
+    assert len(fx[0]) == 1 and len(fx[1]) == 1  # the same camera in every image of the fixture
+    assert fx[0].pop() == pytest.approx(ratio * fx[1].pop(), rel=1e-6)
+    assert any("epoch 0: input [64, 32] for the first 2 epochs" in m for m in msgs)
+    assert any("epoch 2: input [96, 64]" in m for m in msgs)
+    assert s["steps"] == 3 and np.isfinite(s["last_loss"])
+    with pytest.raises(UserError, match="early_epochs .3. must be fewer than epochs .3."):
+        train(ds, tmp_path / "r2", _cfg(epochs=3, early_input_size=(64, 32), early_epochs=3))
+    with pytest.raises(UserError, match="early_input_size is not set"):
+        train(ds, tmp_path / "r3", _cfg(epochs=3, early_epochs=1))
+    with pytest.raises(UserError, match="early_input_size must be W x H"):
+        train(ds, tmp_path / "r4", _cfg(epochs=3, early_input_size=(60, 32), early_epochs=1))
+    assert not (tmp_path / "r2").exists() and not (tmp_path / "r4").exists()

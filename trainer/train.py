@@ -87,6 +87,11 @@ class TrainCfg(_S):
     # weights and images in the channels-last (NHWC) memory layout: the same computation, faster convolutions on
     # CPU (docs/training, twelfth session) and on CUDA with AMP; a speed setting like threads
     channels_last: bool = False
+    # progressive resizing: the first N epochs at a smaller input (fewer pixels, a cheaper step), the rest at
+    # input_size. The depth output is relative to fx (the letterbox scales K), so it means the same at either
+    # size; the later epochs fit the full size's detail (docs/training, thirteenth session)
+    early_input_size: tuple[int, int] | None = None
+    early_epochs: Annotated[int, Field(ge=0)] = 0
     val_every: Annotated[int, Field(ge=0)] = 0  # validate every N epochs (0: never); best.pt by ADD-S@0.1d
     tensorboard: bool = False  # write TensorBoard scalars when the tensorboard package is importable
 
@@ -109,6 +114,7 @@ def load_train_config(path: str | Path | None, overrides: dict | None = None) ->
         raise UserError(f"{path or 'trainer config'}: {msg}") from None
     if cfg.input_size[0] % 32 or cfg.input_size[1] % 32:
         raise UserError(f"{path}: input_size must be multiples of 32, got {list(cfg.input_size)}")
+    check_early_size(cfg, path or "trainer config")
     try:
         cfg.weights()  # the loss keys, checked here so the message names the file
     except UserError as e:
@@ -148,6 +154,21 @@ def check_input_size(size, what="input_size") -> tuple[int, int]:
         raise UserError(f"{what} must be W x H, each a multiple of 32 between 32 and 4096 (the network's "
                         f"stride), got {W}x{H}")
     return W, H
+
+
+def check_early_size(cfg: TrainCfg, where: str = "trainer config") -> None:
+    """early_input_size / early_epochs: both or neither, a valid size, and the last epoch at input_size."""
+    if cfg.early_epochs and cfg.early_input_size is None:
+        raise UserError(f"{where}: early_epochs is {cfg.early_epochs} but early_input_size is not set")
+    if cfg.early_input_size is None:
+        return
+    if cfg.early_epochs >= cfg.epochs:
+        raise UserError(f"{where}: early_epochs ({cfg.early_epochs}) must be fewer than epochs ({cfg.epochs}): "
+                        "the last epochs train at input_size, the size the model is used at")
+    try:
+        check_input_size(cfg.early_input_size, "early_input_size")
+    except UserError as e:
+        raise UserError(f"{where}: {e}") from None
 
 
 def resolve_device(name: str = "auto") -> torch.device:
@@ -227,6 +248,7 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
           val_split: str = "test", val_scenes=None, args: dict | None = None) -> dict:
     out = Path(out)
     check_input_size(cfg.input_size)
+    check_early_size(cfg)
     if cfg.val_every and val_dataset is None:
         raise UserError("val_every is set but no validation dataset was given (--val-dataset)")
     dev = resolve_device(device)
@@ -327,6 +349,10 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
             if step >= total:
                 break
             ds.epoch = epoch
+            ds.size = tuple(cfg.early_input_size) if epoch < cfg.early_epochs else tuple(cfg.input_size)
+            if cfg.early_epochs and epoch in (0, cfg.early_epochs):
+                log(f"epoch {epoch}: input {list(ds.size)}" + (f" for the first {cfg.early_epochs} epochs"
+                                                               if epoch == 0 else ""))
             ds.augment = None if epoch >= cfg.epochs - cfg.no_aug_epochs else aug
             if aug is not None and cfg.no_aug_epochs and epoch == cfg.epochs - cfg.no_aug_epochs:
                 log(f"epoch {epoch}: augmentation off for the last {cfg.no_aug_epochs} epochs")
