@@ -7,7 +7,8 @@ forward, loss, backward, optimizer, EMA), in the default memory layout and in ch
 Each layout trains ``--steps`` steps into a temporary folder (``max_steps``; the learning-rate schedule is not
 what is timed); the first ``--skip`` steps (start-up, first batches) are left out of the mean. ``--budget-s``
 turns the per-step time into how many epochs of the dataset fit in that many seconds (1,133 s: the old table's
-20-epoch run, docs/training). Run it on an otherwise idle machine: the figure is only as quiet as the machine.
+20-epoch run, docs/training). ``--input-size`` times the config at another size (a config's ``early_input_size``:
+what its first epochs cost). Run it on an otherwise idle machine: the figure is only as quiet as the machine.
 """
 
 import argparse
@@ -27,6 +28,8 @@ def main():
     ap.add_argument("--skip", type=int, default=10, help="first steps left out of the mean")
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: the config's)")
     ap.add_argument("--workers", type=int, default=-1, help="data-loader workers (-1: the config's)")
+    ap.add_argument("--input-size", default="", help="time the config at this W x H instead of its input_size "
+                    "(e.g. 224x160: the step of an early_input_size)")
     ap.add_argument("--budget-s", type=float, default=0.0, help="print how many epochs fit in this many seconds")
     a = ap.parse_args()
     if a.steps <= a.skip + 1:
@@ -38,6 +41,10 @@ def main():
         over["threads"] = a.threads
     if a.workers >= 0:
         over["num_workers"] = a.workers
+    if a.input_size:
+        from trainer.cli import _size
+
+        over |= {"input_size": list(_size(a.input_size, "--input-size")), "early_input_size": None, "early_epochs": 0}
     rows = []
     for cl in (False, True):
         cfg = load_train_config(a.config, over | {"channels_last": cl})

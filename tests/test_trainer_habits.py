@@ -340,7 +340,7 @@ def test_no_aug_epochs_turn_augmentation_off_for_the_last_epochs(ds, tmp_path, m
     seen = []
     real = tt._loader
 
-    def spy(d, cfg, epoch, dev):
+    def spy(d, cfg, epoch, dev, keep=None):
         seen.append(d.augment is not None)
         return real(d, cfg, epoch, dev)
 
@@ -671,7 +671,7 @@ def test_early_input_size_trains_the_first_epochs_smaller_with_K_scaled(ds, tmp_
     seen = []
     real = tt._loader
 
-    def spy(d, cfg, epoch, dev):
+    def spy(d, cfg, epoch, dev, keep=None):
         imgs, Ks, _, _ = next(iter(real(d, cfg, epoch, dev)))
         seen.append((tuple(imgs.shape[2:]), float(Ks[0, 0, 0]), float(Ks[0, 1, 2])))
         return real(d, cfg, epoch, dev)
@@ -697,3 +697,38 @@ def test_early_input_size_trains_the_first_epochs_smaller_with_K_scaled(ds, tmp_
     with pytest.raises(UserError, match="early_input_size must be W x H"):
         train(ds, tmp_path / "r4", _cfg(epochs=3, early_input_size=(60, 32), early_epochs=1))
     assert not (tmp_path / "r2").exists() and not (tmp_path / "r4").exists()
+
+
+def test_loader_workers_live_for_the_run_and_get_each_epochs_state(ds):
+    """One DataLoader per run: its worker starts once (not every epoch) and still reads each epoch's input size and
+    augmentation (sent with the indices); the batches are those of the main process (no worker), and the order of
+    epoch e is that of a RandomSampler seeded as before, so older runs are reproduced."""
+    import trainer.train as tt
+    from trainer.data import AugmentCfg, EpochSampler, PoseDataset, list_images
+
+    recs = list_images(ds, "train_pbr")
+    cfg = _cfg(batch_size=4, num_workers=1, seed=3)
+    dev = torch.device("cpu")
+    pd = PoseDataset(recs, SIZE, None, AugmentCfg(), seed=3)
+    keep = {}
+    got, pids = [], []
+    for epoch, size, aug in [(0, SIZE, pd.augment), (1, (64, 32), pd.augment), (2, SIZE, None)]:
+        pd.epoch, pd.size, pd.augment = epoch, size, aug
+        dl = tt._loader(pd, cfg, epoch, dev, keep)
+        got.append([b for b in dl])
+        pids.append([w.pid for w in dl._iterator._workers])  # the loader's worker processes (private attribute)
+    assert pids[0] == pids[1] == pids[2] and len(pids[0]) == 1
+    assert [tuple(b[0].shape[2:]) for b in got[1]] == [(32, 64)] * len(got[1])
+    assert [tuple(b[0].shape[2:]) for b in got[2]] == [(SIZE[1], SIZE[0])] * len(got[2])
+    keep.clear()
+    # the same batches without a worker, epoch by epoch
+    main = PoseDataset(recs, SIZE, None, AugmentCfg(), seed=3)
+    for epoch, size, aug in [(1, (64, 32), main.augment), (2, SIZE, None)]:
+        main.epoch, main.size, main.augment = epoch, size, aug
+        ref = list(tt._loader(main, cfg.model_copy(update={"num_workers": 0}), epoch, dev))
+        for a, b in zip(got[epoch], ref, strict=True):
+            assert all(torch.equal(x, y) for x, y in zip(a, b, strict=True))
+    main.epoch = 5
+    order = [k[0] for k in EpochSampler(main, seed=3)]
+    old = list(torch.utils.data.RandomSampler(main, generator=torch.Generator().manual_seed(3 * 100003 + 5)))
+    assert order == old and sorted(order) == list(range(len(recs)))

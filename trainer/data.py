@@ -220,15 +220,19 @@ class PoseDataset:
     def __len__(self):
         return len(self.records)
 
-    def load(self, i: int, rng: np.random.Generator | None = None):
+    def load(self, i: int, rng: np.random.Generator | None = None, size=None, augment: AugmentCfg | None = None):
+        """Sample i letterboxed to ``size`` (default: the dataset's) and augmented with ``augment`` (default: the
+        dataset's) when a generator is given."""
+        size = tuple(size) if size is not None else self.size
+        augment = augment if augment is not None else self.augment
         r = self.records[i]
         img = read_rgb(r["path"])
-        img, K, s = letterbox(img, r["K"], self.size)
+        img, K, s = letterbox(img, r["K"], size)
         M = np.array([[s, 0, 0.0], [0, s, 0.0]])  # letterbox map of continuous image coordinates
         insts = [dict(x) for x in r["instances"] if x["keep"]]
         a = None
-        if self.augment is not None and rng is not None:
-            a = sample_augmentation(rng, self.augment, self.size)
+        if augment is not None and rng is not None:
+            a = sample_augmentation(rng, augment, size)
             A = augment_affine(K, a)
             img = warp(img, A)
             img = color_jitter(img, a["hsv"])
@@ -238,7 +242,7 @@ class PoseDataset:
             R, t = x["R"], x["t"]
             if a is not None:
                 R, t = augment_pose(R, t, K, a)
-            b = box_after(x["bbox"], M, self.size)
+            b = box_after(x["bbox"], M, size)
             if (b[2] - b[0]) < 2 or (b[3] - b[1]) < 2:
                 continue
             uv = project(t, K)
@@ -248,13 +252,42 @@ class PoseDataset:
         tg = np.array(targets, np.float32).reshape(-1, 20)
         return img, K.astype(np.float32), tg, r
 
-    def __getitem__(self, i):
+    def __getitem__(self, key):
+        """``key``: an index, read with the dataset's epoch, size and augmentation; or (index, epoch, size, augment)
+        from an EpochSampler, so that a worker process that lives for the whole run reads each epoch's state."""
         import torch
 
-        rng = np.random.default_rng([self.seed, self.epoch, i]) if self.augment is not None else None
-        img, K, tg, _ = self.load(i, rng)
+        if isinstance(key, tuple):
+            i, epoch, size, augment = key
+        else:
+            i, epoch, size, augment = key, self.epoch, self.size, self.augment
+        rng = np.random.default_rng([self.seed, epoch, i]) if augment is not None else None
+        img, K, tg, _ = self.load(i, rng, size, augment)
         return (torch.from_numpy(img).permute(2, 0, 1).float().div_(255.0), torch.from_numpy(K),
                 torch.from_numpy(tg))
+
+
+class EpochSampler:
+    """A shuffled order per epoch, each index sent with the epoch's data state (epoch, input size, augmentation or
+    None) read from the main process's dataset when the epoch starts: the loader's workers then live for the whole
+    run (``persistent_workers``) instead of starting again every epoch. The order of epoch e is torch.randperm from
+    a generator seeded with seed * 100003 + e (what a RandomSampler with that generator draws), so a resumed run
+    sees the same batches as an uninterrupted one."""
+
+    def __init__(self, ds: PoseDataset, seed: int = 0):
+        self.ds, self.seed = ds, seed
+
+    def __len__(self):
+        return len(self.ds)
+
+    def __iter__(self):
+        import torch
+
+        d = self.ds
+        gen = torch.Generator().manual_seed(self.seed * 100003 + d.epoch)
+        state = (d.epoch, tuple(d.size), d.augment)
+        for i in torch.randperm(len(d), generator=gen).tolist():
+            yield (i, *state)
 
 
 def collate(batch):

@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from bop.errors import UserError
 
-from .data import AugmentCfg, PoseDataset, collate, list_images, model_points, symmetry_axes
+from .data import AugmentCfg, EpochSampler, PoseDataset, collate, list_images, model_points, symmetry_axes
 from .loss import LossWeights, compute_loss
 from .model import PoseNet, box_depth_of
 
@@ -209,12 +209,19 @@ def prepare_out(out: Path, resume: bool, overwrite: bool) -> None:
         raise UserError(f"--out {out}: cannot create the folder ({e.strerror})") from None
 
 
-def _loader(ds, cfg: TrainCfg, epoch: int, device):
-    # a fresh generator per epoch: the order of epoch e is the same in a resumed and an uninterrupted run
-    gen = torch.Generator().manual_seed(cfg.seed * 100003 + epoch)
-    return torch.utils.data.DataLoader(ds, batch_size=cfg.batch_size, shuffle=True, collate_fn=collate,
-                                       num_workers=cfg.num_workers, drop_last=len(ds) > cfg.batch_size,
-                                       generator=gen, pin_memory=device.type == "cuda")
+def _loader(ds, cfg: TrainCfg, epoch: int, device, keep: dict | None = None):
+    """The batches of epoch ``epoch`` (ds.epoch, ds.size and ds.augment set for it). ``keep``: a dict that holds the
+    run's DataLoader, built once so that its workers start once, not every epoch (about 1.6 s an epoch here with
+    one worker, 0.025 s per step of a 62-step epoch); the EpochSampler hands them each epoch's state."""
+    if keep is not None and "loader" in keep:
+        return keep["loader"]
+    dl = torch.utils.data.DataLoader(ds, batch_size=cfg.batch_size, sampler=EpochSampler(ds, cfg.seed),
+                                     collate_fn=collate, num_workers=cfg.num_workers,
+                                     drop_last=len(ds) > cfg.batch_size, pin_memory=device.type == "cuda",
+                                     persistent_workers=cfg.num_workers > 0)
+    if keep is not None:
+        keep["loader"] = dl
+    return dl
 
 
 def _write_yaml(path: Path, data: dict) -> None:
@@ -344,6 +351,7 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
         f"{total} steps on {dev}{' with AMP' if use_amp else ''}")
     history = []
     val_recs = None
+    loaders = {}
     try:
         for epoch in range(start_epoch, cfg.epochs):
             if step >= total:
@@ -358,7 +366,7 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
                 log(f"epoch {epoch}: augmentation off for the last {cfg.no_aug_epochs} epochs")
             model.train()
             ep_rows = []
-            for imgs, Ks, tg, valid in _loader(ds, cfg, epoch, dev):
+            for imgs, Ks, tg, valid in _loader(ds, cfg, epoch, dev, loaders):
                 imgs, Ks, tg, valid = (x.to(dev, non_blocking=True) for x in (imgs, Ks, tg, valid))
                 imgs = imgs.contiguous(memory_format=layout)
                 cur = lr_at(step, total, warm, lr, cfg.min_lr_ratio)
@@ -440,6 +448,7 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
                             ema=ema, scaler=scaler if use_amp else None, best=best, seconds=time.perf_counter() - t0,
                             models_info=minfo)
     finally:
+        loaders.clear()  # the persistent workers end with their loader
         fh.close()
         rh.close()
         if tb:
