@@ -17,6 +17,7 @@ from trainer.data import (  # noqa: E402
     letterbox,
     list_images,
     sample_augmentation,
+    to_input,
     warp,
 )
 from trainer.evaluate import evaluate, read_predictions_csv, write_predictions_csv  # noqa: E402
@@ -241,7 +242,14 @@ def test_dataset_samples_and_targets(ds):
     recs = list_images(ds, "train_pbr")
     d = PoseDataset(recs, (128, 96), augment=AugmentCfg())
     img, K, tg = d[0]
-    assert img.shape == (3, 96, 128) and 0 <= float(img.min()) and float(img.max()) <= 1
+    # uint8 (3, H, W) out of the loader (a quarter of float32's bytes through the workers and to the device),
+    # the letterboxed image's pixels in channel-first order; to_input scales a batch to [0, 1] on its device
+    assert img.shape == (3, 96, 128) and img.dtype == torch.uint8 and img.is_contiguous()
+    raw = d.load(0, np.random.default_rng([d.seed, d.epoch, 0]))[0]
+    assert np.array_equal(img.numpy(), raw.transpose(2, 0, 1))
+    x = to_input(img[None])
+    assert x.dtype == torch.float32 and torch.equal(x[0], img.float() / 255.0)
+    assert to_input(x) is x  # a float batch passes as it is
     assert tg.shape[1] == 20 and len(tg) >= 1
     R = tg[0, 5:14].reshape(3, 3).numpy()
     assert np.allclose(R.T @ R, np.eye(3), atol=1e-5)

@@ -37,7 +37,7 @@ def test_overfit_rotation_beats_the_constant_baseline(ds, tmp_path):
     """A few hundred steps on the two-image fixture (a sphere declared symmetric, a box that is not): the
     rotation loss of the trained network falls clearly below the rotation loss of the best constant
     rotation, both computed with the same loss function on the same images and the same SimOTA positives."""
-    from trainer.data import PoseDataset, collate, list_images, model_points, symmetry_axes
+    from trainer.data import PoseDataset, collate, list_images, model_points, symmetry_axes, to_input
     from trainer.geometry import matrix_to_rot6d
     from trainer.loss import compute_loss
     from trainer.train import load_checkpoint
@@ -51,6 +51,7 @@ def test_overfit_rotation_beats_the_constant_baseline(ds, tmp_path):
     recs = list_images(ds, "train_pbr")
     d = PoseDataset(recs, SIZE, obj_ids)
     imgs, Ks, tg, valid = collate([d[k] for k in range(len(d))])
+    imgs = to_input(imgs)
     pts, diam, sym = (torch.from_numpy(x) for x in model_points(ds, obj_ids, cfg.points))
     axes = torch.from_numpy(symmetry_axes(ds, obj_ids))
     nc = len(obj_ids)

@@ -263,7 +263,9 @@ class PoseDataset:
             i, epoch, size, augment = key, self.epoch, self.size, self.augment
         rng = np.random.default_rng([self.seed, epoch, i]) if augment is not None else None
         img, K, tg, _ = self.load(i, rng, size, augment)
-        return (torch.from_numpy(img).permute(2, 0, 1).float().div_(255.0), torch.from_numpy(K),
+        # uint8 (C, H, W): a quarter of float32's bytes through the workers' shared memory and to the device;
+        # the training loop scales it to [0, 1] there (to_input)
+        return (torch.from_numpy(np.ascontiguousarray(img.transpose(2, 0, 1))), torch.from_numpy(K),
                 torch.from_numpy(tg))
 
 
@@ -288,6 +290,14 @@ class EpochSampler:
         state = (d.epoch, tuple(d.size), d.augment)
         for i in torch.randperm(len(d), generator=gen).tolist():
             yield (i, *state)
+
+
+def to_input(imgs):
+    """A batch of images as the network's input: uint8 (B, 3, H, W) from the data loader scaled to float [0, 1]
+    (on whatever device the tensor is already on); a float batch is returned as it is."""
+    import torch
+
+    return imgs.float().div_(255.0) if imgs.dtype == torch.uint8 else imgs
 
 
 def collate(batch):

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .data import PoseDataset, list_images
+from .data import PoseDataset, list_images, to_input
 from .model import box_depth_of, decode
 from .postprocess import postprocess
 
@@ -46,7 +46,7 @@ def predict_records(model, recs: list[dict], size, obj_ids=None, conf=0.25, iou_
     t_all = 0.0
     for i in range(len(ds)):
         img, K, _, r = ds.load(i)
-        x = torch.from_numpy(img).permute(2, 0, 1)[None].float().div(255.0).to(device)
+        x = to_input(torch.from_numpy(img).permute(2, 0, 1)[None].to(device))
         Kt = torch.from_numpy(K)[None].to(device)
         t0 = time.perf_counter()
         with torch.no_grad():

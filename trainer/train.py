@@ -16,7 +16,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from bop.errors import UserError
 
-from .data import AugmentCfg, EpochSampler, PoseDataset, collate, list_images, model_points, symmetry_axes
+from .data import AugmentCfg, EpochSampler, PoseDataset, collate, list_images, model_points, symmetry_axes, to_input
 from .loss import LossWeights, compute_loss
 from .model import PoseNet, box_depth_of
 
@@ -368,7 +368,7 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
             ep_rows = []
             for imgs, Ks, tg, valid in _loader(ds, cfg, epoch, dev, loaders):
                 imgs, Ks, tg, valid = (x.to(dev, non_blocking=True) for x in (imgs, Ks, tg, valid))
-                imgs = imgs.contiguous(memory_format=layout)
+                imgs = to_input(imgs).contiguous(memory_format=layout)
                 cur = lr_at(step, total, warm, lr, cfg.min_lr_ratio)
                 for g in opt.param_groups:
                     g["lr"] = cur
