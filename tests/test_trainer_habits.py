@@ -3,6 +3,7 @@ folder of images with a K file, ONNX metadata, per-object vs class-agnostic matc
 
 import csv
 import json
+import os
 import shutil
 
 import numpy as np
@@ -733,3 +734,51 @@ def test_loader_workers_live_for_the_run_and_get_each_epochs_state(ds):
     order = [k[0] for k in EpochSampler(main, seed=3)]
     old = list(torch.utils.data.RandomSampler(main, generator=torch.Generator().manual_seed(3 * 100003 + 5)))
     assert order == old and sorted(order) == list(range(len(recs)))
+
+
+def test_cache_images_gives_the_same_batches_without_reading_the_files_again(ds, tmp_path, monkeypatch):
+    """cache_images decodes the training images once: a worker process then reads the batches from memory (the image
+    files can be gone), equal to the uncached batches; a run with it logs what it holds and trains the same steps as
+    one without; a cache larger than 70 % of the available memory is refused before the run folder is made; the
+    train command's --cache-images / --no-cache-images override the config."""
+    import trainer.train as tt
+    from bop.errors import UserError
+    from trainer.cli import build_parser
+    from trainer.data import AugmentCfg, PoseDataset, cache_estimate, list_images
+
+    copy = tmp_path / "copy"
+    shutil.copytree(ds, copy)
+    recs = list_images(copy, "train_pbr")
+    cached = PoseDataset(recs, SIZE, None, AugmentCfg(), seed=3)
+    held = cached.cache_images()
+    assert held == cache_estimate(recs) > 0
+    for r in recs:
+        assert r["path"].startswith(str(copy))
+        os.remove(r["path"])
+    plain = PoseDataset(list_images(ds, "train_pbr"), SIZE, None, AugmentCfg(), seed=3)
+    cfg = _cfg(batch_size=1, num_workers=1, seed=3)
+    dev = torch.device("cpu")
+    for epoch in (0, 1):
+        cached.epoch = plain.epoch = epoch
+        got = list(tt._loader(cached, cfg, epoch, dev))  # a forked worker, reading the cache
+        ref = list(tt._loader(plain, cfg.model_copy(update={"num_workers": 0}), epoch, dev))
+        assert len(got) == len(ref) == len(recs)
+        for a, b in zip(got, ref, strict=True):
+            assert all(torch.equal(x, y) for x, y in zip(a, b, strict=True))
+
+    msgs = []
+    a = train(ds, tmp_path / "cached", _cfg(epochs=2, cache_images=True), log=msgs.append)
+    b = train(ds, tmp_path / "plain", _cfg(epochs=2), log=lambda *_: None)
+    assert any(m.startswith(f"cache_images: {len(recs)} images, ") and " MB in memory" in m for m in msgs)
+    assert [r["loss"] for r in _curve(tmp_path / "cached")] == [r["loss"] for r in _curve(tmp_path / "plain")]
+    assert a["last_loss"] == b["last_loss"]
+
+    monkeypatch.setattr(tt, "available_memory", lambda: held // 2)
+    with pytest.raises(UserError, match=rf"cache_images: the {len(recs)} images of .* need about .* GiB in memory"):
+        train(ds, tmp_path / "refused", _cfg(epochs=1, cache_images=True))
+    assert not (tmp_path / "refused").exists()
+
+    p = build_parser()
+    assert p.parse_args(["train", "--dataset", "d", "--out", "o"]).cache_images is None
+    assert p.parse_args(["train", "--dataset", "d", "--out", "o", "--cache-images"]).cache_images is True
+    assert p.parse_args(["train", "--dataset", "d", "--out", "o", "--no-cache-images"]).cache_images is False

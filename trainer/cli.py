@@ -26,7 +26,7 @@ def _cmd_train(a):
     from .train import load_train_config, train
 
     ov = {"model": a.model, "epochs": a.epochs, "batch_size": a.batch_size, "max_steps": a.max_steps,
-          "num_workers": a.workers, "val_every": a.val_every, "threads": a.threads}
+          "num_workers": a.workers, "val_every": a.val_every, "threads": a.threads, "cache_images": a.cache_images}
     if a.input_size:
         ov["input_size"] = list(_size(a.input_size))
     if a.tensorboard:
@@ -226,6 +226,9 @@ def build_parser():
     p.add_argument("--max-steps", type=int, help="stop after this many steps (overrides the config)")
     p.add_argument("--workers", type=int, help="data loader worker processes (config num_workers)")
     _threads(p, hlp="torch CPU threads (config threads; 0: torch's default)")
+    p.add_argument("--cache-images", action=argparse.BooleanOptionalAction, default=None,
+                   help="decode the training images once into memory before the first epoch (config "
+                   "cache_images; W x H x 3 bytes an image, refused above 70%% of the available memory)")
     _device(p)
     p.add_argument("--no-amp", action="store_true", help="no mixed precision on CUDA (AMP is on by default there)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last.pt (optimizer, "

@@ -71,6 +71,25 @@ def list_images(root: Path, split: str, scenes=None, min_visib: float = 0.1, nee
     return out
 
 
+def cache_estimate(records: list[dict]) -> int:
+    """Bytes that ``PoseDataset.cache_images`` will hold: the first image's decoded size times the count (a
+    generator's images share one resolution)."""
+    if not records:
+        return 0
+    return read_rgb(records[0]["path"]).nbytes * len(records)
+
+
+def available_memory() -> int | None:
+    """Bytes the kernel reports as available (Linux's MemAvailable), or None where it cannot be read."""
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
 def letterbox(img: np.ndarray, K: np.ndarray, size: tuple[int, int]):
     """Resize keeping the aspect ratio into (W, H), padded right/bottom. Returns (image, K', scale)."""
     from PIL import Image
@@ -216,6 +235,14 @@ class PoseDataset:
         ids = sorted({i["obj_id"] for r in records for i in r["instances"]}) if obj_ids is None else list(obj_ids)
         self.obj_index = {o: k for k, o in enumerate(ids)}
         self.epoch = 0
+        self._cache: list[np.ndarray] | None = None  # decoded images (cache_images), shared with forked workers
+
+    def cache_images(self) -> int:
+        """Decode every image once into memory (YOLOX's ``--cache ram``): later epochs skip the file read and
+        the decode. The worker processes of a DataLoader started by fork (Linux's default) share the arrays;
+        a spawned worker (macOS, Windows) gets its own copy. Returns the bytes held."""
+        self._cache = [read_rgb(r["path"]) for r in self.records]
+        return sum(a.nbytes for a in self._cache)
 
     def __len__(self):
         return len(self.records)
@@ -226,7 +253,7 @@ class PoseDataset:
         size = tuple(size) if size is not None else self.size
         augment = augment if augment is not None else self.augment
         r = self.records[i]
-        img = read_rgb(r["path"])
+        img = self._cache[i] if self._cache is not None else read_rgb(r["path"])
         img, K, s = letterbox(img, r["K"], size)
         M = np.array([[s, 0, 0.0], [0, s, 0.0]])  # letterbox map of continuous image coordinates
         insts = [dict(x) for x in r["instances"] if x["keep"]]

@@ -16,7 +16,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from bop.errors import UserError
 
-from .data import AugmentCfg, EpochSampler, PoseDataset, collate, list_images, model_points, symmetry_axes, to_input
+from .data import (AugmentCfg, EpochSampler, PoseDataset, available_memory, cache_estimate, collate, list_images,
+                   model_points, symmetry_axes, to_input)
 from .loss import LossWeights, compute_loss
 from .model import PoseNet, box_depth_of
 
@@ -92,6 +93,10 @@ class TrainCfg(_S):
     # size; the later epochs fit the full size's detail (docs/training, thirteenth session)
     early_input_size: tuple[int, int] | None = None
     early_epochs: Annotated[int, Field(ge=0)] = 0
+    # decode every training image once into memory before the first epoch (YOLOX's --cache ram): later epochs
+    # skip the file read and the JPEG decode (W x H x 3 bytes an image: 230 MB for 1,000 at 320x240); refused
+    # when it would take more than 70 % of the memory available
+    cache_images: bool = False
     val_every: Annotated[int, Field(ge=0)] = 0  # validate every N epochs (0: never); best.pt by ADD-S@0.1d
     tensorboard: bool = False  # write TensorBoard scalars when the tensorboard package is importable
 
@@ -262,6 +267,12 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
     recs = list_images(dataset, split, scenes=scenes, min_visib=cfg.min_visib)
     if not recs:
         raise UserError(f"{dataset}/{split}: no images")
+    if cfg.cache_images:
+        need, avail = cache_estimate(recs), available_memory()
+        if avail is not None and need > 0.7 * avail:
+            raise UserError(f"cache_images: the {len(recs)} images of {dataset}/{split} need about "
+                            f"{need / 2**30:.1f} GiB in memory, {avail / 2**30:.1f} GiB is available; set "
+                            "cache_images: false (or --no-cache-images), or train on fewer scenes")
     prepare_out(out, resume, overwrite)  # every input checked before the run folder is touched
     torch.manual_seed(cfg.seed)
     if cfg.threads:
@@ -270,6 +281,10 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
     aug = AugmentCfg(cfg.augment.rotation_deg, cfg.augment.translation, tuple(cfg.augment.scale),
                      tuple(cfg.augment.hsv), cfg.augment.flip) if cfg.augment.enabled else None
     ds = PoseDataset(recs, cfg.input_size, obj_ids, aug, cfg.seed, single_class=cfg.classes == "single")
+    if cfg.cache_images:
+        t0 = time.perf_counter()
+        held = ds.cache_images()
+        log(f"cache_images: {len(ds)} images, {held / 2**20:.0f} MB in memory ({time.perf_counter() - t0:.1f} s)")
     pts, diam, sym = model_points(dataset, obj_ids, cfg.points)
     axes = symmetry_axes(dataset, obj_ids)
     minfo = _models_info(dataset, obj_ids)
