@@ -1,7 +1,12 @@
 """Output stability against files made by an earlier commit (tests/fixtures/table_top_v2, made at dbf6931).
 
-1. The same config (every render setting pinned) gives the same files, byte for byte, RGB included: a
-   refactor of the generator or a new scene kind must not change today's table-top scenes.
+1. The same config (every render setting pinned) gives the same files: a refactor of the generator or a new
+   scene kind must not change today's table-top scenes. Depth, masks, poses, gt_info and the camera files
+   are compared byte for byte; RGB byte for byte or, where it differs, within a bound (``_rgb_close``):
+   Cycles' and the denoiser's float arithmetic depends on the CPU's instruction set, and an AMD EPYC with
+   AVX-512 (family 25 model 17) reproduces the fixture's physics exactly but renders its JPEGs up to 5
+   levels apart (mean 0.003-0.047), while the smallest deliberate change measured (the pixel filter width
+   1.5 -> 1.6) moves them by a mean of 0.81-1.17 and up to 19-49 levels.
 2. The current default render settings (the ``render:`` sections of the quickstart and of
    configs/paper.yaml, which the render-settings search of docs/render_settings changed) change only pixels of rgb/:
    depth, masks, poses, gt_info and the camera files stay byte-identical to those made with the old
@@ -14,6 +19,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import imageio.v3 as iio
+import numpy as np
 import pytest
 import yaml
 
@@ -38,6 +45,21 @@ def _spec_without_timings(p: Path) -> dict:
     return d
 
 
+# the bound on an RGB image that is not byte-identical: mean absolute difference and largest one, in 8-bit levels
+RGB_MEAN_TOL, RGB_MAX_TOL = 0.2, 10
+
+
+def _rgb_close(ref: Path, new: Path) -> str | None:
+    """None where the two images are the same render up to the CPU's rounding, else why not."""
+    a, b = iio.imread(ref).astype(np.int16), iio.imread(new).astype(np.int16)
+    if a.shape != b.shape:
+        return f"shape {b.shape} against {a.shape}"
+    d = np.abs(a - b)
+    if d.mean() > RGB_MEAN_TOL or d.max() > RGB_MAX_TOL:
+        return f"mean abs difference {d.mean():.3f} (bound {RGB_MEAN_TOL}), max {d.max()} (bound {RGB_MAX_TOL})"
+    return None
+
+
 def _compare(ref_root: Path, new_root: Path, skip=lambda rel: False):
     ref, new = _files(ref_root), _files(new_root)
     # the fixture keeps models_info.json only (the PLY files are large and are tested elsewhere)
@@ -50,6 +72,9 @@ def _compare(ref_root: Path, new_root: Path, skip=lambda rel: False):
             continue
         if rel.endswith("scene_spec.json"):  # a diffable log of the scene; its timings are wall-clock
             assert _spec_without_timings(p) == _spec_without_timings(new[rel]), rel
+        elif "/rgb/" in rel and p.read_bytes() != new[rel].read_bytes():
+            why = _rgb_close(p, new[rel])
+            assert why is None, f"{rel} differs from the reference: {why}"
         else:
             assert p.read_bytes() == new[rel].read_bytes(), f"{rel} differs from the reference"
         compared += 1
@@ -78,7 +103,22 @@ def _same_physics(stored: Path, new: Path) -> bool:
     return (stored / rel).read_bytes() == (new / rel).read_bytes()
 
 
-def test_table_top_output_is_byte_identical_to_the_reference(stored_dataset, pinned_dataset):
+def test_rgb_bound_rejects_a_changed_render(tmp_path):
+    """The bound passes the same image and refuses one shifted by a pixel or brightened by 2 %."""
+    ref = FIX / "dataset" / "train_pbr" / "000000" / "rgb" / "000000.jpg"
+    img = iio.imread(ref)
+    same = tmp_path / "same.png"  # lossless: the decoded reference itself
+    iio.imwrite(same, img)
+    assert _rgb_close(ref, same) is None
+    for name, changed in [("shifted", np.roll(img, 1, axis=1)),
+                          ("brighter", np.clip(img.astype(np.float32) * 1.02, 0, 255).astype(np.uint8)),
+                          ("cropped", img[1:])]:
+        q = tmp_path / f"{name}.png"
+        iio.imwrite(q, changed)
+        assert _rgb_close(ref, q) is not None, name
+
+
+def test_table_top_output_matches_the_reference(stored_dataset, pinned_dataset):
     if not _same_physics(stored_dataset, pinned_dataset):
         pytest.skip("this machine's physics settles the scene elsewhere than the machine that made the "
                     "fixture (float arithmetic differs across CPU kinds); byte identity holds per machine "
