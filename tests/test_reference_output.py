@@ -104,7 +104,7 @@ def _same_physics(stored: Path, new: Path) -> bool:
 
 
 def test_rgb_bound_rejects_a_changed_render(tmp_path):
-    """The bound passes the same image and refuses one shifted by a pixel or brightened by 2 %."""
+    """The bound passes the same image and refuses one shifted by a pixel, brightened by 2 % or cropped."""
     ref = FIX / "dataset" / "train_pbr" / "000000" / "rgb" / "000000.jpg"
     img = iio.imread(ref)
     same = tmp_path / "same.png"  # lossless: the decoded reference itself
@@ -121,7 +121,7 @@ def test_rgb_bound_rejects_a_changed_render(tmp_path):
 def test_table_top_output_matches_the_reference(stored_dataset, pinned_dataset):
     if not _same_physics(stored_dataset, pinned_dataset):
         pytest.skip("this machine's physics settles the scene elsewhere than the machine that made the "
-                    "fixture (float arithmetic differs across CPU kinds); byte identity holds per machine "
+                    "fixture (float arithmetic differs across CPU kinds); the comparison holds per machine "
                     "kind, and test_default_render_settings_change_only_rgb still runs on this one")
     n = _compare(stored_dataset, pinned_dataset)
     assert n >= 60  # rgb, depth, masks, json files of 2 scenes x 2 views
