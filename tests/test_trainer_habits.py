@@ -622,6 +622,48 @@ def test_ema_ramp_follows_ema_tau():
         _cfg(ema_tau=0)
 
 
+def test_ema_update_is_the_average_of_every_weight_and_buffer():
+    """The fused EMA update gives what the per-tensor formula gives (e <- d e + (1 - d) m on every float
+    parameter and buffer, BatchNorm's integer batch count copied), also after the EMA is loaded from a
+    checkpoint and the model is trained further in place, as a resumed run does."""
+    import copy
+    import math
+
+    from trainer.model import PoseNet
+    from trainer.train import EMA
+
+    torch.manual_seed(0)
+    net = PoseNet("nano", 1).train()
+    ema = EMA(net, 0.999, 5.0)
+    ref = {k: v.clone() for k, v in ema.model.state_dict().items()}
+    opt = torch.optim.SGD(net.parameters(), lr=0.1)
+
+    def step_and_update(n0, n):
+        for k in range(n0, n0 + n):
+            net(torch.rand(2, 3, 64, 64))[0].square().mean().backward()  # moves BN statistics too
+            opt.step()
+            opt.zero_grad()
+            ema.update(net)
+            d = 0.999 * (1 - math.exp(-(k + 1) / 5.0))
+            for key, v in net.state_dict().items():
+                ref[key] = ref[key] * d + v * (1 - d) if v.dtype.is_floating_point else v.clone()
+
+    step_and_update(0, 4)
+    got = ema.model.state_dict()
+    counts = [int(v) for k, v in got.items() if k.endswith("num_batches_tracked")]
+    assert counts and set(counts) == {4}
+    for key, v in got.items():
+        assert torch.allclose(v.float(), ref[key].float(), rtol=1e-5, atol=1e-6), key
+    # a resumed run: the EMA's weights are loaded in place, the model keeps training
+    saved = copy.deepcopy(ema.model.state_dict())
+    ema.model.load_state_dict({k: torch.zeros_like(v) for k, v in saved.items()})
+    ema.model.load_state_dict(saved)
+    step_and_update(4, 3)
+    for key, v in ema.model.state_dict().items():
+        assert torch.allclose(v.float(), ref[key].float(), rtol=1e-5, atol=1e-6), key
+    assert not any(p.requires_grad for p in ema.model.parameters())
+
+
 def test_channels_last_trains_the_same_network_in_the_nhwc_layout(ds, tmp_path):
     """channels_last is a speed setting: the same function of the weights (outputs and gradients agree with the
     default layout to float rounding), the same first loss, weights stored NHWC that load into the default layout,
