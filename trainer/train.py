@@ -326,11 +326,13 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
     lr = cfg.base_lr * cfg.batch_size / 64
     groups = [{"params": g_bn, "weight_decay": 0.0}, {"params": g_w, "weight_decay": cfg.weight_decay},
               {"params": g_b, "weight_decay": 0.0}]
+    # the fused kernels: one pass over all parameters (nano on a 2-core CPU: AdamW 5.7 ms against 20 ms a step,
+    # SGD 2.7 against 11 ms); other devices keep torch's default implementation
+    fused = dev.type in ("cpu", "cuda") or None
     if cfg.optimizer == "adamw":
-        # the fused kernel: one pass over all parameters (5.7 ms against 20 ms a step for nano on a 2-core CPU)
-        opt = torch.optim.AdamW(groups, lr=lr, betas=(cfg.momentum, 0.999), fused=dev.type in ("cpu", "cuda") or None)
+        opt = torch.optim.AdamW(groups, lr=lr, betas=(cfg.momentum, 0.999), fused=fused)
     else:
-        opt = torch.optim.SGD(groups, lr=lr, momentum=cfg.momentum, nesterov=True)
+        opt = torch.optim.SGD(groups, lr=lr, momentum=cfg.momentum, nesterov=True, fused=fused)
     ema = EMA(model, cfg.ema_decay, cfg.ema_tau) if cfg.ema else None
     use_amp = cfg.amp and dev.type == "cuda"
     scaler = torch.amp.GradScaler("cuda", enabled=use_amp)
