@@ -1,11 +1,11 @@
-dataset: /work/data/new/train320
+dataset: data/new/train320
 split: train_pbr
 scenes: null
 device: cpu
 val_dataset: null
 val_split: test
 cmd: train
-out: /work/data/new/runs/nano320_v48
+out: data/new/runs/nano320_v48
 config:
   model: nano
   input_size:
