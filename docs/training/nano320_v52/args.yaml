@@ -1,0 +1,83 @@
+dataset: data/new/train320
+split: train_pbr
+scenes: null
+device: cpu
+val_dataset: null
+val_split: test
+cmd: train
+out: data/new/runs/nano320_v52
+config:
+  model: nano
+  input_size:
+  - 320
+  - 256
+  epochs: 50
+  batch_size: 16
+  base_lr: 0.016
+  optimizer: adamw
+  momentum: 0.9
+  weight_decay: 0.0005
+  warmup_epochs: 0.5
+  min_lr_ratio: 0.05
+  ema: true
+  ema_decay: 0.9998
+  ema_tau: 2000.0
+  min_visib: 0.1
+  num_workers: 0
+  threads: 2
+  seed: 0
+  max_steps: 0
+  augment:
+    enabled: true
+    rotation_deg: 10.0
+    translation: 0.1
+    scale:
+    - 0.9
+    - 1.1
+    hsv:
+    - 0.015
+    - 0.5
+    - 0.35
+    flip: 0.0
+  loss:
+    oks: 1.0
+    oks_sigma: 0.0707
+    rot_reduction: mean
+    depth_norm: diameter
+    depth_space: log
+    axis: 3.0
+    rot: 3.0
+  points: 256
+  grad_clip: 150.0
+  bn_eps: 1.0e-05
+  bn_momentum: 0.1
+  allocentric: false
+  rot_tower: false
+  axis_only_epochs: 0.0
+  no_aug_epochs: 3
+  classes: single
+  variant_experts: false
+  box_depth: false
+  amp: true
+  channels_last: true
+  early_input_size:
+  - 224
+  - 160
+  early_epochs: 42
+  cache_images: true
+  val_every: 0
+  tensorboard: false
+model: null
+input_size: null
+epochs: null
+batch_size: null
+max_steps: null
+workers: null
+threads: null
+cache_images: null
+no_amp: false
+resume: false
+overwrite: false
+val_scenes: null
+val_every: null
+tensorboard: false
