@@ -35,6 +35,8 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from generate_bench import _psnr, _render_passes, _ssim  # noqa: E402
 
+from materials.nodes import use_node_tree  # noqa: E402
+
 # today's paper setting (configs/paper.yaml at dbf6931) as Cycles attributes; "sss" is the skin group's method
 TODAY = {
     "samples": 16, "use_adaptive_sampling": True, "adaptive_threshold": 0.05, "adaptive_min_samples": 0,
@@ -138,7 +140,7 @@ def apply_setting(scene, skin_group, setting: dict):
             mat = None
             if v:
                 mat = bpy.data.materials.get("search_grey") or bpy.data.materials.new("search_grey")
-                mat.use_nodes = True
+                use_node_tree(mat)
                 mat.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = (0.5, 0.5, 0.5, 1)
             scene.view_layers[0].material_override = mat
         elif k == "exr_codec":

@@ -29,7 +29,7 @@ def main(argv=None):
 
     from generator.blender_render import configure_cycles, reset_scene
     from generator.camera_sampling import look_at_blender
-    from materials.nodes import material_with_group
+    from materials.nodes import material_with_group, use_node_tree
     from materials.strawberry import ensure_groups, strawberry_materials
     from models.blender import MM, mesh_data, strawberry_object
     from models.plant import PART_LEAF, build_plant, place_berries, sample_plant_params
@@ -46,7 +46,7 @@ def main(argv=None):
     scene = reset_scene()
     configure_cycles(scene, 640, 480, a.samples, a.seed, denoise=True, adaptive_threshold=0.02, max_bounces=6)
     world = bpy.data.worlds.new("sky")
-    world.use_nodes = True
+    use_node_tree(world)
     world.node_tree.nodes["Background"].inputs["Color"].default_value = (0.62, 0.70, 0.80, 1)
     world.node_tree.nodes["Background"].inputs["Strength"].default_value = 0.6
     scene.world = world
@@ -81,7 +81,7 @@ def main(argv=None):
     slab.scale = (0.6, 0.6, 0.1)
     slab.location = (*(-side * 0.31), -0.05)  # its edge just past the crown, on the truss side
     sm = bpy.data.materials.new("substrate")
-    sm.use_nodes = True
+    use_node_tree(sm)
     bsdf = sm.node_tree.nodes["Principled BSDF"]
     bsdf.inputs["Base Color"].default_value = (0.05, 0.05, 0.05, 1)
     bsdf.inputs["Roughness"].default_value = 0.6

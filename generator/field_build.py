@@ -13,6 +13,8 @@ import time
 
 import numpy as np
 
+from materials.nodes import use_node_tree
+
 from .config import Config
 from .field_spec import FieldSpec, berry_matrix, cut_point_world, plant_matrix
 
@@ -107,7 +109,7 @@ def build_field(spec: FieldSpec, cfg: Config, model_cache):
             add_box(f"truss{k}", (xx - 0.03, -3.0, 2.9), (xx + 0.03, 3.0, 2.96), [steel], flags=False)
         # the roof: whitewashed glass (mostly transparent to the sky light) on purlins
         glass = bpy.data.materials.new("glass")
-        glass.use_nodes = True
+        use_node_tree(glass)
         nt = glass.node_tree
         for nd in list(nt.nodes):
             nt.nodes.remove(nd)
@@ -165,13 +167,13 @@ def build_field(spec: FieldSpec, cfg: Config, model_cache):
         low = model_cache.low(b.obj_id)
         built.strawberries.append(SceneItem(b, o, low.vertices, low.faces, model_cache.radius_m(b.obj_id), pose=M))
     petal = bpy.data.materials.new("petal")
-    petal.use_nodes = True
+    use_node_tree(petal)
     pb = petal.node_tree.nodes["Principled BSDF"]
     pb.inputs["Base Color"].default_value = (0.85, 0.85, 0.8, 1.0)
     pb.inputs["Subsurface Weight"].default_value = 0.3
     pb.inputs["Roughness"].default_value = 0.5
     centre = bpy.data.materials.new("flower_centre")
-    centre.use_nodes = True
+    use_node_tree(centre)
     centre.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = (0.75, 0.55, 0.02, 1.0)
     from scipy.spatial.transform import Rotation
 

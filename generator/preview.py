@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
+from materials.nodes import use_node_tree
 from materials.palette import RIPENESS_STAGES
 from models.strawberry import CANONICAL_VARIANTS, build_strawberry, canonical_params
 
@@ -25,7 +26,7 @@ def render_preview(out: Path, width: int = 1500, height: int = 820, samples: int
     configure_cycles(scene, width, height, samples, seed, denoise=True, denoiser_quality="ACCURATE",
                      adaptive_threshold=0.02, max_bounces=6)
     world = bpy.data.worlds.new("preview_world")
-    world.use_nodes = True
+    use_node_tree(world)
     world.node_tree.nodes["Background"].inputs["Color"].default_value = (0.55, 0.58, 0.62, 1)
     world.node_tree.nodes["Background"].inputs["Strength"].default_value = 0.25
     scene.world = world
@@ -47,7 +48,7 @@ def render_preview(out: Path, width: int = 1500, height: int = 820, samples: int
     bpy.ops.mesh.primitive_plane_add(size=2.0, location=(0, 0, 0))
     floor = bpy.context.active_object
     fm = bpy.data.materials.new("floor")
-    fm.use_nodes = True
+    use_node_tree(fm)
     p = fm.node_tree.nodes["Principled BSDF"]
     p.inputs["Base Color"].default_value = (0.75, 0.74, 0.72, 1)
     p.inputs["Roughness"].default_value = 0.8

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from bop.errors import UserError
+from materials.nodes import use_node_tree
 
 from .config import Config
 
@@ -222,7 +223,7 @@ def build_table_top(spec, cfg: Config, model_cache) -> BuiltScene:
 
     L = spec.lights.model_dump()
     em = bpy.data.materials.new("ceiling")
-    em.use_nodes = True
+    use_node_tree(em)
     nt = em.node_tree
     for n in list(nt.nodes):
         nt.nodes.remove(n)

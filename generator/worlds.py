@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from bop.errors import UserError
+from materials.nodes import use_node_tree
 
 WORLD_KINDS = ("room", "sky", "hdr")
 HDR_SUFFIXES = (".hdr", ".exr")
@@ -66,7 +67,7 @@ def build_world(world_spec: dict, scene, collection):
 
     world = bpy.data.worlds.new("world")
     scene.world = world
-    world.use_nodes = True
+    use_node_tree(world)
     nt = world.node_tree
     bg = nt.nodes["Background"]
     kind = world_spec.get("kind", "room")

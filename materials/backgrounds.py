@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .nodes import link, node
+from .nodes import link, node, use_node_tree
 
 # base colours (sRGB) per procedural kind: two tones each
 _TONES = {
@@ -91,7 +91,7 @@ def _new_material(name):
     import bpy
 
     mat = bpy.data.materials.new(name)
-    mat.use_nodes = True
+    use_node_tree(mat)
     nt = mat.node_tree
     for n in list(nt.nodes):
         nt.nodes.remove(n)

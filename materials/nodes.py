@@ -71,6 +71,28 @@ def color_ramp(tree, stops: list[tuple[float, tuple]], loc=(0, 0), label=None):
     return n
 
 
+def use_node_tree(idblock):
+    """The node tree of a material or world, made to drive shading on every supported Blender.
+
+    Blender 5.0 gives every new material and world a node tree and deprecates ``use_nodes`` (removed in 6.0);
+    4.2-4.5, which the add-on still supports, need ``use_nodes = True`` first.
+    """
+    import bpy
+
+    if bpy.app.version < (5, 0, 0):
+        idblock.use_nodes = True
+    return idblock.node_tree
+
+
+def uses_node_tree(idblock) -> bool:
+    """Whether a material or world shades through its node tree (``use_nodes`` before Blender 5.0)."""
+    import bpy
+
+    if idblock.node_tree is None:
+        return False
+    return bpy.app.version >= (5, 0, 0) or bool(idblock.use_nodes)
+
+
 def material_with_group(name: str, group, values: dict | None = None):
     """A material whose surface is one instance of ``group``; ``values`` set the group's inputs."""
     import bpy

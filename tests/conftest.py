@@ -1,4 +1,104 @@
+"""Suite-wide fixtures and guards.
+
+Memory guard: a thread samples the resident memory of this pytest process and of every process it started
+(renders in subprocesses, worker pools) while each test runs. A test whose largest single process passes the
+budget fails with its figure, so the suite stays runnable on an 8 GB laptop. The budget is
+``STRAWBERRY_TEST_RSS_BUDGET_MB`` (default 4096); ``STRAWBERRY_TEST_RSS_LOG=path`` writes every test's
+peak (MB) and duration (s) as JSON lines, which ``benchmarks/test_suite_resources.py`` reads.
+"""
+
+from __future__ import annotations
+
+import json
+import os
 import sys
+import threading
+import time
 from pathlib import Path
 
+import pytest
+
 sys.path.insert(0, str(Path(__file__).parent))
+
+try:
+    import psutil
+except ImportError:  # the base-install test runs the suite's helpers without the dev extra
+    psutil = None
+
+BUDGET_MB = float(os.environ.get("STRAWBERRY_TEST_RSS_BUDGET_MB", "4096"))
+RSS_LOG = os.environ.get("STRAWBERRY_TEST_RSS_LOG")
+_SAMPLE_S = 0.1
+
+
+class _PeakSampler:
+    """Largest RSS of one process (this one or any descendant) seen between start() and stop()."""
+
+    def __init__(self) -> None:
+        self._me = psutil.Process()
+        self._stop = threading.Event()
+        self.peak_mb = 0.0
+        self.peak_name = ""
+
+    def _sample(self) -> None:
+        procs = [self._me]
+        try:
+            procs += self._me.children(recursive=True)
+        except psutil.Error:
+            pass
+        for p in procs:
+            try:
+                mb = p.memory_info().rss / 2**20
+                if mb > self.peak_mb:
+                    self.peak_mb, self.peak_name = mb, " ".join(p.cmdline()[:4]) or p.name()
+            except psutil.Error:
+                continue
+
+    def _run(self) -> None:
+        while not self._stop.wait(_SAMPLE_S):
+            self._sample()
+
+    def __enter__(self) -> _PeakSampler:
+        self._sample()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join()
+        self._sample()
+
+
+def _guarded(item, phase):
+    """Run one phase (setup, call, teardown) under the sampler; fail it when a process passed the budget."""
+    if psutil is None:
+        return (yield)
+    t0 = time.perf_counter()
+    with _PeakSampler() as s:
+        result = yield
+    peaks = dict(item.user_properties).get("peak_rss_mb", 0.0)
+    item.user_properties[:] = [p for p in item.user_properties if p[0] != "peak_rss_mb"]
+    item.user_properties.append(("peak_rss_mb", max(peaks, round(s.peak_mb, 1))))
+    if RSS_LOG:
+        with open(RSS_LOG, "a") as f:
+            f.write(json.dumps({"test": item.nodeid, "phase": phase, "peak_mb": round(s.peak_mb, 1),
+                                "process": s.peak_name, "seconds": round(time.perf_counter() - t0, 2)}) + "\n")
+    if s.peak_mb > BUDGET_MB:
+        pytest.fail(f"memory budget: a process peaked at {s.peak_mb:.0f} MB during {phase} ({s.peak_name}); "
+                    f"budget {BUDGET_MB:.0f} MB (STRAWBERRY_TEST_RSS_BUDGET_MB)", pytrace=False)
+    return result
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_setup(item):
+    return (yield from _guarded(item, "setup"))
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_call(item):
+    return (yield from _guarded(item, "call"))
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_teardown(item, nextitem):
+    return (yield from _guarded(item, "teardown"))

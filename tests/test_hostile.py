@@ -22,6 +22,7 @@ from pathlib import Path
 import imageio.v3 as iio
 import numpy as np
 import pytest
+from cli_runner import run_main
 
 ROOT = Path(__file__).resolve().parent.parent
 TINY = ROOT / "tests" / "data" / "tiny1.yaml"
@@ -29,9 +30,15 @@ INTERRUPT = ROOT / "tests" / "data" / "interrupt.yaml"
 ANNOTATION_FILES = ("scene_gt.json", "scene_gt_info.json", "scene_camera.json", "scene_gt_strawberry.json")
 
 
-def cli(*args, env=None, timeout=600):
+def cli_process(*args, env=None, timeout=600):
+    """The command in its own interpreter: renders, signals, resource limits and a few exit codes per family."""
     return subprocess.run([sys.executable, "-m", "generator", *map(str, args)], cwd=ROOT, capture_output=True,
                           text=True, env=env, timeout=timeout, stdin=subprocess.DEVNULL)
+
+
+def cli(*args, env=None):
+    """The command in this process (a refusal needs no interpreter of its own): same result object."""
+    return run_main("generator", args, env=env)
 
 
 def sha_tree(p: Path) -> dict:
@@ -63,7 +70,7 @@ def ds(tmp_path_factory):
     r = cli("generate", "--config", TINY, "--out", out, "--assets", bad, "--quiet")
     assert_refused(r, [str(bad)])
     assert list(out.iterdir()) == [], "a run that failed on its input must leave the folder as it found it"
-    r = cli("generate", "--config", TINY, "--out", out, "--quiet")  # the same folder now takes the good run
+    r = cli_process("generate", "--config", TINY, "--out", out, "--quiet")  # the same folder takes the good run
     assert r.returncode == 0, r.stderr[-3000:]
     return out
 
@@ -616,8 +623,8 @@ def test_disk_full_message(case, tmp_path, ds):
 def test_empty_shard_with_workers_is_a_noop(tmp_path):
     """--shard 3/10 of 4 scenes is empty: with --workers it does nothing, says so, and exits 0 (no traceback)."""
     out = tmp_path / "out"
-    r = cli("generate", "--config", TINY, "--out", out, "--scenes", "4", "--shard", "3/10", "--workers", "2",
-            "--quiet")
+    r = cli_process("generate", "--config", TINY, "--out", out, "--scenes", "4", "--shard", "3/10", "--workers",
+                    "2", "--quiet")
     assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr[-3000:]
     assert "nothing to do" in r.stdout
     assert json.loads((out / "requested_scenes.json").read_text()) == []
@@ -631,7 +638,7 @@ def test_rerun_clears_temporary_files_of_a_killed_run(tmp_path, ds):
     stray = [d / "models" / ".obj_000001.ply.k1ll3d.tmp", d / ".camera.json.k1ll3d.tmp"]
     for p in stray:
         p.write_bytes(b"half")
-    r = cli("generate", "--config", TINY, "--out", d, "--quiet")
+    r = cli_process("generate", "--config", TINY, "--out", d, "--quiet")
     assert r.returncode == 0 and "nothing to do" in r.stdout, r.stderr[-3000:]
     assert not any(p.exists() for p in stray)
     assert sha_tree(d) == before

@@ -6,7 +6,7 @@ import pytest
 bpy = pytest.importorskip("bpy")
 
 from materials import strawberry as sm  # noqa: E402
-from materials.nodes import group_node  # noqa: E402
+from materials.nodes import group_node, use_node_tree  # noqa: E402
 from models.blender import object_vertices_mm, strawberry_object  # noqa: E402
 from models.strawberry import PART_SKIN, build_strawberry, canonical_params  # noqa: E402
 
@@ -91,7 +91,7 @@ def _render_mean(tmp_path, ripeness):
     zr = tuple(z * 1e-3 for z in m.body_z_range_mm())
     strawberry_object(m, "b", sm.strawberry_materials("b", ripeness, zr))
     w = bpy.data.worlds.new("w")
-    w.use_nodes = True
+    use_node_tree(w)
     w.node_tree.nodes["Background"].inputs["Strength"].default_value = 1.0
     w.node_tree.nodes["Background"].inputs["Color"].default_value = (1, 1, 1, 1)
     scene.world = w
