@@ -27,10 +27,14 @@ from bop.targets import enumerate_test_targets
 ROOT = Path(__file__).resolve().parent.parent
 FIXTURE = ROOT / "tests" / "fixtures" / "blenderproc_primitives"
 
-CONFIG_640 = """
+# 160x120 with the field of view of 640x480 at fx = 600: a berry covers a few hundred pixels, so a quarter-pixel
+# shift moves its IoU with the oracle well below the bound (the negative control below shows it), at 1/16 of the
+# cost of the rays and rasters at full size.
+W, H = 160, 120
+CONFIG_EXACT = """
 seed: 11
 dataset: {scenes: 1, views_per_scene: 2, rgb_format: png, split: test}
-camera: {width: 640, height: 480, fx: 600.0, fy: 600.0, radius_m: [0.22, 0.3], elevation_deg: [50, 80],
+camera: {width: 160, height: 120, fx: 150.0, fy: 150.0, radius_m: [0.22, 0.3], elevation_deg: [50, 80],
          min_distance_m: 0.1, min_visible_strawberries: 2, min_visib_fract: 0.3}
 strawberries: {count: [4, 5], variants: 3, drop_height_m: [0.03, 0.08], drop_spread_m: 0.06}
 distractors: {count: [1, 2]}
@@ -148,14 +152,14 @@ def test_masks_half_a_pixel_off_are_named(tmp_path):
 
 
 # ---------------------------------------------------------------------------------------------------------------
-# a generated 640x480 test split against independent oracles
+# a generated test split against independent oracles
 
 
 @pytest.fixture(scope="module")
-def ds640(tmp_path_factory):
+def ds_exact(tmp_path_factory):
     d = tmp_path_factory.mktemp("exact")
     cfg = d / "c.yaml"
-    cfg.write_text(CONFIG_640)
+    cfg.write_text(CONFIG_EXACT)
     out = d / "ds"
     r = _cli("generate", "--config", str(cfg), "--out", str(out), "--quiet", "--debug-instance-ids")
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
@@ -168,32 +172,46 @@ def _scene(ds):
                                                                "scene_camera.json")}
 
 
-def test_masks_equal_ray_casting_through_pixel_centres(ds640):
-    sd, a = _scene(ds640)
-    checked = 0
+def _oracle_ious(ds, offset=(0.0, 0.0)):
+    """IoU of every instance's mask with trimesh rays through (x + 0.5, y + 0.5) (shifted by ``offset``)."""
+    sd, a = _scene(ds)
+    ious = []
     for im, gts in a["scene_gt.json"].items():
         K = np.array(a["scene_camera.json"][im]["cam_K"]).reshape(3, 3)
-        assert K[0, 2] == 320.0 and K[1, 2] == 240.0  # the default principal point is the image centre
+        assert K[0, 2] == W / 2 and K[1, 2] == H / 2  # the default principal point is the image centre
         for gi, g in enumerate(gts):
-            mesh = trimesh.load(ds640 / "models" / f"obj_{g['obj_id']:06d}.ply", process=False)
-            oracle = cast(mesh, np.array(g["cam_R_m2c"]).reshape(3, 3), np.array(g["cam_t_m2c"]), 640, 480, K=K) > 0
+            mesh = trimesh.load(ds / "models" / f"obj_{g['obj_id']:06d}.ply", process=False)
+            oracle = cast(mesh, np.array(g["cam_R_m2c"]).reshape(3, 3), np.array(g["cam_t_m2c"]), W, H, K=K,
+                          offset=offset) > 0
             mask = iio.imread(sd / "mask" / f"{int(im):06d}_{gi:06d}.png") > 0
-            if oracle.sum() <= 500:
+            if oracle.sum() <= 120:
                 continue
-            iou = (oracle & mask).sum() / (oracle | mask).sum()
-            assert iou >= 0.995, (im, gi, iou)
-            checked += 1
-    assert checked >= 4
+            ious.append(((im, gi), (oracle & mask).sum() / (oracle | mask).sum()))
+    return ious
 
 
-def test_cycles_object_index_pass_lines_up_with_mask_visib(ds640):
+def test_masks_equal_ray_casting_through_pixel_centres(ds_exact):
+    ious = _oracle_ious(ds_exact)
+    assert len(ious) >= 4
+    assert all(iou >= 0.995 for _, iou in ious), ious
+
+
+def test_ray_casting_oracle_catches_a_quarter_pixel_shift(ds_exact):
+    """Negative control: the same oracle sampling a quarter pixel off refuses the generator's masks."""
+    ious = _oracle_ious(ds_exact, offset=(0.25, 0.25))
+    assert len(ious) >= 4
+    assert all(iou < 0.995 for _, iou in ious), ious
+    assert np.mean([iou for _, iou in ious]) < 0.98
+
+
+def test_cycles_object_index_pass_lines_up_with_mask_visib(ds_exact):
     """RGB, depth and masks line up with K and the poses: Cycles sampling pixel centres agrees with mask_visib."""
-    sd, a = _scene(ds640)
+    sd, a = _scene(ds_exact)
     checked = 0
     for im, gts in a["scene_gt.json"].items():
         ids = iio.imread(sd / "instance_id" / f"{int(im):06d}.png")
         for gi, _ in enumerate(gts):
-            if a["scene_gt_info.json"][im][gi]["px_count_visib"] <= 1000:
+            if a["scene_gt_info.json"][im][gi]["px_count_visib"] <= 120:
                 continue
             vis = iio.imread(sd / "mask_visib" / f"{int(im):06d}_{gi:06d}.png") > 0
             rend = ids == gi + 1
@@ -203,12 +221,12 @@ def test_cycles_object_index_pass_lines_up_with_mask_visib(ds640):
     assert checked >= 3
 
 
-def test_generated_models_are_in_bops_frame(ds640):
-    info = json.loads((ds640 / "models" / "models_info.json").read_text())
+def test_generated_models_are_in_bops_frame(ds_exact):
+    info = json.loads((ds_exact / "models" / "models_info.json").read_text())
     for k, e in info.items():
         centre = [e["min_x"] + e["size_x"] / 2, e["min_y"] + e["size_y"] / 2, e["min_z"] + e["size_z"] / 2]
         assert np.abs(centre).max() < 0.01, (k, centre)
-        v = trimesh.load(ds640 / "models" / f"obj_{int(k):06d}.ply", process=False).vertices
+        v = trimesh.load(ds_exact / "models" / f"obj_{int(k):06d}.ply", process=False).vertices
         assert np.abs(0.5 * (v.min(0) + v.max(0))).max() < 0.01
         # +Z points to the stem: the stem stretches the box upwards, so the body (most vertices) sits below
         # the origin, and the thin stem is what reaches the top
@@ -217,26 +235,26 @@ def test_generated_models_are_in_bops_frame(ds640):
         assert np.ptp(top[:, 0]) < 8 and np.ptp(top[:, 1]) < 8
 
 
-def test_test_split_has_targets_and_passes_validate(ds640):
-    t19 = json.loads((ds640 / "test_targets_bop19.json").read_text())
-    t24 = json.loads((ds640 / "test_targets_bop24.json").read_text())
-    _, a = _scene(ds640)
+def test_test_split_has_targets_and_passes_validate(ds_exact):
+    t19 = json.loads((ds_exact / "test_targets_bop19.json").read_text())
+    t24 = json.loads((ds_exact / "test_targets_bop24.json").read_text())
+    _, a = _scene(ds_exact)
     assert {(t["scene_id"], t["im_id"]) for t in t24} == {(0, int(k)) for k in a["scene_gt.json"]}
     want = sum(1 for k, inf in a["scene_gt_info.json"].items() for e in inf if e["visib_fract"] >= 0.1)
     assert sum(t["inst_count"] for t in t19) == want
-    r = _cli("validate", str(ds640), "--split", "test")
+    r = _cli("validate", str(ds_exact), "--split", "test")
     assert r.returncode == 0, r.stdout[-3000:]
 
 
-def test_datasets_of_the_old_format_are_refused(ds640, tmp_path):
+def test_datasets_of_the_old_format_are_refused(ds_exact, tmp_path):
     old = tmp_path / "old"
-    shutil.copytree(ds640, old)
+    shutil.copytree(ds_exact, old)
     man_p = old / "strawberry_synth.json"
     man = json.loads(man_p.read_text())
     man["format_version"] = 1
     man_p.write_text(json.dumps(man))
     before = {p: p.read_bytes() for p in old.rglob("*") if p.is_file()}
-    cfg = ds640.parent / "c.yaml"
+    cfg = ds_exact.parent / "c.yaml"
     r = _cli("generate", "--config", str(cfg), "--out", str(old), "--quiet")
     assert r.returncode == 2 and "format version 1" in r.stderr and "half a pixel" in r.stderr, r.stderr
     assert "Traceback" not in r.stderr
