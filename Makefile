@@ -16,10 +16,19 @@ venv: $(BIN)/strawberry-synth
 demo: venv
 	$(BIN)/strawberry-synth generate --out out/demo
 
+# Everything, as CI runs it (about 10 min and under 4 GB per process on 2 cores; see README "Development").
 test: venv
 	$(BIN)/python -m pytest -q tests
 
+# The edit loop: no Blender renders, installs, browsers or long training (about 2 min on 2 cores).
+test-fast: venv
+	$(BIN)/python -m pytest -q -m "not slow" tests
+
+# Lint, format, types and the import contracts, as CI checks them.
 lint: venv
 	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/mypy
+	$(BIN)/lint-imports
 
-.PHONY: venv demo test lint
+.PHONY: venv demo test test-fast lint

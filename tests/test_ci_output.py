@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from bop_fixture import make_dataset
+from cli_runner import run_main
 
 from bop.validate import CHECKS, ValidateOptions, run_validation, sample_ids, validate_dataset
 
@@ -21,14 +22,24 @@ XSD = ROOT / "tests" / "data" / "junit.xsd"
 FIXTURE = ROOT / "tests" / "fixtures" / "blenderproc_primitives"
 
 
-def cli(*args, env=None, cwd=None):
+def _env(env):
     e = dict(os.environ)
     for k in ("GITHUB_ACTIONS", "GITLAB_CI", "GITHUB_STEP_SUMMARY"):
         e.pop(k, None)
     e["PYTHONPATH"] = str(ROOT) + os.pathsep + e.get("PYTHONPATH", "")
     e.update(env or {})
+    return e
+
+
+def cli(*args, env=None, cwd=None):
+    """`strawberry-synth validate ...` in this process, with the CI variables of this machine removed."""
+    return run_main("generator", ["validate", *args], env=_env(env), cwd=cwd or ROOT)
+
+
+def cli_process(*args, env=None, cwd=None):
+    """The same in its own interpreter: the exit codes a CI job sees."""
     return subprocess.run([sys.executable, "-m", "generator", "validate", *map(str, args)], capture_output=True,
-                          text=True, env=e, cwd=cwd or ROOT, stdin=subprocess.DEVNULL)
+                          text=True, env=_env(env), cwd=cwd or ROOT, stdin=subprocess.DEVNULL)
 
 
 @pytest.fixture(scope="module")
@@ -106,19 +117,19 @@ def test_the_schema_rejects_broken_junit(tmp_path):
 
 
 def test_exit_codes(clean, tmp_path):
-    assert cli(clean).returncode == 0
-    r = cli(tmp_path / "nothing_here")
+    assert cli_process(clean).returncode == 0
+    r = cli_process(tmp_path / "nothing_here")
     assert r.returncode == 2 and "does not exist" in r.stderr and "Traceback" not in r.stderr
-    r = cli(clean, "--sample", "1.5")
+    r = cli_process(clean, "--sample", "1.5")
     assert r.returncode == 2 and "--sample" in r.stderr and "Traceback" not in r.stderr
-    r = cli(clean, "--workers", "0")
+    r = cli_process(clean, "--workers", "0")
     assert r.returncode == 2 and "--workers" in r.stderr
-    r = cli(clean, "--junit", tmp_path)
+    r = cli_process(clean, "--junit", tmp_path)
     assert r.returncode == 2 and "--junit" in r.stderr
     broken = tmp_path / "broken"
     shutil.copytree(clean, broken)
     (broken / "train_pbr" / "000000" / "scene_gt_info.json").unlink()
-    assert cli(broken).returncode == 1
+    assert cli_process(broken).returncode == 1
 
 
 def test_github_annotations(multi, tmp_path):
