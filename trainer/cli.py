@@ -22,6 +22,13 @@ def _size(s, flag="--input-size"):
     return check_input_size((w, h), flag)
 
 
+# config key -> the train flag that sets it, so that a bad value given on the command line names the flag
+TRAIN_FLAGS = {"model": "--model", "epochs": "--epochs", "batch_size": "--batch-size", "max_steps": "--max-steps",
+               "num_workers": "--workers", "val_every": "--val-every", "threads": "--threads",
+               "cache_images": "--cache-images", "input_size": "--input-size", "amp": "--no-amp",
+               "tensorboard": "--tensorboard"}
+
+
 def _cmd_train(a):
     from .train import load_train_config, train
 
@@ -33,7 +40,7 @@ def _cmd_train(a):
         ov["tensorboard"] = True
     if a.no_amp:
         ov["amp"] = False
-    cfg = load_train_config(a.config, ov)
+    cfg = load_train_config(a.config, ov, TRAIN_FLAGS)
     s = train(Path(a.dataset), Path(a.out), cfg, split=a.split, scenes=a.scenes, resume=a.resume,
               overwrite=a.overwrite, device=a.device, val_dataset=Path(a.val_dataset) if a.val_dataset else None,
               val_split=a.val_split, val_scenes=a.val_scenes, args={k: v for k, v in vars(a).items() if k != "fn"})
@@ -41,10 +48,10 @@ def _cmd_train(a):
 
 
 def _load(a):
-    from .train import load_checkpoint
+    from .train import checkpoint_input_size, load_checkpoint
 
     model, ck = load_checkpoint(Path(a.weights))
-    size = _size(a.input_size) if getattr(a, "input_size", None) else tuple(ck["config"]["input_size"])
+    size = _size(a.input_size) if getattr(a, "input_size", None) else checkpoint_input_size(ck, Path(a.weights))
     return model, ck, size
 
 
@@ -102,7 +109,7 @@ def _cmd_predict(a):
 
     for r in recs:
         dets = [d for d in rows if d["im_id"] == r["im_id"]]
-        img = draw_detections(read_rgb(r["path"]), K, dets, ck.get("models_info", {}))
+        img = draw_detections(read_rgb(r["path"], exif=r.get("exif", False)), K, dets, ck.get("models_info", {}))
         iio.imwrite(out / f"{Path(r['path']).stem}_pred.png", img)
     lines = ["image,obj_id,score,R,t"] + [
         f"{Path(d['path']).name},{d['obj_id']},{d['score']:.6f},"
@@ -154,21 +161,26 @@ def _cmd_export(a):
 
 
 def _cmd_benchmark(a):
+    import tempfile
+
     from .infer import benchmark, export_onnx
     from .model import PoseNet
     from .train import resolve_device
 
     size = _size(a.input_size)
+    if a.runs < 1:
+        raise UserError(f"--runs must be >= 1, got {a.runs}")
+    _set_threads(a.threads)
+    if a.json:
+        _check_out_file(Path(a.json), "--json")
+    dev = str(resolve_device(a.device))
     if a.weights:
         model, _, _ = _load(a)
     else:
         model = PoseNet(a.model, 1)
-    onnx = None
-    if a.onnx:
-        import tempfile
-
-        onnx = export_onnx(model, Path(tempfile.mkdtemp()) / "model.onnx", size)
-    res = benchmark(model, size, runs=a.runs, onnx_path=onnx, threads=a.threads, device=str(resolve_device(a.device)))
+    with tempfile.TemporaryDirectory(prefix="strawberry-pose-bench-") as tmp:
+        onnx = export_onnx(model, Path(tmp) / "model.onnx", size) if a.onnx else None
+        res = benchmark(model, size, runs=a.runs, onnx_path=onnx, threads=a.threads, device=dev)
     if a.json:
         Path(a.json).write_text(json.dumps(res, indent=2) + "\n")
 
@@ -286,16 +298,46 @@ def build_parser():
     return ap
 
 
+def _one_line(text: str) -> str:
+    """A message as one printable line: control characters (a newline in a file name) and undecodable bytes of a
+    path (surrogates) are written as escapes, so nothing from a dataset starts a line of its own."""
+    out = "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in str(text))
+    return out.encode("utf-8", "backslashreplace").decode("utf-8")
+
+
+def _error(cmd: str, msg: str) -> int:
+    print(_one_line(f"strawberry-pose {cmd}: error: {msg}"), file=sys.stderr)
+    return 2
+
+
 def main(argv=None) -> int:
+    """Run one command. Every failure is one line naming the command, with exit 2: a UserError (bad input), and
+    an OSError (a read-only or full disk, an unreadable file: the file and the reason), UnicodeError,
+    RecursionError or MemoryError escaping a command (a traceback is a defect)."""
+    from .train import os_error_text
+
     a = build_parser().parse_args(argv)
     try:
         a.fn(a)
     except UserError as e:
-        print(f"strawberry-pose {a.cmd}: error: {e}", file=sys.stderr)
-        return 2
+        return _error(a.cmd, str(e))
     except KeyboardInterrupt:
         print(f"strawberry-pose {a.cmd}: interrupted", file=sys.stderr)
         return 130
+    except OSError as e:
+        return _error(a.cmd, os_error_text(e))
+    except UnicodeError as e:
+        return _error(a.cmd, f"text or a file name that is not valid {getattr(e, 'encoding', 'text')} "
+                      f"({type(e).__name__}: {getattr(e, 'reason', e)})")
+    except RecursionError:
+        return _error(a.cmd, "input nested too deeply to read (RecursionError)")
+    except MemoryError:
+        return _error(a.cmd, "out of memory (MemoryError); use smaller inputs, --batch-size or --input-size")
+    except RuntimeError as e:
+        if type(e).__name__ != "OutOfMemoryError":  # torch's CUDA/MPS out of memory: a message, not a defect
+            raise
+        return _error(a.cmd, f"out of device memory ({str(e).splitlines()[0][:120]}); use a smaller --batch-size "
+                      "or --input-size")
     return 0
 
 

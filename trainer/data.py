@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from bop import io as bop_io
-from bop.io import K_from_cam, find_image, read_image, read_json
+from bop.io import K_from_cam, find_image, read_json
 
 PAD_VALUE = 114
 
@@ -43,12 +43,16 @@ def list_images(root: Path, split: str, scenes=None, min_visib: float = 0.1, nee
     if not (root / split).is_dir():
         raise UserError(f"{root / split}: split folder does not exist (--split)")
     for sd in bop_io.scene_dirs(root, split):
-        if scenes is not None and int(sd.name) not in scenes:
+        scene_id = _image_id(sd.name, f"{sd}: scene folder")
+        if scenes is not None and scene_id not in scenes:
             continue
         sc = bop_io.read_scene(sd)
         gt_all, cam_all, info_all, ex_all = sc["gt"], sc["camera"], sc["info"], sc["extra"]
+        for k in gt_all:
+            _image_id(k, f"{sd / 'scene_gt.json'}: key")
         for k in sorted(gt_all, key=int):
             im = int(k)
+            K = check_K(K_from_cam(cam_all[k]), f"{sd / 'scene_camera.json'} [{k}].cam_K")
             p = find_image(sd, "rgb", im) or find_image(sd, "gray", im)
             if p is None:
                 missing.append(sd / "rgb" / f"{im:06d}.*")
@@ -60,15 +64,70 @@ def list_images(root: Path, split: str, scenes=None, min_visib: float = 0.1, nee
                 vf = float(inf.get("visib_fract", 1.0))
                 box = inf.get("bbox_visib", [-1, -1, -1, -1])
                 ex = ex_all.get(k, [{}] * (gi + 1))[gi] if ex_all else {}
+                keep = _check_instance(sd, k, gi, g, inf, vf, box, min_visib)
                 insts.append({"gt_idx": gi, "obj_id": int(g["obj_id"]), "R": np.array(g["cam_R_m2c"]).reshape(3, 3),
                               "t": np.array(g["cam_t_m2c"], float), "bbox": np.array(box, float), "visib_fract": vf,
-                              "ripeness_stage": ex.get("ripeness_stage"), "keep": vf >= min_visib and box[2] > 0})
-            out.append({"scene_id": int(sd.name), "im_id": im, "path": str(p) if p else None,
-                        "K": K_from_cam(cam_all[k]), "instances": insts})
+                              "ripeness_stage": ex.get("ripeness_stage"), "keep": keep})
+            out.append({"scene_id": scene_id, "im_id": im, "path": str(p) if p else None, "K": K,
+                        "instances": insts})
     if missing and need_images:
         names = ", ".join(str(m) for m in missing[:5]) + (f" and {len(missing) - 5} more" if len(missing) > 5 else "")
         raise UserError(f"{root / split}: {len(missing)} image(s) named in scene_gt.json are missing: {names}")
     return out
+
+
+COORD_MAX = 1e6  # mm for translations, pixels for K and boxes: beyond it a number is not a camera's or a pose's
+
+
+def _image_id(k, where: str) -> int:
+    """A BOP id (an image key, a scene folder name): ASCII digits only (``str.isdigit`` also takes "²")."""
+    from bop.errors import UserError
+
+    if not (isinstance(k, str) and k.isascii() and k.isdigit() and len(k) <= 9):
+        raise UserError(f"{where} {k!r} is not an id (digits 0-9, at most 9 of them)")
+    return int(k)
+
+
+def check_K(K: np.ndarray, where: str) -> np.ndarray:
+    """Intrinsics as a pinhole camera has them: fx, fy > 0, the principal point and skew finite and bounded, the
+    last row 0 0 1; else a UserError naming ``where`` (file and key)."""
+    from bop.errors import UserError
+
+    if not (np.isfinite(K).all() and 0 < K[0, 0] <= COORD_MAX and 0 < K[1, 1] <= COORD_MAX
+            and np.abs(K[:2]).max() <= COORD_MAX and np.allclose(K[2], [0, 0, 1])):
+        raise UserError(f"{where}: must be a camera matrix (fx, fy > 0, all within {COORD_MAX:g}, last row 0 0 1), "
+                        f"got {np.round(K.ravel(), 3).tolist()}")
+    return K
+
+
+def _check_instance(sd: Path, k: str, gi: int, g: dict, inf: dict, vf: float, box, min_visib: float) -> bool:
+    """One ground truth's numbers in range (scene_gt.json, scene_gt_info.json: finiteness and the structure are
+    bop.io.check_scene_files'): a rotation, a translation within COORD_MAX mm (in front of the camera where it is
+    trained on), an obj_id of 0-999999, visib_fract in [0, 1], a box of 4 numbers. Returns whether it is kept."""
+    from bop.errors import UserError
+    from bop.results import check_rotation
+
+    w = f"{sd / 'scene_gt.json'} [{k}][{gi}]"
+    if not 0 <= g["obj_id"] <= 999_999:
+        raise UserError(f"{w}.obj_id: must be 0-999999 (models/obj_NNNNNN.ply), got {g['obj_id']}")
+    try:
+        check_rotation(np.asarray(g["cam_R_m2c"], float).reshape(3, 3), tol=1e-2)
+    except ValueError as e:
+        raise UserError(f"{w}.cam_R_m2c: {e}") from None
+    t = np.asarray(g["cam_t_m2c"], float)
+    if np.abs(t).max() > COORD_MAX:
+        raise UserError(f"{w}.cam_t_m2c: beyond {COORD_MAX:g} mm, got {t.tolist()}")
+    wi = f"{sd / 'scene_gt_info.json'} [{k}][{gi}]"
+    if not 0 <= vf <= 1:
+        raise UserError(f"{wi}.visib_fract: must be in [0, 1], got {vf}")
+    if not (isinstance(box, list) and len(box) == 4 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
+                                                            and np.isfinite(x) and abs(x) <= COORD_MAX for x in box)):
+        raise UserError(f"{wi}.bbox_visib: must be 4 finite numbers [x, y, w, h], got {str(box)[:60]}")
+    keep = vf >= min_visib and box[2] > 0 and box[3] >= 0
+    if keep and t[2] <= 0:
+        raise UserError(f"{w}.cam_t_m2c: z {t[2]} mm is not in front of the camera, but the object is visible "
+                        f"(visib_fract {vf})")
+    return keep
 
 
 def cache_estimate(records: list[dict]) -> int:
@@ -76,7 +135,7 @@ def cache_estimate(records: list[dict]) -> int:
     generator's images share one resolution)."""
     if not records:
         return 0
-    return read_rgb(records[0]["path"]).nbytes * len(records)
+    return read_rgb(records[0]["path"], exif=records[0].get("exif", False)).nbytes * len(records)
 
 
 def available_memory() -> int | None:
@@ -97,7 +156,7 @@ def letterbox(img: np.ndarray, K: np.ndarray, size: tuple[int, int]):
     W, H = size
     h, w = img.shape[:2]
     r = min(W / w, H / h)
-    nw, nh = int(round(w * r)), int(round(h * r))
+    nw, nh = max(int(round(w * r)), 1), max(int(round(h * r)), 1)  # a 1 x 10000 image keeps a column
     out = np.full((H, W, 3), PAD_VALUE, np.uint8)
     im = Image.fromarray(img[..., :3]) if (nw, nh) == (w, h) else Image.fromarray(img[..., :3]).resize(
         (nw, nh), Image.BILINEAR)
@@ -209,20 +268,77 @@ def box_after(box_xywh: np.ndarray, M: np.ndarray, size) -> np.ndarray:
                      np.clip(q[:, 1].max(), 0, H)])
 
 
-def read_rgb(path) -> np.ndarray:
-    """An image as (H, W, 3) uint8; an unreadable file is a UserError naming it."""
+# the most pixels an image may have (8192 x 8192): checked from the header before the image is decoded, so a
+# small file that decodes to gigabytes (a "decompression bomb") is refused by name
+MAX_IMAGE_PIXELS = 8192 * 8192
+
+
+def read_rgb(path, exif: bool = False, max_pixels: int = MAX_IMAGE_PIXELS) -> np.ndarray:
+    """An image as (H, W, 3) uint8 RGB; a missing, empty, undecodable or over-large file is a UserError naming it.
+
+    Every colour mode is converted to RGB by Pillow (CMYK, palette, grey, grey + alpha; alpha dropped), a 16-bit
+    grey image scaled to 8 bits (its high byte, as Pillow reads a 16-bit RGB PNG). The size is checked from the
+    header before decoding (``max_pixels``). ``exif``: turn the image upright by its EXIF orientation (photos
+    given to ``predict --source``; a BOP image's K and masks are of its stored pixel grid, so not there).
+    """
+    from PIL import Image, ImageOps
+
     from bop.errors import UserError
 
+    p = Path(path)
     try:
-        img = read_image(path)
-    except Exception as e:  # imageio/PIL raise many types for a damaged or non-image file
-        raise UserError(f"{path}: cannot decode as an image ({type(e).__name__}: {str(e).splitlines()[0][:120] if str(e) else ''})"
-                        ) from None
-    if img.ndim == 2:
-        img = np.repeat(img[..., None], 3, 2)
-    if img.ndim != 3 or img.shape[2] < 3 or img.dtype != np.uint8:
-        raise UserError(f"{path}: expected an 8-bit grey, RGB or RGBA image, got shape {img.shape} {img.dtype}")
-    return img[..., :3]
+        size = p.stat().st_size
+    except FileNotFoundError:
+        raise UserError(f"{p}: image file is missing") from None
+    if p.is_dir():
+        raise UserError(f"{p}: is a folder, an image file is expected")
+    if size == 0:
+        raise UserError(f"{p}: cannot decode as an image (empty, 0-byte file)")
+    try:
+        with Image.open(p) as im:
+            w, h = im.size
+            if w < 1 or h < 1 or w * h > max_pixels:
+                raise UserError(f"{p}: image of {w}x{h} pixels, refused before decoding (at most {max_pixels:,} "
+                                "pixels)")
+            if exif:
+                im = ImageOps.exif_transpose(im)
+            return _to_rgb(im, p)
+    except UserError:
+        raise
+    except OSError as e:
+        if isinstance(e, FileNotFoundError | PermissionError | IsADirectoryError):
+            raise UserError(f"{p}: cannot read ({e.strerror})") from None
+        raise UserError(f"{p}: cannot decode as an image ({type(e).__name__}: {_first_line(e)})") from None
+    except Exception as e:  # Pillow raises several kinds (SyntaxError, ValueError, DecompressionBombError, ...)
+        raise UserError(f"{p}: cannot decode as an image ({type(e).__name__}: {_first_line(e)})") from None
+
+
+def _first_line(e: BaseException) -> str:
+    return str(e).strip().splitlines()[0][:120] if str(e).strip() else ""
+
+
+def _to_rgb(im, p: Path) -> np.ndarray:
+    from bop.errors import UserError
+
+    mode = im.mode
+    if mode.startswith("I;16") or mode == "I":  # 16-bit (or 32-bit integer) grey
+        a = np.asarray(im).astype(np.int64)
+        if a.size and (a.min() < 0 or a.max() > 65535):
+            raise UserError(f"{p}: {mode} image with values outside 0..65535; expected an 8- or 16-bit image")
+        g = (a >> 8).astype(np.uint8) if mode != "I" or (a.size and a.max() > 255) else a.astype(np.uint8)
+        return np.repeat(g[..., None], 3, 2)
+    if mode == "F":
+        raise UserError(f"{p}: 32-bit float image (mode F); expected an 8- or 16-bit image")
+    if mode == "P" and "transparency" in im.info:
+        im = im.convert("RGBA")
+    try:
+        rgb = im.convert("RGB") if im.mode != "RGB" else im
+        a = np.asarray(rgb)
+    except ValueError as e:
+        raise UserError(f"{p}: colour mode {mode} cannot be converted to RGB ({_first_line(e)})") from None
+    if a.ndim != 3 or a.shape[2] != 3 or a.dtype != np.uint8:
+        raise UserError(f"{p}: expected an 8-bit grey, RGB or RGBA image, got shape {a.shape} {a.dtype}")
+    return a
 
 
 class PoseDataset:
@@ -241,7 +357,7 @@ class PoseDataset:
         """Decode every image once into memory (YOLOX's ``--cache ram``): later epochs skip the file read and
         the decode. The worker processes of a DataLoader started by fork (Linux's default) share the arrays;
         a spawned worker (macOS, Windows) gets its own copy. Returns the bytes held."""
-        self._cache = [read_rgb(r["path"]) for r in self.records]
+        self._cache = [read_rgb(r["path"], exif=r.get("exif", False)) for r in self.records]
         return sum(a.nbytes for a in self._cache)
 
     def __len__(self):
@@ -253,7 +369,7 @@ class PoseDataset:
         size = tuple(size) if size is not None else self.size
         augment = augment if augment is not None else self.augment
         r = self.records[i]
-        img = self._cache[i] if self._cache is not None else read_rgb(r["path"])
+        img = self._cache[i] if self._cache is not None else read_rgb(r["path"], exif=r.get("exif", False))
         img, K, s = letterbox(img, r["K"], size)
         M = np.array([[s, 0, 0.0], [0, s, 0.0]])  # letterbox map of continuous image coordinates
         insts = [dict(x) for x in r["instances"] if x["keep"]]
@@ -347,21 +463,61 @@ def models_dir(root: Path, sub: str = "models_eval") -> Path:
     return root / sub if (root / sub / "models_info.json").is_file() else root / "models"
 
 
+def _finite_numbers(x, n: int) -> bool:
+    return (isinstance(x, list) and len(x) == n and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                                        and np.isfinite(v) and abs(v) <= COORD_MAX for v in x))
+
+
+def read_models_info(root: Path, obj_ids, sub: str = "models_eval") -> tuple[Path, dict]:
+    """models_info.json (of ``models_dir``) with an entry for each of ``obj_ids``: a diameter > 0 (mm) and, where
+    declared, symmetries that are lists (continuous: axis and offset of 3 finite numbers, the axis not zero;
+    discrete: 4x4 matrices of 16). Anything else is a UserError naming the file and the key."""
+    from bop.errors import UserError
+
+    p = models_dir(root, sub) / "models_info.json"
+    info = read_json(p)
+    if not isinstance(info, dict):
+        raise UserError(f"{p}: must be an object keyed by obj_id, got {type(info).__name__}")
+    for o in obj_ids:
+        e = info.get(str(o))
+        if not isinstance(e, dict):
+            raise UserError(f"{p}: no entry (an object) for obj_id {o}, an object of the dataset's ground truth")
+        d = e.get("diameter")
+        if not (isinstance(d, (int, float)) and not isinstance(d, bool) and np.isfinite(d) and 0 < d <= COORD_MAX):
+            raise UserError(f"{p} [{o}].diameter: must be a finite number > 0 (mm), got {str(d)[:40]}")
+        sc, sd = e.get("symmetries_continuous", []), e.get("symmetries_discrete", [])
+        if not (isinstance(sc, list) and all(isinstance(x, dict) and _finite_numbers(x.get("axis"), 3)
+                                             and np.abs(x["axis"]).max() > 0
+                                             and _finite_numbers(x.get("offset", [0, 0, 0]), 3) for x in sc)):
+            raise UserError(f"{p} [{o}].symmetries_continuous: must be a list of {{axis: [3 numbers, not all 0], "
+                            "offset: [3 numbers]}")
+        if not (isinstance(sd, list) and all(_finite_numbers(x, 16) for x in sd)):
+            raise UserError(f"{p} [{o}].symmetries_discrete: must be a list of 4x4 matrices (16 numbers each)")
+    return p, info
+
+
 def model_points(root: Path, obj_ids: list[int], n: int = 256, sub: str = "models_eval", seed: int = 0):
     """(n_obj, n, 3) surface samples (mm), diameters and symmetry flags from models_info.
 
     An object is symmetric when models_info declares continuous or discrete symmetries
     (``bop.metrics.is_symmetric``, what bop_toolkit and the evaluation use).
     """
+    from bop.errors import UserError
     from bop.metrics import is_symmetric
     from bop.model_info import surface_samples
 
     d = models_dir(root, sub)
-    info = read_json(d / "models_info.json")
+    _, info = read_models_info(root, obj_ids, sub)
     pts, diam, sym = [], [], []
     for o in obj_ids:
-        m = bop_io.load_ply(d / f"obj_{o:06d}.ply")
-        pts.append(surface_samples(np.asarray(m.vertices), np.asarray(m.faces), n, seed + o))
+        ply = d / f"obj_{o:06d}.ply"
+        m = bop_io.load_ply(ply)
+        with np.errstate(all="ignore"):
+            q = surface_samples(np.asarray(m.vertices), np.asarray(m.faces), n, seed + o)
+        if not np.isfinite(q).all() or np.abs(q).max() > COORD_MAX:
+            raise UserError(f"{ply}: vertices that are not finite (or beyond {COORD_MAX:g} mm), or a surface of "
+                            "zero area; cannot sample model points")
+        pts.append(q)
         e = info[str(o)]
         diam.append(float(e["diameter"]))
         sym.append(is_symmetric(e))
@@ -370,7 +526,7 @@ def model_points(root: Path, obj_ids: list[int], n: int = 256, sub: str = "model
 
 def symmetry_axes(root: Path, obj_ids: list[int], sub: str = "models_eval") -> np.ndarray:
     """(n_obj, 3): each object's first continuous symmetry axis (model frame), zeros where it has none."""
-    info = read_json(models_dir(root, sub) / "models_info.json")
+    _, info = read_models_info(root, obj_ids, sub)
     out = np.zeros((len(obj_ids), 3), np.float32)
     for k, o in enumerate(obj_ids):
         sc = info[str(o)].get("symmetries_continuous") or []

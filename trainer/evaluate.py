@@ -24,10 +24,9 @@ import numpy as np
 
 from bop import metrics as M
 from bop.errors import UserError
-from bop.io import read_json
 from bop.results import read_bop_results, write_bop_results
 
-from .data import list_images, model_points, models_dir
+from .data import list_images, model_points, read_models_info
 
 THRESHOLDS = (0.1, 0.2, 0.3, 0.4, 0.5)
 MATCH_THR = 0.5
@@ -145,8 +144,8 @@ def evaluate(root: Path, split: str, predictions: list[dict], min_visib: float =
             g["keep_eval"] = g["visib_fract"] >= min_visib
     obj_ids = sorted({i["obj_id"] for r in recs for i in r["instances"]})
     pts, diam, _ = model_points(root, obj_ids, n=512)
-    info = read_json(models_dir(root) / "models_info.json")
-    sym_ids = M.symmetric_obj_ids(info)
+    _, info = read_models_info(root, obj_ids)
+    sym_ids = M.symmetric_obj_ids({str(o): info[str(o)] for o in obj_ids})  # the objects scored here
     oi = {o: k for k, o in enumerate(obj_ids)}
     by_img = defaultdict(list)
     for p in predictions:

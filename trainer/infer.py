@@ -134,7 +134,9 @@ def source_records(source: str, K: np.ndarray) -> list[dict]:
         files = [p]
     else:
         raise UserError(f"--source {p}: no such image or folder")
-    return [{"scene_id": 0, "im_id": k, "path": str(f), "K": K, "instances": []} for k, f in enumerate(files)]
+    # photos: turned upright by their EXIF orientation (as a viewer shows them; K is that image's)
+    return [{"scene_id": 0, "im_id": k, "path": str(f), "K": K, "instances": [], "exif": True}
+            for k, f in enumerate(files)]
 
 
 def draw_detections(img: np.ndarray, K: np.ndarray, dets: list[dict], models_info: dict) -> np.ndarray:
@@ -230,13 +232,16 @@ def benchmark(model, size, runs: int = 20, warmup: int = 3, onnx_path: Path | No
     res["torch_forward_ms"] = 1000 * float(np.median(ts))
     boxes, scores, cls_id, R, t = [x.cpu().numpy() for x in out]
     # post-processing on 100 candidates above the threshold (what the paper's NMS time measures)
+    # (a small input has fewer anchors than that: 84 at 64x64, all of them then)
     s = scores[0].copy()
     rng = np.random.default_rng(0)
-    top = rng.choice(len(s), 100, replace=False)
+    n = min(100, len(s))
+    top = rng.choice(len(s), n, replace=False)
     s[:] = 0.0
-    s[top] = rng.uniform(0.3, 1.0, 100)
+    s[top] = rng.uniform(0.3, 1.0, n)
     b = boxes[0].copy()
-    b[top] = np.sort(rng.uniform(0, min(W, H), (100, 2)), 1)[:, [0, 0, 1, 1]] + [0, 0, 20, 20]
+    b[top] = np.sort(rng.uniform(0, min(W, H), (n, 2)), 1)[:, [0, 0, 1, 1]] + [0, 0, 20, 20]
+    res["postprocess_candidates"] = n
     ts = []
     for _ in range(max(runs, 50)):
         t0 = time.perf_counter()

@@ -12,67 +12,98 @@ from typing import Annotated, Literal
 
 import numpy as np
 import torch
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, Strict, ValidationError
 
 from bop.errors import UserError
 
-from .data import (AugmentCfg, EpochSampler, PoseDataset, available_memory, cache_estimate, collate, list_images,
-                   model_points, symmetry_axes, to_input)
+from .data import (
+    AugmentCfg,
+    EpochSampler,
+    PoseDataset,
+    available_memory,
+    cache_estimate,
+    collate,
+    list_images,
+    model_points,
+    symmetry_axes,
+    to_input,
+)
 from .loss import LossWeights, compute_loss
 from .model import PoseNet, box_depth_of
 
 
 class _S(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    # every number finite (no .inf / .nan) and of its own type (no true for 1, no 2.5 for an int): each field
+    # below also states its range, so a config value is refused by key where it is read
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+
+Int = Annotated[int, Strict()]
+Num = Annotated[float, Strict()]  # an int is a number too; a bool is neither
+EPOCHS_MAX = 100_000
+
+
+def _positive_pair(v):
+    lo, hi = v
+    if lo > hi:
+        raise ValueError(f"must be [low, high] with low <= high, got {list(v)}")
+    return v
 
 
 class AugCfg(_S):
-    enabled: bool = True
-    rotation_deg: Annotated[float, Field(ge=0, le=180)] = 10.0
-    translation: Annotated[float, Field(ge=0, le=0.5)] = 0.10
-    scale: tuple[float, float] = (0.9, 1.1)
-    hsv: tuple[float, float, float] = (0.015, 0.5, 0.35)
-    flip: Annotated[float, Field(ge=0, le=1)] = 0.0  # probability of a mirror flip (trainer.data.augment_pose)
+    enabled: Annotated[bool, Strict()] = True
+    rotation_deg: Annotated[Num, Field(ge=0, le=180)] = 10.0
+    translation: Annotated[Num, Field(ge=0, le=0.5)] = 0.10
+    # tz is divided by the scale: each bound in [0.1, 10]
+    scale: Annotated[tuple[Annotated[Num, Field(ge=0.1, le=10)], Annotated[Num, Field(ge=0.1, le=10)]],
+                     AfterValidator(_positive_pair)] = (0.9, 1.1)
+    # hue shift (turns, at most half a turn), saturation and value jitter (fractions)
+    hsv: tuple[Annotated[Num, Field(ge=0, le=0.5)], Annotated[Num, Field(ge=0, le=1)],
+               Annotated[Num, Field(ge=0, le=1)]] = (0.015, 0.5, 0.35)
+    flip: Annotated[Num, Field(ge=0, le=1)] = 0.0  # probability of a mirror flip (trainer.data.augment_pose)
 
 
 class TrainCfg(_S):
     model: Literal["nano", "tiny", "s", "m"] = "nano"
-    input_size: tuple[int, int] = (320, 256)  # W, H; multiples of 32
-    epochs: Annotated[int, Field(ge=1)] = 30
-    batch_size: Annotated[int, Field(ge=1)] = 16
-    base_lr: Annotated[float, Field(gt=0)] = 0.01  # per 64 images, scaled with the batch (YOLOX)
+    # W, H; multiples of 32 between 32 and 4096 (check_input_size, where the config is read, names the file)
+    input_size: tuple[Int, Int] = (320, 256)
+    epochs: Annotated[Int, Field(ge=1, le=EPOCHS_MAX)] = 30
+    batch_size: Annotated[Int, Field(ge=1, le=4096)] = 16
+    base_lr: Annotated[Num, Field(gt=0, le=10)] = 0.01  # per 64 images, scaled with the batch (YOLOX)
     # "sgd": SGD with Nesterov momentum (YOLOX); "adamw": AdamW with beta1 = momentum, decoupled weight decay
     # on the conv weights only (ultralytics picks it for short schedules; docs/training, budget run v9)
     optimizer: Literal["sgd", "adamw"] = "sgd"
-    momentum: float = 0.9
-    weight_decay: float = 5e-4
-    warmup_epochs: Annotated[float, Field(ge=0)] = 1.0
-    min_lr_ratio: float = 0.05
-    ema: bool = True
-    ema_decay: float = 0.9998
+    momentum: Annotated[Num, Field(ge=0, lt=1)] = 0.9
+    weight_decay: Annotated[Num, Field(ge=0, le=1)] = 5e-4
+    warmup_epochs: Annotated[Num, Field(ge=0, le=EPOCHS_MAX)] = 1.0
+    min_lr_ratio: Annotated[Num, Field(ge=0, le=1)] = 0.05
+    ema: Annotated[bool, Strict()] = True
+    ema_decay: Annotated[Num, Field(ge=0, lt=1)] = 0.9998
     # the EMA decay ramps up as decay (1 - exp(-updates / ema_tau)) (YOLOX: 2,000 updates, which leaves it
     # near 0.46 at the end of a 1,240-step run; a short run averages its last epochs with a smaller tau)
-    ema_tau: Annotated[float, Field(gt=0)] = 2000.0
-    min_visib: Annotated[float, Field(ge=0, le=1)] = 0.1
-    num_workers: Annotated[int, Field(ge=0)] = 2
-    threads: Annotated[int, Field(ge=0)] = 0
-    seed: int = 0
-    max_steps: Annotated[int, Field(ge=0)] = 0  # 0: no cap (smoke tests set a few)
+    ema_tau: Annotated[Num, Field(gt=0, le=1e9)] = 2000.0
+    min_visib: Annotated[Num, Field(ge=0, le=1)] = 0.1
+    num_workers: Annotated[Int, Field(ge=0, le=256)] = 2
+    threads: Annotated[Int, Field(ge=0, le=1024)] = 0
+    # torch, numpy and the epoch order are seeded from it (numpy's SeedSequence takes no negative seed)
+    seed: Annotated[Int, Field(ge=0, lt=2**32)] = 0
+    max_steps: Annotated[Int, Field(ge=0, le=10**9)] = 0  # 0: no cap (smoke tests set a few)
     augment: AugCfg = AugCfg()
     loss: dict = {}
-    points: Annotated[int, Field(ge=16)] = 256
-    grad_clip: Annotated[float, Field(ge=0)] = 0.0  # max gradient norm; 0: none (the reference clips nothing)
-    bn_eps: Annotated[float, Field(gt=0)] = 1e-3  # YOLOX's BatchNorm settings
-    bn_momentum: Annotated[float, Field(gt=0, le=1)] = 0.03
-    allocentric: bool = False  # rotation head predicts the allocentric rotation
-    rot_tower: bool = False  # the rotation output gets its own head tower (not shared with centre and depth)
+    points: Annotated[Int, Field(ge=16, le=100_000)] = 256
+    grad_clip: Annotated[Num, Field(ge=0, le=1e9)] = 0.0  # max gradient norm; 0: none (the reference clips nothing)
+    bn_eps: Annotated[Num, Field(gt=0, le=1)] = 1e-3  # YOLOX's BatchNorm settings
+    bn_momentum: Annotated[Num, Field(gt=0, le=1)] = 0.03
+    allocentric: Annotated[bool, Strict()] = False  # rotation head predicts the allocentric rotation
+    # the rotation output gets its own head tower (not shared with centre and depth)
+    rot_tower: Annotated[bool, Strict()] = False
     # for the first N epochs the rotation target of every berry is turned about its axis (only the axis is
     # supervised, as the old trainer did for all; ADD still sees the spin of non-symmetric ones), then the
     # per-object target; a curriculum for short budgets (docs/training, budget run v6)
-    axis_only_epochs: Annotated[float, Field(ge=0)] = 0.0
+    axis_only_epochs: Annotated[Num, Field(ge=0, le=EPOCHS_MAX)] = 0.0
     # the last N epochs see the images without augmentation (YOLOX's no_aug_epochs, 15 of its 300): the
     # final steps fit the undistorted appearance and K the test images have
-    no_aug_epochs: Annotated[int, Field(ge=0)] = 0
+    no_aug_epochs: Annotated[Int, Field(ge=0, le=EPOCHS_MAX)] = 0
     # "per_object": one class per obj_id (BOP's per-object matching); "single": one class, "strawberry" of any
     # variant (the old trainer; predictions carry obj_id 0 and are scored class-agnostic, each against the
     # matched target's own model). The pose terms use each target's own model in both.
@@ -80,25 +111,27 @@ class TrainCfg(_S):
     # one rotation and one depth expert per training object id, mixed by a variant gate learnt with
     # cross-entropy (loss.variant): each variant's spin convention and size get their own output while
     # detection keeps ``classes`` (docs/training, budget runs v24-v25)
-    variant_experts: bool = False
+    variant_experts: Annotated[bool, Strict()] = False
     # the depth output is relative to the detected box: tz = exp(out) fx S / max(w, h), S the mean diameter
     # of the training models (a geometric prior; docs/training, budget runs v26-v28)
-    box_depth: bool = False
-    amp: bool = True  # mixed precision, on CUDA only
+    box_depth: Annotated[bool, Strict()] = False
+    amp: Annotated[bool, Strict()] = True  # mixed precision, on CUDA only
     # weights and images in the channels-last (NHWC) memory layout: the same computation, faster convolutions on
     # CPU (docs/training, twelfth session) and on CUDA with AMP; a speed setting like threads
-    channels_last: bool = False
+    channels_last: Annotated[bool, Strict()] = False
     # progressive resizing: the first N epochs at a smaller input (fewer pixels, a cheaper step), the rest at
     # input_size. The depth output is relative to fx (the letterbox scales K), so it means the same at either
     # size; the later epochs fit the full size's detail (docs/training, thirteenth session)
-    early_input_size: tuple[int, int] | None = None
-    early_epochs: Annotated[int, Field(ge=0)] = 0
+    early_input_size: tuple[Int, Int] | None = None
+    early_epochs: Annotated[Int, Field(ge=0, le=EPOCHS_MAX)] = 0
     # decode every training image once into memory before the first epoch (YOLOX's --cache ram): later epochs
     # skip the file read and the JPEG decode (W x H x 3 bytes an image: 230 MB for 1,000 at 320x240); refused
     # when it would take more than 70 % of the memory available
-    cache_images: bool = False
-    val_every: Annotated[int, Field(ge=0)] = 0  # validate every N epochs (0: never); best.pt by ADD-S@0.1d
-    tensorboard: bool = False  # write TensorBoard scalars when the tensorboard package is importable
+    cache_images: Annotated[bool, Strict()] = False
+    # validate every N epochs (0: never); best.pt by ADD-S@0.1d
+    val_every: Annotated[Int, Field(ge=0, le=EPOCHS_MAX)] = 0
+    # write TensorBoard scalars when the tensorboard package is importable
+    tensorboard: Annotated[bool, Strict()] = False
 
     def weights(self) -> LossWeights:
         try:
@@ -107,23 +140,50 @@ class TrainCfg(_S):
             raise UserError(f"loss: {e}; allowed keys: {list(LossWeights.__dataclass_fields__)}") from None
 
 
-def load_train_config(path: str | Path | None, overrides: dict | None = None) -> TrainCfg:
+def _bad_value(x: dict) -> str:
+    v = x.get("input")
+    if isinstance(v, (dict, list, tuple)) and len(str(v)) > 60:
+        return ""
+    r = repr(v)
+    return f" (got {r[:40]}{'...' if len(r) > 40 else ''})"
+
+
+def load_train_config(path: str | Path | None, overrides: dict | None = None, flags: dict | None = None) -> TrainCfg:
+    """The config file (or the built-in defaults) with the command line's ``overrides`` (None: not given), each
+    value checked for its type, finiteness and range; an error names the file and key, or the flag (``flags``:
+    key -> flag name) for a value that came from the command line."""
     from generator.config import read_yaml_mapping
 
-    data = read_yaml_mapping(Path(path)) if path else {}
-    data.update({k: v for k, v in (overrides or {}).items() if v is not None})
+    where = str(path) if path else "trainer config"
+    try:
+        data = read_yaml_mapping(Path(path)) if path else {}
+    except (ValueError, RecursionError) as e:  # a 5000-digit integer, nesting deeper than the parser's stack
+        raise UserError(f"{where}: not a usable YAML config ({type(e).__name__}: {str(e)[:100]})") from None
+    given = {k: v for k, v in (overrides or {}).items() if v is not None}
+    data.update(given)
+    flags = flags or {}
+
+    def name(loc) -> str:
+        key = ".".join(map(str, loc))
+        top = str(loc[0]) if loc else ""
+        return f"{flags[top]} ({key})" if top in given and top in flags else f"{where}: {key}"
+
     try:
         cfg = TrainCfg.model_validate(data)
     except ValidationError as e:
-        msg = "; ".join(f"{'.'.join(map(str, x['loc']))}: {x['msg']}" for x in e.errors())
-        raise UserError(f"{path or 'trainer config'}: {msg}") from None
-    if cfg.input_size[0] % 32 or cfg.input_size[1] % 32:
-        raise UserError(f"{path}: input_size must be multiples of 32, got {list(cfg.input_size)}")
-    check_early_size(cfg, path or "trainer config")
+        errs = e.errors()
+        msg = "; ".join(f"{name(x['loc'])}: {x['msg']}{_bad_value(x)}" for x in errs[:5])
+        raise UserError(msg + (f"; and {len(errs) - 5} more" if len(errs) > 5 else "")) from None
+    try:
+        check_input_size(cfg.input_size)
+    except UserError as e:
+        raise UserError(f"{flags['input_size']}: {e}" if "input_size" in given and "input_size" in flags
+                        else f"{where}: {e}") from None
+    check_early_size(cfg, where)
     try:
         cfg.weights()  # the loss keys, checked here so the message names the file
     except UserError as e:
-        raise UserError(f"{path or 'trainer config'}: {e}") from None
+        raise UserError(f"{where}: {e}") from None
     return cfg
 
 
@@ -276,9 +336,35 @@ def _tensorboard(out: Path, enabled: bool, log):
     return SummaryWriter(str(out / "tensorboard"))
 
 
+class TrainingStopped(UserError):
+    """A non-finite loss, gradient or weight stopped the run; the checkpoints on disk are the last good ones."""
+
+
+def os_error_text(e: OSError) -> str:
+    """An OSError in one line: the file it names (both, for a rename) and the system's reason."""
+    reason = e.strerror or str(e) or type(e).__name__
+    names = [str(f) for f in (e.filename, e.filename2) if f is not None]
+    return f"{' -> '.join(names)}: {reason}" if names else reason
+
+
 def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", scenes=None, log=print,
           resume: bool = False, overwrite: bool = False, device: str = "auto", val_dataset: Path | None = None,
           val_split: str = "test", val_scenes=None, args: dict | None = None) -> dict:
+    """Train into the run folder ``out``; see ``_train``. An OSError (a read-only or full disk, an unreadable
+    file) is a UserError naming the file, or the run folder for a failed write that names none."""
+    try:
+        return _train(dataset, out, cfg, split, scenes, log, resume, overwrite, device, val_dataset, val_split,
+                      val_scenes, args)
+    except OSError as e:
+        if e.filename is None:
+            raise UserError(f"--out {out}: {os_error_text(e)} while writing the run files; last.pt (if any) is the "
+                            "last complete checkpoint") from None
+        raise UserError(os_error_text(e)) from None
+
+
+def _train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", scenes=None, log=print,
+           resume: bool = False, overwrite: bool = False, device: str = "auto", val_dataset: Path | None = None,
+           val_split: str = "test", val_scenes=None, args: dict | None = None) -> dict:
     out = Path(out)
     check_input_size(cfg.input_size)
     check_early_size(cfg)
@@ -343,24 +429,11 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
     warm = int(cfg.warmup_epochs * steps_per_epoch)
     w = cfg.weights()
     step, start_epoch, best, elapsed = 0, 0, -1.0, 0.0
+    last_saved = None  # the epoch of the last checkpoint this run wrote (or resumed from)
     if resume:
-        ck = _load_dict(out / "last.pt")
-        def same(c):  # threads, workers and validation do not change what a step computes
-            return {k: v for k, v in (c or {}).items() if k not in ("threads", "num_workers", "val_every",
-                                                                    "tensorboard", "channels_last")}
-
-        if same(ck.get("config")) != same(cfg.model_dump(mode="json")) or ck.get("obj_ids") != obj_ids:
-            raise UserError(f"--resume: {out / 'last.pt'} was made with another config or dataset; resume with "
-                            f"the same --config and --dataset (or start a new --out)")
-        model.load_state_dict(ck["train_model"])
-        opt.load_state_dict(ck["optimizer"])
-        if ema is not None:
-            ema.model.load_state_dict(ck["model"])
-            ema.updates = int(ck["ema_updates"])
-        if "scaler" in ck and use_amp:
-            scaler.load_state_dict(ck["scaler"])
-        step, start_epoch, best = int(ck["step"]), int(ck["epoch"]) + 1, float(ck.get("best", -1.0))
-        elapsed = float(ck.get("seconds", 0.0))
+        step, start_epoch, best, elapsed = _resume(out / "last.pt", cfg, obj_ids, model, opt, ema,
+                                                   scaler if use_amp else None)
+        last_saved = start_epoch - 1
         log(f"resume: {out / 'last.pt'} at epoch {start_epoch}, step {step}")
     fields = ["step", "epoch", "lr", "loss", "obj", "cls", "iou", "add", "rot", "axis", "oks", "ard", "n_pos", "sec",
               "grad_norm"] + (["variant"] if nv else [])
@@ -413,12 +486,15 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
                     g["lr"] = cur
                 with torch.autocast(dev.type, enabled=use_amp):
                     raw, grid, stride = model(imgs)
+                if not bool(torch.isfinite(raw).all()):
+                    _stop("the network's output is not finite", out, step, epoch, last_saved)
                 loss, parts = compute_loss(raw.float(), grid.float(), stride.float(), Ks, tg, valid, pts_t, diam_t,
                                            sym_t, nc, w, axes_t, cfg.allocentric,
                                            axis_only=step < cfg.axis_only_epochs * steps_per_epoch, variants=nv,
                                            box_depth_mm=box_depth_of(model))
                 if not torch.isfinite(loss):
-                    raise RuntimeError(f"non-finite loss at step {step}: {parts}")
+                    terms = " ".join(f"{k} {v:.3g}" for k, v in parts.items() if isinstance(v, float))
+                    _stop(f"the loss is not finite ({terms})", out, step, epoch, last_saved)
                 opt.zero_grad(set_to_none=True)
                 scaler.scale(loss).backward()
                 scaler.unscale_(opt)  # the total gradient norm is logged (how often would grad_clip bite?)
@@ -427,6 +503,8 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
                 else:
                     gnorm = float(torch.nn.utils.get_total_norm([p.grad for p in model.parameters()
                                                                  if p.grad is not None]))
+                if not use_amp and not math.isfinite(gnorm):  # (AMP's scaler skips such a step itself)
+                    _stop(f"the gradient norm is {gnorm}", out, step, epoch, last_saved)
                 scaler.step(opt)
                 scaler.update()
                 if ema:
@@ -453,6 +531,9 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
                     break
             fh.flush()
             net = ema.model if ema else model
+            for m, what in ((model, "weights"), (net, "EMA weights")):
+                if not finite_weights(m):
+                    _stop(f"the {what} are not finite after the epoch", out, step, epoch, last_saved)
             rrow = {"epoch": epoch, "step": step, "lr": ep_rows[-1]["lr"] if ep_rows else None,
                     **{k: float(np.mean([r[k] for r in ep_rows])) if ep_rows else None
                        for k in ("loss", "add", "rot", "axis", "oks", "ard")}, "sec": time.perf_counter() - t0}
@@ -486,6 +567,7 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
             save_checkpoint(out / "last.pt", net, cfg, obj_ids, epoch, step, train_model=model, optimizer=opt,
                             ema=ema, scaler=scaler if use_amp else None, best=best, seconds=time.perf_counter() - t0,
                             models_info=minfo)
+            last_saved = epoch
     finally:
         loaders.clear()  # the persistent workers end with their loader
         fh.close()
@@ -504,14 +586,66 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
     return summary
 
 
+def finite_weights(model) -> bool:
+    """True when every floating-point tensor of the model's state (weights, BatchNorm statistics) is finite."""
+    return all(bool(torch.isfinite(v).all()) for v in model.state_dict().values() if v.dtype.is_floating_point)
+
+
+def _stop(what: str, out: Path, step: int, epoch: int, last_saved) -> None:
+    kept = (f"{out / 'last.pt'} is kept as it was after epoch {last_saved}, the last good checkpoint"
+            if last_saved is not None else "no checkpoint was written")
+    raise TrainingStopped(f"{what} at step {step} (epoch {epoch}): training stopped, nothing non-finite was saved; "
+                          f"{kept}. Lower base_lr, set grad_clip, or check the dataset")
+
+
+RESUME_KEYS = ("train_model", "optimizer", "step", "epoch")
+
+
+def _resume(p: Path, cfg: TrainCfg, obj_ids, model, opt, ema, scaler):
+    """Load the training state of ``p`` (last.pt of the run) into the model, optimizer, EMA and scaler; returns
+    (step, start_epoch, best, elapsed seconds). A checkpoint without the training state (best.pt, or weights
+    saved without the optimizer) is refused by name: resuming only the weights would restart the schedule and
+    the optimizer's momentum while looking like a continued run."""
+    ck = _load_dict(p)
+    missing = [k for k in RESUME_KEYS if k not in ck] + (["ema_updates"] if ema is not None and "ema_updates" not in ck
+                                                        else [])
+    if missing:
+        raise UserError(f"--resume: {p} has no training state (missing {', '.join(missing)}): it holds weights only "
+                        "(like best.pt), which cannot continue a run; start a new --out")
+
+    def same(c):  # threads, workers and validation do not change what a step computes
+        return {k: v for k, v in (c if isinstance(c, dict) else {}).items()
+                if k not in ("threads", "num_workers", "val_every", "tensorboard", "channels_last")}
+
+    if same(ck.get("config")) != same(cfg.model_dump(mode="json")) or ck.get("obj_ids") != obj_ids:
+        raise UserError(f"--resume: {p} was made with another config or dataset; resume with "
+                        f"the same --config and --dataset (or start a new --out)")
+    try:
+        model.load_state_dict(ck["train_model"])
+        opt.load_state_dict(ck["optimizer"])
+        if ema is not None:
+            ema.model.load_state_dict(ck["model"])
+            ema.updates = int(ck["ema_updates"])
+        if "scaler" in ck and scaler is not None:
+            scaler.load_state_dict(ck["scaler"])
+        step, start_epoch, best = int(ck["step"]), int(ck["epoch"]) + 1, float(ck.get("best", -1.0))
+        elapsed = float(ck.get("seconds", 0.0))
+    except (KeyError, TypeError, ValueError, RuntimeError, AttributeError, IndexError) as e:
+        raise UserError(f"--resume: {p}: damaged training state ({type(e).__name__}: "
+                        f"{str(e).splitlines()[0][:150] if str(e) else ''})") from None
+    if step < 0 or start_epoch < 1 or not math.isfinite(elapsed) or not math.isfinite(best):
+        raise UserError(f"--resume: {p}: step {step}, epoch {start_epoch - 1} are not a run's position")
+    if not finite_weights(model) or (ema is not None and not finite_weights(ema.model)):
+        raise UserError(f"--resume: {p}: the weights are not finite (a diverged run); start a new --out")
+    return step, start_epoch, best, elapsed
+
+
 def _models_info(dataset: Path, obj_ids) -> dict:
     """The models_info entries (numbers and symmetry lists) of the trained objects, kept in checkpoints so
     that predict can draw 3D boxes without the dataset."""
-    from bop.io import read_json
+    from .data import read_models_info
 
-    from .data import models_dir
-
-    info = read_json(models_dir(dataset) / "models_info.json")
+    _, info = read_models_info(dataset, obj_ids)
     return {str(o): {k: v for k, v in info[str(o)].items() if isinstance(v, (int, float, list))} for o in obj_ids}
 
 
@@ -552,8 +686,17 @@ def save_checkpoint(path: Path, model, cfg: TrainCfg, obj_ids, epoch, step, trai
         ck["ema_updates"] = ema.updates if ema is not None else 0
         if scaler is not None:
             ck["scaler"] = scaler.state_dict()
-    torch.save(ck, tmp)
-    tmp.replace(path)
+    try:
+        torch.save(ck, tmp)
+        tmp.replace(path)
+    except (OSError, RuntimeError) as e:  # torch reports a failed write (a full disk) as a RuntimeError
+        try:
+            tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
+        why = os_error_text(e) if isinstance(e, OSError) else str(e).strip().splitlines()[-1][:150]
+        raise UserError(f"{path}: cannot write the checkpoint ({why}); "
+                        + ("the previous one is kept" if path.exists() else "nothing was written")) from None
 
 
 def _load_dict(path: Path) -> dict:
@@ -571,7 +714,25 @@ def _load_dict(path: Path) -> dict:
     need = ("model", "size", "num_classes", "config", "obj_ids")
     if not isinstance(ck, dict) or any(k not in ck for k in need):
         raise UserError(f"{p}: not a strawberry-pose checkpoint (needs keys {list(need)})")
+    ids = ck["obj_ids"]
+    if (not isinstance(ck["config"], dict) or not isinstance(ids, list) or not ids
+            or not all(isinstance(o, int) and not isinstance(o, bool) and o >= 0 for o in ids)
+            or not isinstance(ck["num_classes"], int) or not 1 <= ck["num_classes"] <= max(len(ids), 1)):
+        raise UserError(f"{p}: damaged strawberry-pose checkpoint (config must be a mapping, obj_ids a list of "
+                        "ids >= 0, num_classes between 1 and their count)")
     return ck
+
+
+def checkpoint_input_size(ck: dict, p: Path) -> tuple[int, int]:
+    """The input size a checkpoint was trained at (its config's input_size), checked as a config's is."""
+    v = ck["config"].get("input_size")
+    if not (isinstance(v, (list, tuple)) and len(v) == 2 and all(isinstance(x, int) and not isinstance(x, bool)
+                                                                 for x in v)):
+        raise UserError(f"{p}: config.input_size must be [W, H], got {str(v)[:40]}; pass --input-size")
+    try:
+        return check_input_size(v, "config.input_size")
+    except UserError as e:
+        raise UserError(f"{p}: {e}") from None
 
 
 def load_checkpoint(path: Path):
@@ -585,8 +746,10 @@ def load_checkpoint(path: Path):
                         variants=len(ck["obj_ids"]) if c.get("variant_experts") else 0,
                         box_depth_mm=1.0 if c.get("box_depth") else 0.0)  # S itself: from the weights
         model.load_state_dict(ck["model"])
-    except (ValueError, RuntimeError, TypeError, KeyError) as e:
+    except (ValueError, RuntimeError, TypeError, KeyError, AttributeError) as e:
         raise UserError(f"{p}: weights do not fit the model it names ({str(e).splitlines()[0][:200]})") from None
+    if not finite_weights(model):
+        raise UserError(f"{p}: the weights are not finite (NaN or inf: a diverged run); use an earlier checkpoint")
     return model.eval(), ck
 
 
