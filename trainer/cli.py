@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 from pathlib import Path
@@ -65,6 +66,23 @@ def _class_obj_ids(ck) -> list[int]:
     return checkpoint_class_obj_ids(ck)
 
 
+@contextlib.contextmanager
+def _writing(p: Path):
+    """Writes of one output file: an OSError (a read-only or full disk) is a UserError naming the file (a failed
+    write() names none itself), and a file this write created is removed rather than left half-written."""
+    from .train import os_error_text
+
+    p = Path(p)
+    existed = p.exists()
+    try:
+        yield
+    except OSError as e:
+        if not existed:
+            with contextlib.suppress(OSError):
+                p.unlink()
+        raise UserError(f"{p}: cannot write ({os_error_text(e)})") from None
+
+
 def _check_out_file(p: Path, flag="--out"):
     if p.is_dir():
         raise UserError(f"{flag} {p}: is a folder; give a file name")
@@ -87,7 +105,8 @@ def _cmd_predict(a):
         model, ck, size = _load(a)
         rows = predict_split(model, Path(a.dataset), a.split, size, a.conf, a.iou, scenes=a.scenes,
                              obj_ids=_class_obj_ids(ck), device=dev)
-        write_predictions_csv(out, rows)
+        with _writing(out):
+            write_predictions_csv(out, rows)
         print(f"wrote {len(rows)} predictions to {out}")
         return
     if not a.K:
@@ -110,11 +129,13 @@ def _cmd_predict(a):
     for r in recs:
         dets = [d for d in rows if d["im_id"] == r["im_id"]]
         img = draw_detections(read_rgb(r["path"], exif=r.get("exif", False)), K, dets, ck.get("models_info", {}))
-        iio.imwrite(out / f"{Path(r['path']).stem}_pred.png", img)
+        with _writing(out / f"{Path(r['path']).stem}_pred.png"):
+            iio.imwrite(out / f"{Path(r['path']).stem}_pred.png", img)
     lines = ["image,obj_id,score,R,t"] + [
         f"{Path(d['path']).name},{d['obj_id']},{d['score']:.6f},"
         + " ".join(f"{x:.8f}" for x in d["R"].ravel()) + "," + " ".join(f"{x:.4f}" for x in d["t"]) for d in rows]
-    (out / "predictions.csv").write_text("\n".join(lines) + "\n")
+    with _writing(out / "predictions.csv"):
+        (out / "predictions.csv").write_text("\n".join(lines) + "\n")
     print(f"wrote {len(rows)} detections for {len(recs)} images to {out}/predictions.csv and {out}/*_pred.png")
 
 
@@ -136,7 +157,8 @@ def _cmd_evaluate(a):
                               obj_ids=_class_obj_ids(ck), device=resolve_device(a.device))
         if a.save_predictions:
             _check_out_file(Path(a.save_predictions), "--save-predictions")
-            write_predictions_csv(Path(a.save_predictions), preds)
+            with _writing(Path(a.save_predictions)):
+                write_predictions_csv(Path(a.save_predictions), preds)
     agnostic = a.class_agnostic
     if a.weights and _single_class(ck) and not agnostic:
         print("evaluate: a single-class model (config classes: single): class-agnostic matching", file=sys.stderr)
@@ -145,7 +167,8 @@ def _cmd_evaluate(a):
                    class_agnostic=agnostic)
     print(format_table(res))
     if a.json:
-        save_json(Path(a.json), res)
+        with _writing(Path(a.json)):
+            save_json(Path(a.json), res)
 
 
 def _cmd_export(a):
@@ -155,7 +178,8 @@ def _cmd_export(a):
     _check_out_file(Path(a.out))
     names = ["strawberry"] if _single_class(ck) else [f"obj_{o:06d}" for o in ck["obj_ids"]]
     meta = {"class_names": names, "class_obj_ids": _class_obj_ids(ck), "obj_ids": ck["obj_ids"], "model": ck["size"]}
-    p = export_onnx(model, Path(a.out), size, metadata=meta)
+    with _writing(Path(a.out)):
+        p = export_onnx(model, Path(a.out), size, metadata=meta)
     print(f"wrote {p} (inputs: image [N,3,{size[1]},{size[0]}] in 0..1, K [N,3,3]; metadata: input_size, "
           "K_convention, class_names)")
 
@@ -182,7 +206,8 @@ def _cmd_benchmark(a):
         onnx = export_onnx(model, Path(tmp) / "model.onnx", size) if a.onnx else None
         res = benchmark(model, size, runs=a.runs, onnx_path=onnx, threads=a.threads, device=dev)
     if a.json:
-        Path(a.json).write_text(json.dumps(res, indent=2) + "\n")
+        with _writing(Path(a.json)):
+            Path(a.json).write_text(json.dumps(res, indent=2) + "\n")
 
 
 def _scenes(p):

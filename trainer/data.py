@@ -7,6 +7,7 @@ projected 3D centre and the obj_id (to look up model points).
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -295,7 +296,10 @@ def read_rgb(path, exif: bool = False, max_pixels: int = MAX_IMAGE_PIXELS) -> np
     if size == 0:
         raise UserError(f"{p}: cannot decode as an image (empty, 0-byte file)")
     try:
-        with Image.open(p) as im:
+        with warnings.catch_warnings():  # Pillow's own bomb warning (89 M pixels): the limit below decides
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            im = Image.open(p)
+        with im:
             w, h = im.size
             if w < 1 or h < 1 or w * h > max_pixels:
                 raise UserError(f"{p}: image of {w}x{h} pixels, refused before decoding (at most {max_pixels:,} "
@@ -305,6 +309,9 @@ def read_rgb(path, exif: bool = False, max_pixels: int = MAX_IMAGE_PIXELS) -> np
             return _to_rgb(im, p)
     except UserError:
         raise
+    except Image.DecompressionBombError as e:  # above twice Pillow's limit: Image.open refuses it itself
+        raise UserError(f"{p}: image refused before decoding ({_first_line(e)}; at most {max_pixels:,} pixels)"
+                        ) from None
     except OSError as e:
         if isinstance(e, FileNotFoundError | PermissionError | IsADirectoryError):
             raise UserError(f"{p}: cannot read ({e.strerror})") from None
@@ -512,8 +519,11 @@ def model_points(root: Path, obj_ids: list[int], n: int = 256, sub: str = "model
     for o in obj_ids:
         ply = d / f"obj_{o:06d}.ply"
         m = bop_io.load_ply(ply)
-        with np.errstate(all="ignore"):
-            q = surface_samples(np.asarray(m.vertices), np.asarray(m.faces), n, seed + o)
+        try:
+            with np.errstate(all="ignore"):
+                q = surface_samples(np.asarray(m.vertices), np.asarray(m.faces), n, seed + o)
+        except (ValueError, IndexError):  # NaN or zero face areas as sampling weights, faces naming no vertex
+            q = np.full((1, 3), np.nan)
         if not np.isfinite(q).all() or np.abs(q).max() > COORD_MAX:
             raise UserError(f"{ply}: vertices that are not finite (or beyond {COORD_MAX:g} mm), or a surface of "
                             "zero area; cannot sample model points")

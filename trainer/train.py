@@ -380,11 +380,14 @@ def _train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sc
             raise UserError(f"cache_images: the {len(recs)} images of {dataset}/{split} need about "
                             f"{need / 2**30:.1f} GiB in memory, {avail / 2**30:.1f} GiB is available; set "
                             "cache_images: false (or --no-cache-images), or train on fewer scenes")
+    obj_ids = sorted({i["obj_id"] for r in recs for i in r["instances"]})
+    pts, diam, sym = model_points(dataset, obj_ids, cfg.points)
+    axes = symmetry_axes(dataset, obj_ids)
+    minfo = _models_info(dataset, obj_ids)
     prepare_out(out, resume, overwrite)  # every input checked before the run folder is touched
     torch.manual_seed(cfg.seed)
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
-    obj_ids = sorted({i["obj_id"] for r in recs for i in r["instances"]})
     aug = AugmentCfg(cfg.augment.rotation_deg, cfg.augment.translation, tuple(cfg.augment.scale),
                      tuple(cfg.augment.hsv), cfg.augment.flip) if cfg.augment.enabled else None
     ds = PoseDataset(recs, cfg.input_size, obj_ids, aug, cfg.seed, single_class=cfg.classes == "single")
@@ -392,9 +395,6 @@ def _train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sc
         t0 = time.perf_counter()
         held = ds.cache_images()
         log(f"cache_images: {len(ds)} images, {held / 2**20:.0f} MB in memory ({time.perf_counter() - t0:.1f} s)")
-    pts, diam, sym = model_points(dataset, obj_ids, cfg.points)
-    axes = symmetry_axes(dataset, obj_ids)
-    minfo = _models_info(dataset, obj_ids)
     pts_t, diam_t, sym_t, axes_t = (torch.from_numpy(x).to(dev) for x in (pts, diam, sym, axes))
     nc = 1 if cfg.classes == "single" else len(obj_ids)
     nv = len(obj_ids) if cfg.variant_experts else 0
