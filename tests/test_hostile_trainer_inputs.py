@@ -321,9 +321,9 @@ def test_predict_source_converts_every_mode_to_rgb(env, capsys, tmp_path, case):
     p, expected, tol = GOOD_IMAGES[case](src / "img")
     out = tmp_path / "pred"
     rc, msg = _run(["predict", "--source", p, "--K", "200,200,32,24", "--weights", env["good"], "--out", out,
-                    "--conf", "1.01", "--input-size", "64x64"], capsys)
+                    "--conf", "1", "--input-size", "64x64"], capsys)
     assert rc == 0, msg
-    drawn = np.asarray(Image.open(out / "img_pred.png"))  # no detection above conf 1.01: the image as read
+    drawn = np.asarray(Image.open(out / "img_pred.png"))  # no detection at conf 1: the image as read
     assert drawn.shape == expected.shape, (drawn.shape, expected.shape)
     d = np.abs(drawn.astype(int) - expected)
     # lossless files exactly; a JPEG within its error (on average: its chroma bleeds across a sharp edge)
@@ -692,4 +692,19 @@ def test_a_failed_write_names_its_file_and_leaves_no_half_file(env, capsys, tmp_
     rc, msg = _run(["predict", "--dataset", env["ds"], "--split", "train_pbr", "--weights", env["good"],
                     "--input-size", "64x64", "--out", out], capsys)
     _refused(rc, msg, f"{out}: cannot write", "No space left on device")
+    assert not out.exists()
+
+
+THRESHOLDS = [(cmd, f, v) for cmd in ("predict", "evaluate")
+              for f, v in (("--conf", "nan"), ("--conf", "-0.1"), ("--iou", "inf"), ("--iou", "1.5"),
+                           ("--min-visib", "nan"), ("--threads", "100000")) if cmd == "evaluate" or f != "--min-visib"]
+
+
+@pytest.mark.parametrize("cmd,flag,value", THRESHOLDS, ids=[" ".join(c) for c in THRESHOLDS])
+def test_threshold_flags_are_fractions(env, capsys, tmp_path, cmd, flag, value):
+    out = tmp_path / "p.csv"
+    argv = ["predict", "--out", out] if cmd == "predict" else ["evaluate", "--json", out]
+    rc, msg = _run([*argv, "--dataset", env["ds"], "--split", "train_pbr", "--weights", env["good"], flag, value],
+                   capsys)
+    _refused(rc, msg, flag)
     assert not out.exists()

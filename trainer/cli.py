@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -90,6 +91,14 @@ def _check_out_file(p: Path, flag="--out"):
         raise UserError(f"{flag} {p}: folder {p.parent} does not exist")
 
 
+def _fraction(a, *names):
+    """--conf, --iou, --min-visib: finite numbers in [0, 1] (a NaN threshold silently kept nothing)."""
+    for n in names:
+        v = getattr(a, n)
+        if not (math.isfinite(v) and 0 <= v <= 1):
+            raise UserError(f"--{n.replace('_', '-')} must be a number in [0, 1], got {v}")
+
+
 def _cmd_predict(a):
     from .evaluate import write_predictions_csv
     from .infer import predict_records, predict_split, read_K, source_records
@@ -97,6 +106,7 @@ def _cmd_predict(a):
 
     if bool(a.source) == bool(a.dataset):
         raise UserError("predict needs exactly one of --dataset DIR (a BOP split) or --source IMAGE_OR_FOLDER")
+    _fraction(a, "conf", "iou")
     _set_threads(a.threads)
     out = Path(a.out)
     dev = resolve_device(a.device)
@@ -146,6 +156,7 @@ def _cmd_evaluate(a):
 
     if bool(a.predictions) == bool(a.weights):
         raise UserError("evaluate needs exactly one of --predictions FILE.csv or --weights FILE.pt")
+    _fraction(a, "conf", "iou", "min_visib")
     _set_threads(a.threads)
     if a.json:
         _check_out_file(Path(a.json), "--json")
@@ -227,8 +238,8 @@ def _set_threads(n):
     """torch.set_num_threads for --threads N > 0 (a negative count is an error naming the flag)."""
     if n is None or n == 0:
         return
-    if n < 0:
-        raise UserError(f"--threads must be >= 0, got {n}")
+    if n < 0 or n > 1024:
+        raise UserError(f"--threads must be >= 0 (and at most 1024), got {n}")
     import torch
 
     torch.set_num_threads(int(n))

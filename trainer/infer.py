@@ -92,7 +92,7 @@ def read_K(spec: str) -> np.ndarray:
             raise UserError(f"--K {p}: cannot read ({e})") from None
         try:
             d = json.loads(text)
-        except ValueError:
+        except (ValueError, RecursionError):  # not JSON (a text file of numbers), or nested too deeply
             d = None
         if isinstance(d, dict) and "cam_K" in d:
             vals = d["cam_K"]
