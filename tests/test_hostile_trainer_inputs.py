@@ -708,3 +708,16 @@ def test_threshold_flags_are_fractions(env, capsys, tmp_path, cmd, flag, value):
                    capsys)
     _refused(rc, msg, flag)
     assert not out.exists()
+
+
+def test_a_bad_image_found_by_a_loader_worker_is_one_line(env, capsys, tmp_path):
+    """With --workers the image is decoded in a worker process, whose error torch re-raises with the worker's
+    traceback as its text: the message is the original one line, naming the image."""
+    ds = tmp_path / "ds"
+    shutil.copytree(env["ds"], ds)
+    bad = ds / "train_pbr/000000/rgb/000001.png"
+    bad.write_bytes(b"\x89PNG\r\n\x1a\n garbage")
+    out = tmp_path / "run"
+    rc, msg = _run(["train", "--dataset", ds, "--out", out, "--config", env["cfg"], *TINY, "--workers", "1"], capsys)
+    _refused(rc, msg, bad, "cannot decode", "data loader worker")
+    assert len([ln for ln in msg.splitlines() if "error" in ln]) == 1, msg

@@ -6,6 +6,7 @@ import copy
 import csv
 import json
 import math
+import re
 import time
 from pathlib import Path
 from typing import Annotated, Literal
@@ -355,11 +356,26 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
     try:
         return _train(dataset, out, cfg, split, scenes, log, resume, overwrite, device, val_dataset, val_split,
                       val_scenes, args)
-    except OSError as e:
+    except Exception as e:
+        w = _worker_error(e)
+        if w is not None:
+            raise UserError(w) from None
+        if not isinstance(e, OSError):
+            raise
         if e.filename is None:
             raise UserError(f"--out {out}: {os_error_text(e)} while writing the run files; last.pt (if any) is the "
                             "last complete checkpoint") from None
         raise UserError(os_error_text(e)) from None
+
+
+def _worker_error(e: Exception) -> str | None:
+    """The original message of an error raised in a DataLoader worker (torch re-raises it in the main process with
+    the worker's traceback as its text), or None for any other error."""
+    text = str(e)
+    if "DataLoader worker process" not in text or "Traceback" not in text:
+        return None
+    last = text.strip().splitlines()[-1]
+    return re.sub(r"^[\w.]+: ", "", last, count=1) + " (in a data loader worker)"
 
 
 def _train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", scenes=None, log=print,
