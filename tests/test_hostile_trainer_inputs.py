@@ -10,6 +10,7 @@ naming the file / key / flag, no traceback, and that nothing was written where i
 import errno
 import hashlib
 import json
+import os
 import shutil
 import struct
 import subprocess
@@ -309,7 +310,19 @@ def _img_exif_rotated(p):
     return p.with_suffix(".jpg"), exp, 8
 
 
-GOOD_IMAGES = {"cmyk_jpeg": _img_cmyk, "L": _img_mode("L"), "LA": _img_mode("LA"), "P": _img_mode("P"),
+def _img_strip(p):
+    a = np.broadcast_to(RGB, (2000, 1, 3)).copy()  # letterboxed to a single column of the input
+    Image.fromarray(a).save(p.with_suffix(".png"))
+    return p.with_suffix(".png"), a, 0
+
+
+def _img_non_utf8_name(p):
+    q = p.parent / os.fsdecode(b"\xff\xfe.png")
+    Image.fromarray(np.broadcast_to(RGB, (48, 64, 3)).copy()).save(q)
+    return q, np.broadcast_to(RGB, (48, 64, 3)), 0
+
+
+GOOD_IMAGES = {"1x2000 strip": _img_strip, "non-UTF-8 name": _img_non_utf8_name, "cmyk_jpeg": _img_cmyk, "L": _img_mode("L"), "LA": _img_mode("LA"), "P": _img_mode("P"),
                "P_transparency": _img_mode("P", alpha=True), "RGBA": _img_mode("RGBA"), "I;16 png": _img_grey16,
                "16-bit RGB png": _img_rgb16, "I tiff": _img_int32_tiff, "exif_orientation": _img_exif_rotated}
 
@@ -323,7 +336,8 @@ def test_predict_source_converts_every_mode_to_rgb(env, capsys, tmp_path, case):
     rc, msg = _run(["predict", "--source", p, "--K", "200,200,32,24", "--weights", env["good"], "--out", out,
                     "--conf", "1", "--input-size", "64x64"], capsys)
     assert rc == 0, msg
-    drawn = np.asarray(Image.open(out / "img_pred.png"))  # no detection at conf 1: the image as read
+    assert (out / "predictions.csv").is_file()
+    drawn = np.asarray(Image.open(out / f"{p.stem}_pred.png"))  # no detection at conf 1: the image as read
     assert drawn.shape == expected.shape, (drawn.shape, expected.shape)
     d = np.abs(drawn.astype(int) - expected)
     # lossless files exactly; a JPEG within its error (on average: its chroma bleeds across a sharp edge)

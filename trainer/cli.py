@@ -145,7 +145,8 @@ def _cmd_predict(a):
         f"{Path(d['path']).name},{d['obj_id']},{d['score']:.6f},"
         + " ".join(f"{x:.8f}" for x in d["R"].ravel()) + "," + " ".join(f"{x:.4f}" for x in d["t"]) for d in rows]
     with _writing(out / "predictions.csv"):
-        (out / "predictions.csv").write_text("\n".join(lines) + "\n")
+        # an image name that is not UTF-8 (bytes of a Linux file name) is written as its bytes
+        (out / "predictions.csv").write_text("\n".join(lines) + "\n", errors="surrogateescape")
     print(f"wrote {len(rows)} detections for {len(recs)} images to {out}/predictions.csv and {out}/*_pred.png")
 
 
