@@ -281,7 +281,7 @@ def build_parser():
     _device(p)
     p.add_argument("--no-amp", action="store_true", help="no mixed precision on CUDA (AMP is on by default there)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last.pt (optimizer, "
-                   "EMA, schedule, epoch)")
+                   "EMA, schedule, epoch); a last.pt without that training state (weights only) is refused")
     p.add_argument("--overwrite", action="store_true", help="write a new run into a non-empty --out")
     p.add_argument("--val-dataset", help="BOP dataset for validation during training (held-out scenes)")
     p.add_argument("--val-split", default=DEFAULT_SPLIT, help="split of --val-dataset")
