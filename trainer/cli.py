@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -22,6 +24,13 @@ def _size(s, flag="--input-size"):
     return check_input_size((w, h), flag)
 
 
+# config key -> the train flag that sets it, so that a bad value given on the command line names the flag
+TRAIN_FLAGS = {"model": "--model", "epochs": "--epochs", "batch_size": "--batch-size", "max_steps": "--max-steps",
+               "num_workers": "--workers", "val_every": "--val-every", "threads": "--threads",
+               "cache_images": "--cache-images", "input_size": "--input-size", "amp": "--no-amp",
+               "tensorboard": "--tensorboard"}
+
+
 def _cmd_train(a):
     from .train import load_train_config, train
 
@@ -33,7 +42,7 @@ def _cmd_train(a):
         ov["tensorboard"] = True
     if a.no_amp:
         ov["amp"] = False
-    cfg = load_train_config(a.config, ov)
+    cfg = load_train_config(a.config, ov, TRAIN_FLAGS)
     s = train(Path(a.dataset), Path(a.out), cfg, split=a.split, scenes=a.scenes, resume=a.resume,
               overwrite=a.overwrite, device=a.device, val_dataset=Path(a.val_dataset) if a.val_dataset else None,
               val_split=a.val_split, val_scenes=a.val_scenes, args={k: v for k, v in vars(a).items() if k != "fn"})
@@ -41,10 +50,10 @@ def _cmd_train(a):
 
 
 def _load(a):
-    from .train import load_checkpoint
+    from .train import checkpoint_input_size, load_checkpoint
 
     model, ck = load_checkpoint(Path(a.weights))
-    size = _size(a.input_size) if getattr(a, "input_size", None) else tuple(ck["config"]["input_size"])
+    size = _size(a.input_size) if getattr(a, "input_size", None) else checkpoint_input_size(ck, Path(a.weights))
     return model, ck, size
 
 
@@ -58,11 +67,36 @@ def _class_obj_ids(ck) -> list[int]:
     return checkpoint_class_obj_ids(ck)
 
 
+@contextlib.contextmanager
+def _writing(p: Path):
+    """Writes of one output file: an OSError (a read-only or full disk) is a UserError naming the file (a failed
+    write() names none itself), and a file this write created is removed rather than left half-written."""
+    from .train import os_error_text
+
+    p = Path(p)
+    existed = p.exists()
+    try:
+        yield
+    except OSError as e:
+        if not existed:
+            with contextlib.suppress(OSError):
+                p.unlink()
+        raise UserError(f"{p}: cannot write ({os_error_text(e)})") from None
+
+
 def _check_out_file(p: Path, flag="--out"):
     if p.is_dir():
         raise UserError(f"{flag} {p}: is a folder; give a file name")
     if not p.parent.is_dir():
         raise UserError(f"{flag} {p}: folder {p.parent} does not exist")
+
+
+def _fraction(a, *names):
+    """--conf, --iou, --min-visib: finite numbers in [0, 1] (a NaN threshold silently kept nothing)."""
+    for n in names:
+        v = getattr(a, n)
+        if not (math.isfinite(v) and 0 <= v <= 1):
+            raise UserError(f"--{n.replace('_', '-')} must be a number in [0, 1], got {v}")
 
 
 def _cmd_predict(a):
@@ -72,6 +106,7 @@ def _cmd_predict(a):
 
     if bool(a.source) == bool(a.dataset):
         raise UserError("predict needs exactly one of --dataset DIR (a BOP split) or --source IMAGE_OR_FOLDER")
+    _fraction(a, "conf", "iou")
     _set_threads(a.threads)
     out = Path(a.out)
     dev = resolve_device(a.device)
@@ -80,7 +115,8 @@ def _cmd_predict(a):
         model, ck, size = _load(a)
         rows = predict_split(model, Path(a.dataset), a.split, size, a.conf, a.iou, scenes=a.scenes,
                              obj_ids=_class_obj_ids(ck), device=dev)
-        write_predictions_csv(out, rows)
+        with _writing(out):
+            write_predictions_csv(out, rows)
         print(f"wrote {len(rows)} predictions to {out}")
         return
     if not a.K:
@@ -102,12 +138,15 @@ def _cmd_predict(a):
 
     for r in recs:
         dets = [d for d in rows if d["im_id"] == r["im_id"]]
-        img = draw_detections(read_rgb(r["path"]), K, dets, ck.get("models_info", {}))
-        iio.imwrite(out / f"{Path(r['path']).stem}_pred.png", img)
+        img = draw_detections(read_rgb(r["path"], exif=r.get("exif", False)), K, dets, ck.get("models_info", {}))
+        with _writing(out / f"{Path(r['path']).stem}_pred.png"):
+            iio.imwrite(out / f"{Path(r['path']).stem}_pred.png", img)
     lines = ["image,obj_id,score,R,t"] + [
         f"{Path(d['path']).name},{d['obj_id']},{d['score']:.6f},"
         + " ".join(f"{x:.8f}" for x in d["R"].ravel()) + "," + " ".join(f"{x:.4f}" for x in d["t"]) for d in rows]
-    (out / "predictions.csv").write_text("\n".join(lines) + "\n")
+    with _writing(out / "predictions.csv"):
+        # an image name that is not UTF-8 (bytes of a Linux file name) is written as its bytes
+        (out / "predictions.csv").write_text("\n".join(lines) + "\n", errors="surrogateescape")
     print(f"wrote {len(rows)} detections for {len(recs)} images to {out}/predictions.csv and {out}/*_pred.png")
 
 
@@ -118,6 +157,7 @@ def _cmd_evaluate(a):
 
     if bool(a.predictions) == bool(a.weights):
         raise UserError("evaluate needs exactly one of --predictions FILE.csv or --weights FILE.pt")
+    _fraction(a, "conf", "iou", "min_visib")
     _set_threads(a.threads)
     if a.json:
         _check_out_file(Path(a.json), "--json")
@@ -129,7 +169,8 @@ def _cmd_evaluate(a):
                               obj_ids=_class_obj_ids(ck), device=resolve_device(a.device))
         if a.save_predictions:
             _check_out_file(Path(a.save_predictions), "--save-predictions")
-            write_predictions_csv(Path(a.save_predictions), preds)
+            with _writing(Path(a.save_predictions)):
+                write_predictions_csv(Path(a.save_predictions), preds)
     agnostic = a.class_agnostic
     if a.weights and _single_class(ck) and not agnostic:
         print("evaluate: a single-class model (config classes: single): class-agnostic matching", file=sys.stderr)
@@ -138,7 +179,8 @@ def _cmd_evaluate(a):
                    class_agnostic=agnostic)
     print(format_table(res))
     if a.json:
-        save_json(Path(a.json), res)
+        with _writing(Path(a.json)):
+            save_json(Path(a.json), res)
 
 
 def _cmd_export(a):
@@ -148,29 +190,36 @@ def _cmd_export(a):
     _check_out_file(Path(a.out))
     names = ["strawberry"] if _single_class(ck) else [f"obj_{o:06d}" for o in ck["obj_ids"]]
     meta = {"class_names": names, "class_obj_ids": _class_obj_ids(ck), "obj_ids": ck["obj_ids"], "model": ck["size"]}
-    p = export_onnx(model, Path(a.out), size, metadata=meta)
+    with _writing(Path(a.out)):
+        p = export_onnx(model, Path(a.out), size, metadata=meta)
     print(f"wrote {p} (inputs: image [N,3,{size[1]},{size[0]}] in 0..1, K [N,3,3]; metadata: input_size, "
           "K_convention, class_names)")
 
 
 def _cmd_benchmark(a):
+    import tempfile
+
     from .infer import benchmark, export_onnx
     from .model import PoseNet
     from .train import resolve_device
 
     size = _size(a.input_size)
+    if a.runs < 1:
+        raise UserError(f"--runs must be >= 1, got {a.runs}")
+    _set_threads(a.threads)
+    if a.json:
+        _check_out_file(Path(a.json), "--json")
+    dev = str(resolve_device(a.device))
     if a.weights:
         model, _, _ = _load(a)
     else:
         model = PoseNet(a.model, 1)
-    onnx = None
-    if a.onnx:
-        import tempfile
-
-        onnx = export_onnx(model, Path(tempfile.mkdtemp()) / "model.onnx", size)
-    res = benchmark(model, size, runs=a.runs, onnx_path=onnx, threads=a.threads, device=str(resolve_device(a.device)))
+    with tempfile.TemporaryDirectory(prefix="strawberry-pose-bench-") as tmp:
+        onnx = export_onnx(model, Path(tmp) / "model.onnx", size) if a.onnx else None
+        res = benchmark(model, size, runs=a.runs, onnx_path=onnx, threads=a.threads, device=dev)
     if a.json:
-        Path(a.json).write_text(json.dumps(res, indent=2) + "\n")
+        with _writing(Path(a.json)):
+            Path(a.json).write_text(json.dumps(res, indent=2) + "\n")
 
 
 def _scenes(p):
@@ -190,8 +239,8 @@ def _set_threads(n):
     """torch.set_num_threads for --threads N > 0 (a negative count is an error naming the flag)."""
     if n is None or n == 0:
         return
-    if n < 0:
-        raise UserError(f"--threads must be >= 0, got {n}")
+    if n < 0 or n > 1024:
+        raise UserError(f"--threads must be >= 0 (and at most 1024), got {n}")
     import torch
 
     torch.set_num_threads(int(n))
@@ -232,7 +281,7 @@ def build_parser():
     _device(p)
     p.add_argument("--no-amp", action="store_true", help="no mixed precision on CUDA (AMP is on by default there)")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last.pt (optimizer, "
-                   "EMA, schedule, epoch)")
+                   "EMA, schedule, epoch); a last.pt without that training state (weights only) is refused")
     p.add_argument("--overwrite", action="store_true", help="write a new run into a non-empty --out")
     p.add_argument("--val-dataset", help="BOP dataset for validation during training (held-out scenes)")
     p.add_argument("--val-split", default=DEFAULT_SPLIT, help="split of --val-dataset")
@@ -286,16 +335,46 @@ def build_parser():
     return ap
 
 
+def _one_line(text: str) -> str:
+    """A message as one printable line: control characters (a newline in a file name) and undecodable bytes of a
+    path (surrogates) are written as escapes, so nothing from a dataset starts a line of its own."""
+    out = "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii") for c in str(text))
+    return out.encode("utf-8", "backslashreplace").decode("utf-8")
+
+
+def _error(cmd: str, msg: str) -> int:
+    print(_one_line(f"strawberry-pose {cmd}: error: {msg}"), file=sys.stderr)
+    return 2
+
+
 def main(argv=None) -> int:
+    """Run one command. Every failure is one line naming the command, with exit 2: a UserError (bad input), and
+    an OSError (a read-only or full disk, an unreadable file: the file and the reason), UnicodeError,
+    RecursionError or MemoryError escaping a command (a traceback is a defect)."""
+    from .train import os_error_text
+
     a = build_parser().parse_args(argv)
     try:
         a.fn(a)
     except UserError as e:
-        print(f"strawberry-pose {a.cmd}: error: {e}", file=sys.stderr)
-        return 2
+        return _error(a.cmd, str(e))
     except KeyboardInterrupt:
         print(f"strawberry-pose {a.cmd}: interrupted", file=sys.stderr)
         return 130
+    except OSError as e:
+        return _error(a.cmd, os_error_text(e))
+    except UnicodeError as e:
+        return _error(a.cmd, f"text or a file name that is not valid {getattr(e, 'encoding', 'text')} "
+                      f"({type(e).__name__}: {getattr(e, 'reason', e)})")
+    except RecursionError:
+        return _error(a.cmd, "input nested too deeply to read (RecursionError)")
+    except MemoryError:
+        return _error(a.cmd, "out of memory (MemoryError); use smaller inputs, --batch-size or --input-size")
+    except RuntimeError as e:
+        if type(e).__name__ != "OutOfMemoryError":  # torch's CUDA/MPS out of memory: a message, not a defect
+            raise
+        return _error(a.cmd, f"out of device memory ({str(e).splitlines()[0][:120]}); use a smaller --batch-size "
+                      "or --input-size")
     return 0
 
 
