@@ -510,13 +510,47 @@ def _body_world(mesh, R, t):
     return trimesh.Trimesh(mesh.vertices[used] @ R.T + t, remap[f], process=False)
 
 
-def _penetration(body, leaf_points, margin=10.0) -> float:
+def _inside(body, points: np.ndarray) -> np.ndarray:
+    """``body.contains(points)``, ray-testing only the points inside the body's convex hull (which holds the
+    body, so the points outside it are outside the body): the same answer at a fraction of the rays."""
+    hull = body.convex_hull
+    n = np.asarray(hull.face_normals)
+    off = np.einsum("ij,ij->i", n, np.asarray(hull.triangles[:, 0]))
+    in_hull = np.all(points @ n.T <= off + 1e-6, axis=1)
+    out = np.zeros(len(points), dtype=bool)
+    if in_hull.any():
+        out[in_hull] = _winding_number(np.asarray(body.triangles), points[in_hull]) > 0.5
+    return out
+
+
+def _winding_number(tri: np.ndarray, points: np.ndarray, chunk: int = 2_000_000) -> np.ndarray:
+    """Generalised winding number of a closed triangle mesh (n, 3, 3) about each point: ~1 inside, ~0 outside.
+
+    The sum of the triangles' signed solid angles (Van Oosterom and Strackee's formula) over 4 pi; exact for a
+    closed, consistently oriented mesh and vectorised, where casting a ray per point is slow.
+    """
+    w = np.zeros(len(points))
+    step = max(1, chunk // max(len(tri), 1))
+    for s in range(0, len(points), step):
+        a, b, c = (tri[None, :, k, :] - points[s:s + step, None, :] for k in range(3))
+        la, lb, lc = (np.linalg.norm(x, axis=2) for x in (a, b, c))
+        det = np.einsum("pij,pij->pi", a, np.cross(b, c))
+        den = (la * lb * lc + np.einsum("pij,pij->pi", a, b) * lc + np.einsum("pij,pij->pi", b, c) * la
+               + np.einsum("pij,pij->pi", c, a) * lb)
+        w[s:s + step] = np.arctan2(det, den).sum(1) / (2 * np.pi)
+    return np.abs(w)
+
+
+def _penetration(body, leaf_points, margin=10.0, clearance: bool = True) -> float:
     """Signed clearance (mm) between a berry body and the leaves: negative = penetration depth.
 
     Penetration: the deepest leaf vertex inside the (closed) body, measured to the body's surface. (A body
     vertex inside a leaflet lies at most half the leaf's thickness, <= 1 mm, from its surface; a blade cutting
     through a berry leaves some of its vertices inside the body, the rows being < 1 mm apart.) Clearance: the nearest leaf vertex to the body surface,
-    capped at ``margin`` when no leaf vertex lies within ``margin`` of the body's bounding box.
+    capped at ``margin`` when no leaf vertex lies within ``margin`` of the body's bounding box. With
+    ``clearance=False`` a body that no leaf vertex enters gives ``margin`` without measuring how far away the
+    leaves are (closest-point queries are most of the cost of hanging berries; the placement only needs the
+    penetration).
     """
     import trimesh
 
@@ -524,10 +558,14 @@ def _penetration(body, leaf_points, margin=10.0) -> float:
     near = leaf_points[np.all((leaf_points >= lo) & (leaf_points <= hi), axis=1)]
     if len(near) == 0:
         return float(margin)
+    inside = _inside(body, near)
+    if inside.any():
+        _, dist, _ = trimesh.proximity.closest_point(body, near[inside])
+        return min(-float(dist.max()), float(margin))
+    if not clearance:
+        return float(margin)
     _, dist, _ = trimesh.proximity.closest_point(body, near)
-    inside = body.contains(near)
-    worst = -float(dist[inside].max()) if inside.any() else float(dist.min())
-    return min(worst, float(margin))
+    return min(float(dist.min()), float(margin))
 
 
 # swing candidates (degrees away from the hanging direction, azimuth) tried in order when a berry hits a leaf
@@ -562,7 +600,7 @@ def place_berries(plant: PlantMesh, berry_meshes, rng: np.random.Generator, max_
             body = _body_world(mesh, R, t)
             if not _berries_clear(body, bodies, max_penetration_mm):
                 continue
-            pen = _penetration(body, idx.points)
+            pen = _penetration(body, idx.points, clearance=False)
             if pen >= -max_penetration_mm:
                 out.append(PlacedBerry(i, i, R, t, max(0.0, -pen), float(sw)))
                 bodies.append(body)

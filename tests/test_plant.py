@@ -98,12 +98,18 @@ def test_pedicel_meets_stem_top_and_berries_hang():
         assert np.linalg.norm(ped - (pb.R @ top + pb.t), axis=1).min() < 1.0
 
 
-def test_no_berry_leaf_penetration_over_20_plants():
+# Of seeds 100-119 (the 20 plants this test once swept), 104 and 113 come closest to the leaves (-0.84 and 0.28 mm:
+# a leaf touches the berry), 103 and 109 swing the most berries clear; the other 16 stay >= 3.6 mm apart.
+WORST_PLANT_SEEDS = (104, 113, 103, 109)
+
+
+@pytest.mark.slow
+def test_no_berry_leaf_penetration_on_the_worst_plants():
     worst = 10.0
     total = swung = 0
-    for seed in range(20):
+    for seed in WORST_PLANT_SEEDS:
         # low, drooping leaves so leaves and berries meet and the nudging has work to do
-        rng = np.random.default_rng(100 + seed)
+        rng = np.random.default_rng(seed)
         p = sample_plant_params(rng, {"petiole_length_mm": (30, 50), "leaf_lift_deg": (-30, -10),
                                       "truss_count": (2, 3), "berries_per_truss": (2, 3)})
         plant = build_plant(p)
@@ -114,9 +120,11 @@ def test_no_berry_leaf_penetration_over_20_plants():
         c = min_clearance(plant, berries, placed)
         worst = min(worst, c)
         assert c >= -1.0, (seed, c)
-    print(f"worst clearance over 20 plants: {worst:.3f} mm, {total} berries placed, {swung} swung clear")
-    assert total >= 40
-    assert swung >= 1  # these plants do put leaves in the berries' way: the nudging was exercised
+    print(f"worst clearance over {len(WORST_PLANT_SEEDS)} plants: {worst:.3f} mm, {total} berries placed, "
+          f"{swung} swung clear")
+    assert total >= 25
+    assert swung >= 10  # these plants do put leaves in the berries' way: the nudging was exercised
+    assert worst < 0.5  # and the worst case is a real contact, within the 1 mm tolerance
 
 
 def test_penetration_is_detected():
