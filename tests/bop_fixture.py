@@ -13,7 +13,11 @@ from pathlib import Path
 import imageio.v3 as iio
 import numpy as np
 import trimesh
-from trimesh.ray.ray_triangle import RayMeshIntersector
+
+try:  # Intel Embree (the dev extra's embreex): the same hits as trimesh's own intersector, about 15x faster
+    from trimesh.ray.ray_pyembree import RayMeshIntersector
+except ImportError:
+    from trimesh.ray.ray_triangle import RayMeshIntersector
 
 W, H = 128, 96
 K = np.array([[200.0, 0, 64.0], [0, 200.0, 48.0], [0, 0, 1]])

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 import trimesh
 from bop_fixture import cast
+from cli_runner import run_main
 
 ROOT = Path(__file__).resolve().parent.parent
 TINY = ROOT / "tests" / "data" / "tiny.yaml"
@@ -234,8 +235,7 @@ def test_refuses_other_config_without_touching_files(ds, tmp_path):
 def test_config_errors_name_file_and_key(tmp_path, text, needle):
     cfg = tmp_path / "bad.yaml"
     cfg.write_text(text)
-    r = subprocess.run([sys.executable, "-m", "generator", "generate", "--config", str(cfg), "--out",
-                        str(tmp_path / "o")], cwd=ROOT, capture_output=True, text=True)
+    r = run_main("generator", ["generate", "--config", cfg, "--out", tmp_path / "o"])
     assert r.returncode == 2
     assert str(cfg) in r.stderr and needle in r.stderr, r.stderr
     assert not (tmp_path / "o").exists()
@@ -244,8 +244,7 @@ def test_config_errors_name_file_and_key(tmp_path, text, needle):
 def test_missing_texture_folder_is_a_clear_error(tmp_path):
     cfg = tmp_path / "cc.yaml"
     cfg.write_text(TINY.read_text() + f"background: {{cc_textures: {tmp_path / 'nope'}}}\n")
-    r = subprocess.run([sys.executable, "-m", "generator", "generate", "--config", str(cfg), "--out",
-                        str(tmp_path / "o"), "--quiet"], cwd=ROOT, capture_output=True, text=True)
+    r = run_main("generator", ["generate", "--config", cfg, "--out", tmp_path / "o", "--quiet"])
     assert r.returncode == 2 and "background.cc_textures" in r.stderr and "does not exist" in r.stderr
 
 
