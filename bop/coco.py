@@ -19,6 +19,7 @@ import numpy as np
 
 from . import io as bop_io
 from .io import find_image, mask_path, read_image, read_json
+from .paths import check_dataset
 
 IGNORE_BELOW_VISIB = 0.1  # bop_toolkit: "ignore flag for objects smaller than 10% visible"
 
@@ -101,6 +102,7 @@ def export_coco(root: Path, out: Path | None = None, split: str = "train_pbr", b
     import pycocotools.mask as cmask
 
     root = Path(root)
+    check_dataset(root, split)  # no read or write through a symlink that leaves the dataset
     info = read_json(root / "models" / "models_info.json")
     if not isinstance(info, dict) or not all(k.isdigit() for k in info):
         raise bop_io.BopFormatError(f"{root / 'models' / 'models_info.json'}: must be an object keyed by obj_id")

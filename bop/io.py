@@ -194,11 +194,39 @@ def K_from_cam(cam: dict) -> np.ndarray:
     return np.asarray(cam["cam_K"], dtype=np.float64).reshape(3, 3)
 
 
-def scene_dirs(dataset: Path, split: str) -> list[Path]:
+def is_scene_name(name: str) -> bool:
+    """A scene folder's name: its id as ``{scene_id:06d}`` (ASCII digits, no other spelling of the number)."""
+    return name.isascii() and name.isdigit() and name == f"{int(name):06d}"
+
+
+def list_scene_dirs(dataset: Path, split: str) -> tuple[list[Path], list[Path]]:
+    """(the scene folders of a split, sorted; the entries named like a scene id that are not one: ``1``,
+    ``0000001``, ``²``, or a file named ``000001``). Hidden entries (``.000001.partial``) are neither."""
     root = Path(dataset) / split
     if not root.is_dir():
         raise BopFormatError(f"{root}: split folder is missing")
-    return sorted(p for p in root.iterdir() if p.is_dir() and p.name.isdigit())
+    good, bad = [], []
+    for p in sorted(root.iterdir()):
+        if is_scene_name(p.name) and p.is_dir():
+            good.append(p)
+        elif p.name.isdigit() or p.name.isdecimal():
+            bad.append(p)
+    return good, bad
+
+
+def misnamed_scene(p: Path) -> str:
+    what = "a file" if not p.is_dir() else "a folder"
+    return (f"{p}: {what} named like a scene, but scene folders are named by their 6-digit id "
+            "({scene_id:06d}, e.g. 000001); rename or remove it")
+
+
+def scene_dirs(dataset: Path, split: str) -> list[Path]:
+    """The scene folders of a split; an entry named like a scene id that is not one is refused by name."""
+    good, bad = list_scene_dirs(dataset, split)
+    if bad:
+        raise BopFormatError(misnamed_scene(bad[0]) + (f" ({len(bad) - 1} more such entries)" if len(bad) > 1
+                                                       else ""))
+    return good
 
 
 def model_path(dataset: Path, obj_id: int, models_sub: str = "models") -> Path:

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from . import io as bop_io
+from .paths import check_dataset
 
 CSS = """
 body{font:14px/1.45 system-ui,-apple-system,'Segoe UI',Roboto,sans-serif;margin:0;color:#1d1f21;background:#fafafa}
@@ -150,6 +151,7 @@ def build_report(root: Path, out: Path, split: str = "train_pbr", validation=Non
     root, out = Path(root), Path(out)
     if not root.is_dir():
         raise bop_io.BopFormatError(f"{root}: dataset folder does not exist")
+    check_dataset(root, split)  # nothing outside the dataset is read, so none of it is embedded
     out.mkdir(parents=True, exist_ok=True)
     title = title or f"BOP dataset report: {root.name}"
     rows = scene_table(root, split, validation)

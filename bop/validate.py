@@ -19,6 +19,7 @@ from . import io as bop_io
 from .annotate import visible_mask
 from .errors import UserError
 from .io import BopFormatError, K_from_cam, find_image, mask_path, pose_from_gt, read_image, read_json
+from .paths import check_dataset
 from .raster import Silhouette, depth_to_dist
 
 CHECKS = {
@@ -473,14 +474,15 @@ def run_validation(root: Path, opts: ValidateOptions | None = None, workers: int
         raise UserError(f"--sample must be a fraction in (0, 1], got {opts.sample}")
     if workers < 1:
         raise UserError(f"--workers must be at least 1, got {workers}")
+    check_dataset(root, opts.split, opts.models_sub)  # nothing outside the dataset is read (bop/paths.py)
     t0 = time.perf_counter()
     ds_rep = Report()
     cam_global = _check_camera(root, ds_rep)
     info = _models_info(root, opts)
     try:
-        scenes = bop_io.scene_dirs(root, opts.split)
+        scenes, misnamed = bop_io.list_scene_dirs(root, opts.split)
     except BopFormatError as e:
-        scenes_err, scenes = str(e), []
+        scenes_err, scenes, misnamed = str(e), [], []
     else:
         scenes_err = None
     if opts.scenes:
@@ -548,6 +550,8 @@ def run_validation(root: Path, opts: ValidateOptions | None = None, workers: int
         image_parts = [[next(rest) for _ in range(n)] for n in n_chunks]
     # dataset order: camera, models, the split listing, then each scene (its files, then its images)
     ds_rep.merge(models_rep)
+    for p in misnamed:  # as every other command refuses them: by name (and not silently skipped)
+        ds_rep["structure.files"].fail(bop_io.misnamed_scene(p))
     if scenes_err:
         ds_rep["structure.files"].fail(scenes_err)
     elif not scenes:

@@ -8,6 +8,7 @@ import numpy as np
 
 from . import io as bop_io
 from .io import K_from_cam, find_image, mask_path, pose_from_gt, read_image, read_json
+from .paths import check_dataset
 
 PALETTE = [(255, 80, 80), (80, 200, 255), (255, 210, 60), (140, 255, 120), (230, 120, 255), (255, 150, 60),
            (90, 255, 220), (255, 120, 180)]
@@ -78,6 +79,7 @@ def visualize_dataset(root: Path, out: Path, split: str = "train_pbr", max_image
     from PIL import Image
 
     root, out = Path(root), Path(out)
+    check_dataset(root, split)  # nothing outside the dataset is read (bop/paths.py)
     out.mkdir(parents=True, exist_ok=True)
     info = read_json(root / "models" / "models_info.json")
     if not isinstance(info, dict) or not all(isinstance(v, dict) for v in info.values()):

@@ -138,6 +138,7 @@ def _cmd_report(a):
     import json
     import tempfile
 
+    from bop.paths import check_dataset
     from bop.report import build_report
     from bop.validate import ValidateOptions, run_validation
 
@@ -147,6 +148,7 @@ def _cmd_report(a):
     root = Path(a.dataset)
     if not root.is_dir():
         raise UserError(f"{root}: dataset folder does not exist")
+    check_dataset(root, a.split)  # before the manifest is read: nothing outside the dataset gets in the page
     val = None
     if not a.no_validate:
         val = run_validation(root, ValidateOptions(split=a.split, sample=a.sample, seed=a.seed), workers=a.workers)
@@ -221,9 +223,19 @@ def generate_from_args(a) -> int:
     cfg = generate_config(a)
     out = Path(a.out)
     ids = parse_scene_range(a.scenes, a.shard, cfg.dataset.scenes)
-    if a.dry_run:
+    if a.dry_run:  # the input checks of a real run (not the render device: no Blender), then the plan
+        from .dataset_layout import check_resumable
+        from .model_cache import ModelCache
         from .operators_view import plan, print_plan
+        from .outlock import LOCK, LockedError, holder
+        from .preflight import preflight
 
+        preflight(cfg, ModelCache(cfg), out)
+        run = holder(out / LOCK)
+        if run is not None:
+            raise LockedError(f"{out / LOCK}: --out {out} is in use by another run (pid {run['pid']} on "
+                              f"{run['host']}); a real run would be refused now")
+        check_resumable(out, cfg, ids)
         print_plan(plan(cfg, out, ids), cfg)
         return 0
     save_blend = Path(a.save_blend) if a.save_blend else None

@@ -10,11 +10,13 @@ import numpy as np
 
 from bop import io as bop_io
 from bop.io import pose_from_gt
+from bop.paths import check_dataset
 
 EXTRA_FILE = "scene_gt_strawberry.json"  # our per-instance extras, beside the BOP scene files
 
 
 def collect(root: Path, split: str) -> dict:
+    check_dataset(Path(root), split)  # nothing outside the dataset is read (bop/paths.py)
     per_image, visib, dist, view, ripeness, variants = [], [], [], [], [], Counter()
     for sd in bop_io.scene_dirs(root, split):
         sc = bop_io.read_scene(sd)

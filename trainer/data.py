@@ -14,6 +14,7 @@ import numpy as np
 
 from bop import io as bop_io
 from bop.io import K_from_cam, find_image, read_image, read_json
+from bop.paths import check_dataset
 
 PAD_VALUE = 114
 
@@ -42,6 +43,7 @@ def list_images(root: Path, split: str, scenes=None, min_visib: float = 0.1, nee
         raise UserError(f"--dataset {root}: folder does not exist")
     if not (root / split).is_dir():
         raise UserError(f"{root / split}: split folder does not exist (--split)")
+    check_dataset(root, split)  # nothing outside the dataset is read (bop/paths.py)
     for sd in bop_io.scene_dirs(root, split):
         if scenes is not None and int(sd.name) not in scenes:
             continue
