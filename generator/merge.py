@@ -16,16 +16,15 @@ import shutil
 from pathlib import Path
 
 from bop.errors import UserError
+from bop.io import list_scene_dirs, misnamed_scene
+from bop.paths import check_tree, plain_name, walk_files
 
 from .dataset_format import check_format
 from .dataset_layout import MANIFEST, REQUESTED  # noqa: F401  (importable from here, as before)
 
 
-def _hash_tree(d: Path) -> dict:
-    if not d.is_dir():
-        return {}
-    return {str(p.relative_to(d)): hashlib.sha256(p.read_bytes()).hexdigest() for p in sorted(d.rglob("*"))
-            if p.is_file()}
+def _hash_tree(d: Path, root: Path) -> dict:
+    return {str(rel): hashlib.sha256(p.read_bytes()).hexdigest() for p, rel in walk_files(d, root)}
 
 
 def record_requested(out: Path, ids) -> None:
@@ -39,8 +38,16 @@ def record_requested(out: Path, ids) -> None:
 
 
 def inspect(inp: Path) -> dict:
+    """An input's manifest, split, scenes and camera.json, refused unless every path of it stays inside it."""
+    from .outlock import LOCK, holder
+
     inp = Path(inp)
+    check_tree(inp, ("models", "models_eval"))  # the manifest, camera.json, models: no symlink out of the input
     man_p = inp / MANIFEST
+    run = holder(inp / LOCK)
+    if run is not None:
+        raise UserError(f"{inp}: a generate run is writing it (pid {run['pid']} on {run['host']}, lock file "
+                        f"{inp / LOCK}); merge it when that run has ended")
     if not man_p.is_file():
         raise UserError(f"{inp}: not a strawberry-synth dataset (no {MANIFEST})")
     man = _read_json(man_p)
@@ -50,9 +57,16 @@ def inspect(inp: Path) -> dict:
     except (KeyError, TypeError, AssertionError):
         raise UserError(f"{man_p}: corrupt manifest (no config.dataset.split / config_digest)") from None
     check_format(man, inp)
+    plain_name(split, f"{man_p} config.dataset.split")  # read from the input: ../elsewhere or /abs is refused
+    check_tree(inp, (split,))
     sdir = inp / split
     partial = sorted(p.name for p in sdir.glob(".*.partial")) if sdir.is_dir() else []
-    scenes = sorted(int(p.name) for p in sdir.iterdir() if p.is_dir() and p.name.isdigit()) if sdir.is_dir() else []
+    scenes = []
+    if sdir.is_dir():
+        good, bad = list_scene_dirs(inp, split)
+        if bad:  # as every command does: by name, never silently left out
+            raise UserError(misnamed_scene(bad[0]))
+        scenes = [int(p.name) for p in good]
     req_p = inp / REQUESTED
     if not req_p.is_file():
         raise UserError(f"{inp}: incomplete: no {REQUESTED} (the run that made it did not get far)")
@@ -80,7 +94,9 @@ def _inside(a: Path, b: Path) -> bool:
 
 
 def _place(src: Path, dst: Path, link: bool) -> None:
+    """A hard link to (or a copy of) ``src``'s file; a symlink (inside the input) gives its target's file."""
     dst.parent.mkdir(parents=True, exist_ok=True)
+    src = Path(os.path.realpath(src))  # link(2) would hard-link the symlink itself
     if link:
         try:
             os.link(src, dst)
@@ -122,7 +138,7 @@ def merge(out: Path, inputs: list[Path], link: bool = True, validate: bool = Tru
             raise UserError(f"{x['path']}/camera.json differs from {base['path']}/camera.json")
     models = {}
     for x in infos:
-        h = (_hash_tree(x["path"] / "models"), _hash_tree(x["path"] / "models_eval"))
+        h = (_hash_tree(x["path"] / "models", x["path"]), _hash_tree(x["path"] / "models_eval", x["path"]))
         if not h[0]:
             raise UserError(f"{x['path']}/models: missing")
         models[str(x["path"])] = h
@@ -144,17 +160,25 @@ def merge(out: Path, inputs: list[Path], link: bool = True, validate: bool = Tru
             owner[s] = x["path"]
     import tempfile
 
+    from .outlock import acquire, release
+
     out.parent.mkdir(parents=True, exist_ok=True)
-    # a fresh folder of our own beside OUT (never an existing one, never inside an input): removed on failure
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.merging-", dir=out.parent))
+    lock = acquire(out.parent / f".{out.name}.merge.lock", f"merge into {out}", log)  # beside OUT: OUT is new
     try:
-        n_files = _fill(tmp, base, infos, owner, link)
-        if out.exists():
-            out.rmdir()
-        tmp.rename(out)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+        if out.exists() and any(out.iterdir()):  # again, under the lock: another merge may have just finished
+            raise UserError(f"{out}: output folder exists and is not empty; merge writes a new dataset")
+        # a fresh folder of our own beside OUT (never an existing one, never inside an input): removed on failure
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.merging-", dir=out.parent))
+        try:
+            n_files = _fill(tmp, base, infos, owner, link)
+            if out.exists():
+                out.rmdir()
+            tmp.rename(out)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+    finally:
+        release(lock)
     log(f"merge: {len(owner)} scenes from {len(infos)} inputs ({n_files} files) -> {out}")
     if not validate:
         return True
@@ -166,10 +190,9 @@ def merge(out: Path, inputs: list[Path], link: bool = True, validate: bool = Tru
 
 def _fill(tmp: Path, base: dict, infos: list, owner: dict, link: bool) -> int:
     split = base["split"]
-    for name in ("models", "models_eval"):
-        for p in sorted((base["path"] / name).rglob("*")):
-            if p.is_file():
-                _place(p, tmp / name / p.relative_to(base["path"] / name), link)
+    for name in ("models", "models_eval"):  # the inputs' symlinks inside them: their targets' content
+        for p, rel in walk_files(base["path"] / name, base["path"]):
+            _place(p, tmp / name / rel, link)
     (tmp / "camera.json").write_bytes(base["camera"])
     man = dict(base["manifest"])
     man["merged_from"] = [str(x["path"]) for x in infos]
@@ -178,10 +201,9 @@ def _fill(tmp: Path, base: dict, infos: list, owner: dict, link: bool) -> int:
     n_files = 0
     for s, src_root in sorted(owner.items()):
         src = src_root / split / f"{s:06d}"
-        for p in sorted(src.rglob("*")):
-            if p.is_file():
-                _place(p, tmp / split / src.name / p.relative_to(src), link)
-                n_files += 1
+        for p, rel in walk_files(src, src_root):
+            _place(p, tmp / split / src.name / rel, link)
+            n_files += 1
     from bop.targets import is_test_split, write_test_targets
 
     if is_test_split(split):  # the shards' targets files cover their own scenes only: enumerate them anew
