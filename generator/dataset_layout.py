@@ -18,6 +18,7 @@ from bop import io as bop_io
 from bop.errors import UserError
 
 from .dataset_format import FORMAT_VERSION, check_format
+from .outlock import entries
 from .stats import EXTRA_FILE as SCENE_EXTRA  # noqa: F401  (per-berry extras; the stats tool reads them)
 
 MANIFEST = "strawberry_synth.json"  # format version, config digest and config of the folder
@@ -87,21 +88,78 @@ def count_done_views(out: Path, cfg, scene_ids) -> int:
     return n
 
 
+def check_resumable(out: Path, cfg, scene_ids=()) -> str:
+    """What a run (or its --dry-run) checks of an existing output folder before writing: it is ours, in this
+    format, made with this config, and the view records of the scenes to resume are intact. Returns "new" or
+    "resume (same config)"; raises a UserError naming the file otherwise. (Run after preflight's
+    check_output_folder, which refuses a damaged manifest or requested_scenes.json.)"""
+    from bop.paths import check_tree
+
+    out = Path(out)
+    man_p = out / MANIFEST
+    if not entries(out):
+        return "new"
+    if not man_p.is_file():
+        raise UserError(f"{out}: folder exists, is not empty and is not a strawberry-synth dataset "
+                        f"(no {MANIFEST}); choose another --out")
+    man = bop_io.read_json(man_p)
+    if not isinstance(man, dict):
+        raise UserError(f"{man_p}: corrupt strawberry-synth manifest (not a JSON object); choose another --out")
+    check_format(man, out)
+    digest = cfg.digest()
+    if man.get("config_digest") != digest:
+        raise UserError(f"{out}: holds a dataset made with a different config (digest "
+                        f"{man.get('config_digest')} vs {digest}); nothing was changed. Use the same config "
+                        "and flags to resume, or choose another --out")
+    check_tree(out, (*MODEL_DIRS, cfg.dataset.split))  # a resumed folder writes nowhere outside itself
+    for sid in scene_ids:
+        if not is_complete(out, cfg, sid):
+            check_view_records(SceneFiles(partial_dir(out, cfg, sid)), cfg.dataset.views_per_scene)
+    return "resume (same config)"
+
+
+_RECORD_KEYS = {"gt": list, "gt_info": list, "camera": dict, "extra": list}
+
+
+def check_view_records(files: SceneFiles, n_views: int) -> list[int]:
+    """The finished views of a partial scene (their records intact), or a UserError naming the damaged one."""
+    done = []
+    if not files.views.is_dir():
+        return done
+    for p in sorted(files.views.iterdir()):
+        if p.name.startswith("."):  # an atomic write's temporary file (cleared by the run)
+            continue
+        stem = p.name[:-5] if p.name.endswith(".json") else ""
+        why = None
+        if not (stem.isascii() and stem.isdigit() and stem == f"{int(stem):06d}" and int(stem) < n_views):
+            why = f"not a view record name ({{im_id:06d}}.json with im_id < {n_views})"
+        else:
+            try:
+                v = json.loads(p.read_bytes().decode("utf-8"))
+            except (OSError, ValueError) as e:
+                why = f"not valid JSON: {str(e)[:120]}"
+            else:
+                if not isinstance(v, dict):
+                    why = f"a JSON {type(v).__name__}, not an object"
+                else:
+                    bad = [k for k, t in _RECORD_KEYS.items() if not isinstance(v.get(k), t)]
+                    if bad:
+                        why = f"no valid {', '.join(bad)}"
+                    elif not (len(v["gt"]) == len(v["gt_info"]) == len(v["extra"])):
+                        why = "gt, gt_info and extra differ in length"
+        if why:
+            raise UserError(f"{p}: damaged view record ({why}); delete it (the view is rendered again, the rest "
+                            "of the scene is kept) and re-run")
+        done.append(int(stem))
+    return done
+
+
 def prepare_output(out: Path, cfg, cache, log=print, scene_ids=()) -> None:
     """Check (or create) the output folder: manifest, requested scenes, models, camera.json."""
     out = Path(out)
     digest = cfg.digest()
     man_p = out / MANIFEST
-    if out.exists() and any(out.iterdir()):
-        if not man_p.is_file():
-            raise UserError(f"{out}: folder exists, is not empty and is not a strawberry-synth dataset "
-                            f"(no {MANIFEST}); choose another --out")
-        man = json.loads(man_p.read_text())
-        check_format(man, out)
-        if man.get("config_digest") != digest:
-            raise UserError(f"{out}: holds a dataset made with a different config (digest "
-                            f"{man.get('config_digest')} vs {digest}); nothing was changed. Use the same config "
-                            "and flags to resume, or choose another --out")
+    check_resumable(out, cfg, scene_ids)
     out.mkdir(parents=True, exist_ok=True)
     from .merge import record_requested
 
@@ -154,7 +212,7 @@ def untouched_on_failure(out: Path, cfg):
     from .preflight import check_output_folder
 
     check_output_folder(out)
-    fresh = not out.exists() or not any(out.iterdir())
+    fresh = not entries(out)
     existed = out.exists()
     try:
         yield
@@ -170,6 +228,6 @@ def untouched_on_failure(out: Path, cfg):
                     shutil.rmtree(p)
                 elif p.exists() or p.is_symlink():
                     p.unlink()
-            if not existed and not any(out.iterdir()):
+            if not existed and not entries(out):
                 out.rmdir()
         raise

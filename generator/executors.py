@@ -38,7 +38,10 @@ def render_range(config_json: str, shard: str, start: int, end: int) -> dict:
 
     cmd = worker_command(config_json, shard, start, end)
     t0 = time.time()
-    r = subprocess.run(cmd, capture_output=True, text=True,
+    from .outlock import HELD_ENV
+
+    # each task owns its shard (a retry runs only once the first try's child is dead): no lock there
+    r = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, HELD_ENV: "1"},
                        preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
     if r.returncode != 0:
         raise RuntimeError(f"scenes {start}:{end} failed:\n{r.stderr[-2000:]}")

@@ -15,6 +15,8 @@ import os
 import signal
 import threading
 
+from .outlock import release_all  # imported now: the watcher thread must not import while the main one may
+
 _installed: list = []  # the pipe of the one watcher per process (process-wide by nature, like signals)
 
 MESSAGE = "interrupted ({name}); nothing written is lost: re-run the same command to continue\n"
@@ -30,12 +32,17 @@ def _watch(r: int) -> None:
             if b in (signal.SIGINT, signal.SIGTERM):
                 name = signal.Signals(b).name
                 try:
+                    release_all()  # the output folder's lock: the next run need not take it over
                     os.write(2, ("\n" + MESSAGE.format(name=name)).encode())
                 finally:
                     os._exit(128 + b)
 
 
 def _handler(signum, frame):  # reached only if the watcher has not ended the process first
+    try:
+        release_all()
+    except BaseException:
+        pass
     os.write(2, ("\n" + MESSAGE.format(name=signal.Signals(signum).name)).encode())
     os._exit(128 + signum)
 

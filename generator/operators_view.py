@@ -6,7 +6,6 @@ no Blender, and the progress lines are plain text a farm log (Deadline, OpenJD, 
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 import time
@@ -86,28 +85,21 @@ def apply_set_overrides(cfg, sets: dict):
 
 
 def plan(cfg, out: Path, scene_ids) -> dict:
-    """Which views of which scenes are done and which are missing, from the files alone (no bpy)."""
-    from .dataset_layout import MANIFEST
+    """Which views of which scenes are done and which are missing, from the files alone (no bpy).
+
+    A folder a real run would refuse raises the same UserError (see ``dataset_layout.check_resumable``)."""
+    from .dataset_layout import SceneFiles, check_resumable, check_view_records, is_complete, partial_dir
 
     out = Path(out)
     n = cfg.dataset.views_per_scene
-    split = out / cfg.dataset.split
     digest = cfg.digest()
-    status = "new"
-    man_p = out / MANIFEST
-    if out.exists() and any(out.iterdir()):
-        if not man_p.is_file():
-            status = "refused: folder is not empty and is not a strawberry-synth dataset"
-        else:
-            other = json.loads(man_p.read_text()).get("config_digest")
-            status = "resume (same config)" if other == digest else f"refused: made with another config ({other})"
+    status = check_resumable(out, cfg, scene_ids)
     scenes = []
     for sid in scene_ids:
-        if (split / f"{sid:06d}").is_dir():
+        if is_complete(out, cfg, sid):
             done = list(range(n))
         else:
-            vdir = split / f".{sid:06d}.partial" / "views"
-            done = sorted(int(p.stem) for p in vdir.glob("*.json")) if vdir.is_dir() else []
+            done = sorted(check_view_records(SceneFiles(partial_dir(out, cfg, sid)), n))
         scenes.append({"scene_id": int(sid), "done": done, "missing": [i for i in range(n) if i not in done]})
     return {"out": str(out), "config_digest": digest, "status": status, "views_per_scene": n, "scenes": scenes}
 

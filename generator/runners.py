@@ -16,6 +16,7 @@ from .config import Config
 from .dataset_layout import (
     WORKER_CONFIG,
     WORKER_ENV,
+    check_resumable,
     clear_stale_tmp,
     count_done_views,
     is_complete,
@@ -25,6 +26,7 @@ from .dataset_layout import (
     untouched_on_failure,
 )
 from .model_cache import ModelCache
+from .outlock import HELD_ENV, locked
 
 
 def worker_command(config_json: Path | str, out: Path | str, start: int, end: int, threads: int | None = None
@@ -74,12 +76,14 @@ def generate(cfg: Config, out: Path, scene_ids: range, progress: bool = True, lo
              save_blend: Path | None = None) -> dict:
     """The sequential runner: every scene of ``scene_ids`` in this process (resumes what is done)."""
     out = Path(out)
-    cache = ModelCache(cfg)
     from .interrupts import install
 
-    install()
-    with untouched_on_failure(out, cfg):
-        return _generate(cfg, out, scene_ids, cache, progress, log, write_instance_ids, progress_lines, save_blend)
+    with locked(out, log):  # one run at a time per --out (a second one stops here, having written nothing)
+        cache = ModelCache(cfg)
+        install()
+        with untouched_on_failure(out, cfg):
+            return _generate(cfg, out, scene_ids, cache, progress, log, write_instance_ids, progress_lines,
+                             save_blend)
 
 
 def _generate(cfg: Config, out: Path, scene_ids: range, cache: ModelCache, progress: bool, log,
@@ -90,6 +94,7 @@ def _generate(cfg: Config, out: Path, scene_ids: range, cache: ModelCache, progr
 
     resolve_device(cfg.render.device, log)  # a named GPU backend that is absent stops here, before any write
     preflight(cfg, cache, out)
+    check_resumable(out, cfg, scene_ids)  # before the first write (clearing a killed run's temporary files)
     if not is_worker():  # a --workers child: its siblings may be writing there right now
         clear_stale_tmp(out)
     prepare_output(out, cfg, cache, log, scene_ids)
@@ -150,16 +155,22 @@ def _generate(cfg: Config, out: Path, scene_ids: range, cache: ModelCache, progr
 def generate_workers(cfg: Config, out: Path, scene_ids: range, workers: int, progress: bool = True,
                      log=print) -> int:
     """N processes (one bpy each), contiguous scene ranges, render threads split between them."""
-    import subprocess
-
     out = Path(out)
     if len(scene_ids) == 0:  # an empty shard: nothing to render, nothing to start
         generate(cfg, out, scene_ids, progress=False, log=log)
         return 0
+    with locked(out, log):
+        return _generate_workers(cfg, out, scene_ids, workers, progress, log)
+
+
+def _generate_workers(cfg: Config, out: Path, scene_ids: range, workers: int, progress: bool, log) -> int:
+    import subprocess
+
     from .preflight import preflight
 
     cache = ModelCache(cfg)
     preflight(cfg, cache, out)
+    check_resumable(out, cfg, scene_ids)
     clear_stale_tmp(out)  # before any worker starts (the workers leave the shared folders alone)
     prepare_output(out, cfg, cache, log, scene_ids)
     n = min(workers, len(scene_ids))
@@ -173,7 +184,7 @@ def generate_workers(cfg: Config, out: Path, scene_ids: range, workers: int, pro
             continue
         procs.append(subprocess.Popen(worker_command(cfg_path, out, ids[lo], ids[hi - 1] + 1, threads),
                                       stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                                      env={**os.environ, WORKER_ENV: "1"}))
+                                      env={**os.environ, WORKER_ENV: "1", HELD_ENV: "1"}))
     total = len(ids) * cfg.dataset.views_per_scene
     log(f"generate: {len(procs)} workers x {threads} render threads over scenes {ids[0]}..{ids[-1]}")
     bar = None
