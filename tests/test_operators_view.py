@@ -91,9 +91,11 @@ def test_dry_run_on_a_half_finished_folder_lists_exactly_the_missing_views(tmp_p
     assert "resume (same config)" in text and re.search(r"config digest [0-9a-f]{16}", text)
     assert "3 views to render in 2 scenes" in text
     assert sorted(str(q) for q in out.rglob("*")) == before  # a dry run writes nothing
-    # another config: the dry run says the real run would be refused
-    text, _ = _dry_run_no_bpy(out, "--scenes", "3", "--set", "render.samples=3")
-    assert "refused: made with another config" in text
+    # another config: the dry run refuses as the real run does (exit 2, the message of the real run)
+    r = cli("generate", "--config", str(TINY), "--out", str(out), "--dry-run", "--scenes", "3",
+            "--set", "render.samples=3")
+    assert r.returncode == 2 and "different config" in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert sorted(str(q) for q in out.rglob("*")) == before
 
     # resume with --quiet inside an "OpenJD job": one progress line per rendered view, exactly the missing ones
     blend = tmp_path / "first.blend"
