@@ -113,15 +113,26 @@ def check_tree(root: Path, parts: Iterable[str] = ()) -> Path:
     rr = real_root(root)
     for n in _listdir(root):
         _check_entry(root / n, root, rr)
-    todo = [root / p for p in parts if os.path.lexists(root / p)]
+    todo: list[tuple[Path, Path | None]] = [(root / p, None) for p in parts if os.path.lexists(root / p)]
     seen: set[Path] = set()
     while todo:
-        d = todo.pop()
-        is_dir, real = _check_entry(d, root, rr)
-        if not is_dir or real in seen:
+        d, real = todo.pop()
+        if real is None:  # a part, or a symlink / special entry found below: checked (and resolved) here
+            is_dir, real = _check_entry(d, root, rr)
+            if not is_dir:
+                continue
+        if real in seen:
             continue
         seen.add(real)
-        todo += [d / n for n in _listdir(d)]
+        try:
+            with os.scandir(d) as it:
+                found = list(it)
+        except OSError as e:
+            raise UserError(f"{d}: cannot list the folder ({e.strerror})") from None
+        for e in found:  # the file type from the listing: no stat call for plain files and folders
+            if e.is_file(follow_symlinks=False):
+                continue
+            todo.append((d / e.name, real / e.name if e.is_dir(follow_symlinks=False) else None))
     return rr
 
 

@@ -76,14 +76,19 @@ def _cmd_validate(a):
 def dataset_targets(files) -> dict:
     """{(dataset root, split): changed scene ids, or None for all} for files inside BOP datasets (the nearest
     folder above a file that holds camera.json is its dataset); files elsewhere are ignored."""
+    from bop.io import is_scene_name
+
     targets: dict = {}
     for f in files:
-        p = Path(f).resolve()
+        try:
+            p = Path(f).resolve()
+        except (OSError, RuntimeError) as e:  # a symlink loop
+            raise UserError(f"{f}: cannot be resolved ({e})") from None
         root = next((d for d in p.parents if (d / "camera.json").is_file()), None)
         if root is None:
             continue
         rel = p.relative_to(root).parts
-        if len(rel) >= 3 and rel[1].isdigit():  # SPLIT/SCENE/...
+        if len(rel) >= 3 and is_scene_name(rel[1]):  # SPLIT/SCENE/... (a misnamed one: the whole split)
             key = (root, rel[0])
             if targets.get(key, set()) is not None:
                 targets.setdefault(key, set()).add(int(rel[1]))

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from bop.errors import UserError
 from bop.io import list_scene_dirs, misnamed_scene
-from bop.paths import check_tree, plain_name, walk_files
+from bop.paths import check_tree, plain_name, safe_join, walk_files
 
 from .dataset_format import check_format
 from .dataset_layout import MANIFEST, REQUESTED  # noqa: F401  (importable from here, as before)
@@ -57,9 +57,9 @@ def inspect(inp: Path) -> dict:
     except (KeyError, TypeError, AssertionError):
         raise UserError(f"{man_p}: corrupt manifest (no config.dataset.split / config_digest)") from None
     check_format(man, inp)
-    plain_name(split, f"{man_p} config.dataset.split")  # read from the input: ../elsewhere or /abs is refused
+    where = f"{man_p} config.dataset.split"
+    sdir = safe_join(inp, plain_name(split, where), where)  # read from the input: ../elsewhere or /abs refused
     check_tree(inp, (split,))
-    sdir = inp / split
     partial = sorted(p.name for p in sdir.glob(".*.partial")) if sdir.is_dir() else []
     scenes = []
     if sdir.is_dir():

@@ -234,6 +234,17 @@ def validate_fifo(c: Case):
     return ["validate", d], ["rgb/000000.png", "FIFO"], 2
 
 
+def validate_files_short_scene_name(c: Case):
+    d = c.dataset()
+    shutil.copytree(d / SCENE, d / "train_pbr" / "1")
+    return ["validate-files", d / "train_pbr" / "1" / "scene_gt.json"], ["train_pbr/1", "6-digit"], 1
+
+
+def validate_files_symlink_loop(c: Case):
+    (c.t / "loop").symlink_to(c.t / "loop")
+    return ["validate-files", c.t / "loop"], ["loop", "cannot be resolved"], 2
+
+
 def visualize_rgb_symlink_out(c: Case):
     d = c.dataset()
     _link(d / SCENE / "rgb", c.outside / "scene" / "rgb")
@@ -258,6 +269,7 @@ PATH_CASES = [(f.__name__, f) for f in (
     merge_inside_symlinks_are_their_targets, coco_scene_symlink_out, coco_mask_symlink_out, coco_short_scene_name,
     report_camera_symlink_out, report_rgb_symlink_out, report_manifest_symlink_out, report_scene_dir_symlink_out,
     report_root_symlink_is_fine, validate_gt_symlink_out, validate_short_scene_name, validate_fifo,
+    validate_files_short_scene_name, validate_files_symlink_loop,
     visualize_rgb_symlink_out, stats_info_symlink_out, stats_models_info_dotdot_link)]
 
 
