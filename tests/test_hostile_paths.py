@@ -379,6 +379,11 @@ def _lock_generate_dry_run(c: Case, start):
     return argv + ["--dry-run"], needles
 
 
+def _lock_generate_workers(c: Case, start):
+    argv, needles = _lock_generate(c, start)
+    return argv + ["--workers", "2"], needles
+
+
 def _lock_merge(c: Case, start):
     s = c.shard()
     p = start(c.t / ".OUT.merge.lock")
@@ -393,8 +398,8 @@ def _lock_merge_input_being_written(c: Case, start):
     return ["merge", c.out, s, "--no-validate"], [str(s), "a generate run is writing it", f"pid {p.pid}"]
 
 
-LOCK_CASES = [(f.__name__[1:], f) for f in (_lock_generate, _lock_generate_dry_run, _lock_merge,
-                                             _lock_merge_input_being_written)]
+LOCK_CASES = [(f.__name__[1:], f) for f in (_lock_generate, _lock_generate_dry_run, _lock_generate_workers,
+                                             _lock_merge, _lock_merge_input_being_written)]
 
 
 @pytest.mark.parametrize("case", LOCK_CASES, ids=[c[0] for c in LOCK_CASES])
