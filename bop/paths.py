@@ -35,10 +35,17 @@ def _real(p: Path) -> Path:
     try:
         r = Path(os.path.realpath(p, strict=False))
     except (OSError, RuntimeError, ValueError) as e:
-        raise UnsafePathError(f"{p}: cannot be resolved ({e})") from None
+        raise UnsafePathError(f"{show(p)}: cannot be resolved ({e})") from None
     if os.path.islink(r):  # realpath gives up on a loop and returns a path that is still a link
-        raise UnsafePathError(f"{p}: a symlink loop; refused")
+        raise UnsafePathError(f"{show(p)}: a symlink loop; refused")
     return r
+
+
+def show(p) -> str:
+    """A path for a message: as it is, or quoted with escapes when it holds a control character (a name
+    from the dataset must not start a new line in a log: a CI workflow command)."""
+    s = str(p)
+    return s if s.isprintable() else repr(s)
 
 
 def _within(p: Path, root: Path) -> bool:
@@ -56,9 +63,9 @@ def inside(root: Path, p: Path, what: str = "") -> Path:
     rr = real_root(root)
     if not _within(r, rr):
         link = _first_link(Path(p), Path(root))
-        via = f"a symlink to {os.readlink(link)}" if link is not None else f"resolves to {r}"
+        via = f"a symlink to {show(os.readlink(link))}" if link is not None else f"resolves to {show(r)}"
         name = link if link is not None else p
-        raise UnsafePathError(f"{name}{' (' + what + ')' if what else ''}: {via}, outside the dataset {root}; "
+        raise UnsafePathError(f"{show(name)}{' (' + what + ')' if what else ''}: {via}, outside the dataset {root}; "
                               "refused (symlinks must stay inside the dataset)")
     return Path(p)
 
@@ -157,7 +164,7 @@ def _check_entry(p: Path, root: Path, rr: Path) -> tuple[bool, Path | None]:
     if stat.S_ISLNK(st.st_mode):
         r = _real(p)
         if not _within(r, rr):
-            raise UnsafePathError(f"{p}: a symlink to {os.readlink(p)}, outside the dataset {root}; refused "
+            raise UnsafePathError(f"{show(p)}: a symlink to {show(os.readlink(p))}, outside the dataset {root}; refused "
                                   "(symlinks must stay inside the dataset)")
         try:
             st = os.stat(p)
@@ -167,7 +174,7 @@ def _check_entry(p: Path, root: Path, rr: Path) -> tuple[bool, Path | None]:
     if stat.S_ISDIR(st.st_mode):
         return True, _real(p)
     if not stat.S_ISREG(st.st_mode):
-        raise UnsafePathError(f"{p}: {_kind(st.st_mode)}, not a file; refused in a dataset")
+        raise UnsafePathError(f"{show(p)}: {_kind(st.st_mode)}, not a file; refused in a dataset")
     return False, None
 
 

@@ -136,6 +136,12 @@ def merge_manifest_symlink_out(c: Case):
     return ["merge", c.out, s, "--no-validate"], ["strawberry_synth.json", "outside the dataset"], 2
 
 
+def merge_link_named_like_a_workflow_command(c: Case):
+    s = c.shard()
+    (s / SCENE / "x\n::error file=a::pwned").symlink_to(str(c.outside) + "/\n::warning::also")
+    return ["merge", c.out, s, "--no-validate"], ["outside the dataset", "\\n::error"], 2
+
+
 def merge_short_scene_name(c: Case):
     s = c.shard()
     (s / SCENE).rename(s / "train_pbr" / "1")
@@ -264,7 +270,8 @@ def stats_models_info_dotdot_link(c: Case):
 
 PATH_CASES = [(f.__name__, f) for f in (
     merge_split_dotdot, merge_split_absolute, merge_scene_symlink_out, merge_file_symlink_out,
-    merge_models_symlink_out, merge_manifest_symlink_out, merge_short_scene_name, merge_symlink_loop,
+    merge_models_symlink_out, merge_manifest_symlink_out, merge_link_named_like_a_workflow_command,
+    merge_short_scene_name, merge_symlink_loop,
     merge_inside_symlinks_are_their_targets, coco_scene_symlink_out, coco_mask_symlink_out, coco_short_scene_name,
     report_camera_symlink_out, report_rgb_symlink_out, report_manifest_symlink_out, report_scene_dir_symlink_out,
     report_root_symlink_is_fine, validate_gt_symlink_out, validate_short_scene_name, validate_fifo,
@@ -293,7 +300,8 @@ def test_paths_stay_inside(case, tmp_path, base, capsys):
     for n in needles:
         assert n in text, f"{n!r} not in the message:\n{text[-3000:]}"
     if want == 2:
-        assert len([ln for ln in cap.err.splitlines() if "error" in ln]) == 1, cap.err
+        assert len(cap.err.strip().splitlines()) == 1, cap.err
+        assert not [ln for ln in text.splitlines() if ln.startswith("::")], "a line a CI runner would obey"
     assert tree(c.outside) == outside, "a file outside the dataset and OUT was written"
     assert {p.name for p in tmp_path.iterdir()} - {"OUT"} == beside, "something was left beside OUT"
     for p in _written(tmp_path, everything):  # no outside content in anything the command wrote (the report above all)
