@@ -102,7 +102,7 @@ def export_coco(root: Path, out: Path | None = None, split: str = "train_pbr", b
 
     root = Path(root)
     info = read_json(root / "models" / "models_info.json")
-    if not isinstance(info, dict) or not all(k.isdigit() for k in info):
+    if not isinstance(info, dict) or not all(bop_io.is_id(k) for k in info):
         raise bop_io.BopFormatError(f"{root / 'models' / 'models_info.json'}: must be an object keyed by obj_id")
     extras = _variant_names(root)
     cats = [{"id": int(k), "name": extras.get(k, str(int(k))), "supercategory": "strawberry"}

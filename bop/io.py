@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -19,6 +20,10 @@ from .errors import UserError
 
 class BopFormatError(UserError):
     """A dataset file that does not follow the BOP format; the message names the file and field."""
+
+
+class ImageSizeError(BopFormatError):
+    """An image whose header gives another size than its camera's (found before decoding it)."""
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -60,14 +65,59 @@ def write_json(path: Path, obj) -> None:
     atomic_write_bytes(Path(path), dumps_bop(obj).encode())
 
 
+_ID_RE = re.compile(r"[0-9]+")
+
+
+def is_id(s) -> bool:
+    """A BOP id as text (an image, scene or object id): ASCII digits only. ``str.isdigit`` also accepts "²" and
+    other digits that ``int`` refuses (or reads as another number), so every id check goes through here."""
+    return isinstance(s, str) and _ID_RE.fullmatch(s) is not None and len(s) <= 18
+
+
+def _no_duplicates(where: str):
+    def hook(pairs):
+        d = {}
+        for k, v in pairs:
+            if k in d:
+                raise BopFormatError(f"{where}: key {json.dumps(k)} appears more than once (duplicate keys are "
+                                     "ambiguous: which one counts depends on the reader)")
+            d[k] = v
+        return d
+    return hook
+
+
+def loads_strict(text: str | bytes, where) -> object:
+    """Parse JSON strictly, or a BopFormatError naming ``where``: UTF-8 only, no duplicated keys in any object,
+    and bounded work (nesting too deep for the parser, or an integer too long to convert, is one message)."""
+    try:
+        if isinstance(text, bytes):
+            text = text.decode("utf-8")
+        return json.loads(text, object_pairs_hook=_no_duplicates(str(where)))
+    except BopFormatError:
+        raise
+    except UnicodeDecodeError as e:
+        raise BopFormatError(f"{where}: not UTF-8 text (byte {e.start}: {e.reason})") from None
+    except json.JSONDecodeError as e:
+        raise BopFormatError(f"{where}: not valid JSON ({e})") from None
+    except RecursionError:
+        raise BopFormatError(f"{where}: JSON nested too deeply to read") from None
+    except ValueError as e:  # an integer of thousands of digits (Python's int conversion limit)
+        raise BopFormatError(f"{where}: not valid JSON ({str(e).split(';')[0][:120]})") from None
+    except MemoryError:
+        raise BopFormatError(f"{where}: too large to read as JSON") from None
+
+
+MAX_JSON_BYTES = 1 << 30  # one annotation file beyond 1 GiB is refused before reading it
+
+
 def read_json(path: Path):
+    """A JSON file read with :func:`loads_strict`; a missing file is a BopFormatError naming it."""
     path = Path(path)
     if not path.is_file():
         raise BopFormatError(f"{path}: file is missing")
-    try:
-        return json.loads(path.read_bytes().decode("utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
-        raise BopFormatError(f"{path}: not valid JSON ({e})") from None
+    if path.stat().st_size > MAX_JSON_BYTES:
+        raise BopFormatError(f"{path}: {path.stat().st_size} bytes, more than the {MAX_JSON_BYTES} read as JSON")
+    return loads_strict(path.read_bytes(), path)
 
 
 def write_png(path: Path, img: np.ndarray) -> None:
@@ -82,21 +132,54 @@ def write_jpg(path: Path, img: np.ndarray, quality: int = 95) -> None:
     atomic_write_bytes(Path(path), iio.imwrite("<bytes>", img, extension=".jpg", quality=quality))
 
 
-def read_image(path: Path) -> np.ndarray:
-    """Decode an image file; a missing, empty or undecodable file is a BopFormatError naming it."""
+# Images larger than this many pixels are refused from their header, before decoding (a 400 KB PNG can
+# decode to 12000 x 12000). 25 Mpx holds a 24 Mpx (6000 x 4000) camera, a 12 Mpx phone and 4K UHD (8.3 Mpx);
+# `validate --max-pixels` raises it. About 1-2 GB of memory are needed per image at the bound.
+MAX_PIXELS = 25_000_000
+
+
+def image_size(path: Path) -> tuple[int, int]:
+    """(width, height) from the image file's header, without decoding the pixels (PIL reads the header only)."""
+    from PIL import Image
+
+    try:
+        with Image.open(path) as im:
+            return im.size
+    except Image.DecompressionBombError as e:
+        raise BopFormatError(f"{path}: image far too large ({str(e)[:120]})") from None
+    except Exception as e:  # PIL raises many kinds for non-images
+        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+        raise BopFormatError(f"{path}: not a decodable image ({msg[:200]})") from None
+
+
+def read_image(path: Path, size: tuple[int, int] | None = None, max_pixels: int | None = None,
+               what: str = "camera.json") -> np.ndarray:
+    """Decode an image file; a missing, empty or undecodable file is a BopFormatError naming it.
+
+    The header is read first: an image larger than ``max_pixels`` (default :data:`MAX_PIXELS`), or not of
+    ``size`` (width, height; ``what`` names where that size comes from), is refused before decoding."""
     import imageio.v3 as iio
 
     path = Path(path)
     try:
-        size = path.stat().st_size
+        size_b = path.stat().st_size
     except FileNotFoundError:
         raise BopFormatError(f"{path}: image file is missing") from None
     if path.is_dir():
         raise BopFormatError(f"{path}: is a folder, an image file is expected")
-    if size == 0:
+    if size_b == 0:
         raise BopFormatError(f"{path}: empty (0-byte) image file")
+    w, h = image_size(path)
+    limit = MAX_PIXELS if max_pixels is None else max_pixels
+    if w * h > limit:
+        raise BopFormatError(f"{path}: size {w}x{h} ({w * h / 1e6:.1f} Mpx) is more than the {limit / 1e6:g} Mpx "
+                             "allowed (--max-pixels); not decoded")
+    if size is not None and (w, h) != tuple(size):
+        raise ImageSizeError(f"{path}: size {w}x{h}, {what} says {size[0]}x{size[1]}")
     try:
         img = iio.imread(path)
+    except MemoryError:
+        raise BopFormatError(f"{path}: not enough memory to decode the {w}x{h} image") from None
     except Exception as e:  # imageio/PIL raise many kinds (and suggest installing plugins) for non-images
         msg = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise BopFormatError(f"{path}: not a decodable image ({msg[:200]})") from None
@@ -121,7 +204,7 @@ def check_scene_files(sd: Path, gt, camera, info=None) -> None:
             (("scene_gt_info.json", info),) if info else ()):
         if not isinstance(d, dict):
             raise BopFormatError(f"{sd / name}: must be an object keyed by image id, got {type(d).__name__}")
-        bad = [k for k in d if not k.isdigit()]
+        bad = [k for k in d if not is_id(k)]
         if bad:
             raise BopFormatError(f"{sd / name}: keys must be image ids such as \"0\", got {bad[:3]}")
     for k, gts in gt.items():
@@ -198,7 +281,7 @@ def scene_dirs(dataset: Path, split: str) -> list[Path]:
     root = Path(dataset) / split
     if not root.is_dir():
         raise BopFormatError(f"{root}: split folder is missing")
-    return sorted(p for p in root.iterdir() if p.is_dir() and p.name.isdigit())
+    return sorted(p for p in root.iterdir() if p.is_dir() and is_id(p.name))
 
 
 def model_path(dataset: Path, obj_id: int, models_sub: str = "models") -> Path:

@@ -19,13 +19,10 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 from . import io as bop_io
+from .sinks import gh_data, gh_prop, log_text, md_cell, xml_text
 
-# XML 1.0 allows these characters only; anything else (control characters from a hostile file name) goes.
-_XML_BAD = re.compile("[^\u0009\u000a\u000d\u0020-\ud7ff\ue000-\ufffd\U00010000-\U0010ffff]")
-
-
-def _x(s) -> str:
-    return _XML_BAD.sub("\ufffd", str(s))
+# every string from the dataset is escaped for its sink (bop/sinks.py): XML, workflow commands, logs, Markdown
+_x = xml_text
 
 
 def _part_label(part: str, split: str) -> str:
@@ -141,14 +138,6 @@ def _rel(p: Path, base: Path) -> str:
         return str(p)
 
 
-def _gh_data(s: str) -> str:
-    return s.replace("%", "%25").replace("\r", "%0D").replace("\n", "%0A")
-
-
-def _gh_prop(s: str) -> str:
-    return _gh_data(s).replace(":", "%3A").replace(",", "%2C")
-
-
 def ci_annotations(res, ci: str, env=None, limit: int = 50) -> list[str]:
     """Lines to print: GitHub workflow commands (``::error file=...,title=...::message``, one per failed
     check and part, at most ``limit``) or, for GitLab, a collapsible log section with the same failures."""
@@ -163,7 +152,7 @@ def ci_annotations(res, ci: str, env=None, limit: int = 50) -> list[str]:
         for part, name, r in fails[:limit]:
             f = _rel(example_file(name, r.examples[0], res.root, opts.split), base)
             title = f"{name} ({_part_label(part, opts.split)}): {r.failed} of {r.checked} failed"
-            lines.append(f"::error file={_gh_prop(f)},title={_gh_prop(title)}::{_gh_data(r.examples[0])}")
+            lines.append(f"::error file={gh_prop(f)},title={gh_prop(title)}::{gh_data(r.examples[0])}")
         if len(fails) > limit:
             lines.append(f"::error title=validate::{len(fails) - limit} more failed checks; see the log or the "
                          "JUnit report")
@@ -178,8 +167,9 @@ def ci_annotations(res, ci: str, env=None, limit: int = 50) -> list[str]:
                      f"\x1b[31;1mvalidate: {len(fails)} failed check(s)\x1b[0m")
         for part, name, r in fails:
             f = example_file(name, r.examples[0], res.root, opts.split)
-            lines.append(f"\x1b[31mERROR\x1b[0m {name} ({_part_label(part, opts.split)}, {CHECKS[name]}): "
-                         f"{r.failed} of {r.checked} failed; {f}: {r.examples[0]}")
+            lines.append(f"\x1b[31mERROR\x1b[0m {name} ({log_text(_part_label(part, opts.split))}, "
+                         f"{CHECKS[name]}): {r.failed} of {r.checked} failed; {log_text(f)}: "
+                         f"{log_text(r.examples[0])}")
         lines.append(f"\x1b[0Ksection_end:{ts}:validate_failures\r\x1b[0K")
     return lines
 
@@ -192,8 +182,8 @@ def github_step_summary(res) -> str:
     for name, r in res.report.results.items():
         if not r.checked:
             continue
-        first = r.examples[0].replace("|", "\\|") if r.examples else ""
-        desc = CHECKS[name].replace("|", "\\|")
+        first = md_cell(r.examples[0]) if r.examples else ""
+        desc = md_cell(CHECKS[name])
         rows.append(f"| `{name}` ({desc}) | {'pass' if r.passed else '**FAIL**'} | "
                     f"{r.checked - r.failed} / {r.checked} | {first} |")
-    return f"### {res.summary_line()}\n\n" + "\n".join(rows) + "\n"
+    return f"### {md_cell(res.summary_line())}\n\n" + "\n".join(rows) + "\n"

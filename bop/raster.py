@@ -80,17 +80,21 @@ def _raster(u, v, z, faces, width, height):
     depth = np.full(width * height, np.inf)
     fu, fv, fz = u[faces], v[faces], z[faces]
     ok = np.all(np.isfinite(fu), 1) & np.all(np.isfinite(fv), 1)
-    x0 = np.ceil(np.nanmin(fu, 1) - 1e-9)
-    x1 = np.floor(np.nanmax(fu, 1) + 1e-9)
-    y0 = np.ceil(np.nanmin(fv, 1) - 1e-9)
-    y1 = np.floor(np.nanmax(fv, 1) + 1e-9)
+    # only faces with three finite corners are drawn (a corner behind the camera is NaN): their bounds are
+    # plain min/max; the others get 0 here and are dropped by ``ok`` (no nanmin over all-NaN rows)
+    fu = np.where(ok[:, None], fu, 0.0)
+    fv = np.where(ok[:, None], fv, 0.0)
+    x0 = np.ceil(fu.min(1) - 1e-9)
+    x1 = np.floor(fu.max(1) + 1e-9)
+    y0 = np.ceil(fv.min(1) - 1e-9)
+    y1 = np.floor(fv.max(1) + 1e-9)
     x0 = np.clip(x0, 0, width - 1)
     x1 = np.clip(x1, 0, width - 1)
     y0 = np.clip(y0, 0, height - 1)
     y1 = np.clip(y1, 0, height - 1)
     ok &= (x1 >= x0) & (y1 >= y0)
-    ok &= (np.nanmax(fu, 1) >= 0) & (np.nanmin(fu, 1) <= width - 1)
-    ok &= (np.nanmax(fv, 1) >= 0) & (np.nanmin(fv, 1) <= height - 1)
+    ok &= (fu.max(1) >= 0) & (fu.min(1) <= width - 1)
+    ok &= (fv.max(1) >= 0) & (fv.min(1) <= height - 1)
     # signed doubled area; skip degenerate triangles
     area = (fu[:, 1] - fu[:, 0]) * (fv[:, 2] - fv[:, 0]) - (fu[:, 2] - fu[:, 0]) * (fv[:, 1] - fv[:, 0])
     ok &= np.abs(area) > 1e-12

@@ -18,8 +18,9 @@ import numpy as np
 from . import io as bop_io
 from .annotate import visible_mask
 from .errors import UserError
-from .io import BopFormatError, K_from_cam, find_image, mask_path, pose_from_gt, read_image, read_json
+from .io import BopFormatError, K_from_cam, find_image, is_id, mask_path, pose_from_gt, read_image, read_json
 from .raster import Silhouette, depth_to_dist
+from .sinks import log_text
 
 CHECKS = {
     "structure.files": "BOP files and folders present",
@@ -64,6 +65,7 @@ class ValidateOptions:
     symmetry_tol_frac: float = 0.01
     models_sub: str = "models"
     max_images: int = 0
+    max_pixels: int = bop_io.MAX_PIXELS  # camera width * height (and any image) above this is refused
     sample: float = 1.0  # check a seeded fraction of each scene's images (at least one per scene)
     seed: int = 0  # seed of that sample
 
@@ -167,11 +169,23 @@ def check_models(root: Path, rep: Report, opts: ValidateOptions, log=print) -> d
     except BopFormatError as e:
         rep["models.files"].fail(str(e))
         return {}
+    if not isinstance(info, dict):
+        rep["models.files"].fail(f"{info_path}: must be an object keyed by object id, got {type(info).__name__}")
+        return {}
     rep["models.files"].ok()
     for key, entry in info.items():
-        where = f"{info_path} [{key}]"
-        if not key.isdigit():
-            rep["models.files"].fail(f"{where}: key is not an object id")
+        where = f"{info_path} [{json.dumps(key)}]"
+        if not is_id(key):
+            rep["models.files"].fail(f"{where}: key is not an object id (ASCII digits such as \"1\")")
+            continue
+        if not isinstance(entry, dict):
+            rep["models.info"].fail(f"{where}: must be an object with diameter, min_x.. and size_x.., got "
+                                    f"{type(entry).__name__}")
+            continue
+        need = ("diameter", "min_x", "min_y", "min_z", "size_x", "size_y", "size_z")
+        bad = _bad_model_fields(entry, need)
+        if bad:
+            rep["models.info"].fail(f"{where}: {'; '.join(bad)}")
             continue
         ply = bop_io.model_path(root, int(key), opts.models_sub)
         try:
@@ -181,11 +195,6 @@ def check_models(root: Path, rep: Report, opts: ValidateOptions, log=print) -> d
             continue
         rep["models.files"].ok()
         v, f = np.asarray(m.vertices, np.float64), np.asarray(m.faces, np.int64)
-        need = ("diameter", "min_x", "min_y", "min_z", "size_x", "size_y", "size_z")
-        missing = [k for k in need if not isinstance(entry.get(k), (int, float))]
-        if missing:
-            rep["models.info"].fail(f"{where}: missing or non-numeric fields {missing}")
-            continue
         d = diameter(v)
         if abs(entry["diameter"] - d) > max(opts.diameter_tol_frac * d, 0.01):
             rep["models.info"].fail(f"{where}.diameter: {entry['diameter']:.3f} but the largest vertex "
@@ -200,7 +209,7 @@ def check_models(root: Path, rep: Report, opts: ValidateOptions, log=print) -> d
                                     f"{np.round(want, 3).tolist()}")
         else:
             rep["models.info"].ok()
-        for s in entry.get("symmetries_continuous", []) or []:
+        for s in entry.get("symmetries_continuous") or []:
             if not (isinstance(s, dict) and _num_list(s.get("axis"), 3) and _num_list(s.get("offset"), 3)
                     and np.linalg.norm(s["axis"]) > 1e-9):
                 rep["models.symmetry"].fail(f"{where}.symmetries_continuous: {s!r} is not "
@@ -214,7 +223,7 @@ def check_models(root: Path, rep: Report, opts: ValidateOptions, log=print) -> d
                                             f"{100 * opts.symmetry_tol_frac:.1f}%)")
             else:
                 rep["models.symmetry"].ok()
-        for s in entry.get("symmetries_discrete", []) or []:
+        for s in entry.get("symmetries_discrete") or []:
             if not _num_list(s, 16):
                 rep["models.symmetry"].fail(f"{where}.symmetries_discrete: {s!r} is not 16 numbers")
                 continue
@@ -230,6 +239,25 @@ def check_models(root: Path, rep: Report, opts: ValidateOptions, log=print) -> d
             else:
                 rep["models.symmetry"].ok()
     return info
+
+
+def _bad_model_fields(entry: dict, need) -> list[str]:
+    """What is wrong with a models_info entry's numbers: each field named with what is allowed."""
+    bad = []
+    for k in need:
+        x = entry.get(k)
+        if not (isinstance(x, (int, float)) and not isinstance(x, bool)):
+            bad.append(f"{k}: missing or not a number ({x!r:.40})")
+        elif not np.isfinite(x):
+            bad.append(f"{k}: must be finite, got {x!r}")
+        elif k == "diameter" and x <= 0:
+            bad.append(f"diameter: must be positive (mm), got {x!r}")
+        elif k.startswith("size_") and x < 0:
+            bad.append(f"{k}: must not be negative, got {x!r}")
+    for k in ("symmetries_continuous", "symmetries_discrete"):
+        if entry.get(k) is not None and not isinstance(entry[k], list):
+            bad.append(f"{k}: must be a list, got {type(entry[k]).__name__}")
+    return bad
 
 
 def _transform_error(v, f, R, t, seed):
@@ -260,7 +288,7 @@ def _images_of(scene_dir: Path, sub: str) -> set[str]:
     return {p.name for p in d.iterdir()} if d.is_dir() else set()
 
 
-_MASK_RE = re.compile(r"^(\d{6})_(\d{6})\.png$")
+_MASK_RE = re.compile(r"^([0-9]{6})_([0-9]{6})\.png$")
 
 
 @dataclass
@@ -361,13 +389,13 @@ def summary_lines(res: Validation) -> list[str]:
             extra = f"  [min {v.min():.3f}, median {np.median(v):.3f}, max {v.max():.3f}]"
         line = f"{status} {name:26s} {r.checked - r.failed}/{r.checked} ok{extra}"
         if not r.passed:
-            line += f"; first: {r.examples[0]}"
+            line += f"; first: {log_text(r.examples[0])}"
         out.append(line)
     out.append(res.summary_line())
     return out
 
 
-def _check_camera(root: Path, rep: Report) -> dict | None:
+def _check_camera(root: Path, rep: Report, max_pixels: int = bop_io.MAX_PIXELS) -> dict | None:
     cam_path = root / "camera.json"
     if not cam_path.is_file():
         rep["structure.files"].fail(f"{cam_path}: missing")
@@ -390,6 +418,11 @@ def _check_camera(root: Path, rep: Report) -> dict | None:
         rep["schema.camera"].fail(f"{cam_path}: out of range: {', '.join(bad)} (width and height are whole pixels"
                                   " >= 1; fx, fy and depth_scale are positive)")
         return None
+    w, h = int(cam_global["width"]), int(cam_global["height"])
+    if w * h > max_pixels:
+        rep["schema.camera"].fail(f"{cam_path}: width x height = {w}x{h} ({w * h / 1e6:.1f} Mpx) is more than the "
+                                  f"{max_pixels / 1e6:g} Mpx allowed (raise it with --max-pixels)")
+        return None
     rep["schema.camera"].ok()
     return cam_global
 
@@ -398,9 +431,10 @@ def _models_info(root: Path, opts: ValidateOptions) -> dict:
     """models_info.json as check_models reads it ({} when missing or unreadable; check_models reports why)."""
     p = root / opts.models_sub / "models_info.json"
     try:
-        return read_json(p) if p.is_file() else {}
+        info = read_json(p) if p.is_file() else {}
     except BopFormatError:
         return {}
+    return {k: v for k, v in info.items() if is_id(k) and isinstance(v, dict)} if isinstance(info, dict) else {}
 
 
 def _models_task(root: Path, opts: ValidateOptions) -> Report:
@@ -475,7 +509,7 @@ def run_validation(root: Path, opts: ValidateOptions | None = None, workers: int
         raise UserError(f"--workers must be at least 1, got {workers}")
     t0 = time.perf_counter()
     ds_rep = Report()
-    cam_global = _check_camera(root, ds_rep)
+    cam_global = _check_camera(root, ds_rep, opts.max_pixels)
     info = _models_info(root, opts)
     try:
         scenes = bop_io.scene_dirs(root, opts.split)
@@ -576,10 +610,15 @@ def _read_scene_files(sd: Path, rep: Report) -> dict:
             rep["structure.files"].fail(f"{p}: missing")
             continue
         try:
-            files[fname] = read_json(p)
-            rep["structure.files"].ok()
+            d = read_json(p)
         except BopFormatError as e:
             rep["structure.files"].fail(str(e))
+            continue
+        if not isinstance(d, dict):
+            rep["structure.files"].fail(f"{p}: must be an object keyed by image id, got {type(d).__name__}")
+            continue
+        files[fname] = d
+        rep["structure.files"].ok()
     return files
 
 
@@ -595,16 +634,16 @@ def _scene_checks(sd: Path, rep: Report, opts: ValidateOptions, files: dict) -> 
                                      + ", ".join(f"{k} ({len(s)})" for k, s in keysets.items()))
     else:
         rep["schema.image_ids"].ok()
-    bad_keys = [k for k in gt_all if not k.isdigit()]
+    bad_keys = [k for k in gt_all if not is_id(k)]
     if bad_keys:
         rep["schema.image_ids"].fail(f"{sd / 'scene_gt.json'}: keys must be image ids as strings, got {bad_keys[:3]}")
-    ids = sorted(int(k) for k in gt_all if k.isdigit())
+    ids = sorted(int(k) for k in gt_all if is_id(k))
     if opts.max_images:
         ids = ids[: opts.max_images]
     # mask names: expected vs present
     expected = {"mask": set(), "mask_visib": set()}
     for k in gt_all:
-        if k.isdigit() and isinstance(gt_all[k], list):
+        if is_id(k) and isinstance(gt_all[k], list):
             for i in range(len(gt_all[k])):
                 for kind in expected:
                     expected[kind].add(f"{int(k):06d}_{i:06d}.png")
@@ -670,17 +709,16 @@ def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, 
     if rgb_p is None:
         rep["structure.files"].fail(f"{sd / 'rgb'}/{im:06d}.(png|jpg): missing")
     else:
-        try:
-            rgb = read_image(rgb_p)
+        try:  # the header's size is checked against camera.json before the pixels are decoded
+            rgb = read_image(rgb_p, size=(W, H) if W else None, max_pixels=opts.max_pixels)
         except BopFormatError as e:
             rep["image.rgb"].fail(str(e))
-            return 0
-        if W and (rgb.shape[1], rgb.shape[0]) != (W, H):
-            rep["image.rgb"].fail(f"{rgb_p}: size {rgb.shape[1]}x{rgb.shape[0]}, camera.json says {W}x{H}")
+            if not (W and isinstance(e, bop_io.ImageSizeError)):
+                return 0
         else:
             rep["image.rgb"].ok()
-        if not W:
-            H, W = rgb.shape[:2]
+            if not W:
+                H, W = rgb.shape[:2]
     depth_mm = None
     dp = find_image(sd, "depth", im)
     if dp is None:
@@ -688,7 +726,8 @@ def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, 
             rep["structure.files"].fail(f"{sd / 'depth'}/{im:06d}.png: missing")
     else:
         try:
-            d = read_image(dp)
+            d = read_image(dp, size=(W, H) if W else None, max_pixels=opts.max_pixels,
+                           what="camera.json" if cam_global is not None else "the RGB image")
         except BopFormatError as e:
             rep["image.depth"].fail(str(e))
             d = np.zeros((0, 0), np.uint8)
@@ -736,7 +775,8 @@ def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, 
             rep["schema.rotation"].fail(f"{w}.cam_R_m2c: not a rotation (|R^T R - I| = {ortho:.2e}, det = {det:.4f})")
             continue
         rep["schema.rotation"].ok()
-        diam = float(info.get(str(gt["obj_id"]), {}).get("diameter", 0)) if info else 0.0
+        diam = info.get(str(gt["obj_id"]), {}).get("diameter", 0) if info else 0.0
+        diam = float(diam) if _num_list([diam], 1) else 0.0  # a bad diameter is models.info's to report
         if t[2] <= 0:
             rep["schema.translation_units"].fail(f"{w}.cam_t_m2c: z = {t[2]:.4f} is behind the camera")
             continue
@@ -801,7 +841,7 @@ def _read_mask(path: Path, W: int, H: int, rep: Report):
     if not path.is_file():
         return None
     try:
-        m = read_image(path)
+        m = read_image(path, size=(W, H), max_pixels=max(W * H, 1), what="the camera")
     except BopFormatError as e:
         rep["image.masks"].fail(str(e))
         return None

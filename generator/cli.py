@@ -6,9 +6,16 @@ import argparse
 import sys
 from pathlib import Path
 
-from bop.errors import UserError
+from bop.errors import UserError, failure_message, parse_cli
+from bop.sinks import log_lines, log_text
 
 RENDER_MODULES = {"bpy": "bpy", "OpenEXR": "OpenEXR", "yaml": "pyyaml", "pydantic": "pydantic", "tqdm": "tqdm"}
+
+
+def say(text, file=None) -> None:
+    """Print for the terminal or a CI log: every line escaped (bop.sinks.log_text), so a string from a dataset
+    can neither start a line of its own nor a GitHub workflow command."""
+    print(log_lines(text), file=file or sys.stdout)
 
 
 def require_render(cmd: str, modules=tuple(RENDER_MODULES)) -> None:
@@ -35,7 +42,7 @@ def _cmd_export_models(a):
                       tolerance=a.symmetry_tolerance)
     except ValueError as e:
         raise UserError(str(e)) from None
-    print(f"wrote {a.variants} models to {Path(a.out) / 'models'} and {Path(a.out) / 'models_eval'}")
+    say(f"wrote {a.variants} models to {Path(a.out) / 'models'} and {Path(a.out) / 'models_eval'}")
 
 
 def _cmd_preview(a):
@@ -51,7 +58,7 @@ def _cmd_preview(a):
 
     install()  # Ctrl-C inside the Cycles render ends the command at once
     out = render_preview(Path(a.out), w, h, a.samples, a.seed)
-    print(f"wrote {out}")
+    say(f"wrote {out}")
 
 
 def _cmd_validate(a):
@@ -63,34 +70,39 @@ def _cmd_validate(a):
     check_validate_flags(a)
     opts = ValidateOptions(split=a.split, scenes=a.scenes, delta=a.delta, min_iou=a.min_iou,
                            max_depth_err_mm=a.max_depth_error, models_sub=a.models, max_images=a.max_images,
-                           sample=a.sample, seed=a.seed)
+                           sample=a.sample, seed=a.seed, max_pixels=a.max_pixels)
     for flag, val in (("--junit", a.junit), ("--report", a.report)):
         if val and Path(val).is_dir():
             raise UserError(f"{flag} {val}: is a folder; give the file to write")
     ci = detect_ci() if a.ci == "auto" else (None if a.ci == "none" else a.ci)
     ok = validate_dataset(Path(a.dataset), opts, report=Path(a.report) if a.report else None,
-                          workers=a.workers, junit=Path(a.junit) if a.junit else None, ci=ci)
+                          workers=a.workers, junit=Path(a.junit) if a.junit else None, ci=ci, log=say)
     return 0 if ok else 1
 
 
 def dataset_targets(files) -> dict:
     """{(dataset root, split): changed scene ids, or None for all} for files inside BOP datasets (the nearest
     folder above a file that holds camera.json is its dataset); files elsewhere are ignored."""
+    from bop.io import is_id
+
     targets: dict = {}
     for f in files:
-        p = Path(f).resolve()
+        try:
+            p = Path(f).resolve()
+        except (OSError, RuntimeError) as e:  # a symlink loop (RuntimeError before Python 3.13), ELOOP
+            raise UserError(f"{f}: cannot be resolved ({failure_message(e) or e})") from None
         root = next((d for d in p.parents if (d / "camera.json").is_file()), None)
         if root is None:
             continue
         rel = p.relative_to(root).parts
-        if len(rel) >= 3 and rel[1].isdigit():  # SPLIT/SCENE/...
+        if len(rel) >= 3 and is_id(rel[1]):  # SPLIT/SCENE/...
             key = (root, rel[0])
             if targets.get(key, set()) is not None:
                 targets.setdefault(key, set()).add(int(rel[1]))
             continue
         # camera.json, models/...: every split of the dataset, every scene
         splits = sorted(d.name for d in root.iterdir() if d.is_dir() and any(
-            (s / "scene_gt.json").is_file() for s in d.iterdir() if s.is_dir() and s.name.isdigit()))
+            (s / "scene_gt.json").is_file() for s in d.iterdir() if s.is_dir() and is_id(s.name)))
         for sp in splits or ["train_pbr"]:
             targets[(root, sp)] = None
     return targets
@@ -103,11 +115,12 @@ def _cmd_validate_files(a):
     targets = dataset_targets(a.files)
     rc = 0
     for (root, split), scenes in sorted(targets.items(), key=lambda kv: (str(kv[0][0]), kv[0][1])):
-        print(f"== {root} ({split}" + (f", scenes {sorted(scenes)}" if scenes else ", all scenes") + ")")
-        opts = ValidateOptions(split=split, scenes=sorted(scenes) if scenes else None, sample=a.sample, seed=a.seed)
-        rc = max(rc, 0 if validate_dataset(root, opts, workers=a.workers, ci=detect_ci()) else 1)
+        say(f"== {root} ({split}" + (f", scenes {sorted(scenes)}" if scenes else ", all scenes") + ")")
+        opts = ValidateOptions(split=split, scenes=sorted(scenes) if scenes else None, sample=a.sample, seed=a.seed,
+                               max_pixels=a.max_pixels)
+        rc = max(rc, 0 if validate_dataset(root, opts, workers=a.workers, ci=detect_ci(), log=say) else 1)
     if not targets:
-        print("validate-files: none of the files is inside a BOP dataset (a folder with camera.json); nothing to do")
+        say("validate-files: none of the files is inside a BOP dataset (a folder with camera.json); nothing to do")
     return rc
 
 
@@ -121,7 +134,7 @@ def _cmd_visualize(a):
     if a.max < 1:
         raise UserError(f"--max: must be at least 1, got {a.max}")
     n = visualize_dataset(Path(a.dataset), Path(a.out), split=a.split, max_images=a.max)
-    print(f"wrote {n} overlays and a contact sheet to {a.out}")
+    say(f"wrote {n} overlays and a contact sheet to {a.out}")
 
 
 def _cmd_stats(a):
@@ -131,7 +144,7 @@ def _cmd_stats(a):
     need_dataset(Path(a.dataset))
     need_dir(Path(a.out), "--out")
     summary = dataset_stats(Path(a.dataset), Path(a.out), split=a.split)
-    print(summary)
+    say(summary)
 
 
 def _cmd_report(a):
@@ -149,13 +162,16 @@ def _cmd_report(a):
         raise UserError(f"{root}: dataset folder does not exist")
     val = None
     if not a.no_validate:
-        val = run_validation(root, ValidateOptions(split=a.split, sample=a.sample, seed=a.seed), workers=a.workers)
+        val = run_validation(root, ValidateOptions(split=a.split, sample=a.sample, seed=a.seed,
+                                                   max_pixels=a.max_pixels), workers=a.workers)
     config_text = None
     man = root / MANIFEST
     if man.is_file():
+        from bop.io import BopFormatError, read_json
+
         try:
-            config_text = json.dumps(json.loads(man.read_text()).get("config"), indent=2)
-        except (ValueError, AttributeError) as e:
+            config_text = json.dumps(read_json(man).get("config"), indent=2)
+        except (BopFormatError, AttributeError) as e:
             config_text = f"{man}: unreadable ({e})"
     with tempfile.TemporaryDirectory() as tmp:
         summary = dataset_stats(root, Path(tmp), split=a.split)
@@ -163,8 +179,8 @@ def _cmd_report(a):
                              plots=[("Statistics", Path(tmp) / "stats.png")], texts=[("Summary", summary)],
                              config_text=config_text)
     if val is not None:
-        print(val.summary_line())
-    print(f"wrote {index}")
+        say(val.summary_line())
+    say(f"wrote {index}")
 
 
 def _cmd_export_coco(a):
@@ -180,7 +196,7 @@ def _cmd_export_coco(a):
     n = export_coco(Path(a.dataset), Path(a.out) if a.out else None, split=a.split, bbox_type=a.bbox_type,
                     scene_files=not a.no_scene_files)
     where = [f"scene_gt_coco{'' if a.bbox_type == 'amodal' else '_modal'}.json in each scene"] * (not a.no_scene_files)
-    print(f"wrote {n} annotations to {' and '.join(where + ([a.out] if a.out else []))}")
+    say(f"wrote {n} annotations to {' and '.join(where + ([a.out] if a.out else []))}")
 
 
 def _cmd_generate(a):
@@ -280,6 +296,24 @@ def _parse_resolution(s: str) -> tuple[int, int]:
     return w, h
 
 
+MAX_PIXELS_DEFAULT = 25_000_000  # bop.io.MAX_PIXELS (not imported here: the parser is built before numpy)
+
+
+def _pixels(s: str) -> int:
+    """--max-pixels: a count (25000000, 25e6) or a size (8192x8192)."""
+    try:
+        if "x" in s.lower():
+            w, h = (int(x) for x in s.lower().split("x"))
+            n = w * h
+        else:
+            n = int(float(s)) if float(s) < 1e15 else -1
+    except (ValueError, OverflowError):
+        raise argparse.ArgumentTypeError(f"a number of pixels (25000000) or WxH (8192x8192), got {s!r}") from None
+    if n < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1 pixel, got {s!r}")
+    return n
+
+
 def add_generate_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", help="YAML config (default: the embedded quickstart config)")
     p.add_argument("--out", required=True, help="output BOP dataset folder")
@@ -310,18 +344,18 @@ def add_generate_args(p: argparse.ArgumentParser) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="strawberry-synth",
+    ap = argparse.ArgumentParser(prog="strawberry-synth", allow_abbrev=False,
                                  description="Synthetic BOP data for 6D strawberry pose estimation.")
     from .operators_view import version
 
     ap.add_argument("--version", action="version", version=f"strawberry-synth {version()}")
     sub = ap.add_subparsers(dest="cmd", required=True)
 
-    p = sub.add_parser("generate", help="render a BOP dataset (physics drops, distractors, Cycles)")
+    p = sub.add_parser("generate", allow_abbrev=False, help="render a BOP dataset (physics drops, distractors, Cycles)")
     add_generate_args(p)
     p.set_defaults(fn=_cmd_generate)
 
-    p = sub.add_parser("export-models", help="write procedural strawberries as BOP models")
+    p = sub.add_parser("export-models", allow_abbrev=False, help="write procedural strawberries as BOP models")
     p.add_argument("--out", required=True, help="dataset folder; models/ and models_eval/ are made in it")
     p.add_argument("--variants", type=int, default=6, help="number of variants (the first six are canonical)")
     p.add_argument("--seed", type=int, default=0, help="seed for variants beyond the six canonical ones")
@@ -333,14 +367,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="replace models/ and models_eval/ in a folder that already has them")
     p.set_defaults(fn=_cmd_export_models)
 
-    p = sub.add_parser("preview-assets", help="contact sheet: six variants x three ripeness stages (Cycles)")
+    p = sub.add_parser("preview-assets", allow_abbrev=False, help="contact sheet: six variants x three ripeness stages (Cycles)")
     p.add_argument("--out", required=True, help="PNG file to write")
     p.add_argument("--resolution", default="1500x820")
     p.add_argument("--samples", type=int, default=64)
     p.add_argument("--seed", type=int, default=0)
     p.set_defaults(fn=_cmd_preview)
 
-    p = sub.add_parser("merge", help="combine shard outputs into one BOP dataset (then validate it)")
+    p = sub.add_parser("merge", allow_abbrev=False, help="combine shard outputs into one BOP dataset (then validate it)")
     p.add_argument("out", help="new dataset folder")
     p.add_argument("inputs", nargs="+", help="shard output folders")
     p.add_argument("--copy", action="store_true", help="copy files instead of hard-linking them")
@@ -350,7 +384,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sample", type=float, default=0.1, help="the sampled fraction with --validate sample")
     p.set_defaults(fn=_cmd_merge)
 
-    p = sub.add_parser("build-addon", help="build the installable Blender extension zip (project and the wheels "
+    p = sub.add_parser("build-addon", allow_abbrev=False, help="build the installable Blender extension zip (project and the wheels "
                        "it needs bundled, one zip per platform)")
     p.add_argument("--out", required=True, help="folder for the zip")
     p.add_argument("--platform", action="append", metavar="PLATFORM",
@@ -361,7 +395,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "addon-wheels); a filled cache builds offline")
     p.set_defaults(fn=_cmd_build_addon)
 
-    p = sub.add_parser("validate", help="check a BOP dataset's files and annotations (any BOP dataset)")
+    p = sub.add_parser("validate", allow_abbrev=False, help="check a BOP dataset's files and annotations (any BOP dataset)")
     p.add_argument("dataset")
     p.add_argument("--split", default="train_pbr")
     p.add_argument("--scenes", nargs="*", type=int, help="scene ids to check (default: all)")
@@ -376,35 +410,41 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sample", type=float, default=1.0,
                    help="check a seeded fraction (0, 1] of each scene's images (reported as a sample)")
     p.add_argument("--seed", type=int, default=0, help="seed of --sample")
+    p.add_argument("--max-pixels", type=_pixels, default=MAX_PIXELS_DEFAULT, metavar="N",
+                   help="refuse a camera (width x height) or image larger than this many pixels, read from the "
+                        "header before decoding (default 25000000: 6000x4000; also 25e6 or 8192x8192)")
     p.add_argument("--ci", choices=("auto", "github", "gitlab", "none"), default="auto",
                    help="annotations for that CI system (auto: GITHUB_ACTIONS / GITLAB_CI from the environment)")
     p.epilog = "exit codes: 0 all checks passed, 1 some check failed, 2 bad input (no dataset, bad flag)"
     p.set_defaults(fn=_cmd_validate)
 
-    p = sub.add_parser("validate-files", help="validate the BOP datasets and scenes that files belong to "
+    p = sub.add_parser("validate-files", allow_abbrev=False, help="validate the BOP datasets and scenes that files belong to "
                                              "(the pre-commit hook)")
     p.add_argument("files", nargs="*", help="changed files; each one's dataset is the nearest folder above it "
                                             "with camera.json")
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--sample", type=float, default=1.0)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--max-pixels", type=_pixels, default=MAX_PIXELS_DEFAULT, metavar="N",
+                   help="refuse a camera (width x height) or image larger than this many pixels, read from the "
+                        "header before decoding (default 25000000: 6000x4000; also 25e6 or 8192x8192)")
     p.epilog = "exit codes: 0 all checks passed, 1 some check failed, 2 bad input"
     p.set_defaults(fn=_cmd_validate_files)
 
-    p = sub.add_parser("visualize", help="overlays of masks, axes and ids, and a contact sheet")
+    p = sub.add_parser("visualize", allow_abbrev=False, help="overlays of masks, axes and ids, and a contact sheet")
     p.add_argument("dataset")
     p.add_argument("--out", required=True)
     p.add_argument("--split", default="train_pbr")
     p.add_argument("--max", type=int, default=16, help="at most this many images")
     p.set_defaults(fn=_cmd_visualize)
 
-    p = sub.add_parser("stats", help="plots and a text summary of a BOP dataset")
+    p = sub.add_parser("stats", allow_abbrev=False, help="plots and a text summary of a BOP dataset")
     p.add_argument("dataset")
     p.add_argument("--out", required=True)
     p.add_argument("--split", default="train_pbr")
     p.set_defaults(fn=_cmd_stats)
 
-    p = sub.add_parser("report", help="one self-contained HTML page: validation, stats, overlays, scenes, config")
+    p = sub.add_parser("report", allow_abbrev=False, help="one self-contained HTML page: validation, stats, overlays, scenes, config")
     p.add_argument("dataset")
     p.add_argument("--out", required=True, help="folder for index.html")
     p.add_argument("--split", default="train_pbr")
@@ -413,9 +453,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=1, help="validation processes")
     p.add_argument("--sample", type=float, default=1.0, help="validate a seeded fraction of the images")
     p.add_argument("--seed", type=int, default=0, help="seed of --sample")
+    p.add_argument("--max-pixels", type=_pixels, default=MAX_PIXELS_DEFAULT, metavar="N",
+                   help="refuse a camera (width x height) or image larger than this many pixels, read from the "
+                        "header before decoding (default 25000000: 6000x4000; also 25e6 or 8192x8192)")
     p.set_defaults(fn=_cmd_report)
 
-    p = sub.add_parser("export-coco", help="COCO instances (RLE masks) from a BOP split")
+    p = sub.add_parser("export-coco", allow_abbrev=False, help="COCO instances (RLE masks) from a BOP split")
     p.add_argument("dataset")
     p.add_argument("--out", help="also write one combined COCO JSON file for the whole split")
     p.add_argument("--split", default="train_pbr")
@@ -441,24 +484,25 @@ def main(argv: list[str] | None = None) -> int:
     import threading
 
     ap = build_parser()
-    a = ap.parse_args(argv)
+    a = parse_cli(ap, argv)
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         rc = a.fn(a)
     except UserError as e:
-        print(f"strawberry-synth {a.cmd}: error: {e}", file=sys.stderr)
+        say(f"strawberry-synth {a.cmd}: error: {e}", file=sys.stderr)  # its own line breaks are kept
         return 2
     except KeyboardInterrupt as e:
         name = "SIGTERM" if isinstance(e, _Terminated) else "SIGINT"
-        print(f"\ninterrupted ({name}); nothing written is lost: re-run the same command to continue",
+        say(f"\ninterrupted ({name}); nothing written is lost: re-run the same command to continue",
               file=sys.stderr)
         return 143 if isinstance(e, _Terminated) else 130
-    except OSError as e:
-        msg = _os_error_message(e)
+    except (OSError, UnicodeError, RecursionError, MemoryError, RuntimeError) as e:
+        # the failures of the environment or of a hostile input that no check foresaw: one line, exit 2
+        msg = (_os_error_message(e) if isinstance(e, OSError) else None) or failure_message(e)
         if msg is None:
             raise  # not something the user can fix: a bug, keep the traceback
-        print(f"strawberry-synth {a.cmd}: error: {msg}", file=sys.stderr)
+        say(f"strawberry-synth {a.cmd}: error: {log_text(msg)}", file=sys.stderr)
         return 2
     return int(rc or 0)
 

@@ -22,6 +22,7 @@ from pydantic import (
     model_validator,
 )
 
+from bop import yamlsafe
 from bop.errors import UserError
 
 EMBEDDED_DEFAULT = Path(__file__).resolve().parent / "quickstart.yaml"  # configs/quickstart.yaml links here
@@ -382,7 +383,7 @@ def read_yaml_mapping(p: Path) -> dict:
     if not p.is_file():
         raise UserError(f"{p}: config file does not exist")
     try:
-        data = yaml.safe_load(p.read_bytes().decode("utf-8")) or {}
+        data = yamlsafe.safe_load(p.read_bytes().decode("utf-8"), str(p)) or {}  # bounded alias expansion
     except UnicodeDecodeError as e:
         raise UserError(f"{p}: not UTF-8 text (byte {e.start}: {e.reason}); save the config as UTF-8") from None
     except OSError as e:

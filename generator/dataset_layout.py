@@ -96,7 +96,9 @@ def prepare_output(out: Path, cfg, cache, log=print, scene_ids=()) -> None:
         if not man_p.is_file():
             raise UserError(f"{out}: folder exists, is not empty and is not a strawberry-synth dataset "
                             f"(no {MANIFEST}); choose another --out")
-        man = json.loads(man_p.read_text())
+        man = bop_io.read_json(man_p)
+        if not isinstance(man, dict):
+            raise UserError(f"{man_p}: corrupt strawberry-synth manifest (not a JSON object); nothing was changed")
         check_format(man, out)
         if man.get("config_digest") != digest:
             raise UserError(f"{out}: holds a dataset made with a different config (digest "

@@ -16,6 +16,7 @@ import shutil
 from pathlib import Path
 
 from bop.errors import UserError
+from bop.io import loads_strict
 
 from .dataset_format import check_format
 from .dataset_layout import MANIFEST, REQUESTED  # noqa: F401  (importable from here, as before)
@@ -33,7 +34,7 @@ def record_requested(out: Path, ids) -> None:
     from bop.io import atomic_write_bytes
 
     p = Path(out) / REQUESTED
-    have = set(json.loads(p.read_text())) if p.is_file() else set()
+    have = set(_read_json(p)) if p.is_file() else set()
     have |= set(int(i) for i in ids)
     atomic_write_bytes(p, (json.dumps(sorted(have)) + "\n").encode())
 
@@ -68,7 +69,7 @@ def inspect(inp: Path) -> dict:
 
 def _read_json(p: Path):
     try:
-        return json.loads(p.read_bytes().decode("utf-8"))
+        return loads_strict(p.read_bytes(), p)  # duplicated keys, deep nesting: a message naming the file
     except (ValueError, OSError) as e:
         raise UserError(f"{p}: corrupt or unreadable ({e})") from None
 

@@ -6,7 +6,6 @@ no Blender, and the progress lines are plain text a farm log (Deadline, OpenJD, 
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 import time
@@ -40,6 +39,8 @@ def parse_set_args(items) -> dict:
     """``["render.samples=64", "camera.radius_m=[0.2, 0.4]"]`` -> {dotted key: YAML-parsed value}."""
     import yaml
 
+    from bop.yamlsafe import safe_load
+
     out = {}
     for item in items or ():
         key, sep, raw = item.partition("=")
@@ -47,7 +48,7 @@ def parse_set_args(items) -> dict:
         if not sep or not key or any(not p for p in key.split(".")):
             raise UserError(f"--set {item!r}: expected KEY.PATH=VALUE, e.g. --set render.samples=64")
         try:
-            val = yaml.safe_load(raw) if raw.strip() else ""
+            val = safe_load(raw, f"--set {key}") if raw.strip() else ""  # bounded alias expansion
         except yaml.YAMLError as e:
             raise UserError(f"--set {key}: value {raw!r} is not valid YAML ({e})") from None
         out[key] = val
@@ -99,7 +100,10 @@ def plan(cfg, out: Path, scene_ids) -> dict:
         if not man_p.is_file():
             status = "refused: folder is not empty and is not a strawberry-synth dataset"
         else:
-            other = json.loads(man_p.read_text()).get("config_digest")
+            from bop.io import read_json
+
+            man = read_json(man_p)  # duplicated keys or damage: an error naming the file, as a real run gives
+            other = man.get("config_digest") if isinstance(man, dict) else None
             status = "resume (same config)" if other == digest else f"refused: made with another config ({other})"
     scenes = []
     for sid in scene_ids:

@@ -8,12 +8,12 @@ output folder is left exactly as it was.
 
 from __future__ import annotations
 
-import json
 import re
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from bop.errors import UserError
+from bop.io import BopFormatError, loads_strict
 
 if TYPE_CHECKING:  # the BOP tools' path (need_dataset, need_file) must not import pydantic / pyyaml
     from .config import Config
@@ -64,20 +64,20 @@ def check_output_folder(out: Path) -> None:
     man = out / MANIFEST
     if man.exists():
         try:
-            d = json.loads(man.read_bytes().decode("utf-8"))
+            d = loads_strict(man.read_bytes(), man)
             if not isinstance(d, dict) or not isinstance(d.get("config_digest"), str):
                 raise ValueError("no config_digest")
-        except (ValueError, OSError) as e:
+        except (ValueError, OSError, BopFormatError) as e:
             raise UserError(f"{man}: corrupt strawberry-synth manifest ({e}); this folder cannot be resumed "
                             "safely and was left untouched: choose another --out") from None
     req = out / REQUESTED
     if req.exists():
         try:
-            d = json.loads(req.read_bytes().decode("utf-8"))
+            d = loads_strict(req.read_bytes(), req)
             if not (isinstance(d, list) and all(isinstance(i, int) and not isinstance(i, bool) and i >= 0
                                                 for i in d)):
                 raise ValueError("expected a list of scene ids")
-        except (ValueError, OSError) as e:
+        except (ValueError, OSError, BopFormatError) as e:
             raise UserError(f"{req}: corrupt ({e}); the folder was left untouched: choose another --out") from None
 
 

@@ -10,7 +10,6 @@ that log directly.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -177,6 +176,7 @@ class ModelEntry:
 def load_assets(path: str | Path) -> list[tuple[int, str, object]]:
     """(obj_id, name, params) from a strawberry_variants.json (written by export-models or the add-on)."""
     from bop.errors import UserError
+    from bop.io import loads_strict
     from models.strawberry import StrawberryParams
 
     p = Path(path)
@@ -186,12 +186,12 @@ def load_assets(path: str | Path) -> list[tuple[int, str, object]]:
         raise UserError(f"strawberries.assets: file {p} does not exist (expected a strawberry_variants.json "
                         "from `strawberry-synth export-models` or the add-on's BOP export)")
     try:
-        data = json.loads(p.read_text())
+        data = loads_strict(p.read_bytes(), p)
         out = []
         for k in sorted(data, key=int):
             out.append((int(k), str(data[k].get("name", f"obj_{int(k):06d}")),
                         StrawberryParams.from_dict(data[k]["params"])))
-    except (ValueError, KeyError, TypeError) as e:
+    except (ValueError, KeyError, TypeError, AttributeError) as e:
         raise UserError(f"{p}: not a valid strawberry_variants.json ({e})") from None
     if not out:
         raise UserError(f"{p}: lists no strawberries")

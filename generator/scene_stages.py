@@ -269,7 +269,7 @@ def publish(files: SceneFiles, final: Path, prepared: PreparedScene, tim: dict) 
     """Gather the view records into the scene files, write the log and rename the partial folder."""
     gt, info, cam, extra = {}, {}, {}, {}
     for im in range(len(prepared.views)):
-        v = json.loads(files.view_record(im).read_text())
+        v = bop_io.read_json(files.view_record(im))
         gt[str(im)], info[str(im)], cam[str(im)], extra[str(im)] = v["gt"], v["gt_info"], v["camera"], v["extra"]
     bop_io.write_json(files.file(SCENE_GT), gt)
     bop_io.write_json(files.file(SCENE_GT_INFO), info)

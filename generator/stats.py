@@ -10,6 +10,7 @@ import numpy as np
 
 from bop import io as bop_io
 from bop.io import pose_from_gt
+from bop.sinks import log_text
 
 EXTRA_FILE = "scene_gt_strawberry.json"  # our per-instance extras, beside the BOP scene files
 
@@ -27,7 +28,7 @@ def collect(root: Path, split: str) -> dict:
                 # angle between the object's +Z (the berry's long axis) and the direction to the camera
                 to_cam = -t / max(np.linalg.norm(t), 1e-9)
                 view.append(float(np.degrees(np.arccos(np.clip(R[:, 2] @ to_cam, -1, 1)))))
-                if inf_all:
+                if inf_all and inf_all[k][gi].get("visib_fract") is not None:  # checked finite by read_scene
                     visib.append(float(inf_all[k][gi]["visib_fract"]))
                 if ex_all:
                     e = ex_all[k][gi]
@@ -38,7 +39,11 @@ def collect(root: Path, split: str) -> dict:
                                                         f"number, got {r!r}")
                         ripeness.append(float(r))
                     if "variant" in e:
-                        variants[e["variant"]] += 1
+                        v = e["variant"]
+                        if not (isinstance(v, str) or (isinstance(v, int) and not isinstance(v, bool))):
+                            raise bop_io.BopFormatError(f"{sd / EXTRA_FILE} [{k}][{gi}].variant: must be a name "
+                                                        f"(string) or a number, got {type(v).__name__}")
+                        variants[str(v)] += 1  # "1" and 1 are one variant: names are compared as text
     return {"per_image": per_image, "visib_fract": visib, "distance_mm": dist, "view_angle_deg": view,
             "ripeness": ripeness, "variants": dict(variants)}
 
@@ -92,7 +97,7 @@ def dataset_stats(root: Path, out: Path, split: str = "train_pbr") -> str:
         lines.append(f"ripeness: unripe {np.mean(r < 0.33):.1%}, turning {np.mean((r >= 0.33) & (r < 0.75)):.1%}, "
                      f"ripe {np.mean(r >= 0.75):.1%}")
     if s["variants"]:
-        lines.append("variants: " + ", ".join(f"{k} {v}" for k, v in sorted(s["variants"].items())))
+        lines.append("variants: " + ", ".join(f"{log_text(k)} {v}" for k, v in sorted(s["variants"].items())))
     text = "\n".join(lines)
     bop_io.atomic_write_bytes(out / "stats.json", (json.dumps(s) + "\n").encode())
     bop_io.atomic_write_bytes(out / "summary.txt", (text + "\n").encode())  # last: its presence means complete

@@ -1,0 +1,92 @@
+"""YAML for untrusted configs and ``--set`` values: safe tags only, and bounded alias expansion.
+
+``yaml.safe_load`` shares the node of an alias instead of copying it, so a "billion laughs" document loads
+in microseconds, but anything that walks the result (validation, a digest, an error message that prints the
+value) expands it: ten levels of ten aliases are 10**10 nodes. This loader measures the size of the document
+*as expanded* while composing it and refuses it past :data:`MAX_NODES` (or when an alias refers to itself),
+with a message that names the source and never prints the value. pyyaml is imported lazily (it is in the
+``render`` and ``train`` extras, not in the base install).
+"""
+
+from __future__ import annotations
+
+from .errors import UserError
+
+MAX_NODES = 100_000  # scalars, sequences and mappings after expanding aliases; a real config has a few hundred
+MAX_DEPTH = 100  # nested sequences/mappings
+
+
+class YamlBombError(UserError):
+    """A YAML document whose aliases expand beyond the bound, or that refers to itself."""
+
+
+def _loader_class():
+    import yaml
+
+    class BoundedSafeLoader(yaml.SafeLoader):
+        """SafeLoader that refuses documents whose aliases expand beyond MAX_NODES nodes."""
+
+        def compose_document(self):
+            node = super().compose_document()
+            _expanded_size(node, self.where)
+            return node
+
+    return BoundedSafeLoader
+
+
+def _expanded_size(root, where: str) -> int:
+    """Number of nodes of ``root`` with every alias expanded (memoised per node, so this is linear in the
+    document); raises YamlBombError past MAX_NODES, on a self-referring alias, or past MAX_DEPTH."""
+    import yaml
+
+    size: dict[int, int] = {}
+    on_path: set[int] = set()
+
+    def visit(node, depth: int) -> int:
+        key = id(node)
+        if key in size:
+            return size[key]
+        if key in on_path:
+            raise YamlBombError(f"{where}: a YAML alias refers to the node that contains it (a recursive "
+                                "structure); refused")
+        if depth > MAX_DEPTH:
+            raise YamlBombError(f"{where}: YAML nested more than {MAX_DEPTH} levels deep; refused")
+        on_path.add(key)
+        n = 1
+        if isinstance(node, yaml.SequenceNode):
+            for child in node.value:
+                n += visit(child, depth + 1)
+                if n > MAX_NODES:
+                    break
+        elif isinstance(node, yaml.MappingNode):
+            for k, v in node.value:
+                n += visit(k, depth + 1) + visit(v, depth + 1)
+                if n > MAX_NODES:
+                    break
+        on_path.discard(key)
+        if n > MAX_NODES:
+            raise YamlBombError(f"{where}: YAML aliases (*name) expand to more than {MAX_NODES} values (an alias "
+                                "bomb, 'billion laughs'?); refused without expanding it")
+        size[key] = n
+        return n
+
+    return visit(root, 0) if root is not None else 0
+
+
+def safe_load(text: str, where: str):
+    """``yaml.safe_load(text)`` with bounded alias expansion and nesting; errors are UserErrors naming
+    ``where`` (yaml.YAMLError for syntax errors is left to the caller, which knows how to word it)."""
+    import yaml
+
+    loader = _loader_class()(text)
+    loader.where = where
+    try:
+        return loader.get_single_data()
+    except RecursionError:
+        raise YamlBombError(f"{where}: YAML nested too deeply to read; refused") from None
+    except yaml.constructor.ConstructorError as e:
+        if "found unconstructable recursive node" in str(e):
+            raise YamlBombError(f"{where}: a YAML alias refers to the node that contains it; refused") from None
+        raise
+    finally:
+        loader.dispose()
