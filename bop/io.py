@@ -142,14 +142,17 @@ def image_size(path: Path) -> tuple[int, int]:
     """(width, height) from the image file's header, without decoding the pixels (PIL reads the header only)."""
     from PIL import Image
 
+    # PIL's own bound (MAX_IMAGE_PIXELS) would warn or raise before telling the size: set aside for the header
+    # alone; the caller checks the size against its own bound (max_pixels) before anything is decoded
+    old, Image.MAX_IMAGE_PIXELS = Image.MAX_IMAGE_PIXELS, None
     try:
         with Image.open(path) as im:
             return im.size
-    except Image.DecompressionBombError as e:
-        raise BopFormatError(f"{path}: image far too large ({str(e)[:120]})") from None
     except Exception as e:  # PIL raises many kinds for non-images
         msg = str(e).splitlines()[0] if str(e) else type(e).__name__
         raise BopFormatError(f"{path}: not a decodable image ({msg[:200]})") from None
+    finally:
+        Image.MAX_IMAGE_PIXELS = old
 
 
 def read_image(path: Path, size: tuple[int, int] | None = None, max_pixels: int | None = None,

@@ -206,5 +206,5 @@ def build_report(root: Path, out: Path, split: str = "train_pbr", validation=Non
            f"<title>{_e(title)}</title><style>{CSS}</style></head><body>\n" + "\n".join(parts)
            + "\n</body></html>\n")
     index = out / "index.html"
-    bop_io.atomic_write_bytes(index, doc.encode("utf-8"))
+    bop_io.atomic_write_bytes(index, doc.encode("utf-8", "backslashreplace"))  # a non-UTF-8 name: escaped
     return index

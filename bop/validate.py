@@ -356,12 +356,12 @@ def validate_dataset(root: Path, opts: ValidateOptions | None = None, report: Pa
     file (``junit``); with ``ci`` ("github" or "gitlab") also print that CI system's annotations."""
     res = run_validation(root, opts, workers=workers)
     for line in summary_lines(res):
-        log(line)
+        log(log_text(line))  # strings from the dataset cannot start a line or a workflow command
     if ci:
         from .junit import ci_annotations
 
         for line in ci_annotations(res, ci):
-            log(line)
+            log(line)  # the tool's own workflow commands, their data escaped by bop.sinks.gh_data/gh_prop
         summary = os.environ.get("GITHUB_STEP_SUMMARY") if ci == "github" else None
         if summary:
             from .junit import github_step_summary
@@ -628,15 +628,17 @@ def _scene_checks(sd: Path, rep: Report, opts: ValidateOptions, files: dict) -> 
     cam_all = files.get("scene_camera.json")
     if gt_all is None or cam_all is None:
         return []
+    for fname, d in files.items():  # first: keys that are no image id (ASCII digits), by file
+        bad_keys = [k for k in d if not is_id(k)]
+        if bad_keys:
+            rep["schema.image_ids"].fail(f"{sd / fname}: keys must be image ids as strings of ASCII digits, got "
+                                         f"{bad_keys[:3]}")
     keysets = {k: set(v) for k, v in files.items()}
     if len({frozenset(s) for s in keysets.values()}) > 1:
         rep["schema.image_ids"].fail(f"{sd}: image ids differ between "
                                      + ", ".join(f"{k} ({len(s)})" for k, s in keysets.items()))
     else:
         rep["schema.image_ids"].ok()
-    bad_keys = [k for k in gt_all if not is_id(k)]
-    if bad_keys:
-        rep["schema.image_ids"].fail(f"{sd / 'scene_gt.json'}: keys must be image ids as strings, got {bad_keys[:3]}")
     ids = sorted(int(k) for k in gt_all if is_id(k))
     if opts.max_images:
         ids = ids[: opts.max_images]

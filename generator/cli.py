@@ -76,7 +76,7 @@ def _cmd_validate(a):
             raise UserError(f"{flag} {val}: is a folder; give the file to write")
     ci = detect_ci() if a.ci == "auto" else (None if a.ci == "none" else a.ci)
     ok = validate_dataset(Path(a.dataset), opts, report=Path(a.report) if a.report else None,
-                          workers=a.workers, junit=Path(a.junit) if a.junit else None, ci=ci, log=say)
+                          workers=a.workers, junit=Path(a.junit) if a.junit else None, ci=ci)
     return 0 if ok else 1
 
 
@@ -118,7 +118,7 @@ def _cmd_validate_files(a):
         say(f"== {root} ({split}" + (f", scenes {sorted(scenes)}" if scenes else ", all scenes") + ")")
         opts = ValidateOptions(split=split, scenes=sorted(scenes) if scenes else None, sample=a.sample, seed=a.seed,
                                max_pixels=a.max_pixels)
-        rc = max(rc, 0 if validate_dataset(root, opts, workers=a.workers, ci=detect_ci(), log=say) else 1)
+        rc = max(rc, 0 if validate_dataset(root, opts, workers=a.workers, ci=detect_ci()) else 1)
     if not targets:
         say("validate-files: none of the files is inside a BOP dataset (a folder with camera.json); nothing to do")
     return rc

@@ -172,7 +172,7 @@ def render_view(cfg: Config, prepared: PreparedScene, view: View, exr: Path, qui
 
     from materials.palette import linear_to_srgb
 
-    from .blender_render import quiet_stdout, read_exr_passes
+    from .blender_render import quiet_stdout
 
     scene = bpy.context.scene
     prepared.built.camera.matrix_world = Matrix(w2c_to_blender_cam(view.R_w2c, view.t_w2c).tolist())
@@ -181,12 +181,7 @@ def render_view(cfg: Config, prepared: PreparedScene, view: View, exr: Path, qui
         print(f"render: {label} start", file=sys.stderr, flush=True)
     with quiet_stdout(quiet):
         bpy.ops.render.render(write_still=True)
-    if not exr.is_file():
-        free = shutil.disk_usage(exr.parent).free
-        raise UserError(f"{exr}: Cycles did not write its render (free space in {exr.parent.parent}: "
-                        f"{free / 1e6:.0f} MB{'; the disk is full' if free < 50e6 else ''}); "
-                        "free space and re-run the same command to continue")
-    passes = read_exr_passes(exr)
+    passes = read_render(exr)
     exr.unlink()
     ds = cfg.dataset
     rgb_lin = np.stack([passes[f"ViewLayer.Combined.{c}"] for c in "RGB"], -1)
@@ -195,6 +190,34 @@ def render_view(cfg: Config, prepared: PreparedScene, view: View, exr: Path, qui
     depth_mm = np.where(depth_m < 1e5, depth_m * 1000.0, 0)
     depth_png = bop_io.depth_to_png(depth_mm, ds.depth_scale)
     return RenderedView(passes, rgb, depth_png, depth_png.astype(np.float64) * ds.depth_scale, depth_mm)
+
+
+RENDER_PASSES = tuple(f"ViewLayer.Combined.{c}" for c in "RGB") + ("ViewLayer.Depth.Z",)
+
+
+def read_render(exr: Path) -> dict:
+    """The passes of Cycles' EXR, or a UserError naming it when Cycles did not write it completely (a full disk
+    or a file-size limit: Cycles reports a failed write only in its log, so a truncated file is what is seen)."""
+    from .blender_render import read_exr_passes
+
+    why = None
+    if not exr.is_file():
+        why = "did not write its render"
+    else:
+        try:
+            passes = read_exr_passes(exr)
+        except Exception as e:  # OpenEXR raises several kinds on a truncated or damaged file
+            why = f"wrote an incomplete render ({type(e).__name__}: {str(e).splitlines()[0][:120] if str(e) else ''})"
+        else:
+            missing = [n for n in RENDER_PASSES if n not in passes]
+            if not missing:
+                return passes
+            why = f"wrote an incomplete render (passes {missing} missing)"
+    free = shutil.disk_usage(exr.parent).free
+    raise UserError(f"{exr}: Cycles {why}; no space left on the disk or a file-size limit? (free space in "
+                    f"{exr.parent.parent}: {free / 1e6:.0f} MB{'; the disk is full' if free < 50e6 else ''}); "
+                    "what was already written is complete and kept: free space and re-run the same command to "
+                    "continue")
 
 
 @dataclass

@@ -100,5 +100,6 @@ def dataset_stats(root: Path, out: Path, split: str = "train_pbr") -> str:
         lines.append("variants: " + ", ".join(f"{log_text(k)} {v}" for k, v in sorted(s["variants"].items())))
     text = "\n".join(lines)
     bop_io.atomic_write_bytes(out / "stats.json", (json.dumps(s) + "\n").encode())
-    bop_io.atomic_write_bytes(out / "summary.txt", (text + "\n").encode())  # last: its presence means complete
+    # last: its presence means complete (a non-UTF-8 folder name is written escaped)
+    bop_io.atomic_write_bytes(out / "summary.txt", (text + "\n").encode("utf-8", "backslashreplace"))
     return text

@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from bop.errors import UserError
+from bop.errors import UserError, parse_cli
 
 DEFAULT_SPLIT = "test"  # predict and evaluate read the same split unless told otherwise
 
@@ -210,9 +210,9 @@ class _DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
 def build_parser():
     fmt = _DefaultsFormatter
     ap = argparse.ArgumentParser(prog="strawberry-pose", description="6D strawberry pose: train and evaluate.",
-                                 formatter_class=fmt)
+                                 formatter_class=fmt, allow_abbrev=False)
     sub = ap.add_subparsers(dest="cmd", required=True)
-    p = sub.add_parser("train", help="train on a BOP dataset", formatter_class=fmt)
+    p = sub.add_parser("train", allow_abbrev=False, help="train on a BOP dataset", formatter_class=fmt)
     p.add_argument("--dataset", required=True, help="BOP dataset folder (camera.json, models/, the split)")
     p.add_argument("--out", required=True, help="run folder: last.pt, best.pt, args.yaml, results.csv, loss curve; "
                    "must be empty unless --resume or --overwrite")
@@ -244,7 +244,7 @@ def build_parser():
     for name, fn, hlp in (("predict", _cmd_predict, "BOP CSV predictions for a split, or drawn detections for images"),
                           ("evaluate", _cmd_evaluate, "ADD-S recall, rotation/translation errors (bop_toolkit "
                            "matching)")):
-        p = sub.add_parser(name, help=hlp, formatter_class=fmt)
+        p = sub.add_parser(name, allow_abbrev=False, help=hlp, formatter_class=fmt)
         p.add_argument("--dataset", required=name == "evaluate", help="BOP dataset folder")
         p.add_argument("--split", default=DEFAULT_SPLIT, help="split folder (the same default for predict and "
                        "evaluate)")
@@ -268,12 +268,14 @@ def build_parser():
                            "estimate to any strawberry, whatever its obj_id (both modes are in --json)")
             p.add_argument("--json", help="write the metrics as JSON here")
         p.set_defaults(fn=fn)
-    p = sub.add_parser("export-onnx", help="ONNX graph taking the image and the intrinsics K", formatter_class=fmt)
+    p = sub.add_parser("export-onnx", allow_abbrev=False, help="ONNX graph taking the image and the intrinsics K",
+                       formatter_class=fmt)
     p.add_argument("--weights", required=True, help="checkpoint (.pt) from train")
     p.add_argument("--out", required=True, help="ONNX file to write")
     p.add_argument("--input-size", help="network input WxH (default: the checkpoint's)")
     p.set_defaults(fn=_cmd_export)
-    p = sub.add_parser("benchmark", help="forward and post-processing time per image", formatter_class=fmt)
+    p = sub.add_parser("benchmark", allow_abbrev=False, help="forward and post-processing time per image",
+                       formatter_class=fmt)
     p.add_argument("--weights", help="checkpoint (default: an untrained --model)")
     p.add_argument("--model", default="s", choices=("nano", "tiny", "s", "m"), help="model size without --weights")
     p.add_argument("--input-size", default="640x480", help="network input WxH")
@@ -287,7 +289,7 @@ def build_parser():
 
 
 def main(argv=None) -> int:
-    a = build_parser().parse_args(argv)
+    a = parse_cli(build_parser(), argv)  # no abbreviated flags; an unknown flag gets its subcommand's usage
     try:
         a.fn(a)
     except UserError as e:
