@@ -107,7 +107,7 @@ def loads_strict(text: str | bytes, where) -> object:
         raise BopFormatError(f"{where}: too large to read as JSON") from None
 
 
-MAX_JSON_BYTES = 1 << 30  # one annotation file beyond 1 GiB is refused before reading it
+MAX_JSON_BYTES = 256 << 20  # a JSON file beyond 256 MiB is refused before reading it (BOP scene files: a few MB)
 
 
 def read_json(path: Path):

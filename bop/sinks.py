@@ -9,10 +9,10 @@ the function of that sink (HTML is escaped with ``html.escape`` in bop/report.py
 from __future__ import annotations
 
 import re
-import unicodedata
 
 # C0/C1 controls, DEL, and the Unicode line and paragraph separators (some viewers break lines on them)
 _CONTROL = re.compile("[\x00-\x1f\x7f-\x9f\u2028\u2029\u200e\u200f\u202a-\u202e\u2066-\u2069]")
+_LEAD = re.compile(r"[\s\ufeff\u200b]*")  # white space (Unicode's too) and zero-width marks a line may start with
 
 
 def _repr_char(m: re.Match) -> str:
@@ -27,8 +27,8 @@ def log_text(s) -> str:
     line starting with ``::`` (a GitHub workflow command): its first colon becomes ``\\x3a``."""
     s = _CONTROL.sub(_repr_char, str(s))
     s = s.encode("utf-8", "backslashreplace").decode("utf-8")  # lone surrogates from non-UTF-8 names
-    if s.lstrip(" ").startswith("::"):
-        i = s.index(":")
+    i = _LEAD.match(s).end()  # a runner may trim (Unicode) white space before it looks for "::"
+    if s.startswith("::", i):
         s = s[:i] + "\\x3a" + s[i + 1:]
     return s
 
@@ -59,7 +59,6 @@ def md_cell(s) -> str:
     spaces, and every Markdown/HTML punctuation mark is backslash-escaped (``|`` cannot end the cell, ``![``
     cannot start an image, ``[`` a link, backticks code, ``<`` HTML, ``&`` an entity)."""
     s = _CONTROL.sub(" ", str(s)).encode("utf-8", "backslashreplace").decode("utf-8")
-    s = "".join(" " if unicodedata.category(c) == "Zl" else c for c in s)
     return _MD_PUNCT.sub(r"\\\1", s)
 
 

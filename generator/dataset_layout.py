@@ -162,7 +162,7 @@ def untouched_on_failure(out: Path, cfg):
         yield
     except Exception:
         split = split_dir(out, cfg)
-        rendered = split.is_dir() and (any(p.name.isdigit() for p in split.iterdir())
+        rendered = split.is_dir() and (any(bop_io.is_id(p.name) for p in split.iterdir())
                                        or any(split.glob(".*.partial/views/*.json")))
         if fresh and out.is_dir() and not rendered:
             # only what a run creates before its first view (another process may share the folder)

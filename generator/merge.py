@@ -16,7 +16,7 @@ import shutil
 from pathlib import Path
 
 from bop.errors import UserError
-from bop.io import loads_strict
+from bop.io import is_id, loads_strict
 
 from .dataset_format import check_format
 from .dataset_layout import MANIFEST, REQUESTED  # noqa: F401  (importable from here, as before)
@@ -53,7 +53,7 @@ def inspect(inp: Path) -> dict:
     check_format(man, inp)
     sdir = inp / split
     partial = sorted(p.name for p in sdir.glob(".*.partial")) if sdir.is_dir() else []
-    scenes = sorted(int(p.name) for p in sdir.iterdir() if p.is_dir() and p.name.isdigit()) if sdir.is_dir() else []
+    scenes = sorted(int(p.name) for p in sdir.iterdir() if p.is_dir() and is_id(p.name)) if sdir.is_dir() else []
     req_p = inp / REQUESTED
     if not req_p.is_file():
         raise UserError(f"{inp}: incomplete: no {REQUESTED} (the run that made it did not get far)")

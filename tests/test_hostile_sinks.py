@@ -389,8 +389,8 @@ def _limited_as(limit_bytes):
 
 @pytest.mark.parametrize("cmd", ["validate", "visualize"])
 def test_png_bomb_bounded_memory(cmd, tmp_path, base):
-    """A 12000 x 12000 PNG of ~1.3 MB (432 MB decoded; imageio would need 1.5 GB) under a 1.5 GB address-space
-    limit: refused from its header, quickly, with the file named."""
+    """A 12000 x 12000 PNG of 420 KB (432 MB decoded; imageio's decode alone runs out of a 1.5 GB address space)
+    under a 1.5 GB address-space limit: refused from its header, quickly, with the file named."""
     d = _copy(base, tmp_path)
     (d / SCENE / "rgb" / "000000.png").write_bytes(_png_bomb(12000, 12000))
     argv = [cmd, str(d)] + (["--out", str(tmp_path / "out")] if cmd == "visualize" else [])
@@ -402,6 +402,7 @@ def test_png_bomb_bounded_memory(cmd, tmp_path, base):
     assert r.returncode == (1 if cmd == "validate" else 2), out[-3000:]
     assert "Traceback" not in out and "MemoryError" not in out, out[-3000:]
     assert str(d / SCENE / "rgb" / "000000.png") in out and "12000x12000" in out, out[-3000:]
+    assert ("camera.json says 128x96" if cmd == "validate" else "Mpx") in out and "not enough memory" not in out
     assert time.perf_counter() - t0 < 120
 
 
