@@ -173,12 +173,12 @@ def read_image(path: Path, size: tuple[int, int] | None = None, max_pixels: int 
     if size_b == 0:
         raise BopFormatError(f"{path}: empty (0-byte) image file")
     w, h = image_size(path)
+    if size is not None and (w, h) != tuple(size):
+        raise ImageSizeError(f"{path}: size {w}x{h}, {what} says {size[0]}x{size[1]} (not decoded)")
     limit = MAX_PIXELS if max_pixels is None else max_pixels
     if w * h > limit:
         raise BopFormatError(f"{path}: size {w}x{h} ({w * h / 1e6:.1f} Mpx) is more than the {limit / 1e6:g} Mpx "
                              "allowed (--max-pixels); not decoded")
-    if size is not None and (w, h) != tuple(size):
-        raise ImageSizeError(f"{path}: size {w}x{h}, {what} says {size[0]}x{size[1]}")
     try:
         img = iio.imread(path)
     except MemoryError:

@@ -16,7 +16,7 @@ import shutil
 from pathlib import Path
 
 from bop.errors import UserError
-from bop.io import is_id, loads_strict
+from bop.io import BopFormatError, is_id, loads_strict
 
 from .dataset_format import check_format
 from .dataset_layout import MANIFEST, REQUESTED  # noqa: F401  (importable from here, as before)
@@ -70,6 +70,8 @@ def inspect(inp: Path) -> dict:
 def _read_json(p: Path):
     try:
         return loads_strict(p.read_bytes(), p)  # duplicated keys, deep nesting: a message naming the file
+    except BopFormatError as e:
+        raise UserError(f"{p}: corrupt ({str(e).removeprefix(f'{p}: ')})") from None
     except (ValueError, OSError) as e:
         raise UserError(f"{p}: corrupt or unreadable ({e})") from None
 

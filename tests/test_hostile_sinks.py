@@ -547,6 +547,31 @@ def test_truncated_render_is_the_disk_full_message(tmp_path):
         read_render(exr)
 
 
+def test_disk_full_inside_the_cycles_write(tmp_path):
+    """A real render under a file-size limit (RLIMIT_FSIZE: writes fail with EFBIG, as on a full disk): the second
+    scene's EXR is cut short inside Cycles; the message names it (no KeyError), the first scene is kept."""
+    pytest.importorskip("bpy")
+    out = tmp_path / "out"
+    argv = [sys.executable, "-m", "generator", "generate", "--config", str(ROOT / "tests" / "data" / "tiny1.yaml"),
+            "--out", str(out), "--quiet"]
+    r = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, stdin=subprocess.DEVNULL)
+    assert r.returncode == 0, r.stderr[-3000:]
+    before = _sha_tree(out / "train_pbr" / "000000")
+
+    def limit():
+        import resource
+
+        resource.setrlimit(resource.RLIMIT_FSIZE, (40_000, 40_000))  # the models exist; the EXR is larger
+    r = subprocess.run(argv + ["--scenes", "2"], cwd=ROOT, capture_output=True, text=True, preexec_fn=limit,
+                       stdin=subprocess.DEVNULL)
+    err = r.stderr
+    assert r.returncode == 2, err[-3000:]
+    assert "Traceback" not in err and "KeyError" not in err, err[-3000:]
+    assert ".exr" in err and str(out) in err and "re-run the same command" in err, err[-3000:]
+    assert _sha_tree(out / "train_pbr" / "000000") == before
+    assert not (out / "train_pbr" / "000001").exists()
+
+
 # ------------------------------------------------------------------------------------------------------------
 # The command lines: no abbreviations, an unknown flag gets its subcommand's usage
 
