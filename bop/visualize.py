@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -85,8 +86,8 @@ def visualize_dataset(root: Path, out: Path, split: str = "train_pbr", max_image
     for k, e in info.items():
         if not all(bop_io._finite_list([e.get(f)], 1) for f in ("diameter", "min_x", "min_y", "min_z", "size_x",
                                                                 "size_y", "size_z")):
-            raise bop_io.BopFormatError(f"{root / 'models' / 'models_info.json'} [{k}]: needs finite diameter, "
-                                        "min_x/y/z and size_x/y/z")
+            raise bop_io.BopFormatError(f"{root / 'models' / 'models_info.json'} [{json.dumps(k)}]: needs finite "
+                                        "diameter, min_x/y/z and size_x/y/z")
     tiles = []
     for sd in bop_io.scene_dirs(root, split):
         sc = bop_io.read_scene(sd)

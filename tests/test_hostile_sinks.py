@@ -167,6 +167,10 @@ LOG_CASES = [
     ("report_folder_name", _dataset_folder_name, ["report", "{DS}", "--out", "{OUT}", "--max", "1"], 0),
     ("error_message_folder_name", _dataset_folder_name, ["validate", "{DS}", "--scenes", "7"], 2),
     ("visualize_folder_name", _dataset_folder_name, ["visualize", "{DS}", "--out", "{OUT}", "--max", "1"], 0),
+    ("visualize_models_info_key", lambda t, b: (_json_edit(MODELS, lambda m: {**m, HOSTILE: {"diameter": None}})(
+        d := _copy(b, t)), d)[1], ["visualize", "{DS}", "--out", "{OUT}"], 2),
+    ("validate_files_hostile_path", lambda t, b: _copy(b, t, "x\n::warning::pwned"),
+     ["validate-files", "{DS}/train_pbr/000000/scene_gt.json"], 0),
 ]
 
 
@@ -179,7 +183,7 @@ def test_log_lines_escaped(case, tmp_path, base, capsys, monkeypatch):
     rc, out = _run(capsys, [a.replace("{DS}", str(d)).replace("{OUT}", str(out_dir)) for a in argv])
     assert rc == want, out
     _assert_clean(out)
-    if want or argv[0] in ("stats", "validate-files"):  # these name the dataset: escaped
+    if want or argv[0] in ("stats", "validate-files"):  # these name the dataset or the key: escaped
         assert "pwned" in out or "evil" in out, out
 
 
