@@ -24,12 +24,15 @@ def _repr_char(m: re.Match) -> str:
 def log_text(s) -> str:
     """One log line: control characters (newlines, CR, ANSI escapes, bidi overrides) and undecodable bytes
     of a file name (lone surrogates) written as Python escapes (``\\n``, ``\\x1b``, ``\\udcff``), and no
-    line starting with ``::`` (a GitHub workflow command): its first colon becomes ``\\x3a``."""
+    line starting with ``::`` (a GitHub workflow command; its first colon becomes ``\\x3a``) or ``##`` (the
+    older ``##[command]`` syntax; ``\\x23``)."""
     s = _CONTROL.sub(_repr_char, str(s))
     s = s.encode("utf-8", "backslashreplace").decode("utf-8")  # lone surrogates from non-UTF-8 names
     i = _LEAD.match(s).end()  # a runner may trim (Unicode) white space before it looks for "::"
     if s.startswith("::", i):
         s = s[:i] + "\\x3a" + s[i + 1:]
+    elif s.startswith("##", i):  # the runners' older command syntax (##[cmd], Azure's ##vso[cmd])
+        s = s[:i] + "\\x23" + s[i + 1:]
     return s
 
 

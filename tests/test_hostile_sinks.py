@@ -140,6 +140,34 @@ def test_ci_sinks_escaped(case, tmp_path, base, capsys, monkeypatch):
     assert "evil" in msgs
 
 
+SINK_FUNCTIONS = [
+    # id, function name, input, expected output
+    ("log_newline", "log_text", "a\n::error::b", "a\\n::error::b"),
+    ("log_leading_command", "log_text", "::error file=x::y", "\\x3a:error file=x::y"),
+    ("log_leading_space_command", "log_text", "\u00a0 ::add-mask::s", "\u00a0 \\x3a:add-mask::s"),
+    ("log_legacy_command", "log_text", "##[error]x", "\\x23#[error]x"),
+    ("log_ansi_cr", "log_text", "\x1b[2Jx\ry", "\\x1b[2Jx\\ry"),
+    ("log_surrogate", "log_text", "ds\udcff", "ds\\udcff"),
+    ("log_line_separator", "log_text", "a\u2028::b", "a\\u2028::b"),
+    ("log_plain", "log_text", "validate: PASSED: 1 scenes", "validate: PASSED: 1 scenes"),
+    ("gh_data", "gh_data", "50%\r\n::x", "50%25%0D%0A::x"),
+    ("gh_prop", "gh_prop", "a:b,c\nd", "a%3Ab%2Cc%0Ad"),
+    ("md_pipe_image", "md_cell", "![i](u) | x", "\\!\\[i\\]\\(u\\) \\| x"),
+    ("md_html_code", "md_cell", "<b>`c`</b>", "\\<b\\>\\`c\\`\\</b\\>"),
+    ("md_backslash_pipe", "md_cell", "\\|", "\\\\\\|"),
+    ("md_newline", "md_cell", "a\nb\r\u2028c", "a b  c"),
+    ("xml_control", "xml_text", "a\x00b\udcff", "a\ufffdb\ufffd"),
+]
+
+
+@pytest.mark.parametrize("case", SINK_FUNCTIONS, ids=[c[0] for c in SINK_FUNCTIONS])
+def test_sink_functions(case):
+    import bop.sinks
+
+    _, fn, text, want = case
+    assert getattr(bop.sinks, fn)(text) == want
+
+
 def test_gitlab_log_escaped(tmp_path, base, capsys):
     d = _copy(base, tmp_path)
     _hostile_model_key(d)
