@@ -495,7 +495,7 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt as e:
         name = "SIGTERM" if isinstance(e, _Terminated) else "SIGINT"
         say(f"\ninterrupted ({name}); nothing written is lost: re-run the same command to continue",
-              file=sys.stderr)
+            file=sys.stderr)
         return 143 if isinstance(e, _Terminated) else 130
     except (OSError, UnicodeError, RecursionError, MemoryError, RuntimeError) as e:
         # the failures of the environment or of a hostile input that no check foresaw: one line, exit 2
