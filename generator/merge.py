@@ -16,7 +16,7 @@ import shutil
 from pathlib import Path
 
 from bop.errors import UserError
-from bop.io import list_scene_dirs, misnamed_scene
+from bop.io import BopFormatError, list_scene_dirs, loads_strict, misnamed_scene
 from bop.paths import check_tree, plain_name, safe_join, walk_files
 
 from .dataset_format import check_format
@@ -32,7 +32,7 @@ def record_requested(out: Path, ids) -> None:
     from bop.io import atomic_write_bytes
 
     p = Path(out) / REQUESTED
-    have = set(json.loads(p.read_text())) if p.is_file() else set()
+    have = set(_read_json(p)) if p.is_file() else set()
     have |= set(int(i) for i in ids)
     atomic_write_bytes(p, (json.dumps(sorted(have)) + "\n").encode())
 
@@ -82,7 +82,9 @@ def inspect(inp: Path) -> dict:
 
 def _read_json(p: Path):
     try:
-        return json.loads(p.read_bytes().decode("utf-8"))
+        return loads_strict(p.read_bytes(), p)  # duplicated keys, deep nesting: a message naming the file
+    except BopFormatError as e:
+        raise UserError(f"{p}: corrupt ({str(e).removeprefix(f'{p}: ')})") from None
     except (ValueError, OSError) as e:
         raise UserError(f"{p}: corrupt or unreadable ({e})") from None
 

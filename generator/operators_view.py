@@ -39,6 +39,8 @@ def parse_set_args(items) -> dict:
     """``["render.samples=64", "camera.radius_m=[0.2, 0.4]"]`` -> {dotted key: YAML-parsed value}."""
     import yaml
 
+    from bop.yamlsafe import safe_load
+
     out = {}
     for item in items or ():
         key, sep, raw = item.partition("=")
@@ -46,7 +48,7 @@ def parse_set_args(items) -> dict:
         if not sep or not key or any(not p for p in key.split(".")):
             raise UserError(f"--set {item!r}: expected KEY.PATH=VALUE, e.g. --set render.samples=64")
         try:
-            val = yaml.safe_load(raw) if raw.strip() else ""
+            val = safe_load(raw, f"--set {key}") if raw.strip() else ""  # bounded alias expansion
         except yaml.YAMLError as e:
             raise UserError(f"--set {key}: value {raw!r} is not valid YAML ({e})") from None
         out[key] = val
