@@ -19,6 +19,16 @@ only the workers started inside that window and loses a Ctrl-C that arrives in i
 A signal ignored when the pool starts (a shell's background job inherits SIGINT ignored) stays ignored.
 POSIX only where noted; elsewhere (Windows) the parent part works and workers ignore SIGINT from their
 initializer on.
+
+Outside the pool a Ctrl-C raises KeyboardInterrupt at once, but that can be lost too: raised inside code that
+swallows exceptions it did not expect, it is printed as "Exception ignored in ..." and the run goes on to the
+end (exit 0). Cython modules do that while they are imported (numpy.random, scipy: "Exception ignored in:
+<module 'collections.abc'> ... KeyboardInterrupt", then "RuntimeWarning: Cython module failed to patch
+module"), and so do finalizers and weakref callbacks. ``StickySignals`` (the CLI's, for a whole command)
+records each SIGINT / SIGTERM before its handler raises, so ``check_interrupted`` raises it again at the next
+known point (before the pool starts, between images, when the command returns): a lost Ctrl-C is late by at
+most one image, never gone. ``DeferredSignals`` delivers through it, so its record holds the pool's signals
+too.
 """
 
 from __future__ import annotations
@@ -74,6 +84,67 @@ class DeferredSignals:
         elif old == signal.SIG_DFL and hasattr(signal, "raise_signal"):
             signal.raise_signal(sig)  # the default action (for SIGTERM: the process ends by it)
         raise KeyboardInterrupt
+
+
+class StickySignals:
+    """While active (``with``), SIGINT and SIGTERM run their handler (Python's raises KeyboardInterrupt, the
+    CLI's SIGTERM handler its exception) after recording the signal (``caught``), and ``check`` runs that
+    handler again: a signal whose exception was swallowed is raised at the next check. Main thread only; an
+    ignored or default (SIGTERM: the process ends at once) signal is left alone, and so is one installed
+    outside Python."""
+
+    def __init__(self, signals=("SIGINT", "SIGTERM")):
+        self.names = signals
+        self.caught: int | None = None
+        self._old: dict = {}
+
+    def _handler(self, signum, frame):
+        if self.caught is None:
+            self.caught = signum
+        self._deliver(signum, frame)
+
+    def _deliver(self, signum, frame=None):
+        old = self._old.get(signum)
+        if callable(old):
+            old(signum, frame)
+        raise KeyboardInterrupt
+
+    def check(self) -> None:
+        """Raise the recorded signal again (through its handler), if there is one."""
+        if self.caught is not None:
+            self._deliver(self.caught)
+
+    def __enter__(self):
+        if threading.current_thread() is not threading.main_thread():
+            return self
+        for name in self.names:
+            sig = getattr(signal, name, None)
+            if sig is None:
+                continue
+            old = signal.getsignal(sig)
+            if not callable(old):  # SIG_IGN, SIG_DFL, or None (installed outside Python)
+                continue
+            self._old[sig] = old
+            signal.signal(sig, self._handler)
+        _STICKY.append(self)
+        return self
+
+    def __exit__(self, *exc):
+        if _STICKY and _STICKY[-1] is self:
+            _STICKY.pop()
+        while self._old:
+            sig, old = self._old.popitem()
+            signal.signal(sig, old)
+
+
+_STICKY: list[StickySignals] = []  # the active ones, innermost last
+
+
+def check_interrupted() -> None:
+    """At a known point of a long run: raise a Ctrl-C / SIGTERM that arrived earlier and was swallowed (see
+    ``StickySignals``). A no-op outside a ``StickySignals`` block or when nothing arrived."""
+    if _STICKY:
+        _STICKY[-1].check()
 
 
 class sigint_blocked:

@@ -19,6 +19,7 @@ from . import io as bop_io
 from .annotate import visible_mask
 from .errors import UserError
 from .io import BopFormatError, K_from_cam, find_image, mask_path, pose_from_gt, read_image, read_json
+from .pixel_convention import BOP_OFFSET, PixelConvention, offset_K
 from .raster import Silhouette, depth_to_dist
 
 CHECKS = {
@@ -37,7 +38,8 @@ CHECKS = {
     "image.masks": "masks single-channel with values 0/255 only, the camera's size",
     "geometry.mask_iou": "model rendered at its pose matches mask/ (IoU)",
     "geometry.pixel_convention": "masks in bop_toolkit's pixel convention (pixel (x, y) sampled at (x + 0.5, "
-                                 "y + 0.5)), not half a pixel off with integer pixel centres",
+                                 "y + 0.5)) or, with a warning, a named tool's (BlenderProc's pyrender pass: "
+                                 "(x + 0.375, y + 0.875)); not half a pixel off with integer pixel centres",
     "geometry.mask_visib_iou": "BOP delta visibility test recomputed matches mask_visib/ (IoU)",
     "geometry.depth_error": "median |depth image - model depth| over visible pixels (mm)",
     "geometry.gt_info": "scene_gt_info px counts and visib_fract recomputed",
@@ -66,6 +68,7 @@ class ValidateOptions:
     max_images: int = 0
     sample: float = 1.0  # check a seeded fraction of each scene's images (at least one per scene)
     seed: int = 0  # seed of that sample
+    strict_pixels: bool = False  # a dataset whose masks follow a named non-BOP sampling convention fails
 
 
 @dataclass
@@ -277,6 +280,9 @@ class Validation:
     images_total: int
     instances: int
     seconds: float
+    # the masks' sub-pixel sampling convention (bop/pixel_convention.py) and what the run warns about
+    pixel_convention: PixelConvention = field(default_factory=PixelConvention)
+    warnings: list[str] = field(default_factory=list)
 
     @property
     def passed(self) -> bool:
@@ -301,6 +307,8 @@ class Validation:
         if self.sampled:
             extra["sample"] = {"fraction": self.opts.sample, "seed": self.opts.seed, "images_checked": self.images,
                                "images_total": self.images_total}
+        extra["pixel_convention"] = self.pixel_convention.to_dict()
+        extra["warnings"] = list(self.warnings)
         extra["per_scene"] = {
             part: {n: {"passed": r.passed, "checked": r.checked, "failed": r.failed,
                        **({"first": r.examples[0]} if r.examples else {})}
@@ -363,6 +371,7 @@ def summary_lines(res: Validation) -> list[str]:
         if not r.passed:
             line += f"; first: {r.examples[0]}"
         out.append(line)
+    out.extend(f"WARN {w}" for w in res.warnings)
     out.append(res.summary_line())
     return out
 
@@ -414,18 +423,20 @@ def _models_task(root: Path, opts: ValidateOptions) -> Report:
 _WORKER: dict = {}
 
 
-def _worker_init(root: str, opts: ValidateOptions, info: dict, cam_global: dict | None) -> None:
+def _worker_init(root: str, opts: ValidateOptions, info: dict, cam_global: dict | None, sampling: tuple) -> None:
     from .pool_signals import worker_ignores_sigint
 
     worker_ignores_sigint()  # Ctrl-C is the parent's: it stops the workers and returns (see bop/pool_signals.py)
-    _WORKER.update(opts=opts, info=info, cam=cam_global, models=_Models(Path(root), opts.models_sub))
+    _WORKER.update(opts=opts, info=info, cam=cam_global, models=_Models(Path(root), opts.models_sub),
+                   sampling=sampling)
 
 
 def _images_task(sd: str, ids: list[int]) -> tuple[Report, int]:
     w = _WORKER
     rep = Report()
     files = _read_scene_files(Path(sd), Report())  # read (and reported) once by the parent already
-    return rep, _validate_images(Path(sd), ids, files, rep, w["opts"], w["info"], w["models"], w["cam"])
+    return rep, _validate_images(Path(sd), ids, files, rep, w["opts"], w["info"], w["models"], w["cam"],
+                                 w["sampling"])
 
 
 def _results_or_signal(futs: list, sigs, poll: float = 0.1) -> list | None:
@@ -499,19 +510,21 @@ def run_validation(root: Path, opts: ValidateOptions | None = None, workers: int
         n_total += len(ids)
         ids = sample_ids(ids, opts.sample, opts.seed, int(sd.name))
         plans.append((sd, srep, files, ids))
+    models = _Models(root, opts.models_sub)
+    conv, sampling, warnings = _pixel_convention(plans, models, cam_global, opts, ds_rep)
     if workers == 1:
         models_rep = _models_task(root, opts)
-        models = _Models(root, opts.models_sub)
         image_parts = []
         for sd, _, files, ids in plans:
             r = Report()
-            image_parts.append([(r, _validate_images(sd, ids, files, r, opts, info, models, cam_global))])
+            image_parts.append([(r, _validate_images(sd, ids, files, r, opts, info, models, cam_global, sampling))])
     else:
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
-        from .pool_signals import DeferredSignals, sigint_blocked
+        from .pool_signals import DeferredSignals, check_interrupted, sigint_blocked
 
+        check_interrupted()  # one that came (and was swallowed) before: not into the pool's record
         chunk = 8
         ctx = multiprocessing.get_context("spawn")  # no fork of a threaded parent; the same on every OS
         ex = None
@@ -521,7 +534,7 @@ def run_validation(root: Path, opts: ValidateOptions | None = None, workers: int
             try:
                 with sigint_blocked():  # every worker (submit starts them on demand) starts with SIGINT blocked
                     ex = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
-                                             initargs=(str(root), opts, info, cam_global))
+                                             initargs=(str(root), opts, info, cam_global, sampling))
                     futs = [ex.submit(_models_task, root, opts)]
                     n_chunks = [0] * len(plans)
                     for k, (sd, _, _, ids) in enumerate(plans):
@@ -565,7 +578,32 @@ def run_validation(root: Path, opts: ValidateOptions | None = None, workers: int
         parts[sd.name] = srep
         total.merge(srep)
     return Validation(root=root, opts=opts, report=total, parts=parts, scenes=len(scenes), images=n_img,
-                      images_total=n_total, instances=n_inst, seconds=time.perf_counter() - t0)
+                      images_total=n_total, instances=n_inst, seconds=time.perf_counter() - t0,
+                      pixel_convention=conv, warnings=warnings)
+
+
+def _pixel_convention(plans, models: _Models, cam_global: dict | None, opts: ValidateOptions, ds_rep: Report):
+    """The dataset's mask sampling convention (bop/pixel_convention.py): (it, the offsets the checks sample
+    the masks' and the depth's pixels at, warnings). A named non-BOP convention is a warning, and the checks use it; with
+    ``--strict-pixels`` it fails geometry.pixel_convention and the checks keep bop_toolkit's."""
+    from .pixel_convention import estimate
+
+    W = H = None
+    if cam_global is not None:
+        W, H = int(cam_global["width"]), int(cam_global["height"])
+    conv = estimate([(sd, files, ids) for sd, _, files, ids in plans], models, W, H, opts.min_iou, opts.min_px)
+    if conv.is_bop:
+        return conv, (BOP_OFFSET, BOP_OFFSET), []
+    if not conv.accepted:  # half a pixel off: an error at any setting
+        ds_rep["geometry.pixel_convention"].fail(conv.message())
+        return conv, (BOP_OFFSET, BOP_OFFSET), []
+    if opts.strict_pixels:
+        ds_rep["geometry.pixel_convention"].fail(f"{conv.message()}; --strict-pixels accepts bop_toolkit's "
+                                                 "convention only (the masks are checked under it)")
+        return conv, (BOP_OFFSET, BOP_OFFSET), []
+    return conv, (conv.offset, conv.depth_offset), [
+        f"geometry.pixel_convention: {conv.message()}; masks, pixel counts, boxes and depth are checked under it "
+        "(--strict-pixels fails on it)"]
 
 
 def _read_scene_files(sd: Path, rep: Report) -> dict:
@@ -628,13 +666,16 @@ def _scene_checks(sd: Path, rep: Report, opts: ValidateOptions, files: dict) -> 
 
 
 def _validate_images(sd: Path, ids: list[int], files: dict, rep: Report, opts: ValidateOptions, info: dict,
-                     models: _Models, cam_global: dict | None) -> int:
+                     models: _Models, cam_global: dict | None, sampling: tuple = (BOP_OFFSET, BOP_OFFSET)) -> int:
     gt_all, info_all, cam_all = (files.get(k) for k in ("scene_gt.json", "scene_gt_info.json", "scene_camera.json"))
     if gt_all is None or cam_all is None:
         return 0
+    from .pool_signals import check_interrupted
+
     n_inst = 0
     for im in ids:
-        n_inst += _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, cam_global)
+        check_interrupted()  # a Ctrl-C that some import or finalizer swallowed stops the run here
+        n_inst += _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, cam_global, sampling)
     return n_inst
 
 
@@ -646,7 +687,8 @@ def _validate_scene(sd: Path, rep: Report, opts: ValidateOptions, info: dict, mo
     return len(ids), _validate_images(sd, ids, files, rep, opts, info, models, cam_global)
 
 
-def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, cam_global) -> int:
+def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, cam_global,
+                    sampling=(BOP_OFFSET, BOP_OFFSET)) -> int:
     key = str(im)
     where_cam = f"{sd / 'scene_camera.json'} [{key}]"
     cam = cam_all.get(key)
@@ -662,6 +704,9 @@ def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, 
     else:
         rep["schema.depth_scale"].ok()
     K = K_from_cam(cam)
+    # the model rendered as the masks and the depth image sample their pixels (bop_toolkit's: K itself)
+    K_masks = K if sampling[0] == BOP_OFFSET else offset_K(K, sampling[0])
+    K_depth = K if sampling[1] == BOP_OFFSET else offset_K(K, sampling[1])
     W = H = None
     if cam_global is not None:
         W, H = int(cam_global.get("width", 0)), int(cam_global.get("height", 0))
@@ -764,15 +809,25 @@ def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, 
             rep["models.files"].fail(str(e))
             continue
         n += 1
-        pending.append((gi, Silhouette(v, f, R, t, K, W, H), gi_info, (v, f, R, t)))
+        pending.append((gi, Silhouette(v, f, R, t, K_masks, W, H), gi_info, (v, f, R, t)))
     # the front-most ground-truth surface per pixel: the depth check compares only pixels where this object
     # is in front of the other annotated ones (BOP's delta test lets a pixel count as visible up to delta
     # behind another object, where the depth image shows that other object)
     depths = [sil.in_image() for _, sil, _, _ in pending]
-    front = np.min(np.stack([np.where(d > 0, d, np.inf) for d in depths]), 0) if depths else None
-    for (gi, sil, gi_info, geo), d in zip(pending, depths, strict=True):
-        _check_instance(sd, im, gi, sil, d, front, K, W, H, depth_mm, dist_scene, gi_info, rep, opts, geo)
+    front = _front(depths)
+    # the depth image may follow another convention than the masks (a tool's renderers): its check renders by it
+    same = K_depth is K_masks or np.array_equal(K_depth, K_masks)
+    depths_d = depths if same else [Silhouette(*geo, K_depth, W, H).in_image() for _, _, _, geo in pending]
+    front_d = front if same else _front(depths_d)
+    for (gi, sil, gi_info, geo), d, dd in zip(pending, depths, depths_d, strict=True):
+        _check_instance(sd, im, gi, sil, d, front, K, W, H, depth_mm, dist_scene, gi_info, rep, opts, geo,
+                        (dd, front_d))
     return n
+
+
+def _front(depths: list[np.ndarray]) -> np.ndarray | None:
+    """The front-most of the objects' depth images per pixel (inf where none is)."""
+    return np.min(np.stack([np.where(d > 0, d, np.inf) for d in depths]), 0) if depths else None
 
 
 def _conclude_pixel_convention(rep: Report) -> None:
@@ -819,7 +874,8 @@ def _read_mask(path: Path, W: int, H: int, rep: Report):
     return m > 0
 
 
-def _check_instance(sd, im, gi, sil, depth_obj, front, K, W, H, depth_mm, dist_scene, e, rep, opts, geo):
+def _check_instance(sd, im, gi, sil, depth_obj, front, K, W, H, depth_mm, dist_scene, e, rep, opts, geo,
+                    depth_ref):
     tag = f"{sd.name}/{im:06d}_{gi:06d}"
     mask_r = depth_obj > 0
     m_file = _read_mask(mask_path(sd, "mask", im, gi), W, H, rep)
@@ -849,9 +905,10 @@ def _check_instance(sd, im, gi, sil, depth_obj, front, K, W, H, depth_mm, dist_s
             else:
                 rep["geometry.mask_visib_iou"].ok()
         # depth at the mask: where the file says the object is visible (fall back to the recomputation)
-        sel = (mv_file if mv_file is not None else vis) & mask_r & (depth_mm > 0) & (depth_obj <= front)
+        d_ref, front_ref = depth_ref
+        sel = (mv_file if mv_file is not None else vis) & (d_ref > 0) & (depth_mm > 0) & (d_ref <= front_ref)
         if sel.sum() >= 20:
-            err = float(np.median(np.abs(depth_mm[sel] - depth_obj[sel])))
+            err = float(np.median(np.abs(depth_mm[sel] - d_ref[sel])))
             rep["geometry.depth_error"].values.append(err)
             if err > opts.max_depth_err_mm:
                 rep["geometry.depth_error"].fail(f"{tag}: median depth error {err:.2f} mm > "

@@ -63,7 +63,7 @@ def _cmd_validate(a):
     check_validate_flags(a)
     opts = ValidateOptions(split=a.split, scenes=a.scenes, delta=a.delta, min_iou=a.min_iou,
                            max_depth_err_mm=a.max_depth_error, models_sub=a.models, max_images=a.max_images,
-                           sample=a.sample, seed=a.seed)
+                           sample=a.sample, seed=a.seed, strict_pixels=a.strict_pixels)
     for flag, val in (("--junit", a.junit), ("--report", a.report)):
         if val and Path(val).is_dir():
             raise UserError(f"{flag} {val}: is a folder; give the file to write")
@@ -376,6 +376,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--sample", type=float, default=1.0,
                    help="check a seeded fraction (0, 1] of each scene's images (reported as a sample)")
     p.add_argument("--seed", type=int, default=0, help="seed of --sample")
+    p.add_argument("--strict-pixels", action="store_true",
+                   help="fail masks that follow another tool's sub-pixel sampling convention (BlenderProc's "
+                        "pyrender pass samples pixel (x, y) at (x + 0.375, y + 0.875)) instead of bop_toolkit's "
+                        "(x + 0.5, y + 0.5); without it they pass with a warning, checked under theirs")
     p.add_argument("--ci", choices=("auto", "github", "gitlab", "none"), default="auto",
                    help="annotations for that CI system (auto: GITHUB_ACTIONS / GITLAB_CI from the environment)")
     p.epilog = "exit codes: 0 all checks passed, 1 some check failed, 2 bad input (no dataset, bad flag)"
@@ -440,20 +444,35 @@ def main(argv: list[str] | None = None) -> int:
     import signal
     import threading
 
-    ap = build_parser()
-    a = ap.parse_args(argv)
+    from bop.pool_signals import StickySignals
+
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGTERM, _on_sigterm)
+    # a Ctrl-C or SIGTERM from here on ends the command with 130 / 143 even when the exception it raises is
+    # swallowed on the way (an import of a Cython module, a finalizer): raised again at the next known point
+    with StickySignals() as sticky:
+        try:
+            a = build_parser().parse_args(argv)
+        except KeyboardInterrupt as e:
+            return _interrupted(e)
+        return _run(a, sticky)
+
+
+def _interrupted(e: KeyboardInterrupt) -> int:
+    name = "SIGTERM" if isinstance(e, _Terminated) else "SIGINT"
+    print(f"\ninterrupted ({name}); nothing written is lost: re-run the same command to continue", file=sys.stderr)
+    return 143 if isinstance(e, _Terminated) else 130
+
+
+def _run(a, sticky) -> int:
     try:
         rc = a.fn(a)
+        sticky.check()  # one that was swallowed after the last check: the command did not finish as asked
     except UserError as e:
         print(f"strawberry-synth {a.cmd}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt as e:
-        name = "SIGTERM" if isinstance(e, _Terminated) else "SIGINT"
-        print(f"\ninterrupted ({name}); nothing written is lost: re-run the same command to continue",
-              file=sys.stderr)
-        return 143 if isinstance(e, _Terminated) else 130
+        return _interrupted(e)
     except OSError as e:
         msg = _os_error_message(e)
         if msg is None:
