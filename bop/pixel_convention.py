@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .io import BopFormatError, mask_path, pose_from_gt, read_image
+from .pool_signals import check_interrupted
 from .raster import PIXEL_CENTRE, render_depth
 
 BOP = "bop"
@@ -151,6 +152,7 @@ def _sample(plans, models, W: int, H: int, min_px: int, limit: int) -> list[_Ins
             for gi, gt in enumerate(gts):
                 if got >= per_scene or len(out) >= limit:
                     break
+                check_interrupted()  # a Ctrl-C swallowed by an import (trimesh's, at the first PLY) stops here
                 inst = _instance(sd, im, gi, gt, K, models, W, H, min_px)
                 if inst is not None:
                     out.append(inst)
@@ -208,6 +210,7 @@ def estimate(plans, models, W: int | None, H: int | None, min_iou: float, min_px
         return PixelConvention(instances=len(sample), mismatch=mismatch)  # bop_toolkit's: nothing fits better
     fits = []
     for name, off, d_off, label, accepted in _candidates():
+        check_interrupted()
         res = [s.mismatch(off, W, H) for s in sample]
         x = int(sum(r[0] for r in res))
         mismatch[name if accepted else f"{name} {describe(off)}"] = x
@@ -218,6 +221,7 @@ def estimate(plans, models, W: int | None, H: int | None, min_iou: float, min_px
     for x, name, off, d_off, label, accepted in sorted(fits, key=lambda c: c[0]):
         # only this offset itself: one between it and another (or beyond it) fits one of its neighbours better
         nbrs = [(off[0] + dx, off[1] + dy) for dx in (-STEP, 0, STEP) for dy in (-STEP, 0, STEP) if dx or dy]
+        check_interrupted()
         if all(sum(s.mismatch(nb, W, H)[0] for s in sample) >= x for nb in nbrs):
             return PixelConvention(name=name, offset=off, depth_offset=d_off, label=label, accepted=accepted,
                                    instances=len(sample), mismatch=mismatch)

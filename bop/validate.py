@@ -20,6 +20,7 @@ from .annotate import visible_mask
 from .errors import UserError
 from .io import BopFormatError, K_from_cam, find_image, mask_path, pose_from_gt, read_image, read_json
 from .pixel_convention import BOP_OFFSET, PixelConvention, offset_K
+from .pool_signals import check_interrupted
 from .raster import Silhouette, depth_to_dist
 
 CHECKS = {
@@ -172,6 +173,7 @@ def check_models(root: Path, rep: Report, opts: ValidateOptions, log=print) -> d
         return {}
     rep["models.files"].ok()
     for key, entry in info.items():
+        check_interrupted()  # a Ctrl-C that an import swallowed (trimesh, scipy) stops the run here
         where = f"{info_path} [{key}]"
         if not key.isdigit():
             rep["models.files"].fail(f"{where}: key is not an object id")
@@ -504,6 +506,7 @@ def run_validation(root: Path, opts: ValidateOptions | None = None, workers: int
     plans = []
     n_total = 0
     for sd in scenes:
+        check_interrupted()
         srep = Report()
         files = _read_scene_files(sd, srep)
         ids = _scene_checks(sd, srep, opts, files)
@@ -522,7 +525,7 @@ def run_validation(root: Path, opts: ValidateOptions | None = None, workers: int
         import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
 
-        from .pool_signals import DeferredSignals, check_interrupted, sigint_blocked
+        from .pool_signals import DeferredSignals, sigint_blocked
 
         check_interrupted()  # one that came (and was swallowed) before: not into the pool's record
         chunk = 8
@@ -670,8 +673,6 @@ def _validate_images(sd: Path, ids: list[int], files: dict, rep: Report, opts: V
     gt_all, info_all, cam_all = (files.get(k) for k in ("scene_gt.json", "scene_gt_info.json", "scene_camera.json"))
     if gt_all is None or cam_all is None:
         return 0
-    from .pool_signals import check_interrupted
-
     n_inst = 0
     for im in ids:
         check_interrupted()  # a Ctrl-C that some import or finalizer swallowed stops the run here

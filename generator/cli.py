@@ -446,16 +446,17 @@ def main(argv: list[str] | None = None) -> int:
 
     from bop.pool_signals import StickySignals
 
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _on_sigterm)
-    # a Ctrl-C or SIGTERM from here on ends the command with 130 / 143 even when the exception it raises is
-    # swallowed on the way (an import of a Cython module, a finalizer): raised again at the next known point
-    with StickySignals() as sticky:
-        try:
+    try:
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGTERM, _on_sigterm)
+        # a Ctrl-C or SIGTERM from here on ends the command with 130 / 143 even when the exception it raises is
+        # swallowed on the way (by an import that catches BaseException, a Cython module's, a finalizer): it is
+        # raised again at the next known point (bop/pool_signals.py)
+        with StickySignals() as sticky:
             a = build_parser().parse_args(argv)
-        except KeyboardInterrupt as e:
-            return _interrupted(e)
-        return _run(a, sticky)
+            return _run(a, sticky)
+    except KeyboardInterrupt as e:  # while parsing, or as the handlers are installed or restored
+        return _interrupted(e)
 
 
 def _interrupted(e: KeyboardInterrupt) -> int:
