@@ -92,3 +92,48 @@ def test_a_process_started_in_the_block_starts_with_sigint_blocked():
     assert int(out, 16) & (1 << (signal.SIGINT - 1))
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert not int(out, 16) & (1 << (signal.SIGINT - 1))
+
+
+def _swallowing_import():
+    """What trimesh's optional imports do: any exception, KeyboardInterrupt included, is kept for later."""
+    try:
+        signal.raise_signal(signal.SIGINT)
+    except BaseException as e:
+        return e
+    return None
+
+
+def test_a_swallowed_ctrl_c_is_raised_again_at_the_next_check(sigint_default):
+    from bop.pool_signals import StickySignals, check_interrupted
+
+    with StickySignals() as sticky:
+        check_interrupted()  # nothing arrived: nothing raised
+        assert isinstance(_swallowing_import(), KeyboardInterrupt)  # raised at once, then lost ...
+        assert sticky.caught == signal.SIGINT
+        with pytest.raises(KeyboardInterrupt):  # ... but not gone
+            check_interrupted()
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    check_interrupted()  # outside the block: a no-op
+
+
+def test_a_pool_signal_goes_through_the_sticky_record(sigint_default):
+    """DeferredSignals delivers to the handler it found, the sticky one, which records it too."""
+    from bop.pool_signals import StickySignals
+
+    with StickySignals() as sticky:
+        with DeferredSignals() as sigs:
+            signal.raise_signal(signal.SIGINT)
+        assert sticky.caught is None
+        with pytest.raises(KeyboardInterrupt):
+            sigs.raise_caught()
+        assert sticky.caught == signal.SIGINT
+
+
+def test_an_ignored_signal_is_left_alone(sigint_default):
+    from bop.pool_signals import StickySignals
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    with StickySignals() as sticky:
+        assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+        signal.raise_signal(signal.SIGINT)
+    assert sticky.caught is None
