@@ -167,6 +167,8 @@ def ci_annotations(res, ci: str, env=None, limit: int = 50) -> list[str]:
         if len(fails) > limit:
             lines.append(f"::error title=validate::{len(fails) - limit} more failed checks; see the log or the "
                          "JUnit report")
+        for w in getattr(res, "warnings", []):  # e.g. the masks' sampling convention, checked under it
+            lines.append(f"::warning title=validate::{_gh_data(w)}")
         if res.sampled:
             lines.append(f"::notice title=validate::checked a seeded sample of {res.images} of "
                          f"{res.images_total} images (--sample {opts.sample:g} --seed {opts.seed})")
@@ -196,4 +198,5 @@ def github_step_summary(res) -> str:
         desc = CHECKS[name].replace("|", "\\|")
         rows.append(f"| `{name}` ({desc}) | {'pass' if r.passed else '**FAIL**'} | "
                     f"{r.checked - r.failed} / {r.checked} | {first} |")
-    return f"### {res.summary_line()}\n\n" + "\n".join(rows) + "\n"
+    warn = "".join(f"\n> warning: {w}\n" for w in getattr(res, "warnings", []))
+    return f"### {res.summary_line()}\n{warn}\n" + "\n".join(rows) + "\n"
