@@ -149,3 +149,15 @@ def test_the_convention_reaches_the_workers(tmp_path, capsys):
     capsys.readouterr()
     assert reps[0] == reps[1]
     assert reps[0]["checks"]["geometry.mask_iou"]["stats"]["min"] > 0.99
+
+
+def test_the_warning_reaches_the_ci_log_and_summary():
+    from bop.junit import ci_annotations, github_step_summary
+    from bop.validate import run_validation
+
+    res = run_validation(OCCLUSION)
+    assert res.passed and res.pixel_convention.name == "blenderproc-pyrender"
+    warn = [ln for ln in ci_annotations(res, "github", env={}) if ln.startswith("::warning")]
+    assert len(warn) == 1 and warn[0].startswith("::warning title=validate::geometry.pixel_convention: masks "
+                                                 "sampled at " + PYRENDER)
+    assert "> warning: geometry.pixel_convention: masks sampled at " + PYRENDER in github_step_summary(res)
