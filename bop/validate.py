@@ -587,8 +587,9 @@ def run_validation(root: Path, opts: ValidateOptions | None = None, workers: int
 
 def _pixel_convention(plans, models: _Models, cam_global: dict | None, opts: ValidateOptions, ds_rep: Report):
     """The dataset's mask sampling convention (bop/pixel_convention.py): (it, the offsets the checks sample
-    the masks' and the depth's pixels at, warnings). A named non-BOP convention is a warning, and the checks use it; with
-    ``--strict-pixels`` it fails geometry.pixel_convention and the checks keep bop_toolkit's."""
+    the masks' and the depth's pixels at, warnings). A named tool's convention is a warning, and the checks
+    use it; with ``--strict-pixels`` it fails geometry.pixel_convention and the checks keep bop_toolkit's.
+    Masks half a pixel off fail geometry.pixel_convention at any setting."""
     from .pixel_convention import estimate
 
     W = H = None
