@@ -111,6 +111,7 @@ def _checks_html(validation) -> str:
                    f'<td class="{cls}">{status}</td><td class="num">{r.checked - r.failed} / {r.checked}</td>'
                    f'<td class="num">{stats}</td><td>{_e(first)}</td></tr>')
     out.append("</tbody></table>")
+    out.extend(f'<p class="warn">warning: {_e(w)}</p>' for w in getattr(validation, "warnings", []))
     fails = [(n, rep[n]) for n in CHECKS if rep[n].failed]
     if fails:
         out.append("<details><summary>all recorded failures (the first 10 per check)</summary><ul>")
