@@ -89,7 +89,9 @@ def test_ctrl_c_at_any_moment_stops_validate_workers(ds, tmp_path, delay):
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
             p.communicate()
-    assert p.returncode == 130, err[-3000:]
+    # 130 from the CLI, or (rarely, after the CLI's message) death by SIGINT itself as the interpreter shuts down:
+    # both are the interrupt status 128 + 2 a shell reports
+    assert p.returncode in (128 + signal.SIGINT, -signal.SIGINT), err[-3000:]
     assert took < 10, f"{took:.1f} s to stop\n{err[-3000:]}"
     assert err.rstrip().endswith("re-run the same command to continue") and "interrupted (SIGINT)" in err, err
     # the only tracebacks allowed are those a swallowing module printed itself ("Exception ignored in ...")
