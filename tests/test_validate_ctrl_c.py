@@ -89,8 +89,10 @@ def test_ctrl_c_at_any_moment_stops_validate_workers(ds, tmp_path, delay):
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
             p.communicate()
-    # 130 from the CLI, or (rarely, after the CLI's message) death by SIGINT itself as the interpreter shuts down:
-    # both are the interrupt status 128 + 2 a shell reports
+    # 130 from the CLI, or death by SIGINT after the CLI's message: when the KeyboardInterrupt went through
+    # C code that runs Python source (PyRun_String, as Cython's module patching does), CPython 3.11 remembers it
+    # as unhandled and, for `python -m`, ends the process by SIGINT after sys.exit(130). A shell reports both as
+    # the interrupt status 128 + 2.
     assert p.returncode in (128 + signal.SIGINT, -signal.SIGINT), err[-3000:]
     assert took < 10, f"{took:.1f} s to stop\n{err[-3000:]}"
     assert err.rstrip().endswith("re-run the same command to continue") and "interrupted (SIGINT)" in err, err
