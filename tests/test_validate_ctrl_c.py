@@ -95,7 +95,8 @@ def test_ctrl_c_at_any_moment_stops_validate_workers(ds, tmp_path, delay):
     # the interrupt status 128 + 2.
     assert p.returncode in (128 + signal.SIGINT, -signal.SIGINT), err[-3000:]
     assert took < 10, f"{took:.1f} s to stop\n{err[-3000:]}"
-    assert err.rstrip().endswith("re-run the same command to continue") and "interrupted (SIGINT)" in err, err
-    # the only tracebacks allowed are those a swallowing module printed itself ("Exception ignored in ...")
+    assert "interrupted (SIGINT); nothing written is lost" in err, err
+    # the only tracebacks allowed are those Python prints as "Exception ignored in ...": a module that swallowed
+    # the KeyboardInterrupt, or a finalizer of an object it cut short (imageio's PillowPlugin.__del__)
     assert err.count("Traceback") == err.count("Exception ignored"), err[-3000:]
     assert not report.exists()
