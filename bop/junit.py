@@ -156,6 +156,8 @@ def ci_annotations(res, ci: str, env=None, limit: int = 50) -> list[str]:
         if len(fails) > limit:
             lines.append(f"::error title=validate::{len(fails) - limit} more failed checks; see the log or the "
                          "JUnit report")
+        for w in getattr(res, "warnings", []):  # e.g. the masks' sampling convention, checked under it
+            lines.append(f"::warning title=validate::{gh_data(w)}")
         if res.sampled:
             lines.append(f"::notice title=validate::checked a seeded sample of {res.images} of "
                          f"{res.images_total} images (--sample {opts.sample:g} --seed {opts.seed})")
@@ -186,4 +188,5 @@ def github_step_summary(res) -> str:
         desc = md_cell(CHECKS[name])
         rows.append(f"| `{name}` ({desc}) | {'pass' if r.passed else '**FAIL**'} | "
                     f"{r.checked - r.failed} / {r.checked} | {first} |")
-    return f"### {md_cell(res.summary_line())}\n\n" + "\n".join(rows) + "\n"
+    warn = "".join(f"\n> warning: {md_cell(w)}\n" for w in getattr(res, "warnings", []))
+    return f"### {md_cell(res.summary_line())}\n{warn}\n" + "\n".join(rows) + "\n"

@@ -70,7 +70,8 @@ def _cmd_validate(a):
     check_validate_flags(a)
     opts = ValidateOptions(split=a.split, scenes=a.scenes, delta=a.delta, min_iou=a.min_iou,
                            max_depth_err_mm=a.max_depth_error, models_sub=a.models, max_images=a.max_images,
-                           sample=a.sample, seed=a.seed, max_pixels=a.max_pixels)
+                           sample=a.sample, seed=a.seed, max_pixels=a.max_pixels,
+                           strict_pixels=a.strict_pixels)
     for flag, val in (("--junit", a.junit), ("--report", a.report)):
         if val and Path(val).is_dir():
             raise UserError(f"{flag} {val}: is a folder; give the file to write")
@@ -424,6 +425,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--max-pixels", type=_pixels, default=MAX_PIXELS_DEFAULT, metavar="N",
                    help="refuse a camera (width x height) or image larger than this many pixels, read from the "
                         "header before decoding (default 25000000: 6000x4000; also 25e6 or 8192x8192)")
+    p.add_argument("--strict-pixels", action="store_true",
+                   help="fail masks that follow another tool's sub-pixel sampling convention (BlenderProc's "
+                        "pyrender pass samples pixel (x, y) at (x + 0.375, y + 0.875)) instead of bop_toolkit's "
+                        "(x + 0.5, y + 0.5); without it they pass with a warning, checked under theirs")
     p.add_argument("--ci", choices=("auto", "github", "gitlab", "none"), default="auto",
                    help="annotations for that CI system (auto: GITHUB_ACTIONS / GITLAB_CI from the environment)")
     p.epilog = "exit codes: 0 all checks passed, 1 some check failed, 2 bad input (no dataset, bad flag)"
@@ -494,20 +499,36 @@ def main(argv: list[str] | None = None) -> int:
     import signal
     import threading
 
-    ap = build_parser()
-    a = parse_cli(ap, argv)
-    if threading.current_thread() is threading.main_thread():
-        signal.signal(signal.SIGTERM, _on_sigterm)
+    from bop.pool_signals import StickySignals
+
+    try:
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGTERM, _on_sigterm)
+        # a Ctrl-C or SIGTERM from here on ends the command with 130 / 143 even when the exception it raises is
+        # swallowed on the way (by an import that catches BaseException, a Cython module's, a finalizer): it is
+        # raised again at the next known point (bop/pool_signals.py)
+        with StickySignals() as sticky:
+            a = parse_cli(build_parser(), argv)
+            return _run(a, sticky)
+    except KeyboardInterrupt as e:  # while parsing, or as the handlers are installed or restored
+        return _interrupted(e)
+
+
+def _interrupted(e: KeyboardInterrupt) -> int:
+    name = "SIGTERM" if isinstance(e, _Terminated) else "SIGINT"
+    print(f"\ninterrupted ({name}); nothing written is lost: re-run the same command to continue", file=sys.stderr)
+    return 143 if isinstance(e, _Terminated) else 130
+
+
+def _run(a, sticky) -> int:
     try:
         rc = a.fn(a)
+        sticky.check()  # one that was swallowed after the last check: the command did not finish as asked
     except UserError as e:
         say(f"strawberry-synth {a.cmd}: error: {e}", file=sys.stderr)  # its own line breaks are kept
         return 2
     except KeyboardInterrupt as e:
-        name = "SIGTERM" if isinstance(e, _Terminated) else "SIGINT"
-        say(f"\ninterrupted ({name}); nothing written is lost: re-run the same command to continue",
-            file=sys.stderr)
-        return 143 if isinstance(e, _Terminated) else 130
+        return _interrupted(e)
     except (OSError, UnicodeError, RecursionError, MemoryError, RuntimeError) as e:
         # the failures of the environment or of a hostile input that no check foresaw: one line, exit 2
         msg = (_os_error_message(e) if isinstance(e, OSError) else None) or failure_message(e)

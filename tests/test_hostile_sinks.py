@@ -527,8 +527,9 @@ ODD_CASES = [
      0, "PASSED"),
     ("non_utf8_root_stats", _non_utf8_root, ["stats", "{DS}", "--out", "{OUT}"], 0, "ds\\udcff"),
     ("non_utf8_root_report", _non_utf8_root, ["report", "{DS}", "--out", "{OUT}", "--max", "1"], 0, "PASSED"),
-    ("superscript_scene_folder", _superscript_scene, ["validate", "{DS}"], 0, "PASSED"),
-    ("superscript_scene_folder_stats", _superscript_scene, ["stats", "{DS}", "--out", "{OUT}"], 0, "images: 2"),
+    # a folder named like a scene id that is not one is refused by name, never skipped (bop/io.scene_dirs)
+    ("superscript_scene_folder", _superscript_scene, ["validate", "{DS}"], 1, "named like a scene"),
+    ("superscript_scene_folder_stats", _superscript_scene, ["stats", "{DS}", "--out", "{OUT}"], 2, "named like a scene"),
     ("long_name_validate", _long_name, ["validate", "{DS}"], 2, "x" * 300),
     ("long_name_stats", _long_name, ["stats", "{DS}", "--out", "{OUT}"], 2, "x" * 300),
     ("long_name_out", lambda t, b: _copy(b, t), ["visualize", "{DS}", "--out", "{OUT}/" + "y" * 300], 2, "y" * 300),
