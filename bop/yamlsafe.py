@@ -10,6 +10,8 @@ with a message that names the source and never prints the value. pyyaml is impor
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from .errors import UserError
 
 MAX_NODES = 100_000  # scalars, sequences and mappings after expanding aliases; a real config has a few hundred
@@ -90,3 +92,25 @@ def safe_load(text: str, where: str):
         raise
     finally:
         loader.dispose()
+
+
+def read_yaml_mapping(p: Path) -> dict:
+    """A YAML config file's top-level mapping (generator and trainer configs), or a UserError naming the file."""
+    import yaml
+
+    p = Path(p)
+    if p.is_dir():
+        raise UserError(f"{p}: is a directory; --config needs a YAML file")
+    if not p.is_file():
+        raise UserError(f"{p}: config file does not exist")
+    try:
+        data = safe_load(p.read_bytes().decode("utf-8"), str(p)) or {}  # bounded alias expansion
+    except UnicodeDecodeError as e:
+        raise UserError(f"{p}: not UTF-8 text (byte {e.start}: {e.reason}); save the config as UTF-8") from None
+    except OSError as e:
+        raise UserError(f"{p}: cannot read config ({e.strerror})") from None
+    except yaml.YAMLError as e:
+        raise UserError(f"{p}: not valid YAML ({e})") from None
+    if not isinstance(data, dict):
+        raise UserError(f"{p}: top level must be a mapping of sections, got {type(data).__name__}")
+    return data

@@ -11,7 +11,6 @@ import json
 from pathlib import Path
 from typing import Annotated, Literal
 
-import yaml
 from pydantic import (
     BaseModel,
     ConfigDict,
@@ -22,8 +21,8 @@ from pydantic import (
     model_validator,
 )
 
-from bop import yamlsafe
 from bop.errors import UserError
+from bop.yamlsafe import read_yaml_mapping
 
 EMBEDDED_DEFAULT = Path(__file__).resolve().parent / "quickstart.yaml"  # configs/quickstart.yaml links here
 
@@ -373,26 +372,6 @@ def _allowed_keys(loc) -> list[str]:
             return []
         model = f.annotation
     return list(model.model_fields)
-
-
-def read_yaml_mapping(p: Path) -> dict:
-    """A YAML file's top-level mapping, or a UserError naming the file."""
-    p = Path(p)
-    if p.is_dir():
-        raise UserError(f"{p}: is a directory; --config needs a YAML file")
-    if not p.is_file():
-        raise UserError(f"{p}: config file does not exist")
-    try:
-        data = yamlsafe.safe_load(p.read_bytes().decode("utf-8"), str(p)) or {}  # bounded alias expansion
-    except UnicodeDecodeError as e:
-        raise UserError(f"{p}: not UTF-8 text (byte {e.start}: {e.reason}); save the config as UTF-8") from None
-    except OSError as e:
-        raise UserError(f"{p}: cannot read config ({e.strerror})") from None
-    except yaml.YAMLError as e:
-        raise UserError(f"{p}: not valid YAML ({e})") from None
-    if not isinstance(data, dict):
-        raise UserError(f"{p}: top level must be a mapping of sections, got {type(data).__name__}")
-    return data
 
 
 def load_config(path: str | Path | None = None, overrides: dict | None = None, flags: dict | None = None) -> Config:

@@ -153,7 +153,7 @@ def load_train_config(path: str | Path | None, overrides: dict | None = None, fl
     """The config file (or the built-in defaults) with the command line's ``overrides`` (None: not given), each
     value checked for its type, finiteness and range; an error names the file and key, or the flag (``flags``:
     key -> flag name) for a value that came from the command line."""
-    from generator.config import read_yaml_mapping
+    from bop.yamlsafe import read_yaml_mapping
 
     where = str(path) if path else "trainer config"
     try:
