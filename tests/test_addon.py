@@ -152,6 +152,7 @@ def test_export_without_selection_reports_error(scene, tmp_path):
         bpy.ops.strawberry.export_bop_model(directory=str(tmp_path))
 
 
+@pytest.mark.slow
 def test_generate_preview_background_process(scene, tmp_path):
     add(variant="conic")
     assert bpy.ops.strawberry.generate_preview(views=1, resolution="64x48", samples=1, wait=True) == {"FINISHED"}

@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.slow  # renders, installs or signals real processes: `make test` only
+
 pytest.importorskip("bpy")
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -13,6 +13,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow  # fresh venvs installed from PyPI: `make test` only
+
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURE = ROOT / "tests" / "fixtures" / "blenderproc_primitives"
 PACKAGES = ("bop", "generator", "models", "materials", "trainer", "blender_addon")

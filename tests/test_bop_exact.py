@@ -190,12 +190,14 @@ def _oracle_ious(ds, offset=(0.0, 0.0)):
     return ious
 
 
+@pytest.mark.slow
 def test_masks_equal_ray_casting_through_pixel_centres(ds_exact):
     ious = _oracle_ious(ds_exact)
     assert len(ious) >= 4
     assert all(iou >= 0.995 for _, iou in ious), ious
 
 
+@pytest.mark.slow
 def test_ray_casting_oracle_catches_a_quarter_pixel_shift(ds_exact):
     """Negative control: the same oracle sampling a quarter pixel off refuses the generator's masks."""
     ious = _oracle_ious(ds_exact, offset=(0.25, 0.25))
@@ -204,6 +206,7 @@ def test_ray_casting_oracle_catches_a_quarter_pixel_shift(ds_exact):
     assert np.mean([iou for _, iou in ious]) < 0.98
 
 
+@pytest.mark.slow
 def test_cycles_object_index_pass_lines_up_with_mask_visib(ds_exact):
     """RGB, depth and masks line up with K and the poses: Cycles sampling pixel centres agrees with mask_visib."""
     sd, a = _scene(ds_exact)
@@ -221,6 +224,7 @@ def test_cycles_object_index_pass_lines_up_with_mask_visib(ds_exact):
     assert checked >= 3
 
 
+@pytest.mark.slow
 def test_generated_models_are_in_bops_frame(ds_exact):
     info = json.loads((ds_exact / "models" / "models_info.json").read_text())
     for k, e in info.items():
@@ -235,6 +239,7 @@ def test_generated_models_are_in_bops_frame(ds_exact):
         assert np.ptp(top[:, 0]) < 8 and np.ptp(top[:, 1]) < 8
 
 
+@pytest.mark.slow
 def test_test_split_has_targets_and_passes_validate(ds_exact):
     t19 = json.loads((ds_exact / "test_targets_bop19.json").read_text())
     t24 = json.loads((ds_exact / "test_targets_bop24.json").read_text())
@@ -246,6 +251,7 @@ def test_test_split_has_targets_and_passes_validate(ds_exact):
     assert r.returncode == 0, r.stdout[-3000:]
 
 
+@pytest.mark.slow
 def test_datasets_of_the_old_format_are_refused(ds_exact, tmp_path):
     old = tmp_path / "old"
     shutil.copytree(ds_exact, old)

@@ -73,6 +73,7 @@ def _strip_time(d):
     return d
 
 
+@pytest.mark.slow
 def test_junit_is_valid_and_has_one_case_per_check_and_scene(multi, tmp_path):
     junit = tmp_path / "junit.xml"
     r = cli(multi, "--junit", junit, "--report", tmp_path / "r.json")
@@ -116,6 +117,7 @@ def test_the_schema_rejects_broken_junit(tmp_path):
     assert not schema.is_valid(bad)
 
 
+@pytest.mark.slow
 def test_exit_codes(clean, tmp_path):
     assert cli_process(clean).returncode == 0
     r = cli_process(tmp_path / "nothing_here")
@@ -132,6 +134,7 @@ def test_exit_codes(clean, tmp_path):
     assert cli_process(broken).returncode == 1
 
 
+@pytest.mark.slow
 def test_github_annotations(multi, tmp_path):
     ws = multi.parent
     summary = tmp_path / "summary.md"
@@ -155,6 +158,7 @@ def test_github_annotations(multi, tmp_path):
     assert "::error" not in cli(multi).stdout
 
 
+@pytest.mark.slow
 def test_gitlab_section(multi):
     r = cli(multi, env={"GITLAB_CI": "true"})
     assert r.returncode == 1
@@ -162,6 +166,7 @@ def test_gitlab_section(multi):
     assert "geometry.mask_iou (train_pbr/000001" in r.stdout
 
 
+@pytest.mark.slow
 def test_workers_give_the_same_report(multi, tmp_path):
     opts = ValidateOptions()
     one = run_validation(multi, opts, workers=1)
@@ -171,6 +176,7 @@ def test_workers_give_the_same_report(multi, tmp_path):
     assert one.images == 12 and one.instances == 60
 
 
+@pytest.mark.slow
 def test_sample_is_seeded_and_reported(multi, tmp_path):
     ids = list(range(40))
     a, b = sample_ids(ids, 0.25, 3, 7), sample_ids(ids, 0.25, 3, 7)
@@ -222,6 +228,7 @@ def _shard(root: Path, scene: int) -> Path:
 
 
 @pytest.mark.parametrize("mode", ["sample", "all"])
+@pytest.mark.slow
 def test_merge_validates_a_sample_by_default(tmp_path, mode):
     a, b = _shard(tmp_path / "a", 0), _shard(tmp_path / "b", 1)
     args = [sys.executable, "-m", "generator", "merge", str(tmp_path / "out"), str(a), str(b)]
@@ -310,6 +317,7 @@ def _interrupt(p: subprocess.Popen, report: Path, sig, workers: int, delay: floa
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="finds the worker processes in /proc")
+@pytest.mark.slow
 def test_ctrl_c_stops_a_parallel_run_within_seconds(tmp_path):
     import signal
 
@@ -320,6 +328,7 @@ def test_ctrl_c_stops_a_parallel_run_within_seconds(tmp_path):
 
 @pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="finds the worker processes in /proc")
 @pytest.mark.parametrize("sig,workers", [("SIGINT", 1), ("SIGINT", 2), ("SIGTERM", 2)])
+@pytest.mark.slow
 def test_a_signal_while_the_workers_start_stops_the_run(tmp_path, sig, workers):
     """The signal as soon as the first (second) worker process exists: the parent is still starting the
     pool and the worker is importing (a worker that took the Ctrl-C there printed its traceback; one sent

@@ -9,6 +9,8 @@ import pytest
 from bop.errors import UserError
 from generator.devices import choose_device
 
+pytestmark = pytest.mark.slow  # renders, installs or signals real processes: `make test` only
+
 ROOT = Path(__file__).resolve().parent.parent
 TINY = ROOT / "tests" / "data" / "tiny.yaml"
 NONE = {"CUDA": [], "OPTIX": [], "HIP": [], "METAL": [], "ONEAPI": []}

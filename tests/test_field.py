@@ -54,6 +54,7 @@ def test_bad_field_keys_are_named(tmp_path):
         load_config(_cfg(tmp_path, bad))
 
 
+@pytest.mark.slow
 def test_field_spec_hangs_berries_on_their_pedicels(tmp_path):
     from generator.field_spec import berry_matrix, plant_matrix
     from generator.model_cache import ModelCache
@@ -93,6 +94,7 @@ def field_ds(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_field_scenes_pass_validate(field_ds):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     r = subprocess.run([sys.executable, "-m", "generator.cli", "validate", str(field_ds)], cwd=ROOT,
@@ -105,6 +107,7 @@ def _scene(ds):
     return ds / "train_pbr" / "000000"
 
 
+@pytest.mark.slow
 def test_cutting_point_projects_onto_its_pedicel_in_the_object_index_pass(field_ds):
     from bop.io import read_image
 
@@ -153,6 +156,7 @@ def test_cutting_point_projects_onto_its_pedicel_in_the_object_index_pass(field_
     assert depth_ok >= 1
 
 
+@pytest.mark.slow
 def test_leaves_occlude_in_mask_visib_and_are_reported(field_ds):
     from bop.io import read_image
 
@@ -178,6 +182,7 @@ def test_leaves_occlude_in_mask_visib_and_are_reported(field_ds):
     assert hidden_by_plants > 0, "no leaf or stalk hides any berry in mask_visib"
 
 
+@pytest.mark.slow
 def test_trainer_reader_reads_field_scenes(field_ds):
     from trainer.data import list_images
 

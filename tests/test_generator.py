@@ -56,6 +56,7 @@ def model(ds, obj_id):
     return trimesh.load(ds / "models" / f"obj_{obj_id:06d}.ply", process=False)
 
 
+@pytest.mark.slow
 def test_bop_layout_and_naming(ds):
     sd = scene(ds)
     a = load(ds)
@@ -79,6 +80,7 @@ def test_bop_layout_and_naming(ds):
     assert not list(sd.parent.glob(".*partial"))
 
 
+@pytest.mark.slow
 def test_projection_matches_masks_and_depth(ds):
     sd = scene(ds)
     a = load(ds)
@@ -109,6 +111,7 @@ def test_projection_matches_masks_and_depth(ds):
     assert checked >= 3
 
 
+@pytest.mark.slow
 def test_masks_agree_with_cycles_object_index(ds):
     """Blender's camera reproduces cam_K: the rendered instance ids sit on the BOP visible masks."""
     sd = scene(ds)
@@ -128,6 +131,7 @@ def test_masks_agree_with_cycles_object_index(ds):
     assert checked >= 1
 
 
+@pytest.mark.slow
 def test_gt_info_matches_independent_recomputation(ds):
     sd = scene(ds)
     a = load(ds)
@@ -152,12 +156,14 @@ def test_gt_info_matches_independent_recomputation(ds):
                 assert e["bbox_visib"] == [-1, -1, -1, -1] and e["bbox_obj"] == [-1, -1, -1, -1]
 
 
+@pytest.mark.slow
 def test_validator_passes_generated_data(ds):
     from bop.validate import validate_dataset
 
     assert validate_dataset(ds, log=lambda *_: None)
 
 
+@pytest.mark.slow
 def test_physics_settles_on_floor_or_objects(ds):
     spec = json.loads((scene(ds) / "scene_spec.json").read_text())
     nb = len(spec["strawberries"])
@@ -185,6 +191,7 @@ def test_physics_settles_on_floor_or_objects(ds):
     assert min(moved) > 0.01
 
 
+@pytest.mark.slow
 def test_deterministic_across_processes(ds, tmp_path):
     other = tmp_path / "again"
     gen(other, "--debug-instance-ids")
@@ -192,6 +199,7 @@ def test_deterministic_across_processes(ds, tmp_path):
         assert (scene(ds) / f).read_bytes() == (scene(other) / f).read_bytes(), f
 
 
+@pytest.mark.slow
 def test_resume_after_kill(ds, tmp_path):
     out = tmp_path / "killed"
     env = dict(os.environ, STRAWBERRY_SYNTH_VIEW_DELAY_S="30")
@@ -211,6 +219,7 @@ def test_resume_after_kill(ds, tmp_path):
     assert "nothing to do" in r.stdout
 
 
+@pytest.mark.slow
 def test_refuses_other_config_without_touching_files(ds, tmp_path):
     out = tmp_path / "copy"
     shutil.copytree(ds, out)
@@ -248,6 +257,7 @@ def test_missing_texture_folder_is_a_clear_error(tmp_path):
     assert r.returncode == 2 and "background.cc_textures" in r.stderr and "does not exist" in r.stderr
 
 
+@pytest.mark.slow
 def test_generate_py_as_blender_calls_it(tmp_path):
     """``blender -b -P generate.py -- ARGS``: Blender leaves its own flags in sys.argv before ``--``."""
     out = tmp_path / "b"

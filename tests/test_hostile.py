@@ -541,6 +541,7 @@ INTERRUPTS = [
 
 
 @pytest.mark.parametrize("case", INTERRUPTS, ids=[c[0] for c in INTERRUPTS])
+@pytest.mark.slow
 def test_interrupt_stops_fast_and_resumes(case, tmp_path, reference):
     _, sig, when, env, group, rc_want, resume = case
     out = tmp_path / "out"
@@ -559,6 +560,7 @@ def test_interrupt_stops_fast_and_resumes(case, tmp_path, reference):
         _resume_matches(out, reference)
 
 
+@pytest.mark.slow
 def test_workers_sigterm_stops_children(tmp_path):
     """SIGTERM to a --workers parent ends its render processes too (no orphan keeps writing)."""
     import psutil
@@ -607,6 +609,7 @@ DISK_FULL = [
 
 
 @pytest.mark.parametrize("case", DISK_FULL, ids=[c[0] for c in DISK_FULL])
+@pytest.mark.slow
 def test_disk_full_message(case, tmp_path, ds):
     _, argv, limit, absent = case
     out = tmp_path / "out"
@@ -620,6 +623,7 @@ def test_disk_full_message(case, tmp_path, ds):
     assert sha_tree(ds) == before
 
 
+@pytest.mark.slow
 def test_empty_shard_with_workers_is_a_noop(tmp_path):
     """--shard 3/10 of 4 scenes is empty: with --workers it does nothing, says so, and exits 0 (no traceback)."""
     out = tmp_path / "out"
@@ -630,6 +634,7 @@ def test_empty_shard_with_workers_is_a_noop(tmp_path):
     assert json.loads((out / "requested_scenes.json").read_text()) == []
 
 
+@pytest.mark.slow
 def test_rerun_clears_temporary_files_of_a_killed_run(tmp_path, ds):
     """A kill during an atomic write leaves `.NAME.xxxx.tmp`; the re-run removes those (only those) so that
     models/ compares equal across shards again."""

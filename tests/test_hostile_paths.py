@@ -580,6 +580,7 @@ def test_dry_run_checks_what_a_real_run_checks(case, tmp_path, capsys):
     assert tree(tmp_path) == before, "a dry run wrote something"
 
 
+@pytest.mark.slow
 def test_real_run_names_a_damaged_view_record_before_rendering(tmp_path):
     """The real run refuses the same folder as its dry run, before any render and without touching it."""
     out = _folder_for(TINY, tmp_path / "o")

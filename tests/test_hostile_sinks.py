@@ -420,6 +420,7 @@ def _limited_as(limit_bytes):
 
 
 @pytest.mark.parametrize("cmd", ["validate", "visualize"])
+@pytest.mark.slow
 def test_png_bomb_bounded_memory(cmd, tmp_path, base):
     """A 12000 x 12000 PNG of 420 KB (432 MB decoded; imageio's decode alone runs out of a 1.5 GB address space)
     under a 1.5 GB address-space limit: refused from its header, quickly, with the file named."""
@@ -580,6 +581,7 @@ def test_truncated_render_is_the_disk_full_message(tmp_path):
         read_render(exr)
 
 
+@pytest.mark.slow
 def test_disk_full_inside_the_cycles_write(tmp_path):
     """A real render under a file-size limit (RLIMIT_FSIZE: writes fail with EFBIG, as on a full disk): the second
     scene's EXR is cut short inside Cycles; the message names it (no KeyError), the first scene is kept."""

@@ -16,6 +16,8 @@ import pytest
 import yaml
 from bop_fixture import make_dataset
 
+pytestmark = pytest.mark.slow  # renders, installs or signals real processes: `make test` only
+
 ROOT = Path(__file__).resolve().parents[1]
 skip_install = pytest.mark.skipif(os.environ.get("STRAWBERRY_SKIP_INSTALL_TESTS") == "1",
                                   reason="STRAWBERRY_SKIP_INSTALL_TESTS=1: fresh-environment install skipped")

@@ -188,6 +188,7 @@ def test_symmetry_measure_distinguishes():
     assert rotational_asymmetry(box.vertices, box.faces)["asymmetry"] > 0.05
 
 
+@pytest.mark.slow
 def test_export_models_bop_rules(tmp_path):
     info = export_models(tmp_path, n_variants=2, seed=0, log=lambda *_: None)
     assert set(info) == {"1", "2"}

@@ -70,6 +70,7 @@ def _dry_run_no_bpy(out, *extra):
     return r.stdout, todo
 
 
+@pytest.mark.slow
 def test_dry_run_on_a_half_finished_folder_lists_exactly_the_missing_views(tmp_path):
     out = tmp_path / "ds"
     text, todo = _dry_run_no_bpy(out, "--scenes", "3")

@@ -59,6 +59,7 @@ def page(tmp_path_factory):
     return out / "index.html", json.loads(rep.read_text())
 
 
+@pytest.mark.slow
 def test_page_is_self_contained(page):
     index, _ = page
     assert sorted(p.name for p in index.parent.iterdir()) == ["index.html"]
@@ -69,6 +70,7 @@ def test_page_is_self_contained(page):
     assert "<script" not in text
 
 
+@pytest.mark.slow
 def test_page_in_headless_chromium(page, tmp_path, monkeypatch):
     chromium, driver_path = _browser_or_skip()
     monkeypatch.setenv("SE_OFFLINE", "true")  # Selenium Manager never downloads: Debian's driver and browser

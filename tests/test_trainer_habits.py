@@ -34,6 +34,7 @@ def _curve(run):
         return list(csv.DictReader(f))
 
 
+@pytest.mark.slow
 def test_overfit_rotation_beats_the_constant_baseline(ds, tmp_path):
     """A few hundred steps on the two-image fixture (a sphere declared symmetric, a box that is not): the
     rotation loss of the trained network falls clearly below the rotation loss of the best constant
@@ -93,6 +94,7 @@ def test_loss_curve_logs_the_gradient_norm_before_clipping(ds, tmp_path):
     assert float(runs["clip"][-1]["loss"]) != pytest.approx(float(runs["free"][-1]["loss"]), rel=1e-4)
 
 
+@pytest.mark.slow
 def test_resume_reproduces_an_uninterrupted_run(ds, tmp_path):
     full, cut = tmp_path / "full", tmp_path / "cut"
     train(ds, full, _cfg(), log=lambda *_: None)
@@ -664,6 +666,7 @@ def test_ema_update_is_the_average_of_every_weight_and_buffer():
     assert not any(p.requires_grad for p in ema.model.parameters())
 
 
+@pytest.mark.slow
 def test_channels_last_trains_the_same_network_in_the_nhwc_layout(ds, tmp_path):
     """channels_last is a speed setting: the same function of the weights (outputs and gradients agree with the
     default layout to float rounding), the same first loss, weights stored NHWC that load into the default layout,

@@ -27,8 +27,9 @@ ROOT = Path(__file__).resolve().parents[1]
 FIXTURE = ROOT / "tests" / "fixtures" / "blenderproc_primitives"
 DELAYS = [0.0, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.2, 1.4, 1.7, 2.0, 2.5, 3.0]
 
-pytestmark = pytest.mark.skipif(not Path("/proc/self/status").is_file() or not hasattr(os, "killpg"),
-                                reason="reads the child's signal handlers in /proc and signals its process group")
+pytestmark = [pytest.mark.slow,  # 20 real processes interrupted: `make test` only
+              pytest.mark.skipif(not Path("/proc/self/status").is_file() or not hasattr(os, "killpg"),
+                                 reason="reads the child's signal handlers in /proc and signals its process group")]
 
 
 @pytest.fixture(scope="module")

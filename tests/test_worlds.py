@@ -116,6 +116,7 @@ def _gen(out, *sets):
     return iio.imread(sd / "rgb" / "000000.png").astype(np.float64), sd
 
 
+@pytest.mark.slow
 def test_sky_and_hdr_worlds_render_and_differ_from_the_room(tmp_path):
     hdr_dir = tmp_path / "hdr"
     hdr_dir.mkdir()
