@@ -160,7 +160,11 @@ def test_the_warning_reaches_the_ci_log_and_summary():
     warn = [ln for ln in ci_annotations(res, "github", env={}) if ln.startswith("::warning")]
     assert len(warn) == 1 and warn[0].startswith("::warning title=validate::geometry.pixel_convention: masks "
                                                  "sampled at " + PYRENDER)
-    assert "> warning: geometry.pixel_convention: masks sampled at " + PYRENDER in github_step_summary(res)
+    from bop.sinks import md_cell
+
+    # the summary is Markdown: the warning is escaped like every other string there
+    assert "> warning: " + md_cell("geometry.pixel_convention: masks sampled at " + PYRENDER) in \
+        github_step_summary(res)
     from bop.report import _checks_html
 
     assert '<p class="warn">warning: geometry.pixel_convention: masks sampled at ' + PYRENDER in _checks_html(res)
