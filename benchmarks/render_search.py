@@ -35,7 +35,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from generate_bench import _psnr, _render_passes, _ssim  # noqa: E402
 
-from materials.nodes import use_node_tree  # noqa: E402
+from materials.nodes import use_node_tree, uses_node_tree  # noqa: E402
 
 # today's paper setting (configs/paper.yaml at dbf6931) as Cycles attributes; "sss" is the skin group's method
 TODAY = {
@@ -115,7 +115,7 @@ def _set_subsurface_weight(skin_group, off: bool):
     import bpy
 
     for mat in bpy.data.materials:
-        if not mat.use_nodes:
+        if not uses_node_tree(mat):
             continue
         for n in mat.node_tree.nodes:
             if n.bl_idname == "ShaderNodeGroup" and n.node_tree == skin_group and "Subsurface Weight" in n.inputs:

@@ -14,7 +14,9 @@ def skin_group_node(obj):
     if obj is None or not obj.material_slots:
         return None
     mat = obj.material_slots[0].material
-    if mat is None or not mat.use_nodes:
+    from materials.nodes import uses_node_tree
+
+    if mat is None or not uses_node_tree(mat):
         return None
     for n in mat.node_tree.nodes:
         if n.bl_idname == "ShaderNodeGroup" and n.node_tree is not None and n.node_tree.name.startswith(

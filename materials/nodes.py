@@ -98,7 +98,7 @@ def material_with_group(name: str, group, values: dict | None = None):
     import bpy
 
     mat = bpy.data.materials.new(name)
-    mat.use_nodes = True
+    use_node_tree(mat)
     nt = mat.node_tree
     for n in list(nt.nodes):
         nt.nodes.remove(n)
