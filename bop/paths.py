@@ -128,6 +128,7 @@ def check_tree(root: Path, parts: Iterable[str] = ()) -> Path:
             is_dir, real = _check_entry(d, root, rr)
             if not is_dir:
                 continue
+        assert real is not None  # a folder: _check_entry gave its resolved path
         if real in seen:
             continue
         seen.add(real)
@@ -136,10 +137,10 @@ def check_tree(root: Path, parts: Iterable[str] = ()) -> Path:
                 found = list(it)
         except OSError as e:
             raise UserError(f"{d}: cannot list the folder ({e.strerror})") from None
-        for e in found:  # the file type from the listing: no stat call for plain files and folders
-            if e.is_file(follow_symlinks=False):
+        for ent in found:  # the file type from the listing: no stat call for plain files and folders
+            if ent.is_file(follow_symlinks=False):
                 continue
-            todo.append((d / e.name, real / e.name if e.is_dir(follow_symlinks=False) else None))
+            todo.append((d / ent.name, real / ent.name if ent.is_dir(follow_symlinks=False) else None))
     return rr
 
 
@@ -189,6 +190,7 @@ def walk_files(d: Path, root: Path) -> Iterator[tuple[Path, Path]]:
         is_dir, real = _check_entry(cur, root, rr)
         if not is_dir or real in seen:
             return
+        assert real is not None  # a folder: _check_entry gave its resolved path
         seen.add(real)
         for n in _listdir(cur):
             p = cur / n
