@@ -28,7 +28,9 @@ def log_text(s) -> str:
     older ``##[command]`` syntax; ``\\x23``)."""
     s = _CONTROL.sub(_repr_char, str(s))
     s = s.encode("utf-8", "backslashreplace").decode("utf-8")  # lone surrogates from non-UTF-8 names
-    i = _LEAD.match(s).end()  # a runner may trim (Unicode) white space before it looks for "::"
+    m = _LEAD.match(s)
+    assert m is not None  # a pattern of only "*": it matches every string (maybe empty)
+    i = m.end()  # a runner may trim (Unicode) white space before it looks for "::"
     if s.startswith("::", i):
         s = s[:i] + "\\x3a" + s[i + 1:]
     elif s.startswith("##", i):  # the runners' older command syntax (##[cmd], Azure's ##vso[cmd])
