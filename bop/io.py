@@ -12,6 +12,7 @@ import os
 import re
 import tempfile
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 
@@ -262,7 +263,8 @@ def load_ply(path: Path):
     if not path.is_file():
         raise BopFormatError(f"{path}: model file is missing")
     try:
-        m = trimesh.load(path, process=False, force="mesh")
+        # force="mesh" returns one Trimesh (the scene's to_mesh()); trimesh types load() as any Geometry
+        m = cast(trimesh.Trimesh, trimesh.load(path, process=False, force="mesh"))
     except Exception as e:  # trimesh raises many kinds
         raise BopFormatError(f"{path}: cannot read PLY ({e})") from None
     if len(m.vertices) == 0 or len(m.faces) == 0:

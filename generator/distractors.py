@@ -6,6 +6,7 @@ Also loads distractor meshes from a BOP models/ folder (mm, e.g. YCB-V) or a fol
 from __future__ import annotations
 
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import trimesh
@@ -68,7 +69,8 @@ def make_distractor(kind: str, size: float, rng: np.random.Generator) -> trimesh
         d = rng.normal(size=(6, 3))
         amp = rng.uniform(0.05, 0.15, 6)
         v = m.vertices
-        disp = sum(a * np.sin(v @ dd * 3 + p) for a, dd, p in zip(amp, d, rng.uniform(0, 6, 6), strict=True))
+        waves = (a * np.sin(v @ dd * 3 + p) for a, dd, p in zip(amp, d, rng.uniform(0, 6, 6), strict=True))
+        disp = cast(np.ndarray, sum(waves))  # six waves: an array, never the empty sum's 0
         m = trimesh.Trimesh(v * (1 + disp)[:, None] * size * rng.uniform(0.5, 1.0, 3) * 0.9, m.faces)
     else:
         raise UserError(f"distractor kind must be one of box, can, bottle, sphere, torus, leaf, rock; got {kind!r}")
@@ -105,7 +107,8 @@ def list_bop_models(folder: str | Path, field: str) -> list[Path]:
 def load_mesh(path: Path, size: float | None, bop_mm: bool) -> trimesh.Trimesh:
     """Load a mesh file as one closed-enough trimesh in metres, centred; rescaled to ``size`` if given."""
     try:
-        m = trimesh.load(path, force="mesh", process=True)
+        # force="mesh" returns one Trimesh (the scene's to_mesh()); trimesh types load() as any Geometry
+        m = cast(trimesh.Trimesh, trimesh.load(path, force="mesh", process=True))
     except Exception as e:
         raise UserError(f"{path}: cannot read mesh ({e})") from None
     if len(m.vertices) < 4 or len(m.faces) < 4:
