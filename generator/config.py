@@ -366,7 +366,7 @@ def _flag_of(loc, flags: dict) -> str | None:
 
 
 def _allowed_keys(loc) -> list[str]:
-    model = Config
+    model: type[BaseModel] = Config
     for part in loc:
         f = model.model_fields.get(str(part))
         if f is None or not (isinstance(f.annotation, type) and issubclass(f.annotation, BaseModel)):

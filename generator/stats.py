@@ -18,7 +18,8 @@ EXTRA_FILE = "scene_gt_strawberry.json"  # our per-instance extras, beside the B
 
 def collect(root: Path, split: str) -> dict:
     check_dataset(Path(root), split)  # nothing outside the dataset is read (bop/paths.py)
-    per_image, visib, dist, view, ripeness, variants = [], [], [], [], [], Counter()
+    per_image, visib, dist, view, ripeness = [], [], [], [], []
+    variants: Counter[str] = Counter()
     for sd in bop_io.scene_dirs(root, split):
         sc = bop_io.read_scene(sd)
         gt_all, inf_all, ex_all = sc["gt"], sc["info"], sc["extra"]
