@@ -186,8 +186,8 @@ def load_assets(path: str | Path) -> list[tuple[int, str, object]]:
         raise UserError(f"strawberries.assets: file {p} does not exist (expected a strawberry_variants.json "
                         "from `strawberry-synth export-models` or the add-on's BOP export)")
     try:
-        data = loads_strict(p.read_bytes(), p)
-        out = []
+        data: Any = loads_strict(p.read_bytes(), p)  # any JSON value: a wrong shape fails below, caught
+        out: list[tuple[int, str, object]] = []
         for k in sorted(data, key=int):
             out.append((int(k), str(data[k].get("name", f"obj_{int(k):06d}")),
                         StrawberryParams.from_dict(data[k]["params"])))
@@ -294,7 +294,7 @@ def sample_table_top(cfg: Config, scene_id: int, attempt: int = 0) -> TableTopSp
         mesh_pool += [(str(p), True) for p in list_bop_models(dc.bop_models, "distractors.bop_models")]
     if dc.mesh_folder:
         mesh_pool += [(str(p), False) for p in list_mesh_files(dc.mesh_folder, "distractors.mesh_folder")]
-    distractors = []
+    distractors: list[dict[str, Any]] = []
     for _ in range(n_d):
         d = {"size": float(rng.uniform(*dc.size_m)), "seed": int(rng.integers(0, 2**31 - 1)),
              "material": sample_distractor_material(rng, dc.saturation, dc.value, dc.roughness,
@@ -332,9 +332,11 @@ def sample_table_top(cfg: Config, scene_id: int, attempt: int = 0) -> TableTopSp
 
     # its own child of the scene's SeedSequence (index 3): the other draws stay as they were
     world_rng = np.random.default_rng(scene_seed_sequence(cfg, scene_id, attempt).spawn(4)[3])
-    return TableTopSpec(scene_id=int(scene_id), seed=int(cfg.seed), attempt=int(attempt), strawberries=berries,
-                     distractors=distractors, background=bg, lights=lights, world=sample_world(world_rng, cfg.world),
-                     cycles_seed=cycles_seed, camera_seed=int(cam_rng.integers(0, 2**63 - 1)))
+    # model_validate: berries, distractors, background and lights are plain dicts, validated into their models
+    return TableTopSpec.model_validate(dict(
+        scene_id=int(scene_id), seed=int(cfg.seed), attempt=int(attempt), strawberries=berries,
+        distractors=distractors, background=bg, lights=lights, world=sample_world(world_rng, cfg.world),
+        cycles_seed=cycles_seed, camera_seed=int(cam_rng.integers(0, 2**63 - 1))))
 
 
 
