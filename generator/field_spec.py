@@ -11,7 +11,7 @@ world pose is part of the spec (``rotation_wxyz`` and ``location``), so the scen
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -106,7 +106,10 @@ def _surface(rng, name: str) -> Surface:
     return Surface(name=name, material=ProceduralBackground(**mat))
 
 
-def _pick(rng, weights: dict) -> str:
+_K = TypeVar("_K")
+
+
+def _pick(rng, weights: dict[_K, float]) -> _K:
     keys = [k for k, w in weights.items() if w > 0]
     w = np.array([weights[k] for k in keys], dtype=np.float64)
     return keys[int(rng.choice(len(keys), p=w / w.sum()))]
@@ -132,6 +135,7 @@ def sample_field(cfg: Config, scene_id: int, attempt: int = 0, cache=None) -> Fi
     from .worlds import sample_world
 
     fc = cfg.field
+    assert fc is not None  # sample_spec samples a field scene only for a config with a field: section
     sc = cfg.strawberries
     models_cache = cache if cache is not None else ModelCache(cfg)
     rng, cam_rng, cycles_seed = scene_rngs(cfg, scene_id, attempt)
@@ -318,6 +322,7 @@ def berry_matrix(b: StrawberrySpec) -> np.ndarray:
 
 def cut_point_world(spec: FieldSpec, b: StrawberrySpec, plant_mesh) -> tuple[np.ndarray, np.ndarray]:
     """The pedicel's cutting point (world, metres) and the unit pedicel direction there (towards the berry)."""
+    assert b.plant is not None  # a field berry hangs from a plant (_place sets plant and slot)
     p_mm, d = plant_mesh.slots[b.slot].point_from_end(spec.pedicel_cut_mm)
     M = plant_matrix(spec.plants[b.plant])
     return M[:3, :3] @ (p_mm * 1e-3) + M[:3, 3], M[:3, :3] @ d
@@ -335,6 +340,7 @@ def sample_field_views(rng, cfg: Config, spec: FieldSpec, built, make_vis) -> li
     from .camera_sampling import NoViewError, View, blender_cam_to_w2c, look_at_blender
 
     fc, cc = cfg.field, cfg.camera
+    assert fc is not None  # a field spec is sampled only from a config with a field: section
     if not built.strawberries:
         raise NoViewError("camera: no berry could be hung on the plants of this scene (field.*: more plants, "
                           "trusses or spacing)")
