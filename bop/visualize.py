@@ -51,13 +51,13 @@ def overlay(rgb: np.ndarray, items: list[dict], K: np.ndarray, models_info: dict
     im = Image.fromarray(np.clip(img, 0, 255).astype(np.uint8))
     d = ImageDraw.Draw(im)
     for i, it in enumerate(items):
-        col = PALETTE[i % len(PALETTE)]
+        box_col = PALETTE[i % len(PALETTE)]
         e = models_info.get(str(it["obj_id"]))
         if e is None or it["t"][2] <= 0:
             continue
         c = to_pixel_index(project(box_corners(e), it["R"], it["t"], K))
         for a, b in BOX_EDGES:
-            d.line([tuple(c[a]), tuple(c[b])], fill=col, width=1)
+            d.line([tuple(c[a]), tuple(c[b])], fill=box_col, width=1)
         L = 0.35 * float(e["diameter"])
         ax = to_pixel_index(project(np.array([[0, 0, 0], [L, 0, 0], [0, L, 0], [0, 0, L]], float), it["R"], it["t"], K))
         for k, ac in enumerate(((255, 0, 0), (0, 255, 0), (0, 90, 255))):
@@ -90,7 +90,7 @@ def visualize_dataset(root: Path, out: Path, split: str = "train_pbr", max_image
                                                                 "size_y", "size_z")):
             raise bop_io.BopFormatError(f"{root / 'models' / 'models_info.json'} [{json.dumps(k)}]: needs finite "
                                         "diameter, min_x/y/z and size_x/y/z")
-    tiles = []
+    tiles: list[Image.Image] = []
     for sd in bop_io.scene_dirs(root, split):
         sc = bop_io.read_scene(sd)
         gt_all, cam_all, inf_all = sc["gt"], sc["camera"], sc["info"]
@@ -126,7 +126,7 @@ def visualize_dataset(root: Path, out: Path, split: str = "train_pbr", max_image
         th = int(round(tiles[0].size[1] * tw / tiles[0].size[0]))
         rows = (len(tiles) + sheet_cols - 1) // sheet_cols
         sheet = Image.new("RGB", (sheet_cols * tw, rows * th), (30, 30, 30))
-        for i, t in enumerate(tiles):
-            sheet.paste(t.resize((tw, th)), ((i % sheet_cols) * tw, (i // sheet_cols) * th))
+        for i, tile in enumerate(tiles):
+            sheet.paste(tile.resize((tw, th)), ((i % sheet_cols) * tw, (i // sheet_cols) * th))
         _save_png(sheet, out / "contact_sheet.png")
     return len(tiles)
