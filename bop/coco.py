@@ -67,7 +67,8 @@ def scene_coco(sd: Path, categories: list[dict], bbox_type: str = "amodal") -> d
         raise bop_io.BopFormatError(f"{sd / 'scene_gt_info.json'}: file is missing (the ignore flags come from it)")
     sc = bop_io.read_scene(sd)  # structure checked, errors name the file and key
     gt_all, inf_all = sc["gt"], sc["info"]
-    images, anns = [], []
+    images: list[dict] = []
+    anns: list[dict] = []
     for k in sorted(gt_all, key=int):
         im = int(k)
         p = find_image(sd, "rgb", im)
@@ -110,7 +111,8 @@ def export_coco(root: Path, out: Path | None = None, split: str = "train_pbr", b
     cats = [{"id": int(k), "name": extras.get(k, str(int(k))), "supercategory": "strawberry"}
             for k in sorted(info, key=int)]
     name = "scene_gt_coco.json" if bbox_type == "amodal" else "scene_gt_coco_modal.json"
-    images, anns = [], []
+    images: list[dict] = []
+    anns: list[dict] = []
     for sd in bop_io.scene_dirs(root, split):
         sc = scene_coco(sd, cats, bbox_type)
         if scene_files:
