@@ -15,6 +15,7 @@ import json
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -66,14 +67,14 @@ def scene_table(root: Path, split: str, validation=None) -> list[dict]:
     """One row per scene: images, instances, objects, visib_fract, and its validation outcome."""
     rows = []
     for sd in bop_io.scene_dirs(root, split):
-        row = {"scene": sd.name, "images": 0, "instances": 0, "objects": "", "visib_mean": None,
-               "visib_min": None, "failed": [], "first": ""}
+        row: dict[str, Any] = {"scene": sd.name, "images": 0, "instances": 0, "objects": "",
+                               "visib_mean": None, "visib_min": None, "failed": [], "first": ""}
         try:
             sc = bop_io.read_scene(sd)
             gt, info = sc["gt"] or {}, sc["info"] or {}
             row["images"] = len(gt)
             row["instances"] = sum(len(v) for v in gt.values() if isinstance(v, list))
-            objs = sorted({g.get("obj_id") for v in gt.values() if isinstance(v, list) for g in v
+            objs = sorted({g["obj_id"] for v in gt.values() if isinstance(v, list) for g in v
                            if isinstance(g, dict) and isinstance(g.get("obj_id"), int)})
             row["objects"] = ", ".join(str(o) for o in objs)
             vf = [float(e["visib_fract"]) for v in info.values() if isinstance(v, list) for e in v
