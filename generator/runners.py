@@ -105,7 +105,7 @@ def _generate(cfg: Config, out: Path, scene_ids: range, cache: ModelCache, progr
         log(f"--save-blend {save_blend}: not written, every scene is complete (nothing is built)")
     log(f"generate: {len(scene_ids)} scenes ({len(scene_ids) - len(todo)} already complete), "
         f"{n_views} views to render at {cfg.camera.width}x{cfg.camera.height}, {cfg.render.samples} samples -> {out}")
-    totals = {}
+    totals: dict[str, float] = {}
     t_start = time.perf_counter()
     bar = None
     if progress and n_views:
@@ -209,7 +209,11 @@ def _generate_workers(cfg: Config, out: Path, scene_ids: range, workers: int, pr
         if bar is not None:
             bar.n = count_done_views(out, cfg, ids)
             bar.close()
-    bad = [(p.returncode, p.stderr.read()[-1500:]) for p in procs if p.returncode != 0]
+    bad = []
+    for p in procs:
+        assert p.stderr is not None  # started with stderr=PIPE
+        if p.returncode != 0:
+            bad.append((p.returncode, p.stderr.read()[-1500:]))
     if bad:
         raise UserError("a worker failed (re-run the same command to resume):\n" + bad[0][1])
     el = time.perf_counter() - t0
