@@ -123,7 +123,7 @@ _RECORD_KEYS = {"gt": list, "gt_info": list, "camera": dict, "extra": list}
 
 def check_view_records(files: SceneFiles, n_views: int) -> list[int]:
     """The finished views of a partial scene (their records intact), or a UserError naming the damaged one."""
-    done = []
+    done: list[int] = []
     if not files.views.is_dir():
         return done
     for p in sorted(files.views.iterdir()):

@@ -124,7 +124,7 @@ def merge(out: Path, inputs: list[Path], link: bool = True, validate: bool = Tru
             raise UserError(f"{out}: is inside the input {i} (or is it); merge never writes into its inputs")
         if _inside(Path(i), out):
             raise UserError(f"{i}: input is inside the output folder {out}")
-    seen = {}
+    seen: dict[Path, Path] = {}
     for i in inputs:
         r = Path(i).resolve()
         if r in seen:
@@ -148,7 +148,7 @@ def merge(out: Path, inputs: list[Path], link: bool = True, validate: bool = Tru
     for k, h in models.items():
         if h != ref:
             raise UserError(f"{k}/models differs from {base['path']}/models")
-    owner = {}
+    owner: dict[int, Path] = {}
     for x in infos:
         if x["partial"]:
             raise UserError(f"{x['path']}: incomplete: {', '.join(x['partial'][:3])} not finished; re-run its "
