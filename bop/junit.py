@@ -166,7 +166,7 @@ def ci_annotations(res, ci: str, env=None, limit: int = 50) -> list[str]:
         lines.append(f"\x1b[0Ksection_start:{ts}:validate_failures[collapsed=false]\r\x1b[0K"
                      f"\x1b[31;1mvalidate: {len(fails)} failed check(s)\x1b[0m")
         for part, name, r in fails:
-            f = example_file(name, r.examples[0], res.root, opts.split)
+            f = str(example_file(name, r.examples[0], res.root, opts.split))  # str, as in the github branch
             lines.append(f"\x1b[31mERROR\x1b[0m {name} ({log_text(_part_label(part, opts.split))}, "
                          f"{CHECKS[name]}): {r.failed} of {r.checked} failed; {log_text(f)}: "
                          f"{log_text(r.examples[0])}")
