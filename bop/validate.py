@@ -12,6 +12,7 @@ import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -122,7 +123,7 @@ class Report:
         self.integer_centre_hits.extend(other.integer_centre_hits)
 
     def to_dict(self, extra: dict | None = None) -> dict:
-        d = {"passed": self.passed, "checks": {}}
+        d: dict[str, Any] = {"passed": self.passed, "checks": {}}
         for n, r in self.results.items():
             entry = {"description": CHECKS[n], "passed": r.passed, "checked": r.checked, "failed": r.failed,
                      "examples": r.examples}
@@ -148,7 +149,8 @@ class _Models:
     """Lazy cache of (vertices, faces) per object id."""
 
     def __init__(self, root: Path, sub: str):
-        self.root, self.sub, self.cache = root, sub, {}
+        self.root, self.sub = root, sub
+        self.cache: dict[int, tuple[np.ndarray, np.ndarray]] = {}
 
     def get(self, obj_id: int):
         if obj_id not in self.cache:
@@ -513,6 +515,7 @@ def run_validation(root: Path, opts: ValidateOptions | None = None, workers: int
     ds_rep = Report()
     cam_global = _check_camera(root, ds_rep, opts.max_pixels)
     info = _models_info(root, opts)
+    scenes_err: str | None
     try:
         scenes, misnamed = bop_io.list_scene_dirs(root, opts.split)
     except BopFormatError as e:
@@ -544,7 +547,7 @@ def run_validation(root: Path, opts: ValidateOptions | None = None, workers: int
             image_parts.append([(r, _validate_images(sd, ids, files, r, opts, info, models, cam_global))])
     else:
         import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
+        from concurrent.futures import Future, ProcessPoolExecutor
 
         from .pool_signals import DeferredSignals, sigint_blocked
 
@@ -558,7 +561,7 @@ def run_validation(root: Path, opts: ValidateOptions | None = None, workers: int
                 with sigint_blocked():  # every worker (submit starts them on demand) starts with SIGINT blocked
                     ex = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
                                              initargs=(str(root), opts, info, cam_global))
-                    futs = [ex.submit(_models_task, root, opts)]
+                    futs: list[Future] = [ex.submit(_models_task, root, opts)]
                     n_chunks = [0] * len(plans)
                     for k, (sd, _, _, ids) in enumerate(plans):
                         for i in range(0, len(ids), chunk):
@@ -579,6 +582,7 @@ def run_validation(root: Path, opts: ValidateOptions | None = None, workers: int
             if ex is not None and not stopped:  # (it came as the handlers were restored)
                 _terminate(ex)
             sigs.raise_caught()  # KeyboardInterrupt (the CLI exits 130), the CLI's SIGTERM exception (143)
+        assert ex is not None and results is not None  # else an error or a signal was raised above
         ex.shutdown()
         models_rep, rest = results[0], iter(results[1:])
         image_parts = [[next(rest) for _ in range(n)] for n in n_chunks]
@@ -647,7 +651,7 @@ def _scene_checks(sd: Path, rep: Report, opts: ValidateOptions, files: dict) -> 
     if opts.max_images:
         ids = ids[: opts.max_images]
     # mask names: expected vs present
-    expected = {"mask": set(), "mask_visib": set()}
+    expected: dict[str, set[str]] = {"mask": set(), "mask_visib": set()}
     for k in gt_all:
         if is_id(k) and isinstance(gt_all[k], list):
             for i in range(len(gt_all[k])):
@@ -700,14 +704,14 @@ def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, 
         return 0
     if not _check_K(cam.get("cam_K"), where_cam, rep):
         return 0
-    ds = cam.get("depth_scale")
+    ds: Any = cam.get("depth_scale")  # a JSON value: a number once _num_list passes
     if not _num_list([ds], 1) or ds <= 0:
         rep["schema.depth_scale"].fail(f"{where_cam}.depth_scale: missing or not positive ({ds!r})")
         ds = None
     else:
         rep["schema.depth_scale"].ok()
     K = K_from_cam(cam)
-    W = H = None
+    W = H = 0  # 0: not known yet (both are set together: from camera.json, else from the RGB image)
     if cam_global is not None:
         W, H = int(cam_global.get("width", 0)), int(cam_global.get("height", 0))
 
@@ -717,9 +721,9 @@ def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, 
     else:
         try:  # the header's size is checked against camera.json before the pixels are decoded
             rgb = read_image(rgb_p, size=(W, H) if W else None, max_pixels=opts.max_pixels)
-        except BopFormatError as e:
-            rep["image.rgb"].fail(str(e))
-            if not (W and isinstance(e, bop_io.ImageSizeError)):
+        except BopFormatError as err:
+            rep["image.rgb"].fail(str(err))
+            if not (W and isinstance(err, bop_io.ImageSizeError)):
                 return 0
         else:
             rep["image.rgb"].ok()
@@ -734,8 +738,8 @@ def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, 
         try:
             d = read_image(dp, size=(W, H) if W else None, max_pixels=opts.max_pixels,
                            what="camera.json" if cam_global is not None else "the RGB image")
-        except BopFormatError as e:
-            rep["image.depth"].fail(str(e))
+        except BopFormatError as err:
+            rep["image.depth"].fail(str(err))
             d = np.zeros((0, 0), np.uint8)
         if d.size == 0:
             pass
@@ -806,8 +810,8 @@ def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, 
                 gi_info = e
         try:
             v, f = models.get(gt["obj_id"])
-        except BopFormatError as e:
-            rep["models.files"].fail(str(e))
+        except BopFormatError as err:
+            rep["models.files"].fail(str(err))
             continue
         n += 1
         pending.append((gi, Silhouette(v, f, R, t, K, W, H), gi_info, (v, f, R, t)))
