@@ -58,6 +58,8 @@ def run_main(module: str, args: Iterable, env: Mapping[str, str] | None = None,
     argv = [str(a) for a in args]
     out, err = io.StringIO(), io.StringIO()
     handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    wakeup = signal.set_wakeup_fd(-1)  # the interrupt watcher's pipe, once a generate run has started
+    signal.set_wakeup_fd(wakeup)
     old_cwd = os.getcwd()
     rc: int
     try:
@@ -77,4 +79,5 @@ def run_main(module: str, args: Iterable, env: Mapping[str, str] | None = None,
         os.chdir(old_cwd)
         for s, h in handlers.items():
             signal.signal(s, h)
+        signal.set_wakeup_fd(wakeup)
     return subprocess.CompletedProcess([module, *argv], rc, out.getvalue(), err.getvalue())

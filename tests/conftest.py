@@ -102,3 +102,22 @@ def pytest_runtest_call(item):
 @pytest.hookimpl(wrapper=True)
 def pytest_runtest_teardown(item, nextitem):
     return (yield from _guarded(item, "teardown"))
+
+
+@pytest.fixture(autouse=True)
+def _signals_restored():
+    """Every test leaves SIGINT, SIGTERM and the signal wake-up fd as it found them. A command run in-process
+    (``main(argv)``) installs the CLI's handlers and, once a run starts, the interrupt watcher's wake-up pipe
+    (generator/interrupts.py), which ends the process on the next SIGINT; a later test raising SIGINT at
+    itself must not meet them."""
+    import signal
+
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    yield
+    for s, h in handlers.items():
+        if h is not None:
+            signal.signal(s, h)
+    try:
+        signal.set_wakeup_fd(-1)
+    except ValueError:  # not the main thread
+        pass
