@@ -182,11 +182,19 @@ def export_onnx(model, path: Path, size, opset: int = 17, metadata: dict | None 
     img = torch.rand(1, 3, H, W)
     K = torch.tensor([[[500.0, 0, W / 2], [0, 500.0, H / 2], [0, 0, 1]]])
     path = Path(path)
-    torch.onnx.export(dep, (img, K), str(path), input_names=["image", "K"],
-                      output_names=["boxes", "scores", "class_id", "R", "t"], opset_version=opset,
-                      dynamic_axes={"image": {0: "batch"}, "K": {0: "batch"}, "boxes": {0: "batch"},
-                                    "scores": {0: "batch"}, "class_id": {0: "batch"}, "R": {0: "batch"},
-                                    "t": {0: "batch"}}, dynamo=False)
+    import warnings
+
+    with warnings.catch_warnings():
+        # The TorchScript exporter, on purpose: the torch.export-based one needs onnxscript (not a dependency)
+        # and has not been checked against ONNX Runtime parity here (tests/test_trainer.py). torch 2.13 warns
+        # that it is the legacy path; the warning is silenced for this call only, not for the project.
+        warnings.filterwarnings("ignore", message="You are using the legacy TorchScript-based ONNX export",
+                                category=DeprecationWarning)
+        torch.onnx.export(dep, (img, K), str(path), input_names=["image", "K"],
+                          output_names=["boxes", "scores", "class_id", "R", "t"], opset_version=opset,
+                          dynamic_axes={"image": {0: "batch"}, "K": {0: "batch"}, "boxes": {0: "batch"},
+                                        "scores": {0: "batch"}, "class_id": {0: "batch"}, "R": {0: "batch"},
+                                        "t": {0: "batch"}}, dynamo=False)
     import onnx
 
     m = onnx.load(str(path))
