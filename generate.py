@@ -9,15 +9,25 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent
-DEPS = {"numpy": "numpy<2", "scipy": "scipy", "trimesh": "trimesh", "yaml": "pyyaml", "imageio": "imageio",
-        "OpenEXR": "OpenEXR", "pydantic": "pydantic>=2.5", "PIL": "pillow", "tqdm": "tqdm",
-        "pycocotools": "pycocotools", "matplotlib": "matplotlib"}
+DEPS = {
+    "numpy": "numpy<2",
+    "scipy": "scipy",
+    "trimesh": "trimesh",
+    "yaml": "pyyaml",
+    "imageio": "imageio",
+    "OpenEXR": "OpenEXR",
+    "pydantic": "pydantic>=2.5",
+    "PIL": "pillow",
+    "tqdm": "tqdm",
+    "pycocotools": "pycocotools",
+    "matplotlib": "matplotlib",
+}
 
 
 def blender_args(argv):
     """Arguments after Blender's ``--`` separator (all of them when there is none and no -P)."""
     if "--" in argv:
-        return argv[argv.index("--") + 1:]
+        return argv[argv.index("--") + 1 :]
     return [] if any(a in ("-P", "--python") for a in argv) else argv[1:]
 
 
@@ -28,11 +38,13 @@ def main(argv=None) -> int:
     missing = [pkg for mod, pkg in DEPS.items() if importlib.util.find_spec(mod) is None]
     if missing:
         quoted = " ".join(f"'{p}'" for p in missing)
-        print("generate.py: Blender's Python lacks: " + ", ".join(missing) + "\n"
-              "Install them into it with:\n"
-              f"  \"{sys.executable}\" -m pip install {quoted}\n"
-              "(or run the same job without a Blender binary: pip install -e . && strawberry-synth generate ...)",
-              file=sys.stderr)
+        print(
+            "generate.py: Blender's Python lacks: " + ", ".join(missing) + "\n"
+            "Install them into it with:\n"
+            f'  "{sys.executable}" -m pip install {quoted}\n'
+            "(or run the same job without a Blender binary: pip install -e . && strawberry-synth generate ...)",
+            file=sys.stderr,
+        )
         return 3
     from generator.cli import main as cli_main
 

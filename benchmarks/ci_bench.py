@@ -42,8 +42,22 @@ def _validate(root: Path, workers: int, report: Path) -> tuple[float, float]:
     env = dict(os.environ, PYTHONPATH=str(ROOT))
     u0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t = time.perf_counter()
-    r = subprocess.run([sys.executable, "-m", "generator", "validate", str(root), "--workers", str(workers),
-                        "--report", str(report)], capture_output=True, text=True, env=env)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "generator",
+            "validate",
+            str(root),
+            "--workers",
+            str(workers),
+            "--report",
+            str(report),
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+    )
     dt = time.perf_counter() - t
     u1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     if r.returncode not in (0, 1):
@@ -60,9 +74,11 @@ def bench_workers(a):
         build(root, a.images, a.instances)
         replicate(root, a.scenes)
         n_img = a.images * a.scenes
-        print(f"built {n_img} images ({a.scenes} scenes x {a.images}, {a.instances} strawberries each, 640x480) "
-              f"in {time.perf_counter() - t0:.1f} s; {os.cpu_count()} CPUs, load average "
-              f"{os.getloadavg()[0]:.2f}")
+        print(
+            f"built {n_img} images ({a.scenes} scenes x {a.images}, {a.instances} strawberries each, 640x480) "
+            f"in {time.perf_counter() - t0:.1f} s; {os.cpu_count()} CPUs, load average "
+            f"{os.getloadavg()[0]:.2f}"
+        )
         print(f"{'workers':>7s} {'seconds':>8s} {'cpu s':>7s} {'img/s':>7s} {'speed-up':>8s}  report")
         base_t = base_rep = None
         for w in a.workers:
@@ -73,9 +89,16 @@ def bench_workers(a):
             if base_t is None:
                 base_t, base_rep = dt, rep
             same = "identical" if rep == base_rep else "DIFFERENT"
-            print(f"{w:7d} {dt:8.1f} {cpu:7.1f} {n_img / dt:7.2f} {base_t / dt:8.2f}x  {same}"
-                  + ("" if rep["passed"] else " (validation failed: " + ", ".join(
-                      n for n, c in rep["checks"].items() if not c["passed"]) + ")"))
+            print(
+                f"{w:7d} {dt:8.1f} {cpu:7.1f} {n_img / dt:7.2f} {base_t / dt:8.2f}x  {same}"
+                + (
+                    ""
+                    if rep["passed"]
+                    else " (validation failed: "
+                    + ", ".join(n for n, c in rep["checks"].items() if not c["passed"])
+                    + ")"
+                )
+            )
 
 
 def _du(p: Path) -> int:
@@ -90,9 +113,13 @@ def bench_install(a):
             shutil.copy(ROOT / f, src / f)
         for p in PACKAGES:
             shutil.copytree(ROOT / p, src / p, ignore=shutil.ignore_patterns("__pycache__"))
-        plans = {"base (pip install .)": [[str(src)]],
-                 "full (make: torch==2.13.0, then .[render,train,dev,dask])":
-                     [["torch==2.13.0"], [f"{src}[render,train,dev,dask]"]]}
+        plans = {
+            "base (pip install .)": [[str(src)]],
+            "full (make: torch==2.13.0, then .[render,train,dev,dask])": [
+                ["torch==2.13.0"],
+                [f"{src}[render,train,dev,dask]"],
+            ],
+        }
         print(f"{'environment':58s} {'seconds':>8s} {'size MB':>8s} {'packages':>8s}")
         for name, steps in plans.items():
             venv = Path(tmp) / ("venv_" + name.split()[0])
@@ -100,13 +127,21 @@ def bench_install(a):
             subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True)
             py = str(venv / "bin" / "python")
             for s in steps:
-                r = subprocess.run([py, "-m", "pip", "install", "-q", "--disable-pip-version-check", *s],
-                                   capture_output=True, text=True)
+                r = subprocess.run(
+                    [py, "-m", "pip", "install", "-q", "--disable-pip-version-check", *s],
+                    capture_output=True,
+                    text=True,
+                )
                 if r.returncode:
                     raise SystemExit(r.stderr[-3000:])
             dt = time.perf_counter() - t
-            n = len(json.loads(subprocess.run([py, "-m", "pip", "list", "--format=json"], capture_output=True,
-                                              text=True).stdout))
+            n = len(
+                json.loads(
+                    subprocess.run(
+                        [py, "-m", "pip", "list", "--format=json"], capture_output=True, text=True
+                    ).stdout
+                )
+            )
             print(f"{name:58s} {dt:8.1f} {_du(venv) / 2**20:8.0f} {n:8d}")
             shutil.rmtree(venv)
 

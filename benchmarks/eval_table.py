@@ -36,28 +36,43 @@ def main(argv=None):
     for label, d in runs:
         rec = d.get("adds_recall", [None] * 5)
         ad = (d.get("ad_recall") or [None])[0]
-        print(f"| {label} | {d.get('ground_truths', '-')} | " + " | ".join(_f(x, 4) for x in rec)
-              + f" | {_f(ad, 4)} | {_f(d.get('detection_precision'), 3)} | {_f(d.get('detection_recall'), 3)} |")
+        print(
+            f"| {label} | {d.get('ground_truths', '-')} | "
+            + " | ".join(_f(x, 4) for x in rec)
+            + f" | {_f(ad, 4)} | {_f(d.get('detection_precision'), 3)} | {_f(d.get('detection_recall'), 3)} |"
+        )
     print()
-    print("| run | errors over | n | full rot. err. mean / median (deg) | sym.-aware rot. err. mean (deg) "
-          "| axis err. mean (deg) | axis flips | transl. err. mean / median (mm) | depth err. mean (mm) |")
+    print(
+        "| run | errors over | n | full rot. err. mean / median (deg) | sym.-aware rot. err. mean (deg) "
+        "| axis err. mean (deg) | axis flips | transl. err. mean / median (mm) | depth err. mean (mm) |"
+    )
     print("|---|---|---|---|---|---|---|---|---|")
     for label, d in runs:
-        for key, what in (("errors_matched", "matched"), ("errors_estimated", "every target with an estimate")):
+        for key, what in (
+            ("errors_matched", "matched"),
+            ("errors_estimated", "every target with an estimate"),
+        ):
             e = d.get(key)
             if e is None:
                 if key == "errors_matched":  # old files: the headline means are over matched instances
-                    e = {"rotation_error_deg_mean": d.get("rotation_error_deg_mean"),
-                         # the old evaluator's "symmetry-aware" error was the axis angle
-                         "axis_error_deg_mean": d.get("axis_error_deg_mean", d.get("rotation_error_sym_deg_mean")),
-                         "translation_error_mm_mean": d.get("translation_error_mm_mean"), "n": d.get("matched")}
+                    e = {
+                        "rotation_error_deg_mean": d.get("rotation_error_deg_mean"),
+                        # the old evaluator's "symmetry-aware" error was the axis angle
+                        "axis_error_deg_mean": d.get(
+                            "axis_error_deg_mean", d.get("rotation_error_sym_deg_mean")
+                        ),
+                        "translation_error_mm_mean": d.get("translation_error_mm_mean"),
+                        "n": d.get("matched"),
+                    }
                 else:
                     continue
-            print(f"| {label} | {what} | {_f(e.get('n'))} | {_f(e.get('rotation_error_deg_mean'))} / "
-                  f"{_f(e.get('rotation_error_deg_median'))} | {_f(e.get('rotation_error_sym_deg_mean'))} | "
-                  f"{_f(e.get('axis_error_deg_mean'))} | {_f(e.get('axis_flips'))} | "
-                  f"{_f(e.get('translation_error_mm_mean'))} / {_f(e.get('translation_error_mm_median'))} | "
-                  f"{_f(e.get('depth_error_mm_mean'))} |")
+            print(
+                f"| {label} | {what} | {_f(e.get('n'))} | {_f(e.get('rotation_error_deg_mean'))} / "
+                f"{_f(e.get('rotation_error_deg_median'))} | {_f(e.get('rotation_error_sym_deg_mean'))} | "
+                f"{_f(e.get('axis_error_deg_mean'))} | {_f(e.get('axis_flips'))} | "
+                f"{_f(e.get('translation_error_mm_mean'))} / {_f(e.get('translation_error_mm_median'))} | "
+                f"{_f(e.get('depth_error_mm_mean'))} |"
+            )
 
 
 if __name__ == "__main__":

@@ -30,10 +30,18 @@ def run(config: str, scenes: int, views: int, resolution: str | None, samples: i
     if samples:
         ov["render.samples"] = samples
     cfg = load_config(config, ov)
-    if resolution and cfg.camera.cx is not None:  # fixed intrinsics (the paper's): keep them for its size only
+    if (
+        resolution and cfg.camera.cx is not None
+    ):  # fixed intrinsics (the paper's): keep them for its size only
         sx = w / 640.0
-        ov.update({"camera.fx": cfg.camera.fx * sx, "camera.fy": cfg.camera.fy * sx, "camera.cx": cfg.camera.cx * sx,
-                   "camera.cy": cfg.camera.cy * sx})
+        ov.update(
+            {
+                "camera.fx": cfg.camera.fx * sx,
+                "camera.fy": cfg.camera.fy * sx,
+                "camera.cx": cfg.camera.cx * sx,
+                "camera.cy": cfg.camera.cy * sx,
+            }
+        )
         cfg = load_config(config, ov)
     with tempfile.TemporaryDirectory() as tmp:
         res = generate(cfg, Path(tmp) / "ds", range(scenes), progress=False, log=lambda *_: None)
@@ -53,14 +61,21 @@ def main():
     for name, config in (("field", a.field), ("paper", a.paper)):
         cfg, res = run(config, a.scenes, a.views, a.resolution, a.samples)
         rows[name] = res
-        print(f"{name}: {config}, {cfg.camera.width}x{cfg.camera.height}, {cfg.render.samples} samples, "
-              f"{res['images']} images in {res['seconds']:.1f} s", flush=True)
+        print(
+            f"{name}: {config}, {cfg.camera.width}x{cfg.camera.height}, {cfg.render.samples} samples, "
+            f"{res['images']} images in {res['seconds']:.1f} s",
+            flush=True,
+        )
     stages = ["build", "physics", "cameras", "render", "annotate", "write"]
     print(f"{'s/image':10s}" + "".join(f"{k:>10s}" for k in stages) + f"{'total':>10s}")
     for name, res in rows.items():
         n = max(res["images"], 1)
         t = res["timings"]
-        print(f"{name:10s}" + "".join(f"{t.get(k, 0.0) / n:10.2f}" for k in stages) + f"{res['seconds'] / n:10.2f}")
+        print(
+            f"{name:10s}"
+            + "".join(f"{t.get(k, 0.0) / n:10.2f}" for k in stages)
+            + f"{res['seconds'] / n:10.2f}"
+        )
     f, p = (rows[k]["seconds"] / max(rows[k]["images"], 1) for k in ("field", "paper"))
     print(f"field / paper per image: {f / p:.2f}x")
 

@@ -65,7 +65,7 @@ def main(argv=None):
             bodies.append(body)
             n_berries += 1
         for i, bi in enumerate(bodies):
-            for bj in bodies[i + 1:]:
+            for bj in bodies[i + 1 :]:
                 lo, hi = np.maximum(bi.bounds[0], bj.bounds[0]), np.minimum(bi.bounds[1], bj.bounds[1])
                 if np.any(lo > hi):
                     continue
@@ -75,12 +75,17 @@ def main(argv=None):
                         d = trimesh.proximity.signed_distance(y, v)  # positive inside
                         if d.max() > worst_berry:
                             worst_berry, where = float(d.max()), (s, "berry")
-        print(f"scene {s}: {len(spec.strawberries)} berries on {len(spec.plants)} plants ({spec.support}, "
-              f"{spec.structure}); dropped {spec.placement['dropped']}", flush=True)
+        print(
+            f"scene {s}: {len(spec.strawberries)} berries on {len(spec.plants)} plants ({spec.support}, "
+            f"{spec.structure}); dropped {spec.placement['dropped']}",
+            flush=True,
+        )
     el = time.perf_counter() - t0
     print(f"{a.scenes} scenes, {n_berries} berries ({n_berries / a.scenes:.1f} per scene), {el:.0f} s")
-    print(f"worst berry-leaf penetration: {worst_leaf:.3f} mm; worst berry-berry penetration: {worst_berry:.3f} mm"
-          + (f" (worst in scene {where[0]}, {where[1]})" if where else ""))
+    print(
+        f"worst berry-leaf penetration: {worst_leaf:.3f} mm; worst berry-berry penetration: {worst_berry:.3f} mm"
+        + (f" (worst in scene {where[0]}, {where[1]})" if where else "")
+    )
 
 
 if __name__ == "__main__":

@@ -92,21 +92,29 @@ def timing(args):
         denoise_frac = max(0.0, (np.mean(on) - np.mean(off)) / np.mean(on)) if cfg.render.denoise else 0.0
     render = tim["render"]
     parts = {
-        "scene build": tim["build"], "physics": tim["physics"], "camera sampling": tim["cameras"],
-        "path tracing": render * (1 - denoise_frac), "denoising": render * denoise_frac,
-        "annotation": tim["annotate"], "writing": tim["write"],
+        "scene build": tim["build"],
+        "physics": tim["physics"],
+        "camera sampling": tim["cameras"],
+        "path tracing": render * (1 - denoise_frac),
+        "denoising": render * denoise_frac,
+        "annotation": tim["annotate"],
+        "writing": tim["write"],
     }
     total = sum(parts.values())
-    print(f"config {args.config or 'quickstart (embedded)'}: {cfg.camera.width}x{cfg.camera.height}, "
-          f"{cfg.render.samples} samples, denoiser {cfg.render.denoiser_quality if cfg.render.denoise else 'off'}, "
-          f"{len(spec['strawberries'])} strawberries + {len(spec['distractors'])} distractors, {n} views")
+    print(
+        f"config {args.config or 'quickstart (embedded)'}: {cfg.camera.width}x{cfg.camera.height}, "
+        f"{cfg.render.samples} samples, denoiser {cfg.render.denoiser_quality if cfg.render.denoise else 'off'}, "
+        f"{len(spec['strawberries'])} strawberries + {len(spec['distractors'])} distractors, {n} views"
+    )
     print(f"{'stage':18s} {'s/view':>8s} {'share':>7s}")
     for k_, v in parts.items():
         print(f"{k_:18s} {v / n:8.3f} {100 * v / total:6.1f}%")
     print(f"{'total':18s} {total / n:8.3f}")
     overhead = total - parts["path tracing"] - parts["denoising"]
-    print(f"everything but path tracing and denoising: {overhead / n:.3f} s/view = {100 * overhead / total:.1f}% "
-          f"(amortised over {n} views per scene)")
+    print(
+        f"everything but path tracing and denoising: {overhead / n:.3f} s/view = {100 * overhead / total:.1f}% "
+        f"(amortised over {n} views per scene)"
+    )
     print(f"images per minute: {60 * n / total:.2f}")
     print(f"(denoising share measured on {k} views: {np.mean(on):.2f} s with, {np.mean(off):.2f} s without)")
 
@@ -163,9 +171,14 @@ def quality(args):
     built = build_scene(spec, cfg, cache)
     settled = settle(built, cfg)
     nb = len(spec["strawberries"])
-    objs = [SceneObject(settled[i][:3, 3], cache.radius_m(b["obj_id"]), True) for i, b in enumerate(spec["strawberries"])]
+    objs = [
+        SceneObject(settled[i][:3, 3], cache.radius_m(b["obj_id"]), True)
+        for i, b in enumerate(spec["strawberries"])
+    ]
     objs += [SceneObject(settled[nb + i][:3, 3], 0.05, False) for i in range(len(built.distractor_meshes))]
-    views = sample_views(np.random.default_rng(spec["camera_seed"]), cfg.camera, args.views, objs, lambda R, t: [1.0] * nb)
+    views = sample_views(
+        np.random.default_rng(spec["camera_seed"]), cfg.camera, args.views, objs, lambda R, t: [1.0] * nb
+    )
     scene = bpy.context.scene
     intr = Intrinsics.from_cfg(cfg)
     set_camera_intrinsics(built.camera, intr.K, intr.width, intr.height)
@@ -192,8 +205,10 @@ def quality(args):
         return imgs, secs / len(views)
 
     ref, ref_t = render_all(args.reference_samples, 0.0, False, "FAST", 8, "RANDOM_WALK")
-    print(f"reference: {args.reference_samples} spp, no adaptive sampling, no denoiser, 8 bounces, random-walk SSS: "
-          f"{ref_t:.2f} s/view; {len(views)} views at {w}x{h}")
+    print(
+        f"reference: {args.reference_samples} spp, no adaptive sampling, no denoiser, 8 bounces, random-walk SSS: "
+        f"{ref_t:.2f} s/view; {len(views)} views at {w}x{h}"
+    )
     print(f"{'setting':36s} {'s/view':>7s} {'PSNR dB':>8s} {'SSIM':>6s} {'PSNR/s':>7s}")
     rows = []
     for label, *s in CANDIDATES:
@@ -215,8 +230,19 @@ def workers(args):
     rows = []
     for n in (1, args.workers):
         with tempfile.TemporaryDirectory() as tmp:
-            cmd = [sys.executable, "-m", "generator", "generate", "--out", str(Path(tmp) / "ds"), "--scenes",
-                   str(args.scenes), "--workers", str(n), "--quiet"]
+            cmd = [
+                sys.executable,
+                "-m",
+                "generator",
+                "generate",
+                "--out",
+                str(Path(tmp) / "ds"),
+                "--scenes",
+                str(args.scenes),
+                "--workers",
+                str(n),
+                "--quiet",
+            ]
             if args.config:
                 cmd += ["--config", args.config]
             if args.resolution:
@@ -252,11 +278,15 @@ def physics(args):
         settle(built, cfg)
         n = len(spec["strawberries"]) + len(spec["distractors"])
         rows.append((tb, built.timings["physics"], built.timings["physics_frames"], n))
-        print(f"scene {s}: {n:2d} objects, build {tb:.3f} s, physics {rows[-1][1]:.3f} s, {rows[-1][2]} frames")
+        print(
+            f"scene {s}: {n:2d} objects, build {tb:.3f} s, physics {rows[-1][1]:.3f} s, {rows[-1][2]} frames"
+        )
     b = np.array(rows)
-    print(f"config {args.config} {' '.join(args.set)}: {args.scenes} scenes; physics per scene mean {b[:, 1].mean():.3f} s, "
-          f"median {np.median(b[:, 1]):.3f} s, max {b[:, 1].max():.3f} s; build mean {b[:, 0].mean():.3f} s; "
-          f"frames mean {b[:, 2].mean():.0f}")
+    print(
+        f"config {args.config} {' '.join(args.set)}: {args.scenes} scenes; physics per scene mean {b[:, 1].mean():.3f} s, "
+        f"median {np.median(b[:, 1]):.3f} s, max {b[:, 1].max():.3f} s; build mean {b[:, 0].mean():.3f} s; "
+        f"frames mean {b[:, 2].mean():.0f}"
+    )
 
 
 def whole(args):
@@ -273,8 +303,19 @@ def whole(args):
     for rep in range(args.repeat):
         for i, t in enumerate(trees):
             out = tmp / f"t{i}_r{rep}"
-            cmd = [sys.executable, "-m", "generator", "generate", "--config", str(t / args.config), "--out", str(out),
-                   "--scenes", f"{args.scene}:{args.scene + 1}", "--quiet"]
+            cmd = [
+                sys.executable,
+                "-m",
+                "generator",
+                "generate",
+                "--config",
+                str(t / args.config),
+                "--out",
+                str(out),
+                "--scenes",
+                f"{args.scene}:{args.scene + 1}",
+                "--quiet",
+            ]
             if args.views:
                 cmd += ["--set", f"dataset.views_per_scene={args.views}"]
             env = dict(__import__("os").environ, PYTHONPATH=str(t))
@@ -288,8 +329,11 @@ def whole(args):
             n = len(list(out.glob("*/*/rgb/*")))
             rows[t].append((wall, cpu, n))
             outs[t] = out
-            print(f"{t}: run {rep}: {n} images, {wall:.1f} s wall ({wall / n:.2f} s/image), {cpu:.1f} s CPU "
-                  f"({cpu / n:.2f} CPU s/image)", flush=True)
+            print(
+                f"{t}: run {rep}: {n} images, {wall:.1f} s wall ({wall / n:.2f} s/image), {cpu:.1f} s CPU "
+                f"({cpu / n:.2f} CPU s/image)",
+                flush=True,
+            )
             if summary:  # the generator's own split of the wall time: build, physics, cameras, render, ...
                 print(f"  {summary[-1]}", flush=True)
     base = trees[0]
@@ -298,7 +342,9 @@ def whole(args):
         c = np.mean([r[1] / r[2] for r in rows[t]])
         wb = np.mean([r[0] / r[2] for r in rows[base]])
         cb = np.mean([r[1] / r[2] for r in rows[base]])
-        print(f"{t}: {w:.2f} s/image wall ({w / wb:.2f}x the first tree), {c:.2f} CPU s/image ({c / cb:.2f}x)")
+        print(
+            f"{t}: {w:.2f} s/image wall ({w / wb:.2f}x the first tree), {c:.2f} CPU s/image ({c / cb:.2f}x)"
+        )
     if len(trees) == 2:  # annotation identity between the two trees
         a, b = outs[trees[0]], outs[trees[1]]
         same = diff = 0
@@ -312,7 +358,9 @@ def whole(args):
                 q = b / p.relative_to(a)
                 same += q.is_file() and q.read_bytes() == p.read_bytes()
                 diff += not (q.is_file() and q.read_bytes() == p.read_bytes())
-        print(f"annotation files (all but rgb/ and scene_spec.json) identical between the trees: {same}, differing: {diff}")
+        print(
+            f"annotation files (all but rgb/ and scene_spec.json) identical between the trees: {same}, differing: {diff}"
+        )
 
 
 def main():
@@ -342,7 +390,9 @@ def main():
     p.add_argument("--scenes", type=int, default=10)
     p.add_argument("--set", action="append", default=[], help="config override KEY=VALUE (repeatable)")
     wh = sub.add_parser("whole")
-    wh.add_argument("--tree", action="append", required=True, help="a source tree (repeatable; the first is the baseline)")
+    wh.add_argument(
+        "--tree", action="append", required=True, help="a source tree (repeatable; the first is the baseline)"
+    )
     wh.add_argument("--config", default="configs/paper.yaml", help="relative to each tree")
     wh.add_argument("--scene", type=int, default=0)
     wh.add_argument("--views", type=int, help="override dataset.views_per_scene")

@@ -43,7 +43,9 @@ def _uv(K, t):
 
 def pair_with_ground_truth(root: Path, split: str, preds: list[dict], min_visib: float, max_px: float):
     """For each estimate, the ground-truth instance nearest in the image (or None)."""
-    recs = {(r["scene_id"], r["im_id"]): r for r in list_images(root, split, min_visib=0.0, need_images=False)}
+    recs = {
+        (r["scene_id"], r["im_id"]): r for r in list_images(root, split, min_visib=0.0, need_images=False)
+    }
     out = []
     for p in preds:
         r = recs.get((p["scene_id"], p["im_id"]))
@@ -76,12 +78,21 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--dataset", required=True, type=Path, help="BOP dataset folder")
     ap.add_argument("--split", default="test", help="split folder")
-    ap.add_argument("--predictions", required=True, type=Path, help="BOP challenge CSV (evaluate --save-predictions)")
+    ap.add_argument(
+        "--predictions", required=True, type=Path, help="BOP challenge CSV (evaluate --save-predictions)"
+    )
     ap.add_argument("--conf", type=float, default=0.0, help="drop estimates scored below this")
     ap.add_argument("--min-visib", type=float, default=0.1, help="targets: visib_fract at least this")
-    ap.add_argument("--max-px", type=float, default=10.0, help="pairing: at most this far from a projected centre")
-    ap.add_argument("--scenes", type=int, nargs="*", default=None,
-                    help="score only these scene ids (the ones the CSV was predicted on; default: all)")
+    ap.add_argument(
+        "--max-px", type=float, default=10.0, help="pairing: at most this far from a projected centre"
+    )
+    ap.add_argument(
+        "--scenes",
+        type=int,
+        nargs="*",
+        default=None,
+        help="score only these scene ids (the ones the CSV was predicted on; default: all)",
+    )
     a = ap.parse_args(argv)
     for path in (a.predictions, a.dataset / a.split):
         if not path.exists():
@@ -91,8 +102,14 @@ def main(argv=None):
     print(f"{len(preds)} estimates, {sum(g is not None for g in gts)} paired with a target\n")
     print("| oracle | ADD-S@0.1d | @0.2d | @0.3d | @0.4d | @0.5d |\n|---|---|---|---|---|---|")
     for part in ("none", "depth", "centre", "rotation"):
-        res = evaluate(a.dataset, a.split, with_oracle(preds, gts, part), min_visib=a.min_visib, class_agnostic=True,
-                       scenes=a.scenes)
+        res = evaluate(
+            a.dataset,
+            a.split,
+            with_oracle(preds, gts, part),
+            min_visib=a.min_visib,
+            class_agnostic=True,
+            scenes=a.scenes,
+        )
         print(f"| {part} | " + " | ".join(f"{x:.4f}" for x in res["adds_recall"]) + " |")
     by = defaultdict(list)
     for p, g in zip(preds, gts, strict=True):
@@ -109,24 +126,36 @@ def main(argv=None):
             s = spin_error(np.asarray(g["R"], float), np.asarray(p["R"], float))
             if s is not None:
                 spins[g["obj_id"]].append(s)
-    print("\n| obj_id | axis within 45 deg | spin error circular mean (deg) | resultant length | mean abs spin "
-          "error (deg) |\n|---|---|---|---|---|")
+    print(
+        "\n| obj_id | axis within 45 deg | spin error circular mean (deg) | resultant length | mean abs spin "
+        "error (deg) |\n|---|---|---|---|---|"
+    )
     for o in sorted(spins):
         z = np.exp(1j * np.array(spins[o]))
-        print(f"| {o} | {len(z)} | {np.degrees(np.angle(z.mean())):+.1f} | {abs(z.mean()):.2f} "
-              f"| {np.degrees(np.abs(np.angle(z))).mean():.1f} |")
+        print(
+            f"| {o} | {len(z)} | {np.degrees(np.angle(z.mean())):+.1f} | {abs(z.mean()):.2f} "
+            f"| {np.degrees(np.abs(np.angle(z))).mean():.1f} |"
+        )
 
 
 def depth_bins(preds: list[dict], gts: list) -> list[tuple[str, np.ndarray]]:
     """The paired estimates' ln(z / z_gt), by quartile of the true depth and by the target's visib_fract."""
-    a = np.array([(np.log(float(p["t"][2]) / float(g["t"][2])), float(g["t"][2]), float(g["visib_fract"]))
-                  for p, g in zip(preds, gts, strict=True) if g is not None]).reshape(-1, 3)
+    a = np.array(
+        [
+            (np.log(float(p["t"][2]) / float(g["t"][2])), float(g["t"][2]), float(g["visib_fract"]))
+            for p, g in zip(preds, gts, strict=True)
+            if g is not None
+        ]
+    ).reshape(-1, 3)
     out = []
     if len(a):
         q = np.quantile(a[:, 1], [0.25, 0.5, 0.75])
         for lo, hi in zip([-np.inf, *q], [*q, np.inf], strict=True):
-            name = f"true depth {lo:.0f}-{hi:.0f} mm" if np.isfinite(lo) and np.isfinite(hi) else (
-                f"true depth < {hi:.0f} mm" if np.isfinite(hi) else f"true depth >= {lo:.0f} mm")
+            name = (
+                f"true depth {lo:.0f}-{hi:.0f} mm"
+                if np.isfinite(lo) and np.isfinite(hi)
+                else (f"true depth < {hi:.0f} mm" if np.isfinite(hi) else f"true depth >= {lo:.0f} mm")
+            )
             out.append((name, a[(a[:, 1] >= lo) & (a[:, 1] < hi), 0]))
         for lo, hi in ((0.0, 0.5), (0.5, 0.8), (0.8, 0.95), (0.95, 1.01)):
             out.append((f"visib_fract {lo:.2f}-{min(hi, 1.0):.2f}", a[(a[:, 2] >= lo) & (a[:, 2] < hi), 0]))
@@ -134,10 +163,14 @@ def depth_bins(preds: list[dict], gts: list) -> list[tuple[str, np.ndarray]]:
 
 
 def print_depth_bins(preds, gts):
-    print("\n| paired estimates | n | mean ln(z / z_gt) | std | mean abs(z / z_gt - 1) |\n|---|---|---|---|---|")
+    print(
+        "\n| paired estimates | n | mean ln(z / z_gt) | std | mean abs(z / z_gt - 1) |\n|---|---|---|---|---|"
+    )
     for name, x in depth_bins(preds, gts):
         if len(x):
-            print(f"| {name} | {len(x)} | {x.mean():+.3f} | {x.std():.3f} | {np.abs(np.exp(x) - 1).mean():.3f} |")
+            print(
+                f"| {name} | {len(x)} | {x.mean():+.3f} | {x.std():.3f} | {np.abs(np.exp(x) - 1).mean():.3f} |"
+            )
 
 
 def spin_error(R_gt, R, max_axis_deg: float = 45.0):

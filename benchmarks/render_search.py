@@ -39,18 +39,44 @@ from materials.nodes import use_node_tree, uses_node_tree  # noqa: E402
 
 # today's paper setting (configs/paper.yaml at dbf6931) as Cycles attributes; "sss" is the skin group's method
 TODAY = {
-    "samples": 16, "use_adaptive_sampling": True, "adaptive_threshold": 0.05, "adaptive_min_samples": 0,
-    "use_denoising": True, "denoising_prefilter": "FAST", "denoising_input_passes": "RGB_ALBEDO_NORMAL",
-    "denoising_quality": "HIGH", "max_bounces": 4, "diffuse_bounces": 2, "glossy_bounces": 2,
-    "transmission_bounces": 4, "transparent_max_bounces": 4, "use_light_tree": False,
-    "sample_clamp_direct": 0.0, "sample_clamp_indirect": 10.0, "blur_glossy": 1.0,
-    "debug_use_spatial_splits": False, "use_auto_tile": False, "sss": "BURLEY", "exr_codec": "ZIP",
-    "use_guiding": False, "auto_scrambling_distance": False, "material_override": None,
+    "samples": 16,
+    "use_adaptive_sampling": True,
+    "adaptive_threshold": 0.05,
+    "adaptive_min_samples": 0,
+    "use_denoising": True,
+    "denoising_prefilter": "FAST",
+    "denoising_input_passes": "RGB_ALBEDO_NORMAL",
+    "denoising_quality": "HIGH",
+    "max_bounces": 4,
+    "diffuse_bounces": 2,
+    "glossy_bounces": 2,
+    "transmission_bounces": 4,
+    "transparent_max_bounces": 4,
+    "use_light_tree": False,
+    "sample_clamp_direct": 0.0,
+    "sample_clamp_indirect": 10.0,
+    "blur_glossy": 1.0,
+    "debug_use_spatial_splits": False,
+    "use_auto_tile": False,
+    "sss": "BURLEY",
+    "exr_codec": "ZIP",
+    "use_guiding": False,
+    "auto_scrambling_distance": False,
+    "material_override": None,
 }
 
-REFERENCE = dict(TODAY, samples=256, use_adaptive_sampling=False, use_denoising=False, max_bounces=12,
-                 diffuse_bounces=4, glossy_bounces=4, transmission_bounces=8, transparent_max_bounces=8,
-                 sss="RANDOM_WALK")
+REFERENCE = dict(
+    TODAY,
+    samples=256,
+    use_adaptive_sampling=False,
+    use_denoising=False,
+    max_bounces=12,
+    diffuse_bounces=4,
+    glossy_bounces=4,
+    transmission_bounces=8,
+    transparent_max_bounces=8,
+    sss="RANDOM_WALK",
+)
 
 
 def candidates(today: dict) -> list[tuple[str, dict]]:
@@ -63,7 +89,11 @@ def candidates(today: dict) -> list[tuple[str, dict]]:
         _c(f"today (16 spp, OIDN prefilter {today['denoising_prefilter'].lower()})"),
         # samples and the denoiser
         *[_c(f"{s} spp", samples=s) for s in (2, 3, 4, 6, 8, 10, 12) if s < today["samples"]],
-        *[_c(f"{s} spp, prefilter accurate", samples=s, denoising_prefilter="ACCURATE") for s in (3, 6, 8, 10) if s < today["samples"]],
+        *[
+            _c(f"{s} spp, prefilter accurate", samples=s, denoising_prefilter="ACCURATE")
+            for s in (3, 6, 8, 10)
+            if s < today["samples"]
+        ],
         _c("8 spp, prefilter none", samples=8, denoising_prefilter="NONE"),
         _c("16 spp, no denoiser", use_denoising=False),
         _c("16 spp, OIDN balanced", denoising_quality="BALANCED"),
@@ -75,7 +105,13 @@ def candidates(today: dict) -> list[tuple[str, dict]]:
         _c("12 spp, adaptive 0.1, min 4", samples=12, adaptive_threshold=0.1, adaptive_min_samples=4),
         # light paths
         _c("16 spp, diffuse 1 glossy 1", diffuse_bounces=1, glossy_bounces=1),
-        _c("16 spp, max 2 bounces", max_bounces=2, diffuse_bounces=2, glossy_bounces=2, transmission_bounces=2),
+        _c(
+            "16 spp, max 2 bounces",
+            max_bounces=2,
+            diffuse_bounces=2,
+            glossy_bounces=2,
+            transmission_bounces=2,
+        ),
         _c("16 spp, transmission 0, transparent 1", transmission_bounces=0, transparent_max_bounces=1),
         _c("16 spp, light tree", use_light_tree=True),
         _c("16 spp, clamp indirect 3", sample_clamp_indirect=3.0),
@@ -85,10 +121,20 @@ def candidates(today: dict) -> list[tuple[str, dict]]:
         _c("16 spp, spatial splits", debug_use_spatial_splits=True),
         _c("16 spp, EXR uncompressed", exr_codec="NONE"),
         # combinations
-        _c("8 spp, accurate, diffuse 1 glossy 1", samples=8, denoising_prefilter="ACCURATE", diffuse_bounces=1,
-           glossy_bounces=1),
-        _c("10 spp, accurate, adaptive 0.1 min 4", samples=10, denoising_prefilter="ACCURATE", adaptive_threshold=0.1,
-           adaptive_min_samples=4),
+        _c(
+            "8 spp, accurate, diffuse 1 glossy 1",
+            samples=8,
+            denoising_prefilter="ACCURATE",
+            diffuse_bounces=1,
+            glossy_bounces=1,
+        ),
+        _c(
+            "10 spp, accurate, adaptive 0.1 min 4",
+            samples=10,
+            denoising_prefilter="ACCURATE",
+            adaptive_threshold=0.1,
+            adaptive_min_samples=4,
+        ),
         # path guiding (CPU only): learns where light comes from, for the indirect light of the room
         _c("16 spp, path guiding", use_guiding=True),
         _c("8 spp, path guiding", samples=8, use_guiding=True),
@@ -118,7 +164,11 @@ def _set_subsurface_weight(skin_group, off: bool):
         if not uses_node_tree(mat):
             continue
         for n in mat.node_tree.nodes:
-            if n.bl_idname == "ShaderNodeGroup" and n.node_tree == skin_group and "Subsurface Weight" in n.inputs:
+            if (
+                n.bl_idname == "ShaderNodeGroup"
+                and n.node_tree == skin_group
+                and "Subsurface Weight" in n.inputs
+            ):
                 key = (mat.name, n.name)
                 sock = n.inputs["Subsurface Weight"]
                 _SSS_WEIGHTS.setdefault(key, sock.default_value)
@@ -166,10 +216,14 @@ def build_paper_scene(config: str, scene_index: int, width: int, height: int, n_
     built = build_scene(spec, cfg, cache)
     settled = settle(built, cfg)
     nb = len(spec["strawberries"])
-    objs = [SceneObject(settled[i][:3, 3], cache.radius_m(b["obj_id"]), True) for i, b in enumerate(spec["strawberries"])]
+    objs = [
+        SceneObject(settled[i][:3, 3], cache.radius_m(b["obj_id"]), True)
+        for i, b in enumerate(spec["strawberries"])
+    ]
     objs += [SceneObject(settled[nb + i][:3, 3], 0.05, False) for i in range(len(built.distractor_meshes))]
-    views = sample_views(np.random.default_rng(spec["camera_seed"]), cfg.camera, n_views, objs,
-                         lambda R, t: [1.0] * nb)
+    views = sample_views(
+        np.random.default_rng(spec["camera_seed"]), cfg.camera, n_views, objs, lambda R, t: [1.0] * nb
+    )
     scene = bpy.context.scene
     intr = Intrinsics.from_cfg(cfg)
     set_camera_intrinsics(built.camera, intr.K, intr.width, intr.height)
@@ -207,8 +261,13 @@ def pareto_front(rows):
 
 
 def choose(rows, today_psnr: float, tolerance_db: float = 0.5):
-    ok = [r for r in rows if r["psnr_db"] >= today_psnr - tolerance_db and not r["label"].startswith("today")
-          and not r["label"].startswith("diagnostic")]
+    ok = [
+        r
+        for r in rows
+        if r["psnr_db"] >= today_psnr - tolerance_db
+        and not r["label"].startswith("today")
+        and not r["label"].startswith("diagnostic")
+    ]
     return min(ok, key=lambda r: r["s_per_image"]) if ok else None
 
 
@@ -219,21 +278,35 @@ def write_outputs(out: Path, rows, meta, imgs_by_label, ref_imgs, chosen):
     import matplotlib.pyplot as plt
 
     out.mkdir(parents=True, exist_ok=True)
-    front = pareto_front([r for r in rows if "again" not in r["label"] and not r["label"].startswith("diagnostic")])
+    front = pareto_front(
+        [r for r in rows if "again" not in r["label"] and not r["label"].startswith("diagnostic")]
+    )
     front_labels = {r["label"] for r in front}
-    (out / "results.json").write_text(json.dumps({"meta": meta, "rows": rows,
-                                                  "pareto_front": [r["label"] for r in front],
-                                                  "chosen": chosen["label"] if chosen else None}, indent=2))
-    lines = [f"Made with `{meta['command']}` ({meta['when']}, {meta['machine']}).", "",
-             f"Reference: {meta['reference']}. {meta['views']} views of scene {meta['scene']} of "
-             f"`configs/paper.yaml` at {meta['resolution']}. CPU s/image: the CPU time of the Cycles render call per view "
-             "(path tracing, denoising, writing the EXR), summed over its threads; it grows far less than wall time when "
-             "other processes share the machine, but it still drifts with the load (compare the `today` rows), so the "
-             "ratio column compares each row with today's setting in the same batch at that row's turn (linear between "
-             "the batch's first rendering of today's setting and its drift check). Wall s/image: as measured, under "
-             "that load.", "",
-             "| setting | CPU s/image | wall s/image | PSNR dB | SSIM | CPU time vs today | Pareto |",
-             "|---|---|---|---|---|---|---|"]
+    (out / "results.json").write_text(
+        json.dumps(
+            {
+                "meta": meta,
+                "rows": rows,
+                "pareto_front": [r["label"] for r in front],
+                "chosen": chosen["label"] if chosen else None,
+            },
+            indent=2,
+        )
+    )
+    lines = [
+        f"Made with `{meta['command']}` ({meta['when']}, {meta['machine']}).",
+        "",
+        f"Reference: {meta['reference']}. {meta['views']} views of scene {meta['scene']} of "
+        f"`configs/paper.yaml` at {meta['resolution']}. CPU s/image: the CPU time of the Cycles render call per view "
+        "(path tracing, denoising, writing the EXR), summed over its threads; it grows far less than wall time when "
+        "other processes share the machine, but it still drifts with the load (compare the `today` rows), so the "
+        "ratio column compares each row with today's setting in the same batch at that row's turn (linear between "
+        "the batch's first rendering of today's setting and its drift check). Wall s/image: as measured, under "
+        "that load.",
+        "",
+        "| setting | CPU s/image | wall s/image | PSNR dB | SSIM | CPU time vs today | Pareto |",
+        "|---|---|---|---|---|---|---|",
+    ]
     t_today = rows[0]["s_per_image"]
     for r in rows:
         # merged searches: against today's time in the same batch at this row's turn (drift-corrected)
@@ -242,9 +315,11 @@ def write_outputs(out: Path, rows, meta, imgs_by_label, ref_imgs, chosen):
         mark = "yes" if r["label"] in front_labels else ""
         if chosen and r["label"] == chosen["label"]:
             mark += " **chosen**"
-        lines.append(f"| {r['label']} | {r.get('s_per_image_measured', r['s_per_image']):.2f} | {r['wall_s_per_image']:.2f} | {r['psnr_db']:.2f} | "
-                     f"{r['ssim']:.4f} | "
-                     f"{t_row / t_ref:.2f}x | {mark} |")
+        lines.append(
+            f"| {r['label']} | {r.get('s_per_image_measured', r['s_per_image']):.2f} | {r['wall_s_per_image']:.2f} | {r['psnr_db']:.2f} | "
+            f"{r['ssim']:.4f} | "
+            f"{t_row / t_ref:.2f}x | {mark} |"
+        )
     (out / "results.md").write_text("\n".join(lines) + "\n")
 
     fig, ax = plt.subplots(figsize=(8, 5.5), dpi=110)
@@ -252,16 +327,34 @@ def write_outputs(out: Path, rows, meta, imgs_by_label, ref_imgs, chosen):
     xs = [r["s_per_image"] for r in shown]
     ys = [r["psnr_db"] for r in shown]
     ax.scatter(xs, ys, s=18, color="#888888", label="candidates")
-    ax.plot([r["s_per_image"] for r in front], [r["psnr_db"] for r in front], "-o", color="#c0392b", ms=5,
-            label="Pareto front")
+    ax.plot(
+        [r["s_per_image"] for r in front],
+        [r["psnr_db"] for r in front],
+        "-o",
+        color="#c0392b",
+        ms=5,
+        label="Pareto front",
+    )
     ax.scatter([t_today], [rows[0]["psnr_db"]], s=80, facecolors="none", edgecolors="k", label="today")
     if chosen:
-        ax.scatter([chosen["s_per_image"]], [chosen["psnr_db"]], s=120, marker="*", color="#27ae60", zorder=5,
-                   label=f"chosen: {chosen['label']}")
+        ax.scatter(
+            [chosen["s_per_image"]],
+            [chosen["psnr_db"]],
+            s=120,
+            marker="*",
+            color="#27ae60",
+            zorder=5,
+            label=f"chosen: {chosen['label']}",
+        )
     ax.axhline(rows[0]["psnr_db"] - 0.5, color="k", lw=0.6, ls=":", label="today - 0.5 dB")
     for r in front:
-        ax.annotate(r["label"], (r["s_per_image"], r["psnr_db"]), fontsize=6, xytext=(4, -8),
-                    textcoords="offset points")
+        ax.annotate(
+            r["label"],
+            (r["s_per_image"], r["psnr_db"]),
+            fontsize=6,
+            xytext=(4, -8),
+            textcoords="offset points",
+        )
     ax.set_xlabel(f"CPU seconds per image (Cycles render call, {meta['resolution']}, summed over threads)")
     ax.set_ylabel("PSNR against the reference (dB)")
     ax.set_title(f"Render settings on the paper scene ({meta['views']} views, {meta['machine']})", fontsize=9)
@@ -278,9 +371,12 @@ def write_outputs(out: Path, rows, meta, imgs_by_label, ref_imgs, chosen):
         h, w = ref.shape[:2]
         ch, cw = h // 2, w // 2
         y0, x0 = h // 4, w // 4
-        panels = [("reference", ref), ("today", imgs_by_label[rows[0]["label"]][0]),
-                  (chosen["label"], imgs_by_label[chosen["label"]][0])]
-        strip = np.concatenate([np.clip(p[y0:y0 + ch, x0:x0 + cw], 0, 1) for _, p in panels], 1)
+        panels = [
+            ("reference", ref),
+            ("today", imgs_by_label[rows[0]["label"]][0]),
+            (chosen["label"], imgs_by_label[chosen["label"]][0]),
+        ]
+        strip = np.concatenate([np.clip(p[y0 : y0 + ch, x0 : x0 + cw], 0, 1) for _, p in panels], 1)
         Image.fromarray((strip * 255 + 0.5).astype(np.uint8)).save(out / "crops.png")
 
 
@@ -312,9 +408,15 @@ def merge(dirs: list[Path], out: Path):
         r["wall_s_per_image"] = r.get("wall_s_per_image", float("nan"))
     today = rows[0]
     chosen = choose([r for r in rows if not r["label"].startswith("today")], today["psnr_db"])
-    meta = dict(meta, command=" ; ".join(cmds) + f" ; python benchmarks/render_search.py --merge {' '.join(d.name for d in dirs)}")
+    meta = dict(
+        meta,
+        command=" ; ".join(cmds)
+        + f" ; python benchmarks/render_search.py --merge {' '.join(d.name for d in dirs)}",
+    )
     write_outputs(out, rows, meta, {}, None, chosen)
-    print(f"merged {len(rows)} rows from {len(dirs)} searches into {out}; chosen: {chosen['label'] if chosen else None}")
+    print(
+        f"merged {len(rows)} rows from {len(dirs)} searches into {out}; chosen: {chosen['label'] if chosen else None}"
+    )
 
 
 def main():
@@ -324,13 +426,22 @@ def main():
     ap.add_argument("--views", type=int, default=3)
     ap.add_argument("--scene", type=int, default=0)
     ap.add_argument("--reference-samples", type=int, default=256)
-    ap.add_argument("--only", action="append", default=[], help="run only candidates whose label contains this")
-    ap.add_argument("--today", action="append", default=[], metavar="ATTR=VALUE",
-                    help="change the baseline ('today') setting that every candidate starts from")
+    ap.add_argument(
+        "--only", action="append", default=[], help="run only candidates whose label contains this"
+    )
+    ap.add_argument(
+        "--today",
+        action="append",
+        default=[],
+        metavar="ATTR=VALUE",
+        help="change the baseline ('today') setting that every candidate starts from",
+    )
     ap.add_argument("--append", action="store_true", help="merge these rows into --out/results.json")
     ap.add_argument("--out", default=str(ROOT / "docs" / "render_settings"))
     ap.add_argument("--machine", default="this machine")
-    ap.add_argument("--merge", nargs="+", metavar="DIR", help="only merge earlier searches' results.json into --out")
+    ap.add_argument(
+        "--merge", nargs="+", metavar="DIR", help="only merge earlier searches' results.json into --out"
+    )
     a = ap.parse_args()
     if a.merge:
         merge([Path(d) for d in a.merge], Path(a.out))
@@ -345,8 +456,11 @@ def main():
 
     t0 = time.perf_counter()
     cfg, spec, built, views = build_paper_scene(a.config, a.scene, w, h, a.views)
-    print(f"scene {a.scene}: {len(spec['strawberries'])} strawberries, {len(spec['distractors'])} distractors, "
-          f"built and settled in {time.perf_counter() - t0:.1f} s; {len(views)} views at {w}x{h}", flush=True)
+    print(
+        f"scene {a.scene}: {len(spec['strawberries'])} strawberries, {len(spec['distractors'])} distractors, "
+        f"built and settled in {time.perf_counter() - t0:.1f} s; {len(views)} views at {w}x{h}",
+        flush=True,
+    )
     scene = bpy.context.scene
     skin = ensure_groups()[0]
     tmp = Path(tempfile.mkdtemp())
@@ -360,8 +474,10 @@ def main():
         ref, ref_t, _ = render_views(scene, built.camera, views, tmp)
         np.savez_compressed(ref_file, imgs=np.stack(ref).astype(np.float32))
         print(f"reference: {a.reference_samples} spp, {np.mean(ref_t):.1f} s per view", flush=True)
-    reference = (f"{a.reference_samples} spp, no adaptive sampling, no denoiser, 12 bounces (diffuse/glossy 4, "
-                 "transmission 8), random-walk SSS")
+    reference = (
+        f"{a.reference_samples} spp, no adaptive sampling, no denoiser, 12 bounces (diffuse/glossy 4, "
+        "transmission 8), random-walk SSS"
+    )
 
     today = dict(TODAY)
     for kv in a.today:  # e.g. the quickstart's setting: --today samples=4 --today max_bounces=3
@@ -379,9 +495,17 @@ def main():
         imgs, secs, cpu = render_views(scene, built.camera, views, tmp)
         p = float(np.mean([_psnr(x, y) for x, y in zip(imgs, ref, strict=True)]))
         s = float(np.mean([_ssim(x, y) for x, y in zip(imgs, ref, strict=True)]))
-        rows.append({"label": label, "setting": setting, "s_per_image": float(np.mean(cpu)),
-                     "wall_s_per_image": float(np.mean(secs)), "cpu_s_per_view": [float(x) for x in cpu],
-                     "psnr_db": p, "ssim": s})
+        rows.append(
+            {
+                "label": label,
+                "setting": setting,
+                "s_per_image": float(np.mean(cpu)),
+                "wall_s_per_image": float(np.mean(secs)),
+                "cpu_s_per_view": [float(x) for x in cpu],
+                "psnr_db": p,
+                "ssim": s,
+            }
+        )
         imgs_by_label[label] = imgs
         print(f"{label:42s} {np.mean(cpu):8.2f} {np.mean(secs):8.2f} {p:8.2f} {s:7.4f}", flush=True)
     if not rows:
@@ -402,18 +526,31 @@ def main():
     if today:
         again = [r for r in rows if "again" in r["label"]]
         if again:
-            print(f"drift: today's setting {today['s_per_image']:.2f} CPU s at the start, {again[0]['s_per_image']:.2f} "
-                  "CPU s at the end", flush=True)
+            print(
+                f"drift: today's setting {today['s_per_image']:.2f} CPU s at the start, {again[0]['s_per_image']:.2f} "
+                "CPU s at the end",
+                flush=True,
+            )
         if chosen:
-            print(f"chosen (cheapest within 0.5 dB of today's {today['psnr_db']:.2f} dB): {chosen['label']}: "
-                  f"{chosen['s_per_image']:.2f} CPU s/image ({chosen['s_per_image'] / today['s_per_image']:.2f}x today), "
-                  f"{chosen['psnr_db']:.2f} dB, SSIM {chosen['ssim']:.4f}", flush=True)
+            print(
+                f"chosen (cheapest within 0.5 dB of today's {today['psnr_db']:.2f} dB): {chosen['label']}: "
+                f"{chosen['s_per_image']:.2f} CPU s/image ({chosen['s_per_image'] / today['s_per_image']:.2f}x today), "
+                f"{chosen['psnr_db']:.2f} dB, SSIM {chosen['ssim']:.4f}",
+                flush=True,
+            )
             for r in (today, chosen):  # the crops need both images
                 if r["label"] not in imgs_by_label:
                     apply_setting(scene, skin, r["setting"])
                     imgs_by_label[r["label"]] = render_views(scene, built.camera, views[:1], tmp)[0]
-    meta = {"command": cmd, "when": when, "machine": a.machine,
-            "resolution": f"{w}x{h}", "views": len(views), "scene": a.scene, "reference": reference}
+    meta = {
+        "command": cmd,
+        "when": when,
+        "machine": a.machine,
+        "resolution": f"{w}x{h}",
+        "views": len(views),
+        "scene": a.scene,
+        "reference": reference,
+    }
     if today:
         write_outputs(out, rows, meta, imgs_by_label, ref, chosen)
         print(f"wrote {out}/results.json, results.md, pareto.png" + (", crops.png" if chosen else ""))

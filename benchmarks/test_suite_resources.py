@@ -53,8 +53,12 @@ def _tree_rss(p: psutil.Process) -> tuple[float, float, str]:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
     ap.add_argument("-m", dest="marker", default=None, help='pytest -m expression, e.g. "not slow"')
-    ap.add_argument("--root", type=Path, default=Path(__file__).resolve().parent.parent,
-                    help="the checkout whose tests/ run (default: this one)")
+    ap.add_argument(
+        "--root",
+        type=Path,
+        default=Path(__file__).resolve().parent.parent,
+        help="the checkout whose tests/ run (default: this one)",
+    )
     ap.add_argument("--top", type=int, default=15, help="how many of the slowest / largest phases to list")
     a = ap.parse_args(argv)
 
@@ -87,10 +91,12 @@ def main(argv=None) -> int:
     log.unlink()
     print(f"\ntest suite: {' '.join(cmd[3:])} in {a.root}")
     print(f"exit {rc}, wall {wall:.1f} s, {len({r['test'] for r in rows})} tests")
-    print(f"peak RSS of one process {peak['one']:.0f} MB ({peak['name']}); of the process tree {peak['sum']:.0f} MB")
+    print(
+        f"peak RSS of one process {peak['one']:.0f} MB ({peak['name']}); of the process tree {peak['sum']:.0f} MB"
+    )
     print(f"cpu count {os.cpu_count()}, load average at the end {os.getloadavg()[0]:.2f}")
     print(f"\nslowest {a.top} test phases (s):")
-    for r in sorted(rows, key=lambda r: -r["seconds"])[:a.top]:
+    for r in sorted(rows, key=lambda r: -r["seconds"])[: a.top]:
         print(f"  {r['seconds']:7.1f}  {r['phase']:8s} {r['test']}")
     print(f"\nlargest {a.top} test phases (MB, one process):")
     seen = set()

@@ -28,11 +28,21 @@ def main():
     ap.add_argument("--skip", type=int, default=10, help="first steps left out of the mean")
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: the config's)")
     ap.add_argument("--workers", type=int, default=-1, help="data-loader workers (-1: the config's)")
-    ap.add_argument("--input-size", default="", help="time the config at this W x H instead of its input_size "
-                    "(e.g. 224x160: the step of an early_input_size)")
-    ap.add_argument("--layout", choices=["both", "default", "channels_last"], default="both",
-                    help="memory layouts to time (both: default, then channels_last, and their ratio)")
-    ap.add_argument("--budget-s", type=float, default=0.0, help="print how many epochs fit in this many seconds")
+    ap.add_argument(
+        "--input-size",
+        default="",
+        help="time the config at this W x H instead of its input_size "
+        "(e.g. 224x160: the step of an early_input_size)",
+    )
+    ap.add_argument(
+        "--layout",
+        choices=["both", "default", "channels_last"],
+        default="both",
+        help="memory layouts to time (both: default, then channels_last, and their ratio)",
+    )
+    ap.add_argument(
+        "--budget-s", type=float, default=0.0, help="print how many epochs fit in this many seconds"
+    )
     a = ap.parse_args()
     if a.steps <= a.skip + 1:
         ap.error("--steps must exceed --skip + 1")
@@ -46,7 +56,11 @@ def main():
     if a.input_size:
         from trainer.cli import _size
 
-        over |= {"input_size": list(_size(a.input_size, "--input-size")), "early_input_size": None, "early_epochs": 0}
+        over |= {
+            "input_size": list(_size(a.input_size, "--input-size")),
+            "early_input_size": None,
+            "early_epochs": 0,
+        }
     rows = []
     layouts = {"both": (False, True), "default": (False,), "channels_last": (True,)}[a.layout]
     for cl in layouts:
@@ -57,14 +71,19 @@ def main():
                 sec = [float(r["sec"]) for r in csv.DictReader(f)]
         per = (sec[-1] - sec[a.skip]) / (len(sec) - 1 - a.skip)
         rows.append((cl, per, s["images"] // cfg.batch_size))
-        print(f"channels_last={cl!s:5s} threads={cfg.threads} workers={cfg.num_workers} batch={cfg.batch_size} "
-              f"input={list(cfg.input_size)}: {per:.3f} s/step over steps {a.skip}-{len(sec) - 1}", flush=True)
+        print(
+            f"channels_last={cl!s:5s} threads={cfg.threads} workers={cfg.num_workers} batch={cfg.batch_size} "
+            f"input={list(cfg.input_size)}: {per:.3f} s/step over steps {a.skip}-{len(sec) - 1}",
+            flush=True,
+        )
     if len(rows) == 2:
         print(f"ratio default / channels_last: {rows[0][1] / rows[1][1]:.2f}")
     if a.budget_s:
         for cl, per, spe in rows:
-            print(f"channels_last={cl!s:5s}: {a.budget_s / per:.0f} steps = {a.budget_s / per / spe:.1f} epochs of "
-                  f"{spe} steps in {a.budget_s:.0f} s")
+            print(
+                f"channels_last={cl!s:5s}: {a.budget_s / per:.0f} steps = {a.budget_s / per / spe:.1f} epochs of "
+                f"{spe} steps in {a.budget_s:.0f} s"
+            )
 
 
 if __name__ == "__main__":

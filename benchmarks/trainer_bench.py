@@ -30,16 +30,22 @@ def main():
     from trainer.model import PoseNet
 
     w, h = (int(x) for x in a.input.split("x"))
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads, device {a.device}, input {w}x{h}, batch 1")
+    print(
+        f"torch {torch.__version__}, {torch.get_num_threads()} threads, device {a.device}, input {w}x{h}, batch 1"
+    )
     print(f"{'size':6s} {'params M':>8s} {'torch fwd ms':>12s} {'ORT fwd ms':>10s} {'post 100 ms':>11s}")
     for s in a.sizes:
         torch.manual_seed(0)
         m = PoseNet(s).eval()
         onnx = export_onnx(m, Path(tempfile.mkdtemp()) / f"{s}.onnx", (w, h)) if a.onnx else None
-        r = benchmark(m, (w, h), runs=a.runs, onnx_path=onnx, threads=a.threads, device=a.device, log=lambda *_: None)
+        r = benchmark(
+            m, (w, h), runs=a.runs, onnx_path=onnx, threads=a.threads, device=a.device, log=lambda *_: None
+        )
         ort = f"{r['onnxruntime_forward_ms']:10.2f}" if onnx else f"{'-':>10s}"
-        print(f"{s:6s} {sum(p.numel() for p in m.parameters()) / 1e6:8.2f} {r['torch_forward_ms']:12.2f} {ort} "
-              f"{r['postprocess_ms_100_candidates']:11.3f}")
+        print(
+            f"{s:6s} {sum(p.numel() for p in m.parameters()) / 1e6:8.2f} {r['torch_forward_ms']:12.2f} {ort} "
+            f"{r['postprocess_ms_100_candidates']:11.3f}"
+        )
 
 
 if __name__ == "__main__":

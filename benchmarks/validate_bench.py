@@ -37,8 +37,11 @@ def build(root: Path, n_images: int, n_inst: int, W=640, H=480, seed=0):
     export_models(root, n_variants=6, log=lambda *_: None)
     meshes = {i + 1: build_model(i)[2] for i in range(6)}
     K = np.array([[572.4, 0, 325.3], [0, 573.6, 242.0], [0, 0, 1]])
-    (root / "camera.json").write_text(json.dumps({"cx": 325.3, "cy": 242.0, "fx": 572.4, "fy": 573.6,
-                                                  "width": W, "height": H, "depth_scale": 0.1}))
+    (root / "camera.json").write_text(
+        json.dumps(
+            {"cx": 325.3, "cy": 242.0, "fx": 572.4, "fy": 573.6, "width": W, "height": H, "depth_scale": 0.1}
+        )
+    )
     sd = root / "train_pbr" / "000000"
     rng = np.random.default_rng(seed)
     gt, info, cam = {}, {}, {}
@@ -84,12 +87,14 @@ def replicate(root: Path, n_scenes: int):
 
 
 def run_once(root: Path, scenes: list[int]) -> dict:
-    code = (f"import json, resource, sys, time; sys.path.insert(0, {str(ROOT)!r})\n"
-            "from bop.validate import ValidateOptions, validate_dataset\n"
-            "t = time.perf_counter(); lines = []\n"
-            f"ok = validate_dataset({str(root)!r}, ValidateOptions(scenes={scenes!r}), log=lines.append)\n"
-            "print(json.dumps({'ok': ok, 's': time.perf_counter() - t, 'rss_mb': "
-            "resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 'last': lines[-1]}))")
+    code = (
+        f"import json, resource, sys, time; sys.path.insert(0, {str(ROOT)!r})\n"
+        "from bop.validate import ValidateOptions, validate_dataset\n"
+        "t = time.perf_counter(); lines = []\n"
+        f"ok = validate_dataset({str(root)!r}, ValidateOptions(scenes={scenes!r}), log=lines.append)\n"
+        "print(json.dumps({'ok': ok, 's': time.perf_counter() - t, 'rss_mb': "
+        "resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, 'last': lines[-1]}))"
+    )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     return json.loads(r.stdout.strip().splitlines()[-1])
 
@@ -104,15 +109,21 @@ def main():
         root = Path(tmp) / "ds"
         t0 = time.perf_counter()
         build(root, a.images, a.instances)
-        print(f"built a {a.images}-image scene with {a.instances} strawberries each at 640x480 in "
-              f"{time.perf_counter() - t0:.1f} s")
-        print(f"{'scenes':>6s} {'images':>7s} {'instances':>9s} {'seconds':>8s} {'s/instance':>10s} {'peak RSS MB':>11s}")
+        print(
+            f"built a {a.images}-image scene with {a.instances} strawberries each at 640x480 in "
+            f"{time.perf_counter() - t0:.1f} s"
+        )
+        print(
+            f"{'scenes':>6s} {'images':>7s} {'instances':>9s} {'seconds':>8s} {'s/instance':>10s} {'peak RSS MB':>11s}"
+        )
         for n in a.scenes:
             replicate(root, n)
             r = run_once(root, list(range(n)))
             inst = n * a.images * a.instances
-            print(f"{n:6d} {n * a.images:7d} {inst:9d} {r['s']:8.1f} {r['s'] / inst:10.3f} {r['rss_mb']:11.0f}"
-                  + ("" if r["ok"] else "  (validation FAILED: " + r["last"] + ")"))
+            print(
+                f"{n:6d} {n * a.images:7d} {inst:9d} {r['s']:8.1f} {r['s'] / inst:10.3f} {r['rss_mb']:11.0f}"
+                + ("" if r["ok"] else "  (validation FAILED: " + r["last"] + ")")
+            )
     print(f"(this process: peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB)")
 
 

@@ -28,16 +28,20 @@ def main(paths):
                 y = rgb[..., :3] @ np.array([0.2126, 0.7152, 0.0722])
                 rows.append((kind, y.mean(), (y < 10).mean(), (y > 250).mean()))
     print(f"{len(rows)} images")
-    print(f"{'world':6s} {'n':>3s} {'mean':>6s} {'std':>6s} {'min':>6s} {'p5':>6s} {'p95':>6s} {'max':>6s} "
-          f"{'dark%':>6s} {'clip%':>6s}")
+    print(
+        f"{'world':6s} {'n':>3s} {'mean':>6s} {'std':>6s} {'min':>6s} {'p5':>6s} {'p95':>6s} {'max':>6s} "
+        f"{'dark%':>6s} {'clip%':>6s}"
+    )
     for kind in ("room", "sky", "hdr", "all"):
         sel = [r for r in rows if kind in ("all", r[0])]
         if not sel:
             continue
         m = np.array([r[1] for r in sel])
-        print(f"{kind:6s} {len(sel):3d} {m.mean():6.1f} {m.std():6.1f} {m.min():6.1f} {np.percentile(m, 5):6.1f} "
-              f"{np.percentile(m, 95):6.1f} {m.max():6.1f} {100 * np.mean([r[2] for r in sel]):6.2f} "
-              f"{100 * np.mean([r[3] for r in sel]):6.2f}")
+        print(
+            f"{kind:6s} {len(sel):3d} {m.mean():6.1f} {m.std():6.1f} {m.min():6.1f} {np.percentile(m, 5):6.1f} "
+            f"{np.percentile(m, 95):6.1f} {m.max():6.1f} {100 * np.mean([r[2] for r in sel]):6.2f} "
+            f"{100 * np.mean([r[3] for r in sel]):6.2f}"
+        )
 
 
 if __name__ == "__main__":

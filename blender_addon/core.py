@@ -22,8 +22,14 @@ PARAMS_KEY = "strawberry_params"
 SEEDED = "SEEDED"
 
 
-def params_for(variant: str, seed: int = 0, size: float = 1.0, achene_count: int = -1, sepal_count: int = -1,
-               stem: bool = True) -> StrawberryParams:
+def params_for(
+    variant: str,
+    seed: int = 0,
+    size: float = 1.0,
+    achene_count: int = -1,
+    sepal_count: int = -1,
+    stem: bool = True,
+) -> StrawberryParams:
     """Parameters from the add-strawberry operator's properties (-1: keep the variant's own count)."""
     if variant == SEEDED:
         p = sample_params(np.random.default_rng(seed), seed=seed)
@@ -33,9 +39,14 @@ def params_for(variant: str, seed: int = 0, size: float = 1.0, achene_count: int
         raise ValueError(f"variant must be one of {list(CANONICAL_VARIANTS) + [SEEDED]}, got {variant!r}")
     kw = {"stem": bool(stem)}
     if size != 1.0:
-        kw.update(length_mm=p.length_mm * size, diameter_mm=p.diameter_mm * size,
-                  sepal_length_mm=p.sepal_length_mm * size, sepal_width_mm=p.sepal_width_mm * size,
-                  stem_length_mm=p.stem_length_mm * size, stem_radius_mm=p.stem_radius_mm * size)
+        kw.update(
+            length_mm=p.length_mm * size,
+            diameter_mm=p.diameter_mm * size,
+            sepal_length_mm=p.sepal_length_mm * size,
+            sepal_width_mm=p.sepal_width_mm * size,
+            stem_length_mm=p.stem_length_mm * size,
+            stem_radius_mm=p.stem_radius_mm * size,
+        )
     if achene_count >= 0:
         kw["achene_count"] = int(achene_count)
     if sepal_count >= 0:
@@ -51,8 +62,15 @@ def loads(s: str) -> StrawberryParams:
     return StrawberryParams.from_dict(json.loads(s))
 
 
-def add_edit(p: StrawberryParams, vertices_mm: np.ndarray, rng: np.random.Generator, strength_mm: float,
-             radius_mm: float, falloff: str = "smooth", center_mm=None) -> StrawberryParams:
+def add_edit(
+    p: StrawberryParams,
+    vertices_mm: np.ndarray,
+    rng: np.random.Generator,
+    strength_mm: float,
+    radius_mm: float,
+    falloff: str = "smooth",
+    center_mm=None,
+) -> StrawberryParams:
     """Record one proportional edit: centre a random vertex (or ``center_mm``), random direction.
 
     ``vertices_mm`` and ``center_mm`` are in the model frame (the mesh as built); edits are recorded in the

@@ -16,9 +16,12 @@ from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, St
 from . import core
 from .prefs import get_prefs
 
-VARIANT_ITEMS = [(n, n.replace("_", " ").title(), f"canonical variant '{n}'") for n in core.CANONICAL_VARIANTS] + [
-    (core.SEEDED, "Seeded", "a random variant drawn from the seed")]
-FALLOFF_ITEMS = [(f.upper(), f.title(), "") for f in ("smooth", "sphere", "root", "sharp", "linear", "constant")]
+VARIANT_ITEMS = [
+    (n, n.replace("_", " ").title(), f"canonical variant '{n}'") for n in core.CANONICAL_VARIANTS
+] + [(core.SEEDED, "Seeded", "a random variant drawn from the seed")]
+FALLOFF_ITEMS = [
+    (f.upper(), f.title(), "") for f in ("smooth", "sphere", "root", "sharp", "linear", "constant")
+]
 
 
 def _strawberry(obj):
@@ -35,7 +38,11 @@ def _rebuild(obj, params):
         raise RuntimeError("the mesh's topology changed since it was made; add a new strawberry instead")
     # the model frame's origin (bbox centre) moves with the shape: move the object by as much so the
     # berry stays where the artist sees it
-    old = np.asarray(build_strawberry(core.loads(obj[core.PARAMS_KEY])).origin_mm) if core.PARAMS_KEY in obj else None
+    old = (
+        np.asarray(build_strawberry(core.loads(obj[core.PARAMS_KEY])).origin_mm)
+        if core.PARAMS_KEY in obj
+        else None
+    )
     set_object_vertices_mm(obj, m.vertices)
     if old is not None:
         from mathutils import Vector
@@ -64,11 +71,18 @@ class STRAWBERRY_OT_add_strawberry(bpy.types.Operator):
     variant: EnumProperty(name="Variant", items=VARIANT_ITEMS, default="conic")
     seed: IntProperty(name="Seed", default=0, min=0, description="for the Seeded variant")
     size: FloatProperty(name="Size", default=1.0, min=0.3, max=3.0, description="scale of length and width")
-    achene_count: IntProperty(name="Achenes", default=-1, min=-1, max=2000, description="-1: the variant's own")
+    achene_count: IntProperty(
+        name="Achenes", default=-1, min=-1, max=2000, description="-1: the variant's own"
+    )
     sepal_count: IntProperty(name="Sepals", default=-1, min=-1, max=24, description="-1: the variant's own")
     stem: BoolProperty(name="Stem", default=True)
-    ripeness: FloatProperty(name="Ripeness", default=0.95, min=0.0, max=1.0,
-                            description="0 unripe (green-white), 0.5 turning (pink), 1 ripe (deep red)")
+    ripeness: FloatProperty(
+        name="Ripeness",
+        default=0.95,
+        min=0.0,
+        max=1.0,
+        description="0 unripe (green-white), 0.5 turning (pink), 1 ripe (deep red)",
+    )
 
     def execute(self, context):
         from materials.strawberry import strawberry_materials
@@ -76,7 +90,9 @@ class STRAWBERRY_OT_add_strawberry(bpy.types.Operator):
         from models.strawberry import build_strawberry
 
         try:
-            p = core.params_for(self.variant, self.seed, self.size, self.achene_count, self.sepal_count, self.stem)
+            p = core.params_for(
+                self.variant, self.seed, self.size, self.achene_count, self.sepal_count, self.stem
+            )
             m = build_strawberry(p)
         except ValueError as e:
             self.report({"ERROR"}, str(e))
@@ -119,7 +135,9 @@ class STRAWBERRY_OT_vary_shape(bpy.types.Operator):
         c = None
         if self.center == "CURSOR":
             c = np.array(obj.matrix_world.inverted() @ context.scene.cursor.location) / MM
-        p2 = core.add_edit(p, object_vertices_mm(obj), rng, self.strength_mm, self.radius_mm, self.falloff.lower(), c)
+        p2 = core.add_edit(
+            p, object_vertices_mm(obj), rng, self.strength_mm, self.radius_mm, self.falloff.lower(), c
+        )
         try:
             _rebuild(obj, p2)
         except RuntimeError as e:
@@ -161,22 +179,25 @@ class STRAWBERRY_OT_apply_material(bpy.types.Operator):
 
     ripeness: FloatProperty(name="Ripeness", default=0.95, min=0.0, max=1.0)
     seed: IntProperty(name="Instance Seed", default=0, min=0, description="per-instance hue/value jitter")
-    subsurface: EnumProperty(name="Subsurface", items=[("BURLEY", "Christensen-Burley", ""),
-                                                      ("RANDOM_WALK", "Random Walk", "")])
+    subsurface: EnumProperty(
+        name="Subsurface", items=[("BURLEY", "Christensen-Burley", ""), ("RANDOM_WALK", "Random Walk", "")]
+    )
 
     def execute(self, context):
         from materials.strawberry import strawberry_materials
         from models.strawberry import build_strawberry
 
         objs = [o for o in context.selected_objects if _strawberry(o)] or (
-            [context.active_object] if _strawberry(context.active_object) else [])
+            [context.active_object] if _strawberry(context.active_object) else []
+        )
         if not objs:
             self.report({"ERROR"}, "select a strawberry made with Add Strawberry")
             return {"CANCELLED"}
         for o in objs:
             m = build_strawberry(core.loads(o[core.PARAMS_KEY]))
-            mats = strawberry_materials(o.name, self.ripeness, _skin_range_m(m), seed=self.seed,
-                                        subsurface_method=self.subsurface)
+            mats = strawberry_materials(
+                o.name, self.ripeness, _skin_range_m(m), seed=self.seed, subsurface_method=self.subsurface
+            )
             o.data.materials.clear()
             for mat in mats:
                 o.data.materials.append(mat)
@@ -195,7 +216,9 @@ def export_objects(objs, directory: Path, symmetry: str = "auto") -> Path:
         full = build_strawberry(p)
         v = object_vertices_mm(o)
         if len(v) != len(full.vertices):
-            raise RuntimeError(f"{o.name}: mesh topology changed since it was made; cannot export it as a strawberry")
+            raise RuntimeError(
+                f"{o.name}: mesh topology changed since it was made; cannot export it as a strawberry"
+            )
         scale = np.array(o.scale)
         full.vertices = v * scale  # the object's current shape, object scale baked in
         full.origin_mm = full.origin_mm * scale
@@ -213,8 +236,14 @@ class STRAWBERRY_OT_export_bop_model(bpy.types.Operator):
     bl_label = "Export BOP Models"
 
     directory: StringProperty(name="Folder", subtype="DIR_PATH", default="")
-    symmetry: EnumProperty(name="Symmetry", items=[("auto", "Measured", "declare where asymmetry <= 1 %"),
-                                                   ("never", "Never", ""), ("always", "Always", "")])
+    symmetry: EnumProperty(
+        name="Symmetry",
+        items=[
+            ("auto", "Measured", "declare where asymmetry <= 1 %"),
+            ("never", "Never", ""),
+            ("always", "Always", ""),
+        ],
+    )
 
     def invoke(self, context, event):
         if not self.directory:
@@ -251,8 +280,13 @@ def preview_site_dirs() -> list[str]:
 
     dirs = [str(Path(models.__file__).resolve().parent.parent)]
     try:
-        ext = Path(bpy.utils.user_resource("EXTENSIONS")) / ".local" / "lib" / (
-            "python{}.{}".format(*sys.version_info[:2])) / "site-packages"
+        ext = (
+            Path(bpy.utils.user_resource("EXTENSIONS"))
+            / ".local"
+            / "lib"
+            / ("python{}.{}".format(*sys.version_info[:2]))
+            / "site-packages"
+        )
     except (RuntimeError, ValueError, TypeError):
         ext = None
     if ext is not None and ext.is_dir() and str(ext.resolve()) not in dirs:
@@ -260,16 +294,32 @@ def preview_site_dirs() -> list[str]:
     return dirs
 
 
-def preview_command(assets: Path, out: Path, config: str, views: int, resolution: str, samples: int,
-                    site_dirs=()) -> list[str]:
-    args = ["--out", str(out), "--assets", str(assets), "--scenes", "1", "--views", str(views),
-            "--resolution", resolution, "--samples", str(samples), "--quiet"]
+def preview_command(
+    assets: Path, out: Path, config: str, views: int, resolution: str, samples: int, site_dirs=()
+) -> list[str]:
+    args = [
+        "--out",
+        str(out),
+        "--assets",
+        str(assets),
+        "--scenes",
+        "1",
+        "--views",
+        str(views),
+        "--resolution",
+        resolution,
+        "--samples",
+        str(samples),
+        "--quiet",
+    ]
     if config:
         args += ["--config", config]
     if bpy.app.binary_path:  # a Blender binary: run the generator in background Blender
         # Blender's Python ignores PYTHONPATH unless --python-use-system-env: put the wheels' folder on sys.path
-        expr = (f"import sys; sys.path[:0] = {list(site_dirs)!r}; from generator.cli import main; "
-                "sys.exit(main(['generate'] + sys.argv[sys.argv.index('--') + 1:]))")
+        expr = (
+            f"import sys; sys.path[:0] = {list(site_dirs)!r}; from generator.cli import main; "
+            "sys.exit(main(['generate'] + sys.argv[sys.argv.index('--') + 1:]))"
+        )
         return [bpy.app.binary_path, "-b", "--python-expr", expr, "--", *args]
     return [sys.executable, "-m", "generator", "generate", *args]  # the bpy module from PyPI (PYTHONPATH)
 
@@ -313,12 +363,14 @@ def preview_failure_message(log_text: str, log_path) -> str:
     lines = [ln.strip() for ln in (log_text or "").splitlines() if ln.strip()]
     at = next((i for i in range(len(lines) - 1, -1, -1) if "error" in lines[i].lower()), len(lines) - 1)
     # the error line and the detail lines after it (a config error names the key on the next line)
-    err = "; ".join(lines[at:at + 4])[-400:] if lines else "no output"
+    err = "; ".join(lines[at : at + 4])[-400:] if lines else "no output"
     msg = f"Generate Preview failed: {err}"
     if "No module named" in err:
-        msg += (" - the generator needs its Python dependencies (pyyaml, pydantic, scipy, trimesh, OpenEXR, "
-                "imageio, pillow, tqdm): install the extension zip that `strawberry-synth build-addon --platform "
-                "<this platform>` builds (it carries their wheels), or pip install them into this Blender's Python")
+        msg += (
+            " - the generator needs its Python dependencies (pyyaml, pydantic, scipy, trimesh, OpenEXR, "
+            "imageio, pillow, tqdm): install the extension zip that `strawberry-synth build-addon --platform "
+            "<this platform>` builds (it carries their wheels), or pip install them into this Blender's Python"
+        )
     return msg + f" (log: {log_path})"
 
 
@@ -329,7 +381,9 @@ def _show_in_ui(message: str) -> None:
     if bpy.app.background or wm is None or not getattr(wm, "windows", None):
         return  # no UI (a popup there crashes the bpy module); the panel shows the status line
     try:
-        wm.popup_menu(lambda menu, _ctx: menu.layout.label(text=message[:300]), title="Strawberry", icon="ERROR")
+        wm.popup_menu(
+            lambda menu, _ctx: menu.layout.label(text=message[:300]), title="Strawberry", icon="ERROR"
+        )
     except (RuntimeError, AttributeError):
         pass
 
@@ -343,12 +397,17 @@ class STRAWBERRY_OT_generate_preview(bpy.types.Operator):
     views: IntProperty(name="Views", default=2, min=1, max=25)
     resolution: StringProperty(name="Resolution", default="320x240")
     samples: IntProperty(name="Samples", default=8, min=1, max=4096)
-    wait: BoolProperty(name="Wait", default=False, options={"HIDDEN", "SKIP_SAVE"},
-                       description="block until done (for scripts and tests)")
+    wait: BoolProperty(
+        name="Wait",
+        default=False,
+        options={"HIDDEN", "SKIP_SAVE"},
+        description="block until done (for scripts and tests)",
+    )
 
     def execute(self, context):
         objs = [o for o in context.selected_objects if _strawberry(o)] or [
-            o for o in context.scene.objects if _strawberry(o)]
+            o for o in context.scene.objects if _strawberry(o)
+        ]
         if not objs:
             self.report({"ERROR"}, "no strawberries in the scene; add one first")
             return {"CANCELLED"}
@@ -364,15 +423,22 @@ class STRAWBERRY_OT_generate_preview(bpy.types.Operator):
             return {"CANCELLED"}
         # the child must find the project and its dependencies where this process found them (the add-on's wheels)
         site_dirs = preview_site_dirs()
-        cmd = preview_command(assets, out, bpy.path.abspath(prefs.config_path) if prefs.config_path else "",
-                              self.views, self.resolution, self.samples, site_dirs)
+        cmd = preview_command(
+            assets,
+            out,
+            bpy.path.abspath(prefs.config_path) if prefs.config_path else "",
+            self.views,
+            self.resolution,
+            self.samples,
+            site_dirs,
+        )
         log = out.parent / "generator.log"
         fh = open(log, "w")  # noqa: SIM115 - the child process writes to it after we return
         env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join(site_dirs + [p for p in env.get("PYTHONPATH", "").split(os.pathsep)
-                                                         if p and p not in site_dirs])
-        proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=env,
-                                cwd=tempfile.gettempdir())
+        env["PYTHONPATH"] = os.pathsep.join(
+            site_dirs + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p and p not in site_dirs]
+        )
+        proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=env, cwd=tempfile.gettempdir())
         job_id = stamp
         _JOBS[job_id] = {"proc": proc, "out": str(out), "log": str(log), "done": False, "cmd": cmd}
         context.window_manager["strawberry_last_preview"] = job_id
@@ -394,7 +460,13 @@ def preview_job(job_id: str) -> dict | None:
     return _JOBS.get(job_id)
 
 
-CLASSES = (STRAWBERRY_OT_add_strawberry, STRAWBERRY_OT_vary_shape, STRAWBERRY_OT_randomize_sepals,
-           STRAWBERRY_OT_apply_material, STRAWBERRY_OT_export_bop_model, STRAWBERRY_OT_generate_preview)
+CLASSES = (
+    STRAWBERRY_OT_add_strawberry,
+    STRAWBERRY_OT_vary_shape,
+    STRAWBERRY_OT_randomize_sepals,
+    STRAWBERRY_OT_apply_material,
+    STRAWBERRY_OT_export_bop_model,
+    STRAWBERRY_OT_generate_preview,
+)
 
 __all__ = ["CLASSES", "export_objects", "poll_preview_job", "preview_failure_message", "preview_job"]

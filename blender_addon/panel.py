@@ -4,9 +4,22 @@ import bpy
 
 from . import core
 
-SKIN_FIELDS = ("Ripeness", "Noise Scale", "Noise Detail", "Noise Strength", "Gradient Bias", "Yellow Tint",
-               "Yellow Amount", "Subsurface Weight", "Subsurface Scale", "Roughness", "Coat Weight", "Hue Jitter",
-               "Value Jitter", "Instance Seed")
+SKIN_FIELDS = (
+    "Ripeness",
+    "Noise Scale",
+    "Noise Detail",
+    "Noise Strength",
+    "Gradient Bias",
+    "Yellow Tint",
+    "Yellow Amount",
+    "Subsurface Weight",
+    "Subsurface Scale",
+    "Roughness",
+    "Coat Weight",
+    "Hue Jitter",
+    "Value Jitter",
+    "Instance Seed",
+)
 
 
 def skin_group_node(obj):
@@ -19,8 +32,11 @@ def skin_group_node(obj):
     if mat is None or not uses_node_tree(mat):
         return None
     for n in mat.node_tree.nodes:
-        if n.bl_idname == "ShaderNodeGroup" and n.node_tree is not None and n.node_tree.name.startswith(
-                "Strawberry Skin"):
+        if (
+            n.bl_idname == "ShaderNodeGroup"
+            and n.node_tree is not None
+            and n.node_tree.name.startswith("Strawberry Skin")
+        ):
             return n
     return None
 

@@ -10,11 +10,18 @@ from bpy.props import StringProperty
 class StrawberryPreferences(bpy.types.AddonPreferences):
     bl_idname = __package__
 
-    output_dir: StringProperty(name="Output Folder", subtype="DIR_PATH",
-                               default=str(Path(tempfile.gettempdir()) / "strawberry_synth"),
-                               description="where BOP exports and generator previews are written")
-    config_path: StringProperty(name="Generator Config", subtype="FILE_PATH", default="",
-                                description="YAML config for previews (empty: the embedded quickstart)")
+    output_dir: StringProperty(
+        name="Output Folder",
+        subtype="DIR_PATH",
+        default=str(Path(tempfile.gettempdir()) / "strawberry_synth"),
+        description="where BOP exports and generator previews are written",
+    )
+    config_path: StringProperty(
+        name="Generator Config",
+        subtype="FILE_PATH",
+        default="",
+        description="YAML config for previews (empty: the embedded quickstart)",
+    )
 
     def draw(self, context):
         self.layout.prop(self, "output_dir")

@@ -28,8 +28,9 @@ def visible_mask(dist_obj: np.ndarray, dist_scene: np.ndarray, delta: float) -> 
     return obj & ((dist_obj - dist_scene <= delta) | (dist_scene == 0))
 
 
-def annotate_instance(vertices, faces, R, t, K, width, height, scene_depth_mm, delta: float = 15.0
-                      ) -> InstanceAnnotation:
+def annotate_instance(
+    vertices, faces, R, t, K, width, height, scene_depth_mm, delta: float = 15.0
+) -> InstanceAnnotation:
     sil = Silhouette(vertices, faces, R, t, K, width, height)
     depth = sil.in_image()
     mask = depth > 0

@@ -50,12 +50,14 @@ def _read_mask(path: Path, shape) -> np.ndarray:
         raise bop_io.BopFormatError(f"{path}: missing")
     m = read_image(path)
     if m.ndim != 2 or m.shape != tuple(shape):
-        raise bop_io.BopFormatError(f"{path}: a mask must be one channel of the image's size {tuple(shape)}, "
-                                    f"got shape {m.shape}")
+        raise bop_io.BopFormatError(
+            f"{path}: a mask must be one channel of the image's size {tuple(shape)}, got shape {m.shape}"
+        )
     vals = np.unique(m)
     if not set(vals.tolist()) <= {0, 255}:
-        raise bop_io.BopFormatError(f"{path}: mask values must be 0/255 only, found {vals[:6].tolist()} "
-                                    "(lossy compression damage?)")
+        raise bop_io.BopFormatError(
+            f"{path}: mask values must be 0/255 only, found {vals[:6].tolist()} (lossy compression damage?)"
+        )
     return m > 0
 
 
@@ -64,7 +66,9 @@ def scene_coco(sd: Path, categories: list[dict], bbox_type: str = "amodal") -> d
     if bbox_type not in ("amodal", "modal"):
         raise ValueError(f"bbox_type must be 'amodal' or 'modal', got {bbox_type!r}")
     if not (sd / "scene_gt_info.json").is_file():
-        raise bop_io.BopFormatError(f"{sd / 'scene_gt_info.json'}: file is missing (the ignore flags come from it)")
+        raise bop_io.BopFormatError(
+            f"{sd / 'scene_gt_info.json'}: file is missing (the ignore flags come from it)"
+        )
     sc = bop_io.read_scene(sd)  # structure checked, errors name the file and key
     gt_all, inf_all = sc["gt"], sc["info"]
     images: list[dict] = []
@@ -79,23 +83,45 @@ def scene_coco(sd: Path, categories: list[dict], bbox_type: str = "amodal") -> d
         for gi, gt in enumerate(gt_all[k]):
             e = inf_all[k][gi]
             if not isinstance(e.get("visib_fract"), (int, float)):
-                raise bop_io.BopFormatError(f"{sd / 'scene_gt_info.json'} [{k}][{gi}]: needs visib_fract (number)")
+                raise bop_io.BopFormatError(
+                    f"{sd / 'scene_gt_info.json'} [{k}][{gi}]: needs visib_fract (number)"
+                )
             visib = _read_mask(mask_path(sd, "mask_visib", im, gi), (h, w))
             if visib.sum() < 1:
                 continue
             box_mask = _read_mask(mask_path(sd, "mask", im, gi), (h, w)) if bbox_type == "amodal" else visib
             if box_mask.sum() < 1:
                 continue
-            anns.append({"id": len(anns) + 1, "image_id": im, "category_id": int(gt["obj_id"]), "iscrowd": 0,
-                         "area": int(visib.sum()), "bbox": coco_bbox(box_mask),
-                         "segmentation": rle_uncompressed(visib), "width": w, "height": h,
-                         "ignore": bool(float(e["visib_fract"]) < IGNORE_BELOW_VISIB)})
-    return {"info": {"description": f"{sd.parent.name}/{sd.name}", "version": "0.1.0"}, "licenses": [],
-            "categories": categories, "images": images, "annotations": anns}
+            anns.append(
+                {
+                    "id": len(anns) + 1,
+                    "image_id": im,
+                    "category_id": int(gt["obj_id"]),
+                    "iscrowd": 0,
+                    "area": int(visib.sum()),
+                    "bbox": coco_bbox(box_mask),
+                    "segmentation": rle_uncompressed(visib),
+                    "width": w,
+                    "height": h,
+                    "ignore": bool(float(e["visib_fract"]) < IGNORE_BELOW_VISIB),
+                }
+            )
+    return {
+        "info": {"description": f"{sd.parent.name}/{sd.name}", "version": "0.1.0"},
+        "licenses": [],
+        "categories": categories,
+        "images": images,
+        "annotations": anns,
+    }
 
 
-def export_coco(root: Path, out: Path | None = None, split: str = "train_pbr", bbox_type: str = "amodal",
-                scene_files: bool = True) -> int:
+def export_coco(
+    root: Path,
+    out: Path | None = None,
+    split: str = "train_pbr",
+    bbox_type: str = "amodal",
+    scene_files: bool = True,
+) -> int:
     """Write scene_gt_coco.json into every scene (``scene_files``) and/or one combined COCO file ``out``.
 
     Returns the number of annotations.
@@ -106,10 +132,14 @@ def export_coco(root: Path, out: Path | None = None, split: str = "train_pbr", b
     check_dataset(root, split)  # no read or write through a symlink that leaves the dataset
     info = read_json(root / "models" / "models_info.json")
     if not isinstance(info, dict) or not all(bop_io.is_id(k) for k in info):
-        raise bop_io.BopFormatError(f"{root / 'models' / 'models_info.json'}: must be an object keyed by obj_id")
+        raise bop_io.BopFormatError(
+            f"{root / 'models' / 'models_info.json'}: must be an object keyed by obj_id"
+        )
     extras = _variant_names(root)
-    cats = [{"id": int(k), "name": extras.get(k, str(int(k))), "supercategory": "strawberry"}
-            for k in sorted(info, key=int)]
+    cats = [
+        {"id": int(k), "name": extras.get(k, str(int(k))), "supercategory": "strawberry"}
+        for k in sorted(info, key=int)
+    ]
     name = "scene_gt_coco.json" if bbox_type == "amodal" else "scene_gt_coco_modal.json"
     images: list[dict] = []
     anns: list[dict] = []
@@ -119,15 +149,27 @@ def export_coco(root: Path, out: Path | None = None, split: str = "train_pbr", b
             bop_io.atomic_write_bytes(sd / name, json.dumps(sc).encode())
         base = int(sd.name) * 100000
         for img in sc["images"]:
-            images.append({**img, "id": base + img["id"], "file_name": str((sd / img["file_name"]).relative_to(root)),
-                           "scene_id": int(sd.name), "im_id": img["id"]})
+            images.append(
+                {
+                    **img,
+                    "id": base + img["id"],
+                    "file_name": str((sd / img["file_name"]).relative_to(root)),
+                    "scene_id": int(sd.name),
+                    "im_id": img["id"],
+                }
+            )
         for a in sc["annotations"]:
             rle = cmask.frPyObjects(a["segmentation"], *a["segmentation"]["size"])
             rle["counts"] = rle["counts"].decode("ascii")
             anns.append({**a, "id": len(anns) + 1, "image_id": base + a["image_id"], "segmentation": rle})
     if out is not None:
-        coco = {"info": {"description": f"COCO export of {root.name}/{split}"}, "licenses": [], "images": images,
-                "annotations": anns, "categories": cats}
+        coco = {
+            "info": {"description": f"COCO export of {root.name}/{split}"},
+            "licenses": [],
+            "images": images,
+            "annotations": anns,
+            "categories": cats,
+        }
         bop_io.atomic_write_bytes(Path(out), json.dumps(coco).encode())
     return len(anns)
 

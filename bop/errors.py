@@ -38,7 +38,13 @@ def parse_cli(ap, argv=None):
         todo.extend(c for choices in subs(p).values() for c in choices.values())
     a, extra = ap.parse_known_args(argv)
     if extra:
-        p = next((choices[getattr(a, dest)] for dest, choices in subs(ap).items()
-                  if getattr(a, dest, None) in choices), ap)
+        p = next(
+            (
+                choices[getattr(a, dest)]
+                for dest, choices in subs(ap).items()
+                if getattr(a, dest, None) in choices
+            ),
+            ap,
+        )
         p.error(f"unrecognized arguments: {' '.join(extra)}")
     return a

@@ -80,10 +80,13 @@ def _no_duplicates(where: str):
         d = {}
         for k, v in pairs:
             if k in d:
-                raise BopFormatError(f"{where}: key {json.dumps(k)} appears more than once (duplicate keys are "
-                                     "ambiguous: which one counts depends on the reader)")
+                raise BopFormatError(
+                    f"{where}: key {json.dumps(k)} appears more than once (duplicate keys are "
+                    "ambiguous: which one counts depends on the reader)"
+                )
             d[k] = v
         return d
+
     return hook
 
 
@@ -108,7 +111,9 @@ def loads_strict(text: str | bytes, where) -> object:
         raise BopFormatError(f"{where}: too large to read as JSON") from None
 
 
-MAX_JSON_BYTES = 256 << 20  # a JSON file beyond 256 MiB is refused before reading it (BOP scene files: a few MB)
+MAX_JSON_BYTES = (
+    256 << 20
+)  # a JSON file beyond 256 MiB is refused before reading it (BOP scene files: a few MB)
 
 
 def read_json(path: Path):
@@ -117,7 +122,9 @@ def read_json(path: Path):
     if not path.is_file():
         raise BopFormatError(f"{path}: file is missing")
     if path.stat().st_size > MAX_JSON_BYTES:
-        raise BopFormatError(f"{path}: {path.stat().st_size} bytes, more than the {MAX_JSON_BYTES} read as JSON")
+        raise BopFormatError(
+            f"{path}: {path.stat().st_size} bytes, more than the {MAX_JSON_BYTES} read as JSON"
+        )
     return loads_strict(path.read_bytes(), path)
 
 
@@ -156,8 +163,9 @@ def image_size(path: Path) -> tuple[int, int]:
         Image.MAX_IMAGE_PIXELS = old
 
 
-def read_image(path: Path, size: tuple[int, int] | None = None, max_pixels: int | None = None,
-               what: str = "camera.json") -> np.ndarray:
+def read_image(
+    path: Path, size: tuple[int, int] | None = None, max_pixels: int | None = None, what: str = "camera.json"
+) -> np.ndarray:
     """Decode an image file; a missing, empty or undecodable file is a BopFormatError naming it.
 
     The header is read first: an image larger than ``max_pixels`` (default :data:`MAX_PIXELS`), or not of
@@ -178,8 +186,10 @@ def read_image(path: Path, size: tuple[int, int] | None = None, max_pixels: int 
         raise ImageSizeError(f"{path}: size {w}x{h}, {what} says {size[0]}x{size[1]} (not decoded)")
     limit = MAX_PIXELS if max_pixels is None else max_pixels
     if w * h > limit:
-        raise BopFormatError(f"{path}: size {w}x{h} ({w * h / 1e6:.1f} Mpx) is more than the {limit / 1e6:g} Mpx "
-                             "allowed (--max-pixels); not decoded")
+        raise BopFormatError(
+            f"{path}: size {w}x{h} ({w * h / 1e6:.1f} Mpx) is more than the {limit / 1e6:g} Mpx "
+            "allowed (--max-pixels); not decoded"
+        )
     try:
         img = iio.imread(path)
     except MemoryError:
@@ -193,8 +203,11 @@ def read_image(path: Path, size: tuple[int, int] | None = None, max_pixels: int 
 
 
 def _finite_list(x, n) -> bool:
-    return (isinstance(x, list) and len(x) == n
-            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in x))
+    return (
+        isinstance(x, list)
+        and len(x) == n
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in x)
+    )
 
 
 def check_scene_files(sd: Path, gt, camera, info=None) -> None:
@@ -205,21 +218,29 @@ def check_scene_files(sd: Path, gt, camera, info=None) -> None:
     """
     sd = Path(sd)
     for name, d in (("scene_gt.json", gt), ("scene_camera.json", camera)) + (
-            (("scene_gt_info.json", info),) if info else ()):
+        (("scene_gt_info.json", info),) if info else ()
+    ):
         if not isinstance(d, dict):
             raise BopFormatError(f"{sd / name}: must be an object keyed by image id, got {type(d).__name__}")
         bad = [k for k in d if not is_id(k)]
         if bad:
-            raise BopFormatError(f"{sd / name}: keys must be image ids such as \"0\", got {bad[:3]}")
+            raise BopFormatError(f'{sd / name}: keys must be image ids such as "0", got {bad[:3]}')
     for k, gts in gt.items():
         w = f"{sd / 'scene_gt.json'} [{k}]"
         if not isinstance(gts, list):
             raise BopFormatError(f"{w}: must be a list of ground truths, got {type(gts).__name__}")
         for gi, g in enumerate(gts):
-            if not (isinstance(g, dict) and isinstance(g.get("obj_id"), int) and not isinstance(g["obj_id"], bool)
-                    and _finite_list(g.get("cam_R_m2c"), 9) and _finite_list(g.get("cam_t_m2c"), 3)):
-                raise BopFormatError(f"{w}[{gi}]: needs obj_id (int), cam_R_m2c (9 finite numbers) and cam_t_m2c "
-                                     f"(3 finite numbers), got {str(g)[:120]}")
+            if not (
+                isinstance(g, dict)
+                and isinstance(g.get("obj_id"), int)
+                and not isinstance(g["obj_id"], bool)
+                and _finite_list(g.get("cam_R_m2c"), 9)
+                and _finite_list(g.get("cam_t_m2c"), 3)
+            ):
+                raise BopFormatError(
+                    f"{w}[{gi}]: needs obj_id (int), cam_R_m2c (9 finite numbers) and cam_t_m2c "
+                    f"(3 finite numbers), got {str(g)[:120]}"
+                )
         if k not in camera:
             raise BopFormatError(f"{sd / 'scene_camera.json'}: no entry for image {k} of scene_gt.json")
         c = camera[k]
@@ -228,13 +249,16 @@ def check_scene_files(sd: Path, gt, camera, info=None) -> None:
         if info:
             e = info.get(k)
             if not (isinstance(e, list) and len(e) == len(gts) and all(isinstance(x, dict) for x in e)):
-                raise BopFormatError(f"{sd / 'scene_gt_info.json'} [{k}]: must list one object per ground truth "
-                                     f"({len(gts)})")
+                raise BopFormatError(
+                    f"{sd / 'scene_gt_info.json'} [{k}]: must list one object per ground truth ({len(gts)})"
+                )
             for gi, x in enumerate(e):
                 vf = x.get("visib_fract")
                 if vf is not None and not (isinstance(vf, (int, float)) and np.isfinite(vf)):
-                    raise BopFormatError(f"{sd / 'scene_gt_info.json'} [{k}][{gi}].visib_fract: must be a finite "
-                                         f"number, got {vf!r}")
+                    raise BopFormatError(
+                        f"{sd / 'scene_gt_info.json'} [{k}][{gi}].visib_fract: must be a finite "
+                        f"number, got {vf!r}"
+                    )
 
 
 def depth_to_png(depth_mm: np.ndarray, depth_scale: float) -> np.ndarray:
@@ -304,16 +328,19 @@ def list_scene_dirs(dataset: Path, split: str) -> tuple[list[Path], list[Path]]:
 
 def misnamed_scene(p: Path) -> str:
     what = "a file" if not p.is_dir() else "a folder"
-    return (f"{p}: {what} named like a scene, but scene folders are named by their 6-digit id "
-            "({scene_id:06d}, e.g. 000001); rename or remove it")
+    return (
+        f"{p}: {what} named like a scene, but scene folders are named by their 6-digit id "
+        "({scene_id:06d}, e.g. 000001); rename or remove it"
+    )
 
 
 def scene_dirs(dataset: Path, split: str) -> list[Path]:
     """The scene folders of a split; an entry named like a scene id that is not one is refused by name."""
     good, bad = list_scene_dirs(dataset, split)
     if bad:
-        raise BopFormatError(misnamed_scene(bad[0]) + (f" ({len(bad) - 1} more such entries)" if len(bad) > 1
-                                                       else ""))
+        raise BopFormatError(
+            misnamed_scene(bad[0]) + (f" ({len(bad) - 1} more such entries)" if len(bad) > 1 else "")
+        )
     return good
 
 
@@ -335,15 +362,23 @@ def calc_2d_bbox(xs: np.ndarray, ys: np.ndarray) -> list[int]:
 def read_scene(scene_dir: Path) -> dict:
     """A scene's annotation files: gt, camera (required), info and our per-instance extras (or {})."""
     sd = Path(scene_dir)
-    out = {"gt": read_json(sd / "scene_gt.json"), "camera": read_json(sd / "scene_camera.json"),
-           "info": read_json(sd / "scene_gt_info.json") if (sd / "scene_gt_info.json").is_file() else {}}
+    out = {
+        "gt": read_json(sd / "scene_gt.json"),
+        "camera": read_json(sd / "scene_camera.json"),
+        "info": read_json(sd / "scene_gt_info.json") if (sd / "scene_gt_info.json").is_file() else {},
+    }
     ex = sd / "scene_gt_strawberry.json"
     out["extra"] = read_json(ex) if ex.is_file() else {}
     check_scene_files(sd, out["gt"], out["camera"], out["info"])
     if out["extra"]:
         ok = isinstance(out["extra"], dict) and all(
-            isinstance(out["extra"].get(k), list) and len(out["extra"][k]) == len(g)
-            and all(isinstance(x, dict) for x in out["extra"][k]) for k, g in out["gt"].items())
+            isinstance(out["extra"].get(k), list)
+            and len(out["extra"][k]) == len(g)
+            and all(isinstance(x, dict) for x in out["extra"][k])
+            for k, g in out["gt"].items()
+        )
         if not ok:
-            raise BopFormatError(f"{ex}: must list one object per ground truth of every image in scene_gt.json")
+            raise BopFormatError(
+                f"{ex}: must list one object per ground truth of every image in scene_gt.json"
+            )
     return out

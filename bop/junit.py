@@ -42,15 +42,28 @@ def junit_tree(res) -> ET.Element:
     host = socket.gethostname()
     n_tests = n_fail = 0
     for part, rep in res.parts.items():
-        suite = ET.SubElement(root_el, "testsuite", name=_x(f"{res.root.name}/{_part_label(part, opts.split)}"
-                                                            + sample_tag),
-                              timestamp=stamp, hostname=_x(host))
+        suite = ET.SubElement(
+            root_el,
+            "testsuite",
+            name=_x(f"{res.root.name}/{_part_label(part, opts.split)}" + sample_tag),
+            timestamp=stamp,
+            hostname=_x(host),
+        )
         if part == DATASET_PART:
             props = ET.SubElement(suite, "properties")
-            items = {"dataset": str(res.root), "split": opts.split, "scenes": res.scenes, "images": res.images,
-                     "images_total": res.images_total, "instances": res.instances,
-                     "sample": opts.sample, "seed": opts.seed, "delta": opts.delta, "min_iou": opts.min_iou,
-                     "max_depth_err_mm": opts.max_depth_err_mm}
+            items = {
+                "dataset": str(res.root),
+                "split": opts.split,
+                "scenes": res.scenes,
+                "images": res.images,
+                "images_total": res.images_total,
+                "instances": res.instances,
+                "sample": opts.sample,
+                "seed": opts.seed,
+                "delta": opts.delta,
+                "min_iou": opts.min_iou,
+                "max_depth_err_mm": opts.max_depth_err_mm,
+            }
             for k, v in items.items():
                 ET.SubElement(props, "property", name=k, value=_x(v))
         tests = fails = skipped = 0
@@ -67,8 +80,10 @@ def junit_tree(res) -> ET.Element:
             if r.failed:
                 fails += 1
                 f = ET.SubElement(tc, "failure", type=name, message=_x(r.examples[0]))
-                f.text = _x(f"{CHECKS[name]}: {r.failed} of {r.checked} failed; the first {len(r.examples)}:\n"
-                            + "\n".join(r.examples))
+                f.text = _x(
+                    f"{CHECKS[name]}: {r.failed} of {r.checked} failed; the first {len(r.examples)}:\n"
+                    + "\n".join(r.examples)
+                )
         suite.set("tests", str(tests))
         suite.set("failures", str(fails))
         suite.set("errors", "0")
@@ -94,8 +109,9 @@ def write_junit(res, path: Path) -> None:
 
 # ---------------------------------------------------------------- CI annotations
 
+
 def detect_ci(env=None) -> str | None:
-    """"github" inside GitHub Actions (GITHUB_ACTIONS=true), "gitlab" inside GitLab CI (GITLAB_CI=true)."""
+    """ "github" inside GitHub Actions (GITHUB_ACTIONS=true), "gitlab" inside GitLab CI (GITLAB_CI=true)."""
     env = os.environ if env is None else env
     if env.get("GITHUB_ACTIONS") == "true":
         return "github"
@@ -107,9 +123,13 @@ def detect_ci(env=None) -> str | None:
 _PATH_RE = re.compile(r"^(\S+?\.(?:json|png|jpg|jpeg|tif|tiff|ply))\b")
 _TAG_RE = re.compile(r"^(\d{6})/(\d{6})_(\d{6}):")
 _DIR_RE = re.compile(r"^(\S+?):\s")
-_TAG_FILE = {"geometry.mask_iou": "mask/{im}_{gi}.png", "geometry.mask_visib_iou": "mask_visib/{im}_{gi}.png",
-             "geometry.depth_error": "depth/{im}.png", "geometry.gt_info": "scene_gt_info.json",
-             "geometry.bbox": "scene_gt_info.json"}
+_TAG_FILE = {
+    "geometry.mask_iou": "mask/{im}_{gi}.png",
+    "geometry.mask_visib_iou": "mask_visib/{im}_{gi}.png",
+    "geometry.depth_error": "depth/{im}.png",
+    "geometry.gt_info": "scene_gt_info.json",
+    "geometry.bbox": "scene_gt_info.json",
+}
 
 
 def example_file(check: str, message: str, root: Path, split: str) -> Path:
@@ -144,7 +164,9 @@ def ci_annotations(res, ci: str, env=None, limit: int = 50) -> list[str]:
     from .validate import CHECKS
 
     env = os.environ if env is None else env
-    fails = [(part, name, r) for part, rep in res.parts.items() for name, r in rep.results.items() if r.failed]
+    fails = [
+        (part, name, r) for part, rep in res.parts.items() for name, r in rep.results.items() if r.failed
+    ]
     opts = res.opts
     lines = []
     if ci == "github":
@@ -154,24 +176,32 @@ def ci_annotations(res, ci: str, env=None, limit: int = 50) -> list[str]:
             title = f"{name} ({_part_label(part, opts.split)}): {r.failed} of {r.checked} failed"
             lines.append(f"::error file={gh_prop(f)},title={gh_prop(title)}::{gh_data(r.examples[0])}")
         if len(fails) > limit:
-            lines.append(f"::error title=validate::{len(fails) - limit} more failed checks; see the log or the "
-                         "JUnit report")
+            lines.append(
+                f"::error title=validate::{len(fails) - limit} more failed checks; see the log or the "
+                "JUnit report"
+            )
         for w in getattr(res, "warnings", []):  # e.g. the masks' sampling convention, checked under it
             lines.append(f"::warning title=validate::{gh_data(w)}")
         if res.sampled:
-            lines.append(f"::notice title=validate::checked a seeded sample of {res.images} of "
-                         f"{res.images_total} images (--sample {opts.sample:g} --seed {opts.seed})")
+            lines.append(
+                f"::notice title=validate::checked a seeded sample of {res.images} of "
+                f"{res.images_total} images (--sample {opts.sample:g} --seed {opts.seed})"
+            )
     elif ci == "gitlab":
         if not fails:
             return lines
         ts = int(time.time())
-        lines.append(f"\x1b[0Ksection_start:{ts}:validate_failures[collapsed=false]\r\x1b[0K"
-                     f"\x1b[31;1mvalidate: {len(fails)} failed check(s)\x1b[0m")
+        lines.append(
+            f"\x1b[0Ksection_start:{ts}:validate_failures[collapsed=false]\r\x1b[0K"
+            f"\x1b[31;1mvalidate: {len(fails)} failed check(s)\x1b[0m"
+        )
         for part, name, r in fails:
             f = str(example_file(name, r.examples[0], res.root, opts.split))  # str, as in the github branch
-            lines.append(f"\x1b[31mERROR\x1b[0m {name} ({log_text(_part_label(part, opts.split))}, "
-                         f"{CHECKS[name]}): {r.failed} of {r.checked} failed; {log_text(f)}: "
-                         f"{log_text(r.examples[0])}")
+            lines.append(
+                f"\x1b[31mERROR\x1b[0m {name} ({log_text(_part_label(part, opts.split))}, "
+                f"{CHECKS[name]}): {r.failed} of {r.checked} failed; {log_text(f)}: "
+                f"{log_text(r.examples[0])}"
+            )
         lines.append(f"\x1b[0Ksection_end:{ts}:validate_failures\r\x1b[0K")
     return lines
 
@@ -186,7 +216,9 @@ def github_step_summary(res) -> str:
             continue
         first = md_cell(r.examples[0]) if r.examples else ""
         desc = md_cell(CHECKS[name])
-        rows.append(f"| `{name}` ({desc}) | {'pass' if r.passed else '**FAIL**'} | "
-                    f"{r.checked - r.failed} / {r.checked} | {first} |")
+        rows.append(
+            f"| `{name}` ({desc}) | {'pass' if r.passed else '**FAIL**'} | "
+            f"{r.checked - r.failed} / {r.checked} | {first} |"
+        )
     warn = "".join(f"\n> warning: {md_cell(w)}\n" for w in getattr(res, "warnings", []))
     return f"### {md_cell(res.summary_line())}\n{warn}\n" + "\n".join(rows) + "\n"

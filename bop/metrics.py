@@ -32,7 +32,9 @@ def transform_pts(pts: np.ndarray, R: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 def add(R_est, t_est, R_gt, t_gt, pts) -> float:
     """ADD: mean distance between corresponding model points."""
-    return float(np.linalg.norm(transform_pts(pts, R_est, t_est) - transform_pts(pts, R_gt, t_gt), axis=1).mean())
+    return float(
+        np.linalg.norm(transform_pts(pts, R_est, t_est) - transform_pts(pts, R_gt, t_gt), axis=1).mean()
+    )
 
 
 def adi(R_est, t_est, R_gt, t_gt, pts) -> float:
@@ -75,8 +77,9 @@ def re_sym(R_est, R_gt, info_entry: dict | None = None) -> float:
     """
     info_entry = info_entry or {}
     R_est, R_gt = np.asarray(R_est, float), np.asarray(R_gt, float)
-    disc = [np.eye(3)] + [np.asarray(m, float).reshape(4, 4)[:3, :3]
-                          for m in info_entry.get("symmetries_discrete") or []]
+    disc = [np.eye(3)] + [
+        np.asarray(m, float).reshape(4, 4)[:3, :3] for m in info_entry.get("symmetries_discrete") or []
+    ]
     cont = info_entry.get("symmetries_continuous") or []
     if len(cont) >= 2:
         return 0.0

@@ -16,7 +16,7 @@ def diameter(vertices: np.ndarray) -> float:
         hv = v
     best = 0.0
     for i in range(0, len(hv), 512):
-        d = np.linalg.norm(hv[i:i + 512, None, :] - hv[None, :, :], axis=2)
+        d = np.linalg.norm(hv[i : i + 512, None, :] - hv[None, :, :], axis=2)
         best = max(best, float(d.max()))
     return best
 
@@ -27,8 +27,12 @@ def models_info_entry(vertices: np.ndarray) -> dict:
     size = hi - lo
     return {
         "diameter": diameter(v),
-        "min_x": float(lo[0]), "min_y": float(lo[1]), "min_z": float(lo[2]),
-        "size_x": float(size[0]), "size_y": float(size[1]), "size_z": float(size[2]),
+        "min_x": float(lo[0]),
+        "min_y": float(lo[1]),
+        "min_z": float(lo[2]),
+        "size_x": float(size[0]),
+        "size_y": float(size[1]),
+        "size_z": float(size[2]),
     }
 
 
@@ -51,8 +55,16 @@ def surface_samples(vertices, faces, n: int, seed: int) -> np.ndarray:
     return (1 - s)[:, None] * tri[f, 0] + (s * (1 - r2))[:, None] * tri[f, 1] + (s * r2)[:, None] * tri[f, 2]
 
 
-def rotational_asymmetry(vertices, faces, axis=(0, 0, 1), offset=(0, 0, 0), n_angles: int = 8,
-                         n_ref: int = 200_000, n_query: int = 5_000, seed: int = 0) -> dict:
+def rotational_asymmetry(
+    vertices,
+    faces,
+    axis=(0, 0, 1),
+    offset=(0, 0, 0),
+    n_angles: int = 8,
+    n_ref: int = 200_000,
+    n_query: int = 5_000,
+    seed: int = 0,
+) -> dict:
     """How far a model is from symmetric about an axis, as a fraction of its diameter.
 
     Surface points are rotated about the axis by k * 360 / n_angles degrees; for each angle the mean
@@ -72,5 +84,10 @@ def rotational_asymmetry(vertices, faces, axis=(0, 0, 1), offset=(0, 0, 0), n_an
         per_angle.append(float(tree.query((q - o) @ Rk.T + o)[0].mean()))
     floor = float(tree.query(q)[0].mean())
     worst = max(per_angle)
-    return {"asymmetry": (worst - floor) / d, "asymmetry_mm": worst - floor, "floor_mm": floor,
-            "per_angle_mm": per_angle, "diameter": d}
+    return {
+        "asymmetry": (worst - floor) / d,
+        "asymmetry_mm": worst - floor,
+        "floor_mm": floor,
+        "per_angle_mm": per_angle,
+        "diameter": d,
+    }

@@ -65,8 +65,10 @@ def inside(root: Path, p: Path, what: str = "") -> Path:
         link = _first_link(Path(p), Path(root))
         via = f"a symlink to {show(os.readlink(link))}" if link is not None else f"resolves to {show(r)}"
         name = link if link is not None else p
-        raise UnsafePathError(f"{show(name)}{' (' + what + ')' if what else ''}: {via}, outside the dataset {root}; "
-                              "refused (symlinks must stay inside the dataset)")
+        raise UnsafePathError(
+            f"{show(name)}{' (' + what + ')' if what else ''}: {via}, outside the dataset {root}; "
+            "refused (symlinks must stay inside the dataset)"
+        )
     return Path(p)
 
 
@@ -86,9 +88,17 @@ def _first_link(p: Path, root: Path) -> Path | None:
 
 def plain_name(value, where: str) -> str:
     """A single folder name read from a file (a split): no separator, not ``.`` or ``..``, no NUL."""
-    if not (isinstance(value, str) and value and value not in (".", "..") and "/" not in value
-            and "\\" not in value and "\0" not in value):
-        raise UnsafePathError(f"{where}: must be a plain folder name (no '/', not '.' or '..'), got {value!r}")
+    if not (
+        isinstance(value, str)
+        and value
+        and value not in (".", "..")
+        and "/" not in value
+        and "\\" not in value
+        and "\0" not in value
+    ):
+        raise UnsafePathError(
+            f"{where}: must be a plain folder name (no '/', not '.' or '..'), got {value!r}"
+        )
     return value
 
 
@@ -99,14 +109,19 @@ def safe_join(root: Path, rel, where: str) -> Path:
         raise UnsafePathError(f"{where}: must be a relative path inside the dataset, got {rel!r}")
     pr = Path(rel)
     if pr.is_absolute() or rel.startswith(("/", "\\")) or ".." in pr.parts or ".." in rel.split("\\"):
-        raise UnsafePathError(f"{where}: must be a relative path inside the dataset (not absolute, no '..'), "
-                              f"got {rel!r}")
+        raise UnsafePathError(
+            f"{where}: must be a relative path inside the dataset (not absolute, no '..'), got {rel!r}"
+        )
     return inside(root, Path(root) / pr, where)
 
 
 def _kind(mode: int) -> str:
-    for test, name in ((stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"), (stat.S_ISCHR, "a character device"),
-                       (stat.S_ISBLK, "a block device")):
+    for test, name in (
+        (stat.S_ISFIFO, "a FIFO"),
+        (stat.S_ISSOCK, "a socket"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+    ):
         if test(mode):
             return name
     return "not a regular file or folder"
@@ -165,8 +180,10 @@ def _check_entry(p: Path, root: Path, rr: Path) -> tuple[bool, Path | None]:
     if stat.S_ISLNK(st.st_mode):
         r = _real(p)
         if not _within(r, rr):
-            raise UnsafePathError(f"{show(p)}: a symlink to {show(os.readlink(p))}, outside the dataset {root}; refused "
-                                  "(symlinks must stay inside the dataset)")
+            raise UnsafePathError(
+                f"{show(p)}: a symlink to {show(os.readlink(p))}, outside the dataset {root}; refused "
+                "(symlinks must stay inside the dataset)"
+            )
         try:
             st = os.stat(p)
         except OSError:  # dangling inside the dataset: a missing file, reported where it is read

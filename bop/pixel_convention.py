@@ -43,8 +43,12 @@ BOP_OFFSET = (PIXEL_CENTRE, PIXEL_CENTRE)
 # the named conventions recognised besides bop_toolkit's: name -> (where pixel (x, y) of a mask is sampled,
 # where the depth image's is, whose it is)
 CONVENTIONS: dict[str, tuple[tuple[float, float], tuple[float, float], str]] = {
-    "blenderproc-pyrender": ((0.375, 0.875), (0.0, 0.0), "BlenderProc's pyrender convention (masks from its 4x "
-                             "multisampled pyrender pass, depth from Blender's camera)"),
+    "blenderproc-pyrender": (
+        (0.375, 0.875),
+        (0.0, 0.0),
+        "BlenderProc's pyrender convention (masks from its 4x "
+        "multisampled pyrender pass, depth from Blender's camera)",
+    ),
 }
 SAMPLE_INSTANCES = 16  # instances rendered to decide (a few per scene, spread over at most 8 scenes)
 MIN_INSTANCES = 3  # fewer usable instances: bop_toolkit's convention is assumed
@@ -65,7 +69,7 @@ def offset_K(K: np.ndarray, offset: tuple[float, float]) -> np.ndarray:
 
 
 def describe(offset: tuple[float, float]) -> str:
-    """"(x+0.375, y+0.875)", "(x, y)": where pixel (x, y) is sampled."""
+    """ "(x+0.375, y+0.875)", "(x, y)": where pixel (x, y) is sampled."""
     return "(" + ", ".join(f"{c}+{o:g}" if o else c for c, o in zip("xy", offset, strict=True)) + ")"
 
 
@@ -87,20 +91,32 @@ class PixelConvention:
 
     def message(self) -> str:
         key = self.name if self.accepted else f"{self.name} {describe(self.offset)}"
-        fit = (f"on {self.instances} sampled instances the model rendered at that offset differs from mask/ in "
-               f"{self.mismatch.get(key, 0)} pixels, at bop_toolkit's in {self.mismatch.get(BOP, 0)}")
+        fit = (
+            f"on {self.instances} sampled instances the model rendered at that offset differs from mask/ in "
+            f"{self.mismatch.get(key, 0)} pixels, at bop_toolkit's in {self.mismatch.get(BOP, 0)}"
+        )
         if not self.accepted:
             what = f" ({self.label})" if self.label else ""
-            return (f"masks sampled at {describe(self.offset)}{what}: half a pixel off bop_toolkit's convention, "
-                    f"which samples pixel (x, y) at {describe(BOP_OFFSET)} with the principal point measured from "
-                    f"the image's corner; {fit}. Re-make the masks in bop_toolkit's convention")
-        return (f"masks sampled at {describe(self.offset)}, depth at {describe(self.depth_offset)}: {self.label}, "
-                f"not bop_toolkit's {describe(BOP_OFFSET)}; {fit}")
+            return (
+                f"masks sampled at {describe(self.offset)}{what}: half a pixel off bop_toolkit's convention, "
+                f"which samples pixel (x, y) at {describe(BOP_OFFSET)} with the principal point measured from "
+                f"the image's corner; {fit}. Re-make the masks in bop_toolkit's convention"
+            )
+        return (
+            f"masks sampled at {describe(self.offset)}, depth at {describe(self.depth_offset)}: {self.label}, "
+            f"not bop_toolkit's {describe(BOP_OFFSET)}; {fit}"
+        )
 
     def to_dict(self) -> dict:
-        return {"name": self.name, "mask_offset": list(self.offset), "depth_offset": list(self.depth_offset),
-                "label": self.label, "accepted": self.accepted, "instances": self.instances,
-                "mismatched_pixels": dict(self.mismatch)}
+        return {
+            "name": self.name,
+            "mask_offset": list(self.offset),
+            "depth_offset": list(self.depth_offset),
+            "label": self.label,
+            "accepted": self.accepted,
+            "instances": self.instances,
+            "mismatched_pixels": dict(self.mismatch),
+        }
 
 
 @dataclass
@@ -165,8 +181,12 @@ def _instance(sd, im, gi, gt, K, models, W, H, min_px) -> _Instance | None:
         return None
     try:
         R, t = pose_from_gt(gt)
-        if not (np.all(np.isfinite(R)) and np.all(np.isfinite(t)) and t[2] > 0
-                and np.abs(R.T @ R - np.eye(3)).max() < 1e-4):
+        if not (
+            np.all(np.isfinite(R))
+            and np.all(np.isfinite(t))
+            and t[2] > 0
+            and np.abs(R.T @ R - np.eye(3)).max() < 1e-4
+        ):
             return None
         v, f = models.get(gt["obj_id"])
         p = mask_path(sd, "mask", im, gi)
@@ -191,12 +211,15 @@ def _candidates() -> list[tuple[str, tuple, tuple, str, bool]]:
         for dy in (-0.5, 0.0, 0.5):
             if dx or dy:
                 off = (BOP_OFFSET[0] + dx, BOP_OFFSET[1] + dy)
-                out.append((HALF_PIXEL, off, BOP_OFFSET, "integer pixel centres" if off == (0.0, 0.0) else "", False))
+                out.append(
+                    (HALF_PIXEL, off, BOP_OFFSET, "integer pixel centres" if off == (0.0, 0.0) else "", False)
+                )
     return out
 
 
-def estimate(plans, models, W: int | None, H: int | None, min_iou: float, min_px: int,
-             limit: int = SAMPLE_INSTANCES) -> PixelConvention:
+def estimate(
+    plans, models, W: int | None, H: int | None, min_iou: float, min_px: int, limit: int = SAMPLE_INSTANCES
+) -> PixelConvention:
     """The convention of the masks of ``plans`` ((scene folder, its parsed JSON files, image ids) each), judged
     on at most ``limit`` instances (``models.get(obj_id)`` gives (vertices, faces) in the dataset's units)."""
     if not W or not H:
@@ -215,14 +238,24 @@ def estimate(plans, models, W: int | None, H: int | None, min_iou: float, min_px
         x = int(sum(r[0] for r in res))
         mismatch[name if accepted else f"{name} {describe(off)}"] = x
         wins = sum(r[0] < b for r, b in zip(res, bop, strict=True))
-        if (x <= MARGIN * mismatch[BOP] and wins >= CONSISTENT * len(sample)
-                and float(np.median([r[1] for r in res])) >= min_iou):
+        if (
+            x <= MARGIN * mismatch[BOP]
+            and wins >= CONSISTENT * len(sample)
+            and float(np.median([r[1] for r in res])) >= min_iou
+        ):
             fits.append((x, name, off, d_off, label, accepted))
     for x, name, off, d_off, label, accepted in sorted(fits, key=lambda c: c[0]):
         # only this offset itself: one between it and another (or beyond it) fits one of its neighbours better
         nbrs = [(off[0] + dx, off[1] + dy) for dx in (-STEP, 0, STEP) for dy in (-STEP, 0, STEP) if dx or dy]
         check_interrupted()
         if all(sum(s.mismatch(nb, W, H)[0] for s in sample) >= x for nb in nbrs):
-            return PixelConvention(name=name, offset=off, depth_offset=d_off, label=label, accepted=accepted,
-                                   instances=len(sample), mismatch=mismatch)
+            return PixelConvention(
+                name=name,
+                offset=off,
+                depth_offset=d_off,
+                label=label,
+                accepted=accepted,
+                instances=len(sample),
+                mismatch=mismatch,
+            )
     return PixelConvention(instances=len(sample), mismatch=mismatch)

@@ -20,8 +20,12 @@ def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.where(length > 0, n / np.maximum(length, 1e-30), [0.0, 0.0, 1.0])
 
 
-def ply_bytes(vertices: np.ndarray, faces: np.ndarray, colors_rgba: np.ndarray | None = None,
-              comment: str = "strawberry-synth") -> bytes:
+def ply_bytes(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    colors_rgba: np.ndarray | None = None,
+    comment: str = "strawberry-synth",
+) -> bytes:
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     if f.ndim != 2 or f.shape[1] != 3:
@@ -42,6 +46,8 @@ def ply_bytes(vertices: np.ndarray, faces: np.ndarray, colors_rgba: np.ndarray |
     face["n"] = 3
     face["i"] = f
     props = "".join(f"property {'float' if t == '<f4' else 'uchar'} {name}\n" for name, t in fields)
-    header = (f"ply\nformat binary_little_endian 1.0\ncomment {comment}\nelement vertex {len(v)}\n{props}"
-              f"element face {len(f)}\nproperty list uchar int vertex_indices\nend_header\n")
+    header = (
+        f"ply\nformat binary_little_endian 1.0\ncomment {comment}\nelement vertex {len(v)}\n{props}"
+        f"element face {len(f)}\nproperty list uchar int vertex_indices\nend_header\n"
+    )
     return header.encode("ascii") + vert.tobytes() + face.tobytes()

@@ -80,7 +80,9 @@ class DeferredSignals:
         sig = self.caught
         old = self.restored.get(sig)
         if callable(old):
-            old(sig, None)  # Python's default_int_handler raises KeyboardInterrupt; the CLI's raises _Terminated
+            old(
+                sig, None
+            )  # Python's default_int_handler raises KeyboardInterrupt; the CLI's raises _Terminated
         elif old == signal.SIG_DFL and sig is not None and hasattr(signal, "raise_signal"):
             signal.raise_signal(sig)  # the default action (for SIGTERM: the process ends by it)
         raise KeyboardInterrupt

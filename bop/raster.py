@@ -14,8 +14,17 @@ PIXEL_CENTRE = 0.5  # bop_toolkit: pixel x samples the image plane at u = x + 0.
 _CHUNK = 3_000_000  # candidate pixels per batch: bounds memory on models with large triangles
 
 
-def render_depth(vertices: np.ndarray, faces: np.ndarray, R: np.ndarray, t: np.ndarray, K: np.ndarray,
-                 width: int, height: int, offset: tuple[int, int] = (0, 0), near: float = 1e-3) -> np.ndarray:
+def render_depth(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    R: np.ndarray,
+    t: np.ndarray,
+    K: np.ndarray,
+    width: int,
+    height: int,
+    offset: tuple[int, int] = (0, 0),
+    near: float = 1e-3,
+) -> np.ndarray:
     """Depth image (float32, H x W) of the mesh at pose (R, t).
 
     ``offset`` shifts the principal point by (ox, oy) pixels: with width 3W, height 3H and offset (W, H)
@@ -23,7 +32,7 @@ def render_depth(vertices: np.ndarray, faces: np.ndarray, R: np.ndarray, t: np.n
     """
     crop, x0, y0 = render_depth_window(vertices, faces, R, t, K, width, height, offset, near)
     out = np.zeros((height, width), np.float32)
-    out[y0:y0 + crop.shape[0], x0:x0 + crop.shape[1]] = crop
+    out[y0 : y0 + crop.shape[0], x0 : x0 + crop.shape[1]] = crop
     return out
 
 
@@ -33,7 +42,9 @@ def render_depth_window(vertices, faces, R, t, K, width, height, offset=(0, 0), 
     Pixel (x, y) of the full canvas is crop[y - y0, x - x0]; the crop is empty (0 x 0) when the object
     projects outside the canvas. Saves allocating and scanning a 3W x 3H canvas per object.
     """
-    v = np.asarray(vertices, dtype=np.float64) @ np.asarray(R, dtype=np.float64).T + np.asarray(t).reshape(1, 3)
+    v = np.asarray(vertices, dtype=np.float64) @ np.asarray(R, dtype=np.float64).T + np.asarray(t).reshape(
+        1, 3
+    )
     z = v[:, 2]
     zs = np.where(z > near, z, np.nan)
     # in "pixel index" coordinates: the centre of pixel (x, y) is at (x + 0.5, y + 0.5) in the image plane
@@ -57,8 +68,9 @@ class Silhouette:
 
     def __init__(self, vertices, faces, R, t, K, width, height):
         self.W, self.H = width, height
-        self.crop, self.x0, self.y0 = render_depth_window(vertices, faces, R, t, K, 3 * width, 3 * height,
-                                                          offset=(width, height))
+        self.crop, self.x0, self.y0 = render_depth_window(
+            vertices, faces, R, t, K, 3 * width, 3 * height, offset=(width, height)
+        )
         ys, xs = np.nonzero(self.crop > 0)
         self.xs_all, self.ys_all = xs + self.x0 - width, ys + self.y0 - height  # image coordinates
         self.px_count_all = len(xs)
@@ -71,8 +83,9 @@ class Silhouette:
         ya, yb = max(self.y0, self.H), min(self.y0 + ch, 2 * self.H)
         xa, xb = max(self.x0, self.W), min(self.x0 + cw, 2 * self.W)
         if ya < yb and xa < xb:
-            out[ya - self.H:yb - self.H, xa - self.W:xb - self.W] = self.crop[ya - self.y0:yb - self.y0,
-                                                                              xa - self.x0:xb - self.x0]
+            out[ya - self.H : yb - self.H, xa - self.W : xb - self.W] = self.crop[
+                ya - self.y0 : yb - self.y0, xa - self.x0 : xb - self.x0
+            ]
         return out
 
 

@@ -67,18 +67,38 @@ def scene_table(root: Path, split: str, validation=None) -> list[dict]:
     """One row per scene: images, instances, objects, visib_fract, and its validation outcome."""
     rows = []
     for sd in bop_io.scene_dirs(root, split):
-        row: dict[str, Any] = {"scene": sd.name, "images": 0, "instances": 0, "objects": "",
-                               "visib_mean": None, "visib_min": None, "failed": [], "first": ""}
+        row: dict[str, Any] = {
+            "scene": sd.name,
+            "images": 0,
+            "instances": 0,
+            "objects": "",
+            "visib_mean": None,
+            "visib_min": None,
+            "failed": [],
+            "first": "",
+        }
         try:
             sc = bop_io.read_scene(sd)
             gt, info = sc["gt"] or {}, sc["info"] or {}
             row["images"] = len(gt)
             row["instances"] = sum(len(v) for v in gt.values() if isinstance(v, list))
-            objs = sorted({g["obj_id"] for v in gt.values() if isinstance(v, list) for g in v
-                           if isinstance(g, dict) and isinstance(g.get("obj_id"), int)})
+            objs = sorted(
+                {
+                    g["obj_id"]
+                    for v in gt.values()
+                    if isinstance(v, list)
+                    for g in v
+                    if isinstance(g, dict) and isinstance(g.get("obj_id"), int)
+                }
+            )
             row["objects"] = ", ".join(str(o) for o in objs)
-            vf = [float(e["visib_fract"]) for v in info.values() if isinstance(v, list) for e in v
-                  if isinstance(e, dict) and isinstance(e.get("visib_fract"), (int, float))]
+            vf = [
+                float(e["visib_fract"])
+                for v in info.values()
+                if isinstance(v, list)
+                for e in v
+                if isinstance(e, dict) and isinstance(e.get("visib_fract"), (int, float))
+            ]
             if vf:
                 row["visib_mean"], row["visib_min"] = float(np.mean(vf)), float(np.min(vf))
         except (bop_io.BopFormatError, OSError, TypeError, AttributeError) as e:
@@ -96,8 +116,10 @@ def _checks_html(validation) -> str:
     from .validate import CHECKS
 
     rep = validation.report
-    out = ['<table id="checks"><thead><tr><th>check</th><th>what it checks</th><th>result</th>'
-           '<th>ok / checked</th><th>min / median / max</th><th>first failure</th></tr></thead><tbody>']
+    out = [
+        '<table id="checks"><thead><tr><th>check</th><th>what it checks</th><th>result</th>'
+        "<th>ok / checked</th><th>min / median / max</th><th>first failure</th></tr></thead><tbody>"
+    ]
     for name in CHECKS:
         r = rep[name]
         if r.checked == 0:
@@ -109,42 +131,61 @@ def _checks_html(validation) -> str:
             v = np.asarray(r.values)
             stats = f"{v.min():.3f} / {np.median(v):.3f} / {v.max():.3f}"
         first = r.examples[0] if r.examples else ""
-        out.append(f'<tr data-check="{_e(name)}"><td><code>{_e(name)}</code></td><td>{_e(CHECKS[name])}</td>'
-                   f'<td class="{cls}">{status}</td><td class="num">{r.checked - r.failed} / {r.checked}</td>'
-                   f'<td class="num">{stats}</td><td>{_e(first)}</td></tr>')
+        out.append(
+            f'<tr data-check="{_e(name)}"><td><code>{_e(name)}</code></td><td>{_e(CHECKS[name])}</td>'
+            f'<td class="{cls}">{status}</td><td class="num">{r.checked - r.failed} / {r.checked}</td>'
+            f'<td class="num">{stats}</td><td>{_e(first)}</td></tr>'
+        )
     out.append("</tbody></table>")
     out.extend(f'<p class="warn">warning: {_e(w)}</p>' for w in getattr(validation, "warnings", []))
     fails = [(n, rep[n]) for n in CHECKS if rep[n].failed]
     if fails:
         out.append("<details><summary>all recorded failures (the first 10 per check)</summary><ul>")
         for n, r in fails:
-            out.append(f"<li><code>{_e(n)}</code> ({r.failed} of {r.checked})<ul>"
-                       + "".join(f"<li>{_e(x)}</li>" for x in r.examples) + "</ul></li>")
+            out.append(
+                f"<li><code>{_e(n)}</code> ({r.failed} of {r.checked})<ul>"
+                + "".join(f"<li>{_e(x)}</li>" for x in r.examples)
+                + "</ul></li>"
+            )
         out.append("</ul></details>")
     return "\n".join(out)
 
 
 def _scenes_html(rows: list[dict], validated: bool) -> str:
-    out = ['<table id="scenes"><thead><tr><th>scene</th><th>images</th><th>instances</th><th>obj_ids</th>'
-           "<th>visib_fract mean / min</th>" + ("<th>validation</th><th>first failure</th>" if validated else "")
-           + "</tr></thead><tbody>"]
+    out = [
+        '<table id="scenes"><thead><tr><th>scene</th><th>images</th><th>instances</th><th>obj_ids</th>'
+        "<th>visib_fract mean / min</th>"
+        + ("<th>validation</th><th>first failure</th>" if validated else "")
+        + "</tr></thead><tbody>"
+    ]
     for r in rows:
         vf = "" if r["visib_mean"] is None else f"{r['visib_mean']:.3f} / {r['visib_min']:.3f}"
-        cells = (f'<td><code>{_e(r["scene"])}</code></td><td class="num">{r["images"]}</td>'
-                 f'<td class="num">{r["instances"]}</td><td>{_e(r["objects"])}</td><td class="num">{vf}</td>')
+        cells = (
+            f'<td><code>{_e(r["scene"])}</code></td><td class="num">{r["images"]}</td>'
+            f'<td class="num">{r["instances"]}</td><td>{_e(r["objects"])}</td><td class="num">{vf}</td>'
+        )
         if validated:
             ok = not r["failed"]
-            cells += (f'<td class="{"pass" if ok else "fail"}">{"pass" if ok else "FAIL: " + _e(", ".join(r["failed"]))}'
-                      f"</td><td>{_e(r['first'])}</td>")
+            cells += (
+                f'<td class="{"pass" if ok else "fail"}">{"pass" if ok else "FAIL: " + _e(", ".join(r["failed"]))}'
+                f"</td><td>{_e(r['first'])}</td>"
+            )
         out.append(f"<tr>{cells}</tr>")
     out.append("</tbody></table>")
     return "\n".join(out)
 
 
-def build_report(root: Path, out: Path, split: str = "train_pbr", validation=None,
-                 plots: list[tuple[str, Path]] | None = None, max_overlays: int = 12,
-                 config_text: str | None = None, title: str | None = None,
-                 texts: list[tuple[str, str]] | None = None) -> Path:
+def build_report(
+    root: Path,
+    out: Path,
+    split: str = "train_pbr",
+    validation=None,
+    plots: list[tuple[str, Path]] | None = None,
+    max_overlays: int = 12,
+    config_text: str | None = None,
+    title: str | None = None,
+    texts: list[tuple[str, str]] | None = None,
+) -> Path:
     """Write ``out/index.html``; returns its path. ``validation`` is a :class:`bop.validate.Validation`."""
     from PIL import Image
 
@@ -159,17 +200,23 @@ def build_report(root: Path, out: Path, split: str = "train_pbr", validation=Non
     rows = scene_table(root, split, validation)
     n_img = sum(r["images"] for r in rows)
     n_inst = sum(r["instances"] for r in rows)
-    parts = [f"<header><h1>{_e(title)}</h1><p>{_e(root)} &middot; split <code>{_e(split)}</code> &middot; "
-             f"{len(rows)} scenes, {n_img} images, {n_inst} instances &middot; made "
-             f"{_e(time.strftime('%Y-%m-%d %H:%M:%S %Z'))}</p></header><main>"]
+    parts = [
+        f"<header><h1>{_e(title)}</h1><p>{_e(root)} &middot; split <code>{_e(split)}</code> &middot; "
+        f"{len(rows)} scenes, {n_img} images, {n_inst} instances &middot; made "
+        f"{_e(time.strftime('%Y-%m-%d %H:%M:%S %Z'))}</p></header><main>"
+    ]
     if validation is not None:
         cls = "pass" if validation.passed else "fail"
-        parts.append(f'<h2>Validation<span id="verdict" class="verdict {cls}">'
-                     f'{"PASSED" if validation.passed else "FAILED"}</span></h2>')
+        parts.append(
+            f'<h2>Validation<span id="verdict" class="verdict {cls}">'
+            f"{'PASSED' if validation.passed else 'FAILED'}</span></h2>"
+        )
         parts.append(f"<p>{_e(validation.summary_line())}</p>")
         parts.append(_checks_html(validation))
     for caption, p in plots or []:
-        parts.append(f'<h2>{_e(caption)}</h2><img class="plot" alt="{_e(caption)}" src="{data_uri(Path(p))}">')
+        parts.append(
+            f'<h2>{_e(caption)}</h2><img class="plot" alt="{_e(caption)}" src="{data_uri(Path(p))}">'
+        )
     for caption, text in texts or []:
         parts.append(f"<h2>{_e(caption)}</h2><pre>{_e(text)}</pre>")
     with tempfile.TemporaryDirectory(prefix=".report.", dir=out) as tmp:
@@ -180,19 +227,25 @@ def build_report(root: Path, out: Path, split: str = "train_pbr", validation=Non
             parts.append(f"<h2>Overlays</h2><p class='fail'>could not draw overlays: {_e(e)}</p>")
         if n:
             sheet = Path(tmp) / "contact_sheet.png"
-            parts.append("<h2>Overlays</h2><p>Masks (<code>mask_visib/</code>) with their contours, the 3D "
-                         "bounding boxes from <code>models_info.json</code> and the model axes (x red, y green, "
-                         "z blue) projected with <code>cam_K</code> at each pose; labels are "
-                         "<code>gt_idx:obj_id visib_fract</code>.</p>")
-            parts.append(f'<img id="contact-sheet" alt="contact sheet" src="{data_uri(Image.open(sheet), "JPEG")}">')
+            parts.append(
+                "<h2>Overlays</h2><p>Masks (<code>mask_visib/</code>) with their contours, the 3D "
+                "bounding boxes from <code>models_info.json</code> and the model axes (x red, y green, "
+                "z blue) projected with <code>cam_K</code> at each pose; labels are "
+                "<code>gt_idx:obj_id visib_fract</code>.</p>"
+            )
+            parts.append(
+                f'<img id="contact-sheet" alt="contact sheet" src="{data_uri(Image.open(sheet), "JPEG")}">'
+            )
             parts.append('<details><summary>each image full size</summary><div class="grid">')
             for p in sorted(Path(tmp).glob("*.png")):
                 if p.name == "contact_sheet.png":
                     continue
                 im = Image.open(p)
                 im.thumbnail((640, 640))
-                parts.append(f'<figure><img class="overlay" alt="{_e(p.stem)}" src="{data_uri(im, "JPEG")}">'
-                             f"<figcaption>scene/image {_e(p.stem)}</figcaption></figure>")
+                parts.append(
+                    f'<figure><img class="overlay" alt="{_e(p.stem)}" src="{data_uri(im, "JPEG")}">'
+                    f"<figcaption>scene/image {_e(p.stem)}</figcaption></figure>"
+                )
             parts.append("</div></details>")
     parts.append("<h2>Scenes</h2>")
     parts.append(_scenes_html(rows, validation is not None))
@@ -202,13 +255,18 @@ def build_report(root: Path, out: Path, split: str = "train_pbr", validation=Non
     if config_text:
         parts.append(f'<h2>Generator config</h2><pre id="config">{_e(config_text)}</pre>')
     if validation is not None:
-        parts.append("<details><summary>validation report (JSON)</summary><pre>"
-                     f"{_e(json.dumps(validation.to_dict(), indent=1))}</pre></details>")
+        parts.append(
+            "<details><summary>validation report (JSON)</summary><pre>"
+            f"{_e(json.dumps(validation.to_dict(), indent=1))}</pre></details>"
+        )
     parts.append("</main>")
-    doc = ("<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
-           "<meta name='viewport' content='width=device-width, initial-scale=1'>"
-           f"<title>{_e(title)}</title><style>{CSS}</style></head><body>\n" + "\n".join(parts)
-           + "\n</body></html>\n")
+    doc = (
+        "<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"
+        "<meta name='viewport' content='width=device-width, initial-scale=1'>"
+        f"<title>{_e(title)}</title><style>{CSS}</style></head><body>\n"
+        + "\n".join(parts)
+        + "\n</body></html>\n"
+    )
     index = out / "index.html"
     bop_io.atomic_write_bytes(index, doc.encode("utf-8", "backslashreplace"))  # a non-UTF-8 name: escaped
     return index

@@ -27,9 +27,13 @@ def write_bop_results(path, rows) -> None:
     for r in rows:
         R = np.asarray(r["R"], float).ravel()
         t = np.asarray(r["t"], float).ravel()
-        lines.append(f"{int(r['scene_id'])},{int(r['im_id'])},{int(r['obj_id'])},{float(r['score']):.6f},"
-                     + " ".join(f"{x:.8f}" for x in R) + "," + " ".join(f"{x:.4f}" for x in t)
-                     + f",{float(r.get('time', -1)):.6f}")
+        lines.append(
+            f"{int(r['scene_id'])},{int(r['im_id'])},{int(r['obj_id'])},{float(r['score']):.6f},"
+            + " ".join(f"{x:.8f}" for x in R)
+            + ","
+            + " ".join(f"{x:.4f}" for x in t)
+            + f",{float(r.get('time', -1)):.6f}"
+        )
     tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
     tmp.write_text("\n".join(lines) + "\n")
     tmp.replace(path)
@@ -87,6 +91,15 @@ def read_bop_results(path, rot_tol: float = ROT_TOL) -> list[dict]:
             t = _numbers(f[5], 3, "t")
         except ValueError as e:
             raise UserError(f"{path}: line {ln}: {e}") from None
-        rows.append({"scene_id": ids[0], "im_id": ids[1], "obj_id": ids[2], "score": score, "R": R, "t": t,
-                     "time": tm})
+        rows.append(
+            {
+                "scene_id": ids[0],
+                "im_id": ids[1],
+                "obj_id": ids[2],
+                "score": score,
+                "R": R,
+                "t": t,
+                "time": tm,
+            }
+        )
     return rows

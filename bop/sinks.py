@@ -12,13 +12,16 @@ import re
 
 # C0/C1 controls, DEL, and the Unicode line and paragraph separators (some viewers break lines on them)
 _CONTROL = re.compile("[\x00-\x1f\x7f-\x9f\u2028\u2029\u200e\u200f\u202a-\u202e\u2066-\u2069]")
-_LEAD = re.compile(r"[\s\ufeff\u200b]*")  # white space (Unicode's too) and zero-width marks a line may start with
+_LEAD = re.compile(
+    r"[\s\ufeff\u200b]*"
+)  # white space (Unicode's too) and zero-width marks a line may start with
 
 
 def _repr_char(m: re.Match) -> str:
     c = m.group(0)
-    return {"\n": "\\n", "\r": "\\r", "\t": "\\t"}.get(c) or (f"\\x{ord(c):02x}" if ord(c) < 0x100
-                                                               else f"\\u{ord(c):04x}")
+    return {"\n": "\\n", "\r": "\\r", "\t": "\\t"}.get(c) or (
+        f"\\x{ord(c):02x}" if ord(c) < 0x100 else f"\\u{ord(c):04x}"
+    )
 
 
 def log_text(s) -> str:
@@ -32,9 +35,9 @@ def log_text(s) -> str:
     assert m is not None  # a pattern of only "*": it matches every string (maybe empty)
     i = m.end()  # a runner may trim (Unicode) white space before it looks for "::"
     if s.startswith("::", i):
-        s = s[:i] + "\\x3a" + s[i + 1:]
+        s = s[:i] + "\\x3a" + s[i + 1 :]
     elif s.startswith("##", i):  # the runners' older command syntax (##[cmd], Azure's ##vso[cmd])
-        s = s[:i] + "\\x23" + s[i + 1:]
+        s = s[:i] + "\\x23" + s[i + 1 :]
     return s
 
 

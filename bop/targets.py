@@ -16,7 +16,9 @@ BOP19_FILE = "test_targets_bop19.json"
 BOP24_FILE = "test_targets_bop24.json"
 
 
-def enumerate_test_targets(root: Path, split: str, min_visib_fract: float = MIN_VISIB_FRACT) -> tuple[list, list]:
+def enumerate_test_targets(
+    root: Path, split: str, min_visib_fract: float = MIN_VISIB_FRACT
+) -> tuple[list, list]:
     bop19, bop24 = [], []
     for sd in bop_io.scene_dirs(Path(root), split):
         scene_id = int(sd.name)
@@ -27,7 +29,10 @@ def enumerate_test_targets(root: Path, split: str, min_visib_fract: float = MIN_
             for gi, g in enumerate(gt[str(im_id)]):
                 if info[str(im_id)][gi]["visib_fract"] >= min_visib_fract:
                     counts[int(g["obj_id"])] = counts.get(int(g["obj_id"]), 0) + 1
-            bop19 += [{"scene_id": scene_id, "im_id": im_id, "obj_id": o, "inst_count": n} for o, n in counts.items()]
+            bop19 += [
+                {"scene_id": scene_id, "im_id": im_id, "obj_id": o, "inst_count": n}
+                for o, n in counts.items()
+            ]
             bop24.append({"scene_id": scene_id, "im_id": im_id})
     return bop19, bop24
 

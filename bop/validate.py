@@ -42,8 +42,8 @@ CHECKS = {
     "image.masks": "masks single-channel with values 0/255 only, the camera's size",
     "geometry.mask_iou": "model rendered at its pose matches mask/ (IoU)",
     "geometry.pixel_convention": "masks in bop_toolkit's pixel convention (pixel (x, y) sampled at (x + 0.5, "
-                                 "y + 0.5)) or, with a warning, a named tool's (BlenderProc's pyrender pass: "
-                                 "(x + 0.375, y + 0.875)); not half a pixel off with integer pixel centres",
+    "y + 0.5)) or, with a warning, a named tool's (BlenderProc's pyrender pass: "
+    "(x + 0.375, y + 0.875)); not half a pixel off with integer pixel centres",
     "geometry.mask_visib_iou": "BOP delta visibility test recomputed matches mask_visib/ (IoU)",
     "geometry.depth_error": "median |depth image - model depth| over visible pixels (mm)",
     "geometry.gt_info": "scene_gt_info px counts and visib_fract recomputed",
@@ -129,8 +129,13 @@ class Report:
     def to_dict(self, extra: dict | None = None) -> dict:
         d: dict[str, Any] = {"passed": self.passed, "checks": {}}
         for n, r in self.results.items():
-            entry = {"description": CHECKS[n], "passed": r.passed, "checked": r.checked, "failed": r.failed,
-                     "examples": r.examples}
+            entry = {
+                "description": CHECKS[n],
+                "passed": r.passed,
+                "checked": r.checked,
+                "failed": r.failed,
+                "examples": r.examples,
+            }
             if r.values:
                 v = np.asarray(r.values)
                 entry["stats"] = {"min": float(v.min()), "median": float(np.median(v)), "max": float(v.max())}
@@ -140,8 +145,11 @@ class Report:
 
 
 def _num_list(x, n) -> bool:
-    return (isinstance(x, list) and len(x) == n
-            and all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in x))
+    return (
+        isinstance(x, list)
+        and len(x) == n
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) for v in x)
+    )
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -177,18 +185,21 @@ def check_models(root: Path, rep: Report, opts: ValidateOptions, log=print) -> d
         rep["models.files"].fail(str(e))
         return {}
     if not isinstance(info, dict):
-        rep["models.files"].fail(f"{info_path}: must be an object keyed by object id, got {type(info).__name__}")
+        rep["models.files"].fail(
+            f"{info_path}: must be an object keyed by object id, got {type(info).__name__}"
+        )
         return {}
     rep["models.files"].ok()
     for key, entry in info.items():
         check_interrupted()  # a Ctrl-C that an import swallowed (trimesh, scipy) stops the run here
         where = f"{info_path} [{json.dumps(key)}]"
         if not is_id(key):
-            rep["models.files"].fail(f"{where}: key is not an object id (ASCII digits such as \"1\")")
+            rep["models.files"].fail(f'{where}: key is not an object id (ASCII digits such as "1")')
             continue
         if not isinstance(entry, dict):
-            rep["models.info"].fail(f"{where}: must be an object with diameter, min_x.. and size_x.., got "
-                                    f"{type(entry).__name__}")
+            rep["models.info"].fail(
+                f"{where}: must be an object with diameter, min_x.. and size_x.., got {type(entry).__name__}"
+            )
             continue
         need = ("diameter", "min_x", "min_y", "min_z", "size_x", "size_y", "size_z")
         bad = _bad_model_fields(entry, need)
@@ -205,30 +216,49 @@ def check_models(root: Path, rep: Report, opts: ValidateOptions, log=print) -> d
         v, f = np.asarray(m.vertices, np.float64), np.asarray(m.faces, np.int64)
         d = diameter(v)
         if abs(entry["diameter"] - d) > max(opts.diameter_tol_frac * d, 0.01):
-            rep["models.info"].fail(f"{where}.diameter: {entry['diameter']:.3f} but the largest vertex "
-                                    f"distance of {ply.name} is {d:.3f}")
+            rep["models.info"].fail(
+                f"{where}.diameter: {entry['diameter']:.3f} but the largest vertex "
+                f"distance of {ply.name} is {d:.3f}"
+            )
         else:
             rep["models.info"].ok()
         lo, size = v.min(0), v.max(0) - v.min(0)
         got = np.array([entry[k] for k in need[1:]])
         want = np.concatenate([lo, size])
         if np.abs(got - want).max() > max(1e-3 * d, 0.01):
-            rep["models.info"].fail(f"{where}: min/size {np.round(got, 3).tolist()} but the PLY gives "
-                                    f"{np.round(want, 3).tolist()}")
+            rep["models.info"].fail(
+                f"{where}: min/size {np.round(got, 3).tolist()} but the PLY gives "
+                f"{np.round(want, 3).tolist()}"
+            )
         else:
             rep["models.info"].ok()
         for s in entry.get("symmetries_continuous") or []:
-            if not (isinstance(s, dict) and _num_list(s.get("axis"), 3) and _num_list(s.get("offset"), 3)
-                    and np.linalg.norm(s["axis"]) > 1e-9):
-                rep["models.symmetry"].fail(f"{where}.symmetries_continuous: {s!r} is not "
-                                            "{'axis': [x,y,z], 'offset': [x,y,z]}")
+            if not (
+                isinstance(s, dict)
+                and _num_list(s.get("axis"), 3)
+                and _num_list(s.get("offset"), 3)
+                and np.linalg.norm(s["axis"]) > 1e-9
+            ):
+                rep["models.symmetry"].fail(
+                    f"{where}.symmetries_continuous: {s!r} is not {{'axis': [x,y,z], 'offset': [x,y,z]}}"
+                )
                 continue
-            a = rotational_asymmetry(v, f, axis=s["axis"], offset=s["offset"], n_angles=6, n_ref=60_000,
-                                     n_query=2_000, seed=int(key))
+            a = rotational_asymmetry(
+                v,
+                f,
+                axis=s["axis"],
+                offset=s["offset"],
+                n_angles=6,
+                n_ref=60_000,
+                n_query=2_000,
+                seed=int(key),
+            )
             if a["asymmetry"] > opts.symmetry_tol_frac:
-                rep["models.symmetry"].fail(f"{where}: continuous symmetry about {s['axis']} moves the surface "
-                                            f"by {100 * a['asymmetry']:.2f}% of the diameter (tolerance "
-                                            f"{100 * opts.symmetry_tol_frac:.1f}%)")
+                rep["models.symmetry"].fail(
+                    f"{where}: continuous symmetry about {s['axis']} moves the surface "
+                    f"by {100 * a['asymmetry']:.2f}% of the diameter (tolerance "
+                    f"{100 * opts.symmetry_tol_frac:.1f}%)"
+                )
             else:
                 rep["models.symmetry"].ok()
         for s in entry.get("symmetries_discrete") or []:
@@ -242,8 +272,9 @@ def check_models(root: Path, rep: Report, opts: ValidateOptions, log=print) -> d
                 continue
             err = _transform_error(v, f, R, t, int(key)) / max(d, 1e-9)
             if err > opts.symmetry_tol_frac:
-                rep["models.symmetry"].fail(f"{where}: discrete symmetry moves the surface by {100 * err:.2f}% "
-                                            "of the diameter")
+                rep["models.symmetry"].fail(
+                    f"{where}: discrete symmetry moves the surface by {100 * err:.2f}% of the diameter"
+                )
             else:
                 rep["models.symmetry"].ok()
     return info
@@ -329,24 +360,47 @@ class Validation:
         verdict = "PASSED" if self.passed else f"FAILED ({', '.join(self.report.failed_checks())})"
         imgs = f"{self.images} images"
         if self.sampled:
-            imgs = (f"{self.images} of {self.images_total} images (a seeded sample: --sample {self.opts.sample:g} "
-                    f"--seed {self.opts.seed})")
-        return (f"validate: {verdict}: {self.scenes} scenes, {imgs}, {self.instances} instances in "
-                f"{self.seconds:.1f} s ({self.seconds / max(self.instances, 1):.3f} s per instance)")
+            imgs = (
+                f"{self.images} of {self.images_total} images (a seeded sample: --sample {self.opts.sample:g} "
+                f"--seed {self.opts.seed})"
+            )
+        return (
+            f"validate: {verdict}: {self.scenes} scenes, {imgs}, {self.instances} instances in "
+            f"{self.seconds:.1f} s ({self.seconds / max(self.instances, 1):.3f} s per instance)"
+        )
 
     def to_dict(self) -> dict:
-        extra = {"dataset": str(self.root), "split": self.opts.split, "scenes": self.scenes, "images": self.images,
-                 "instances": self.instances, "seconds": self.seconds, "options": dict(self.opts.__dict__)}
+        extra = {
+            "dataset": str(self.root),
+            "split": self.opts.split,
+            "scenes": self.scenes,
+            "images": self.images,
+            "instances": self.instances,
+            "seconds": self.seconds,
+            "options": dict(self.opts.__dict__),
+        }
         if self.sampled:
-            extra["sample"] = {"fraction": self.opts.sample, "seed": self.opts.seed, "images_checked": self.images,
-                               "images_total": self.images_total}
+            extra["sample"] = {
+                "fraction": self.opts.sample,
+                "seed": self.opts.seed,
+                "images_checked": self.images,
+                "images_total": self.images_total,
+            }
         extra["pixel_convention"] = self.pixel_convention.to_dict()
         extra["warnings"] = list(self.warnings)
         extra["per_scene"] = {
-            part: {n: {"passed": r.passed, "checked": r.checked, "failed": r.failed,
-                       **({"first": r.examples[0]} if r.examples else {})}
-                   for n, r in rep.results.items() if r.checked}
-            for part, rep in self.parts.items()}
+            part: {
+                n: {
+                    "passed": r.passed,
+                    "checked": r.checked,
+                    "failed": r.failed,
+                    **({"first": r.examples[0]} if r.examples else {}),
+                }
+                for n, r in rep.results.items()
+                if r.checked
+            }
+            for part, rep in self.parts.items()
+        }
         return self.report.to_dict(extra)
 
 
@@ -363,8 +417,15 @@ def sample_ids(ids: list[int], fraction: float, seed: int, scene_id: int) -> lis
     return sorted(int(i) for i in rng.choice(np.asarray(ids), size=k, replace=False))
 
 
-def validate_dataset(root: Path, opts: ValidateOptions | None = None, report: Path | None = None,
-                     log=print, workers: int = 1, junit: Path | None = None, ci: str | None = None) -> bool:
+def validate_dataset(
+    root: Path,
+    opts: ValidateOptions | None = None,
+    report: Path | None = None,
+    log=print,
+    workers: int = 1,
+    junit: Path | None = None,
+    ci: str | None = None,
+) -> bool:
     """Validate, print one line per check and a summary; write the JSON report (``report``) and a JUnit XML
     file (``junit``); with ``ci`` ("github" or "gitlab") also print that CI system's annotations."""
     res = run_validation(root, opts, workers=workers)
@@ -425,17 +486,24 @@ def _check_camera(root: Path, rep: Report, max_pixels: int = bop_io.MAX_PIXELS) 
         rep["schema.camera"].fail(f"{cam_path}: missing, non-numeric or not finite {list(bad)}")
         return None
     # image size: whole pixels, at least one; focal lengths and depth_scale: positive
-    bad = [f"{k} = {cam_global[k]!r}" for k in ("width", "height")
-           if float(cam_global[k]) != int(cam_global[k]) or int(cam_global[k]) < 1]
+    bad = [
+        f"{k} = {cam_global[k]!r}"
+        for k in ("width", "height")
+        if float(cam_global[k]) != int(cam_global[k]) or int(cam_global[k]) < 1
+    ]
     bad += [f"{k} = {cam_global[k]!r}" for k in ("fx", "fy", "depth_scale") if cam_global[k] <= 0]
     if bad:
-        rep["schema.camera"].fail(f"{cam_path}: out of range: {', '.join(bad)} (width and height are whole pixels"
-                                  " >= 1; fx, fy and depth_scale are positive)")
+        rep["schema.camera"].fail(
+            f"{cam_path}: out of range: {', '.join(bad)} (width and height are whole pixels"
+            " >= 1; fx, fy and depth_scale are positive)"
+        )
         return None
     w, h = int(cam_global["width"]), int(cam_global["height"])
     if w * h > max_pixels:
-        rep["schema.camera"].fail(f"{cam_path}: width x height = {w}x{h} ({w * h / 1e6:.1f} Mpx) is more than the "
-                                  f"{max_pixels / 1e6:g} Mpx allowed (raise it with --max-pixels)")
+        rep["schema.camera"].fail(
+            f"{cam_path}: width x height = {w}x{h} ({w * h / 1e6:.1f} Mpx) is more than the "
+            f"{max_pixels / 1e6:g} Mpx allowed (raise it with --max-pixels)"
+        )
         return None
     rep["schema.camera"].ok()
     return cam_global
@@ -448,7 +516,9 @@ def _models_info(root: Path, opts: ValidateOptions) -> dict:
         info = read_json(p) if p.is_file() else {}
     except BopFormatError:
         return {}
-    return {k: v for k, v in info.items() if is_id(k) and isinstance(v, dict)} if isinstance(info, dict) else {}
+    return (
+        {k: v for k, v in info.items() if is_id(k) and isinstance(v, dict)} if isinstance(info, dict) else {}
+    )
 
 
 def _models_task(root: Path, opts: ValidateOptions) -> Report:
@@ -462,20 +532,24 @@ def _models_task(root: Path, opts: ValidateOptions) -> Report:
 _WORKER: dict = {}
 
 
-def _worker_init(root: str, opts: ValidateOptions, info: dict, cam_global: dict | None, sampling: tuple) -> None:
+def _worker_init(
+    root: str, opts: ValidateOptions, info: dict, cam_global: dict | None, sampling: tuple
+) -> None:
     from .pool_signals import worker_ignores_sigint
 
     worker_ignores_sigint()  # Ctrl-C is the parent's: it stops the workers and returns (see bop/pool_signals.py)
-    _WORKER.update(opts=opts, info=info, cam=cam_global, models=_Models(Path(root), opts.models_sub),
-                   sampling=sampling)
+    _WORKER.update(
+        opts=opts, info=info, cam=cam_global, models=_Models(Path(root), opts.models_sub), sampling=sampling
+    )
 
 
 def _images_task(sd: str, ids: list[int]) -> tuple[Report, int]:
     w = _WORKER
     rep = Report()
     files = _read_scene_files(Path(sd), Report())  # read (and reported) once by the parent already
-    return rep, _validate_images(Path(sd), ids, files, rep, w["opts"], w["info"], w["models"], w["cam"],
-                                 w["sampling"])
+    return rep, _validate_images(
+        Path(sd), ids, files, rep, w["opts"], w["info"], w["models"], w["cam"], w["sampling"]
+    )
 
 
 def _results_or_signal(futs: list, sigs, poll: float = 0.1) -> list | None:
@@ -559,7 +633,9 @@ def run_validation(root: Path, opts: ValidateOptions | None = None, workers: int
         image_parts = []
         for sd, _, files, ids in plans:
             r = Report()
-            image_parts.append([(r, _validate_images(sd, ids, files, r, opts, info, models, cam_global, sampling))])
+            image_parts.append(
+                [(r, _validate_images(sd, ids, files, r, opts, info, models, cam_global, sampling))]
+            )
     else:
         import multiprocessing
         from concurrent.futures import Future, ProcessPoolExecutor
@@ -571,17 +647,25 @@ def run_validation(root: Path, opts: ValidateOptions | None = None, workers: int
         ctx = multiprocessing.get_context("spawn")  # no fork of a threaded parent; the same on every OS
         ex = None
         stopped = False
-        sigs = DeferredSignals()  # until the pool is stopped, Ctrl-C and SIGTERM are only recorded (see there)
+        sigs = (
+            DeferredSignals()
+        )  # until the pool is stopped, Ctrl-C and SIGTERM are only recorded (see there)
         with sigs:
             try:
-                with sigint_blocked():  # every worker (submit starts them on demand) starts with SIGINT blocked
-                    ex = ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init,
-                                             initargs=(str(root), opts, info, cam_global, sampling))
+                with (
+                    sigint_blocked()
+                ):  # every worker (submit starts them on demand) starts with SIGINT blocked
+                    ex = ProcessPoolExecutor(
+                        workers,
+                        mp_context=ctx,
+                        initializer=_worker_init,
+                        initargs=(str(root), opts, info, cam_global, sampling),
+                    )
                     futs: list[Future] = [ex.submit(_models_task, root, opts)]
                     n_chunks = [0] * len(plans)
                     for k, (sd, _, _, ids) in enumerate(plans):
                         for i in range(0, len(ids), chunk):
-                            futs.append(ex.submit(_images_task, str(sd), ids[i:i + chunk]))
+                            futs.append(ex.submit(_images_task, str(sd), ids[i : i + chunk]))
                             n_chunks[k] += 1
                 results = _results_or_signal(futs, sigs)
             except BaseException:  # a worker's error or a killed worker: stop the workers now
@@ -622,9 +706,19 @@ def run_validation(root: Path, opts: ValidateOptions | None = None, workers: int
         _conclude_pixel_convention(srep)  # per scene: "consistently half a pixel off" is judged per scene
         parts[sd.name] = srep
         total.merge(srep)
-    return Validation(root=root, opts=opts, report=total, parts=parts, scenes=len(scenes), images=n_img,
-                      images_total=n_total, instances=n_inst, seconds=time.perf_counter() - t0,
-                      pixel_convention=conv, warnings=warnings)
+    return Validation(
+        root=root,
+        opts=opts,
+        report=total,
+        parts=parts,
+        scenes=len(scenes),
+        images=n_img,
+        images_total=n_total,
+        instances=n_inst,
+        seconds=time.perf_counter() - t0,
+        pixel_convention=conv,
+        warnings=warnings,
+    )
 
 
 def _pixel_convention(plans, models: _Models, cam_global: dict | None, opts: ValidateOptions, ds_rep: Report):
@@ -637,19 +731,28 @@ def _pixel_convention(plans, models: _Models, cam_global: dict | None, opts: Val
     W = H = None
     if cam_global is not None:
         W, H = int(cam_global["width"]), int(cam_global["height"])
-    conv = estimate([(sd, files, ids) for sd, _, files, ids in plans], models, W, H, opts.min_iou, opts.min_px)
+    conv = estimate(
+        [(sd, files, ids) for sd, _, files, ids in plans], models, W, H, opts.min_iou, opts.min_px
+    )
     if conv.is_bop:
         return conv, (BOP_OFFSET, BOP_OFFSET), []
     if not conv.accepted:  # half a pixel off: an error at any setting
         ds_rep["geometry.pixel_convention"].fail(conv.message())
         return conv, (BOP_OFFSET, BOP_OFFSET), []
     if opts.strict_pixels:
-        ds_rep["geometry.pixel_convention"].fail(f"{conv.message()}; --strict-pixels accepts bop_toolkit's "
-                                                 "convention only (the masks are checked under it)")
+        ds_rep["geometry.pixel_convention"].fail(
+            f"{conv.message()}; --strict-pixels accepts bop_toolkit's "
+            "convention only (the masks are checked under it)"
+        )
         return conv, (BOP_OFFSET, BOP_OFFSET), []
-    return conv, (conv.offset, conv.depth_offset), [
-        f"geometry.pixel_convention: {conv.message()}; masks, pixel counts, boxes and depth are checked under it "
-        "(--strict-pixels fails on it)"]
+    return (
+        conv,
+        (conv.offset, conv.depth_offset),
+        [
+            f"geometry.pixel_convention: {conv.message()}; masks, pixel counts, boxes and depth are checked under it "
+            "(--strict-pixels fails on it)"
+        ],
+    )
 
 
 def _read_scene_files(sd: Path, rep: Report) -> dict:
@@ -681,12 +784,14 @@ def _scene_checks(sd: Path, rep: Report, opts: ValidateOptions, files: dict) -> 
     for fname, d in files.items():  # first: keys that are no image id (ASCII digits), by file
         bad_keys = [k for k in d if not is_id(k)]
         if bad_keys:
-            rep["schema.image_ids"].fail(f"{sd / fname}: keys must be image ids as strings of ASCII digits, got "
-                                         f"{bad_keys[:3]}")
+            rep["schema.image_ids"].fail(
+                f"{sd / fname}: keys must be image ids as strings of ASCII digits, got {bad_keys[:3]}"
+            )
     keysets = {k: set(v) for k, v in files.items()}
     if len({frozenset(s) for s in keysets.values()}) > 1:
-        rep["schema.image_ids"].fail(f"{sd}: image ids differ between "
-                                     + ", ".join(f"{k} ({len(s)})" for k, s in keysets.items()))
+        rep["schema.image_ids"].fail(
+            f"{sd}: image ids differ between " + ", ".join(f"{k} ({len(s)})" for k, s in keysets.items())
+        )
     else:
         rep["schema.image_ids"].ok()
     ids = sorted(int(k) for k in gt_all if is_id(k))
@@ -709,37 +814,56 @@ def _scene_checks(sd: Path, rep: Report, opts: ValidateOptions, files: dict) -> 
         missing = sorted(exp - present)
         badname = [s for s in stray if not _MASK_RE.match(s)]
         if stray:
-            rep["structure.mask_names"].fail(f"{sd / kind}: {len(stray)} unexpected file(s), e.g. {stray[:3]}"
-                                             + (f" (bad names {badname[:2]})" if badname else ""))
+            rep["structure.mask_names"].fail(
+                f"{sd / kind}: {len(stray)} unexpected file(s), e.g. {stray[:3]}"
+                + (f" (bad names {badname[:2]})" if badname else "")
+            )
         if missing:
-            rep["structure.mask_names"].fail(f"{sd / kind}: {len(missing)} missing mask(s), e.g. {missing[:3]}")
+            rep["structure.mask_names"].fail(
+                f"{sd / kind}: {len(missing)} missing mask(s), e.g. {missing[:3]}"
+            )
         if not stray and not missing:
             rep["structure.mask_names"].ok(len(exp))
     return ids
 
 
-def _validate_images(sd: Path, ids: list[int], files: dict, rep: Report, opts: ValidateOptions, info: dict,
-                     models: _Models, cam_global: dict | None, sampling: tuple = (BOP_OFFSET, BOP_OFFSET)) -> int:
-    gt_all, info_all, cam_all = (files.get(k) for k in ("scene_gt.json", "scene_gt_info.json", "scene_camera.json"))
+def _validate_images(
+    sd: Path,
+    ids: list[int],
+    files: dict,
+    rep: Report,
+    opts: ValidateOptions,
+    info: dict,
+    models: _Models,
+    cam_global: dict | None,
+    sampling: tuple = (BOP_OFFSET, BOP_OFFSET),
+) -> int:
+    gt_all, info_all, cam_all = (
+        files.get(k) for k in ("scene_gt.json", "scene_gt_info.json", "scene_camera.json")
+    )
     if gt_all is None or cam_all is None:
         return 0
     n_inst = 0
     for im in ids:
         check_interrupted()  # a Ctrl-C that some import or finalizer swallowed stops the run here
-        n_inst += _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, cam_global, sampling)
+        n_inst += _validate_image(
+            sd, im, gt_all, info_all, cam_all, rep, opts, info, models, cam_global, sampling
+        )
     return n_inst
 
 
-def _validate_scene(sd: Path, rep: Report, opts: ValidateOptions, info: dict, models: _Models,
-                    cam_global: dict | None) -> tuple[int, int]:
+def _validate_scene(
+    sd: Path, rep: Report, opts: ValidateOptions, info: dict, models: _Models, cam_global: dict | None
+) -> tuple[int, int]:
     """One scene in this process (scene-level checks, then its images)."""
     files = _read_scene_files(sd, rep)
     ids = _scene_checks(sd, rep, opts, files)
     return len(ids), _validate_images(sd, ids, files, rep, opts, info, models, cam_global)
 
 
-def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, cam_global,
-                    sampling=(BOP_OFFSET, BOP_OFFSET)) -> int:
+def _validate_image(
+    sd, im, gt_all, info_all, cam_all, rep, opts, info, models, cam_global, sampling=(BOP_OFFSET, BOP_OFFSET)
+) -> int:
     key = str(im)
     where_cam = f"{sd / 'scene_camera.json'} [{key}]"
     cam = cam_all.get(key)
@@ -783,15 +907,21 @@ def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, 
             rep["structure.files"].fail(f"{sd / 'depth'}/{im:06d}.png: missing")
     else:
         try:
-            d = read_image(dp, size=(W, H) if W else None, max_pixels=opts.max_pixels,
-                           what="camera.json" if cam_global is not None else "the RGB image")
+            d = read_image(
+                dp,
+                size=(W, H) if W else None,
+                max_pixels=opts.max_pixels,
+                what="camera.json" if cam_global is not None else "the RGB image",
+            )
         except BopFormatError as err:
             rep["image.depth"].fail(str(err))
             d = np.zeros((0, 0), np.uint8)
         if d.size == 0:
             pass
         elif d.ndim != 2 or d.dtype != np.uint16:
-            rep["image.depth"].fail(f"{dp}: must be single-channel uint16, got {d.dtype} with shape {d.shape}")
+            rep["image.depth"].fail(
+                f"{dp}: must be single-channel uint16, got {d.dtype} with shape {d.shape}"
+            )
         elif W and d.shape != (H, W):
             rep["image.depth"].fail(f"{dp}: size {d.shape[1]}x{d.shape[0]}, expected {W}x{H}")
         else:
@@ -810,16 +940,24 @@ def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, 
     where_info = f"{sd / 'scene_gt_info.json'} [{key}]"
     if info_all is not None:
         if not isinstance(infos, list) or len(infos) != len(gts):
-            rep["schema.scene_gt_info"].fail(f"{where_info}: must list one entry per ground truth ({len(gts)})")
+            rep["schema.scene_gt_info"].fail(
+                f"{where_info}: must list one entry per ground truth ({len(gts)})"
+            )
             infos = None
     dist_scene = depth_to_dist(depth_mm, K) if depth_mm is not None else None
     n = 0
     pending = []
     for gi, gt in enumerate(gts):
         w = f"{where_gt}[{gi}]"
-        if not (isinstance(gt, dict) and isinstance(gt.get("obj_id"), int) and _num_list(gt.get("cam_R_m2c"), 9)
-                and _num_list(gt.get("cam_t_m2c"), 3)):
-            rep["schema.scene_gt"].fail(f"{w}: needs obj_id (int), cam_R_m2c (9 numbers), cam_t_m2c (3 numbers)")
+        if not (
+            isinstance(gt, dict)
+            and isinstance(gt.get("obj_id"), int)
+            and _num_list(gt.get("cam_R_m2c"), 9)
+            and _num_list(gt.get("cam_t_m2c"), 3)
+        ):
+            rep["schema.scene_gt"].fail(
+                f"{w}: needs obj_id (int), cam_R_m2c (9 numbers), cam_t_m2c (3 numbers)"
+            )
             continue
         if info and str(gt["obj_id"]) not in info:
             rep["schema.scene_gt"].fail(f"{w}.obj_id: {gt['obj_id']} is not in models_info.json")
@@ -829,7 +967,9 @@ def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, 
         ortho = np.abs(R.T @ R - np.eye(3)).max()
         det = np.linalg.det(R)
         if ortho > 1e-4 or abs(det - 1) > 1e-4:
-            rep["schema.rotation"].fail(f"{w}.cam_R_m2c: not a rotation (|R^T R - I| = {ortho:.2e}, det = {det:.4f})")
+            rep["schema.rotation"].fail(
+                f"{w}.cam_R_m2c: not a rotation (|R^T R - I| = {ortho:.2e}, det = {det:.4f})"
+            )
             continue
         rep["schema.rotation"].ok()
         diam = info.get(str(gt["obj_id"]), {}).get("diameter", 0) if info else 0.0
@@ -838,7 +978,9 @@ def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, 
             rep["schema.translation_units"].fail(f"{w}.cam_t_m2c: z = {t[2]:.4f} is behind the camera")
             continue
         if t[2] < 10.0 or (diam > 0 and t[2] < 0.5 * diam and np.linalg.norm(t) < 10.0):
-            rep["schema.translation_units"].fail(f"{w}.cam_t_m2c: {t.tolist()} looks like metres; BOP uses mm")
+            rep["schema.translation_units"].fail(
+                f"{w}.cam_t_m2c: {t.tolist()} looks like metres; BOP uses mm"
+            )
             continue
         rep["schema.translation_units"].ok()
         gi_info = None
@@ -846,12 +988,23 @@ def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, 
             e = infos[gi]
             need_box = ("bbox_obj", "bbox_visib")
             need_int = ("px_count_all", "px_count_valid", "px_count_visib")
-            if (not isinstance(e, dict) or any(not (isinstance(e.get(k), list) and len(e[k]) == 4
-                                                      and all(isinstance(x, int) for x in e[k])) for k in need_box)
-                    or any(not isinstance(e.get(k), int) for k in need_int)
-                    or not isinstance(e.get("visib_fract"), (int, float))):
-                rep["schema.scene_gt_info"].fail(f"{where_info}[{gi}]: needs bbox_obj, bbox_visib (4 ints), "
-                                                 "px_count_all/valid/visib (int), visib_fract (number)")
+            if (
+                not isinstance(e, dict)
+                or any(
+                    not (
+                        isinstance(e.get(k), list)
+                        and len(e[k]) == 4
+                        and all(isinstance(x, int) for x in e[k])
+                    )
+                    for k in need_box
+                )
+                or any(not isinstance(e.get(k), int) for k in need_int)
+                or not isinstance(e.get("visib_fract"), (int, float))
+            ):
+                rep["schema.scene_gt_info"].fail(
+                    f"{where_info}[{gi}]: needs bbox_obj, bbox_visib (4 ints), "
+                    "px_count_all/valid/visib (int), visib_fract (number)"
+                )
             else:
                 rep["schema.scene_gt_info"].ok()
                 gi_info = e
@@ -872,8 +1025,9 @@ def _validate_image(sd, im, gt_all, info_all, cam_all, rep, opts, info, models, 
     depths_d = depths if same else [Silhouette(*geo, K_depth, W, H).in_image() for _, _, _, geo in pending]
     front_d = front if same else _front(depths_d)
     for (gi, sil, gi_info, geo), d, dd in zip(pending, depths, depths_d, strict=True):
-        _check_instance(sd, im, gi, sil, d, front, K, W, H, depth_mm, dist_scene, gi_info, rep, opts, geo,
-                        (dd, front_d))
+        _check_instance(
+            sd, im, gi, sil, d, front, K, W, H, depth_mm, dist_scene, gi_info, rep, opts, geo, (dd, front_d)
+        )
     return n
 
 
@@ -887,11 +1041,13 @@ def _conclude_pixel_convention(rep: Report) -> None:
     iou, conv = rep["geometry.mask_iou"], rep["geometry.pixel_convention"]
     hits = rep.integer_centre_hits
     if iou.failed and len(hits) >= max(1, iou.failed // 2):
-        conv.fail(f"{len(hits)} of the {iou.failed} masks that fail geometry.mask_iou match the model rendered "
-                  "with integer pixel centres (pixel (x, y) sampled at (x, y)), i.e. they are half a pixel off "
-                  "bop_toolkit's convention, which samples (x + 0.5, y + 0.5) with the principal point measured "
-                  f"from the image's corner; first: {hits[0]}. Re-make the masks with bop_toolkit's convention "
-                  "(or, if the images follow the integer convention too, add 0.5 to cx and cy in cam_K)")
+        conv.fail(
+            f"{len(hits)} of the {iou.failed} masks that fail geometry.mask_iou match the model rendered "
+            "with integer pixel centres (pixel (x, y) sampled at (x, y)), i.e. they are half a pixel off "
+            "bop_toolkit's convention, which samples (x + 0.5, y + 0.5) with the principal point measured "
+            f"from the image's corner; first: {hits[0]}. Re-make the masks with bop_toolkit's convention "
+            "(or, if the images follow the integer convention too, add 0.5 to cx and cy in cam_K)"
+        )
     elif iou.checked:
         conv.ok(iou.checked)
 
@@ -926,8 +1082,9 @@ def _read_mask(path: Path, W: int, H: int, rep: Report):
     return m > 0
 
 
-def _check_instance(sd, im, gi, sil, depth_obj, front, K, W, H, depth_mm, dist_scene, e, rep, opts, geo,
-                    depth_ref):
+def _check_instance(
+    sd, im, gi, sil, depth_obj, front, K, W, H, depth_mm, dist_scene, e, rep, opts, geo, depth_ref
+):
     tag = f"{sd.name}/{im:06d}_{gi:06d}"
     mask_r = depth_obj > 0
     m_file = _read_mask(mask_path(sd, "mask", im, gi), W, H, rep)
@@ -936,8 +1093,9 @@ def _check_instance(sd, im, gi, sil, depth_obj, front, K, W, H, depth_mm, dist_s
         iou = _iou(mask_r, m_file)
         rep["geometry.mask_iou"].values.append(iou)
         if iou < opts.min_iou:
-            rep["geometry.mask_iou"].fail(f"{tag}: IoU {iou:.3f} < {opts.min_iou} between the model at its "
-                                          "pose and mask/")
+            rep["geometry.mask_iou"].fail(
+                f"{tag}: IoU {iou:.3f} < {opts.min_iou} between the model at its pose and mask/"
+            )
             alt = _integer_centre_iou(*geo, K, W, H, m_file)
             if alt >= opts.min_iou and alt > iou + 0.01:
                 rep.integer_centre_hits.append(f"{tag} (IoU {iou:.3f}, with integer pixel centres {alt:.3f})")
@@ -953,7 +1111,8 @@ def _check_instance(sd, im, gi, sil, depth_obj, front, K, W, H, depth_mm, dist_s
             if iou < opts.min_iou:
                 rep["geometry.mask_visib_iou"].fail(
                     f"{tag}: IoU {iou:.3f} < {opts.min_iou} between mask_visib/ and BOP's delta test "
-                    f"(delta {opts.delta} mm); a z-buffer segmentation or a wrong depth fails here")
+                    f"(delta {opts.delta} mm); a z-buffer segmentation or a wrong depth fails here"
+                )
             else:
                 rep["geometry.mask_visib_iou"].ok()
         # depth at the mask: where the file says the object is visible (fall back to the recomputation)
@@ -963,8 +1122,10 @@ def _check_instance(sd, im, gi, sil, depth_obj, front, K, W, H, depth_mm, dist_s
             err = float(np.median(np.abs(depth_mm[sel] - d_ref[sel])))
             rep["geometry.depth_error"].values.append(err)
             if err > opts.max_depth_err_mm:
-                rep["geometry.depth_error"].fail(f"{tag}: median depth error {err:.2f} mm > "
-                                                 f"{opts.max_depth_err_mm} mm (wrong depth_scale or pose?)")
+                rep["geometry.depth_error"].fail(
+                    f"{tag}: median depth error {err:.2f} mm > "
+                    f"{opts.max_depth_err_mm} mm (wrong depth_scale or pose?)"
+                )
             else:
                 rep["geometry.depth_error"].ok()
     if e is not None and vis is not None:

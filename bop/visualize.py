@@ -11,8 +11,16 @@ from . import io as bop_io
 from .io import K_from_cam, find_image, mask_path, pose_from_gt, read_image, read_json
 from .paths import check_dataset
 
-PALETTE = [(255, 80, 80), (80, 200, 255), (255, 210, 60), (140, 255, 120), (230, 120, 255), (255, 150, 60),
-           (90, 255, 220), (255, 120, 180)]
+PALETTE = [
+    (255, 80, 80),
+    (80, 200, 255),
+    (255, 210, 60),
+    (140, 255, 120),
+    (230, 120, 255),
+    (255, 150, 60),
+    (90, 255, 220),
+    (255, 120, 180),
+]
 
 
 def project(points, R, t, K):
@@ -41,7 +49,11 @@ def overlay(rgb: np.ndarray, items: list[dict], K: np.ndarray, models_info: dict
     from PIL import Image, ImageDraw
     from scipy.ndimage import binary_erosion
 
-    img = rgb[..., :3].astype(np.float32) if rgb.ndim == 3 else np.repeat(rgb[..., None], 3, 2).astype(np.float32)
+    img = (
+        rgb[..., :3].astype(np.float32)
+        if rgb.ndim == 3
+        else np.repeat(rgb[..., None], 3, 2).astype(np.float32)
+    )
     for i, it in enumerate(items):
         col = np.array(PALETTE[i % len(PALETTE)], np.float32)
         m = it["mask"]
@@ -59,7 +71,9 @@ def overlay(rgb: np.ndarray, items: list[dict], K: np.ndarray, models_info: dict
         for a, b in BOX_EDGES:
             d.line([tuple(c[a]), tuple(c[b])], fill=box_col, width=1)
         L = 0.35 * float(e["diameter"])
-        ax = to_pixel_index(project(np.array([[0, 0, 0], [L, 0, 0], [0, L, 0], [0, 0, L]], float), it["R"], it["t"], K))
+        ax = to_pixel_index(
+            project(np.array([[0, 0, 0], [L, 0, 0], [0, L, 0], [0, 0, L]], float), it["R"], it["t"], K)
+        )
         for k, ac in enumerate(((255, 0, 0), (0, 255, 0), (0, 90, 255))):
             d.line([tuple(ax[0]), tuple(ax[k + 1])], fill=ac, width=2)
         d.text((float(ax[0][0]) + 3, float(ax[0][1]) + 3), it["label"], fill=(255, 255, 255))
@@ -75,8 +89,9 @@ def _save_png(im, path: Path) -> None:
     bop_io.atomic_write_bytes(path, buf.getvalue())
 
 
-def visualize_dataset(root: Path, out: Path, split: str = "train_pbr", max_images: int = 16,
-                      sheet_cols: int = 4) -> int:
+def visualize_dataset(
+    root: Path, out: Path, split: str = "train_pbr", max_images: int = 16, sheet_cols: int = 4
+) -> int:
     from PIL import Image
 
     root, out = Path(root), Path(out)
@@ -84,12 +99,18 @@ def visualize_dataset(root: Path, out: Path, split: str = "train_pbr", max_image
     out.mkdir(parents=True, exist_ok=True)
     info = read_json(root / "models" / "models_info.json")
     if not isinstance(info, dict) or not all(isinstance(v, dict) for v in info.values()):
-        raise bop_io.BopFormatError(f"{root / 'models' / 'models_info.json'}: must be an object of per-model objects")
+        raise bop_io.BopFormatError(
+            f"{root / 'models' / 'models_info.json'}: must be an object of per-model objects"
+        )
     for k, e in info.items():
-        if not all(bop_io._finite_list([e.get(f)], 1) for f in ("diameter", "min_x", "min_y", "min_z", "size_x",
-                                                                "size_y", "size_z")):
-            raise bop_io.BopFormatError(f"{root / 'models' / 'models_info.json'} [{json.dumps(k)}]: needs finite "
-                                        "diameter, min_x/y/z and size_x/y/z")
+        if not all(
+            bop_io._finite_list([e.get(f)], 1)
+            for f in ("diameter", "min_x", "min_y", "min_z", "size_x", "size_y", "size_z")
+        ):
+            raise bop_io.BopFormatError(
+                f"{root / 'models' / 'models_info.json'} [{json.dumps(k)}]: needs finite "
+                "diameter, min_x/y/z and size_x/y/z"
+            )
     tiles: list[Image.Image] = []
     for sd in bop_io.scene_dirs(root, split):
         sc = bop_io.read_scene(sd)
@@ -100,7 +121,9 @@ def visualize_dataset(root: Path, out: Path, split: str = "train_pbr", max_image
             im = int(k)
             p = find_image(sd, "rgb", im) or find_image(sd, "gray", im)
             if p is None:
-                raise bop_io.BopFormatError(f"{sd / 'rgb'}/{im:06d}.(png|jpg): image of scene_gt.json [{k}] is missing")
+                raise bop_io.BopFormatError(
+                    f"{sd / 'rgb'}/{im:06d}.(png|jpg): image of scene_gt.json [{k}] is missing"
+                )
             rgb = read_image(p)
             K = K_from_cam(cam_all[k])
             items = []
@@ -109,8 +132,10 @@ def visualize_dataset(root: Path, out: Path, split: str = "train_pbr", max_image
                 mp = mask_path(sd, "mask_visib", im, gi)
                 m = read_image(mp) > 0 if mp.is_file() else np.zeros(rgb.shape[:2], bool)
                 if m.shape != rgb.shape[:2]:
-                    raise bop_io.BopFormatError(f"{mp}: mask is {m.shape[::-1]} (w, h) but its image is "
-                                                f"{rgb.shape[1::-1]}; masks must be single-channel, the image's size")
+                    raise bop_io.BopFormatError(
+                        f"{mp}: mask is {m.shape[::-1]} (w, h) but its image is "
+                        f"{rgb.shape[1::-1]}; masks must be single-channel, the image's size"
+                    )
                 vf = inf_all.get(k, [{}] * (gi + 1))[gi].get("visib_fract") if inf_all else None
                 label = f"{gi}:{gt['obj_id']}" + (f" {vf:.2f}" if vf is not None else "")
                 items.append({"R": R, "t": t, "obj_id": gt["obj_id"], "mask": m, "label": label})

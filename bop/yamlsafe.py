@@ -14,7 +14,9 @@ from pathlib import Path
 
 from .errors import UserError
 
-MAX_NODES = 100_000  # scalars, sequences and mappings after expanding aliases; a real config has a few hundred
+MAX_NODES = (
+    100_000  # scalars, sequences and mappings after expanding aliases; a real config has a few hundred
+)
 MAX_DEPTH = 100  # nested sequences/mappings
 
 
@@ -49,8 +51,9 @@ def _expanded_size(root, where: str) -> int:
         if key in size:
             return size[key]
         if key in on_path:
-            raise YamlBombError(f"{where}: a YAML alias refers to the node that contains it (a recursive "
-                                "structure); refused")
+            raise YamlBombError(
+                f"{where}: a YAML alias refers to the node that contains it (a recursive structure); refused"
+            )
         if depth > MAX_DEPTH:
             raise YamlBombError(f"{where}: YAML nested more than {MAX_DEPTH} levels deep; refused")
         on_path.add(key)
@@ -67,8 +70,10 @@ def _expanded_size(root, where: str) -> int:
                     break
         on_path.discard(key)
         if n > MAX_NODES:
-            raise YamlBombError(f"{where}: YAML aliases (*name) expand to more than {MAX_NODES} values (an alias "
-                                "bomb, 'billion laughs'?); refused without expanding it")
+            raise YamlBombError(
+                f"{where}: YAML aliases (*name) expand to more than {MAX_NODES} values (an alias "
+                "bomb, 'billion laughs'?); refused without expanding it"
+            )
         size[key] = n
         return n
 
@@ -88,7 +93,9 @@ def safe_load(text: str, where: str):
         raise YamlBombError(f"{where}: YAML nested too deeply to read; refused") from None
     except yaml.constructor.ConstructorError as e:
         if "found unconstructable recursive node" in str(e):
-            raise YamlBombError(f"{where}: a YAML alias refers to the node that contains it; refused") from None
+            raise YamlBombError(
+                f"{where}: a YAML alias refers to the node that contains it; refused"
+            ) from None
         raise
     finally:
         loader.dispose()
@@ -106,7 +113,9 @@ def read_yaml_mapping(p: Path) -> dict:
     try:
         data = safe_load(p.read_bytes().decode("utf-8"), str(p)) or {}  # bounded alias expansion
     except UnicodeDecodeError as e:
-        raise UserError(f"{p}: not UTF-8 text (byte {e.start}: {e.reason}); save the config as UTF-8") from None
+        raise UserError(
+            f"{p}: not UTF-8 text (byte {e.start}: {e.reason}); save the config as UTF-8"
+        ) from None
     except OSError as e:
         raise UserError(f"{p}: cannot read config ({e.strerror})") from None
     except yaml.YAMLError as e:

@@ -98,9 +98,11 @@ def stats_plot(field: Path, table: Path, out: Path):
     fig.tight_layout()
     fig.savefig(out, dpi=90)
     for name, (vis, dist, occ) in data.items():
-        print(f"{name}: {len(vis)} visible instances, visib_fract mean {vis.mean():.2f} median {np.median(vis):.2f}, "
-              f"distance median {np.median(dist):.0f} mm, hidden pixels by "
-              + ", ".join(f"{k} {100 * v:.0f}%" for k, v in occ.items()))
+        print(
+            f"{name}: {len(vis)} visible instances, visib_fract mean {vis.mean():.2f} median {np.median(vis):.2f}, "
+            f"distance median {np.median(dist):.0f} mm, hidden pixels by "
+            + ", ".join(f"{k} {100 * v:.0f}%" for k, v in occ.items())
+        )
 
 
 def main():

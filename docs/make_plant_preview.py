@@ -36,8 +36,9 @@ def main(argv=None):
     from models.strawberry import EVAL_RES, build_strawberry, sample_params
 
     rng = np.random.default_rng(a.seed)
-    plant = build_plant(sample_plant_params(rng, {"truss_count": (1, 1), "berries_per_truss": (3, 3),
-                                                  "leaf_count": (7, 7)}))
+    plant = build_plant(
+        sample_plant_params(rng, {"truss_count": (1, 1), "berries_per_truss": (3, 3), "leaf_count": (7, 7)})
+    )
     params = [sample_params(rng) for _ in plant.slots]
     # poses from the light evaluation meshes (same model frame, same stem top), rendered at full resolution
     placed = place_berries(plant, [build_strawberry(q, EVAL_RES) for q in params], rng)
@@ -53,7 +54,9 @@ def main(argv=None):
 
     _, _, leaf_g = ensure_groups()
     leaf = material_with_group("plant_leaf", leaf_g, {"Instance Seed": 7.0, "Noise Scale": 40.0})
-    stalk = material_with_group("plant_stalk", leaf_g, {"Instance Seed": 3.0, "Dryness": 0.25, "Noise Scale": 8.0})
+    stalk = material_with_group(
+        "plant_stalk", leaf_g, {"Instance Seed": 3.0, "Dryness": 0.25, "Noise Scale": 8.0}
+    )
     slot = np.where(plant.part == PART_LEAF, 0, 1)
     uv = plant.vertices[:, :2] / 120.0
     me = mesh_data("plant", plant.vertices, plant.faces, slot, uv)

@@ -20,9 +20,20 @@ def reset_scene():
     return scene
 
 
-def configure_cycles(scene, width: int, height: int, samples: int, seed: int, denoise: bool = True,
-                     denoiser_quality: str = "FAST", adaptive_threshold: float = 0.05, max_bounces: int = 4,
-                     threads: int = 0, light_tree: bool = False, filter_width: float = 1.5):
+def configure_cycles(
+    scene,
+    width: int,
+    height: int,
+    samples: int,
+    seed: int,
+    denoise: bool = True,
+    denoiser_quality: str = "FAST",
+    adaptive_threshold: float = 0.05,
+    max_bounces: int = 4,
+    threads: int = 0,
+    light_tree: bool = False,
+    filter_width: float = 1.5,
+):
     """Cycles CPU set-up. ``denoiser_quality`` is Open Image Denoise's prefilter: NONE, FAST or ACCURATE."""
     from .devices import probe_quietly
 

@@ -78,10 +78,21 @@ _MARKER_ENV = {
     "windows-arm64": ("win32", "Windows", "ARM64", "nt"),
 }
 
-_NETWORK_ERRORS = ("NewConnectionError", "Failed to establish a new connection", "Temporary failure in name "
-                   "resolution", "Name or service not known", "Network is unreachable", "Connection refused",
-                   "ConnectTimeout", "Read timed out", "ProxyError", "No route to host", "getaddrinfo failed",
-                   "connection broken", "Could not fetch URL")
+_NETWORK_ERRORS = (
+    "NewConnectionError",
+    "Failed to establish a new connection",
+    "Temporary failure in name resolution",
+    "Name or service not known",
+    "Network is unreachable",
+    "Connection refused",
+    "ConnectTimeout",
+    "Read timed out",
+    "ProxyError",
+    "No route to host",
+    "getaddrinfo failed",
+    "connection broken",
+    "Could not fetch URL",
+)
 
 
 def blender_ext_tool() -> Path:
@@ -89,7 +100,9 @@ def blender_ext_tool() -> Path:
 
     spec = importlib.util.find_spec("bpy")
     if spec is None or not spec.submodule_search_locations:
-        raise UserError("build-addon needs the bpy module (pip install bpy==5.0.1) for Blender's extension tool")
+        raise UserError(
+            "build-addon needs the bpy module (pip install bpy==5.0.1) for Blender's extension tool"
+        )
     base = Path(list(spec.submodule_search_locations)[0])
     hits = sorted(base.glob("*/scripts/addons_core/bl_pkg/cli/blender_ext.py"))
     if not hits:
@@ -102,8 +115,9 @@ def this_platform() -> str:
     import platform
 
     system = {"darwin": "macos"}.get(platform.system().lower(), platform.system().lower())
-    machine = {"x86_64": "x64", "amd64": "x64", "aarch64": "arm64"}.get(platform.machine().lower(),
-                                                                        platform.machine().lower())
+    machine = {"x86_64": "x64", "amd64": "x64", "aarch64": "arm64"}.get(
+        platform.machine().lower(), platform.machine().lower()
+    )
     return f"{system}-{machine}"
 
 
@@ -143,14 +157,19 @@ def _pip_error(out: str, platform: str, wanted: list[str]) -> UserError:
     # an unreachable index also ends in "No matching distribution": look for the connection errors first
     if any(s.lower() in out.lower() for s in _NETWORK_ERRORS):
         last = [ln for ln in out.strip().splitlines() if ln.strip()][-1][-300:]
-        return UserError(f"cannot reach the package index to download the add-on's wheels for {platform} "
-                         f"({', '.join(wanted)}): check the network or proxy, or fill the wheel cache on a "
-                         f"machine that has one (--wheel-cache DIR). pip said: {last}")
+        return UserError(
+            f"cannot reach the package index to download the add-on's wheels for {platform} "
+            f"({', '.join(wanted)}): check the network or proxy, or fill the wheel cache on a "
+            f"machine that has one (--wheel-cache DIR). pip said: {last}"
+        )
     m = re.search(r"No matching distribution found for (\S+)", out) or re.search(
-        r"Could not find a version that satisfies the requirement (\S+)", out)
+        r"Could not find a version that satisfies the requirement (\S+)", out
+    )
     if m:
-        return UserError(f"no CPython {PYTHON_VERSION} wheel of {m.group(1)} for platform {platform} on the package "
-                         f"index (build-addon bundles binary wheels only; pick another --platform)")
+        return UserError(
+            f"no CPython {PYTHON_VERSION} wheel of {m.group(1)} for platform {platform} on the package "
+            f"index (build-addon bundles binary wheels only; pick another --platform)"
+        )
     return UserError(f"pip download of the add-on's wheels for {platform} failed:\n{out[-2000:]}")
 
 
@@ -172,8 +191,23 @@ def fetch_wheels(platform: str, dists: list[str], cache: Path, log=print) -> dic
     log(f"downloading {len(wanted)} wheel(s) for {platform}: {' '.join(wanted)}")
     cache.mkdir(parents=True, exist_ok=True)
     with tempfile.TemporaryDirectory(dir=cache) as tmp:
-        cmd = [sys.executable, "-m", "pip", "download", "--only-binary=:all:", "--no-deps", "--python-version",
-               PYTHON_VERSION, "--implementation", "cp", "-d", tmp, "--disable-pip-version-check", "--retries", "2"]
+        cmd = [
+            sys.executable,
+            "-m",
+            "pip",
+            "download",
+            "--only-binary=:all:",
+            "--no-deps",
+            "--python-version",
+            PYTHON_VERSION,
+            "--implementation",
+            "cp",
+            "-d",
+            tmp,
+            "--disable-pip-version-check",
+            "--retries",
+            "2",
+        ]
         for tag in PLATFORM_TAGS[platform]:
             cmd += ["--platform", tag]
         r = subprocess.run(cmd + wanted, capture_output=True, text=True, stdin=subprocess.DEVNULL)
@@ -197,9 +231,17 @@ def fetch_wheels(platform: str, dists: list[str], cache: Path, log=print) -> dic
 
 def _marker_env(platform: str) -> dict:
     sys_platform, system, machine, os_name = _MARKER_ENV[platform]
-    return {"python_version": PYTHON_VERSION, "python_full_version": PYTHON_VERSION + ".0", "sys_platform":
-            sys_platform, "platform_system": system, "platform_machine": machine, "os_name": os_name,
-            "implementation_name": "cpython", "platform_python_implementation": "CPython", "extra": ""}
+    return {
+        "python_version": PYTHON_VERSION,
+        "python_full_version": PYTHON_VERSION + ".0",
+        "sys_platform": sys_platform,
+        "platform_system": system,
+        "platform_machine": machine,
+        "os_name": os_name,
+        "implementation_name": "cpython",
+        "platform_python_implementation": "CPython",
+        "extra": "",
+    }
 
 
 def _requirements(whl: Path) -> list[str]:
@@ -210,7 +252,9 @@ def _requirements(whl: Path) -> list[str]:
             meta = next(n for n in z.namelist() if n.count("/") == 1 and n.endswith(".dist-info/METADATA"))
             text = z.read(meta).decode("utf-8")
     except (zipfile.BadZipFile, StopIteration, UnicodeDecodeError, OSError) as e:
-        raise UserError(f"{whl}: not a readable wheel ({type(e).__name__}); delete it and build again") from None
+        raise UserError(
+            f"{whl}: not a readable wheel ({type(e).__name__}); delete it and build again"
+        ) from None
     head = text.split("\n\n", 1)[0]
     return [ln.split(":", 1)[1].strip() for ln in head.splitlines() if ln.startswith("Requires-Dist:")]
 
@@ -235,14 +279,20 @@ def resolve_wheels(platform: str, cache: Path, log=print) -> dict[str, Path]:
                     continue
                 name = _norm(req.name)
                 if name in PROVIDED:
-                    bad = [v for v in PROVIDED[name] if not req.specifier.contains(Version(v), prereleases=True)]
+                    bad = [
+                        v for v in PROVIDED[name] if not req.specifier.contains(Version(v), prereleases=True)
+                    ]
                     if bad:
-                        raise UserError(f"{whl.name} requires {req}, which Blender's {name} {', '.join(bad)} does "
-                                        f"not meet: pin another version of {d} in generator/build_addon.py")
+                        raise UserError(
+                            f"{whl.name} requires {req}, which Blender's {name} {', '.join(bad)} does "
+                            f"not meet: pin another version of {d} in generator/build_addon.py"
+                        )
                     continue
                 if name not in PINS:
-                    raise UserError(f"{whl.name} requires {req} on {platform}, which build-addon does not bundle: "
-                                    "add it to PINS in generator/build_addon.py")
+                    raise UserError(
+                        f"{whl.name} requires {req} on {platform}, which build-addon does not bundle: "
+                        "add it to PINS in generator/build_addon.py"
+                    )
                 if not req.specifier.contains(Version(PINS[name]), prereleases=True):
                     raise UserError(f"{whl.name} requires {req}, but build-addon pins {name}=={PINS[name]}")
                 todo.append(name)
@@ -261,28 +311,55 @@ def build_addon(out_dir: Path, platforms=None, wheel_cache: Path | None = None, 
     zips = []
     with tempfile.TemporaryDirectory() as tmp:
         own = Path(tmp) / "own"
-        _run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", "-w", str(own),
-              str(ROOT)], "building the project wheel")
+        _run(
+            [
+                sys.executable,
+                "-m",
+                "pip",
+                "wheel",
+                "--no-deps",
+                "--no-build-isolation",
+                "-q",
+                "-w",
+                str(own),
+                str(ROOT),
+            ],
+            "building the project wheel",
+        )
         if not list(own.glob("*.whl")):
             raise UserError("building the project wheel produced no .whl file")
         for p in platforms:
             stage = Path(tmp) / p / "strawberry_synth"
-            shutil.copytree(ROOT / "blender_addon", stage, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+            shutil.copytree(
+                ROOT / "blender_addon", stage, ignore=shutil.ignore_patterns("__pycache__", "*.pyc")
+            )
             wheels = stage / "wheels"
             shutil.copytree(own, wheels)
             for whl in third_party[p].values():
                 shutil.copy2(whl, wheels / whl.name)
             names = sorted(w.name for w in wheels.glob("*.whl"))
             man = stage / "blender_manifest.toml"
-            listed = ("wheels = [" + ", ".join(f'"./wheels/{n}"' for n in names) + "]\n"
-                      f'platforms = ["{p}"]')
-            man.write_text(re.sub(r"^wheels = \[.*?\]", lambda _m, s=listed: s, man.read_text(), flags=re.S | re.M))
+            listed = "wheels = [" + ", ".join(f'"./wheels/{n}"' for n in names) + f']\nplatforms = ["{p}"]'
+            man.write_text(
+                re.sub(r"^wheels = \[.*?\]", lambda _m, s=listed: s, man.read_text(), flags=re.S | re.M)
+            )
             _run([sys.executable, str(tool), "validate", str(stage)], f"validating the manifest for {p}")
             built = Path(tmp) / p / "out"
             built.mkdir()
             # --split-platforms with one platform: Blender's own naming, strawberry_synth-VERSION-linux_x64.zip
-            _run([sys.executable, str(tool), "build", "--split-platforms", "--source-dir", str(stage),
-                  "--output-dir", str(built)], f"building the extension for {p}")
+            _run(
+                [
+                    sys.executable,
+                    str(tool),
+                    "build",
+                    "--split-platforms",
+                    "--source-dir",
+                    str(stage),
+                    "--output-dir",
+                    str(built),
+                ],
+                f"building the extension for {p}",
+            )
             hits = sorted(built.glob(f"strawberry_synth-*-{p.replace('-', '_')}.zip"))
             if len(hits) != 1:
                 raise UserError(f"the extension tool wrote no zip for {p}")
@@ -291,6 +368,8 @@ def build_addon(out_dir: Path, platforms=None, wheel_cache: Path | None = None, 
             shutil.move(str(hits[0]), str(dest.with_suffix(".zip.part")))
             os.replace(dest.with_suffix(".zip.part"), dest)  # a zip at its name is always complete
             zips.append(dest)
-            log(f"wrote {dest} ({dest.stat().st_size / 2**20:.1f} MiB, {len(third_party[p])} third-party wheels "
-                f"for {p}: {', '.join(f'{d}=={PINS[d]}' for d in sorted(third_party[p]))}; validated with {tool.name})")
+            log(
+                f"wrote {dest} ({dest.stat().st_size / 2**20:.1f} MiB, {len(third_party[p])} third-party wheels "
+                f"for {p}: {', '.join(f'{d}=={PINS[d]}' for d in sorted(third_party[p]))}; validated with {tool.name})"
+            )
     return zips

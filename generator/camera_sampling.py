@@ -74,8 +74,13 @@ class NoViewError(UserError):
     """No camera view of this scene shows enough strawberries (a property of the drop, not only the config)."""
 
 
-def sample_views(rng: np.random.Generator, cfg: CameraCfg, n_views: int, objects: list[SceneObject],
-                 visib_fn: Callable[[np.ndarray, np.ndarray], list[float]]) -> list[View]:
+def sample_views(
+    rng: np.random.Generator,
+    cfg: CameraCfg,
+    n_views: int,
+    objects: list[SceneObject],
+    visib_fn: Callable[[np.ndarray, np.ndarray], list[float]],
+) -> list[View]:
     berries = [o for o in objects if o.is_strawberry]
     if not berries:
         raise UserError("camera: the scene has no strawberries to look at (strawberries.count)")
@@ -86,7 +91,9 @@ def sample_views(rng: np.random.Generator, cfg: CameraCfg, n_views: int, objects
         for tries in range(1, cfg.max_tries + 1):
             k = int(rng.integers(1, min(3, len(berries)) + 1))
             pick = rng.choice(len(berries), size=k, replace=False)
-            poi = np.mean([berries[i].position for i in pick], axis=0) + rng.normal(0, cfg.poi_jitter_m, 3) * [1, 1, .3]
+            poi = np.mean([berries[i].position for i in pick], axis=0) + rng.normal(
+                0, cfg.poi_jitter_m, 3
+            ) * [1, 1, 0.3]
             r = rng.uniform(*cfg.radius_m)
             el = np.deg2rad(rng.uniform(*cfg.elevation_deg))
             az = rng.uniform(0, 2 * np.pi)
@@ -102,7 +109,9 @@ def sample_views(rng: np.random.Generator, cfg: CameraCfg, n_views: int, objects
                 views.append(View(R, t, M, vis, tries))
                 break
         else:
-            raise NoViewError(f"camera: no view in {cfg.max_tries} tries showed {cfg.min_visible_strawberries} "
-                            f"strawberries with visib_fract >= {cfg.min_visib_fract}; widen camera.radius_m or "
-                            "lower camera.min_visible_strawberries / min_visib_fract")
+            raise NoViewError(
+                f"camera: no view in {cfg.max_tries} tries showed {cfg.min_visible_strawberries} "
+                f"strawberries with visib_fract >= {cfg.min_visib_fract}; widen camera.radius_m or "
+                "lower camera.min_visible_strawberries / min_visib_fract"
+            )
     return views

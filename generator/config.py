@@ -30,11 +30,15 @@ PROCEDURAL_BACKGROUNDS = ("wood", "concrete", "soil", "fabric", "tiles", "metal"
 DISTRACTOR_KINDS = ("box", "can", "bottle", "sphere", "torus", "leaf", "rock")
 
 
-SEED_MAX = 2**32 - 1  # scene_rngs seeds numpy's SeedSequence with 32 bits: larger seeds would alias smaller ones
+SEED_MAX = (
+    2**32 - 1
+)  # scene_rngs seeds numpy's SeedSequence with 32 bits: larger seeds would alias smaller ones
 
 
 class Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)  # NaN/inf never make sense here
+    model_config = ConfigDict(
+        extra="forbid", frozen=True, allow_inf_nan=False
+    )  # NaN/inf never make sense here
 
 
 def _range(lo_bound: float | None = None, hi_bound: float | None = None):
@@ -93,9 +97,12 @@ class CameraCfg(Strict):
 
     def intrinsics(self) -> tuple[float, float, float, float]:
         f = 572.4 * self.width / 640.0
-        return (self.fx or f, self.fy or self.fx or f,
-                self.width / 2.0 if self.cx is None else self.cx,
-                self.height / 2.0 if self.cy is None else self.cy)
+        return (
+            self.fx or f,
+            self.fy or self.fx or f,
+            self.width / 2.0 if self.cx is None else self.cx,
+            self.height / 2.0 if self.cy is None else self.cy,
+        )
 
 
 class StrawberriesCfg(Strict):
@@ -104,7 +111,10 @@ class StrawberriesCfg(Strict):
     variant_seed: Annotated[int, Field(ge=0, le=SEED_MAX)] = 0
     assets: str | None = None  # a strawberry_variants.json (add-on or export-models) instead of the variants
     ripeness_mix: dict[Literal["unripe", "turning", "ripe"], Annotated[float, Field(ge=0)]] = {
-        "unripe": 0.2, "turning": 0.2, "ripe": 0.6}
+        "unripe": 0.2,
+        "turning": 0.2,
+        "ripe": 0.6,
+    }
     ripeness_jitter: Annotated[float, Field(ge=0, le=0.5)] = 0.08
     scale_jitter: FloatRange = (1.0, 1.0)
     scale_steps: Annotated[int, Field(ge=1, le=9)] = 1
@@ -173,7 +183,9 @@ class LightsCfg(Strict):
 class PhysicsCfg(Strict):
     max_seconds: Annotated[float, Field(gt=0, le=60)] = 4.0
     fps: Annotated[int, Field(ge=10, le=1000)] = 60
-    substeps: Annotated[int, Field(ge=1, le=100)] = 5  # 300 Hz at 60 fps; with the convex proxies, half the cost of 10 (benchmarks: physics)
+    substeps: Annotated[int, Field(ge=1, le=100)] = (
+        5  # 300 Hz at 60 fps; with the convex proxies, half the cost of 10 (benchmarks: physics)
+    )
     solver_iterations: Annotated[int, Field(ge=1, le=200)] = 10  # as BlenderProc
     rest_speed_m_s: Annotated[float, Field(gt=0)] = 0.002
     friction: Annotated[float, Field(ge=0)] = 0.8
@@ -209,7 +221,10 @@ class WorldCfg(Strict):
     air_density: FloatRange = (0.5, 2.0)
     aerosol_density: FloatRange = (0.2, 3.0)
     ozone_density: FloatRange = (0.5, 2.0)
-    sky_strength: FloatRange = (0.03, 0.08)  # with the sun lamp and the point light (benchmarks/world_luminance.py)
+    sky_strength: FloatRange = (
+        0.03,
+        0.08,
+    )  # with the sun lamp and the point light (benchmarks/world_luminance.py)
     sun_strength: FloatRange = (0.4, 1.4)  # sun lamp irradiance, W/m^2
     sun_angle_deg: Annotated[float, Field(ge=0, le=30)] = 1.0
 
@@ -240,17 +255,24 @@ class FieldCfg(Strict):
     supports: dict[Literal["gutter", "bed"], Annotated[float, Field(ge=0)]] = {"gutter": 1.0, "bed": 1.0}
     gutter_surfaces: tuple[Literal["substrate", "plastic"], ...] = ("substrate", "plastic")
     bed_surfaces: tuple[Literal["mulch", "straw", "soil"], ...] = ("mulch", "straw", "soil")
-    structure: dict[Literal["greenhouse", "open"], Annotated[float, Field(ge=0)]] = {"greenhouse": 1.0, "open": 1.0}
+    structure: dict[Literal["greenhouse", "open"], Annotated[float, Field(ge=0)]] = {
+        "greenhouse": 1.0,
+        "open": 1.0,
+    }
     plants_per_row: IntRange = (4, 6)
     plant_spacing_m: FloatRange = (0.2, 0.3)
     gutter_height_m: FloatRange = (0.7, 1.0)  # top of the gutter above the aisle floor
     gutter_width_m: FloatRange = (0.18, 0.26)
     bed_height_m: FloatRange = (0.2, 0.35)
     bed_width_m: FloatRange = (0.6, 0.9)
-    back_row: Annotated[float, Field(ge=0, le=1)] = 0.6  # chance of a second row (without fruit) behind the aisle
+    back_row: Annotated[float, Field(ge=0, le=1)] = (
+        0.6  # chance of a second row (without fruit) behind the aisle
+    )
     aisle_width_m: FloatRange = (0.8, 1.2)
     fruiting_fraction: Annotated[float, Field(ge=0, le=1)] = 0.8  # share of plants that carry fruit
-    flower_fraction: Annotated[float, Field(ge=0, le=1)] = 0.5  # empty truss slots given a flower or small fruit
+    flower_fraction: Annotated[float, Field(ge=0, le=1)] = (
+        0.5  # empty truss slots given a flower or small fruit
+    )
     pedicel_cut_mm: Annotated[float, Field(gt=0, le=60)] = 10.0  # cutting point: arc length up the pedicel
     camera_distance_m: FloatRange = (0.2, 0.6)  # from the camera to the fruit it looks at
     camera_pitch_deg: FloatRange = (-30.0, 15.0)  # negative: looking down
@@ -262,8 +284,9 @@ class FieldCfg(Strict):
 
     _d = field_validator("camera_distance_m")(_range(0.05, 5))
     _p = field_validator("camera_pitch_deg", "camera_yaw_deg", "camera_roll_deg")(_range(-60, 60))
-    _s = field_validator("plant_spacing_m", "gutter_height_m", "gutter_width_m", "bed_height_m", "bed_width_m",
-                         "aisle_width_m")(_range(0.01, 10))
+    _s = field_validator(
+        "plant_spacing_m", "gutter_height_m", "gutter_width_m", "bed_height_m", "bed_width_m", "aisle_width_m"
+    )(_range(0.01, 10))
     _n = field_validator("plants_per_row")(_range(1, 30))
 
     @field_validator("supports", "structure")
@@ -291,7 +314,9 @@ class OutputCfg(Strict):
 
     depth_exr: bool = False  # depth_exr/{im}.exr: float32 depth in mm, unquantised
     normals: bool = False  # normals/{im}.exr: camera-space (OpenCV axes) unit normals
-    instance_id: bool = False  # instance_id/{im}.png: uint16, gt_idx + 1 per strawberry, 1000 + k per distractor
+    instance_id: bool = (
+        False  # instance_id/{im}.png: uint16, gt_idx + 1 per strawberry, 1000 + k per distractor
+    )
 
 
 class Config(Strict):
@@ -327,7 +352,9 @@ class Config(Strict):
         d["render"].pop("device", None)  # CPU and GPU renders of a scene give the same annotation files
         d["dataset"].pop("scenes", None)  # more scenes extend a dataset; they do not change it
         if self.strawberries.assets and Path(self.strawberries.assets).is_file():
-            d["strawberries"]["assets_sha256"] = hashlib.sha256(Path(self.strawberries.assets).read_bytes()).hexdigest()
+            d["strawberries"]["assets_sha256"] = hashlib.sha256(
+                Path(self.strawberries.assets).read_bytes()
+            ).hexdigest()
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -374,7 +401,9 @@ def _allowed_keys(loc) -> list[str]:
     return list(model.model_fields)
 
 
-def load_config(path: str | Path | None = None, overrides: dict | None = None, flags: dict | None = None) -> Config:
+def load_config(
+    path: str | Path | None = None, overrides: dict | None = None, flags: dict | None = None
+) -> Config:
     """Load and validate a YAML config (default: the embedded quickstart), then apply overrides.
 
     ``overrides`` maps dotted key paths ("render.samples") to values; ``flags`` maps the same key paths to
@@ -389,8 +418,10 @@ def load_config(path: str | Path | None = None, overrides: dict | None = None, f
             node = node.setdefault(part, {})
             if not isinstance(node, dict):
                 where = ".".join(parts[: i + 1])
-                raise UserError(f"{p}: invalid config\n  {where}: must be a mapping of keys, got "
-                                f"{type(node).__name__} {node!r}")
+                raise UserError(
+                    f"{p}: invalid config\n  {where}: must be a mapping of keys, got "
+                    f"{type(node).__name__} {node!r}"
+                )
         node[parts[-1]] = val
     try:
         return Config.model_validate(data)

@@ -13,8 +13,8 @@ FORMAT_VERSION = 2
 
 CHANGES = {
     1: "before version 2 the masks, boxes and scene_gt_info used integer pixel centres (half a pixel off "
-       "bop_toolkit), boxes were 1 px larger than BOP's, and models were centred on the berry's body instead "
-       "of their 3D bounding box",
+    "bop_toolkit), boxes were 1 px larger than BOP's, and models were centred on the berry's body instead "
+    "of their 3D bounding box",
 }
 
 
@@ -23,8 +23,13 @@ def check_format(manifest: dict, where: Path) -> None:
     v = manifest.get("format_version")
     if v == FORMAT_VERSION:
         return
-    why = CHANGES.get(v, "its annotations follow other conventions") if isinstance(v, int) else \
-        "its manifest has no valid format_version"
-    raise UserError(f"{where}: made by an older strawberry-synth (dataset format version {v!r}, this one writes "
-                    f"{FORMAT_VERSION}); {why}. It cannot be resumed or merged with new data: nothing was "
-                    "changed; generate it again into a new folder")
+    why = (
+        CHANGES.get(v, "its annotations follow other conventions")
+        if isinstance(v, int)
+        else "its manifest has no valid format_version"
+    )
+    raise UserError(
+        f"{where}: made by an older strawberry-synth (dataset format version {v!r}, this one writes "
+        f"{FORMAT_VERSION}); {why}. It cannot be resumed or merged with new data: nothing was "
+        "changed; generate it again into a new folder"
+    )

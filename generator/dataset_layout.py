@@ -100,17 +100,23 @@ def check_resumable(out: Path, cfg, scene_ids=()) -> str:
     if not entries(out):
         return "new"
     if not man_p.is_file():
-        raise UserError(f"{out}: folder exists, is not empty and is not a strawberry-synth dataset "
-                        f"(no {MANIFEST}); choose another --out")
+        raise UserError(
+            f"{out}: folder exists, is not empty and is not a strawberry-synth dataset "
+            f"(no {MANIFEST}); choose another --out"
+        )
     man = bop_io.read_json(man_p)
     if not isinstance(man, dict):
-        raise UserError(f"{man_p}: corrupt strawberry-synth manifest (not a JSON object); choose another --out")
+        raise UserError(
+            f"{man_p}: corrupt strawberry-synth manifest (not a JSON object); choose another --out"
+        )
     check_format(man, out)
     digest = cfg.digest()
     if man.get("config_digest") != digest:
-        raise UserError(f"{out}: holds a dataset made with a different config (digest "
-                        f"{man.get('config_digest')} vs {digest}); nothing was changed. Use the same config "
-                        "and flags to resume, or choose another --out")
+        raise UserError(
+            f"{out}: holds a dataset made with a different config (digest "
+            f"{man.get('config_digest')} vs {digest}); nothing was changed. Use the same config "
+            "and flags to resume, or choose another --out"
+        )
     check_tree(out, (*MODEL_DIRS, cfg.dataset.split))  # a resumed folder writes nowhere outside itself
     for sid in scene_ids:
         if not is_complete(out, cfg, sid):
@@ -148,8 +154,10 @@ def check_view_records(files: SceneFiles, n_views: int) -> list[int]:
                     elif not (len(v["gt"]) == len(v["gt_info"]) == len(v["extra"])):
                         why = "gt, gt_info and extra differ in length"
         if why:
-            raise UserError(f"{p}: damaged view record ({why}); delete it (the view is rendered again, the rest "
-                            "of the scene is kept) and re-run")
+            raise UserError(
+                f"{p}: damaged view record ({why}); delete it (the view is rendered again, the rest "
+                "of the scene is kept) and re-run"
+            )
         done.append(int(stem))
     return done
 
@@ -165,15 +173,33 @@ def prepare_output(out: Path, cfg, cache, log=print, scene_ids=()) -> None:
 
     record_requested(out, scene_ids)  # before the manifest: a folder with a manifest always says what it owes
     if not man_p.is_file():
-        bop_io.atomic_write_bytes(man_p, (json.dumps({
-            "format_version": FORMAT_VERSION, "config_digest": digest,
-            "config": cfg.model_dump(mode="json")}, indent=2) + "\n").encode())
+        bop_io.atomic_write_bytes(
+            man_p,
+            (
+                json.dumps(
+                    {
+                        "format_version": FORMAT_VERSION,
+                        "config_digest": digest,
+                        "config": cfg.model_dump(mode="json"),
+                    },
+                    indent=2,
+                )
+                + "\n"
+            ).encode(),
+        )
     _ensure_models(out, cfg, cache, log)
     from .model_cache import Intrinsics
 
     intr = Intrinsics.from_cfg(cfg)
-    cam = {"cx": intr.K[0, 2], "cy": intr.K[1, 2], "fx": intr.K[0, 0], "fy": intr.K[1, 1], "width": intr.width,
-           "height": intr.height, "depth_scale": cfg.dataset.depth_scale}
+    cam = {
+        "cx": intr.K[0, 2],
+        "cy": intr.K[1, 2],
+        "fx": intr.K[0, 0],
+        "fy": intr.K[1, 1],
+        "width": intr.width,
+        "height": intr.height,
+        "depth_scale": cfg.dataset.depth_scale,
+    }
     bop_io.atomic_write_bytes(out / CAMERA, (json.dumps(cam, indent=2) + "\n").encode())
 
 
@@ -185,8 +211,12 @@ def _ensure_models(out: Path, cfg, cache, log) -> None:
     need += [out / d / "models_info.json" for d in MODEL_DIRS]
     if all(p.is_file() for p in need):
         return
-    entries = [ModelEntry(m.obj_id, m.variant, m.params, cache.full(m.obj_id), cache.low(m.obj_id), m.scale,
-                          m.variant_index) for m in table]
+    entries = [
+        ModelEntry(
+            m.obj_id, m.variant, m.params, cache.full(m.obj_id), cache.low(m.obj_id), m.scale, m.variant_index
+        )
+        for m in table
+    ]
     write_models(out, entries, declare_symmetry=cfg.strawberries.symmetry, log=log)
 
 
@@ -218,8 +248,9 @@ def untouched_on_failure(out: Path, cfg):
         yield
     except Exception:
         split = split_dir(out, cfg)
-        rendered = split.is_dir() and (any(bop_io.is_id(p.name) for p in split.iterdir())
-                                       or any(split.glob(".*.partial/views/*.json")))
+        rendered = split.is_dir() and (
+            any(bop_io.is_id(p.name) for p in split.iterdir()) or any(split.glob(".*.partial/views/*.json"))
+        )
         if fresh and out.is_dir() and not rendered:
             # only what a run creates before its first view (another process may share the folder)
             for name in (MANIFEST, REQUESTED, CAMERA, WORKER_CONFIG, *MODEL_DIRS, cfg.dataset.split):

@@ -24,8 +24,11 @@ GPU_BACKENDS = ("CUDA", "OPTIX", "HIP", "METAL", "ONEAPI")
 NAMES = {"OPTIX": "OptiX", "CUDA": "CUDA", "HIP": "HIP", "ONEAPI": "oneAPI", "METAL": "Metal", "CPU": "CPU"}
 
 # What Cycles prints (fd 1) when it probes for GPU libraries that a CPU-only machine does not have.
-_NOISE = re.compile(r"(CUEW|HIPEW|HIPRTEW|OPTIX|ONEAPI|oneAPI)\w* initialization failed|Error opening (the|HIP) "
-                    r"(dynamic )?library|libcuda|libamdhip", re.I)
+_NOISE = re.compile(
+    r"(CUEW|HIPEW|HIPRTEW|OPTIX|ONEAPI|oneAPI)\w* initialization failed|Error opening (the|HIP) "
+    r"(dynamic )?library|libcuda|libamdhip",
+    re.I,
+)
 
 
 def choose_device(requested: str, available: dict[str, list[str]]) -> str:
@@ -47,9 +50,11 @@ def choose_device(requested: str, available: dict[str, list[str]]) -> str:
     b = req.upper()
     if b not in present:
         have = ", ".join(f"{b_.lower()} ({', '.join(available[b_])})" for b_ in present) or "none"
-        raise UserError(f"render.device: {req} was asked for, but Cycles finds no {NAMES[b]} device on this "
-                        f"machine (GPU backends found: {have}); use render.device: auto (best GPU, else CPU) "
-                        "or cpu")
+        raise UserError(
+            f"render.device: {req} was asked for, but Cycles finds no {NAMES[b]} device on this "
+            f"machine (GPU backends found: {have}); use render.device: auto (best GPU, else CPU) "
+            "or cpu"
+        )
     return b
 
 
@@ -67,7 +72,9 @@ def filtered_stdout():
             os.dup2(saved, 1)
             os.close(saved)
             tmp.seek(0)
-            kept = [ln for ln in tmp.read().decode(errors="replace").splitlines(True) if not _NOISE.search(ln)]
+            kept = [
+                ln for ln in tmp.read().decode(errors="replace").splitlines(True) if not _NOISE.search(ln)
+            ]
             if kept:
                 sys.stdout.write("".join(kept))
                 sys.stdout.flush()
@@ -106,8 +113,15 @@ def resolve_device(requested: str, log=print) -> str:
         backend = choose_device(req, avail)
         names = avail.get(backend, []) if backend != "CPU" else []
         _CHOSEN[req] = (backend, names)
-        why = "" if req != "auto" else (" (auto: best GPU backend Cycles reports)" if backend != "CPU"
-                                        else " (auto: Cycles reports no GPU backend)")
+        why = (
+            ""
+            if req != "auto"
+            else (
+                " (auto: best GPU backend Cycles reports)"
+                if backend != "CPU"
+                else " (auto: Cycles reports no GPU backend)"
+            )
+        )
         log(f"render device: {NAMES[backend]}{': ' + ', '.join(names) if names else ''}{why}")
     return _CHOSEN[req][0]
 

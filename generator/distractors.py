@@ -20,16 +20,26 @@ MESH_SUFFIXES = (".obj", ".ply", ".glb", ".gltf", ".stl", ".off")
 def _revolve(profile_r: np.ndarray, profile_z: np.ndarray, segments: int = 32) -> trimesh.Trimesh:
     """Closed surface of revolution through (r, z) points from bottom to top, capped at both ends."""
     th = np.linspace(0, 2 * np.pi, segments, endpoint=False)
-    rings = np.stack([profile_r[:, None] * np.cos(th), profile_r[:, None] * np.sin(th),
-                      np.repeat(profile_z[:, None], segments, 1)], -1).reshape(-1, 3)
+    rings = np.stack(
+        [
+            profile_r[:, None] * np.cos(th),
+            profile_r[:, None] * np.sin(th),
+            np.repeat(profile_z[:, None], segments, 1),
+        ],
+        -1,
+    ).reshape(-1, 3)
     n = len(profile_r)
     v = np.concatenate([rings, [[0, 0, profile_z[0]]], [[0, 0, profile_z[-1]]]])
     j = np.arange(segments)
     bot, top = len(v) - 2, len(v) - 1
     last = (n - 1) * segments
-    f = np.concatenate([grid_faces(n, segments, 0, wrap=True),
-                        np.stack([np.full(segments, bot), (j + 1) % segments, j], 1),
-                        np.stack([np.full(segments, top), last + j, last + (j + 1) % segments], 1)])
+    f = np.concatenate(
+        [
+            grid_faces(n, segments, 0, wrap=True),
+            np.stack([np.full(segments, bot), (j + 1) % segments, j], 1),
+            np.stack([np.full(segments, top), last + j, last + (j + 1) % segments], 1),
+        ]
+    )
     return trimesh.Trimesh(v, orient_outward(v, f), process=True)
 
 
@@ -50,8 +60,9 @@ def make_distractor(kind: str, size: float, rng: np.random.Generator) -> trimesh
         m = trimesh.creation.icosphere(subdivisions=3, radius=size * rng.uniform(0.2, 0.5))
     elif kind == "torus":
         R = size * rng.uniform(0.25, 0.4)
-        m = trimesh.creation.torus(major_radius=R, minor_radius=R * rng.uniform(0.2, 0.45), major_sections=32,
-                                   minor_sections=12)
+        m = trimesh.creation.torus(
+            major_radius=R, minor_radius=R * rng.uniform(0.2, 0.45), major_sections=32, minor_sections=12
+        )
     elif kind == "leaf":
         L, W, T = size, size * rng.uniform(0.3, 0.5), 0.0015
         u = np.linspace(0, 1, 12)
@@ -73,7 +84,9 @@ def make_distractor(kind: str, size: float, rng: np.random.Generator) -> trimesh
         disp = cast(np.ndarray, sum(waves))  # six waves: an array, never the empty sum's 0
         m = trimesh.Trimesh(v * (1 + disp)[:, None] * size * rng.uniform(0.5, 1.0, 3) * 0.9, m.faces)
     else:
-        raise UserError(f"distractor kind must be one of box, can, bottle, sphere, torus, leaf, rock; got {kind!r}")
+        raise UserError(
+            f"distractor kind must be one of box, can, bottle, sphere, torus, leaf, rock; got {kind!r}"
+        )
     m.apply_translation(-m.bounds.mean(0))
     return m
 

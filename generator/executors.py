@@ -41,15 +41,27 @@ def render_range(config_json: str, shard: str, start: int, end: int) -> dict:
     from .outlock import HELD_ENV
 
     # each task owns its shard (a retry runs only once the first try's child is dead): no lock there
-    r = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, HELD_ENV: "1"},
-                       preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None)
+    r = subprocess.run(
+        cmd,
+        capture_output=True,
+        text=True,
+        env={**os.environ, HELD_ENV: "1"},
+        preexec_fn=_die_with_parent if sys.platform.startswith("linux") else None,
+    )
     if r.returncode != 0:
         raise RuntimeError(f"scenes {start}:{end} failed:\n{r.stderr[-2000:]}")
     return {"start": start, "end": end, "seconds": time.time() - t0, "host": os.uname().nodename}
 
 
-def run_dask(cfg: Config, out: Path, scene_ids: range, address: str, scenes_per_task: int = 1,
-             local_workers: int = 2, log=print) -> bool:
+def run_dask(
+    cfg: Config,
+    out: Path,
+    scene_ids: range,
+    address: str,
+    scenes_per_task: int = 1,
+    local_workers: int = 2,
+    log=print,
+) -> bool:
     try:
         from distributed import Client, LocalCluster, as_completed
     except ImportError:
@@ -64,25 +76,42 @@ def run_dask(cfg: Config, out: Path, scene_ids: range, address: str, scenes_per_
         try:
             client = Client(address, timeout=os.environ.get("STRAWBERRY_SYNTH_DASK_TIMEOUT", "20s"))
         except (OSError, TimeoutError, ValueError) as e:
-            raise UserError(f"--address {address}: cannot reach a Dask scheduler there ({type(e).__name__}: "
-                            f"{str(e)[:200]}); nothing was written") from None
+            raise UserError(
+                f"--address {address}: cannot reach a Dask scheduler there ({type(e).__name__}: "
+                f"{str(e)[:200]}); nothing was written"
+            ) from None
     work = out.with_name(out.name + ".shards")
     work.mkdir(parents=True, exist_ok=True)
     cfg_path = write_resolved_config(cfg, work / "config.json")
     ids = list(scene_ids)
-    ranges = [(ids[i], ids[min(i + scenes_per_task, len(ids)) - 1] + 1) for i in range(0, len(ids), scenes_per_task)]
+    ranges = [
+        (ids[i], ids[min(i + scenes_per_task, len(ids)) - 1] + 1) for i in range(0, len(ids), scenes_per_task)
+    ]
     cluster = None
     if address == "local":
         cluster = LocalCluster(n_workers=local_workers, threads_per_worker=1, processes=True)
         client = Client(cluster)
     log(f"dask: {len(ranges)} tasks of up to {scenes_per_task} scenes on {client.dashboard_link or address}")
     try:
-        futures = [client.submit(render_range, str(cfg_path), str(work / f"{a:06d}-{b:06d}"), a, b,
-                                 key=f"strawberry-scenes-{a}-{b}", pure=False, retries=2) for a, b in ranges]
+        futures = [
+            client.submit(
+                render_range,
+                str(cfg_path),
+                str(work / f"{a:06d}-{b:06d}"),
+                a,
+                b,
+                key=f"strawberry-scenes-{a}-{b}",
+                pure=False,
+                retries=2,
+            )
+            for a, b in ranges
+        ]
         for done, fut in enumerate(as_completed(futures), 1):
             r = fut.result()
-            log(f"dask: scenes {r['start']}:{r['end']} done on {r['host']} in {r['seconds']:.0f} s "
-                f"({done}/{len(futures)})")
+            log(
+                f"dask: scenes {r['start']}:{r['end']} done on {r['host']} in {r['seconds']:.0f} s "
+                f"({done}/{len(futures)})"
+            )
     finally:
         client.close()
         if cluster is not None:

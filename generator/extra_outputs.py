@@ -25,7 +25,9 @@ def write_exr(path: Path, channels: dict[str, np.ndarray]) -> None:
     path = Path(path)
     tmp = path.with_name(f".{path.name}.tmp.exr")
     header = {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage}
-    with OpenEXR.File(header, {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in channels.items()}) as f:
+    with OpenEXR.File(
+        header, {k: np.ascontiguousarray(v, dtype=np.float32) for k, v in channels.items()}
+    ) as f:
         f.write(str(tmp))
     os.replace(tmp, path)
 
@@ -54,5 +56,7 @@ def write_view_extras(part: Path, im: int, passes: dict, depth_mm: np.ndarray, R
         n = camera_normals(passes, R_w2c)
         write_exr(part / "normals" / f"{im:06d}.exr", {"X": n[..., 0], "Y": n[..., 1], "Z": n[..., 2]})
     if write_ids:
-        bop_io.write_png(part / "instance_id" / f"{im:06d}.png",
-                         np.round(passes["ViewLayer.Object Index.X"]).astype(np.uint16))
+        bop_io.write_png(
+            part / "instance_id" / f"{im:06d}.png",
+            np.round(passes["ViewLayer.Object Index.X"]).astype(np.uint16),
+        )

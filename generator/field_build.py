@@ -25,10 +25,35 @@ MM = 0.001
 def _box(lo, hi):
     """Vertices (mm) and triangles of an axis-aligned box, and a per-face flag: 1 on the top face."""
     (x0, y0, z0), (x1, y1, z1) = np.asarray(lo) / MM, np.asarray(hi) / MM
-    v = np.array([[x0, y0, z0], [x1, y0, z0], [x1, y1, z0], [x0, y1, z0],
-                  [x0, y0, z1], [x1, y0, z1], [x1, y1, z1], [x0, y1, z1]], float)
-    f = np.array([[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4], [1, 2, 6], [1, 6, 5],
-                  [2, 3, 7], [2, 7, 6], [3, 0, 4], [3, 4, 7]])
+    v = np.array(
+        [
+            [x0, y0, z0],
+            [x1, y0, z0],
+            [x1, y1, z0],
+            [x0, y1, z0],
+            [x0, y0, z1],
+            [x1, y0, z1],
+            [x1, y1, z1],
+            [x0, y1, z1],
+        ],
+        float,
+    )
+    f = np.array(
+        [
+            [0, 2, 1],
+            [0, 3, 2],
+            [4, 5, 6],
+            [4, 6, 7],
+            [0, 1, 5],
+            [0, 5, 4],
+            [1, 2, 6],
+            [1, 6, 5],
+            [2, 3, 7],
+            [2, 7, 6],
+            [3, 0, 4],
+            [3, 4, 7],
+        ]
+    )
     top = np.zeros(len(f), int)
     top[2:4] = 1
     return v, f, top
@@ -39,8 +64,11 @@ def _object(name, v_mm, f, slots, mats, col, pass_index, uv=None, smooth=False):
 
     from models.blender import mesh_data
 
-    me = mesh_data(name, v_mm, f, slots, uv, smooth=smooth) if uv is not None else mesh_data(
-        name, v_mm, f, slots, smooth=smooth)
+    me = (
+        mesh_data(name, v_mm, f, slots, uv, smooth=smooth)
+        if uv is not None
+        else mesh_data(name, v_mm, f, slots, smooth=smooth)
+    )
     for m in mats:
         me.materials.append(m)
     o = bpy.data.objects.new(name, me)
@@ -73,10 +101,25 @@ def build_field(spec: FieldSpec, cfg: Config, model_cache):
     col = scene.collection
     built = BuiltScene()
     top = build_procedural("support_top", spec.top.material.model_dump())
-    side = top if spec.side.name == spec.top.name else build_procedural("support_side", spec.side.material.model_dump())
+    side = (
+        top
+        if spec.side.name == spec.top.name
+        else build_procedural("support_side", spec.side.material.model_dump())
+    )
     ground = build_procedural("ground", spec.ground.material.model_dump())
-    steel = build_procedural("steel", {"kind": "metal", "color_a": (0.7, 0.7, 0.72), "color_b": (0.55, 0.55, 0.58),
-                                       "scale": 2.0, "roughness": 0.5, "bump": 0.02, "seed": 1.0, "rotation": 0.0})
+    steel = build_procedural(
+        "steel",
+        {
+            "kind": "metal",
+            "color_a": (0.7, 0.7, 0.72),
+            "color_b": (0.55, 0.55, 0.58),
+            "scale": 2.0,
+            "roughness": 0.5,
+            "bump": 0.02,
+            "seed": 1.0,
+            "rotation": 0.0,
+        },
+    )
     L, w, h, dep = spec.row_length_m, spec.support_width_m, spec.support_height_m, spec.support_depth_m
     structure = []  # (vertices mm, faces) of everything static, for the camera checks
 
@@ -95,17 +138,29 @@ def build_field(spec: FieldSpec, cfg: Config, model_cache):
         add_box(f"support{r}", (-L / 2, y0, h - dep), (L / 2, y0 + w, h), [side, top])
         if spec.support == "gutter":  # the gutter's rims stand a little above the substrate; it hangs on legs
             for k, yy in enumerate((y0, y0 + w - 0.012)):
-                add_box(f"rim{r}_{k}", (-L / 2, yy, h - 0.03), (L / 2, yy + 0.012, h + 0.018), [side], flags=False)
+                add_box(
+                    f"rim{r}_{k}", (-L / 2, yy, h - 0.03), (L / 2, yy + 0.012, h + 0.018), [side], flags=False
+                )
             for k, xx in enumerate(np.arange(-L / 2 + 0.3, L / 2, 1.2)):
-                add_box(f"leg{r}_{k}", (xx - 0.015, y0 + w / 2 - 0.015, 0.0), (xx + 0.015, y0 + w / 2 + 0.015, h - dep),
-                        [steel], flags=False)
+                add_box(
+                    f"leg{r}_{k}",
+                    (xx - 0.015, y0 + w / 2 - 0.015, 0.0),
+                    (xx + 0.015, y0 + w / 2 + 0.015, h - dep),
+                    [steel],
+                    flags=False,
+                )
     if spec.structure == "greenhouse":  # heating pipes on the aisle floor (the pipe rail) and steel posts
         ya = -w / 2 - spec.aisle_width_m / 2
         for k, yy in enumerate((ya - 0.22, ya + 0.22)):
             add_box(f"pipe{k}", (-L, yy - 0.025, 0.06), (L, yy + 0.025, 0.11), [steel], flags=False)
         for k, xx in enumerate(np.arange(-1.6, 1.7, 3.2)):
-            add_box(f"post{k}", (xx - 0.03, -w / 2 - spec.aisle_width_m - w - 0.2, 0.0),
-                    (xx + 0.03, -w / 2 - spec.aisle_width_m - w - 0.14, 3.0), [steel], flags=False)
+            add_box(
+                f"post{k}",
+                (xx - 0.03, -w / 2 - spec.aisle_width_m - w - 0.2, 0.0),
+                (xx + 0.03, -w / 2 - spec.aisle_width_m - w - 0.14, 3.0),
+                [steel],
+                flags=False,
+            )
             add_box(f"truss{k}", (xx - 0.03, -3.0, 2.9), (xx + 0.03, 3.0, 2.96), [steel], flags=False)
         # the roof: whitewashed glass (mostly transparent to the sky light) on purlins
         glass = bpy.data.materials.new("glass")
@@ -136,11 +191,18 @@ def build_field(spec: FieldSpec, cfg: Config, model_cache):
         mesh = plant_meshes.get(params) or build_plant(params)
         meshes.append(mesh)
         seed = float(params.seed % 1000)
-        leaf = material_with_group(f"plant{pi}_leaf", leaf_g, {"Instance Seed": seed, "Noise Scale": 40.0,
-                                                               "Dryness": float(np.random.default_rng(params.seed)
-                                                                                .uniform(0.0, 0.12))})
-        stalk = material_with_group(f"plant{pi}_stalk", leaf_g, {"Instance Seed": seed + 1, "Dryness": 0.25,
-                                                                 "Noise Scale": 8.0})
+        leaf = material_with_group(
+            f"plant{pi}_leaf",
+            leaf_g,
+            {
+                "Instance Seed": seed,
+                "Noise Scale": 40.0,
+                "Dryness": float(np.random.default_rng(params.seed).uniform(0.0, 0.12)),
+            },
+        )
+        stalk = material_with_group(
+            f"plant{pi}_stalk", leaf_g, {"Instance Seed": seed + 1, "Dryness": 0.25, "Noise Scale": 8.0}
+        )
         M = plant_matrix(p)
         keep = np.ones(len(mesh.faces), bool)
         for si, s in enumerate(mesh.slots):  # pedicels: their own objects (with a berry) or gone (without)
@@ -157,7 +219,9 @@ def build_field(spec: FieldSpec, cfg: Config, model_cache):
             structure.append(((v * MM) @ M[:3, :3].T / MM + M[:3, 3] / MM, f))
         v, f, used = _submesh(mesh.vertices, mesh.faces, keep)
         slots = (mesh.part[keep] != PART_LEAF).astype(int)
-        o = _object(f"plant{pi}", v, f, slots, [leaf, stalk], col, PLANT_ID + pi, uv=v[:, :2] / 120.0, smooth=True)
+        o = _object(
+            f"plant{pi}", v, f, slots, [leaf, stalk], col, PLANT_ID + pi, uv=v[:, :2] / 120.0, smooth=True
+        )
         o.matrix_world = Matrix(M.tolist())
         structure.append(((v * MM) @ M[:3, :3].T / MM + M[:3, 3] / MM, f))
 
@@ -165,7 +229,9 @@ def build_field(spec: FieldSpec, cfg: Config, model_cache):
         M = berry_matrix(b)
         o = add_berry_object(col, model_cache, gi, b, r.subsurface_method, M)
         low = model_cache.low(b.obj_id)
-        built.strawberries.append(SceneItem(b, o, low.vertices, low.faces, model_cache.radius_m(b.obj_id), pose=M))
+        built.strawberries.append(
+            SceneItem(b, o, low.vertices, low.faces, model_cache.radius_m(b.obj_id), pose=M)
+        )
     petal = bpy.data.materials.new("petal")
     use_node_tree(petal)
     pb = petal.node_tree.nodes["Principled BSDF"]
@@ -188,7 +254,9 @@ def build_field(spec: FieldSpec, cfg: Config, model_cache):
             o = _object(f"flower{k}", v, f, part, [petal, centre], col, FLOWER_ID + k, smooth=True)
         else:
             me, zr = model_cache.blender_mesh(fl.obj_id)
-            mats = strawberry_materials(f"fruitlet{k}", 0.0, zr, seed=fl.seed, subsurface_method=r.subsurface_method)
+            mats = strawberry_materials(
+                f"fruitlet{k}", 0.0, zr, seed=fl.seed, subsurface_method=r.subsurface_method
+            )
             o = bpy.data.objects.new(f"fruitlet{k}", me)
             col.objects.link(o)
             for j, m in enumerate(mats):
@@ -234,21 +302,32 @@ def _harvest_fn(spec: FieldSpec, plant_meshes):
                 u, v = K[0, 0] * p_c[0] / p_c[2] + K[0, 2], K[1, 1] * p_c[1] / p_c[2] + K[1, 2]
                 x, y = int(np.floor(u)), int(np.floor(v))  # pixel (x, y) covers [x, x + 1) x [y, y + 1)
                 if 0 <= x < W and 0 <= y < H:
-                    seen = bool(ped[max(0, y - 1):y + 2, max(0, x - 1):x + 2].any())
+                    seen = bool(ped[max(0, y - 1) : y + 2, max(0, x - 1) : x + 2].any())
             mask, vis = masks[gi]
             hidden = mask.astype(bool) & ~vis.astype(bool)
             n_px = max(int(mask.astype(bool).sum()), 1)
             hid = ids[hidden]
-            fruit = int((((hid >= 1) & (hid < 1000) & (hid != gi + 1)) | ((hid >= FRUITLET_ID) & (hid < 7000))).sum())
+            fruit = int(
+                (((hid >= 1) & (hid < 1000) & (hid != gi + 1)) | ((hid >= FRUITLET_ID) & (hid < 7000))).sum()
+            )
             leaves = int(((hid >= PLANT_ID) & (hid < STRUCTURE_ID)).sum())
             other = int(hidden.sum()) - fruit - leaves
-            out.append({"plant": int(spec.strawberries[gi].plant),
-                        "cut_point_mm": [round(float(x), 3) for x in p_c * 1000.0],
-                        "cut_direction": [round(float(x), 6) for x in d_c],
-                        "cut_point_visible": seen, "pedicel_visible": bool(ped.any()), "pedicel_px": int(ped.sum()),
-                        "pedicel_instance_id": PEDICEL_ID + gi,
-                        "occlusion": {"leaves": round(leaves / n_px, 4), "fruit": round(fruit / n_px, 4),
-                                      "other": round(max(other, 0) / n_px, 4)}})
+            out.append(
+                {
+                    "plant": int(spec.strawberries[gi].plant),
+                    "cut_point_mm": [round(float(x), 3) for x in p_c * 1000.0],
+                    "cut_direction": [round(float(x), 6) for x in d_c],
+                    "cut_point_visible": seen,
+                    "pedicel_visible": bool(ped.any()),
+                    "pedicel_px": int(ped.sum()),
+                    "pedicel_instance_id": PEDICEL_ID + gi,
+                    "occlusion": {
+                        "leaves": round(leaves / n_px, 4),
+                        "fruit": round(fruit / n_px, 4),
+                        "other": round(max(other, 0) / n_px, 4),
+                    },
+                }
+            )
         return out
 
     return fn
@@ -259,8 +338,7 @@ def make_visibility(built, intr, delta):
     from .scene_stages import visibility_fn
 
     def make(target):
-        near = [(v, f) for v, f in built.occluders
-                if np.abs(v[:, 0] * MM - target[0]).min() < 0.5]
+        near = [(v, f) for v, f in built.occluders if np.abs(v[:, 0] * MM - target[0]).min() < 0.5]
         sub = type(built)(strawberries=built.strawberries, distractors=built.distractors, occluders=near)
         return visibility_fn(sub, intr, delta)
 

@@ -98,11 +98,22 @@ def _surface(rng, name: str) -> Surface:
     from materials.backgrounds import _jitter_color
 
     kind, a, b = SURFACES[name]
-    mat = {"kind": kind, "color_a": _jitter_color(rng, a, 0.02, 0.15, 0.15),
-           "color_b": _jitter_color(rng, b, 0.02, 0.15, 0.15), "scale": float(rng.uniform(2.0, 5.0)),
-           "roughness": float(rng.uniform(0.3, 0.6) if name in ("plastic", "mulch", "gutter") else rng.uniform(0.7, 0.95)),
-           "bump": float(rng.uniform(0.02, 0.08) if name in ("plastic", "mulch", "gutter", "steel") else rng.uniform(0.2, 0.5)),
-           "seed": float(rng.uniform(0, 1000)), "rotation": float(rng.uniform(0, np.pi))}
+    mat = {
+        "kind": kind,
+        "color_a": _jitter_color(rng, a, 0.02, 0.15, 0.15),
+        "color_b": _jitter_color(rng, b, 0.02, 0.15, 0.15),
+        "scale": float(rng.uniform(2.0, 5.0)),
+        "roughness": float(
+            rng.uniform(0.3, 0.6) if name in ("plastic", "mulch", "gutter") else rng.uniform(0.7, 0.95)
+        ),
+        "bump": float(
+            rng.uniform(0.02, 0.08)
+            if name in ("plastic", "mulch", "gutter", "steel")
+            else rng.uniform(0.2, 0.5)
+        ),
+        "seed": float(rng.uniform(0, 1000)),
+        "rotation": float(rng.uniform(0, np.pi)),
+    }
     return Surface(name=name, material=ProceduralBackground(**mat))
 
 
@@ -156,8 +167,9 @@ def sample_field(cfg: Config, scene_id: int, attempt: int = 0, cache=None) -> Fi
         side = top if top.name != "straw" else _surface(rng, "soil")  # straw lies on top of a soil bed
         depth = height
         inset = (0.03, 0.06)
-    ground = _surface(rng, ("groundcover" if rng.random() < 0.6 else "concrete") if structure == "greenhouse"
-                      else "soil")
+    ground = _surface(
+        rng, ("groundcover" if rng.random() < 0.6 else "concrete") if structure == "greenhouse" else "soil"
+    )
     aisle = float(rng.uniform(*fc.aisle_width_m))
     n = int(rng.integers(fc.plants_per_row[0], fc.plants_per_row[1] + 1))
     spacing = float(rng.uniform(*fc.plant_spacing_m))
@@ -192,8 +204,15 @@ def sample_field(cfg: Config, scene_id: int, attempt: int = 0, cache=None) -> Fi
             else:
                 yaw = float(rng.uniform(0, 360))
             plant_cache[params] = mesh
-            plants.append(PlantSpec(params=params.to_dict(), location=(float(x), float(y), float(height - 0.005)),
-                                    yaw_deg=yaw, row=row, fruit=fruit))
+            plants.append(
+                PlantSpec(
+                    params=params.to_dict(),
+                    location=(float(x), float(y), float(height - 0.005)),
+                    yaw_deg=yaw,
+                    row=row,
+                    fruit=fruit,
+                )
+            )
             meshes.append(mesh)
 
     berries, dropped, worst = _place(rng, cfg, plants, meshes, models, models_cache, stages, w, (lo, hi))
@@ -201,13 +220,30 @@ def sample_field(cfg: Config, scene_id: int, attempt: int = 0, cache=None) -> Fi
     if cache is not None:
         cache.plants = plant_cache
     flash = float(rng.uniform(*fc.flash_strength_w)) if rng.random() < fc.flash else 0.0
-    return FieldSpec(scene_id=int(scene_id), seed=int(cfg.seed), attempt=int(attempt), strawberries=berries,
-                     support=support, structure=structure, support_height_m=height, support_depth_m=depth,
-                     support_width_m=width, row_length_m=length, aisle_width_m=aisle, top=top, side=side,
-                     ground=ground, plants=plants, flowers=flowers, pedicel_cut_mm=float(fc.pedicel_cut_mm),
-                     flash_strength_w=flash, world=sample_world(world_rng, cfg.world), cycles_seed=cycles_seed,
-                     camera_seed=int(cam_rng.integers(0, 2**63 - 1)),
-                     placement={"dropped": dropped, "worst_leaf_clearance_mm": worst})
+    return FieldSpec(
+        scene_id=int(scene_id),
+        seed=int(cfg.seed),
+        attempt=int(attempt),
+        strawberries=berries,
+        support=support,
+        structure=structure,
+        support_height_m=height,
+        support_depth_m=depth,
+        support_width_m=width,
+        row_length_m=length,
+        aisle_width_m=aisle,
+        top=top,
+        side=side,
+        ground=ground,
+        plants=plants,
+        flowers=flowers,
+        pedicel_cut_mm=float(fc.pedicel_cut_mm),
+        flash_strength_w=flash,
+        world=sample_world(world_rng, cfg.world),
+        cycles_seed=cycles_seed,
+        camera_seed=int(cam_rng.integers(0, 2**63 - 1)),
+        placement={"dropped": dropped, "worst_leaf_clearance_mm": worst},
+    )
 
 
 def _place(rng, cfg, plants, meshes, models, cache, stages, w, box):
@@ -263,16 +299,32 @@ def _place(rng, cfg, plants, meshes, models, cache, stages, w, box):
             slot = mesh.slots[pb.slot]
             if slot.truss not in truss_stage:
                 truss_stage[slot.truss] = stages[int(rng.choice(len(stages), p=w))]
-            stage = truss_stage[slot.truss] if rng.random() < 0.7 else stages[int(rng.choice(len(stages), p=w))]
+            stage = (
+                truss_stage[slot.truss] if rng.random() < 0.7 else stages[int(rng.choice(len(stages), p=w))]
+            )
             slo, shi = STAGE_RANGES[stage]
             from materials.palette import RIPENESS_STAGES
 
-            r = float(np.clip(RIPENESS_STAGES[stage] + rng.uniform(-sc.ripeness_jitter, sc.ripeness_jitter), slo, shi))
+            r = float(
+                np.clip(
+                    RIPENESS_STAGES[stage] + rng.uniform(-sc.ripeness_jitter, sc.ripeness_jitter), slo, shi
+                )
+            )
             q = Rotation.from_matrix(R_w).as_quat(scalar_first=True)
-            out.append(StrawberrySpec(obj_id=m.obj_id, variant=m.variant, scale=m.scale, ripeness=round(r, 4),
-                                      ripeness_stage=stage, instance_seed=int(rng.integers(0, 2**31 - 1)),
-                                      rotation_wxyz=tuple(float(x) for x in q),
-                                      location=tuple(float(x) for x in t_w), plant=pi, slot=int(pb.slot)))
+            out.append(
+                StrawberrySpec(
+                    obj_id=m.obj_id,
+                    variant=m.variant,
+                    scale=m.scale,
+                    ripeness=round(r, 4),
+                    ripeness_stage=stage,
+                    instance_seed=int(rng.integers(0, 2**31 - 1)),
+                    rotation_wxyz=tuple(float(x) for x in q),
+                    location=tuple(float(x) for x in t_w),
+                    plant=pi,
+                    slot=int(pb.slot),
+                )
+            )
     return out, dropped, round(float(worst), 3)
 
 
@@ -307,9 +359,18 @@ def _flowers(rng, fc, plants, meshes, berries, models, cache, box):
             if c[2] - reach < 0.001 or np.all((c > lo - reach) & (c < hi + reach)):
                 continue
             q = Rotation.from_matrix(R).as_quat(scalar_first=True)
-            out.append(PlantDistractor(kind=kind, plant=pi, slot=si, rotation_wxyz=tuple(float(x) for x in q),
-                                       location=tuple(float(x) for x in t), size=size, obj_id=obj_id,
-                                       seed=int(rng.integers(0, 2**31 - 1))))
+            out.append(
+                PlantDistractor(
+                    kind=kind,
+                    plant=pi,
+                    slot=si,
+                    rotation_wxyz=tuple(float(x) for x in q),
+                    location=tuple(float(x) for x in t),
+                    size=size,
+                    obj_id=obj_id,
+                    seed=int(rng.integers(0, 2**31 - 1)),
+                )
+            )
     return out
 
 
@@ -342,8 +403,10 @@ def sample_field_views(rng, cfg: Config, spec: FieldSpec, built, make_vis) -> li
     fc, cc = cfg.field, cfg.camera
     assert fc is not None  # a field spec is sampled only from a config with a field: section
     if not built.strawberries:
-        raise NoViewError("camera: no berry could be hung on the plants of this scene (field.*: more plants, "
-                          "trusses or spacing)")
+        raise NoViewError(
+            "camera: no berry could be hung on the plants of this scene (field.*: more plants, "
+            "trusses or spacing)"
+        )
     pts = np.concatenate([v[::7] for v, _ in built.occluders]) * 1e-3 if built.occluders else np.zeros((1, 3))
     tree = cKDTree(pts)
     w2 = spec.support_width_m / 2
@@ -371,7 +434,9 @@ def sample_field_views(rng, cfg: Config, spec: FieldSpec, built, make_vis) -> li
                 views.append(View(R, t, M, vis, tries))
                 break
         else:
-            raise NoViewError(f"camera: no view in {cc.max_tries} tries showed {cc.min_visible_strawberries} "
-                              f"strawberries with visib_fract >= {cc.min_visib_fract}; widen field.camera_distance_m "
-                              "or lower camera.min_visible_strawberries / min_visib_fract")
+            raise NoViewError(
+                f"camera: no view in {cc.max_tries} tries showed {cc.min_visible_strawberries} "
+                f"strawberries with visib_fract >= {cc.min_visib_fract}; widen field.camera_distance_m "
+                "or lower camera.min_visible_strawberries / min_visib_fract"
+            )
     return views

@@ -42,12 +42,16 @@ def inspect(inp: Path) -> dict:
     from .outlock import LOCK, holder
 
     inp = Path(inp)
-    check_tree(inp, ("models", "models_eval"))  # the manifest, camera.json, models: no symlink out of the input
+    check_tree(
+        inp, ("models", "models_eval")
+    )  # the manifest, camera.json, models: no symlink out of the input
     man_p = inp / MANIFEST
     run = holder(inp / LOCK)
     if run is not None:
-        raise UserError(f"{inp}: a generate run is writing it (pid {run['pid']} on {run['host']}, lock file "
-                        f"{inp / LOCK}); merge it when that run has ended")
+        raise UserError(
+            f"{inp}: a generate run is writing it (pid {run['pid']} on {run['host']}, lock file "
+            f"{inp / LOCK}); merge it when that run has ended"
+        )
     if not man_p.is_file():
         raise UserError(f"{inp}: not a strawberry-synth dataset (no {MANIFEST})")
     man = _read_json(man_p)
@@ -58,7 +62,9 @@ def inspect(inp: Path) -> dict:
         raise UserError(f"{man_p}: corrupt manifest (no config.dataset.split / config_digest)") from None
     check_format(man, inp)
     where = f"{man_p} config.dataset.split"
-    sdir = safe_join(inp, plain_name(split, where), where)  # read from the input: ../elsewhere or /abs refused
+    sdir = safe_join(
+        inp, plain_name(split, where), where
+    )  # read from the input: ../elsewhere or /abs refused
     check_tree(inp, (split,))
     partial = sorted(p.name for p in sdir.glob(".*.partial")) if sdir.is_dir() else []
     scenes = []
@@ -71,13 +77,21 @@ def inspect(inp: Path) -> dict:
     if not req_p.is_file():
         raise UserError(f"{inp}: incomplete: no {REQUESTED} (the run that made it did not get far)")
     requested = _read_json(req_p)
-    if not (isinstance(requested, list) and all(isinstance(i, int) and not isinstance(i, bool) for i in requested)):
+    if not (
+        isinstance(requested, list) and all(isinstance(i, int) and not isinstance(i, bool) for i in requested)
+    ):
         raise UserError(f"{req_p}: corrupt: must be a list of scene ids")
     if not (inp / "camera.json").is_file():
         raise UserError(f"{inp}: incomplete: camera.json missing (killed while writing models?)")
-    return {"path": inp, "manifest": man, "split": split, "scenes": scenes, "partial": partial,
-            "requested": requested, "camera": (inp / "camera.json").read_bytes() if (inp / "camera.json").is_file()
-            else None}
+    return {
+        "path": inp,
+        "manifest": man,
+        "split": split,
+        "scenes": scenes,
+        "partial": partial,
+        "requested": requested,
+        "camera": (inp / "camera.json").read_bytes() if (inp / "camera.json").is_file() else None,
+    }
 
 
 def _read_json(p: Path):
@@ -108,8 +122,9 @@ def _place(src: Path, dst: Path, link: bool) -> None:
     shutil.copy2(src, dst)
 
 
-def merge(out: Path, inputs: list[Path], link: bool = True, validate: bool = True, log=print,
-          sample: float = 0.1) -> bool:
+def merge(
+    out: Path, inputs: list[Path], link: bool = True, validate: bool = True, log=print, sample: float = 0.1
+) -> bool:
     out = Path(out)
     if len(inputs) < 1:
         raise UserError("merge needs at least one input folder")
@@ -134,8 +149,10 @@ def merge(out: Path, inputs: list[Path], link: bool = True, validate: bool = Tru
     base = infos[0]
     for x in infos[1:]:
         if x["manifest"]["config_digest"] != base["manifest"]["config_digest"]:
-            raise UserError(f"{x['path']}: made with a different config (digest {x['manifest']['config_digest']}) "
-                            f"than {base['path']} ({base['manifest']['config_digest']})")
+            raise UserError(
+                f"{x['path']}: made with a different config (digest {x['manifest']['config_digest']}) "
+                f"than {base['path']} ({base['manifest']['config_digest']})"
+            )
         if x["camera"] != base["camera"]:
             raise UserError(f"{x['path']}/camera.json differs from {base['path']}/camera.json")
     models = {}
@@ -151,14 +168,18 @@ def merge(out: Path, inputs: list[Path], link: bool = True, validate: bool = Tru
     owner: dict[int, Path] = {}
     for x in infos:
         if x["partial"]:
-            raise UserError(f"{x['path']}: incomplete: {', '.join(x['partial'][:3])} not finished; re-run its "
-                            "generate command to complete it")
+            raise UserError(
+                f"{x['path']}: incomplete: {', '.join(x['partial'][:3])} not finished; re-run its "
+                "generate command to complete it"
+            )
         missing = sorted(set(x["requested"]) - set(x["scenes"]))
         if missing:
             raise UserError(f"{x['path']}: incomplete: requested scenes {missing[:5]} are missing")
         for s in x["scenes"]:
             if s in owner:
-                raise UserError(f"scene {s:06d} is in both {owner[s]} and {x['path']}; inputs must not overlap")
+                raise UserError(
+                    f"scene {s:06d} is in both {owner[s]} and {x['path']}; inputs must not overlap"
+                )
             owner[s] = x["path"]
     import tempfile
 

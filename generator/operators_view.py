@@ -72,14 +72,18 @@ def apply_set_overrides(cfg, sets: dict):
             if nxt is None and isinstance(node, dict) and part not in node:
                 nxt = node.setdefault(part, {})  # unknown section: let the schema name it
             if not isinstance(nxt, dict):
-                raise UserError(f"--set {key}: {'.'.join(parts[:i + 1])} is a value, not a section")
+                raise UserError(f"--set {key}: {'.'.join(parts[: i + 1])} is a value, not a section")
             node = nxt
         node[parts[-1]] = val
     try:
         return Config.model_validate(data)
     except ValidationError as e:
         names = ", ".join(f"{k}={v!r}" for k, v in sets.items())
-        raise UserError(_format_error(f"--set ({names})", e).replace(": invalid config", ": invalid override (from --set)", 1)) from None
+        raise UserError(
+            _format_error(f"--set ({names})", e).replace(
+                ": invalid config", ": invalid override (from --set)", 1
+            )
+        ) from None
 
 
 # ------------------------------------------------------------------------------------------------------------
@@ -103,23 +107,35 @@ def plan(cfg, out: Path, scene_ids) -> dict:
         else:
             done = sorted(check_view_records(SceneFiles(partial_dir(out, cfg, sid)), n))
         scenes.append({"scene_id": int(sid), "done": done, "missing": [i for i in range(n) if i not in done]})
-    return {"out": str(out), "config_digest": digest, "status": status, "views_per_scene": n, "scenes": scenes}
+    return {
+        "out": str(out),
+        "config_digest": digest,
+        "status": status,
+        "views_per_scene": n,
+        "scenes": scenes,
+    }
 
 
 def print_plan(p: dict, cfg, log=print) -> None:
     sc = p["scenes"]
     missing = sum(len(s["missing"]) for s in sc)
-    log(f"dry-run: {p['out']}: {p['status']}; config digest {p['config_digest']}; "
-        f"{cfg.camera.width}x{cfg.camera.height}, {cfg.render.samples} samples, render.device {cfg.render.device}")
+    log(
+        f"dry-run: {p['out']}: {p['status']}; config digest {p['config_digest']}; "
+        f"{cfg.camera.width}x{cfg.camera.height}, {cfg.render.samples} samples, render.device {cfg.render.device}"
+    )
     for s in sc:
         if not s["missing"]:
             log(f"scene {s['scene_id']:06d}: complete ({len(s['done'])} views)")
         else:
-            log(f"scene {s['scene_id']:06d}: {len(s['done'])} of {p['views_per_scene']} views done; to render: "
-                + " ".join(str(i) for i in s["missing"]))
-    log(f"dry-run: {len(sc)} scenes, {len(sc) * p['views_per_scene']} views; "
+            log(
+                f"scene {s['scene_id']:06d}: {len(s['done'])} of {p['views_per_scene']} views done; to render: "
+                + " ".join(str(i) for i in s["missing"])
+            )
+    log(
+        f"dry-run: {len(sc)} scenes, {len(sc) * p['views_per_scene']} views; "
         f"{sum(1 for s in sc if not s['missing'])} scenes complete; {missing} views to render in "
-        f"{sum(1 for s in sc if s['missing'])} scenes; nothing was written")
+        f"{sum(1 for s in sc if s['missing'])} scenes; nothing was written"
+    )
 
 
 # ------------------------------------------------------------------------------------------------------------
@@ -150,8 +166,10 @@ class ProgressLines:
         eta = (self.total - self.done) * el / self.done
         lines = []
         if self.enabled:
-            lines.append(f"progress: scene {scene_id:06d} view {im:06d} | {self.done}/{self.total} images "
-                         f"({pct:.1f}%) | {rate:.2f} images/min | eta {eta:.0f} s")
+            lines.append(
+                f"progress: scene {scene_id:06d} view {im:06d} | {self.done}/{self.total} images "
+                f"({pct:.1f}%) | {rate:.2f} images/min | eta {eta:.0f} s"
+            )
         if self.openjd:
             lines.append(f"openjd_progress: {min(pct, 100.0):.1f}")
         self.stream.write("\n".join(lines) + "\n")

@@ -50,8 +50,17 @@ def _alive(pid: int, start: str | None) -> bool:
 
 
 def _payload() -> bytes:
-    return (json.dumps({"pid": os.getpid(), "host": socket.gethostname(), "start": _start_time(os.getpid()),
-                        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z")}) + "\n").encode()
+    return (
+        json.dumps(
+            {
+                "pid": os.getpid(),
+                "host": socket.gethostname(),
+                "start": _start_time(os.getpid()),
+                "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            }
+        )
+        + "\n"
+    ).encode()
 
 
 def _read(path: Path) -> dict | None:
@@ -87,18 +96,29 @@ def acquire(path: Path, what: str = "this folder", log=print) -> Path:
             if age < 5:
                 time.sleep(0.1)
                 continue
-            _take_over(path, None, log, f"{path}: unreadable lock file {age:.0f} s old (a run killed while "
-                                        "taking it); taken over")
+            _take_over(
+                path,
+                None,
+                log,
+                f"{path}: unreadable lock file {age:.0f} s old (a run killed while taking it); taken over",
+            )
             continue
         host = socket.gethostname()
         if d["host"] == host and not _alive(d["pid"], d.get("start")):
-            _take_over(path, d, log, f"{path}: stale lock of process {d['pid']} on {host}, which is no longer "
-                                     f"running (started {d.get('started', '?')}); taken over")
+            _take_over(
+                path,
+                d,
+                log,
+                f"{path}: stale lock of process {d['pid']} on {host}, which is no longer "
+                f"running (started {d.get('started', '?')}); taken over",
+            )
             continue
         where = "on this host" if d["host"] == host else f"on host {d['host']}"
-        raise LockedError(f"{path}: {what} is in use by another run (pid {d['pid']} {where}, started "
-                          f"{d.get('started', '?')}); wait for it to end, or, if no such run is going on, delete "
-                          "the lock file")
+        raise LockedError(
+            f"{path}: {what} is in use by another run (pid {d['pid']} {where}, started "
+            f"{d.get('started', '?')}); wait for it to end, or, if no such run is going on, delete "
+            "the lock file"
+        )
     raise LockedError(f"{path}: cannot take the lock (other runs keep taking it); try again")
 
 

@@ -24,8 +24,11 @@ IMAGE_SUFFIXES = (".jpg", ".jpeg", ".png", ".tif", ".tiff", ".exr")
 
 def check_run_flags(a) -> None:
     """Flags of `generate` that the config does not validate."""
-    for flag, attr, lo in (("--workers", "workers", 1), ("--scenes-per-task", "scenes_per_task", 1),
-                           ("--threads", "threads", 0)):
+    for flag, attr, lo in (
+        ("--workers", "workers", 1),
+        ("--scenes-per-task", "scenes_per_task", 1),
+        ("--threads", "threads", 0),
+    ):
         v = getattr(a, attr, None)
         if v is not None and v < lo:
             raise UserError(f"{flag}: must be at least {lo}, got {v}")
@@ -68,17 +71,23 @@ def check_output_folder(out: Path) -> None:
             if not isinstance(d, dict) or not isinstance(d.get("config_digest"), str):
                 raise ValueError("no config_digest")
         except (ValueError, OSError, BopFormatError) as e:
-            raise UserError(f"{man}: corrupt strawberry-synth manifest ({e}); this folder cannot be resumed "
-                            "safely and was left untouched: choose another --out") from None
+            raise UserError(
+                f"{man}: corrupt strawberry-synth manifest ({e}); this folder cannot be resumed "
+                "safely and was left untouched: choose another --out"
+            ) from None
     req = out / REQUESTED
     if req.exists():
         try:
             d = loads_strict(req.read_bytes(), req)
-            if not (isinstance(d, list) and all(isinstance(i, int) and not isinstance(i, bool) and i >= 0
-                                                for i in d)):
+            if not (
+                isinstance(d, list)
+                and all(isinstance(i, int) and not isinstance(i, bool) and i >= 0 for i in d)
+            ):
                 raise ValueError("expected a list of scene ids")
         except (ValueError, OSError, BopFormatError) as e:
-            raise UserError(f"{req}: corrupt ({e}); the folder was left untouched: choose another --out") from None
+            raise UserError(
+                f"{req}: corrupt ({e}); the folder was left untouched: choose another --out"
+            ) from None
 
 
 def decode_image(p: Path, what: str) -> None:
@@ -125,8 +134,10 @@ def check_meshes(cfg: Config) -> int:
     from .distractors import list_bop_models, list_mesh_files, load_mesh
 
     dc, n = cfg.distractors, 0
-    for field, folder, lister, bop in (("distractors.bop_models", dc.bop_models, list_bop_models, True),
-                                       ("distractors.mesh_folder", dc.mesh_folder, list_mesh_files, False)):
+    for field, folder, lister, bop in (
+        ("distractors.bop_models", dc.bop_models, list_bop_models, True),
+        ("distractors.mesh_folder", dc.mesh_folder, list_mesh_files, False),
+    ):
         if not folder:
             continue
         for p in lister(folder, field):
@@ -148,7 +159,9 @@ def check_models(cfg: Config, cache) -> None:
         except UserError:
             raise
         except (ValueError, TypeError, KeyError, IndexError, ZeroDivisionError, FloatingPointError) as e:
-            where = f"{src} (obj {obj_id}, {entry.variant})" if src else f"strawberries (variant {entry.variant})"
+            where = (
+                f"{src} (obj {obj_id}, {entry.variant})" if src else f"strawberries (variant {entry.variant})"
+            )
             raise UserError(f"{where}: cannot build this strawberry: {e}") from None
 
 
@@ -174,40 +187,54 @@ def check_fits(cfg: Config) -> None:
     if n == 0:
         return
     room = 2 * cfg.background.room_half_size_m
-    area = n_b * 0.045 ** 2 + n_d * dc.size_m[1] ** 2
+    area = n_b * 0.045**2 + n_d * dc.size_m[1] ** 2
     if area > 0.5 * room * room:
-        raise UserError(f"strawberries.count / distractors.count: up to {n_b} strawberries and {n_d} distractors "
-                        f"(about {area:.2f} m2 of footprint) do not fit on the {room:.1f} m x {room:.1f} m floor "
-                        "(background.room_half_size_m); lower the counts or enlarge the room")
+        raise UserError(
+            f"strawberries.count / distractors.count: up to {n_b} strawberries and {n_d} distractors "
+            f"(about {area:.2f} m2 of footprint) do not fit on the {room:.1f} m x {room:.1f} m floor "
+            "(background.room_half_size_m); lower the counts or enlarge the room"
+        )
     sep = 0.9 * max(0.045 if n_b else 0.0, dc.size_m[1] if n_d else 0.0)
     per_layer = int(2 * sc.drop_spread_m / sep + 1) ** 2
     layers = int((sc.drop_height_m[1] - sc.drop_height_m[0]) / sep + 1)
     cap = PILE_FACTOR * per_layer * layers
     if n > cap:
-        raise UserError(f"strawberries.count / distractors.count: up to {n_b} strawberries and {n_d} distractors "
-                        f"do not fit the drop volume (strawberries.drop_spread_m {sc.drop_spread_m}, drop_height_m "
-                        f"{list(sc.drop_height_m)}: room for about {cap} objects {sep * 100:.0f} cm apart); lower "
-                        "the counts or raise drop_spread_m / drop_height_m")
+        raise UserError(
+            f"strawberries.count / distractors.count: up to {n_b} strawberries and {n_d} distractors "
+            f"do not fit the drop volume (strawberries.drop_spread_m {sc.drop_spread_m}, drop_height_m "
+            f"{list(sc.drop_height_m)}: room for about {cap} objects {sep * 100:.0f} cm apart); lower "
+            "the counts or raise drop_spread_m / drop_height_m"
+        )
 
 
 def check_choices(cfg: Config) -> None:
     """Choices a scene samples from must not be empty, and every scene must be able to satisfy the camera."""
     sc, dc, bc, cc = cfg.strawberries, cfg.distractors, cfg.background, cfg.camera
     if dc.count[1] > 0 and not dc.kinds and not (dc.bop_models or dc.mesh_folder):
-        raise UserError("distractors.kinds: is empty and no distractors.bop_models / mesh_folder is given, but "
-                        f"distractors.count allows up to {dc.count[1]}; list kinds or set the count to [0, 0]")
+        raise UserError(
+            "distractors.kinds: is empty and no distractors.bop_models / mesh_folder is given, but "
+            f"distractors.count allows up to {dc.count[1]}; list kinds or set the count to [0, 0]"
+        )
     if dc.count[1] > 0 and not dc.kinds and dc.mesh_fraction < 1:
-        raise UserError("distractors.kinds: is empty but distractors.mesh_fraction < 1 leaves some distractors to "
-                        "the procedural kinds; list kinds or set mesh_fraction: 1")
+        raise UserError(
+            "distractors.kinds: is empty but distractors.mesh_fraction < 1 leaves some distractors to "
+            "the procedural kinds; list kinds or set mesh_fraction: 1"
+        )
     if not bc.procedural and not (bc.cc_textures and bc.cc_fraction >= 1):
-        raise UserError("background.procedural: is empty, so every background must come from CC-Textures: set "
-                        "background.cc_textures and cc_fraction: 1, or list procedural kinds")
+        raise UserError(
+            "background.procedural: is empty, so every background must come from CC-Textures: set "
+            "background.cc_textures and cc_fraction: 1, or list procedural kinds"
+        )
     if sc.count[0] < 1:
-        raise UserError(f"strawberries.count: the low end must be at least 1 (a view needs a strawberry to look at), "
-                        f"got {list(sc.count)}")
+        raise UserError(
+            f"strawberries.count: the low end must be at least 1 (a view needs a strawberry to look at), "
+            f"got {list(sc.count)}"
+        )
     if cc.min_visible_strawberries > sc.count[0]:
-        raise UserError(f"camera.min_visible_strawberries: {cc.min_visible_strawberries} can never be met by a scene "
-                        f"with strawberries.count low end {sc.count[0]}; lower it to at most {sc.count[0]}")
+        raise UserError(
+            f"camera.min_visible_strawberries: {cc.min_visible_strawberries} can never be met by a scene "
+            f"with strawberries.count low end {sc.count[0]}; lower it to at most {sc.count[0]}"
+        )
 
 
 def preflight(cfg: Config, cache, out: Path) -> None:
@@ -239,13 +266,17 @@ def check_export_target(out: Path, overwrite: bool) -> None:
     if overwrite or not out.is_dir():
         return
     if (out / MANIFEST).is_file():
-        raise UserError(f"--out {out}: is a dataset made by `generate`; its models belong to it and were left "
-                        "untouched (pass --overwrite to replace them anyway, which breaks that dataset)")
+        raise UserError(
+            f"--out {out}: is a dataset made by `generate`; its models belong to it and were left "
+            "untouched (pass --overwrite to replace them anyway, which breaks that dataset)"
+        )
     for sub in ("models", "models_eval"):
         d = out / sub
         if d.is_dir() and any(d.iterdir()):
-            raise UserError(f"--out {out}: {d} already holds files, left untouched; choose another --out or pass "
-                            "--overwrite to replace them")
+            raise UserError(
+                f"--out {out}: {d} already holds files, left untouched; choose another --out or pass "
+                "--overwrite to replace them"
+            )
         if d.exists() and not d.is_dir():
             raise UserError(f"--out {out}: {d} is a file; a folder is needed there")
 
@@ -256,8 +287,11 @@ def check_validate_flags(a) -> None:
     need_dataset(Path(a.dataset))
     if a.max_images < 0:
         raise UserError(f"--max-images: must be 0 (all images) or a positive count, got {a.max_images}")
-    for flag, v, lo, hi in (("--delta", a.delta, 0.0, math.inf), ("--min-iou", a.min_iou, 0.0, 1.0),
-                            ("--max-depth-error", a.max_depth_error, 0.0, math.inf)):
+    for flag, v, lo, hi in (
+        ("--delta", a.delta, 0.0, math.inf),
+        ("--min-iou", a.min_iou, 0.0, 1.0),
+        ("--max-depth-error", a.max_depth_error, 0.0, math.inf),
+    ):
         if not (math.isfinite(v) and lo <= v <= hi):
             raise UserError(f"{flag}: must be a finite number in [{lo}, {hi}], got {v}")
     if a.scenes is not None:

@@ -11,8 +11,9 @@ from materials.palette import RIPENESS_STAGES
 from models.strawberry import CANONICAL_VARIANTS, build_strawberry, canonical_params
 
 
-def render_preview(out: Path, width: int = 1500, height: int = 820, samples: int = 64, seed: int = 0,
-                   label: bool = True) -> Path:
+def render_preview(
+    out: Path, width: int = 1500, height: int = 820, samples: int = 64, seed: int = 0, label: bool = True
+) -> Path:
     import bpy
     from mathutils import Matrix
 
@@ -23,8 +24,17 @@ def render_preview(out: Path, width: int = 1500, height: int = 820, samples: int
     from .camera_sampling import look_at_blender as look_at_matrix
 
     scene = reset_scene()
-    configure_cycles(scene, width, height, samples, seed, denoise=True, denoiser_quality="ACCURATE",
-                     adaptive_threshold=0.02, max_bounces=6)
+    configure_cycles(
+        scene,
+        width,
+        height,
+        samples,
+        seed,
+        denoise=True,
+        denoiser_quality="ACCURATE",
+        adaptive_threshold=0.02,
+        max_bounces=6,
+    )
     world = bpy.data.worlds.new("preview_world")
     use_node_tree(world)
     world.node_tree.nodes["Background"].inputs["Color"].default_value = (0.55, 0.58, 0.62, 1)
@@ -86,8 +96,14 @@ def render_preview(out: Path, width: int = 1500, height: int = 820, samples: int
             for j, (stage, _) in enumerate(stages):
                 o = bpy.data.objects[f"{name}_{stage}"]
                 co = world_to_camera_view(scene, cam, o.matrix_world.translation)
-                marks.append((name if j == len(stages) - 1 else "", stage if i == 0 else "",
-                              co.x * width, (1 - co.y) * height))
+                marks.append(
+                    (
+                        name if j == len(stages) - 1 else "",
+                        stage if i == 0 else "",
+                        co.x * width,
+                        (1 - co.y) * height,
+                    )
+                )
         _label(tmp, marks)
     tmp.replace(out)
     return out

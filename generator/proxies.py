@@ -23,7 +23,9 @@ def fibonacci_directions(n: int) -> np.ndarray:
     return np.stack([r * np.cos(phi), r * np.sin(phi), z], 1)
 
 
-def convex_proxy(vertices, max_vertices: int = MAX_PROXY_VERTICES, tol: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+def convex_proxy(
+    vertices, max_vertices: int = MAX_PROXY_VERTICES, tol: float = 0.0
+) -> tuple[np.ndarray, np.ndarray]:
     """(vertices, triangles) of a convex proxy with at most ``max_vertices`` vertices, outward-facing.
 
     Seeded with the support points of 32 spread directions, then refined greedily: the hull vertex that

@@ -29,11 +29,22 @@ from .model_cache import ModelCache
 from .outlock import HELD_ENV, locked
 
 
-def worker_command(config_json: Path | str, out: Path | str, start: int, end: int, threads: int | None = None
-                   ) -> list[str]:
+def worker_command(
+    config_json: Path | str, out: Path | str, start: int, end: int, threads: int | None = None
+) -> list[str]:
     """``python -m generator generate`` for scenes [start, end) of a resolved config (JSON), quietly."""
-    cmd = [sys.executable, "-m", "generator", "generate", "--config", str(config_json), "--out", str(out),
-           "--scenes", f"{start}:{end}"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "generator",
+        "generate",
+        "--config",
+        str(config_json),
+        "--out",
+        str(out),
+        "--scenes",
+        f"{start}:{end}",
+    ]
     if threads is not None:
         cmd += ["--threads", str(threads)]
     return cmd + ["--quiet"]
@@ -71,9 +82,16 @@ def parse_scene_range(scenes: str | None, shard: str | None, default_n: int) -> 
     return r
 
 
-def generate(cfg: Config, out: Path, scene_ids: range, progress: bool = True, log=print,
-             write_instance_ids: bool = False, progress_lines: bool | None = None,
-             save_blend: Path | None = None) -> dict:
+def generate(
+    cfg: Config,
+    out: Path,
+    scene_ids: range,
+    progress: bool = True,
+    log=print,
+    write_instance_ids: bool = False,
+    progress_lines: bool | None = None,
+    save_blend: Path | None = None,
+) -> dict:
     """The sequential runner: every scene of ``scene_ids`` in this process (resumes what is done)."""
     out = Path(out)
     from .interrupts import install
@@ -82,12 +100,22 @@ def generate(cfg: Config, out: Path, scene_ids: range, progress: bool = True, lo
         cache = ModelCache(cfg)
         install()
         with untouched_on_failure(out, cfg):
-            return _generate(cfg, out, scene_ids, cache, progress, log, write_instance_ids, progress_lines,
-                             save_blend)
+            return _generate(
+                cfg, out, scene_ids, cache, progress, log, write_instance_ids, progress_lines, save_blend
+            )
 
 
-def _generate(cfg: Config, out: Path, scene_ids: range, cache: ModelCache, progress: bool, log,
-              write_instance_ids: bool, progress_lines: bool | None, save_blend: Path | None) -> dict:
+def _generate(
+    cfg: Config,
+    out: Path,
+    scene_ids: range,
+    cache: ModelCache,
+    progress: bool,
+    log,
+    write_instance_ids: bool,
+    progress_lines: bool | None,
+    save_blend: Path | None,
+) -> dict:
     from .devices import resolve_device
     from .preflight import preflight
     from .scene_stages import render_scene
@@ -103,8 +131,10 @@ def _generate(cfg: Config, out: Path, scene_ids: range, cache: ModelCache, progr
     n_views = len(todo) * cfg.dataset.views_per_scene - count_done_views(out, cfg, todo)  # partials count
     if save_blend is not None and not todo:
         log(f"--save-blend {save_blend}: not written, every scene is complete (nothing is built)")
-    log(f"generate: {len(scene_ids)} scenes ({len(scene_ids) - len(todo)} already complete), "
-        f"{n_views} views to render at {cfg.camera.width}x{cfg.camera.height}, {cfg.render.samples} samples -> {out}")
+    log(
+        f"generate: {len(scene_ids)} scenes ({len(scene_ids) - len(todo)} already complete), "
+        f"{n_views} views to render at {cfg.camera.width}x{cfg.camera.height}, {cfg.render.samples} samples -> {out}"
+    )
     totals: dict[str, float] = {}
     t_start = time.perf_counter()
     bar = None
@@ -128,8 +158,15 @@ def _generate(cfg: Config, out: Path, scene_ids: range, cache: ModelCache, progr
 
     try:
         for s in todo:
-            tim = render_scene(cfg, out, s, cache, on_view=on_view, write_instance_ids=write_instance_ids,
-                               save_blend=save_blend)
+            tim = render_scene(
+                cfg,
+                out,
+                s,
+                cache,
+                on_view=on_view,
+                write_instance_ids=write_instance_ids,
+                save_blend=save_blend,
+            )
             save_blend = None  # only the first scene built in this run
             for k, v in tim.items():
                 totals[k] = totals.get(k, 0.0) + v
@@ -145,15 +182,18 @@ def _generate(cfg: Config, out: Path, scene_ids: range, cache: ModelCache, progr
         n19, _ = write_test_targets(out, cfg.dataset.split)
         log(f"generate: test targets for the scenes in {out} ({n19} BOP19 targets)")
     if done[0]:
-        log(f"generate: {done[0]} images in {el:.1f} s ({60 * done[0] / el:.1f} images/min); "
-            + ", ".join(f"{k} {v:.1f} s" for k, v in totals.items() if k != "physics_frames"))
+        log(
+            f"generate: {done[0]} images in {el:.1f} s ({60 * done[0] / el:.1f} images/min); "
+            + ", ".join(f"{k} {v:.1f} s" for k, v in totals.items() if k != "physics_frames")
+        )
     else:
         log("generate: nothing to do, every scene is complete")
     return {"images": done[0], "seconds": el, "timings": totals}
 
 
-def generate_workers(cfg: Config, out: Path, scene_ids: range, workers: int, progress: bool = True,
-                     log=print) -> int:
+def generate_workers(
+    cfg: Config, out: Path, scene_ids: range, workers: int, progress: bool = True, log=print
+) -> int:
     """N processes (one bpy each), contiguous scene ranges, render threads split between them."""
     out = Path(out)
     if len(scene_ids) == 0:  # an empty shard: nothing to render, nothing to start
@@ -174,7 +214,9 @@ def _generate_workers(cfg: Config, out: Path, scene_ids: range, workers: int, pr
     clear_stale_tmp(out)  # before any worker starts (the workers leave the shared folders alone)
     prepare_output(out, cfg, cache, log, scene_ids)
     n = min(workers, len(scene_ids))
-    threads = max(1, (os.cpu_count() or 2) // n) if not cfg.render.threads else max(1, cfg.render.threads // n)
+    threads = (
+        max(1, (os.cpu_count() or 2) // n) if not cfg.render.threads else max(1, cfg.render.threads // n)
+    )
     cfg_path = write_resolved_config(cfg, out / WORKER_CONFIG)
     ids = list(scene_ids)
     procs = []
@@ -182,17 +224,28 @@ def _generate_workers(cfg: Config, out: Path, scene_ids: range, workers: int, pr
         lo, hi = len(ids) * i // n, len(ids) * (i + 1) // n
         if lo == hi:
             continue
-        procs.append(subprocess.Popen(worker_command(cfg_path, out, ids[lo], ids[hi - 1] + 1, threads),
-                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                                      env={**os.environ, WORKER_ENV: "1", HELD_ENV: "1"}))
+        procs.append(
+            subprocess.Popen(
+                worker_command(cfg_path, out, ids[lo], ids[hi - 1] + 1, threads),
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.PIPE,
+                text=True,
+                env={**os.environ, WORKER_ENV: "1", HELD_ENV: "1"},
+            )
+        )
     total = len(ids) * cfg.dataset.views_per_scene
     log(f"generate: {len(procs)} workers x {threads} render threads over scenes {ids[0]}..{ids[-1]}")
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=total, unit="img", file=sys.stderr, dynamic_ncols=True,
-                   initial=count_done_views(out, cfg, ids))
+        bar = tqdm(
+            total=total,
+            unit="img",
+            file=sys.stderr,
+            dynamic_ncols=True,
+            initial=count_done_views(out, cfg, ids),
+        )
     t0 = time.perf_counter()
     try:
         while any(p.poll() is None for p in procs):
@@ -217,12 +270,15 @@ def _generate_workers(cfg: Config, out: Path, scene_ids: range, workers: int, pr
     if bad:
         raise UserError("a worker failed (re-run the same command to resume):\n" + bad[0][1])
     el = time.perf_counter() - t0
-    log(f"generate: {total} images with {len(procs)} workers in {el:.1f} s ({60 * total / max(el, 1e-9):.1f} images/min)")
+    log(
+        f"generate: {total} images with {len(procs)} workers in {el:.1f} s ({60 * total / max(el, 1e-9):.1f} images/min)"
+    )
     return 0
 
 
-def generate_dask(cfg: Config, out: Path, scene_ids: range, address: str, scenes_per_task: int,
-                  local_workers: int) -> int:
+def generate_dask(
+    cfg: Config, out: Path, scene_ids: range, address: str, scenes_per_task: int, local_workers: int
+) -> int:
     """Scene ranges as Dask tasks, then a merge into ``out`` (see executors.py)."""
     from .executors import run_dask
     from .preflight import preflight

@@ -108,8 +108,9 @@ def add_berry_object(col, model_cache, gi: int, b, subsurface_method: str, M: np
     from materials.strawberry import strawberry_materials
 
     me, zr = model_cache.blender_mesh(b.obj_id)
-    mats = strawberry_materials(f"berry{gi}", b.ripeness, zr, seed=b.instance_seed,
-                                subsurface_method=subsurface_method)
+    mats = strawberry_materials(
+        f"berry{gi}", b.ripeness, zr, seed=b.instance_seed, subsurface_method=subsurface_method
+    )
     o = bpy.data.objects.new(f"berry{gi}", me)
     col.objects.link(o)
     for k, m in enumerate(mats):  # per-instance materials on a shared mesh
@@ -136,8 +137,13 @@ def _plane(name, size, loc, rot_euler, material, collection):
 
     h = size / 2.0 / MM
     v = np.array([[-h, -h, 0], [h, -h, 0], [h, h, 0], [-h, h, 0]], float)
-    me = mesh_data(name, v, np.array([[0, 1, 2], [0, 2, 3]]), uv=np.array([[0, 0], [1, 0], [1, 1], [0, 1.0]]),
-                   smooth=False)
+    me = mesh_data(
+        name,
+        v,
+        np.array([[0, 1, 2], [0, 2, 3]]),
+        uv=np.array([[0, 0], [1, 0], [1, 1], [0, 1.0]]),
+        smooth=False,
+    )
     me.materials.append(material)
     o = bpy.data.objects.new(name, me)
     collection.objects.link(o)
@@ -168,10 +174,20 @@ def new_render_scene(spec, cfg: Config):
     W, H = cfg.camera.width, cfg.camera.height
     r = cfg.render
     resolve_device(r.device)  # probe first, quietly: Cycles prints CUEW/HIPEW warnings on its first probe
-    configure_cycles(scene, W, H, r.samples, spec.cycles_seed, denoise=r.denoise,
-                     denoiser_quality=r.denoiser_quality, adaptive_threshold=r.adaptive_threshold,
-                     max_bounces=r.max_bounces, threads=r.threads, light_tree=r.light_tree,
-                     filter_width=r.filter_width)
+    configure_cycles(
+        scene,
+        W,
+        H,
+        r.samples,
+        spec.cycles_seed,
+        denoise=r.denoise,
+        denoiser_quality=r.denoiser_quality,
+        adaptive_threshold=r.adaptive_threshold,
+        max_bounces=r.max_bounces,
+        threads=r.threads,
+        light_tree=r.light_tree,
+        filter_width=r.filter_width,
+    )
     apply_render_device(scene, r.device)
     vl = scene.view_layers[0]
     vl.use_pass_z = True
@@ -215,8 +231,14 @@ def build_table_top(spec, cfg: Config, model_cache) -> BuiltScene:
     hs = cfg.background.room_half_size_m
     floor = _plane("floor", 2 * hs, (0, 0, 0), (0, 0, 0), bg_mat, col)
     _link_rigid(floor, "PASSIVE", cfg, shape="BOX")
-    for i, (loc, rot) in enumerate((((0, hs, hs), (np.pi / 2, 0, 0)), ((0, -hs, hs), (-np.pi / 2, 0, 0)),
-                                    ((hs, 0, hs), (0, -np.pi / 2, 0)), ((-hs, 0, hs), (0, np.pi / 2, 0)))):
+    for i, (loc, rot) in enumerate(
+        (
+            ((0, hs, hs), (np.pi / 2, 0, 0)),
+            ((0, -hs, hs), (-np.pi / 2, 0, 0)),
+            ((hs, 0, hs), (0, -np.pi / 2, 0)),
+            ((-hs, 0, hs), (0, np.pi / 2, 0)),
+        )
+    ):
         wall = _plane(f"wall{i}", 2 * hs, loc, rot, bg_mat, col)
         wall.hide_render = outdoor
         _link_rigid(wall, "PASSIVE", cfg, shape="BOX")
@@ -250,16 +272,21 @@ def build_table_top(spec, cfg: Config, model_cache) -> BuiltScene:
         body = _proxy_body(f"berry{gi}_proxy", pv, pf, M, col)
         _link_rigid(body, "ACTIVE", cfg, mass=0.02)
         low = model_cache.low(b.obj_id)
-        built.strawberries.append(SceneItem(b, o, low.vertices, low.faces, model_cache.radius_m(b.obj_id), drop=M,
-                                            body=body))
+        built.strawberries.append(
+            SceneItem(b, o, low.vertices, low.faces, model_cache.radius_m(b.obj_id), drop=M, body=body)
+        )
     for di, d in enumerate(spec.distractors):
         rng = np.random.default_rng(d.seed)
         if isinstance(d, MeshDistractor):
             tm = load_mesh(Path(d.path), None if d.keep_size else d.size, bop_mm=d.bop_mm)
         else:
             tm = make_distractor(d.kind, d.size, rng)
-        me = mesh_data(f"distractor{di}", np.asarray(tm.vertices) / MM, np.asarray(tm.faces), smooth=d.kind in
-                       ("can", "bottle", "sphere", "torus", "rock", "mesh"))
+        me = mesh_data(
+            f"distractor{di}",
+            np.asarray(tm.vertices) / MM,
+            np.asarray(tm.faces),
+            smooth=d.kind in ("can", "bottle", "sphere", "torus", "rock", "mesh"),
+        )
         me.materials.append(build_distractor_material(f"distractor{di}", d.material.model_dump()))
         o = bpy.data.objects.new(f"distractor{di}", me)
         col.objects.link(o)
@@ -268,10 +295,21 @@ def build_table_top(spec, cfg: Config, model_cache) -> BuiltScene:
         o.matrix_world = Matrix(M.tolist())
         pv, pf = convex_proxy(np.asarray(tm.vertices) / MM)
         body = _proxy_body(f"distractor{di}_proxy", pv, pf, M, col)
-        _link_rigid(body, "ACTIVE", cfg, mass=float(np.clip(tm.volume * 600, 0.005, 1.0)) if tm.is_volume else 0.05)
-        built.distractors.append(SceneItem(d, o, np.asarray(tm.vertices) * 1000.0, np.asarray(tm.faces),
-                                           float(np.linalg.norm(tm.vertices, axis=1).max()), drop=M, body=body,
-                                           trimesh=tm))
+        _link_rigid(
+            body, "ACTIVE", cfg, mass=float(np.clip(tm.volume * 600, 0.005, 1.0)) if tm.is_volume else 0.05
+        )
+        built.distractors.append(
+            SceneItem(
+                d,
+                o,
+                np.asarray(tm.vertices) * 1000.0,
+                np.asarray(tm.faces),
+                float(np.linalg.norm(tm.vertices, axis=1).max()),
+                drop=M,
+                body=body,
+                trimesh=tm,
+            )
+        )
     add_camera(scene, built)
     built.timings["build"] = time.perf_counter() - t0
     return built
@@ -340,4 +378,3 @@ def settle(built: BuiltScene, cfg: Config) -> list[np.ndarray]:
     built.timings["physics"] = time.perf_counter() - t0
     built.timings["physics_frames"] = frames
     return settled
-

@@ -79,9 +79,12 @@ class MeshDistractor(_DistractorBase):
     drop_location: Vec3 | None = None
 
 
-Distractor = Annotated[Annotated[PrimitiveDistractor, Tag("primitive")] | Annotated[MeshDistractor, Tag("mesh")],
-                       Discriminator(lambda d: "mesh" if (d.get("kind") if isinstance(d, dict) else d.kind) == "mesh"
-                                     else "primitive")]
+Distractor = Annotated[
+    Annotated[PrimitiveDistractor, Tag("primitive")] | Annotated[MeshDistractor, Tag("mesh")],
+    Discriminator(
+        lambda d: "mesh" if (d.get("kind") if isinstance(d, dict) else d.kind) == "mesh" else "primitive"
+    ),
+]
 
 
 class ProceduralBackground(_Spec):
@@ -101,9 +104,12 @@ class CCBackground(_Spec):
     scale: float
 
 
-Background = Annotated[Annotated[ProceduralBackground, Tag("procedural")] | Annotated[CCBackground, Tag("cc")],
-                       Discriminator(lambda d: "cc" if (d.get("kind") if isinstance(d, dict) else d.kind) == "cc"
-                                     else "procedural")]
+Background = Annotated[
+    Annotated[ProceduralBackground, Tag("procedural")] | Annotated[CCBackground, Tag("cc")],
+    Discriminator(
+        lambda d: "cc" if (d.get("kind") if isinstance(d, dict) else d.kind) == "cc" else "procedural"
+    ),
+]
 
 
 class RoomLights(_Spec):
@@ -135,7 +141,9 @@ class TableTopSpec(SceneSpec):
     distractors: list[Distractor]
     background: Background
     lights: RoomLights
-    world: dict[str, Any] = {"kind": "room"}  # generator.worlds.sample_world: {"kind": "room"/"sky"/"hdr", ...}
+    world: dict[str, Any] = {
+        "kind": "room"
+    }  # generator.worlds.sample_world: {"kind": "room"/"sky"/"hdr", ...}
     cycles_seed: int
     camera_seed: int
 
@@ -183,14 +191,21 @@ def load_assets(path: str | Path) -> list[tuple[int, str, object]]:
     if p.is_dir():
         raise UserError(f"strawberries.assets: {p} is a folder; give its models/strawberry_variants.json")
     if not p.is_file():
-        raise UserError(f"strawberries.assets: file {p} does not exist (expected a strawberry_variants.json "
-                        "from `strawberry-synth export-models` or the add-on's BOP export)")
+        raise UserError(
+            f"strawberries.assets: file {p} does not exist (expected a strawberry_variants.json "
+            "from `strawberry-synth export-models` or the add-on's BOP export)"
+        )
     try:
         data: Any = loads_strict(p.read_bytes(), p)  # any JSON value: a wrong shape fails below, caught
         out: list[tuple[int, str, object]] = []
         for k in sorted(data, key=int):
-            out.append((int(k), str(data[k].get("name", f"obj_{int(k):06d}")),
-                        StrawberryParams.from_dict(data[k]["params"])))
+            out.append(
+                (
+                    int(k),
+                    str(data[k].get("name", f"obj_{int(k):06d}")),
+                    StrawberryParams.from_dict(data[k]["params"]),
+                )
+            )
     except (ValueError, KeyError, TypeError, AttributeError) as e:
         raise UserError(f"{p}: not a valid strawberry_variants.json ({e})") from None
     if not out:
@@ -206,8 +221,11 @@ def model_table(cfg: Config) -> list[ModelEntry]:
     from models.strawberry import variant_params
 
     sc = cfg.strawberries
-    scales = np.linspace(sc.scale_jitter[0], sc.scale_jitter[1], sc.scale_steps) if sc.scale_steps > 1 else [
-        float(np.mean(sc.scale_jitter))]
+    scales = (
+        np.linspace(sc.scale_jitter[0], sc.scale_jitter[1], sc.scale_steps)
+        if sc.scale_steps > 1
+        else [float(np.mean(sc.scale_jitter))]
+    )
     if sc.assets:
         base = load_assets(sc.assets)
     else:
@@ -230,7 +248,11 @@ def scene_rngs(cfg: Config, scene_id: int, attempt: int = 0):
     """Independent generators for objects, cameras and render noise of one scene."""
     ss = scene_seed_sequence(cfg, scene_id, attempt)
     a, b, c = ss.spawn(3)
-    return np.random.default_rng(a), np.random.default_rng(b), int(np.random.default_rng(c).integers(0, 2**31 - 1))
+    return (
+        np.random.default_rng(a),
+        np.random.default_rng(b),
+        int(np.random.default_rng(c).integers(0, 2**31 - 1)),
+    )
 
 
 def _quat(rng) -> list[float]:
@@ -242,7 +264,9 @@ def _drop_positions(rng, n, spread, h_lo, h_hi, min_sep):
     pts = []
     for _ in range(n):
         for _try in range(200):
-            p = np.array([rng.uniform(-spread, spread), rng.uniform(-spread, spread), rng.uniform(h_lo, h_hi)])
+            p = np.array(
+                [rng.uniform(-spread, spread), rng.uniform(-spread, spread), rng.uniform(h_lo, h_hi)]
+            )
             if all(np.linalg.norm(p - q) >= min_sep for q in pts):
                 break
             h_hi += 0.01  # make room upward rather than fail
@@ -285,10 +309,20 @@ def sample_table_top(cfg: Config, scene_id: int, attempt: int = 0) -> TableTopSp
         m = models[int(rng.integers(len(models)))]
         stage = stages[int(rng.choice(len(stages), p=w))]
         lo, hi = STAGE_RANGES[stage]
-        r = float(np.clip(RIPENESS_STAGES[stage] + rng.uniform(-sc.ripeness_jitter, sc.ripeness_jitter), lo, hi))
-        berries.append({"obj_id": m.obj_id, "variant": m.variant, "scale": m.scale, "ripeness": round(r, 4),
-                        "ripeness_stage": stage, "instance_seed": int(rng.integers(0, 2**31 - 1)),
-                        "rotation_wxyz": _quat(rng)})
+        r = float(
+            np.clip(RIPENESS_STAGES[stage] + rng.uniform(-sc.ripeness_jitter, sc.ripeness_jitter), lo, hi)
+        )
+        berries.append(
+            {
+                "obj_id": m.obj_id,
+                "variant": m.variant,
+                "scale": m.scale,
+                "ripeness": round(r, 4),
+                "ripeness_stage": stage,
+                "instance_seed": int(rng.integers(0, 2**31 - 1)),
+                "rotation_wxyz": _quat(rng),
+            }
+        )
     mesh_pool = []
     if dc.bop_models:
         mesh_pool += [(str(p), True) for p in list_bop_models(dc.bop_models, "distractors.bop_models")]
@@ -296,9 +330,14 @@ def sample_table_top(cfg: Config, scene_id: int, attempt: int = 0) -> TableTopSp
         mesh_pool += [(str(p), False) for p in list_mesh_files(dc.mesh_folder, "distractors.mesh_folder")]
     distractors: list[dict[str, Any]] = []
     for _ in range(n_d):
-        d = {"size": float(rng.uniform(*dc.size_m)), "seed": int(rng.integers(0, 2**31 - 1)),
-             "material": sample_distractor_material(rng, dc.saturation, dc.value, dc.roughness,
-                                                  dc.metallic_fraction, dc.pattern_fraction), "rotation_wxyz": _quat(rng)}
+        d = {
+            "size": float(rng.uniform(*dc.size_m)),
+            "seed": int(rng.integers(0, 2**31 - 1)),
+            "material": sample_distractor_material(
+                rng, dc.saturation, dc.value, dc.roughness, dc.metallic_fraction, dc.pattern_fraction
+            ),
+            "rotation_wxyz": _quat(rng),
+        }
         if mesh_pool and rng.random() < dc.mesh_fraction:
             path, is_bop = mesh_pool[int(rng.integers(len(mesh_pool)))]
             d.update({"kind": "mesh", "path": path, "bop_mm": is_bop, "keep_size": is_bop})
@@ -306,8 +345,14 @@ def sample_table_top(cfg: Config, scene_id: int, attempt: int = 0) -> TableTopSp
             d["kind"] = str(dc.kinds[int(rng.integers(len(dc.kinds)))])
         distractors.append(d)
     sizes = [0.045] * n_b + [d["size"] for d in distractors]
-    pos = _drop_positions(rng, n_b + n_d, sc.drop_spread_m, sc.drop_height_m[0], sc.drop_height_m[1],
-                          min_sep=0.9 * max(sizes) if sizes else 0.05)
+    pos = _drop_positions(
+        rng,
+        n_b + n_d,
+        sc.drop_spread_m,
+        sc.drop_height_m[0],
+        sc.drop_height_m[1],
+        min_sep=0.9 * max(sizes) if sizes else 0.05,
+    )
     order = rng.permutation(n_b + n_d)  # interleave berries and distractors in height
     pos = [pos[i] for i in order]
     for i, b in enumerate(berries):
@@ -316,8 +361,11 @@ def sample_table_top(cfg: Config, scene_id: int, attempt: int = 0) -> TableTopSp
         d["drop_location"] = [float(x) for x in pos[n_b + i]]
     if bc.cc_textures and rng.random() < bc.cc_fraction:
         folders = find_cc_materials(bc.cc_textures)
-        bg = {"kind": "cc", "folder": str(folders[int(rng.integers(len(folders)))]),
-              "scale": float(rng.uniform(*bc.texture_scale))}
+        bg = {
+            "kind": "cc",
+            "folder": str(folders[int(rng.integers(len(folders)))]),
+            "scale": float(rng.uniform(*bc.texture_scale)),
+        }
     else:
         kind = str(bc.procedural[int(rng.integers(len(bc.procedural)))])
         bg = sample_procedural(rng, kind, bc.texture_scale, bc.roughness, bc.bump)
@@ -333,11 +381,20 @@ def sample_table_top(cfg: Config, scene_id: int, attempt: int = 0) -> TableTopSp
     # its own child of the scene's SeedSequence (index 3): the other draws stay as they were
     world_rng = np.random.default_rng(scene_seed_sequence(cfg, scene_id, attempt).spawn(4)[3])
     # model_validate: berries, distractors, background and lights are plain dicts, validated into their models
-    return TableTopSpec.model_validate(dict(
-        scene_id=int(scene_id), seed=int(cfg.seed), attempt=int(attempt), strawberries=berries,
-        distractors=distractors, background=bg, lights=lights, world=sample_world(world_rng, cfg.world),
-        cycles_seed=cycles_seed, camera_seed=int(cam_rng.integers(0, 2**63 - 1))))
-
+    return TableTopSpec.model_validate(
+        dict(
+            scene_id=int(scene_id),
+            seed=int(cfg.seed),
+            attempt=int(attempt),
+            strawberries=berries,
+            distractors=distractors,
+            background=bg,
+            lights=lights,
+            world=sample_world(world_rng, cfg.world),
+            cycles_seed=cycles_seed,
+            camera_seed=int(cam_rng.integers(0, 2**63 - 1)),
+        )
+    )
 
 
 def _light_color(rng, sat_range):

@@ -132,10 +132,16 @@ def prepare_scene(cfg: Config, scene_id: int, cache: ModelCache) -> PreparedScen
         except NoViewError as e:
             tim["cameras"] += time.perf_counter() - t0
             if attempt == cfg.camera.scene_retries:
-                raise UserError(f"scene {scene_id}: {e} (also after {attempt} new drops of the scene, "
-                                "camera.scene_retries)") from None
-            print(f"scene {scene_id:06d}: no camera view qualifies ({str(e).split(';')[0]}); dropping the scene "
-                  f"again (attempt {attempt + 1} of {cfg.camera.scene_retries})", file=sys.stderr, flush=True)
+                raise UserError(
+                    f"scene {scene_id}: {e} (also after {attempt} new drops of the scene, "
+                    "camera.scene_retries)"
+                ) from None
+            print(
+                f"scene {scene_id:06d}: no camera view qualifies ({str(e).split(';')[0]}); dropping the scene "
+                f"again (attempt {attempt + 1} of {cfg.camera.scene_retries})",
+                file=sys.stderr,
+                flush=True,
+            )
             continue
         tim["cameras"] += time.perf_counter() - t0
         return PreparedScene(spec, built, views, tim)
@@ -164,8 +170,9 @@ class RenderedView:
     depth_mm: np.ndarray  # unquantised, 0 where nothing was hit
 
 
-def render_view(cfg: Config, prepared: PreparedScene, view: View, exr: Path, quiet: bool = True,
-                label: str = "") -> RenderedView:
+def render_view(
+    cfg: Config, prepared: PreparedScene, view: View, exr: Path, quiet: bool = True, label: str = ""
+) -> RenderedView:
     """One Cycles render of a view into ``exr`` (read, then deleted)."""
     import bpy
     from mathutils import Matrix
@@ -214,10 +221,12 @@ def read_render(exr: Path) -> dict:
                 return passes
             why = f"wrote an incomplete render (passes {missing} missing)"
     free = shutil.disk_usage(exr.parent).free
-    raise UserError(f"{exr}: Cycles {why}; no space left on the disk or a file-size limit? (free space in "
-                    f"{exr.parent.parent}: {free / 1e6:.0f} MB{'; the disk is full' if free < 50e6 else ''}); "
-                    "what was already written is complete and kept: free space and re-run the same command to "
-                    "continue")
+    raise UserError(
+        f"{exr}: Cycles {why}; no space left on the disk or a file-size limit? (free space in "
+        f"{exr.parent.parent}: {free / 1e6:.0f} MB{'; the disk is full' if free < 50e6 else ''}); "
+        "what was already written is complete and kept: free space and re-run the same command to "
+        "continue"
+    )
 
 
 @dataclass
@@ -229,8 +238,9 @@ class AnnotatedView:
     masks: list  # (mask, mask_visib) per gt
 
 
-def annotate_view(cfg: Config, prepared: PreparedScene, view: View, rendered: RenderedView,
-                  cache: ModelCache) -> AnnotatedView:
+def annotate_view(
+    cfg: Config, prepared: PreparedScene, view: View, rendered: RenderedView, cache: ModelCache
+) -> AnnotatedView:
     """BOP ground truth of every strawberry: pose, masks and visibility against the rendered depth."""
     intr = Intrinsics.from_cfg(cfg)
     W, H, K = intr.width, intr.height, intr.K
@@ -243,20 +253,38 @@ def annotate_view(cfg: Config, prepared: PreparedScene, view: View, rendered: Re
         ann = annotate_instance(m.vertices, m.faces, R, t, K, W, H, rendered.depth_q, ds.delta_mm)
         gts.append({"cam_R_m2c": R.ravel().tolist(), "cam_t_m2c": t.tolist(), "obj_id": int(b.obj_id)})
         infos.append(ann.info)
-        extras.append({"variant": b.variant, "ripeness": b.ripeness, "ripeness_stage": b.ripeness_stage,
-                       "scale": b.scale, "instance_seed": b.instance_seed})
+        extras.append(
+            {
+                "variant": b.variant,
+                "ripeness": b.ripeness,
+                "ripeness_stage": b.ripeness_stage,
+                "scale": b.scale,
+                "instance_seed": b.instance_seed,
+            }
+        )
         masks.append((ann.mask, ann.mask_visib))
     harvest = getattr(prepared.built, "harvest_extras", None)
     if harvest is not None:  # field scenes: cutting points, occluder types, pedicel visibility
         for e, h in zip(extras, harvest(view, rendered, masks, K), strict=True):
             e.update(h)
-    cam_entry = {"cam_K": K.ravel().tolist(), "depth_scale": ds.depth_scale,
-                 "cam_R_w2c": view.R_w2c.ravel().tolist(), "cam_t_w2c": (view.t_w2c * 1000.0).tolist()}
+    cam_entry = {
+        "cam_K": K.ravel().tolist(),
+        "depth_scale": ds.depth_scale,
+        "cam_R_w2c": view.R_w2c.ravel().tolist(),
+        "cam_t_w2c": (view.t_w2c * 1000.0).tolist(),
+    }
     return AnnotatedView(gts, infos, cam_entry, extras, masks)
 
 
-def write_view(cfg: Config, files: SceneFiles, im: int, view: View, rendered: RenderedView, ann: AnnotatedView,
-               write_instance_ids: bool) -> None:
+def write_view(
+    cfg: Config,
+    files: SceneFiles,
+    im: int,
+    view: View,
+    rendered: RenderedView,
+    ann: AnnotatedView,
+    write_instance_ids: bool,
+) -> None:
     """The view's images and masks, then its record (the record's presence marks the view done)."""
     ds, oc = cfg.dataset, cfg.output
     if ds.rgb_format == "jpg":
@@ -267,12 +295,16 @@ def write_view(cfg: Config, files: SceneFiles, im: int, view: View, rendered: Re
     if write_instance_ids or oc.depth_exr or oc.normals:
         from .extra_outputs import write_view_extras
 
-        write_view_extras(files.root, im, rendered.passes, rendered.depth_mm, view.R_w2c, oc, write_instance_ids)
+        write_view_extras(
+            files.root, im, rendered.passes, rendered.depth_mm, view.R_w2c, oc, write_instance_ids
+        )
     for gi, (mk, mv) in enumerate(ann.masks):
         bop_io.write_png(files.mask("mask", im, gi), mask_png(mk))
         bop_io.write_png(files.mask("mask_visib", im, gi), mask_png(mv))
-    bop_io.atomic_write_bytes(files.view_record(im), json.dumps({"gt": ann.gt, "gt_info": ann.gt_info,
-                                                                 "camera": ann.camera, "extra": ann.extra}).encode())
+    bop_io.atomic_write_bytes(
+        files.view_record(im),
+        json.dumps({"gt": ann.gt, "gt_info": ann.gt_info, "camera": ann.camera, "extra": ann.extra}).encode(),
+    )
 
 
 def scene_log(prepared: PreparedScene, tim: dict) -> dict:
@@ -281,8 +313,10 @@ def scene_log(prepared: PreparedScene, tim: dict) -> dict:
     log = prepared.spec.log()
     log["settled_world"] = [np.asarray(it.pose).tolist() for it in built.items]
     log["drop_world"] = [np.asarray(M).tolist() for M in built.drop_matrices]
-    log["views"] = [{"cam2world_blender": v.cam2world_blender.tolist(), "visib_fract_check": v.visib,
-                     "tries": v.tries} for v in prepared.views]
+    log["views"] = [
+        {"cam2world_blender": v.cam2world_blender.tolist(), "visib_fract_check": v.visib, "tries": v.tries}
+        for v in prepared.views
+    ]
     log.update(getattr(built, "log_extra", {}))
     log["timings_s"] = tim
     return log
@@ -293,18 +327,33 @@ def publish(files: SceneFiles, final: Path, prepared: PreparedScene, tim: dict) 
     gt, info, cam, extra = {}, {}, {}, {}
     for im in range(len(prepared.views)):
         v = bop_io.read_json(files.view_record(im))
-        gt[str(im)], info[str(im)], cam[str(im)], extra[str(im)] = v["gt"], v["gt_info"], v["camera"], v["extra"]
+        gt[str(im)], info[str(im)], cam[str(im)], extra[str(im)] = (
+            v["gt"],
+            v["gt_info"],
+            v["camera"],
+            v["extra"],
+        )
     bop_io.write_json(files.file(SCENE_GT), gt)
     bop_io.write_json(files.file(SCENE_GT_INFO), info)
     bop_io.write_json(files.file(SCENE_CAMERA), cam)
     bop_io.write_json(files.file(SCENE_EXTRA), extra)
-    bop_io.atomic_write_bytes(files.file(SCENE_SPEC), (json.dumps(scene_log(prepared, tim), indent=1) + "\n").encode())
+    bop_io.atomic_write_bytes(
+        files.file(SCENE_SPEC), (json.dumps(scene_log(prepared, tim), indent=1) + "\n").encode()
+    )
     shutil.rmtree(files.views)
     files.root.rename(final)
 
 
-def render_scene(cfg: Config, out: Path, scene_id: int, cache: ModelCache, on_view=None,
-                 write_instance_ids: bool = False, quiet: bool = True, save_blend: Path | None = None) -> dict:
+def render_scene(
+    cfg: Config,
+    out: Path,
+    scene_id: int,
+    cache: ModelCache,
+    on_view=None,
+    write_instance_ids: bool = False,
+    quiet: bool = True,
+    save_blend: Path | None = None,
+) -> dict:
     """Render one scene into its partial folder, then publish it. Returns timings (seconds)."""
     final = scene_dir(out, cfg, scene_id)
     if final.is_dir():
@@ -318,8 +367,15 @@ def render_scene(cfg: Config, out: Path, scene_id: int, cache: ModelCache, on_vi
         tmp.unlink()
     oc = cfg.output
     write_instance_ids = write_instance_ids or oc.instance_id
-    extra_dirs = [d for d, on in (("instance_id", write_instance_ids), ("depth_exr", oc.depth_exr),
-                                  ("normals", oc.normals)) if on]
+    extra_dirs = [
+        d
+        for d, on in (
+            ("instance_id", write_instance_ids),
+            ("depth_exr", oc.depth_exr),
+            ("normals", oc.normals),
+        )
+        if on
+    ]
     for sub in (*VIEW_DIRS, *extra_dirs):
         (files.root / sub).mkdir(exist_ok=True)
     prepared = prepare_scene(cfg, scene_id, cache)
@@ -333,7 +389,9 @@ def render_scene(cfg: Config, out: Path, scene_id: int, cache: ModelCache, on_vi
         if files.view_record(im).is_file():
             continue
         t0 = time.perf_counter()
-        rendered = render_view(cfg, prepared, view, files.render_exr(im), quiet, f"scene {scene_id} view {im}")
+        rendered = render_view(
+            cfg, prepared, view, files.render_exr(im), quiet, f"scene {scene_id} view {im}"
+        )
         tim["render"] += time.perf_counter() - t0
         t0 = time.perf_counter()
         ann = annotate_view(cfg, prepared, view, rendered, cache)

@@ -38,17 +38,26 @@ def collect(root: Path, split: str) -> dict:
                     if "ripeness" in e:
                         r = e["ripeness"]
                         if not (isinstance(r, (int, float)) and not isinstance(r, bool) and np.isfinite(r)):
-                            raise bop_io.BopFormatError(f"{sd / EXTRA_FILE} [{k}][{gi}].ripeness: must be a finite "
-                                                        f"number, got {r!r}")
+                            raise bop_io.BopFormatError(
+                                f"{sd / EXTRA_FILE} [{k}][{gi}].ripeness: must be a finite number, got {r!r}"
+                            )
                         ripeness.append(float(r))
                     if "variant" in e:
                         v = e["variant"]
                         if not (isinstance(v, str) or (isinstance(v, int) and not isinstance(v, bool))):
-                            raise bop_io.BopFormatError(f"{sd / EXTRA_FILE} [{k}][{gi}].variant: must be a name "
-                                                        f"(string) or a number, got {type(v).__name__}")
+                            raise bop_io.BopFormatError(
+                                f"{sd / EXTRA_FILE} [{k}][{gi}].variant: must be a name "
+                                f"(string) or a number, got {type(v).__name__}"
+                            )
                         variants[str(v)] += 1  # "1" and 1 are one variant: names are compared as text
-    return {"per_image": per_image, "visib_fract": visib, "distance_mm": dist, "view_angle_deg": view,
-            "ripeness": ripeness, "variants": dict(variants)}
+    return {
+        "per_image": per_image,
+        "visib_fract": visib,
+        "distance_mm": dist,
+        "view_angle_deg": view,
+        "ripeness": ripeness,
+        "variants": dict(variants),
+    }
 
 
 def dataset_stats(root: Path, out: Path, split: str = "train_pbr") -> str:
@@ -61,10 +70,15 @@ def dataset_stats(root: Path, out: Path, split: str = "train_pbr") -> str:
     out.mkdir(parents=True, exist_ok=True)
     s = collect(root, split)
     if not s["per_image"]:
-        raise bop_io.BopFormatError(f"{root / split}: no annotated images (scene_gt.json entries) to summarise")
-    panels = [("per_image", "instances per image", None), ("visib_fract", "visible fraction", (0, 1)),
-              ("distance_mm", "camera distance (mm)", None), ("view_angle_deg", "angle camera vs. berry axis (deg)",
-                                                               (0, 180))]
+        raise bop_io.BopFormatError(
+            f"{root / split}: no annotated images (scene_gt.json entries) to summarise"
+        )
+    panels = [
+        ("per_image", "instances per image", None),
+        ("visib_fract", "visible fraction", (0, 1)),
+        ("distance_mm", "camera distance (mm)", None),
+        ("view_angle_deg", "angle camera vs. berry axis (deg)", (0, 180)),
+    ]
     if s["ripeness"]:
         panels.append(("ripeness", "ripeness (0 unripe, 1 ripe)", (0, 1)))
     fig, axes = plt.subplots(1, len(panels), figsize=(4 * len(panels), 3.2))
@@ -74,7 +88,9 @@ def dataset_stats(root: Path, out: Path, split: str = "train_pbr") -> str:
             bins = np.arange(min(vals), max(vals) + 2) - 0.5
         else:
             bins = 20
-        ax.hist(vals, bins=bins, range=rng if key != "per_image" else None, color="#c0392b", edgecolor="white")
+        ax.hist(
+            vals, bins=bins, range=rng if key != "per_image" else None, color="#c0392b", edgecolor="white"
+        )
         ax.set_title(title)
         ax.set_ylabel("count")
     fig.tight_layout()
@@ -86,19 +102,27 @@ def dataset_stats(root: Path, out: Path, split: str = "train_pbr") -> str:
     plt.close(fig)
 
     def desc(v):
-        return f"mean {np.mean(v):.3g}, median {np.median(v):.3g}, min {np.min(v):.3g}, max {np.max(v):.3g}" if v else "n/a"
+        return (
+            f"mean {np.mean(v):.3g}, median {np.median(v):.3g}, min {np.min(v):.3g}, max {np.max(v):.3g}"
+            if v
+            else "n/a"
+        )
 
-    lines = [f"dataset {root} split {split}",
-             f"images: {len(s['per_image'])}, instances: {sum(s['per_image'])}",
-             f"instances per image: {desc(s['per_image'])}",
-             f"visib_fract: {desc(s['visib_fract'])}"
-             + (f"; occluded (<0.9): {np.mean(np.array(s['visib_fract']) < 0.9):.1%}" if s["visib_fract"] else ""),
-             f"distance mm: {desc(s['distance_mm'])}",
-             f"view angle deg: {desc(s['view_angle_deg'])}"]
+    lines = [
+        f"dataset {root} split {split}",
+        f"images: {len(s['per_image'])}, instances: {sum(s['per_image'])}",
+        f"instances per image: {desc(s['per_image'])}",
+        f"visib_fract: {desc(s['visib_fract'])}"
+        + (f"; occluded (<0.9): {np.mean(np.array(s['visib_fract']) < 0.9):.1%}" if s["visib_fract"] else ""),
+        f"distance mm: {desc(s['distance_mm'])}",
+        f"view angle deg: {desc(s['view_angle_deg'])}",
+    ]
     if s["ripeness"]:
         r = np.array(s["ripeness"])
-        lines.append(f"ripeness: unripe {np.mean(r < 0.33):.1%}, turning {np.mean((r >= 0.33) & (r < 0.75)):.1%}, "
-                     f"ripe {np.mean(r >= 0.75):.1%}")
+        lines.append(
+            f"ripeness: unripe {np.mean(r < 0.33):.1%}, turning {np.mean((r >= 0.33) & (r < 0.75)):.1%}, "
+            f"ripe {np.mean(r >= 0.75):.1%}"
+        )
     if s["variants"]:
         lines.append("variants: " + ", ".join(f"{log_text(k)} {v}" for k, v in sorted(s["variants"].items())))
     text = "\n".join(lines)

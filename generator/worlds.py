@@ -46,19 +46,26 @@ def sample_world(rng: np.random.Generator, wc) -> dict:
     if kind == "room":
         return {"kind": "room"}
     if kind == "sky":
-        return {"kind": "sky", "sky_type": "MULTIPLE_SCATTERING",
-                "sun_elevation_deg": float(rng.uniform(*wc.sun_elevation_deg)),
-                "sun_rotation_deg": float(rng.uniform(0.0, 360.0)),
-                "altitude_m": float(rng.uniform(*wc.altitude_m)),
-                "air_density": float(rng.uniform(*wc.air_density)),
-                "aerosol_density": float(rng.uniform(*wc.aerosol_density)),
-                "ozone_density": float(rng.uniform(*wc.ozone_density)),
-                "sky_strength": float(rng.uniform(*wc.sky_strength)),
-                "sun_strength": float(rng.uniform(*wc.sun_strength)),
-                "sun_angle_deg": float(wc.sun_angle_deg)}
+        return {
+            "kind": "sky",
+            "sky_type": "MULTIPLE_SCATTERING",
+            "sun_elevation_deg": float(rng.uniform(*wc.sun_elevation_deg)),
+            "sun_rotation_deg": float(rng.uniform(0.0, 360.0)),
+            "altitude_m": float(rng.uniform(*wc.altitude_m)),
+            "air_density": float(rng.uniform(*wc.air_density)),
+            "aerosol_density": float(rng.uniform(*wc.aerosol_density)),
+            "ozone_density": float(rng.uniform(*wc.ozone_density)),
+            "sky_strength": float(rng.uniform(*wc.sky_strength)),
+            "sun_strength": float(rng.uniform(*wc.sun_strength)),
+            "sun_angle_deg": float(wc.sun_angle_deg),
+        }
     files = list_hdr_files(wc.hdr_folder)
-    return {"kind": "hdr", "path": str(files[int(rng.integers(len(files)))]),
-            "strength": float(rng.uniform(*wc.hdr_strength)), "rotation_deg": float(rng.uniform(0.0, 360.0))}
+    return {
+        "kind": "hdr",
+        "path": str(files[int(rng.integers(len(files)))]),
+        "strength": float(rng.uniform(*wc.hdr_strength)),
+        "rotation_deg": float(rng.uniform(0.0, 360.0)),
+    }
 
 
 def build_world(world_spec: dict, scene, collection):

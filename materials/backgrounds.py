@@ -21,8 +21,12 @@ _TONES = {
     "tiles": ((0.80, 0.78, 0.74), (0.45, 0.44, 0.42)),
     "metal": ((0.62, 0.62, 0.64), (0.45, 0.45, 0.48)),
 }
-CC_MAPS = {"Color": ("color", "albedo", "basecolor", "diffuse"), "Roughness": ("roughness",),
-           "Normal": ("normalgl", "normal"), "Displacement": ("displacement", "height")}
+CC_MAPS = {
+    "Color": ("color", "albedo", "basecolor", "diffuse"),
+    "Roughness": ("roughness",),
+    "Normal": ("normalgl", "normal"),
+    "Displacement": ("displacement", "height"),
+}
 
 
 def _jitter_color(rng, rgb, hue=0.06, sat=0.25, val=0.3):
@@ -33,23 +37,41 @@ def _jitter_color(rng, rgb, hue=0.06, sat=0.25, val=0.3):
     return colorsys.hsv_to_rgb(h, s, v)
 
 
-def sample_procedural(rng: np.random.Generator, kind: str, scale_range=(1.0, 4.0), roughness=(0.35, 0.9),
-                      bump=(0.05, 0.35)) -> dict:
+def sample_procedural(
+    rng: np.random.Generator, kind: str, scale_range=(1.0, 4.0), roughness=(0.35, 0.9), bump=(0.05, 0.35)
+) -> dict:
     a, b = _TONES[kind]
-    return {"kind": kind, "color_a": _jitter_color(rng, a), "color_b": _jitter_color(rng, b),
-            "scale": float(rng.uniform(*scale_range)), "roughness": float(rng.uniform(*roughness)),
-            "bump": float(rng.uniform(*bump)), "seed": float(rng.uniform(0, 1000)),
-            "rotation": float(rng.uniform(0, np.pi))}
+    return {
+        "kind": kind,
+        "color_a": _jitter_color(rng, a),
+        "color_b": _jitter_color(rng, b),
+        "scale": float(rng.uniform(*scale_range)),
+        "roughness": float(rng.uniform(*roughness)),
+        "bump": float(rng.uniform(*bump)),
+        "seed": float(rng.uniform(0, 1000)),
+        "rotation": float(rng.uniform(0, np.pi)),
+    }
 
 
-def sample_distractor_material(rng: np.random.Generator, saturation=(0.0, 0.9), value=(0.1, 0.95),
-                               roughness=(0.1, 0.9), metallic_fraction=0.2, pattern_fraction=0.4) -> dict:
+def sample_distractor_material(
+    rng: np.random.Generator,
+    saturation=(0.0, 0.9),
+    value=(0.1, 0.95),
+    roughness=(0.1, 0.9),
+    metallic_fraction=0.2,
+    pattern_fraction=0.4,
+) -> dict:
     h = rng.random()
     s = rng.uniform(*saturation)
     v = rng.uniform(*value)
-    return {"color": colorsys.hsv_to_rgb(h, s, v), "roughness": float(rng.uniform(*roughness)),
-            "metallic": float(rng.random() < metallic_fraction), "pattern": bool(rng.random() < pattern_fraction),
-            "pattern_scale": float(rng.uniform(5, 60)), "color_b": colorsys.hsv_to_rgb((h + 0.5) % 1, s, v * 0.6)}
+    return {
+        "color": colorsys.hsv_to_rgb(h, s, v),
+        "roughness": float(rng.uniform(*roughness)),
+        "metallic": float(rng.random() < metallic_fraction),
+        "pattern": bool(rng.random() < pattern_fraction),
+        "pattern_scale": float(rng.uniform(5, 60)),
+        "color_b": colorsys.hsv_to_rgb((h + 0.5) % 1, s, v * 0.6),
+    }
 
 
 def find_cc_materials(folder: str | Path) -> list[Path]:
@@ -61,8 +83,10 @@ def find_cc_materials(folder: str | Path) -> list[Path]:
         raise UserError(f"background.cc_textures: folder {p} does not exist")
     found = [d for d in sorted(p.iterdir()) if d.is_dir() and cc_maps(d).get("Color")]
     if not found:
-        raise UserError(f"background.cc_textures: no material folders with a *_Color image in {p} "
-                        "(expected ambientCG layout: NAME/NAME_1K-JPG_Color.jpg, ..._Roughness, ..._NormalGL)")
+        raise UserError(
+            f"background.cc_textures: no material folders with a *_Color image in {p} "
+            "(expected ambientCG layout: NAME/NAME_1K-JPG_Color.jpg, ..._Roughness, ..._NormalGL)"
+        )
     return found
 
 
@@ -73,8 +97,11 @@ def cc_maps(d: Path) -> dict:
         for f in files:
             stem = f.stem.lower()
             if any(stem.endswith("_" + n) for n in names):
-                if key == "Normal" and stem.endswith("_normaldx") and any(
-                        x.stem.lower().endswith("_normalgl") for x in files):
+                if (
+                    key == "Normal"
+                    and stem.endswith("_normaldx")
+                    and any(x.stem.lower().endswith("_normalgl") for x in files)
+                ):
                     continue
                 out[key] = f
                 break

@@ -110,7 +110,9 @@ def material_with_group(name: str, group, values: dict | None = None):
     nt.links.new(g.outputs[0], out.inputs["Surface"])
     for k, v in (values or {}).items():
         if k not in g.inputs:
-            raise KeyError(f"node group {group.name!r} has no input {k!r}; inputs: {[i.name for i in g.inputs]}")
+            raise KeyError(
+                f"node group {group.name!r} has no input {k!r}; inputs: {[i.name for i in g.inputs]}"
+            )
         g.inputs[k].default_value = v
     return mat
 

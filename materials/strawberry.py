@@ -49,15 +49,30 @@ def _jitter(t, gin, color_socket, rnd, loc):
     """Hue/value jitter of a colour from the instance random value."""
     hsv = node(t, "ShaderNodeHueSaturation", loc, label="Instance Jitter")
     # hue = 0.5 + jitter * (2 r - 1); value = 1 + vjitter * (2 r' - 1)
-    centred = math(t, "SUBTRACT", math(t, "MULTIPLY", rnd, 2.0, (loc[0] - 400, loc[1] - 200)), 1.0,
-                   (loc[0] - 250, loc[1] - 200))
+    centred = math(
+        t,
+        "SUBTRACT",
+        math(t, "MULTIPLY", rnd, 2.0, (loc[0] - 400, loc[1] - 200)),
+        1.0,
+        (loc[0] - 250, loc[1] - 200),
+    )
     hue = math(t, "MULTIPLY_ADD", centred, gin.outputs["Hue Jitter"], (loc[0] - 100, loc[1] - 150))
     # MULTIPLY_ADD: a * b + c
     hue.node.inputs[2].default_value = 0.5
-    rnd2 = math(t, "FRACT", math(t, "MULTIPLY", rnd, 7.31, (loc[0] - 400, loc[1] - 350)), None,
-                (loc[0] - 250, loc[1] - 350))
-    c2 = math(t, "SUBTRACT", math(t, "MULTIPLY", rnd2, 2.0, (loc[0] - 250, loc[1] - 450)), 1.0,
-              (loc[0] - 100, loc[1] - 450))
+    rnd2 = math(
+        t,
+        "FRACT",
+        math(t, "MULTIPLY", rnd, 7.31, (loc[0] - 400, loc[1] - 350)),
+        None,
+        (loc[0] - 250, loc[1] - 350),
+    )
+    c2 = math(
+        t,
+        "SUBTRACT",
+        math(t, "MULTIPLY", rnd2, 2.0, (loc[0] - 250, loc[1] - 450)),
+        1.0,
+        (loc[0] - 100, loc[1] - 450),
+    )
     val = math(t, "MULTIPLY_ADD", c2, gin.outputs["Value Jitter"], (loc[0] - 100, loc[1] - 300))
     val.node.inputs[2].default_value = 1.0
     link(t, hue, hsv.inputs["Hue"])
@@ -89,8 +104,9 @@ def build_skin_group():
     grad = node(t, "ShaderNodeTexGradient", (-300, 400), label="Gradient", gradient_type="LINEAR")
     link(t, comb.outputs["Vector"], grad.inputs["Vector"])
 
-    noise = node(t, "ShaderNodeTexNoise", (-300, 150), label="Perlin Noise", noise_dimensions="3D",
-                 noise_type="FBM")
+    noise = node(
+        t, "ShaderNodeTexNoise", (-300, 150), label="Perlin Noise", noise_dimensions="3D", noise_type="FBM"
+    )
     link(t, tc.outputs["Object"], noise.inputs["Vector"])
     # Object coordinates are metres: scale so "Noise Scale" means features per berry (~3 cm).
     sc = math(t, "MULTIPLY", gin.outputs["Noise Scale"], 33.0, (-500, 100))
@@ -98,8 +114,15 @@ def build_skin_group():
     link(t, gin.outputs["Noise Detail"], noise.inputs["Detail"])
 
     # gradient (shifted by the bias) minus noise: SUBTRACT blend; noise matters most near the calyx
-    bias = node(t, "ShaderNodeMix", (-100, 450), label="Gradient Bias", data_type="RGBA", blend_type="ADD",
-                clamp_result=True)
+    bias = node(
+        t,
+        "ShaderNodeMix",
+        (-100, 450),
+        label="Gradient Bias",
+        data_type="RGBA",
+        blend_type="ADD",
+        clamp_result=True,
+    )
     bias.inputs["Factor"].default_value = 1.0
     link(t, grad.outputs["Color"], bias.inputs["A"])
     bias_rgb = node(t, "ShaderNodeCombineColor", (-300, 550))
@@ -107,8 +130,15 @@ def build_skin_group():
         link(t, gin.outputs["Gradient Bias"], bias_rgb.inputs[ch])
     link(t, bias_rgb.outputs["Color"], bias.inputs["B"])
 
-    sub = node(t, "ShaderNodeMix", (100, 350), label="Gradient minus Noise", data_type="RGBA",
-               blend_type="SUBTRACT", clamp_result=True)
+    sub = node(
+        t,
+        "ShaderNodeMix",
+        (100, 350),
+        label="Gradient minus Noise",
+        data_type="RGBA",
+        blend_type="SUBTRACT",
+        clamp_result=True,
+    )
     link(t, gin.outputs["Noise Strength"], sub.inputs["Factor"])
     link(t, bias.outputs["Result"], sub.inputs["A"])
     link(t, noise.outputs["Color"], sub.inputs["B"])
@@ -116,15 +146,29 @@ def build_skin_group():
 
     # ripeness colour: local ripeness = clamp(R (1 + lead) - lead * height)
     lr = math(t, "MULTIPLY", gin.outputs["Ripeness"], 1.0 + palette.TIP_LEAD, (-450, -50))
-    lr = math(t, "SUBTRACT", lr, math(t, "MULTIPLY", h, palette.TIP_LEAD, (-450, -150)), (-300, -50),
-              clamp=True, label="Local Ripeness")
+    lr = math(
+        t,
+        "SUBTRACT",
+        lr,
+        math(t, "MULTIPLY", h, palette.TIP_LEAD, (-450, -150)),
+        (-300, -50),
+        clamp=True,
+        label="Local Ripeness",
+    )
     ramp = color_ramp(t, palette.linear_stops(palette.SKIN_STOPS_SRGB), (-150, -50), label="Ripeness Ramp")
     link(t, lr, ramp.inputs["Fac"])
     rnd = _instance_random(t, gin, (-700, -400))
     red = _jitter(t, gin, ramp.outputs["Color"], rnd, (150, -150))
 
-    add = node(t, "ShaderNodeMix", (400, 100), label="Yellow Add", data_type="RGBA", blend_type="ADD",
-               clamp_result=True)
+    add = node(
+        t,
+        "ShaderNodeMix",
+        (400, 100),
+        label="Yellow Add",
+        data_type="RGBA",
+        blend_type="ADD",
+        clamp_result=True,
+    )
     link(t, fac, add.inputs["Factor"])
     link(t, red, add.inputs["A"])
     link(t, gin.outputs["Yellow Tint"], add.inputs["B"])
@@ -203,25 +247,39 @@ def ensure_groups():
     import bpy
 
     out = []
-    for name, builder in ((SKIN_GROUP, build_skin_group), (ACHENE_GROUP, build_achene_group),
-                          (LEAF_GROUP, build_leaf_group)):
+    for name, builder in (
+        (SKIN_GROUP, build_skin_group),
+        (ACHENE_GROUP, build_achene_group),
+        (LEAF_GROUP, build_leaf_group),
+    ):
         g = bpy.data.node_groups.get(name)
         out.append(g if g is not None else builder())
     return tuple(out)
 
 
-def strawberry_materials(name: str, ripeness: float, body_z_range_m: tuple[float, float], seed: int = 0,
-                         subsurface_method: str = "BURLEY", skin_overrides: dict | None = None):
+def strawberry_materials(
+    name: str,
+    ripeness: float,
+    body_z_range_m: tuple[float, float],
+    seed: int = 0,
+    subsurface_method: str = "BURLEY",
+    skin_overrides: dict | None = None,
+):
     """The three materials (skin, achene, leaf) for one strawberry instance, in part-id order."""
     skin_g, ach_g, leaf_g = ensure_groups()
     set_subsurface_method(skin_g, subsurface_method)
-    vals = {"Ripeness": float(ripeness), "Body Z Min": float(body_z_range_m[0]),
-            "Body Z Max": float(body_z_range_m[1]), "Instance Seed": float(seed % 100003)}
+    vals = {
+        "Ripeness": float(ripeness),
+        "Body Z Min": float(body_z_range_m[0]),
+        "Body Z Max": float(body_z_range_m[1]),
+        "Instance Seed": float(seed % 100003),
+    }
     vals.update(skin_overrides or {})
     skin = material_with_group(f"{name}_skin", skin_g, vals)
     ach = material_with_group(f"{name}_achene", ach_g, {"Ripeness": float(ripeness)})
-    leaf = material_with_group(f"{name}_leaf", leaf_g, {"Instance Seed": float(seed % 100003),
-                                                         "Dryness": 0.0})
+    leaf = material_with_group(
+        f"{name}_leaf", leaf_g, {"Instance Seed": float(seed % 100003), "Dryness": 0.0}
+    )
     return skin, ach, leaf
 
 

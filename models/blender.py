@@ -9,8 +9,9 @@ import numpy as np
 MM = 0.001
 
 
-def mesh_data(name: str, vertices_mm: np.ndarray, faces: np.ndarray, material_index=None, uv=None,
-              smooth: bool = True):
+def mesh_data(
+    name: str, vertices_mm: np.ndarray, faces: np.ndarray, material_index=None, uv=None, smooth: bool = True
+):
     """Create a bpy mesh datablock from arrays (fast path with foreach_set)."""
     import bpy
 

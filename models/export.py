@@ -34,9 +34,11 @@ def vertex_colors(mesh: StrawberryMesh, ripeness: float = 0.95) -> np.ndarray:
     zmin, zmax = mesh.body_z_range_mm()
     h = np.clip((v[:, 2] - zmin) / max(zmax - zmin, 1e-9), 0, 1)
     skin = palette.ramp(palette.linear_stops(palette.SKIN_STOPS_SRGB), palette.local_ripeness(ripeness, h))
-    for part, c in ((PART_SKIN, skin),
-                    (PART_ACHENE, palette.ramp(palette.linear_stops(palette.ACHENE_STOPS_SRGB), ripeness)),
-                    (PART_LEAF, palette.srgb_to_linear(palette.LEAF_LIGHT_SRGB))):
+    for part, c in (
+        (PART_SKIN, skin),
+        (PART_ACHENE, palette.ramp(palette.linear_stops(palette.ACHENE_STOPS_SRGB), ripeness)),
+        (PART_LEAF, palette.srgb_to_linear(palette.LEAF_LIGHT_SRGB)),
+    ):
         idx = np.unique(mesh.faces[mesh.part == part])
         col[idx] = c[idx] if np.ndim(c) == 2 else c
     rgb = np.round(palette.linear_to_srgb(col) * 255).astype(np.uint8)
@@ -73,8 +75,15 @@ def build_model(variant_index: int, seed: int = 0, scale: float = 1.0, res=FULL_
     return name, p, stored_mesh(p, scale, res)
 
 
-def export_models(out_dir: Path, n_variants: int = 6, seed: int = 0, declare_symmetry: str = "auto",
-                  tolerance: float = SYMMETRY_TOLERANCE, log=print, scales=(1.0,)) -> dict:
+def export_models(
+    out_dir: Path,
+    n_variants: int = 6,
+    seed: int = 0,
+    declare_symmetry: str = "auto",
+    tolerance: float = SYMMETRY_TOLERANCE,
+    log=print,
+    scales=(1.0,),
+) -> dict:
     """Write ``out_dir/models`` and ``out_dir/models_eval`` for variants 0..n-1; return models_info.
 
     With several ``scales`` each variant is written once per scale; obj_id = variant * len(scales) + k + 1.
@@ -101,8 +110,13 @@ class ModelEntry:
     variant_index: int = -1
 
 
-def write_models(out_dir: Path, entries: list[ModelEntry], declare_symmetry: str = "auto",
-                 tolerance: float = SYMMETRY_TOLERANCE, log=print) -> dict:
+def write_models(
+    out_dir: Path,
+    entries: list[ModelEntry],
+    declare_symmetry: str = "auto",
+    tolerance: float = SYMMETRY_TOLERANCE,
+    log=print,
+) -> dict:
     """Write BOP models/ and models_eval/ (PLY, models_info.json) plus strawberry_variants.json.
 
     ``declare_symmetry``: "auto" declares the continuous symmetry about +Z where the measured asymmetry is
@@ -123,7 +137,9 @@ def write_models(out_dir: Path, entries: list[ModelEntry], declare_symmetry: str
         axis_point[2] = 0.0
         try:
             asym = rotational_asymmetry(full.vertices, full.faces, offset=axis_point, seed=e.obj_id)
-        except ImportError:  # Blender's bundled Python has no scipy: do not claim a symmetry we cannot measure
+        except (
+            ImportError
+        ):  # Blender's bundled Python has no scipy: do not claim a symmetry we cannot measure
             asym = None
         if declare_symmetry == "auto":
             symmetric = asym is not None and asym["asymmetry"] <= tolerance
@@ -138,15 +154,24 @@ def write_models(out_dir: Path, entries: list[ModelEntry], declare_symmetry: str
         info[str(e.obj_id)] = entry
         info_eval[str(e.obj_id)] = entry_eval
         variants[str(e.obj_id)] = {
-            "name": e.name, "variant_index": e.variant_index, "scale": e.scale, "params": p.to_dict(),
+            "name": e.name,
+            "variant_index": e.variant_index,
+            "scale": e.scale,
+            "params": p.to_dict(),
             "asymmetry": None if asym is None else asym["asymmetry"],
-            "asymmetry_mm": None if asym is None else asym["asymmetry_mm"], "symmetric": symmetric,
-            "vertices": len(full.vertices), "faces": len(full.faces), "achenes": len(full.achene_centers),
-            "sepals": int(p.sepal_count)}
+            "asymmetry_mm": None if asym is None else asym["asymmetry_mm"],
+            "symmetric": symmetric,
+            "vertices": len(full.vertices),
+            "faces": len(full.faces),
+            "achenes": len(full.achene_centers),
+            "sepals": int(p.sepal_count),
+        }
         a_txt = "n/a (no scipy)" if asym is None else f"{100 * asym['asymmetry']:.2f}% of d"
-        log(f"obj {e.obj_id:2d} {e.name:14s} x{e.scale:.3f} L={p.length_mm * e.scale:5.1f} "
+        log(
+            f"obj {e.obj_id:2d} {e.name:14s} x{e.scale:.3f} L={p.length_mm * e.scale:5.1f} "
             f"D={p.diameter_mm * e.scale:5.1f} mm  diameter={entry['diameter']:6.2f} mm  faces={len(full.faces)}  "
-            f"asymmetry={a_txt} -> {'symmetric' if symmetric else 'not symmetric'}")
+            f"asymmetry={a_txt} -> {'symmetric' if symmetric else 'not symmetric'}"
+        )
     write_json(out_dir / "models" / "models_info.json", info)
     write_json(out_dir / "models_eval" / "models_info.json", info_eval)
     # Extra, not part of BOP: how each model was made, so it can be rebuilt exactly.

@@ -75,7 +75,9 @@ class PlantParams:
     leaf_lift_deg: float = 25.0  # leaf blade's pitch above horizontal at the petiole tip
     truss_droop: float = 0.0  # 0: peduncles rise from the crown; 1: they arch over and hang ~0.8 length down
     truss_fan_deg: float = 360.0  # trusses spread evenly around the crown (360) or fan out to one side
-    petiole_spread_deg: float = 0.0  # added to each petiole's lean from vertical (25-50 deg): a wider, lower rosette
+    petiole_spread_deg: float = (
+        0.0  # added to each petiole's lean from vertical (25-50 deg): a wider, lower rosette
+    )
     seed: int = 0  # drives per-organ variation (azimuths, lengths, bends)
 
     def replace(self, **kw) -> PlantParams:
@@ -123,11 +125,17 @@ DEFAULT_RANGES = {
 
 
 # Ranges drawn only when given (so the default draws, and the plants they make, stay as they were).
-OPTIONAL_RANGES = {"truss_droop": (0.0, 0.0), "truss_fan_deg": (360.0, 360.0), "petiole_spread_deg": (0.0, 0.0)}
+OPTIONAL_RANGES = {
+    "truss_droop": (0.0, 0.0),
+    "truss_fan_deg": (360.0, 360.0),
+    "petiole_spread_deg": (0.0, 0.0),
+}
 RANGE_KEYS = tuple(sorted(set(DEFAULT_RANGES) | set(OPTIONAL_RANGES)))
 
 
-def sample_plant_params(rng: np.random.Generator, ranges: dict | None = None, seed: int | None = None) -> PlantParams:
+def sample_plant_params(
+    rng: np.random.Generator, ranges: dict | None = None, seed: int | None = None
+) -> PlantParams:
     """Draw a plant; ``ranges`` overrides entries of ``DEFAULT_RANGES`` or adds ``OPTIONAL_RANGES`` ones
     (integers: inclusive ranges)."""
     r = dict(DEFAULT_RANGES)
@@ -532,12 +540,16 @@ def _winding_number(tri: np.ndarray, points: np.ndarray, chunk: int = 2_000_000)
     w = np.zeros(len(points))
     step = max(1, chunk // max(len(tri), 1))
     for s in range(0, len(points), step):
-        a, b, c = (tri[None, :, k, :] - points[s:s + step, None, :] for k in range(3))
+        a, b, c = (tri[None, :, k, :] - points[s : s + step, None, :] for k in range(3))
         la, lb, lc = (np.linalg.norm(x, axis=2) for x in (a, b, c))
         det = np.einsum("pij,pij->pi", a, np.cross(b, c))
-        den = (la * lb * lc + np.einsum("pij,pij->pi", a, b) * lc + np.einsum("pij,pij->pi", b, c) * la
-               + np.einsum("pij,pij->pi", c, a) * lb)
-        w[s:s + step] = np.arctan2(det, den).sum(1) / (2 * np.pi)
+        den = (
+            la * lb * lc
+            + np.einsum("pij,pij->pi", a, b) * lc
+            + np.einsum("pij,pij->pi", b, c) * la
+            + np.einsum("pij,pij->pi", c, a) * lb
+        )
+        w[s : s + step] = np.arctan2(det, den).sum(1) / (2 * np.pi)
     return np.abs(w)
 
 

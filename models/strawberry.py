@@ -62,8 +62,9 @@ class Resolution:
 
 
 FULL_RES = Resolution()
-EVAL_RES = Resolution(rings=40, segments=48, seed_segments=0, sepal_along=6, sepal_across=3, stem_along=8,
-                      stem_around=6)
+EVAL_RES = Resolution(
+    rings=40, segments=48, seed_segments=0, sepal_along=6, sepal_across=3, stem_along=8, stem_around=6
+)
 
 
 @dataclass(frozen=True)
@@ -115,8 +116,13 @@ class StrawberryParams:
     def validate(self) -> None:
         if self.shape not in SHAPES:
             raise ValueError(f"shape must be one of {sorted(SHAPES)}, got {self.shape!r}")
-        for name, lo, hi in (("length_mm", 5, 120), ("diameter_mm", 5, 120), ("achene_count", 0, 2000),
-                             ("sepal_count", 0, 24), ("irregularity", 0, 0.2)):
+        for name, lo, hi in (
+            ("length_mm", 5, 120),
+            ("diameter_mm", 5, 120),
+            ("achene_count", 0, 2000),
+            ("sepal_count", 0, 24),
+            ("irregularity", 0, 0.2),
+        ):
             v = getattr(self, name)
             if not lo <= v <= hi:
                 raise ValueError(f"{name} must be in [{lo}, {hi}], got {v}")
@@ -151,7 +157,9 @@ class StrawberryMesh:
 # Sampling
 
 
-def sample_params(rng: np.random.Generator, shape: str | None = None, seed: int | None = None) -> StrawberryParams:
+def sample_params(
+    rng: np.random.Generator, shape: str | None = None, seed: int | None = None
+) -> StrawberryParams:
     """Draw a random but plausible strawberry (sizes from the literature on cultivated strawberries)."""
     if shape is None:
         shape = str(rng.choice(sorted(SHAPES)))
@@ -214,7 +222,9 @@ class BodySurface:
         rng = np.random.default_rng(np.random.SeedSequence([p.seed, 1]))
         # Low-frequency bumps: a few Fourier terms in theta with amplitudes varying along t.
         self.bump_k = np.array([1, 2, 3, 4, 5])
-        self.bump_amp = rng.normal(size=(5, 3)) * p.irregularity / np.array([1.4, 1.0, 1.2, 1.6, 2.0])[:, None]
+        self.bump_amp = (
+            rng.normal(size=(5, 3)) * p.irregularity / np.array([1.4, 1.0, 1.2, 1.6, 2.0])[:, None]
+        )
         self.bump_phase = rng.uniform(0, 2 * np.pi, size=(5, 3))
         self.tilt = rng.normal(size=2) * 0.04  # slight bend of the axis
         tt = np.linspace(0.0, 1.0, 2001)
@@ -240,8 +250,11 @@ class BodySurface:
         bump = np.zeros(np.broadcast(t, theta).shape)
         for i, k in enumerate(self.bump_k):
             # along-t envelope from three harmonics keeps the bumps smooth
-            env = (self.bump_amp[i, 0] + self.bump_amp[i, 1] * np.cos(np.pi * t + self.bump_phase[i, 1])
-                   + self.bump_amp[i, 2] * np.cos(2 * np.pi * t + self.bump_phase[i, 2]))
+            env = (
+                self.bump_amp[i, 0]
+                + self.bump_amp[i, 1] * np.cos(np.pi * t + self.bump_phase[i, 1])
+                + self.bump_amp[i, 2] * np.cos(2 * np.pi * t + self.bump_phase[i, 2])
+            )
             bump = bump + env * np.cos(k * theta + self.bump_phase[i, 0])
         flat, lobe = self.s["flat"], self.s["lobe"]
         cross = 1.0 / np.sqrt((np.cos(theta)) ** 2 + (np.sin(theta) / flat) ** 2) if flat != 1.0 else 1.0
@@ -401,8 +414,12 @@ def closed_sheet(top: np.ndarray, bottom: np.ndarray):
     f_top = grid_faces(r, c, 0, wrap=False)
     f_bot = grid_faces(r, c, r * c, wrap=False)[:, [0, 2, 1]]
     # boundary loop of the grid, in order
-    loop = ([(0, j) for j in range(c)] + [(i, c - 1) for i in range(1, r)]
-            + [(r - 1, j) for j in range(c - 2, -1, -1)] + [(i, 0) for i in range(r - 2, 0, -1)])
+    loop = (
+        [(0, j) for j in range(c)]
+        + [(i, c - 1) for i in range(1, r)]
+        + [(r - 1, j) for j in range(c - 2, -1, -1)]
+        + [(i, 0) for i in range(r - 2, 0, -1)]
+    )
     idx = np.array([i * c + j for i, j in loop])
     k = len(idx)
     a, b = idx, np.roll(idx, -1)
@@ -470,8 +487,9 @@ def _sepals(surf: BodySurface, p: StrawberryParams, res: Resolution, rng: np.ran
         center = centre[li]
         d = rng.normal(size=3)
         d /= np.linalg.norm(d)
-        flat = proportional_edit(flat, center, d * p.sepal_bend_mm * rng.uniform(0.6, 1.2),
-                                 radius=length * rng.uniform(0.45, 0.8))
+        flat = proportional_edit(
+            flat, center, d * p.sepal_bend_mm * rng.uniform(0.6, 1.2), radius=length * rng.uniform(0.45, 0.8)
+        )
         flat = _push_out(flat, surf, margin=0.35)
         top = flat.reshape(nl, nw, 3)
         thick = 0.28
@@ -570,7 +588,9 @@ def model_origin(p: StrawberryParams) -> np.ndarray:
 def _build_construction(p: StrawberryParams, res: Resolution) -> StrawberryMesh:
     p.validate()
     surf = BodySurface(p)
-    sepal_rng = np.random.default_rng(np.random.SeedSequence([p.seed if p.sepal_seed < 0 else p.sepal_seed, 2]))
+    sepal_rng = np.random.default_rng(
+        np.random.SeedSequence([p.seed if p.sepal_seed < 0 else p.sepal_seed, 2])
+    )
     stem_rng = np.random.default_rng(np.random.SeedSequence([p.seed, 4]))
 
     verts, faces, uv, tpar, thpar = _body(surf, res)
@@ -606,9 +626,11 @@ def _build_construction(p: StrawberryParams, res: Resolution) -> StrawberryMesh:
         # seed sits in its pit: its centre a little below the original surface
         c = centers - normals * (p.pit_depth_mm * 0.55)
         local = ev * np.array([1.0, 0.62, 0.55])  # long axis along the meridian
-        all_v = (c[:, None, :] + scale[:, None, None] * (
-            local[None, :, 0:1] * tang[:, None, :] + local[None, :, 1:2] * side[:, None, :]
-            + local[None, :, 2:3] * normals[:, None, :]))
+        all_v = c[:, None, :] + scale[:, None, None] * (
+            local[None, :, 0:1] * tang[:, None, :]
+            + local[None, :, 1:2] * side[:, None, :]
+            + local[None, :, 2:3] * normals[:, None, :]
+        )
         # keep outward orientation (frame may be left-handed)
         hand = np.einsum("ij,ij->i", np.cross(tang, side), normals)
         k = len(centers)
@@ -658,9 +680,9 @@ def nearest_distance(points: np.ndarray, targets: np.ndarray, chunk: int = 4096)
     t2 = (t * t).sum(1)
     out = np.empty(len(points))
     for i in range(0, len(points), chunk):
-        p = np.asarray(points[i:i + chunk], dtype=np.float64)
+        p = np.asarray(points[i : i + chunk], dtype=np.float64)
         d2 = (p * p).sum(1)[:, None] + t2[None, :] - 2.0 * p @ t.T
-        out[i:i + chunk] = np.sqrt(np.maximum(d2.min(1), 0.0))
+        out[i : i + chunk] = np.sqrt(np.maximum(d2.min(1), 0.0))
     return out
 
 
@@ -675,8 +697,14 @@ def body_only(mesh: StrawberryMesh):
     return trimesh.Trimesh(mesh.vertices[used], remap[f], process=False)
 
 
-def vary_shape(vertices: np.ndarray, rng: np.random.Generator, strength: float, radius: float,
-               center=None, falloff: str = "smooth"):
+def vary_shape(
+    vertices: np.ndarray,
+    rng: np.random.Generator,
+    strength: float,
+    radius: float,
+    center=None,
+    falloff: str = "smooth",
+):
     """Public shape-variation tool on any vertex array (the body included): one proportional edit."""
     from .deform import random_edit
 

@@ -39,11 +39,15 @@ def models():
 
 # image id -> list of (obj_id, R, t)
 POSES = {
-    0: [(1, rot([1, 1, 0], 30), np.array([-25.0, 0.0, 420.0])),
+    0: [
+        (1, rot([1, 1, 0], 30), np.array([-25.0, 0.0, 420.0])),
         # the box in front and overlapping the sphere; its back face within 15 mm of the sphere's front
-        (2, rot([0, 1, 0.3], 20), np.array([12.0, 6.0, 392.0]))],
-    1: [(2, rot([1, 0, 0], 60), np.array([-150.0, -10.0, 450.0])),  # truncated at the left border
-        (1, rot([0, 0, 1], 10), np.array([40.0, 10.0, 500.0]))],
+        (2, rot([0, 1, 0.3], 20), np.array([12.0, 6.0, 392.0])),
+    ],
+    1: [
+        (2, rot([1, 0, 0], 60), np.array([-150.0, -10.0, 450.0])),  # truncated at the left border
+        (1, rot([0, 0, 1], 10), np.array([40.0, 10.0, 500.0])),
+    ],
 }
 
 
@@ -53,16 +57,24 @@ def cast(mesh: trimesh.Trimesh, R, t, width, height, offset=(0, 0), K=K):
     T = np.eye(4)
     T[:3, :3], T[:3, 3] = R, t
     m.apply_transform(T)
-    uv = (m.vertices[:, :2] / m.vertices[:, 2:3]) * [K[0, 0], K[1, 1]] + [K[0, 2] + offset[0], K[1, 2] + offset[1]]
+    uv = (m.vertices[:, :2] / m.vertices[:, 2:3]) * [K[0, 0], K[1, 1]] + [
+        K[0, 2] + offset[0],
+        K[1, 2] + offset[1],
+    ]
     x0, y0 = np.maximum(np.floor(uv.min(0)).astype(int) - 1, 0)
     x1, y1 = np.minimum(np.ceil(uv.max(0)).astype(int) + 1, [width - 1, height - 1])
     depth = np.zeros((height, width))
     if x1 < x0 or y1 < y0:
         return depth
-    ys, xs = np.mgrid[y0:y1 + 1, x0:x1 + 1]
-    d = np.stack([(xs.ravel() + 0.5 - K[0, 2] - offset[0]) / K[0, 0],
-                  (ys.ravel() + 0.5 - K[1, 2] - offset[1]) / K[1, 1],
-                  np.ones(xs.size)], 1)
+    ys, xs = np.mgrid[y0 : y1 + 1, x0 : x1 + 1]
+    d = np.stack(
+        [
+            (xs.ravel() + 0.5 - K[0, 2] - offset[0]) / K[0, 0],
+            (ys.ravel() + 0.5 - K[1, 2] - offset[1]) / K[1, 1],
+            np.ones(xs.size),
+        ],
+        1,
+    )
     loc, ir, _ = RayMeshIntersector(m).intersects_location(np.zeros_like(d), d, multiple_hits=False)
     depth[ys.ravel()[ir], xs.ravel()[ir]] = loc[:, 2]
     return depth
@@ -82,8 +94,12 @@ def bbox(xs, ys):
 
 def write_ply(path: Path, mesh: trimesh.Trimesh):
     path.parent.mkdir(parents=True, exist_ok=True)
-    m = trimesh.Trimesh(mesh.vertices, mesh.faces, vertex_colors=np.tile([200, 30, 30, 255], (len(mesh.vertices), 1)),
-                        process=False)
+    m = trimesh.Trimesh(
+        mesh.vertices,
+        mesh.faces,
+        vertex_colors=np.tile([200, 30, 30, 255], (len(mesh.vertices), 1)),
+        process=False,
+    )
     path.write_bytes(trimesh.exchange.ply.export_ply(m, encoding="binary", vertex_normal=True))
 
 
@@ -96,15 +112,30 @@ def make_dataset(root: Path, zbuffer_visib: bool = False) -> Path:
         write_ply(root / "models" / f"obj_{oid:06d}.ply", m)
         v = m.vertices
         d = max(np.linalg.norm(v[i] - v, axis=1).max() for i in range(len(v)))
-        e = {"diameter": float(d), "min_x": float(v[:, 0].min()), "min_y": float(v[:, 1].min()),
-             "min_z": float(v[:, 2].min())}
+        e = {
+            "diameter": float(d),
+            "min_x": float(v[:, 0].min()),
+            "min_y": float(v[:, 1].min()),
+            "min_z": float(v[:, 2].min()),
+        }
         e.update({f"size_{a}": float(v[:, i].max() - v[:, i].min()) for i, a in enumerate("xyz")})
         if oid == 1:
             e["symmetries_continuous"] = [{"axis": [0, 0, 1], "offset": [0, 0, 0]}]
         info[str(oid)] = e
     (root / "models" / "models_info.json").write_text(json.dumps(info))
-    (root / "camera.json").write_text(json.dumps({"cx": K[0, 2], "cy": K[1, 2], "fx": K[0, 0], "fy": K[1, 1],
-                                                  "width": W, "height": H, "depth_scale": DEPTH_SCALE}))
+    (root / "camera.json").write_text(
+        json.dumps(
+            {
+                "cx": K[0, 2],
+                "cy": K[1, 2],
+                "fx": K[0, 0],
+                "fy": K[1, 1],
+                "width": W,
+                "height": H,
+                "depth_scale": DEPTH_SCALE,
+            }
+        )
+    )
     sd = root / "train_pbr" / "000000"
     for sub in ("rgb", "depth", "mask", "mask_visib"):
         (sd / sub).mkdir(parents=True, exist_ok=True)
@@ -136,10 +167,16 @@ def make_dataset(root: Path, zbuffer_visib: bool = False) -> Path:
             ys, xs = np.nonzero(big > 0)
             vy, vx = np.nonzero(vis)
             scene_gt[str(im)].append({"cam_R_m2c": R.ravel().tolist(), "cam_t_m2c": t.tolist(), "obj_id": o})
-            scene_info[str(im)].append({
-                "bbox_obj": bbox(xs - W, ys - H), "bbox_visib": bbox(vx, vy),
-                "px_count_all": int(len(xs)), "px_count_valid": int((mask & (scene_q > 0)).sum()),
-                "px_count_visib": int(vis.sum()), "visib_fract": float(vis.sum() / max(len(xs), 1))})
+            scene_info[str(im)].append(
+                {
+                    "bbox_obj": bbox(xs - W, ys - H),
+                    "bbox_visib": bbox(vx, vy),
+                    "px_count_all": int(len(xs)),
+                    "px_count_valid": int((mask & (scene_q > 0)).sum()),
+                    "px_count_visib": int(vis.sum()),
+                    "visib_fract": float(vis.sum() / max(len(xs), 1)),
+                }
+            )
     (sd / "scene_gt.json").write_text(json.dumps(scene_gt))
     (sd / "scene_gt_info.json").write_text(json.dumps(scene_info))
     (sd / "scene_camera.json").write_text(json.dumps(scene_cam))

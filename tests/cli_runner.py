@@ -52,8 +52,9 @@ def _environment(env: Mapping[str, str] | None):
         os.environ.update(saved)
 
 
-def run_main(module: str, args: Iterable, env: Mapping[str, str] | None = None,
-             cwd: Path = ROOT) -> subprocess.CompletedProcess:
+def run_main(
+    module: str, args: Iterable, env: Mapping[str, str] | None = None, cwd: Path = ROOT
+) -> subprocess.CompletedProcess:
     """``python -m <module> *args`` (module "generator" or "trainer"), in this process."""
     argv = [str(a) for a in args]
     out, err = io.StringIO(), io.StringIO()

@@ -81,11 +81,24 @@ def _guarded(item, phase):
     item.user_properties.append(("peak_rss_mb", max(peaks, round(s.peak_mb, 1))))
     if RSS_LOG:
         with open(RSS_LOG, "a") as f:
-            f.write(json.dumps({"test": item.nodeid, "phase": phase, "peak_mb": round(s.peak_mb, 1),
-                                "process": s.peak_name, "seconds": round(time.perf_counter() - t0, 2)}) + "\n")
+            f.write(
+                json.dumps(
+                    {
+                        "test": item.nodeid,
+                        "phase": phase,
+                        "peak_mb": round(s.peak_mb, 1),
+                        "process": s.peak_name,
+                        "seconds": round(time.perf_counter() - t0, 2),
+                    }
+                )
+                + "\n"
+            )
     if s.peak_mb > BUDGET_MB:
-        pytest.fail(f"memory budget: a process peaked at {s.peak_mb:.0f} MB during {phase} ({s.peak_name}); "
-                    f"budget {BUDGET_MB:.0f} MB (STRAWBERRY_TEST_RSS_BUDGET_MB)", pytrace=False)
+        pytest.fail(
+            f"memory budget: a process peaked at {s.peak_mb:.0f} MB during {phase} ({s.peak_name}); "
+            f"budget {BUDGET_MB:.0f} MB (STRAWBERRY_TEST_RSS_BUDGET_MB)",
+            pytrace=False,
+        )
     return result
 
 

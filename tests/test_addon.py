@@ -39,8 +39,14 @@ def add(**kw):
 
 
 def test_operators_registered_under_strawberry():
-    for op in ("add_strawberry", "vary_shape", "randomize_sepals", "apply_material", "export_bop_model",
-               "generate_preview"):
+    for op in (
+        "add_strawberry",
+        "vary_shape",
+        "randomize_sepals",
+        "apply_material",
+        "export_bop_model",
+        "generate_preview",
+    ):
         assert hasattr(bpy.ops.strawberry, op)
     assert panel.VIEW3D_PT_strawberry.bl_category == "Strawberry"
     assert panel.VIEW3D_PT_strawberry.bl_space_type == "VIEW_3D"
@@ -155,7 +161,9 @@ def test_export_without_selection_reports_error(scene, tmp_path):
 @pytest.mark.slow
 def test_generate_preview_background_process(scene, tmp_path):
     add(variant="conic")
-    assert bpy.ops.strawberry.generate_preview(views=1, resolution="64x48", samples=1, wait=True) == {"FINISHED"}
+    assert bpy.ops.strawberry.generate_preview(views=1, resolution="64x48", samples=1, wait=True) == {
+        "FINISHED"
+    }
     job = preview_job(bpy.context.window_manager["strawberry_last_preview"])
     assert job["returncode"] == 0, job.get("error")
     img = bpy.data.images[job["image"]]
@@ -181,11 +189,15 @@ def test_params_from_properties():
 def test_preview_failure_message_keeps_the_detail_lines():
     from blender_addon.operators import preview_failure_message
 
-    log = ("render device: CPU\nstrawberry-synth generate: error: cfg.yaml: invalid config\n"
-           "  render.samplez: unknown key (allowed: samples, denoise)\n")
+    log = (
+        "render device: CPU\nstrawberry-synth generate: error: cfg.yaml: invalid config\n"
+        "  render.samplez: unknown key (allowed: samples, denoise)\n"
+    )
     msg = preview_failure_message(log, "/x/generator.log")
-    assert msg == ("Generate Preview failed: strawberry-synth generate: error: cfg.yaml: invalid config; "
-                   "render.samplez: unknown key (allowed: samples, denoise) (log: /x/generator.log)")
+    assert msg == (
+        "Generate Preview failed: strawberry-synth generate: error: cfg.yaml: invalid config; "
+        "render.samplez: unknown key (allowed: samples, denoise) (log: /x/generator.log)"
+    )
     tb = "Traceback (most recent call last):\n  File \"x.py\", line 1\nModuleNotFoundError: No module named 'yaml'\n"
     msg = preview_failure_message(tb, "l")
     assert msg.startswith("Generate Preview failed: ModuleNotFoundError: No module named 'yaml' - ")

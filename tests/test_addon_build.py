@@ -22,8 +22,11 @@ def fake_wheel(cache: Path, platform: str, dist: str, version: str, requires=(),
     slot.mkdir(parents=True)
     mod = dist.replace("-", "_")
     whl = slot / f"{mod}-{version}-{tag}.whl"
-    meta = f"Metadata-Version: 2.1\nName: {dist}\nVersion: {version}\n" + "".join(
-        f"Requires-Dist: {r}\n" for r in requires) + "\nA description.\nRequires-Dist: not-a-header\n"
+    meta = (
+        f"Metadata-Version: 2.1\nName: {dist}\nVersion: {version}\n"
+        + "".join(f"Requires-Dist: {r}\n" for r in requires)
+        + "\nA description.\nRequires-Dist: not-a-header\n"
+    )
     with zipfile.ZipFile(whl, "w") as z:
         z.writestr(f"{mod}/__init__.py", "")
         z.writestr(f"{mod}-{version}.dist-info/METADATA", meta)
@@ -47,7 +50,9 @@ def offline_pip(monkeypatch, tmp_path):
 def test_platform_names():
     assert ba.check_platforms(None) == [ba.this_platform()]
     assert ba.check_platforms(["windows-x64", "linux-x64", "windows-x64"]) == ["windows-x64", "linux-x64"]
-    with pytest.raises(UserError, match=r"--platform: unknown platform 'amiga'; allowed: linux-x64, linux-arm64"):
+    with pytest.raises(
+        UserError, match=r"--platform: unknown platform 'amiga'; allowed: linux-x64, linux-arm64"
+    ):
         ba.check_platforms(["amiga"])
     assert set(ba.PLATFORM_TAGS) == set(ba._MARKER_ENV)
 
@@ -55,8 +60,13 @@ def test_platform_names():
 def test_cli_refuses_an_unknown_platform_before_writing(tmp_path):
     out = tmp_path / "dist"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    r = subprocess.run([sys.executable, "-m", "generator", "build-addon", "--out", str(out), "--platform", "amiga"],
-                       capture_output=True, text=True, env=env, cwd=tmp_path)
+    r = subprocess.run(
+        [sys.executable, "-m", "generator", "build-addon", "--out", str(out), "--platform", "amiga"],
+        capture_output=True,
+        text=True,
+        env=env,
+        cwd=tmp_path,
+    )
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
     assert "--platform: unknown platform 'amiga'" in r.stderr and "macos-arm64" in r.stderr
     assert not out.exists()
@@ -70,7 +80,9 @@ def test_cached_wheels_need_no_network(tmp_path, offline_pip):
 def test_no_wheel_for_the_platform_names_package_and_platform(tmp_path, offline_pip):
     with pytest.raises(UserError) as e:
         ba.fetch_wheels("windows-arm64", ["pyyaml"], tmp_path / "cache", log=lambda *_: None)
-    assert str(e.value).startswith(f"no CPython 3.11 wheel of pyyaml=={ba.PINS['pyyaml']} for platform windows-arm64")
+    assert str(e.value).startswith(
+        f"no CPython 3.11 wheel of pyyaml=={ba.PINS['pyyaml']} for platform windows-arm64"
+    )
     assert not list((tmp_path / "cache").rglob("*.whl"))
 
 
@@ -91,25 +103,41 @@ def test_unreachable_index_is_a_clear_error(tmp_path, monkeypatch):
 def test_requirements_resolved_per_platform_and_checked(tmp_path, monkeypatch, offline_pip):
     monkeypatch.setattr(ba, "ROOTS", ("toy",))
     monkeypatch.setattr(ba, "PINS", {"toy": "1.0", "helper": "2.0", "colorama": "0.4.6"})
-    reqs = ["numpy>=1.26", "helper>=2; python_version >= '3.8'", "colorama; platform_system == 'Windows'",
-            "pytest; extra == 'test'"]
+    reqs = [
+        "numpy>=1.26",
+        "helper>=2; python_version >= '3.8'",
+        "colorama; platform_system == 'Windows'",
+        "pytest; extra == 'test'",
+    ]
     for plat in ("linux-x64", "windows-x64"):
         fake_wheel(tmp_path, plat, "toy", "1.0", reqs)
         fake_wheel(tmp_path, plat, "helper", "2.0")
     fake_wheel(tmp_path, "windows-x64", "colorama", "0.4.6", tag="py2.py3-none-any")
     assert set(ba.resolve_wheels("linux-x64", tmp_path, log=lambda *_: None)) == {"toy", "helper"}
-    assert set(ba.resolve_wheels("windows-x64", tmp_path, log=lambda *_: None)) == {"toy", "helper", "colorama"}
+    assert set(ba.resolve_wheels("windows-x64", tmp_path, log=lambda *_: None)) == {
+        "toy",
+        "helper",
+        "colorama",
+    }
 
     monkeypatch.setattr(ba, "PINS", {"toy": "1.0", "helper": "2.0"})
-    with pytest.raises(UserError, match=r"requires colorama.* on windows-x64, which build-addon does not bundle"):
+    with pytest.raises(
+        UserError, match=r"requires colorama.* on windows-x64, which build-addon does not bundle"
+    ):
         ba.resolve_wheels("windows-x64", tmp_path, log=lambda *_: None)
 
 
-@pytest.mark.parametrize("req, msg", [
-    ("numpy>=2", r"toy-1.0-py3-none-any.whl requires numpy>=2, which Blender's numpy 1.26.4 does not meet"),
-    ("numpy<2", r"requires numpy<2, which Blender's numpy 2.0.0 does not meet"),
-    ("helper>=3", r"requires helper>=3, but build-addon pins helper==2.0"),
-])
+@pytest.mark.parametrize(
+    "req, msg",
+    [
+        (
+            "numpy>=2",
+            r"toy-1.0-py3-none-any.whl requires numpy>=2, which Blender's numpy 1.26.4 does not meet",
+        ),
+        ("numpy<2", r"requires numpy<2, which Blender's numpy 2.0.0 does not meet"),
+        ("helper>=3", r"requires helper>=3, but build-addon pins helper==2.0"),
+    ],
+)
 def test_requirement_that_the_bundle_cannot_meet(tmp_path, monkeypatch, offline_pip, req, msg):
     monkeypatch.setattr(ba, "ROOTS", ("toy",))
     monkeypatch.setattr(ba, "PINS", {"toy": "1.0", "helper": "2.0"})

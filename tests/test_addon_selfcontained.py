@@ -218,7 +218,9 @@ def addon_zip(request, tmp_path_factory):
     from generator.build_addon import PINS, ROOTS, build_addon, check_platforms, this_platform
 
     pytest_cache = getattr(request.config, "cache", None)  # None with -p no:cacheprovider
-    cache = Path(pytest_cache.mkdir("addon_wheels")) if pytest_cache else tmp_path_factory.mktemp("addon_wheels")
+    cache = (
+        Path(pytest_cache.mkdir("addon_wheels")) if pytest_cache else tmp_path_factory.mktemp("addon_wheels")
+    )
     try:
         check_platforms([this_platform()])
     except UserError as e:
@@ -238,7 +240,9 @@ def test_built_zip_lists_its_wheels_and_platform(addon_zip):
     from generator.build_addon import PINS, PLATFORM_TAGS, this_platform
 
     z = zipfile.ZipFile(addon_zip)
-    wheels = sorted(n[len("wheels/"):] for n in z.namelist() if n.startswith("wheels/") and n.endswith(".whl"))
+    wheels = sorted(
+        n[len("wheels/") :] for n in z.namelist() if n.startswith("wheels/") and n.endswith(".whl")
+    )
     man = z.read("blender_manifest.toml").decode()
     assert f'platforms = ["{this_platform()}"]' in man
     for w in wheels:
@@ -270,18 +274,31 @@ def test_installed_zip_runs_every_operator_with_only_numpy_and_bpy(addon_zip, tm
     bpy_dir = str(Path(metadata.distribution("bpy").locate_file("bpy")).resolve())  # the wheel's bpy/ folder
     names, dists = _bpy_requirements()
     assert "numpy" in names and "bpy" in names and "scipy" not in names and "yaml" not in names
-    env = {"BLENDER_USER_RESOURCES": str(user), "PATH": "/usr/bin:/bin", "HOME": str(tmp_path),
-           "PYTHONPATH": str(gate_dir), "STRAWBERRY_GATE_NAMES": ",".join(sorted(names)),
-           "STRAWBERRY_GATE_DISTS": ",".join(sorted(dists)),
-           "STRAWBERRY_GATE_DIRS": os.pathsep.join([bpy_dir, str(user)]), "STRAWBERRY_GATE_LOG": str(log_dir)}
-    r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env, cwd=tmp_path,
-                       timeout=600)
+    env = {
+        "BLENDER_USER_RESOURCES": str(user),
+        "PATH": "/usr/bin:/bin",
+        "HOME": str(tmp_path),
+        "PYTHONPATH": str(gate_dir),
+        "STRAWBERRY_GATE_NAMES": ",".join(sorted(names)),
+        "STRAWBERRY_GATE_DISTS": ",".join(sorted(dists)),
+        "STRAWBERRY_GATE_DIRS": os.pathsep.join([bpy_dir, str(user)]),
+        "STRAWBERRY_GATE_LOG": str(log_dir),
+    }
+    r = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600
+    )
     assert "RESULT" in r.stdout, (r.stdout + r.stderr)[-5000:]
     res = json.loads(r.stdout.split("RESULT", 1)[1].splitlines()[0])
 
     # every operator the add-on registers ran
-    assert res["operators"] == ["add_strawberry", "apply_material", "export_bop_model", "generate_preview",
-                                "randomize_sepals", "vary_shape"]
+    assert res["operators"] == [
+        "add_strawberry",
+        "apply_material",
+        "export_bop_model",
+        "generate_preview",
+        "randomize_sepals",
+        "vary_shape",
+    ]
     name, n_verts, n_faces, mats = res["added"]
     assert name.startswith("Strawberry_heart") and n_verts > 1000 and n_faces > 1000
     assert [m.split("_")[-1] for m in mats] == ["skin", "achene", "leaf"]
@@ -326,8 +343,14 @@ def test_installed_zip_runs_every_operator_with_only_numpy_and_bpy(addon_zip, tm
     logs = [json.loads(p.read_text()) for p in log_dir.glob("gate-*.json")]
     children = [g for g in logs if "generate" in g["argv"]]
     assert len(logs) >= 5 and len(children) == 4, [g["argv"] for g in logs]
-    site = user / "extensions" / ".local" / "lib" / f"python{sys.version_info[0]}.{sys.version_info[1]}" / \
-        "site-packages"
+    site = (
+        user
+        / "extensions"
+        / ".local"
+        / "lib"
+        / f"python{sys.version_info[0]}.{sys.version_info[1]}"
+        / "site-packages"
+    )
     loaded = set()
     for g in children:
         for mod, where in g["admitted"].items():
@@ -337,8 +360,22 @@ def test_installed_zip_runs_every_operator_with_only_numpy_and_bpy(addon_zip, tm
         wheels = [n for n in z.namelist() if n.startswith("wheels/") and n.endswith(".whl")]
         for w in wheels:
             with zipfile.ZipFile(z.open(w)) as wz:
-                tops = {n.split("/")[0].split(".")[0] for n in wz.namelist() if ".dist-info/" not in n
-                        and ".data/" not in n and not n.split("/")[0].endswith(".libs")}
+                tops = {
+                    n.split("/")[0].split(".")[0]
+                    for n in wz.namelist()
+                    if ".dist-info/" not in n and ".data/" not in n and not n.split("/")[0].endswith(".libs")
+                }
             assert tops & loaded, (w, tops, sorted(loaded))
-    assert {"models", "generator", "bop", "yaml", "pydantic", "scipy", "trimesh", "imageio", "PIL",
-            "OpenEXR", "tqdm"} <= loaded
+    assert {
+        "models",
+        "generator",
+        "bop",
+        "yaml",
+        "pydantic",
+        "scipy",
+        "trimesh",
+        "imageio",
+        "PIL",
+        "OpenEXR",
+        "tqdm",
+    } <= loaded

@@ -20,8 +20,10 @@ FIXTURE = ROOT / "tests" / "fixtures" / "blenderproc_primitives"
 PACKAGES = ("bop", "generator", "models", "materials", "trainer", "blender_addon")
 HEAVY = ("bpy", "OpenEXR", "torch", "yaml", "pydantic", "tqdm")
 
-skip_install = pytest.mark.skipif(os.environ.get("STRAWBERRY_SKIP_INSTALL_TESTS") == "1",
-                                  reason="STRAWBERRY_SKIP_INSTALL_TESTS=1: fresh-environment install skipped")
+skip_install = pytest.mark.skipif(
+    os.environ.get("STRAWBERRY_SKIP_INSTALL_TESTS") == "1",
+    reason="STRAWBERRY_SKIP_INSTALL_TESTS=1: fresh-environment install skipped",
+)
 
 
 def _clean_env(**extra):
@@ -42,9 +44,23 @@ def base_env(tmp_path_factory):
     venv = tmp / "venv"
     subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, stdin=subprocess.DEVNULL)
     py = venv / "bin" / "python"
-    r = subprocess.run([str(py), "-m", "pip", "install", "--quiet", "--disable-pip-version-check",
-                        "--only-binary=numpy,scipy,matplotlib,pillow,pycocotools", str(src)],
-                       capture_output=True, text=True, env=_clean_env(), cwd=tmp, stdin=subprocess.DEVNULL)
+    r = subprocess.run(
+        [
+            str(py),
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+            "--only-binary=numpy,scipy,matplotlib,pillow,pycocotools",
+            str(src),
+        ],
+        capture_output=True,
+        text=True,
+        env=_clean_env(),
+        cwd=tmp,
+        stdin=subprocess.DEVNULL,
+    )
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     return venv
 
@@ -65,8 +81,10 @@ def _run(venv_or_none, args, cwd, **env):
 @skip_install
 def test_base_env_has_no_blender_and_numpy_from_pypi(base_env, tmp_path):
     py = str(base_env / "bin" / "python")
-    code = ("import importlib.util, json, numpy; print(json.dumps({'numpy': numpy.__version__, 'missing': "
-            f"[m for m in {HEAVY!r} if importlib.util.find_spec(m) is None]}}))")
+    code = (
+        "import importlib.util, json, numpy; print(json.dumps({'numpy': numpy.__version__, 'missing': "
+        f"[m for m in {HEAVY!r} if importlib.util.find_spec(m) is None]}}))"
+    )
     r = subprocess.run([py, "-c", code], capture_output=True, text=True, cwd=tmp_path, env=_clean_env())
     assert r.returncode == 0, r.stderr
     info = json.loads(r.stdout)
@@ -80,8 +98,11 @@ def test_base_env_validates_the_fixture_like_the_full_env(base_env, tmp_path):
     reports = {}
     for label, venv in (("base", base_env), ("full", None)):
         rp = tmp_path / f"{label}.json"
-        r = _run(venv, ["validate", str(FIXTURE), "--report", str(rp), "--junit", str(tmp_path / f"{label}.xml")],
-                 cwd=tmp_path)
+        r = _run(
+            venv,
+            ["validate", str(FIXTURE), "--report", str(rp), "--junit", str(tmp_path / f"{label}.xml")],
+            cwd=tmp_path,
+        )
         assert r.returncode in (0, 1), (label, r.stderr)  # 0/1: checks ran (2 would be bad input)
         assert "Traceback" not in r.stderr
         rep = json.loads(rp.read_text())
@@ -92,10 +113,12 @@ def test_base_env_validates_the_fixture_like_the_full_env(base_env, tmp_path):
 
 @skip_install
 def test_base_env_runs_the_other_bop_tools(base_env, tmp_path):
-    for args in (["visualize", str(FIXTURE), "--out", str(tmp_path / "vis"), "--max", "2"],
-                 ["stats", str(FIXTURE), "--out", str(tmp_path / "stats")],
-                 ["export-coco", str(FIXTURE), "--out", str(tmp_path / "coco.json")],
-                 ["report", str(FIXTURE), "--out", str(tmp_path / "report"), "--max", "2"]):
+    for args in (
+        ["visualize", str(FIXTURE), "--out", str(tmp_path / "vis"), "--max", "2"],
+        ["stats", str(FIXTURE), "--out", str(tmp_path / "stats")],
+        ["export-coco", str(FIXTURE), "--out", str(tmp_path / "coco.json")],
+        ["report", str(FIXTURE), "--out", str(tmp_path / "report"), "--max", "2"],
+    ):
         r = _run(base_env, args, cwd=tmp_path)
         assert r.returncode == 0, (args[0], r.stderr[-2000:])
     assert (tmp_path / "vis" / "contact_sheet.png").is_file()
@@ -106,8 +129,11 @@ def test_base_env_runs_the_other_bop_tools(base_env, tmp_path):
 
 @skip_install
 def test_generation_names_the_missing_extra(base_env, tmp_path):
-    for args in (["generate", "--out", str(tmp_path / "gen")], ["preview-assets", "--out", str(tmp_path / "p.png")],
-                 ["build-addon", "--out", str(tmp_path / "dist")]):
+    for args in (
+        ["generate", "--out", str(tmp_path / "gen")],
+        ["preview-assets", "--out", str(tmp_path / "p.png")],
+        ["build-addon", "--out", str(tmp_path / "dist")],
+    ):
         r = _run(base_env, args, cwd=tmp_path)
         assert r.returncode == 2, (args[0], r.stderr)
         assert "pip install 'strawberry-synth[render]'" in r.stderr and "Traceback" not in r.stderr
@@ -122,8 +148,8 @@ def test_bop_tools_import_no_blender_or_torch(tmp_path):
 import sys
 from generator.cli import main
 import bop.validate, bop.junit, bop.report, bop.visualize, bop.coco, bop.io, generator.stats, generator.merge
-rc1 = main(["validate", {str(FIXTURE)!r}, "--report", {str(tmp_path / 'r.json')!r}, "--junit", {str(tmp_path / 'j.xml')!r}])
-rc2 = main(["report", {str(FIXTURE)!r}, "--out", {str(tmp_path / 'html')!r}, "--max", "2"])
+rc1 = main(["validate", {str(FIXTURE)!r}, "--report", {str(tmp_path / "r.json")!r}, "--junit", {str(tmp_path / "j.xml")!r}])
+rc2 = main(["report", {str(FIXTURE)!r}, "--out", {str(tmp_path / "html")!r}, "--max", "2"])
 heavy = sorted(m for m in {HEAVY!r} if m in sys.modules)
 print("RESULT", rc1, rc2, heavy)
 """

@@ -44,7 +44,9 @@ render: {samples: 1, denoise: false, max_bounces: 1, adaptive_threshold: 0, filt
 
 
 def _cli(*args):
-    return subprocess.run([sys.executable, "-m", "generator", *args], cwd=ROOT, capture_output=True, text=True)
+    return subprocess.run(
+        [sys.executable, "-m", "generator", *args], cwd=ROOT, capture_output=True, text=True
+    )
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -97,8 +99,9 @@ def test_gt_info_as_calc_gt_info_on_a_truncated_occluded_square():
     assert a.info["visib_fract"] == pytest.approx(50 / 150)
     assert a.info["bbox_obj"] == [-5, 20, 14, 9]  # unclipped, w = x_max - x_min
     assert a.info["bbox_visib"] == [0, 25, 9, 4]
-    hidden = annotate_instance(v, f, np.eye(3), np.array([0, 0, 400.0]), K_SQ, 100, 80,
-                               np.full((80, 100), 100.0), delta=15.0)
+    hidden = annotate_instance(
+        v, f, np.eye(3), np.array([0, 0, 400.0]), K_SQ, 100, 80, np.full((80, 100), 100.0), delta=15.0
+    )
     assert hidden.info["px_count_visib"] == 0
     assert hidden.info["bbox_obj"] == hidden.info["bbox_visib"] == [-1, -1, -1, -1]
 
@@ -107,7 +110,10 @@ def test_test_targets_as_bop_toolkit_enumerates_them(tmp_path):
     sd = tmp_path / "test" / "000003"
     sd.mkdir(parents=True)
     gt = {"0": [{"obj_id": 2}, {"obj_id": 1}, {"obj_id": 2}], "1": [{"obj_id": 1}]}
-    info = {"0": [{"visib_fract": 0.5}, {"visib_fract": 0.05}, {"visib_fract": 0.1}], "1": [{"visib_fract": 0.0}]}
+    info = {
+        "0": [{"visib_fract": 0.5}, {"visib_fract": 0.05}, {"visib_fract": 0.1}],
+        "1": [{"visib_fract": 0.0}],
+    }
     (sd / "scene_gt.json").write_text(json.dumps(gt))
     (sd / "scene_gt_info.json").write_text(json.dumps(info))
     bop19, bop24 = enumerate_test_targets(tmp_path, "test")
@@ -142,8 +148,15 @@ def test_masks_half_a_pixel_off_are_named(tmp_path):
         K[1, 2] += 0.5
         for gi, g in enumerate(gts):
             m = bop_io.load_ply(ds / "models" / f"obj_{g['obj_id']:06d}.ply")
-            d = render_depth(np.asarray(m.vertices), np.asarray(m.faces), np.array(g["cam_R_m2c"]).reshape(3, 3),
-                             np.array(g["cam_t_m2c"]), K, 640, 480)
+            d = render_depth(
+                np.asarray(m.vertices),
+                np.asarray(m.faces),
+                np.array(g["cam_R_m2c"]).reshape(3, 3),
+                np.array(g["cam_t_m2c"]),
+                K,
+                640,
+                480,
+            )
             iio.imwrite(sd / "mask" / f"{int(k):06d}_{gi:06d}.png", np.where(d > 0, 255, 0).astype(np.uint8))
     r = _cli("validate", str(ds), "--min-iou", "0.97")
     assert r.returncode == 1
@@ -168,8 +181,10 @@ def ds_exact(tmp_path_factory):
 
 def _scene(ds):
     sd = ds / "test" / "000000"
-    return sd, {f: json.loads((sd / f).read_text()) for f in ("scene_gt.json", "scene_gt_info.json",
-                                                               "scene_camera.json")}
+    return sd, {
+        f: json.loads((sd / f).read_text())
+        for f in ("scene_gt.json", "scene_gt_info.json", "scene_camera.json")
+    }
 
 
 def _oracle_ious(ds, offset=(0.0, 0.0)):
@@ -181,8 +196,18 @@ def _oracle_ious(ds, offset=(0.0, 0.0)):
         assert K[0, 2] == W / 2 and K[1, 2] == H / 2  # the default principal point is the image centre
         for gi, g in enumerate(gts):
             mesh = trimesh.load(ds / "models" / f"obj_{g['obj_id']:06d}.ply", process=False)
-            oracle = cast(mesh, np.array(g["cam_R_m2c"]).reshape(3, 3), np.array(g["cam_t_m2c"]), W, H, K=K,
-                          offset=offset) > 0
+            oracle = (
+                cast(
+                    mesh,
+                    np.array(g["cam_R_m2c"]).reshape(3, 3),
+                    np.array(g["cam_t_m2c"]),
+                    W,
+                    H,
+                    K=K,
+                    offset=offset,
+                )
+                > 0
+            )
             mask = iio.imread(sd / "mask" / f"{int(im):06d}_{gi:06d}.png") > 0
             if oracle.sum() <= 120:
                 continue

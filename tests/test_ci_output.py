@@ -38,8 +38,14 @@ def cli(*args, env=None, cwd=None):
 
 def cli_process(*args, env=None, cwd=None):
     """The same in its own interpreter: the exit codes a CI job sees."""
-    return subprocess.run([sys.executable, "-m", "generator", "validate", *map(str, args)], capture_output=True,
-                          text=True, env=_env(env), cwd=cwd or ROOT, stdin=subprocess.DEVNULL)
+    return subprocess.run(
+        [sys.executable, "-m", "generator", "validate", *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=_env(env),
+        cwd=cwd or ROOT,
+        stdin=subprocess.DEVNULL,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -77,14 +83,20 @@ def _strip_time(d):
 def test_junit_is_valid_and_has_one_case_per_check_and_scene(multi, tmp_path):
     junit = tmp_path / "junit.xml"
     r = cli(multi, "--junit", junit, "--report", tmp_path / "r.json")
-    assert r.returncode == 1, r.stderr  # the fixture fails three geometry checks today, scene 1 a shifted pose
+    assert r.returncode == 1, (
+        r.stderr
+    )  # the fixture fails three geometry checks today, scene 1 a shifted pose
     schema = _xsd()
     schema.validate(junit)  # raises with the reason when invalid
     rep = json.loads((tmp_path / "r.json").read_text())
     tree = ET.parse(junit).getroot()
     suites = tree.findall("testsuite")
-    assert [s.get("name") for s in suites] == ["ds/dataset", "ds/train_pbr/000000", "ds/train_pbr/000001",
-                                               "ds/train_pbr/000002"]
+    assert [s.get("name") for s in suites] == [
+        "ds/dataset",
+        "ds/train_pbr/000000",
+        "ds/train_pbr/000001",
+        "ds/train_pbr/000002",
+    ]
     # every check that ran in a scene is one test case of that scene's suite, with the scene as its name
     for s in suites[1:]:
         scene = s.get("name").split("/")[-1]
@@ -112,8 +124,10 @@ def test_junit_is_valid_and_has_one_case_per_check_and_scene(multi, tmp_path):
 def test_the_schema_rejects_broken_junit(tmp_path):
     schema = _xsd()
     bad = tmp_path / "bad.xml"
-    bad.write_text('<testsuites><testsuite name="x" tests="one" failures="0" errors="0">'
-                   "<testcase/></testsuite></testsuites>")
+    bad.write_text(
+        '<testsuites><testsuite name="x" tests="one" failures="0" errors="0">'
+        "<testcase/></testsuite></testsuites>"
+    )
     assert not schema.is_valid(bad)
 
 
@@ -138,7 +152,10 @@ def test_exit_codes(clean, tmp_path):
 def test_github_annotations(multi, tmp_path):
     ws = multi.parent
     summary = tmp_path / "summary.md"
-    r = cli(multi, env={"GITHUB_ACTIONS": "true", "GITHUB_WORKSPACE": str(ws), "GITHUB_STEP_SUMMARY": str(summary)})
+    r = cli(
+        multi,
+        env={"GITHUB_ACTIONS": "true", "GITHUB_WORKSPACE": str(ws), "GITHUB_STEP_SUMMARY": str(summary)},
+    )
     assert r.returncode == 1
     ann = [ln for ln in r.stdout.splitlines() if ln.startswith("::error ")]
     assert ann, r.stdout
@@ -146,7 +163,7 @@ def test_github_annotations(multi, tmp_path):
     n_fail = sum(1 for p in rep.parts.values() for c in p.results.values() if c.failed)
     assert len(ann) == n_fail
     for ln in ann:
-        props, msg = ln[len("::error "):].split("::", 1)
+        props, msg = ln[len("::error ") :].split("::", 1)
         kv = dict(x.split("=", 1) for x in props.split(","))
         assert not Path(kv["file"]).is_absolute()
         assert (ws / kv["file"]).is_file(), kv["file"]  # a file of the dataset, relative to the workspace
@@ -221,8 +238,15 @@ def _shard(root: Path, scene: int) -> Path:
         (root / "train_pbr" / "000000").rename(root / "train_pbr" / f"{scene:06d}")
     from generator.dataset_format import FORMAT_VERSION
 
-    (root / "strawberry_synth.json").write_text(json.dumps({"config": {"dataset": {"split": "train_pbr"}},
-                                                            "config_digest": "d", "format_version": FORMAT_VERSION}))
+    (root / "strawberry_synth.json").write_text(
+        json.dumps(
+            {
+                "config": {"dataset": {"split": "train_pbr"}},
+                "config_digest": "d",
+                "format_version": FORMAT_VERSION,
+            }
+        )
+    )
     (root / "requested_scenes.json").write_text(json.dumps([scene]))
     return root
 
@@ -270,9 +294,25 @@ def _validate_in_a_terminal(root: Path, report: Path) -> subprocess.Popen:
     if old is not None:  # a signal handled here is back at its default in the child (exec resets it)
         signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        return subprocess.Popen([sys.executable, "-m", "generator", "validate", str(root), "--workers", "2",
-                                 "--report", str(report)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                text=True, env=e, start_new_session=True, stdin=subprocess.DEVNULL)
+        return subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "generator",
+                "validate",
+                str(root),
+                "--workers",
+                "2",
+                "--report",
+                str(report),
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=e,
+            start_new_session=True,
+            stdin=subprocess.DEVNULL,
+        )
     finally:
         if old is not None:
             signal.signal(signal.SIGINT, old)
@@ -347,15 +387,33 @@ def test_validate_files_finds_datasets_and_scenes(clean, tmp_path):
     shutil.copytree(clean, root)
     shutil.copytree(root / "train_pbr" / "000000", root / "train_pbr" / "000004")
     r = root.resolve()
-    t = dataset_targets([root / "train_pbr/000004/scene_gt.json", root / "train_pbr/000004/mask/000000_000000.png",
-                         root / "train_pbr/000000/depth/000001.png", tmp_path / "repo" / "README.md"])
+    t = dataset_targets(
+        [
+            root / "train_pbr/000004/scene_gt.json",
+            root / "train_pbr/000004/mask/000000_000000.png",
+            root / "train_pbr/000000/depth/000001.png",
+            tmp_path / "repo" / "README.md",
+        ]
+    )
     assert t == {(r, "train_pbr"): {0, 4}}
-    assert dataset_targets([root / "models" / "models_info.json", root / "train_pbr/000004/scene_gt.json"]) == {
-        (r, "train_pbr"): None}  # a model changed: every scene
+    assert dataset_targets(
+        [root / "models" / "models_info.json", root / "train_pbr/000004/scene_gt.json"]
+    ) == {(r, "train_pbr"): None}  # a model changed: every scene
     assert dataset_targets([tmp_path / "elsewhere.json"]) == {}
     e = dict(os.environ, PYTHONPATH=str(ROOT))
-    r2 = subprocess.run([sys.executable, "-m", "generator", "validate-files", str(root / "train_pbr/000004/rgb/x.png"),
-                         str(tmp_path / "nothing.txt")], capture_output=True, text=True, env=e)
+    r2 = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "generator",
+            "validate-files",
+            str(root / "train_pbr/000004/rgb/x.png"),
+            str(tmp_path / "nothing.txt"),
+        ],
+        capture_output=True,
+        text=True,
+        env=e,
+    )
     assert r2.returncode == 0, r2.stdout + r2.stderr
     assert "scenes [4]" in r2.stdout and "validate: PASSED: 1 scenes" in r2.stdout
 

@@ -33,11 +33,23 @@ def test_scene_gt_coco_equals_bop_toolkit_on_the_blenderproc_fixture(tmp_path):
     n = export_coco(ds, None)
     ours = json.loads(sc.read_text())
     assert n == len(ref["annotations"]) == len(ours["annotations"]) == 20
-    keys = ("id", "image_id", "category_id", "iscrowd", "area", "bbox", "segmentation", "ignore", "width", "height")
+    keys = (
+        "id",
+        "image_id",
+        "category_id",
+        "iscrowd",
+        "area",
+        "bbox",
+        "segmentation",
+        "ignore",
+        "width",
+        "height",
+    )
     for a, b in zip(ref["annotations"], ours["annotations"], strict=True):
         assert {k: a[k] for k in keys} == {k: b[k] for k in keys}
     assert [(i["id"], i["file_name"], i["width"], i["height"]) for i in ref["images"]] == [
-        (i["id"], i["file_name"], i["width"], i["height"]) for i in ours["images"]]
+        (i["id"], i["file_name"], i["width"], i["height"]) for i in ours["images"]
+    ]
     assert [c["id"] for c in ref["categories"]] == [c["id"] for c in ours["categories"]]
 
 
@@ -53,8 +65,13 @@ def test_coco_masks_and_boxes_round_trip(ds, tmp_path):
         img = next(i for i in coco["images"] if i["id"] == a["image_id"])
         assert (ds / img["file_name"]).is_file()
         m = cmask.decode(a["segmentation"]).astype(bool)
-        gi = next(k for k, g in enumerate(json.loads((ds / "train_pbr/000000/scene_gt.json").read_text())[
-            str(img["im_id"])]) if g["obj_id"] == a["category_id"])
+        gi = next(
+            k
+            for k, g in enumerate(
+                json.loads((ds / "train_pbr/000000/scene_gt.json").read_text())[str(img["im_id"])]
+            )
+            if g["obj_id"] == a["category_id"]
+        )
         want = iio.imread(ds / f"train_pbr/000000/mask_visib/{img['im_id']:06d}_{gi:06d}.png") > 0
         assert np.array_equal(m, want)
         assert a["area"] == want.sum()
@@ -64,8 +81,12 @@ def test_coco_masks_and_boxes_round_trip(ds, tmp_path):
         assert a["bbox"] == [xs.min(), ys.min(), xs.max() - xs.min() + 1, ys.max() - ys.min() + 1]
         # ... while BOP's bbox_visib has w = max - min
         ys, xs = np.nonzero(want)
-        assert info[str(img["im_id"])][gi]["bbox_visib"] == [xs.min(), ys.min(), xs.max() - xs.min(),
-                                                             ys.max() - ys.min()]
+        assert info[str(img["im_id"])][gi]["bbox_visib"] == [
+            xs.min(),
+            ys.min(),
+            xs.max() - xs.min(),
+            ys.max() - ys.min(),
+        ]
         assert a["ignore"] == (info[str(img["im_id"])][gi]["visib_fract"] < 0.1)
 
 

@@ -32,8 +32,11 @@ def test_named_backends():
     assert choose_device("cuda", nv) == "CUDA"
     assert choose_device("OPTIX", nv) == "OPTIX"
     assert choose_device("cpu", nv) == "CPU"
-    with pytest.raises(UserError, match=r"render.device: hip was asked for, but Cycles finds no HIP device.*"
-                                        r"found: cuda \(NVIDIA H100\), optix \(NVIDIA H100\)"):
+    with pytest.raises(
+        UserError,
+        match=r"render.device: hip was asked for, but Cycles finds no HIP device.*"
+        r"found: cuda \(NVIDIA H100\), optix \(NVIDIA H100\)",
+    ):
         choose_device("hip", nv)
     with pytest.raises(UserError, match=r"no OptiX device on this machine \(GPU backends found: none\)"):
         choose_device("optix", NONE)
@@ -42,8 +45,10 @@ def test_named_backends():
 
 
 def _cycles_reports_gpu() -> bool:
-    code = ("from generator.devices import cycles_devices; import sys; "
-            "sys.exit(1 if any(cycles_devices().values()) else 0)")
+    code = (
+        "from generator.devices import cycles_devices; import sys; "
+        "sys.exit(1 if any(cycles_devices().values()) else 0)"
+    )
     return subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True).returncode == 1
 
 
@@ -51,15 +56,32 @@ def test_on_this_machine(tmp_path):
     """auto falls back to the CPU here; a named backend that is absent stops before anything is written."""
     if _cycles_reports_gpu():
         pytest.skip("this machine has a GPU backend")
-    r = subprocess.run([sys.executable, "-m", "generator", "generate", "--config", str(TINY), "--out",
-                        str(tmp_path / "o"), "--set", "render.device=cuda", "--quiet"], cwd=ROOT,
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "generator",
+            "generate",
+            "--config",
+            str(TINY),
+            "--out",
+            str(tmp_path / "o"),
+            "--set",
+            "render.device=cuda",
+            "--quiet",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert "render.device: cuda was asked for, but Cycles finds no CUDA device" in r.stderr, r.stderr
     assert not (tmp_path / "o").exists()
-    code = ("import bpy; from generator.devices import apply_render_device; "
-            "s = bpy.context.scene; s.render.engine = 'CYCLES'; print('->', apply_render_device(s, 'auto'), "
-            "s.cycles.device)")
+    code = (
+        "import bpy; from generator.devices import apply_render_device; "
+        "s = bpy.context.scene; s.render.engine = 'CYCLES'; print('->', apply_render_device(s, 'auto'), "
+        "s.cycles.device)"
+    )
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "render device: CPU (auto: Cycles reports no GPU backend)" in r.stdout
@@ -69,7 +91,22 @@ def test_on_this_machine(tmp_path):
 
 def test_no_gpu_probe_warnings_on_any_cycles_path(tmp_path):
     """preview-assets sets up Cycles without the generator's device choice: still no CUEW/HIPEW lines."""
-    r = subprocess.run([sys.executable, "-m", "generator", "preview-assets", "--out", str(tmp_path / "p.png"),
-                        "--resolution", "64x36", "--samples", "1"], cwd=ROOT, capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "generator",
+            "preview-assets",
+            "--out",
+            str(tmp_path / "p.png"),
+            "--resolution",
+            "64x36",
+            "--samples",
+            "1",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
     assert "initialization failed" not in r.stdout + r.stderr

@@ -16,16 +16,38 @@ TINY = ROOT / "tests" / "data" / "tiny.yaml"
 
 
 def gen(out, *extra):
-    r = subprocess.run([sys.executable, "-m", "generator", "generate", "--config", str(TINY), "--out", str(out),
-                        "--quiet", *extra], cwd=ROOT, capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "generator",
+            "generate",
+            "--config",
+            str(TINY),
+            "--out",
+            str(out),
+            "--quiet",
+            *extra,
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     return out / "train_pbr" / "000000"
 
 
 @pytest.fixture(scope="module")
 def sd(tmp_path_factory):
-    return gen(tmp_path_factory.mktemp("extra") / "ds", "--set", "output.depth_exr=true", "--set",
-               "output.normals=true", "--set", "output.instance_id=true")
+    return gen(
+        tmp_path_factory.mktemp("extra") / "ds",
+        "--set",
+        "output.depth_exr=true",
+        "--set",
+        "output.normals=true",
+        "--set",
+        "output.instance_id=true",
+    )
 
 
 def test_off_by_default(tmp_path):

@@ -22,10 +22,21 @@ TINY_FIELD = {
     "world": {"weights": {"sky": 1.0}},
     "render": {"samples": 2, "denoise": False, "max_bounces": 2},
     # a raised bed seen from above, trusses among the leaves: leaves hide berries (the occlusion test)
-    "field": {"supports": {"bed": 1.0}, "plants_per_row": [3, 3], "back_row": 0.0, "camera_distance_m": [0.2, 0.35],
-              "camera_pitch_deg": [-35, -15],
-              "plant": {"truss_count": [2, 3], "berries_per_truss": [2, 3], "truss_droop": [0.0, 0.4],
-                        "truss_fan_deg": [60, 140], "petiole_spread_deg": [5, 30], "leaf_lift_deg": [-15, 25]}},
+    "field": {
+        "supports": {"bed": 1.0},
+        "plants_per_row": [3, 3],
+        "back_row": 0.0,
+        "camera_distance_m": [0.2, 0.35],
+        "camera_pitch_deg": [-35, -15],
+        "plant": {
+            "truss_count": [2, 3],
+            "berries_per_truss": [2, 3],
+            "truss_droop": [0.0, 0.4],
+            "truss_fan_deg": [60, 140],
+            "petiole_spread_deg": [5, 30],
+            "leaf_lift_deg": [-15, 25],
+        },
+    },
 }
 
 
@@ -68,7 +79,9 @@ def test_field_spec_hangs_berries_on_their_pedicels(tmp_path):
     assert spec.log() == again.log()  # a pure function of (config, seed, scene index)
     assert json.loads(json.dumps(spec.log())) == parse_spec(spec.log()).log()  # the log replays
     assert spec.kind == "field" and spec.strawberries
-    lo = np.array([-spec.row_length_m / 2, -spec.support_width_m / 2, spec.support_height_m - spec.support_depth_m])
+    lo = np.array(
+        [-spec.row_length_m / 2, -spec.support_width_m / 2, spec.support_height_m - spec.support_depth_m]
+    )
     hi = np.array([spec.row_length_m / 2, spec.support_width_m / 2, spec.support_height_m])
     for b in spec.strawberries:
         plant = build_plant(PlantParams.from_dict(spec.plants[b.plant].params))
@@ -88,8 +101,24 @@ def field_ds(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("field")
     out = tmp / "ds"
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    r = subprocess.run([sys.executable, "-m", "generator", "generate", "--config", str(_cfg(tmp)), "--out", str(out),
-                        "--quiet", "--debug-instance-ids"], cwd=ROOT, capture_output=True, text=True, env=env)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "generator",
+            "generate",
+            "--config",
+            str(_cfg(tmp)),
+            "--out",
+            str(out),
+            "--quiet",
+            "--debug-instance-ids",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env=env,
+    )
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
     return out
 
@@ -97,8 +126,13 @@ def field_ds(tmp_path_factory):
 @pytest.mark.slow
 def test_field_scenes_pass_validate(field_ds):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    r = subprocess.run([sys.executable, "-m", "generator.cli", "validate", str(field_ds)], cwd=ROOT,
-                       capture_output=True, text=True, env=env)
+    r = subprocess.run(
+        [sys.executable, "-m", "generator.cli", "validate", str(field_ds)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env=env,
+    )
     assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-2000:]
     assert "PASSED" in r.stdout
 
@@ -136,8 +170,11 @@ def test_cutting_point_projects_onto_its_pedicel_in_the_object_index_pass(field_
             n_pedicel += 1
             u, v = K[0, 0] * p[0] / p[2] + K[0, 2], K[1, 1] * p[1] / p[2] + K[1, 2]
             x, y = int(np.floor(u)), int(np.floor(v))
-            on = 0 <= x < ids.shape[1] and 0 <= y < ids.shape[0] and ped[max(0, y - 1):y + 2,
-                                                                         max(0, x - 1):x + 2].any()
+            on = (
+                0 <= x < ids.shape[1]
+                and 0 <= y < ids.shape[0]
+                and ped[max(0, y - 1) : y + 2, max(0, x - 1) : x + 2].any()
+            )
             assert on == e["cut_point_visible"], (im, gi, e)
             n_seen += on
     assert n_pedicel >= 2 and n_seen >= 1, (n_pedicel, n_seen)
@@ -151,7 +188,7 @@ def test_cutting_point_projects_onto_its_pedicel_in_the_object_index_pass(field_
             if e["cut_point_visible"]:
                 p = np.array(e["cut_point_mm"])
                 x, y = int(K[0, 0] * p[0] / p[2] + K[0, 2]), int(K[1, 1] * p[1] / p[2] + K[1, 2])
-                win = d[max(0, y - 1):y + 2, max(0, x - 1):x + 2]
+                win = d[max(0, y - 1) : y + 2, max(0, x - 1) : x + 2]
                 depth_ok += bool(np.any(np.abs(win - p[2]) < 6.0))
     assert depth_ok >= 1
 
@@ -173,7 +210,9 @@ def test_leaves_occlude_in_mask_visib_and_are_reported(field_ds):
             hid = m & ~mv
             n = max(int(m.sum()), 1)
             leaves = int((hid & (ids >= 2000) & (ids < 4000)).sum())
-            fruit = int((hid & (((ids >= 1) & (ids < 1000) & (ids != gi + 1)) | ((ids >= 6000) & (ids < 7000)))).sum())
+            fruit = int(
+                (hid & (((ids >= 1) & (ids < 1000) & (ids != gi + 1)) | ((ids >= 6000) & (ids < 7000)))).sum()
+            )
             assert e["occlusion"]["leaves"] == pytest.approx(leaves / n, abs=1e-4)
             assert e["occlusion"]["fruit"] == pytest.approx(fruit / n, abs=1e-4)
             hidden_by_plants += leaves

@@ -26,8 +26,18 @@ ANNOTATION_FILES = ("scene_gt.json", "scene_gt_info.json", "scene_camera.json", 
 
 
 def gen(out, *extra, check=True, env=None, wait=True):
-    cmd = [sys.executable, "-m", "generator", "generate", "--config", str(TINY), "--out", str(out), "--quiet",
-           *extra]
+    cmd = [
+        sys.executable,
+        "-m",
+        "generator",
+        "generate",
+        "--config",
+        str(TINY),
+        "--out",
+        str(out),
+        "--quiet",
+        *extra,
+    ]
     if not wait:
         return subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=env)
@@ -64,7 +74,9 @@ def test_bop_layout_and_naming(ds):
     cam = json.loads((ds / "camera.json").read_text())
     assert (cam["width"], cam["height"], cam["depth_scale"]) == (96, 72, 0.1)
     assert sorted(a["scene_gt.json"]) == ["0", "1"]
-    expected = {f"{int(im):06d}_{gi:06d}.png" for im, gts in a["scene_gt.json"].items() for gi in range(len(gts))}
+    expected = {
+        f"{int(im):06d}_{gi:06d}.png" for im, gts in a["scene_gt.json"].items() for gi in range(len(gts))
+    }
     for kind in ("mask", "mask_visib"):
         assert {p.name for p in (sd / kind).iterdir()} == expected
         m = iio.imread(sd / kind / sorted(expected)[0])
@@ -185,9 +197,13 @@ def test_physics_settles_on_floor_or_objects(ds):
         on_floor = p[:, 2].min() < 0.002
         others = [q for k, q in enumerate(pts) if k != i]
         gap = min(cKDTree(q).query(p)[0].min() for q in others) if others else np.inf
-        assert on_floor or gap < 0.006, f"object {i} floats: {p[:, 2].min() * 1000:.1f} mm up, gap {gap * 1000:.1f} mm"
-    moved = [np.linalg.norm(np.array(s)[:3, 3] - np.array(d)[:3, 3])
-             for s, d in zip(spec["settled_world"], spec["drop_world"], strict=True)]
+        assert on_floor or gap < 0.006, (
+            f"object {i} floats: {p[:, 2].min() * 1000:.1f} mm up, gap {gap * 1000:.1f} mm"
+        )
+    moved = [
+        np.linalg.norm(np.array(s)[:3, 3] - np.array(d)[:3, 3])
+        for s, d in zip(spec["settled_world"], spec["drop_world"], strict=True)
+    ]
     assert min(moved) > 0.01
 
 
@@ -233,14 +249,17 @@ def test_refuses_other_config_without_touching_files(ds, tmp_path):
     assert r.returncode == 2 and "not a strawberry-synth dataset" in r.stderr
 
 
-@pytest.mark.parametrize("text, needle", [
-    ("camera: {widht: 64}", "camera.widht: unknown key (allowed: width"),
-    ("render: {samples: many}", "render.samples"),
-    ("camera: {radius_m: [0.5, 0.2]}", "camera.radius_m"),
-    ("render: {denoiser_quality: BEST}", "must be one of"),
-    ("strawberries: {count: [2]}", "strawberries.count"),
-    ("- a\n- b", "top level must be a mapping"),
-])
+@pytest.mark.parametrize(
+    "text, needle",
+    [
+        ("camera: {widht: 64}", "camera.widht: unknown key (allowed: width"),
+        ("render: {samples: many}", "render.samples"),
+        ("camera: {radius_m: [0.5, 0.2]}", "camera.radius_m"),
+        ("render: {denoiser_quality: BEST}", "must be one of"),
+        ("strawberries: {count: [2]}", "strawberries.count"),
+        ("- a\n- b", "top level must be a mapping"),
+    ],
+)
 def test_config_errors_name_file_and_key(tmp_path, text, needle):
     cfg = tmp_path / "bad.yaml"
     cfg.write_text(text)
@@ -261,9 +280,11 @@ def test_missing_texture_folder_is_a_clear_error(tmp_path):
 def test_generate_py_as_blender_calls_it(tmp_path):
     """``blender -b -P generate.py -- ARGS``: Blender leaves its own flags in sys.argv before ``--``."""
     out = tmp_path / "b"
-    code = ("import runpy, sys; sys.argv = ['blender', '-b', '-P', 'generate.py', '--', '--config', "
-            f"{str(TINY)!r}, '--out', {str(out)!r}, '--quiet', '--views', '1', '--scenes', '2']; "
-            "runpy.run_path('generate.py', run_name='__main__')")
+    code = (
+        "import runpy, sys; sys.argv = ['blender', '-b', '-P', 'generate.py', '--', '--config', "
+        f"{str(TINY)!r}, '--out', {str(out)!r}, '--quiet', '--views', '1', '--scenes', '2']; "
+        "runpy.run_path('generate.py', run_name='__main__')"
+    )
     r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr[-2000:]
     for s in ("000000", "000001"):  # two scenes in one process: nothing leaks from one to the next

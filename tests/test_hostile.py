@@ -32,8 +32,15 @@ ANNOTATION_FILES = ("scene_gt.json", "scene_gt_info.json", "scene_camera.json", 
 
 def cli_process(*args, env=None, timeout=600):
     """The command in its own interpreter: renders, signals, resource limits and a few exit codes per family."""
-    return subprocess.run([sys.executable, "-m", "generator", *map(str, args)], cwd=ROOT, capture_output=True,
-                          text=True, env=env, timeout=timeout, stdin=subprocess.DEVNULL)
+    return subprocess.run(
+        [sys.executable, "-m", "generator", *map(str, args)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=timeout,
+        stdin=subprocess.DEVNULL,
+    )
 
 
 def cli(*args, env=None):
@@ -47,8 +54,11 @@ def sha_tree(p: Path) -> dict:
         return {".": hashlib.sha256(p.read_bytes()).hexdigest()}
     if not p.exists():
         return {}
-    return {str(f.relative_to(p)): hashlib.sha256(f.read_bytes()).hexdigest() for f in sorted(p.rglob("*"))
-            if f.is_file()} | {str(d.relative_to(p)) + "/": "dir" for d in p.rglob("*") if d.is_dir()}
+    return {
+        str(f.relative_to(p)): hashlib.sha256(f.read_bytes()).hexdigest()
+        for f in sorted(p.rglob("*"))
+        if f.is_file()
+    } | {str(d.relative_to(p)) + "/": "dir" for d in p.rglob("*") if d.is_dir()}
 
 
 def assert_refused(r, needles, rc=2):
@@ -70,7 +80,9 @@ def ds(tmp_path_factory):
     r = cli("generate", "--config", TINY, "--out", out, "--assets", bad, "--quiet")
     assert_refused(r, [str(bad)])
     assert list(out.iterdir()) == [], "a run that failed on its input must leave the folder as it found it"
-    r = cli_process("generate", "--config", TINY, "--out", out, "--quiet")  # the same folder takes the good run
+    r = cli_process(
+        "generate", "--config", TINY, "--out", out, "--quiet"
+    )  # the same folder takes the good run
     assert r.returncode == 0, r.stderr[-3000:]
     return out
 
@@ -120,24 +132,62 @@ BAD_CONFIGS = [
     ("negative_seed", "seed: -1", None, [], ["seed", "greater than or equal to 0"]),
     ("negative_variant_seed", "strawberries: {variant_seed: -3}", None, [], ["strawberries.variant_seed"]),
     ("not_utf8", b"seed: 1\n# caf\xe9 \xff\n", None, [], ["not UTF-8", "cfg.yaml"]),
-    ("section_not_mapping_with_flag", "render: 5", None, ["--samples", "3"], ["render", "mapping", "cfg.yaml"]),
+    (
+        "section_not_mapping_with_flag",
+        "render: 5",
+        None,
+        ["--samples", "3"],
+        ["render", "mapping", "cfg.yaml"],
+    ),
     ("section_not_mapping", "camera: [1, 2]", None, [], ["camera", "cfg.yaml"]),
     ("split_escapes", "dataset: {split: ../escape}", None, [], ["dataset.split"]),
     ("unknown_key", "render: {sampels: 4}", None, [], ["render.sampels", "unknown key"]),
-    ("too_many_objects", "strawberries: {count: [200, 200]}", None, [], ["strawberries.count", "drop volume"]),
-    ("cc_texture_corrupt", "background: {cc_textures: '{X}'}", lambda t, d: _write_cc(t, b"\xff\xd8garbage" * 50),
-     [], ["background.cc_textures", "Wood001_1K-JPG_Color.jpg", "not a readable image"]),
-    ("cc_texture_empty", "background: {cc_textures: '{X}'}", lambda t, d: _write_cc(t, b""), [],
-     ["Wood001_1K-JPG_Color.jpg", "0-byte"]),
-    ("mesh_corrupt", "distractors: {mesh_folder: '{X}'}",
-     lambda t, d: _mesh_folder(t, "junk.ply", b"ply\nformat binary_little_endian 1.0\nelement vertex 9\nend_header\n"),
-     [], ["distractors.mesh_folder", "junk.ply"]),
-    ("bop_model_empty", "distractors: {bop_models: '{X}'}", lambda t, d: _mesh_folder(t, "obj_000001.ply", b""), [],
-     ["distractors.bop_models", "obj_000001.ply"]),
+    (
+        "too_many_objects",
+        "strawberries: {count: [200, 200]}",
+        None,
+        [],
+        ["strawberries.count", "drop volume"],
+    ),
+    (
+        "cc_texture_corrupt",
+        "background: {cc_textures: '{X}'}",
+        lambda t, d: _write_cc(t, b"\xff\xd8garbage" * 50),
+        [],
+        ["background.cc_textures", "Wood001_1K-JPG_Color.jpg", "not a readable image"],
+    ),
+    (
+        "cc_texture_empty",
+        "background: {cc_textures: '{X}'}",
+        lambda t, d: _write_cc(t, b""),
+        [],
+        ["Wood001_1K-JPG_Color.jpg", "0-byte"],
+    ),
+    (
+        "mesh_corrupt",
+        "distractors: {mesh_folder: '{X}'}",
+        lambda t, d: _mesh_folder(
+            t, "junk.ply", b"ply\nformat binary_little_endian 1.0\nelement vertex 9\nend_header\n"
+        ),
+        [],
+        ["distractors.mesh_folder", "junk.ply"],
+    ),
+    (
+        "bop_model_empty",
+        "distractors: {bop_models: '{X}'}",
+        lambda t, d: _mesh_folder(t, "obj_000001.ply", b""),
+        [],
+        ["distractors.bop_models", "obj_000001.ply"],
+    ),
     ("no_distractor_kinds", "distractors: {kinds: []}", None, [], ["distractors.kinds", "empty"]),
     ("no_backgrounds", "background: {procedural: []}", None, [], ["background.procedural", "empty"]),
-    ("camera_wants_more_than_exist", "camera: {min_visible_strawberries: 9}\nstrawberries: {count: [3, 12]}", None,
-     [], ["camera.min_visible_strawberries", "never"]),
+    (
+        "camera_wants_more_than_exist",
+        "camera: {min_visible_strawberries: 9}\nstrawberries: {count: [3, 12]}",
+        None,
+        [],
+        ["camera.min_visible_strawberries", "never"],
+    ),
     ("assets_is_a_folder", "seed: 1", None, ["--assets", "{D}"], ["strawberries.assets", "is a folder"]),
     ("assets_out_of_range", "seed: 1", None, ["--assets", "{A}"], ["variants.json", "length_mm"]),
     ("assets_not_json", "seed: 1", None, ["--assets", "{J}"], ["notjson.json"]),
@@ -154,8 +204,11 @@ def test_bad_config_refused_before_writing(case, tmp_path, ds):
     else:
         cfg.write_text(text.replace("{X}", str(x)))
     (tmp_path / "notjson.json").write_text("{")
-    subst = {"{A}": lambda: str(_bad_assets(tmp_path, ds)), "{J}": lambda: str(tmp_path / "notjson.json"),
-             "{D}": lambda: str(tmp_path)}
+    subst = {
+        "{A}": lambda: str(_bad_assets(tmp_path, ds)),
+        "{J}": lambda: str(tmp_path / "notjson.json"),
+        "{D}": lambda: str(tmp_path),
+    }
     flags = [subst[f]() if f in subst else f for f in flags]
     out = tmp_path / "out"
     r = cli("generate", "--config", cfg, "--out", out, "--quiet", *flags)
@@ -173,20 +226,39 @@ BAD_FLAGS = [
     ("seed_too_big", ["generate", "--out", "{out}", "--seed", str(2**32)], ["--seed", "4294967295"]),
     ("resolution_tiny", ["generate", "--out", "{out}", "--resolution", "4x4"], ["--resolution"]),
     ("workers_0", ["generate", "--out", "{out}", "--workers", "0"], ["--workers"]),
-    ("scenes_per_task_0", ["generate", "--out", "{out}", "--executor", "dask", "--scenes-per-task", "0"],
-     ["--scenes-per-task"]),
+    (
+        "scenes_per_task_0",
+        ["generate", "--out", "{out}", "--executor", "dask", "--scenes-per-task", "0"],
+        ["--scenes-per-task"],
+    ),
     ("scenes_reversed", ["generate", "--out", "{out}", "--scenes", "5:2"], ["--scenes"]),
     ("shard_out_of_range", ["generate", "--out", "{out}", "--shard", "4/3"], ["--shard"]),
-    ("dask_unreachable", ["generate", "--out", "{out}", "--config", str(TINY), "--executor", "dask", "--address",
-                          "tcp://127.0.0.1:9"], ["--address", "tcp://127.0.0.1:9", "nothing was written"]),
+    (
+        "dask_unreachable",
+        [
+            "generate",
+            "--out",
+            "{out}",
+            "--config",
+            str(TINY),
+            "--executor",
+            "dask",
+            "--address",
+            "tcp://127.0.0.1:9",
+        ],
+        ["--address", "tcp://127.0.0.1:9", "nothing was written"],
+    ),
     ("validate_max_images_negative", ["validate", "{ds}", "--max-images", "-1"], ["--max-images"]),
     ("validate_scene_missing", ["validate", "{ds}", "--scenes", "999"], ["--scenes", "999"]),
     ("validate_min_iou", ["validate", "{ds}", "--min-iou", "1.5"], ["--min-iou"]),
     ("validate_delta_nan", ["validate", "{ds}", "--delta", "nan"], ["--delta"]),
     ("visualize_max_0", ["visualize", "{ds}", "--out", "{out}", "--max", "0"], ["--max"]),
     ("preview_samples_0", ["preview-assets", "--out", "{out}.png", "--samples", "0"], ["--samples"]),
-    ("export_models_tolerance_nan", ["export-models", "--out", "{out}", "--symmetry-tolerance", "nan"],
-     ["--symmetry-tolerance"]),
+    (
+        "export_models_tolerance_nan",
+        ["export-models", "--out", "{out}", "--symmetry-tolerance", "nan"],
+        ["--symmetry-tolerance"],
+    ),
 ]
 
 
@@ -209,9 +281,16 @@ def test_bad_flag_named(case, tmp_path, ds):
 BAD_PATHS = [
     ("generate_out_is_file", ["generate", "--out", "{file}"], ["--out", "{file}", "is a file"]),
     ("generate_out_under_file", ["generate", "--out", "{file}/sub"], ["{file}", "is a file"]),
-    ("generate_config_is_dir", ["generate", "--config", "{dir}", "--out", "{new}"], ["{dir}", "is a directory"]),
-    ("generate_config_missing", ["generate", "--config", "{dir}/nope.yaml", "--out", "{new}"],
-     ["nope.yaml", "does not exist"]),
+    (
+        "generate_config_is_dir",
+        ["generate", "--config", "{dir}", "--out", "{new}"],
+        ["{dir}", "is a directory"],
+    ),
+    (
+        "generate_config_missing",
+        ["generate", "--config", "{dir}/nope.yaml", "--out", "{new}"],
+        ["nope.yaml", "does not exist"],
+    ),
     ("merge_out_is_file", ["merge", "{file}", "{ds}"], ["{file}", "is a file"]),
     ("merge_input_missing", ["merge", "{new}", "{dir}/nope"], ["nope", "no such folder"]),
     ("visualize_out_is_file", ["visualize", "{ds}", "--out", "{file}"], ["--out", "{file}"]),
@@ -256,6 +335,7 @@ def _json_edit(rel, fn):
     def go(d: Path):
         p = d / rel
         p.write_text(json.dumps(fn(json.loads(p.read_text()))))
+
     return go
 
 
@@ -283,6 +363,7 @@ def _nan_K(cam):
 def _write(rel, data: bytes):
     def go(d: Path):
         (d / rel).write_bytes(data)
+
     return go
 
 
@@ -310,42 +391,117 @@ def _camera_edit(**kw):
     def f(d: Path):
         p = d / "camera.json"
         p.write_text(json.dumps(json.loads(p.read_text()) | kw))
+
     return f
 
 
 BAD_FILES = [
     # id, command (DS / OUT placeholders), corruption, needles, exit code
-    ("gt_is_list", "visualize", _write(SCENE / "scene_gt.json", b"[]"), ["scene_gt.json", "keyed by image id"], 2),
-    ("gt_missing_rotation", "stats", _json_edit(SCENE / "scene_gt.json", _first_gt), ["scene_gt.json", "cam_R_m2c"],
-     2),
+    (
+        "gt_is_list",
+        "visualize",
+        _write(SCENE / "scene_gt.json", b"[]"),
+        ["scene_gt.json", "keyed by image id"],
+        2,
+    ),
+    (
+        "gt_missing_rotation",
+        "stats",
+        _json_edit(SCENE / "scene_gt.json", _first_gt),
+        ["scene_gt.json", "cam_R_m2c"],
+        2,
+    ),
     ("gt_not_utf8", "export-coco", _write(SCENE / "scene_gt.json", b'{"0": "\xff"}'), ["scene_gt.json"], 2),
-    ("camera_K_nan", "visualize", _json_edit(SCENE / "scene_camera.json", _nan_K), ["scene_camera.json", "cam_K"], 2),
-    ("info_fract_nan", "stats", _json_edit(SCENE / "scene_gt_info.json", _nan_fract),
-     ["scene_gt_info.json", "visib_fract"], 2),
-    ("extra_ripeness_text", "stats", _json_edit(SCENE / "scene_gt_strawberry.json", _bad_ripeness),
-     ["scene_gt_strawberry.json", "ripeness"], 2),
-    ("models_info_truncated", "visualize", _write(Path("models") / "models_info.json", b'{"1": {"diam'),
-     ["models_info.json", "not valid JSON"], 2),
+    (
+        "camera_K_nan",
+        "visualize",
+        _json_edit(SCENE / "scene_camera.json", _nan_K),
+        ["scene_camera.json", "cam_K"],
+        2,
+    ),
+    (
+        "info_fract_nan",
+        "stats",
+        _json_edit(SCENE / "scene_gt_info.json", _nan_fract),
+        ["scene_gt_info.json", "visib_fract"],
+        2,
+    ),
+    (
+        "extra_ripeness_text",
+        "stats",
+        _json_edit(SCENE / "scene_gt_strawberry.json", _bad_ripeness),
+        ["scene_gt_strawberry.json", "ripeness"],
+        2,
+    ),
+    (
+        "models_info_truncated",
+        "visualize",
+        _write(Path("models") / "models_info.json", b'{"1": {"diam'),
+        ["models_info.json", "not valid JSON"],
+        2,
+    ),
     ("rgb_empty", "visualize", _write(SCENE / "rgb" / "000000.png", b""), ["000000.png", "0-byte"], 2),
-    ("rgb_not_image", "export-coco", _write(SCENE / "rgb" / "000000.png", b"hello, I am text\n" * 20),
-     ["rgb/000000.png", "not a decodable image"], 2),
+    (
+        "rgb_not_image",
+        "export-coco",
+        _write(SCENE / "rgb" / "000000.png", b"hello, I am text\n" * 20),
+        ["rgb/000000.png", "not a decodable image"],
+        2,
+    ),
     ("mask_jpeg_damaged", "export-coco", _jpeg_damaged_mask, ["mask_visib/000000_0000", "0/255"], 2),
-    ("mask_empty", "validate", _write(SCENE / "mask_visib" / "000000_000000.png", b""),
-     ["FAIL image.masks", "000000_000000.png", "0-byte"], 1),
-    ("depth_not_image", "validate", _write(SCENE / "depth" / "000000.png", b"\x00" * 100),
-     ["FAIL image.depth", "depth/000000.png"], 1),
-    ("camera_depth_scale_inf", "validate", _inf_camera, ["FAIL schema.camera", "camera.json", "depth_scale"], 1),
-    ("camera_width_zero", "validate", _camera_edit(width=0), ["FAIL schema.camera", "camera.json", "width = 0"], 1),
-    ("camera_height_fraction", "validate", _camera_edit(height=240.5),
-     ["FAIL schema.camera", "camera.json", "height = 240.5"], 1),
-    ("camera_fx_negative", "validate", _camera_edit(fx=-500.0), ["FAIL schema.camera", "camera.json", "fx = -500.0"], 1),
+    (
+        "mask_empty",
+        "validate",
+        _write(SCENE / "mask_visib" / "000000_000000.png", b""),
+        ["FAIL image.masks", "000000_000000.png", "0-byte"],
+        1,
+    ),
+    (
+        "depth_not_image",
+        "validate",
+        _write(SCENE / "depth" / "000000.png", b"\x00" * 100),
+        ["FAIL image.depth", "depth/000000.png"],
+        1,
+    ),
+    (
+        "camera_depth_scale_inf",
+        "validate",
+        _inf_camera,
+        ["FAIL schema.camera", "camera.json", "depth_scale"],
+        1,
+    ),
+    (
+        "camera_width_zero",
+        "validate",
+        _camera_edit(width=0),
+        ["FAIL schema.camera", "camera.json", "width = 0"],
+        1,
+    ),
+    (
+        "camera_height_fraction",
+        "validate",
+        _camera_edit(height=240.5),
+        ["FAIL schema.camera", "camera.json", "height = 240.5"],
+        1,
+    ),
+    (
+        "camera_fx_negative",
+        "validate",
+        _camera_edit(fx=-500.0),
+        ["FAIL schema.camera", "camera.json", "fx = -500.0"],
+        1,
+    ),
     ("rgb_missing", "visualize", lambda d: (d / SCENE / "rgb" / "000000.png").unlink(), ["rgb/000000"], 2),
     ("empty_split", "visualize", _empty_split, ["train_pbr", "no annotated images"], 2),
     ("empty_split_stats", "stats", _empty_split, ["train_pbr", "no annotated images"], 2),
 ]
 
-COMMANDS = {"visualize": ["visualize", "{DS}", "--out", "{OUT}"], "stats": ["stats", "{DS}", "--out", "{OUT}"],
-            "export-coco": ["export-coco", "{DS}", "--no-scene-files", "--out", "{OUT}/coco.json"], "validate": ["validate", "{DS}"]}
+COMMANDS = {
+    "visualize": ["visualize", "{DS}", "--out", "{OUT}"],
+    "stats": ["stats", "{DS}", "--out", "{OUT}"],
+    "export-coco": ["export-coco", "{DS}", "--no-scene-files", "--out", "{OUT}/coco.json"],
+    "validate": ["validate", "{DS}"],
+}
 
 
 @pytest.mark.parametrize("case", BAD_FILES, ids=[c[0] for c in BAD_FILES])
@@ -442,11 +598,23 @@ def _ov_generate_bad_input_empty_folder(t, ds):
     return ["generate", "--config", cfg, "--out", o, "--quiet"], [o], ["0-byte"], 2
 
 
-OVERWRITES = [(f.__name__[4:], f) for f in (
-    _ov_merge_out_inside_input, _ov_merge_out_is_input, _ov_merge_input_named_like_temp, _ov_merge_into_nonempty,
-    _ov_merge_corrupt_manifest, _ov_export_models_into_dataset, _ov_export_models_existing, _ov_generate_foreign,
-    _ov_generate_other_config, _ov_generate_corrupt_manifest, _ov_generate_corrupt_requested,
-    _ov_generate_bad_input_empty_folder)]
+OVERWRITES = [
+    (f.__name__[4:], f)
+    for f in (
+        _ov_merge_out_inside_input,
+        _ov_merge_out_is_input,
+        _ov_merge_input_named_like_temp,
+        _ov_merge_into_nonempty,
+        _ov_merge_corrupt_manifest,
+        _ov_export_models_into_dataset,
+        _ov_export_models_existing,
+        _ov_generate_foreign,
+        _ov_generate_other_config,
+        _ov_generate_corrupt_manifest,
+        _ov_generate_corrupt_requested,
+        _ov_generate_bad_input_empty_folder,
+    )
+]
 
 
 @pytest.mark.parametrize("case", OVERWRITES, ids=[c[0] for c in OVERWRITES])
@@ -456,8 +624,9 @@ def test_nothing_lost_or_overwritten(case, tmp_path, ds):
     r = cli(*argv)
     assert_refused(r, needles, rc)
     assert [sha_tree(k) for k in keep] == before, "a pre-existing file was changed or removed"
-    assert not list(tmp_path.glob(".*.merging*")) or rc == 0 and len(list(tmp_path.glob(".*.merging*"))) == 1, \
-        "merge left its temporary folder behind"
+    assert (
+        not list(tmp_path.glob(".*.merging*")) or rc == 0 and len(list(tmp_path.glob(".*.merging*"))) == 1
+    ), "merge left its temporary folder behind"
 
 
 # ------------------------------------------------------------------------------------------------------------
@@ -466,9 +635,26 @@ def test_nothing_lost_or_overwritten(case, tmp_path, ds):
 
 def _start(out, env_extra=None, extra=()):
     env = dict(os.environ, STRAWBERRY_SYNTH_TRACE_RENDER="1", **(env_extra or {}))
-    return subprocess.Popen([sys.executable, "-m", "generator", "generate", "--config", str(INTERRUPT), "--out",
-                             str(out), "--quiet", *extra], cwd=ROOT, env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "generator",
+            "generate",
+            "--config",
+            str(INTERRUPT),
+            "--out",
+            str(out),
+            "--quiet",
+            *extra,
+        ],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
 
 
 def _wait_line(p, text, timeout=300):
@@ -497,15 +683,43 @@ def _annotations(out):
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
     out = tmp_path_factory.mktemp("ref") / "ref"
-    r = subprocess.run([sys.executable, "-m", "generator", "generate", "--config", str(INTERRUPT), "--out", str(out),
-                        "--quiet"], cwd=ROOT, capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "generator",
+            "generate",
+            "--config",
+            str(INTERRUPT),
+            "--out",
+            str(out),
+            "--quiet",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     return _annotations(out)
 
 
 def _resume_matches(out, reference):
-    r = subprocess.run([sys.executable, "-m", "generator", "generate", "--config", str(INTERRUPT), "--out", str(out),
-                        "--quiet"], cwd=ROOT, capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "generator",
+            "generate",
+            "--config",
+            str(INTERRUPT),
+            "--out",
+            str(out),
+            "--quiet",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     assert _annotations(out) == reference, "the resumed run differs from an uninterrupted one"
     assert not list((out / "train_pbr").glob(".*")), "a partial or temporary file was left behind"
@@ -517,6 +731,7 @@ def _in_render(view):
         time.sleep(0.3)  # well inside the render (about 100 samples of path tracing)
         part = out / "train_pbr" / ".000000.partial"
         assert not (part / "views" / f"{view:06d}.json").exists(), "the render ended before the signal"
+
     return go
 
 
@@ -534,8 +749,15 @@ INTERRUPTS = [
     ("sigint_in_first_render", signal.SIGINT, _in_render(0), {}, False, 130, True),
     ("sigterm_in_first_render", signal.SIGTERM, _in_render(0), {}, False, 143, False),
     ("sigint_in_second_render", signal.SIGINT, _in_render(1), {}, False, 130, True),
-    ("sigint_between_views", signal.SIGINT, _between_views, {"STRAWBERRY_SYNTH_VIEW_DELAY_S": "30"}, False, 130,
-     False),
+    (
+        "sigint_between_views",
+        signal.SIGINT,
+        _between_views,
+        {"STRAWBERRY_SYNTH_VIEW_DELAY_S": "30"},
+        False,
+        130,
+        False,
+    ),
     ("ctrl_c_to_group_in_render", signal.SIGINT, _in_render(0), {}, True, 130, False),
 ]
 
@@ -581,7 +803,9 @@ def test_workers_sigterm_stops_children(tmp_path):
             p.kill()
     assert rc == 143 and "re-run the same command to continue" in rest and "Traceback" not in rest, rest
     time.sleep(1.0)
-    assert not any(k.is_running() and k.status() != psutil.STATUS_ZOMBIE for k in kids), "a worker was left running"
+    assert not any(k.is_running() and k.status() != psutil.STATUS_ZOMBIE for k in kids), (
+        "a worker was left running"
+    )
 
 
 # ------------------------------------------------------------------------------------------------------------
@@ -594,6 +818,7 @@ def _limited(limit_bytes):
         import resource
 
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+
     return pre
 
 
@@ -615,8 +840,14 @@ def test_disk_full_message(case, tmp_path, ds):
     out = tmp_path / "out"
     fill = lambda s: s.replace("{DS}", str(ds)).replace("{OUT}", str(out))  # noqa: E731
     before = sha_tree(ds)
-    r = subprocess.run([sys.executable, "-m", "generator", *[fill(a) for a in argv]], cwd=ROOT, capture_output=True,
-                       text=True, preexec_fn=_limited(limit), stdin=subprocess.DEVNULL)
+    r = subprocess.run(
+        [sys.executable, "-m", "generator", *[fill(a) for a in argv]],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        preexec_fn=_limited(limit),
+        stdin=subprocess.DEVNULL,
+    )
     assert_refused(r, ["no space left", "while writing", str(tmp_path), "re-run the same command"])
     assert not Path(fill(absent)).exists(), "a half-written result was left looking complete"
     assert not list(tmp_path.glob(".*merging*")), "merge left its temporary folder behind"
@@ -627,8 +858,20 @@ def test_disk_full_message(case, tmp_path, ds):
 def test_empty_shard_with_workers_is_a_noop(tmp_path):
     """--shard 3/10 of 4 scenes is empty: with --workers it does nothing, says so, and exits 0 (no traceback)."""
     out = tmp_path / "out"
-    r = cli_process("generate", "--config", TINY, "--out", out, "--scenes", "4", "--shard", "3/10", "--workers",
-                    "2", "--quiet")
+    r = cli_process(
+        "generate",
+        "--config",
+        TINY,
+        "--out",
+        out,
+        "--scenes",
+        "4",
+        "--shard",
+        "3/10",
+        "--workers",
+        "2",
+        "--quiet",
+    )
     assert r.returncode == 0 and "Traceback" not in r.stderr, r.stderr[-3000:]
     assert "nothing to do" in r.stdout
     assert json.loads((out / "requested_scenes.json").read_text()) == []

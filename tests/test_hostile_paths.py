@@ -67,7 +67,8 @@ class Case:
         (self.outside / "secret.json").write_text(json.dumps({"fx": SECRET}))
         shutil.copytree(base / SCENE, self.outside / "scene")
         (self.outside / "scene" / "scene_gt.json").write_text(
-            (base / SCENE / "scene_gt.json").read_text().replace("}", f', "note": "{SECRET}"}}', 1))
+            (base / SCENE / "scene_gt.json").read_text().replace("}", f', "note": "{SECRET}"}}', 1)
+        )
         self.base = base
 
     def dataset(self, name="ds") -> Path:
@@ -80,8 +81,15 @@ class Case:
         d = self.dataset(name)
         if scene != 0:
             (d / "train_pbr" / "000000").rename(d / "train_pbr" / f"{scene:06d}")
-        (d / "strawberry_synth.json").write_text(json.dumps({
-            "format_version": 2, "config_digest": "0123456789abcdef", "config": {"dataset": {"split": split}}}))
+        (d / "strawberry_synth.json").write_text(
+            json.dumps(
+                {
+                    "format_version": 2,
+                    "config_digest": "0123456789abcdef",
+                    "config": {"dataset": {"split": split}},
+                }
+            )
+        )
         (d / "requested_scenes.json").write_text(json.dumps([scene]))
         return d
 
@@ -101,7 +109,11 @@ def _link(path: Path, target: Path) -> None:
 def merge_split_dotdot(c: Case):
     s = c.shard(split="../elsewhere")
     shutil.copytree(s / "train_pbr", c.t / "elsewhere")  # what the old merge read from and linked out
-    return ["merge", c.out, s, "--no-validate"], ["strawberry_synth.json", "config.dataset.split", "../elsewhere"], 2
+    return (
+        ["merge", c.out, s, "--no-validate"],
+        ["strawberry_synth.json", "config.dataset.split", "../elsewhere"],
+        2,
+    )
 
 
 def merge_split_absolute(c: Case):
@@ -131,7 +143,9 @@ def merge_models_symlink_out(c: Case):
 
 def merge_manifest_symlink_out(c: Case):
     s = c.shard()
-    (c.outside / "man.json").write_text((s / "strawberry_synth.json").read_text().replace("}}}", f'}}}}, "x": "{SECRET}"}}'))
+    (c.outside / "man.json").write_text(
+        (s / "strawberry_synth.json").read_text().replace("}}}", f'}}}}, "x": "{SECRET}"}}')
+    )
     _link(s / "strawberry_synth.json", c.outside / "man.json")
     return ["merge", c.out, s, "--no-validate"], ["strawberry_synth.json", "outside the dataset"], 2
 
@@ -268,21 +282,46 @@ def stats_models_info_dotdot_link(c: Case):
     return ["stats", d, "--out", c.out], ["models_info.json", "outside the dataset"], 2
 
 
-PATH_CASES = [(f.__name__, f) for f in (
-    merge_split_dotdot, merge_split_absolute, merge_scene_symlink_out, merge_file_symlink_out,
-    merge_models_symlink_out, merge_manifest_symlink_out, merge_link_named_like_a_workflow_command,
-    merge_short_scene_name, merge_symlink_loop,
-    merge_inside_symlinks_are_their_targets, coco_scene_symlink_out, coco_mask_symlink_out, coco_short_scene_name,
-    report_camera_symlink_out, report_rgb_symlink_out, report_manifest_symlink_out, report_scene_dir_symlink_out,
-    report_root_symlink_is_fine, validate_gt_symlink_out, validate_short_scene_name, validate_fifo,
-    validate_files_short_scene_name, validate_files_symlink_loop,
-    visualize_rgb_symlink_out, stats_info_symlink_out, stats_models_info_dotdot_link)]
+PATH_CASES = [
+    (f.__name__, f)
+    for f in (
+        merge_split_dotdot,
+        merge_split_absolute,
+        merge_scene_symlink_out,
+        merge_file_symlink_out,
+        merge_models_symlink_out,
+        merge_manifest_symlink_out,
+        merge_link_named_like_a_workflow_command,
+        merge_short_scene_name,
+        merge_symlink_loop,
+        merge_inside_symlinks_are_their_targets,
+        coco_scene_symlink_out,
+        coco_mask_symlink_out,
+        coco_short_scene_name,
+        report_camera_symlink_out,
+        report_rgb_symlink_out,
+        report_manifest_symlink_out,
+        report_scene_dir_symlink_out,
+        report_root_symlink_is_fine,
+        validate_gt_symlink_out,
+        validate_short_scene_name,
+        validate_fifo,
+        validate_files_short_scene_name,
+        validate_files_symlink_loop,
+        visualize_rgb_symlink_out,
+        stats_info_symlink_out,
+        stats_models_info_dotdot_link,
+    )
+]
 
 
 def _written(root: Path, before: dict) -> list[Path]:
     """The files under ``root`` that the command created or changed."""
-    return [root / k for k, v in tree(root).items() if before.get(k) != v and (root / k).is_file()
-            and not (root / k).is_symlink()]
+    return [
+        root / k
+        for k, v in tree(root).items()
+        if before.get(k) != v and (root / k).is_file() and not (root / k).is_symlink()
+    ]
 
 
 @pytest.mark.parametrize("case", PATH_CASES, ids=[c[0] for c in PATH_CASES])
@@ -304,7 +343,9 @@ def test_paths_stay_inside(case, tmp_path, base, capsys):
         assert not [ln for ln in text.splitlines() if ln.startswith("::")], "a line a CI runner would obey"
     assert tree(c.outside) == outside, "a file outside the dataset and OUT was written"
     assert {p.name for p in tmp_path.iterdir()} - {"OUT"} == beside, "something was left beside OUT"
-    for p in _written(tmp_path, everything):  # no outside content in anything the command wrote (the report above all)
+    for p in _written(
+        tmp_path, everything
+    ):  # no outside content in anything the command wrote (the report above all)
         assert SECRET.encode() not in p.read_bytes(), f"{p} holds content from outside the dataset"
     if c.out.is_dir():
         assert not [p for p in c.out.rglob("*") if p.is_symlink()], "OUT holds a symlink"
@@ -336,8 +377,19 @@ def test_trainer_dataset_refuses_a_symlink_out(tmp_path, base):
         list_images(d, "train_pbr")
 
 
-@pytest.mark.parametrize("rel, ok", [("train_pbr", True), ("a/b", True), ("../x", False), ("/etc", False),
-                                     ("a/../../x", False), ("", False), ("a\0b", False), ("..", False)])
+@pytest.mark.parametrize(
+    "rel, ok",
+    [
+        ("train_pbr", True),
+        ("a/b", True),
+        ("../x", False),
+        ("/etc", False),
+        ("a/../../x", False),
+        ("", False),
+        ("a\0b", False),
+        ("..", False),
+    ],
+)
 def test_safe_join(tmp_path, rel, ok):
     from bop.paths import UnsafePathError, safe_join
 
@@ -352,8 +404,10 @@ def test_safe_join(tmp_path, rel, ok):
 # Family 7: one run at a time per --out
 
 
-HOLD = ("import sys, time; from pathlib import Path; from generator.outlock import acquire; "
-        "acquire(Path(sys.argv[1])); print('held', flush=True); time.sleep(120)")
+HOLD = (
+    "import sys, time; from pathlib import Path; from generator.outlock import acquire; "
+    "acquire(Path(sys.argv[1])); print('held', flush=True); time.sleep(120)"
+)
 
 
 @pytest.fixture
@@ -363,7 +417,9 @@ def holder(tmp_path):
 
     def start(lock: Path):
         lock.parent.mkdir(parents=True, exist_ok=True)
-        p = subprocess.Popen([sys.executable, "-c", HOLD, str(lock)], cwd=ROOT, stdout=subprocess.PIPE, text=True)
+        p = subprocess.Popen(
+            [sys.executable, "-c", HOLD, str(lock)], cwd=ROOT, stdout=subprocess.PIPE, text=True
+        )
         procs.append(p)
         assert p.stdout.readline().strip() == "held"
         return p
@@ -406,8 +462,16 @@ def _lock_merge_input_being_written(c: Case, start):
     return ["merge", c.out, s, "--no-validate"], [str(s), "a generate run is writing it", f"pid {p.pid}"]
 
 
-LOCK_CASES = [(f.__name__[1:], f) for f in (_lock_generate, _lock_generate_dry_run, _lock_generate_workers,
-                                             _lock_merge, _lock_merge_input_being_written)]
+LOCK_CASES = [
+    (f.__name__[1:], f)
+    for f in (
+        _lock_generate,
+        _lock_generate_dry_run,
+        _lock_generate_workers,
+        _lock_merge,
+        _lock_merge_input_being_written,
+    )
+]
 
 
 @pytest.mark.parametrize("case", LOCK_CASES, ids=[c[0] for c in LOCK_CASES])
@@ -472,12 +536,19 @@ def test_lock_released_when_sigint_ends_the_process(tmp_path):
     """The interrupt watcher ends a rendering process at once (os._exit): it removes the lock first."""
     from generator.outlock import LOCK
 
-    code = ("import sys, time; from pathlib import Path; from generator.outlock import locked; "
-            "from generator.interrupts import install\nwith locked(Path(sys.argv[1])):\n    install(); "
-            "print('held', flush=True); time.sleep(60)")
+    code = (
+        "import sys, time; from pathlib import Path; from generator.outlock import locked; "
+        "from generator.interrupts import install\nwith locked(Path(sys.argv[1])):\n    install(); "
+        "print('held', flush=True); time.sleep(60)"
+    )
     out = tmp_path / "o"
-    p = subprocess.Popen([sys.executable, "-c", code, str(out)], cwd=ROOT, stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
+    p = subprocess.Popen(
+        [sys.executable, "-c", code, str(out)],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     assert p.stdout.readline().strip() == "held"
     assert (out / LOCK).is_file()
     p.send_signal(signal.SIGINT)
@@ -496,8 +567,11 @@ def _folder_for(cfg_path: Path, out: Path, **edit) -> Path:
 
     cfg = load_config(cfg_path)
     out.mkdir(parents=True)
-    (out / "strawberry_synth.json").write_text(json.dumps({"format_version": 2, "config_digest": cfg.digest(),
-                                                           "config": cfg.model_dump(mode="json")}))
+    (out / "strawberry_synth.json").write_text(
+        json.dumps(
+            {"format_version": 2, "config_digest": cfg.digest(), "config": cfg.model_dump(mode="json")}
+        )
+    )
     (out / "requested_scenes.json").write_text("[0]")
     views = out / "train_pbr" / ".000000.partial" / "views"
     views.mkdir(parents=True)
@@ -559,16 +633,29 @@ def _dry_resume_ok(t: Path):
     return [], ["resume (same config)", "scene 000000: 1 of 2 views done; to render: 1"], 0
 
 
-DRY_CASES = [(f.__name__[5:], f) for f in (
-    _dry_foreign, _dry_other_config, _dry_damaged_manifest, _dry_damaged_view_record, _dry_view_record_not_an_object,
-    _dry_view_record_bad_name, _dry_bad_assets, _dry_partial_scene_symlink_out, _dry_resume_ok)]
+DRY_CASES = [
+    (f.__name__[5:], f)
+    for f in (
+        _dry_foreign,
+        _dry_other_config,
+        _dry_damaged_manifest,
+        _dry_damaged_view_record,
+        _dry_view_record_not_an_object,
+        _dry_view_record_bad_name,
+        _dry_bad_assets,
+        _dry_partial_scene_symlink_out,
+        _dry_resume_ok,
+    )
+]
 
 
 @pytest.mark.parametrize("case", DRY_CASES, ids=[c[0] for c in DRY_CASES])
 def test_dry_run_checks_what_a_real_run_checks(case, tmp_path, capsys):
     extra, needles, want = case[1](tmp_path)
     before = tree(tmp_path)
-    rc = main(["generate", "--config", str(TINY), "--out", str(tmp_path / "o"), "--dry-run", *map(str, extra)])
+    rc = main(
+        ["generate", "--config", str(TINY), "--out", str(tmp_path / "o"), "--dry-run", *map(str, extra)]
+    )
     cap = capsys.readouterr()
     text = cap.out + cap.err
     assert rc == want, text[-3000:]
@@ -587,8 +674,16 @@ def test_real_run_names_a_damaged_view_record_before_rendering(tmp_path):
     rec = out / "train_pbr" / ".000000.partial" / "views" / "000001.json"
     rec.write_bytes(b"\xff\xfe")
     before = tree(tmp_path)
-    r = subprocess.run([sys.executable, "-m", "generator", "generate", "--config", str(TINY), "--out", str(out),
-                        "--quiet"], cwd=ROOT, capture_output=True, text=True, timeout=300, stdin=subprocess.DEVNULL)
+    r = subprocess.run(
+        [sys.executable, "-m", "generator", "generate", "--config", str(TINY), "--out", str(out), "--quiet"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        stdin=subprocess.DEVNULL,
+    )
     assert r.returncode == 2, r.stderr[-3000:]
-    assert "Traceback" not in r.stderr and str(rec) in r.stderr and "damaged view record" in r.stderr, r.stderr
+    assert "Traceback" not in r.stderr and str(rec) in r.stderr and "damaged view record" in r.stderr, (
+        r.stderr
+    )
     assert tree(tmp_path) == before

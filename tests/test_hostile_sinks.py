@@ -47,8 +47,11 @@ def _copy(base: Path, tmp: Path, name: str = "ds") -> Path:
 
 
 def _sha_tree(p: Path) -> dict:
-    return {str(f.relative_to(p)): hashlib.sha256(f.read_bytes()).hexdigest()
-            for f in sorted(p.rglob("*")) if f.is_file()}
+    return {
+        str(f.relative_to(p)): hashlib.sha256(f.read_bytes()).hexdigest()
+        for f in sorted(p.rglob("*"))
+        if f.is_file()
+    }
 
 
 def _run(capsys, argv) -> tuple[int, str]:
@@ -64,6 +67,7 @@ def _json_edit(rel: str, fn):
     def go(d: Path):
         p = d / rel
         p.write_text(json.dumps(fn(json.loads(p.read_text()))))
+
     return go
 
 
@@ -71,13 +75,16 @@ def _raw(rel: str, text: str | bytes):
     def go(d: Path):
         p = d / rel
         p.write_bytes(text.encode() if isinstance(text, str) else text)
+
     return go
 
 
 def _assert_clean(out: str):
     assert "Traceback" not in out, out[-3000:]
     for line in out.splitlines():
-        assert not line.lstrip().startswith("::") or OWN_ANNOTATION.match(line), f"injected workflow command: {line!r}"
+        assert not line.lstrip().startswith("::") or OWN_ANNOTATION.match(line), (
+            f"injected workflow command: {line!r}"
+        )
     assert "\x1b" not in out and "\r" not in out, "raw control characters reached the log"
 
 
@@ -178,8 +185,10 @@ def test_gitlab_log_escaped(tmp_path, base, capsys):
 
 
 def _stats_variant(d: Path):
-    extra = {k: [{"variant": HOSTILE, "ripeness": 0.5} for _ in g]
-             for k, g in json.loads((d / SCENE / "scene_gt.json").read_text()).items()}
+    extra = {
+        k: [{"variant": HOSTILE, "ripeness": 0.5} for _ in g]
+        for k, g in json.loads((d / SCENE / "scene_gt.json").read_text()).items()
+    }
     (d / SCENE / "scene_gt_strawberry.json").write_text(json.dumps(extra))
 
 
@@ -189,16 +198,36 @@ def _dataset_folder_name(tmp: Path, base: Path) -> Path:
 
 LOG_CASES = [
     # id, build (tmp, base) -> dataset, argv (DS, OUT), exit code
-    ("stats_variant_name", lambda t, b: (_stats_variant(d := _copy(b, t)), d)[1], ["stats", "{DS}", "--out", "{OUT}"], 0),
+    (
+        "stats_variant_name",
+        lambda t, b: (_stats_variant(d := _copy(b, t)), d)[1],
+        ["stats", "{DS}", "--out", "{OUT}"],
+        0,
+    ),
     ("validate_folder_name", _dataset_folder_name, ["validate", "{DS}", "--max-images", "1"], 0),
-    ("validate_files_folder_name", _dataset_folder_name, ["validate-files", "{DS}/camera.json", "--sample", "0.5"], 0),
+    (
+        "validate_files_folder_name",
+        _dataset_folder_name,
+        ["validate-files", "{DS}/camera.json", "--sample", "0.5"],
+        0,
+    ),
     ("report_folder_name", _dataset_folder_name, ["report", "{DS}", "--out", "{OUT}", "--max", "1"], 0),
     ("error_message_folder_name", _dataset_folder_name, ["validate", "{DS}", "--scenes", "7"], 2),
     ("visualize_folder_name", _dataset_folder_name, ["visualize", "{DS}", "--out", "{OUT}", "--max", "1"], 0),
-    ("visualize_models_info_key", lambda t, b: (_json_edit(MODELS, lambda m: {**m, HOSTILE: {"diameter": None}})(
-        d := _copy(b, t)), d)[1], ["visualize", "{DS}", "--out", "{OUT}"], 2),
-    ("validate_files_hostile_path", lambda t, b: _copy(b, t, "x\n::warning::pwned"),
-     ["validate-files", "{DS}/train_pbr/000000/scene_gt.json"], 0),
+    (
+        "visualize_models_info_key",
+        lambda t, b: (_json_edit(MODELS, lambda m: {**m, HOSTILE: {"diameter": None}})(d := _copy(b, t)), d)[
+            1
+        ],
+        ["visualize", "{DS}", "--out", "{OUT}"],
+        2,
+    ),
+    (
+        "validate_files_hostile_path",
+        lambda t, b: _copy(b, t, "x\n::warning::pwned"),
+        ["validate-files", "{DS}/train_pbr/000000/scene_gt.json"],
+        0,
+    ),
 ]
 
 
@@ -218,6 +247,7 @@ def test_log_lines_escaped(case, tmp_path, base, capsys, monkeypatch):
 # ------------------------------------------------------------------------------------------------------------
 # 4. Bad numbers and duplicated keys: validation fails by file and key (exit 1); the other tools refuse (exit 2)
 
+
 def _model_field(field, value):
     return _json_edit(MODELS, lambda m: {**m, "1": {**m["1"], field: value}})
 
@@ -234,6 +264,7 @@ def _dup(rel: str, key: str):
             p.write_text(text.rstrip()[:-1] + f', "{key}": {body}' + "}")
         else:
             p.write_text(text[:j] + ", " + text[i:j] + text[j:])
+
     return go
 
 
@@ -247,10 +278,18 @@ BAD_DATA = [
     ("diameter_bool", _model_field("diameter", True), MODELS, "diameter"),
     ("min_x_nan", _model_field("min_x", float("nan")), MODELS, "min_x"),
     ("size_y_negative", _model_field("size_y", -1.0), MODELS, "size_y"),
-    ("symmetries_not_list", _model_field("symmetries_continuous", {"axis": [0, 0, 1]}), MODELS,
-     "symmetries_continuous"),
-    ("symmetries_discrete_nan", _model_field("symmetries_discrete", [[float("nan")] * 16]), MODELS,
-     "symmetries_discrete"),
+    (
+        "symmetries_not_list",
+        _model_field("symmetries_continuous", {"axis": [0, 0, 1]}),
+        MODELS,
+        "symmetries_continuous",
+    ),
+    (
+        "symmetries_discrete_nan",
+        _model_field("symmetries_discrete", [[float("nan")] * 16]),
+        MODELS,
+        "symmetries_discrete",
+    ),
     ("models_info_list", _raw(MODELS, "[1, 2]"), MODELS, "must be an object"),
     ("models_info_entry_number", _json_edit(MODELS, lambda m: {**m, "1": 5}), MODELS, '["1"]'),
     ("models_info_key_superscript", _json_edit(MODELS, lambda m: {**m, "\u00b2": m["1"]}), MODELS, "\\u00b2"),
@@ -259,16 +298,37 @@ BAD_DATA = [
     ("dup_scene_gt_info", _dup(f"{SCENE}/scene_gt_info.json", "0"), f"{SCENE}/scene_gt_info.json", 'key "0"'),
     ("dup_models_info", _dup(MODELS, "2"), MODELS, 'key "2"'),
     ("dup_camera_fx", _dup("camera.json", "fx"), "camera.json", 'key "fx"'),
-    ("dup_nested", _raw(f"{SCENE}/scene_camera.json", '{"0": {"cam_K": [1], "cam_K": [2]}, "1": {}}'),
-     f"{SCENE}/scene_camera.json", 'key "cam_K"'),
+    (
+        "dup_nested",
+        _raw(f"{SCENE}/scene_camera.json", '{"0": {"cam_K": [1], "cam_K": [2]}, "1": {}}'),
+        f"{SCENE}/scene_camera.json",
+        'key "cam_K"',
+    ),
     ("scene_gt_list", _raw(f"{SCENE}/scene_gt.json", "[[]]"), f"{SCENE}/scene_gt.json", "must be an object"),
-    ("scene_gt_key_superscript", _json_edit(f"{SCENE}/scene_gt.json", lambda g: {**g, "\u00b2": g["0"]}),
-     f"{SCENE}/scene_gt.json", "'\u00b2'"),
-    ("deep_json", _raw(f"{SCENE}/scene_gt.json", "[" * 100_000 + "]" * 100_000), f"{SCENE}/scene_gt.json",
-     "nested too deeply"),
-    ("long_integer", _raw(f"{SCENE}/scene_camera.json", '{"0": ' + "7" * 5000 + "}"), f"{SCENE}/scene_camera.json",
-     "digits"),
-    ("not_utf8", _raw(f"{SCENE}/scene_gt_info.json", b'{"0": "\xff\xfe"}'), f"{SCENE}/scene_gt_info.json", "UTF-8"),
+    (
+        "scene_gt_key_superscript",
+        _json_edit(f"{SCENE}/scene_gt.json", lambda g: {**g, "\u00b2": g["0"]}),
+        f"{SCENE}/scene_gt.json",
+        "'\u00b2'",
+    ),
+    (
+        "deep_json",
+        _raw(f"{SCENE}/scene_gt.json", "[" * 100_000 + "]" * 100_000),
+        f"{SCENE}/scene_gt.json",
+        "nested too deeply",
+    ),
+    (
+        "long_integer",
+        _raw(f"{SCENE}/scene_camera.json", '{"0": ' + "7" * 5000 + "}"),
+        f"{SCENE}/scene_camera.json",
+        "digits",
+    ),
+    (
+        "not_utf8",
+        _raw(f"{SCENE}/scene_gt_info.json", b'{"0": "\xff\xfe"}'),
+        f"{SCENE}/scene_gt_info.json",
+        "UTF-8",
+    ),
 ]
 
 
@@ -288,23 +348,68 @@ def test_bad_data_fails_validation(case, tmp_path, base, capsys):
 
 OTHER_TOOLS = [
     # id, edit, argv, file named, key named
-    ("stats_dup_scene_gt", _dup(f"{SCENE}/scene_gt.json", "1"), ["stats", "{DS}", "--out", "{OUT}"],
-     f"{SCENE}/scene_gt.json", 'key "1"'),
-    ("coco_dup_models_info", _dup(MODELS, "1"), ["export-coco", "{DS}", "--no-scene-files", "--out", "{OUT}.json"],
-     MODELS, 'key "1"'),
-    ("visualize_models_info_list", _raw(MODELS, "[]"), ["visualize", "{DS}", "--out", "{OUT}"], MODELS,
-     "must be an object"),
-    ("visualize_nan_diameter", _model_field("diameter", float("nan")), ["visualize", "{DS}", "--out", "{OUT}"],
-     MODELS, "diameter"),
-    ("coco_superscript_key", _json_edit(MODELS, lambda m: {**m, "\u00b2": m["1"]}),
-     ["export-coco", "{DS}", "--no-scene-files", "--out", "{OUT}.json"], MODELS, "obj_id"),
-    ("stats_superscript_image", _json_edit(f"{SCENE}/scene_gt.json", lambda g: {**g, "\u00b2": g["0"]}),
-     ["stats", "{DS}", "--out", "{OUT}"], f"{SCENE}/scene_gt.json", "image ids"),
-    ("stats_deep_json", _raw(f"{SCENE}/scene_gt_info.json", "{" + '"a":{' * 50_000 + "}" * 50_001),
-     ["stats", "{DS}", "--out", "{OUT}"], f"{SCENE}/scene_gt_info.json", "nested too deeply"),
-    ("stats_variant_object", lambda d: (_stats_variant(d), _json_edit(
-        f"{SCENE}/scene_gt_strawberry.json", lambda e: {k: [{"variant": {"a": 1}} for _ in v] for k, v in e.items()})(d)),
-     ["stats", "{DS}", "--out", "{OUT}"], f"{SCENE}/scene_gt_strawberry.json", "variant"),
+    (
+        "stats_dup_scene_gt",
+        _dup(f"{SCENE}/scene_gt.json", "1"),
+        ["stats", "{DS}", "--out", "{OUT}"],
+        f"{SCENE}/scene_gt.json",
+        'key "1"',
+    ),
+    (
+        "coco_dup_models_info",
+        _dup(MODELS, "1"),
+        ["export-coco", "{DS}", "--no-scene-files", "--out", "{OUT}.json"],
+        MODELS,
+        'key "1"',
+    ),
+    (
+        "visualize_models_info_list",
+        _raw(MODELS, "[]"),
+        ["visualize", "{DS}", "--out", "{OUT}"],
+        MODELS,
+        "must be an object",
+    ),
+    (
+        "visualize_nan_diameter",
+        _model_field("diameter", float("nan")),
+        ["visualize", "{DS}", "--out", "{OUT}"],
+        MODELS,
+        "diameter",
+    ),
+    (
+        "coco_superscript_key",
+        _json_edit(MODELS, lambda m: {**m, "\u00b2": m["1"]}),
+        ["export-coco", "{DS}", "--no-scene-files", "--out", "{OUT}.json"],
+        MODELS,
+        "obj_id",
+    ),
+    (
+        "stats_superscript_image",
+        _json_edit(f"{SCENE}/scene_gt.json", lambda g: {**g, "\u00b2": g["0"]}),
+        ["stats", "{DS}", "--out", "{OUT}"],
+        f"{SCENE}/scene_gt.json",
+        "image ids",
+    ),
+    (
+        "stats_deep_json",
+        _raw(f"{SCENE}/scene_gt_info.json", "{" + '"a":{' * 50_000 + "}" * 50_001),
+        ["stats", "{DS}", "--out", "{OUT}"],
+        f"{SCENE}/scene_gt_info.json",
+        "nested too deeply",
+    ),
+    (
+        "stats_variant_object",
+        lambda d: (
+            _stats_variant(d),
+            _json_edit(
+                f"{SCENE}/scene_gt_strawberry.json",
+                lambda e: {k: [{"variant": {"a": 1}} for _ in v] for k, v in e.items()},
+            )(d),
+        ),
+        ["stats", "{DS}", "--out", "{OUT}"],
+        f"{SCENE}/scene_gt_strawberry.json",
+        "variant",
+    ),
 ]
 
 
@@ -326,8 +431,10 @@ def test_bad_data_refused_by_tools(case, tmp_path, base, capsys):
 def test_stats_mixed_variant_types(tmp_path, base, capsys):
     d = _copy(base, tmp_path)
     _stats_variant(d)
-    _json_edit(f"{SCENE}/scene_gt_strawberry.json",
-               lambda e: {k: [{"variant": [1, "b"][i % 2]} for i, _ in enumerate(v)] for k, v in e.items()})(d)
+    _json_edit(
+        f"{SCENE}/scene_gt_strawberry.json",
+        lambda e: {k: [{"variant": [1, "b"][i % 2]} for i, _ in enumerate(v)] for k, v in e.items()},
+    )(d)
     rc, out = _run(capsys, ["stats", d, "--out", tmp_path / "out"])
     assert rc == 0 and "Traceback" not in out, out
     assert "variants: 1 2, b 2" in out
@@ -336,23 +443,36 @@ def test_stats_mixed_variant_types(tmp_path, base, capsys):
 # ------------------------------------------------------------------------------------------------------------
 # 5. Resource exhaustion: sizes from headers before decoding, bounded camera sizes, JSON and YAML bounds
 
+
 def _png_header(w: int, h: int, mode: int = 2) -> bytes:
     """A PNG whose header says w x h (colour type ``mode``) with one tiny, incomplete IDAT."""
+
     def chunk(t, data):
         return struct.pack(">I", len(data)) + t + data + struct.pack(">I", zlib.crc32(t + data) & 0xFFFFFFFF)
-    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, mode, 0, 0, 0))
-            + chunk(b"IDAT", zlib.compress(b"\0" * 100)) + chunk(b"IEND", b""))
+
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, mode, 0, 0, 0))
+        + chunk(b"IDAT", zlib.compress(b"\0" * 100))
+        + chunk(b"IEND", b"")
+    )
 
 
 def _png_bomb(w: int, h: int) -> bytes:
     """A real RGB PNG of w x h black pixels (a few hundred KB that decode to w * h * 3 bytes)."""
+
     def chunk(t, data):
         return struct.pack(">I", len(data)) + t + data + struct.pack(">I", zlib.crc32(t + data) & 0xFFFFFFFF)
+
     z = zlib.compressobj(9)
     row = b"\0" * (1 + 3 * w)
     idat = b"".join(z.compress(row) for _ in range(h)) + z.flush()
-    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
-            + chunk(b"IDAT", idat) + chunk(b"IEND", b""))
+    return (
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, 8, 2, 0, 0, 0))
+        + chunk(b"IDAT", idat)
+        + chunk(b"IEND", b"")
+    )
 
 
 def _camera(**kw):
@@ -361,22 +481,70 @@ def _camera(**kw):
 
 SIZE_CASES = [
     # id, edit, argv, exit code, file named, text
-    ("rgb_header_12000", _raw(f"{SCENE}/rgb/000000.png", _png_header(12000, 12000)), ["validate", "{DS}"], 1,
-     f"{SCENE}/rgb/000000.png", "12000x12000"),
-    ("depth_header_other_size", _raw(f"{SCENE}/depth/000001.png", _png_header(64, 48, 0)), ["validate", "{DS}"], 1,
-     f"{SCENE}/depth/000001.png", "camera.json says 128x96"),
-    ("mask_header_huge", _raw(f"{SCENE}/mask/000000_000000.png", _png_header(50000, 50000, 0)),
-     ["validate", "{DS}"], 1, f"{SCENE}/mask/000000_000000.png", "50000x50000"),
-    ("camera_100000", _camera(width=100000, height=100000), ["validate", "{DS}"], 1, "camera.json", "--max-pixels"),
-    ("camera_over_flag", _camera(width=640, height=480), ["validate", "{DS}", "--max-pixels", "100x100"], 1,
-     "camera.json", "640x480"),
-    ("visualize_rgb_huge", _raw(f"{SCENE}/rgb/000000.png", _png_header(30000, 30000)),
-     ["visualize", "{DS}", "--out", "{OUT}"], 2, f"{SCENE}/rgb/000000.png", "Mpx"),
-    ("coco_mask_huge", _raw(f"{SCENE}/mask_visib/000000_000000.png", _png_header(30000, 30000, 0)),
-     ["export-coco", "{DS}", "--no-scene-files", "--out", "{OUT}.json"], 2, f"{SCENE}/mask_visib/000000_000000.png",
-     "Mpx"),
-    ("report_camera_huge", _camera(width=90000, height=90000), ["report", "{DS}", "--out", "{OUT}", "--max", "1"], 0,
-     "camera.json", "Mpx"),
+    (
+        "rgb_header_12000",
+        _raw(f"{SCENE}/rgb/000000.png", _png_header(12000, 12000)),
+        ["validate", "{DS}"],
+        1,
+        f"{SCENE}/rgb/000000.png",
+        "12000x12000",
+    ),
+    (
+        "depth_header_other_size",
+        _raw(f"{SCENE}/depth/000001.png", _png_header(64, 48, 0)),
+        ["validate", "{DS}"],
+        1,
+        f"{SCENE}/depth/000001.png",
+        "camera.json says 128x96",
+    ),
+    (
+        "mask_header_huge",
+        _raw(f"{SCENE}/mask/000000_000000.png", _png_header(50000, 50000, 0)),
+        ["validate", "{DS}"],
+        1,
+        f"{SCENE}/mask/000000_000000.png",
+        "50000x50000",
+    ),
+    (
+        "camera_100000",
+        _camera(width=100000, height=100000),
+        ["validate", "{DS}"],
+        1,
+        "camera.json",
+        "--max-pixels",
+    ),
+    (
+        "camera_over_flag",
+        _camera(width=640, height=480),
+        ["validate", "{DS}", "--max-pixels", "100x100"],
+        1,
+        "camera.json",
+        "640x480",
+    ),
+    (
+        "visualize_rgb_huge",
+        _raw(f"{SCENE}/rgb/000000.png", _png_header(30000, 30000)),
+        ["visualize", "{DS}", "--out", "{OUT}"],
+        2,
+        f"{SCENE}/rgb/000000.png",
+        "Mpx",
+    ),
+    (
+        "coco_mask_huge",
+        _raw(f"{SCENE}/mask_visib/000000_000000.png", _png_header(30000, 30000, 0)),
+        ["export-coco", "{DS}", "--no-scene-files", "--out", "{OUT}.json"],
+        2,
+        f"{SCENE}/mask_visib/000000_000000.png",
+        "Mpx",
+    ),
+    (
+        "report_camera_huge",
+        _camera(width=90000, height=90000),
+        ["report", "{DS}", "--out", "{OUT}", "--max", "1"],
+        0,
+        "camera.json",
+        "Mpx",
+    ),
 ]
 
 
@@ -406,7 +574,9 @@ def test_max_pixels_flag_raises_the_bound(tmp_path, base, capsys):
     rc, out = _run(capsys, ["validate", d, "--max-images", "1"])
     assert rc == 1 and "--max-pixels" in out
     rc, out = _run(capsys, ["validate", d, "--max-images", "1", "--max-pixels", "6000x5000"])
-    assert rc == 1 and "camera.json says 6000x5000" in out and "schema.camera" not in out.split("FAILED")[-1], out
+    assert (
+        rc == 1 and "camera.json says 6000x5000" in out and "schema.camera" not in out.split("FAILED")[-1]
+    ), out
     rc, out = _run(capsys, ["validate", d, "--max-pixels", "lots"])
     assert rc == 2 and "--max-pixels" in out
 
@@ -416,6 +586,7 @@ def _limited_as(limit_bytes):
         import resource
 
         resource.setrlimit(resource.RLIMIT_AS, (limit_bytes, limit_bytes))
+
     return pre
 
 
@@ -429,13 +600,22 @@ def test_png_bomb_bounded_memory(cmd, tmp_path, base):
     argv = [cmd, str(d)] + (["--out", str(tmp_path / "out")] if cmd == "visualize" else [])
     env = {**os.environ, "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     t0 = time.perf_counter()
-    r = subprocess.run([sys.executable, "-m", "generator", *argv], cwd=ROOT, capture_output=True, text=True,
-                       preexec_fn=_limited_as(1536 << 20), env=env, timeout=300)
+    r = subprocess.run(
+        [sys.executable, "-m", "generator", *argv],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        preexec_fn=_limited_as(1536 << 20),
+        env=env,
+        timeout=300,
+    )
     out = r.stdout + r.stderr
     assert r.returncode == (1 if cmd == "validate" else 2), out[-3000:]
     assert "Traceback" not in out and "MemoryError" not in out, out[-3000:]
     assert str(d / SCENE / "rgb" / "000000.png") in out and "12000x12000" in out, out[-3000:]
-    assert ("camera.json says 128x96" if cmd == "validate" else "Mpx") in out and "not enough memory" not in out
+    assert (
+        "camera.json says 128x96" if cmd == "validate" else "Mpx"
+    ) in out and "not enough memory" not in out
     assert time.perf_counter() - t0 < 120
 
 
@@ -449,12 +629,20 @@ def _bomb_yaml(levels: int = 9) -> str:
 YAML_CASES = [
     # id, config text (None: the embedded one), --set values, file/flag named
     ("config_billion_laughs", _bomb_yaml(), [], "{CFG}"),
-    ("config_bomb_in_section", "render:\n  samples: 4\n" + "\n".join("  " + ln for ln in _bomb_yaml().splitlines()),
-     [], "{CFG}"),
+    (
+        "config_bomb_in_section",
+        "render:\n  samples: 4\n" + "\n".join("  " + ln for ln in _bomb_yaml().splitlines()),
+        [],
+        "{CFG}",
+    ),
     ("config_recursive_alias", "render: &r\n  samples: 4\n  again: *r\n", [], "{CFG}"),
     ("config_deep_nesting", "a: " + "[" * 3000 + "]" * 3000 + "\n", [], "{CFG}"),
-    ("set_billion_laughs", None, ["render.samples=" + "{" + _bomb_yaml().replace("\n", ", ").rstrip(", ") + "}"],
-     "--set render.samples"),
+    (
+        "set_billion_laughs",
+        None,
+        ["render.samples=" + "{" + _bomb_yaml().replace("\n", ", ").rstrip(", ") + "}"],
+        "--set render.samples",
+    ),
     ("set_recursive", None, ["render.samples=&a [*a]"], "--set render.samples"),
 ]
 
@@ -483,12 +671,15 @@ def test_yaml_anchors_still_work(tmp_path):
     """Ordinary anchors and merge keys load as before."""
     from bop.yamlsafe import safe_load
 
-    assert safe_load("base: &b {x: 1}\nother:\n  <<: *b\n  y: 2\n", "t") == {"base": {"x": 1},
-                                                                              "other": {"x": 1, "y": 2}}
+    assert safe_load("base: &b {x: 1}\nother:\n  <<: *b\n  y: 2\n", "t") == {
+        "base": {"x": 1},
+        "other": {"x": 1, "y": 2},
+    }
 
 
 # ------------------------------------------------------------------------------------------------------------
 # 6. Tracebacks instead of messages: odd names, paths and failures of the environment
+
 
 def _non_utf8_mask(tmp: Path, base: Path) -> Path:
     d = _copy(base, tmp)
@@ -522,18 +713,40 @@ def _loop(tmp: Path, base: Path) -> Path:
 
 ODD_CASES = [
     # id, build, argv, exit code, text in the output
-    ("non_utf8_mask_name", _non_utf8_mask, ["validate", "{DS}", "--ci", "github", "--junit", "{OUT}.xml"], 1,
-     "\\udcff"),
-    ("non_utf8_root_validate", _non_utf8_root, ["validate", "{DS}", "--junit", "{OUT}.xml", "--report", "{OUT}.json"],
-     0, "PASSED"),
+    (
+        "non_utf8_mask_name",
+        _non_utf8_mask,
+        ["validate", "{DS}", "--ci", "github", "--junit", "{OUT}.xml"],
+        1,
+        "\\udcff",
+    ),
+    (
+        "non_utf8_root_validate",
+        _non_utf8_root,
+        ["validate", "{DS}", "--junit", "{OUT}.xml", "--report", "{OUT}.json"],
+        0,
+        "PASSED",
+    ),
     ("non_utf8_root_stats", _non_utf8_root, ["stats", "{DS}", "--out", "{OUT}"], 0, "ds\\udcff"),
     ("non_utf8_root_report", _non_utf8_root, ["report", "{DS}", "--out", "{OUT}", "--max", "1"], 0, "PASSED"),
     # a folder named like a scene id that is not one is refused by name, never skipped (bop/io.scene_dirs)
     ("superscript_scene_folder", _superscript_scene, ["validate", "{DS}"], 1, "named like a scene"),
-    ("superscript_scene_folder_stats", _superscript_scene, ["stats", "{DS}", "--out", "{OUT}"], 2, "named like a scene"),
+    (
+        "superscript_scene_folder_stats",
+        _superscript_scene,
+        ["stats", "{DS}", "--out", "{OUT}"],
+        2,
+        "named like a scene",
+    ),
     ("long_name_validate", _long_name, ["validate", "{DS}"], 2, "x" * 300),
     ("long_name_stats", _long_name, ["stats", "{DS}", "--out", "{OUT}"], 2, "x" * 300),
-    ("long_name_out", lambda t, b: _copy(b, t), ["visualize", "{DS}", "--out", "{OUT}/" + "y" * 300], 2, "y" * 300),
+    (
+        "long_name_out",
+        lambda t, b: _copy(b, t),
+        ["visualize", "{DS}", "--out", "{OUT}/" + "y" * 300],
+        2,
+        "y" * 300,
+    ),
     ("symlink_loop_validate_files", _loop, ["validate-files", "{DS}/camera.json"], 2, "loop"),
     ("symlink_loop_validate", _loop, ["validate", "{DS}"], 2, "loop"),
 ]
@@ -563,8 +776,10 @@ def test_truncated_render_is_the_disk_full_message(tmp_path):
 
     exr = tmp_path / "view.exr"
     px = np.zeros((48, 64), np.float32)
-    with OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage},
-                      {f"ViewLayer.Combined.{c}": px for c in "RGB"} | {"ViewLayer.Depth.Z": px}) as f:
+    with OpenEXR.File(
+        {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage},
+        {f"ViewLayer.Combined.{c}": px for c in "RGB"} | {"ViewLayer.Depth.Z": px},
+    ) as f:
         f.write(str(exr))
     assert set(read_render(exr)) >= {"ViewLayer.Depth.Z"}
     data = exr.read_bytes()
@@ -587,8 +802,17 @@ def test_disk_full_inside_the_cycles_write(tmp_path):
     scene's EXR is cut short inside Cycles; the message names it (no KeyError), the first scene is kept."""
     pytest.importorskip("bpy")
     out = tmp_path / "out"
-    argv = [sys.executable, "-m", "generator", "generate", "--config", str(ROOT / "tests" / "data" / "tiny1.yaml"),
-            "--out", str(out), "--quiet"]
+    argv = [
+        sys.executable,
+        "-m",
+        "generator",
+        "generate",
+        "--config",
+        str(ROOT / "tests" / "data" / "tiny1.yaml"),
+        "--out",
+        str(out),
+        "--quiet",
+    ]
     r = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, stdin=subprocess.DEVNULL)
     assert r.returncode == 0, r.stderr[-3000:]
     before = _sha_tree(out / "train_pbr" / "000000")
@@ -597,8 +821,15 @@ def test_disk_full_inside_the_cycles_write(tmp_path):
         import resource
 
         resource.setrlimit(resource.RLIMIT_FSIZE, (40_000, 40_000))  # the models exist; the EXR is larger
-    r = subprocess.run(argv + ["--scenes", "2"], cwd=ROOT, capture_output=True, text=True, preexec_fn=limit,
-                       stdin=subprocess.DEVNULL)
+
+    r = subprocess.run(
+        argv + ["--scenes", "2"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        preexec_fn=limit,
+        stdin=subprocess.DEVNULL,
+    )
     err = r.stderr
     assert r.returncode == 2, err[-3000:]
     assert "Traceback" not in err and "KeyError" not in err, err[-3000:]
@@ -612,15 +843,42 @@ def test_disk_full_inside_the_cycles_write(tmp_path):
 
 CLI_CASES = [
     # id, module, argv, text in stderr
-    ("generate_view_abbrev", "generator", ["generate", "--out", "{OUT}", "--view", "3", "--dry-run"],
-     "usage: strawberry-synth generate"),
-    ("validate_unknown_flag", "generator", ["validate", "{OUT}", "--bogus"], "usage: strawberry-synth validate"),
-    ("validate_abbrev", "generator", ["validate", "{OUT}", "--max-im", "1"], "usage: strawberry-synth validate"),
-    ("stats_unknown_flag", "generator", ["stats", "{OUT}", "--out", "{OUT}", "--x"], "usage: strawberry-synth stats"),
-    ("train_abbrev", "trainer", ["train", "--dataset", "{OUT}", "--out", "{OUT}", "--epo", "1"],
-     "usage: strawberry-pose train"),
-    ("evaluate_unknown_flag", "trainer", ["evaluate", "--dataset", "{OUT}", "--bogus"],
-     "usage: strawberry-pose evaluate"),
+    (
+        "generate_view_abbrev",
+        "generator",
+        ["generate", "--out", "{OUT}", "--view", "3", "--dry-run"],
+        "usage: strawberry-synth generate",
+    ),
+    (
+        "validate_unknown_flag",
+        "generator",
+        ["validate", "{OUT}", "--bogus"],
+        "usage: strawberry-synth validate",
+    ),
+    (
+        "validate_abbrev",
+        "generator",
+        ["validate", "{OUT}", "--max-im", "1"],
+        "usage: strawberry-synth validate",
+    ),
+    (
+        "stats_unknown_flag",
+        "generator",
+        ["stats", "{OUT}", "--out", "{OUT}", "--x"],
+        "usage: strawberry-synth stats",
+    ),
+    (
+        "train_abbrev",
+        "trainer",
+        ["train", "--dataset", "{OUT}", "--out", "{OUT}", "--epo", "1"],
+        "usage: strawberry-pose train",
+    ),
+    (
+        "evaluate_unknown_flag",
+        "trainer",
+        ["evaluate", "--dataset", "{OUT}", "--bogus"],
+        "usage: strawberry-pose evaluate",
+    ),
 ]
 
 

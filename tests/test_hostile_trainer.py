@@ -30,13 +30,18 @@ def env(tmp_path_factory):
     torch.manual_seed(0)
     cfg = TrainCfg(model="nano", input_size=(128, 96))
     good = root / "good.pt"
-    save_checkpoint(good, PoseNet("nano", 2, bn_eps=cfg.bn_eps, bn_momentum=cfg.bn_momentum), cfg, [1, 2], 0, 0)
+    save_checkpoint(
+        good, PoseNet("nano", 2, bn_eps=cfg.bn_eps, bn_momentum=cfg.bn_momentum), cfg, [1, 2], 0, 0
+    )
     return {"root": root, "ds": ds, "good": good}
 
 
 def _sha(folder: Path) -> dict:
-    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
 
 
 def _run(argv, capsys):
@@ -72,8 +77,10 @@ def _bad_checkpoints(root: Path, good: Path) -> dict:
     torch.save({"weights": torch.zeros(3)}, out["not_ours"])
     out["missing"] = d / "missing.pt"
     out["evil"] = d / "evil.pt"
-    torch.save({"model": Evil(d / "PWNED"), "size": "nano", "num_classes": 1, "config": {}, "obj_ids": [1]},
-               out["evil"])
+    torch.save(
+        {"model": Evil(d / "PWNED"), "size": "nano", "num_classes": 1, "config": {}, "obj_ids": [1]},
+        out["evil"],
+    )
     return out
 
 
@@ -84,10 +91,21 @@ def test_crafted_pickle_would_run_code_but_is_refused(env, capsys):
     torch.load(bad["evil"], weights_only=False)
     assert marker.exists()
     marker.unlink()
-    for argv in (["export-onnx", "--weights", bad["evil"], "--out", env["root"] / "x.onnx"],
-                 ["predict", "--dataset", env["ds"], "--split", "train_pbr", "--weights", bad["evil"],
-                  "--out", env["root"] / "p.csv"],
-                 ["evaluate", "--dataset", env["ds"], "--split", "train_pbr", "--weights", bad["evil"]]):
+    for argv in (
+        ["export-onnx", "--weights", bad["evil"], "--out", env["root"] / "x.onnx"],
+        [
+            "predict",
+            "--dataset",
+            env["ds"],
+            "--split",
+            "train_pbr",
+            "--weights",
+            bad["evil"],
+            "--out",
+            env["root"] / "p.csv",
+        ],
+        ["evaluate", "--dataset", env["ds"], "--split", "train_pbr", "--weights", bad["evil"]],
+    ):
         rc, msg = _run(argv, capsys)
         assert rc == 2, msg
         assert str(bad["evil"]) in msg and "weights_only" in msg
@@ -96,18 +114,27 @@ def test_crafted_pickle_would_run_code_but_is_refused(env, capsys):
     assert not (env["root"] / "x.onnx").exists() and not (env["root"] / "p.csv").exists()
 
 
-@pytest.mark.parametrize("kind,words", [("empty", "empty"), ("truncated", "not a readable"),
-                                        ("garbage", "not a readable"), ("not_ours", "not a strawberry-pose"),
-                                        ("missing", "does not exist")])
+@pytest.mark.parametrize(
+    "kind,words",
+    [
+        ("empty", "empty"),
+        ("truncated", "not a readable"),
+        ("garbage", "not a readable"),
+        ("not_ours", "not a strawberry-pose"),
+        ("missing", "does not exist"),
+    ],
+)
 @pytest.mark.parametrize("cmd", ["export-onnx", "predict", "evaluate", "benchmark"])
 def test_bad_checkpoints(env, capsys, kind, words, cmd):
     bad = _bad_checkpoints(env["root"], env["good"])
     p = bad[kind]
     out = env["root"] / f"out_{kind}_{cmd}"
-    argv = {"export-onnx": ["export-onnx", "--weights", p, "--out", out],
-            "predict": ["predict", "--dataset", env["ds"], "--split", "train_pbr", "--weights", p, "--out", out],
-            "evaluate": ["evaluate", "--dataset", env["ds"], "--split", "train_pbr", "--weights", p],
-            "benchmark": ["benchmark", "--weights", p, "--input-size", "128x96", "--runs", "1"]}[cmd]
+    argv = {
+        "export-onnx": ["export-onnx", "--weights", p, "--out", out],
+        "predict": ["predict", "--dataset", env["ds"], "--split", "train_pbr", "--weights", p, "--out", out],
+        "evaluate": ["evaluate", "--dataset", env["ds"], "--split", "train_pbr", "--weights", p],
+        "benchmark": ["benchmark", "--weights", p, "--input-size", "128x96", "--runs", "1"],
+    }[cmd]
     rc, msg = _run(argv, capsys)
     assert rc == 2, msg
     assert str(p) in msg and words in msg, msg
@@ -156,12 +183,15 @@ def test_train_refuses_non_empty_out(env, capsys):
     (out / "notes.txt").write_text("mine")
     before = _sha(out)
     for argv, words in (
-            (["train", "--dataset", env["ds"], "--out", out, "--max-steps", "1"], "not empty"),
-            (["train", "--dataset", env["ds"], "--out", out / "notes.txt", "--max-steps", "1"], "is a file"),
-            (["train", "--dataset", env["ds"], "--out", env["root"] / "fresh", "--resume"], "nothing to resume"),
-            (["train", "--dataset", env["ds"], "--out", env["root"] / "fresh2", "--input-size", "100x96"],
-             "multiple of 32"),
-            (["train", "--dataset", env["ds"], "--out", env["root"] / "fresh3", "--device", "tpu"], "--device")):
+        (["train", "--dataset", env["ds"], "--out", out, "--max-steps", "1"], "not empty"),
+        (["train", "--dataset", env["ds"], "--out", out / "notes.txt", "--max-steps", "1"], "is a file"),
+        (["train", "--dataset", env["ds"], "--out", env["root"] / "fresh", "--resume"], "nothing to resume"),
+        (
+            ["train", "--dataset", env["ds"], "--out", env["root"] / "fresh2", "--input-size", "100x96"],
+            "multiple of 32",
+        ),
+        (["train", "--dataset", env["ds"], "--out", env["root"] / "fresh3", "--device", "tpu"], "--device"),
+    ):
         rc, msg = _run(argv, capsys)
         assert rc == 2, msg
         assert words in msg and "Traceback" not in msg, msg
@@ -169,19 +199,26 @@ def test_train_refuses_non_empty_out(env, capsys):
     assert not (env["root"] / "fresh2").exists() or not any((env["root"] / "fresh2").iterdir())
 
 
-@pytest.mark.parametrize("loss,words", [("{variant: -1x}", "variant must be a finite number"),
-                                        ("{rot: -2}", "rot must be a finite number >= 0"),
-                                        ("{ard: .nan}", "ard must be a finite number"),
-                                        ("{axis: true}", "axis must be a finite number"),
-                                        ("{oks_sigma: 0}", "oks_sigma must be > 0"),
-                                        ("{symmetric_rot: 3}", "symmetric_rot must be true or false"),
-                                        ("{rott: 1}", "allowed keys")])
+@pytest.mark.parametrize(
+    "loss,words",
+    [
+        ("{variant: -1x}", "variant must be a finite number"),
+        ("{rot: -2}", "rot must be a finite number >= 0"),
+        ("{ard: .nan}", "ard must be a finite number"),
+        ("{axis: true}", "axis must be a finite number"),
+        ("{oks_sigma: 0}", "oks_sigma must be > 0"),
+        ("{symmetric_rot: 3}", "symmetric_rot must be true or false"),
+        ("{rott: 1}", "allowed keys"),
+    ],
+)
 def test_bad_loss_keys_are_named_with_the_file(env, capsys, tmp_path, loss, words):
     """A loss weight that is not a number >= 0 was passed on into the loss and ended in a torch traceback."""
     cfg = tmp_path / "t.yaml"
     cfg.write_text(f"epochs: 1\nloss: {loss}\n")
     out = tmp_path / "run"
-    rc, msg = _run(["train", "--dataset", env["ds"], "--out", out, "--config", cfg, "--max-steps", "1"], capsys)
+    rc, msg = _run(
+        ["train", "--dataset", env["ds"], "--out", out, "--config", cfg, "--max-steps", "1"], capsys
+    )
     assert rc == 2, msg
     assert str(cfg) in msg and words in msg and "Traceback" not in msg, msg
     assert not out.exists() or not any(out.iterdir())
@@ -191,9 +228,22 @@ def test_bad_loss_keys_are_named_with_the_file(env, capsys, tmp_path, loss, word
 @pytest.mark.parametrize("cmd", ["export-onnx", "predict"])
 def test_odd_input_sizes(env, capsys, size, cmd):
     out = env["root"] / f"odd_{cmd}"
-    argv = {"export-onnx": ["export-onnx", "--weights", env["good"], "--out", out, "--input-size", size],
-            "predict": ["predict", "--dataset", env["ds"], "--split", "train_pbr", "--weights", env["good"],
-                        "--out", out, "--input-size", size]}[cmd]
+    argv = {
+        "export-onnx": ["export-onnx", "--weights", env["good"], "--out", out, "--input-size", size],
+        "predict": [
+            "predict",
+            "--dataset",
+            env["ds"],
+            "--split",
+            "train_pbr",
+            "--weights",
+            env["good"],
+            "--out",
+            out,
+            "--input-size",
+            size,
+        ],
+    }[cmd]
     rc, msg = _run(argv, capsys)
     assert rc == 2, msg
     assert "--input-size" in msg and "Traceback" not in msg, msg
@@ -206,24 +256,45 @@ def test_predict_missing_images_is_an_error(env, capsys, tmp_path):
     gone = ds / "train_pbr/000000/rgb/000001.png"
     gone.unlink()
     out = tmp_path / "p.csv"
-    rc, msg = _run(["predict", "--dataset", ds, "--split", "train_pbr", "--weights", env["good"], "--out", out],
-                   capsys)
+    rc, msg = _run(
+        ["predict", "--dataset", ds, "--split", "train_pbr", "--weights", env["good"], "--out", out], capsys
+    )
     assert rc == 2, msg
     assert "000001" in msg and "missing" in msg and "Traceback" not in msg
     assert not out.exists()
     # a damaged image is named too
     (ds / "train_pbr/000000/rgb/000001.png").write_bytes(b"not a png")
-    rc, msg = _run(["predict", "--dataset", ds, "--split", "train_pbr", "--weights", env["good"], "--out", out],
-                   capsys)
+    rc, msg = _run(
+        ["predict", "--dataset", ds, "--split", "train_pbr", "--weights", env["good"], "--out", out], capsys
+    )
     assert rc == 2 and "000001.png" in msg and "cannot decode" in msg and "Traceback" not in msg, msg
     assert not out.exists()
 
 
-@pytest.mark.parametrize("K,words", [("1,2,3", "9 row-major"), ("nope", "no such file"), ("0,100,10,10", "positive"),
-                                     ("nan,100,10,10", "finite")])
+@pytest.mark.parametrize(
+    "K,words",
+    [
+        ("1,2,3", "9 row-major"),
+        ("nope", "no such file"),
+        ("0,100,10,10", "positive"),
+        ("nan,100,10,10", "finite"),
+    ],
+)
 def test_predict_source_bad_K(env, capsys, tmp_path, K, words):
-    rc, msg = _run(["predict", "--source", env["ds"] / "train_pbr/000000/rgb", "--K", K, "--weights", env["good"],
-                    "--out", tmp_path / "o"], capsys)
+    rc, msg = _run(
+        [
+            "predict",
+            "--source",
+            env["ds"] / "train_pbr/000000/rgb",
+            "--K",
+            K,
+            "--weights",
+            env["good"],
+            "--out",
+            tmp_path / "o",
+        ],
+        capsys,
+    )
     assert rc == 2 and "--K" in msg and words in msg and "Traceback" not in msg, msg
     assert not (tmp_path / "o").exists()
 
@@ -231,8 +302,21 @@ def test_predict_source_bad_K(env, capsys, tmp_path, K, words):
 def test_real_cli_exit_code_and_no_traceback(env, tmp_path):
     p = tmp_path / "empty.pt"
     p.write_bytes(b"")
-    r = subprocess.run([sys.executable, "-m", "trainer", "export-onnx", "--weights", str(p), "--out",
-                        str(tmp_path / "m.onnx")], capture_output=True, text=True, timeout=300,
-                       cwd=Path(__file__).parent.parent)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "trainer",
+            "export-onnx",
+            "--weights",
+            str(p),
+            "--out",
+            str(tmp_path / "m.onnx"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        cwd=Path(__file__).parent.parent,
+    )
     assert r.returncode == 2, r.stderr
     assert str(p) in r.stderr and "Traceback" not in r.stderr

@@ -50,15 +50,20 @@ def env(tmp_path_factory):
     torch.manual_seed(0)
     cfg = TrainCfg(model="nano", input_size=(64, 64))
     good = root / "good.pt"
-    save_checkpoint(good, PoseNet("nano", 2, bn_eps=cfg.bn_eps, bn_momentum=cfg.bn_momentum), cfg, [1, 2], 0, 0)
+    save_checkpoint(
+        good, PoseNet("nano", 2, bn_eps=cfg.bn_eps, bn_momentum=cfg.bn_momentum), cfg, [1, 2], 0, 0
+    )
     cfgf = root / "tiny.yaml"
     cfgf.write_text("points: 16\naugment: {enabled: false}\n")
     return {"root": root, "ds": ds, "good": good, "cfg": cfgf}
 
 
 def _sha(folder: Path) -> dict:
-    return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(folder.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
 
 
 def _run(argv, capsys):
@@ -154,7 +159,9 @@ BAD_FLAGS = [
 @pytest.mark.parametrize("flags,flag", BAD_FLAGS, ids=[" ".join(c[0]) for c in BAD_FLAGS])
 def test_bad_flag_numbers_name_the_flag(env, capsys, tmp_path, flags, flag):
     out = tmp_path / "run"
-    rc, msg = _run(["train", "--dataset", env["ds"], "--out", out, "--config", env["cfg"], *TINY, *flags], capsys)
+    rc, msg = _run(
+        ["train", "--dataset", env["ds"], "--out", out, "--config", env["cfg"], *TINY, *flags], capsys
+    )
     _refused(rc, msg, flag)
     assert str(env["cfg"]) not in msg, "a flag's value is not the file's"
     _untouched(out)
@@ -169,6 +176,7 @@ def test_the_shipped_configs_still_load():
 
 # --- family 4: a run that goes non-finite stops, keeping the last good checkpoint ---------------------------
 
+
 def _nan_loss_from(step0):
     import trainer.train as tt
 
@@ -179,6 +187,7 @@ def _nan_loss_from(step0):
         loss, parts = real(*a, **kw)
         calls.append(1)
         return (loss * float("nan"), parts) if len(calls) > step0 else (loss, parts)
+
     return fake
 
 
@@ -186,6 +195,7 @@ def _nan_ema(*_):
     def update(self, model):
         with torch.no_grad():
             next(self.model.parameters()).fill_(float("nan"))
+
     return update
 
 
@@ -198,8 +208,9 @@ DIVERGE = [
 
 
 @pytest.mark.parametrize("target,make,after,words,kept", DIVERGE, ids=["loss-step1", "loss-step0", "ema-nan"])
-def test_non_finite_run_stops_without_writing_nan_weights(env, capsys, tmp_path, monkeypatch, target, make, after,
-                                                          words, kept):
+def test_non_finite_run_stops_without_writing_nan_weights(
+    env, capsys, tmp_path, monkeypatch, target, make, after, words, kept
+):
     import trainer.train as tt
 
     if target == "EMA.update":
@@ -207,8 +218,10 @@ def test_non_finite_run_stops_without_writing_nan_weights(env, capsys, tmp_path,
     else:
         monkeypatch.setattr(tt, target, make(after))
     out = tmp_path / "run"
-    rc, msg = _run(["train", "--dataset", env["ds"], "--out", out, "--config", env["cfg"], "--epochs", "3",
-                    *TINY[:-2]], capsys)
+    rc, msg = _run(
+        ["train", "--dataset", env["ds"], "--out", out, "--config", env["cfg"], "--epochs", "3", *TINY[:-2]],
+        capsys,
+    )
     _refused(rc, msg, words, "training stopped")
     assert not (out / "train_summary.json").exists()
     if kept is None:
@@ -229,9 +242,21 @@ def test_a_nan_checkpoint_is_refused_by_every_command(env, capsys, tmp_path):
         next(m.parameters()).fill_(float("nan"))
     p = tmp_path / "nan.pt"
     save_checkpoint(p, m, TrainCfg(model="nano", input_size=(64, 64)), [1, 2], 0, 0)
-    for argv in (["export-onnx", "--weights", p, "--out", tmp_path / "m.onnx"],
-                 ["predict", "--dataset", env["ds"], "--split", "train_pbr", "--weights", p, "--out", tmp_path / "p.csv"],
-                 ["benchmark", "--weights", p, "--input-size", "64x64", "--runs", "1"]):
+    for argv in (
+        ["export-onnx", "--weights", p, "--out", tmp_path / "m.onnx"],
+        [
+            "predict",
+            "--dataset",
+            env["ds"],
+            "--split",
+            "train_pbr",
+            "--weights",
+            p,
+            "--out",
+            tmp_path / "p.csv",
+        ],
+        ["benchmark", "--weights", p, "--input-size", "64x64", "--runs", "1"],
+    ):
         rc, msg = _run(argv, capsys)
         _refused(rc, msg, p, "not finite")
     assert not (tmp_path / "m.onnx").exists() and not (tmp_path / "p.csv").exists()
@@ -239,13 +264,20 @@ def test_a_nan_checkpoint_is_refused_by_every_command(env, capsys, tmp_path):
 
 # --- family 4: images of every mode, bombs and undecodable files ----------------------------------------------
 
+
 def _png(path, w, h, depth, colour, rows: bytes | None = None):
     """A PNG written by hand: any header (a 12000x12000 one over a few bytes of data) or 16-bit samples."""
+
     def chunk(t, d):
         return struct.pack(">I", len(d)) + t + d + struct.pack(">I", zlib.crc32(t + d) & 0xFFFFFFFF)
+
     data = zlib.compress(rows if rows is not None else b"\0" * 16)
-    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, depth, colour, 0, 0, 0))
-                     + chunk(b"IDAT", data) + chunk(b"IEND", b""))
+    path.write_bytes(
+        b"\x89PNG\r\n\x1a\n"
+        + chunk(b"IHDR", struct.pack(">IIBBBBB", w, h, depth, colour, 0, 0, 0))
+        + chunk(b"IDAT", data)
+        + chunk(b"IEND", b"")
+    )
 
 
 def _png16(path, a):
@@ -259,7 +291,9 @@ GREY = 150
 
 
 def _img_cmyk(p):
-    Image.fromarray(np.broadcast_to(RGB, (48, 64, 3)).copy()).convert("CMYK").save(p.with_suffix(".jpg"), quality=95)
+    Image.fromarray(np.broadcast_to(RGB, (48, 64, 3)).copy()).convert("CMYK").save(
+        p.with_suffix(".jpg"), quality=95
+    )
     return p.with_suffix(".jpg"), np.broadcast_to(RGB, (48, 64, 3)), 8
 
 
@@ -278,8 +312,11 @@ def _img_mode(mode, alpha=False):
             if alpha:
                 im.info["transparency"] = 0
         im.save(p.with_suffix(".png"))
-        exp = np.full((48, 64, 3), GREY, np.uint8) if mode in ("L", "LA") else np.broadcast_to(RGB, (48, 64, 3))
+        exp = (
+            np.full((48, 64, 3), GREY, np.uint8) if mode in ("L", "LA") else np.broadcast_to(RGB, (48, 64, 3))
+        )
         return p.with_suffix(".png"), exp, 0
+
     return make
 
 
@@ -322,9 +359,20 @@ def _img_non_utf8_name(p):
     return q, np.broadcast_to(RGB, (48, 64, 3)), 0
 
 
-GOOD_IMAGES = {"1x2000 strip": _img_strip, "non-UTF-8 name": _img_non_utf8_name, "cmyk_jpeg": _img_cmyk, "L": _img_mode("L"), "LA": _img_mode("LA"), "P": _img_mode("P"),
-               "P_transparency": _img_mode("P", alpha=True), "RGBA": _img_mode("RGBA"), "I;16 png": _img_grey16,
-               "16-bit RGB png": _img_rgb16, "I tiff": _img_int32_tiff, "exif_orientation": _img_exif_rotated}
+GOOD_IMAGES = {
+    "1x2000 strip": _img_strip,
+    "non-UTF-8 name": _img_non_utf8_name,
+    "cmyk_jpeg": _img_cmyk,
+    "L": _img_mode("L"),
+    "LA": _img_mode("LA"),
+    "P": _img_mode("P"),
+    "P_transparency": _img_mode("P", alpha=True),
+    "RGBA": _img_mode("RGBA"),
+    "I;16 png": _img_grey16,
+    "16-bit RGB png": _img_rgb16,
+    "I tiff": _img_int32_tiff,
+    "exif_orientation": _img_exif_rotated,
+}
 
 
 @pytest.mark.parametrize("case", list(GOOD_IMAGES))
@@ -333,8 +381,24 @@ def test_predict_source_converts_every_mode_to_rgb(env, capsys, tmp_path, case):
     src.mkdir()
     p, expected, tol = GOOD_IMAGES[case](src / "img")
     out = tmp_path / "pred"
-    rc, msg = _run(["predict", "--source", p, "--K", "200,200,32,24", "--weights", env["good"], "--out", out,
-                    "--conf", "1", "--input-size", "64x64"], capsys)
+    rc, msg = _run(
+        [
+            "predict",
+            "--source",
+            p,
+            "--K",
+            "200,200,32,24",
+            "--weights",
+            env["good"],
+            "--out",
+            out,
+            "--conf",
+            "1",
+            "--input-size",
+            "64x64",
+        ],
+        capsys,
+    )
     assert rc == 0, msg
     assert (out / "predictions.csv").is_file()
     drawn = np.asarray(Image.open(out / f"{p.stem}_pred.png"))  # no detection at conf 1: the image as read
@@ -375,8 +439,14 @@ def _bad_float(p):
     return "float"
 
 
-BAD_IMAGES = {"bomb": _bad_bomb, "bomb_huge": _bad_bomb_huge, "text": _bad_text, "truncated": _bad_truncated, "empty": _bad_empty,
-              "float32": _bad_float}
+BAD_IMAGES = {
+    "bomb": _bad_bomb,
+    "bomb_huge": _bad_bomb_huge,
+    "text": _bad_text,
+    "truncated": _bad_truncated,
+    "empty": _bad_empty,
+    "float32": _bad_float,
+}
 
 
 @pytest.mark.parametrize("case", list(BAD_IMAGES))
@@ -384,8 +454,22 @@ def test_predict_source_bad_images_are_named(env, capsys, tmp_path, case):
     p = tmp_path / ("img.tif" if case == "float32" else "img.png")
     words = BAD_IMAGES[case](p)
     out = tmp_path / "pred"
-    rc, msg = _run(["predict", "--source", p, "--K", "200,200,32,24", "--weights", env["good"], "--out", out,
-                    "--input-size", "64x64"], capsys)
+    rc, msg = _run(
+        [
+            "predict",
+            "--source",
+            p,
+            "--K",
+            "200,200,32,24",
+            "--weights",
+            env["good"],
+            "--out",
+            out,
+            "--input-size",
+            "64x64",
+        ],
+        capsys,
+    )
     _refused(rc, msg, p, words)
     assert not out.exists()
 
@@ -403,6 +487,7 @@ def test_read_rgb_pixel_limit_is_a_parameter(tmp_path):
 
 # --- family 4: BOP numbers the trainer reads ------------------------------------------------------------------
 
+
 def _edit_json(ds, rel, fn):
     p = ds / rel
     d = json.loads(p.read_text())
@@ -417,12 +502,18 @@ def _set(rel, path, value):
             for k in path[:-1]:
                 node = node[k]
             node[path[-1]] = value
+
         _edit_json(ds, rel, fn)
+
     return edit
 
 
-GT, CAM, INFO, MI = ("train_pbr/000000/scene_gt.json", "train_pbr/000000/scene_camera.json",
-                     "train_pbr/000000/scene_gt_info.json", "models/models_info.json")
+GT, CAM, INFO, MI = (
+    "train_pbr/000000/scene_gt.json",
+    "train_pbr/000000/scene_camera.json",
+    "train_pbr/000000/scene_gt_info.json",
+    "models/models_info.json",
+)
 
 
 def _superscript_key(ds):
@@ -445,23 +536,57 @@ BAD_DATA = [
     # id, edit, file named, key / words named
     ("nan cam_t", _set(GT, ["0", 0, "cam_t_m2c", 0], float("nan")), "scene_gt.json", "cam_t_m2c"),
     ("reflection R", _set(GT, ["0", 0, "cam_R_m2c"], [1, 0, 0, 0, 1, 0, 0, 0, -1]), "scene_gt.json", "det"),
-    ("sheared R", _set(GT, ["0", 0, "cam_R_m2c"], [1, 0.5, 0, 0, 1, 0, 0, 0, 1]), "scene_gt.json", "orthonormal"),
-    ("t behind camera", _set(GT, ["0", 0, "cam_t_m2c"], [0, 0, -400]), "scene_gt.json", "in front of the camera"),
+    (
+        "sheared R",
+        _set(GT, ["0", 0, "cam_R_m2c"], [1, 0.5, 0, 0, 1, 0, 0, 0, 1]),
+        "scene_gt.json",
+        "orthonormal",
+    ),
+    (
+        "t behind camera",
+        _set(GT, ["0", 0, "cam_t_m2c"], [0, 0, -400]),
+        "scene_gt.json",
+        "in front of the camera",
+    ),
     ("t 1e9", _set(GT, ["0", 0, "cam_t_m2c"], [0, 0, 1e9]), "scene_gt.json", "beyond"),
     ("obj_id -3", _set(GT, ["0", 0, "obj_id"], -3), "scene_gt.json", "obj_id"),
     ("fx 0", _set(CAM, ["0", "cam_K"], [0, 0, 64, 0, 200, 48, 0, 0, 1]), "scene_camera.json", "cam_K"),
-    ("K last row", _set(CAM, ["0", "cam_K"], [200, 0, 64, 0, 200, 48, 0, 1, 1]), "scene_camera.json", "cam_K"),
-    ("nan bbox", _set(INFO, ["0", 0, "bbox_visib"], [float("nan"), 0, 10, 10]), "scene_gt_info.json", "bbox_visib"),
+    (
+        "K last row",
+        _set(CAM, ["0", "cam_K"], [200, 0, 64, 0, 200, 48, 0, 1, 1]),
+        "scene_camera.json",
+        "cam_K",
+    ),
+    (
+        "nan bbox",
+        _set(INFO, ["0", 0, "bbox_visib"], [float("nan"), 0, 10, 10]),
+        "scene_gt_info.json",
+        "bbox_visib",
+    ),
     ("short bbox", _set(INFO, ["0", 0, "bbox_visib"], [1, 2, 3]), "scene_gt_info.json", "bbox_visib"),
     ("visib 1.5", _set(INFO, ["0", 0, "visib_fract"], 1.5), "scene_gt_info.json", "visib_fract"),
     ("superscript key", _superscript_key, "scene_gt.json", "²"),
     ("nan diameter", _set(MI, ["1", "diameter"], float("nan")), "models_info.json", "diameter"),
     ("negative diameter", _set(MI, ["1", "diameter"], -5), "models_info.json", "diameter"),
     ("string diameter", _set(MI, ["2", "diameter"], "big"), "models_info.json", "diameter"),
-    ("missing object", lambda ds: _edit_json(ds, MI, lambda d: {k: v for k, v in d.items() if k != "2"}), "models_info.json", "obj_id 2"),
-    ("models_info list", lambda ds: _edit_json(ds, MI, lambda d: [d]), "models_info.json", "must be an object"),
-    ("zero sym axis", _set(MI, ["1", "symmetries_continuous"], [{"axis": [0, 0, 0], "offset": [0, 0, 0]}]),
-     "models_info.json", "symmetries_continuous"),
+    (
+        "missing object",
+        lambda ds: _edit_json(ds, MI, lambda d: {k: v for k, v in d.items() if k != "2"}),
+        "models_info.json",
+        "obj_id 2",
+    ),
+    (
+        "models_info list",
+        lambda ds: _edit_json(ds, MI, lambda d: [d]),
+        "models_info.json",
+        "must be an object",
+    ),
+    (
+        "zero sym axis",
+        _set(MI, ["1", "symmetries_continuous"], [{"axis": [0, 0, 0], "offset": [0, 0, 0]}]),
+        "models_info.json",
+        "symmetries_continuous",
+    ),
     ("nan vertex", _nan_vertex, "obj_000001.ply", "not finite"),
 ]
 
@@ -483,9 +608,22 @@ def test_bad_bop_numbers_are_named(env, bad_datasets, capsys, tmp_path, case, ed
     ds = bad_datasets[case]
     before = _sha(ds)
     out = tmp_path / "run"
-    argv = {"train": ["train", "--dataset", ds, "--out", out, "--config", env["cfg"], *TINY],
-            "evaluate": ["evaluate", "--dataset", ds, "--split", "train_pbr", "--weights", env["good"],
-                         "--input-size", "64x64", "--json", out / "e.json"]}[cmd]
+    argv = {
+        "train": ["train", "--dataset", ds, "--out", out, "--config", env["cfg"], *TINY],
+        "evaluate": [
+            "evaluate",
+            "--dataset",
+            ds,
+            "--split",
+            "train_pbr",
+            "--weights",
+            env["good"],
+            "--input-size",
+            "64x64",
+            "--json",
+            out / "e.json",
+        ],
+    }[cmd]
     if cmd == "evaluate":
         out.mkdir()
     rc, msg = _run(argv, capsys)
@@ -495,6 +633,7 @@ def test_bad_bop_numbers_are_named(env, bad_datasets, capsys, tmp_path, case, ed
 
 
 # --- family 6: disks, benchmark sizes, resume, the catch-all ------------------------------------------------------
+
 
 def _blocked(root: Path) -> Path:
     """A folder path under a regular file: every write there fails, also as root (chmod does not stop root)."""
@@ -507,11 +646,39 @@ def test_writes_under_a_file_are_refused_naming_the_path(env, capsys, tmp_path):
     bad = _blocked(tmp_path)
     cases = [
         ["train", "--dataset", env["ds"], "--out", bad, "--config", env["cfg"], *TINY],
-        ["predict", "--dataset", env["ds"], "--split", "train_pbr", "--weights", env["good"], "--out", bad / "p.csv"],
-        ["predict", "--source", env["ds"] / "train_pbr/000000/rgb", "--K", "200,200,64,48", "--weights", env["good"],
-         "--out", bad],
-        ["evaluate", "--dataset", env["ds"], "--split", "train_pbr", "--weights", env["good"], "--json",
-         bad / "e.json"],
+        [
+            "predict",
+            "--dataset",
+            env["ds"],
+            "--split",
+            "train_pbr",
+            "--weights",
+            env["good"],
+            "--out",
+            bad / "p.csv",
+        ],
+        [
+            "predict",
+            "--source",
+            env["ds"] / "train_pbr/000000/rgb",
+            "--K",
+            "200,200,64,48",
+            "--weights",
+            env["good"],
+            "--out",
+            bad,
+        ],
+        [
+            "evaluate",
+            "--dataset",
+            env["ds"],
+            "--split",
+            "train_pbr",
+            "--weights",
+            env["good"],
+            "--json",
+            bad / "e.json",
+        ],
         ["export-onnx", "--weights", env["good"], "--out", bad / "m.onnx"],
         ["benchmark", "--model", "nano", "--input-size", "64x64", "--runs", "1", "--json", bad / "b.json"],
     ]
@@ -526,16 +693,25 @@ def _limited(limit_bytes):
         import resource
 
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+
     return pre
 
 
 FULL_DISK = [
     # id, argv ({DS}, {OUT}, {W}, {CFG}), the largest file (RLIMIT_FSIZE: 0 fails the first write, 50 kB lets
     # the YAML and CSV files through and fails the checkpoint), words of the message
-    ("train_first_write", ["train", "--dataset", "{DS}", "--out", "{OUT}", "--config", "{CFG}", *TINY], 0,
-     ["while writing the run files"]),  # (the first write may be a temporary file of a library)
-    ("train_checkpoint", ["train", "--dataset", "{DS}", "--out", "{OUT}", "--config", "{CFG}", *TINY], 50_000,
-     ["last.pt: cannot write the checkpoint", "nothing was written"]),
+    (
+        "train_first_write",
+        ["train", "--dataset", "{DS}", "--out", "{OUT}", "--config", "{CFG}", *TINY],
+        0,
+        ["while writing the run files"],
+    ),  # (the first write may be a temporary file of a library)
+    (
+        "train_checkpoint",
+        ["train", "--dataset", "{DS}", "--out", "{OUT}", "--config", "{CFG}", *TINY],
+        50_000,
+        ["last.pt: cannot write the checkpoint", "nothing was written"],
+    ),
     # (predict's CSV: in-process below)
 ]
 
@@ -550,8 +726,16 @@ def test_full_disk_is_one_line_naming_the_path(env, tmp_path, case):
         for k, v in fill.items():
             a = a.replace(k, str(v))
         return a
-    r = subprocess.run([sys.executable, "-m", "trainer", *[sub(a) for a in argv]], cwd=ROOT, capture_output=True,
-                       text=True, preexec_fn=_limited(limit), stdin=subprocess.DEVNULL, timeout=300)
+
+    r = subprocess.run(
+        [sys.executable, "-m", "trainer", *[sub(a) for a in argv]],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        preexec_fn=_limited(limit),
+        stdin=subprocess.DEVNULL,
+        timeout=300,
+    )
     err = r.stderr
     assert r.returncode == 2, err[-3000:]
     assert "Traceback" not in err and str(out) in err and all(w in err for w in words), err[-3000:]
@@ -563,14 +747,22 @@ def test_full_disk_is_one_line_naming_the_path(env, tmp_path, case):
 @pytest.mark.parametrize("size", ["64x64", "32x32", "96x64"])
 def test_benchmark_small_input_sizes_work(capsys, tmp_path, size):
     js = tmp_path / "b.json"
-    rc, msg = _run(["benchmark", "--model", "nano", "--input-size", size, "--runs", "1", "--json", js], capsys)
+    rc, msg = _run(
+        ["benchmark", "--model", "nano", "--input-size", size, "--runs", "1", "--json", js], capsys
+    )
     assert rc == 0, msg
     res = json.loads(js.read_text())
     assert res["input"] == [int(x) for x in size.split("x")] and 0 < res["postprocess_candidates"] <= 100
 
 
-@pytest.mark.parametrize("argv,words", [(["--runs", "0"], "--runs"), (["--threads", "-1"], "--threads"),
-                                        (["--input-size", "64x50"], "--input-size")])
+@pytest.mark.parametrize(
+    "argv,words",
+    [
+        (["--runs", "0"], "--runs"),
+        (["--threads", "-1"], "--threads"),
+        (["--input-size", "64x50"], "--input-size"),
+    ],
+)
 def test_benchmark_bad_numbers(capsys, argv, words):
     rc, msg = _run(["benchmark", "--model", "nano", "--input-size", "64x64", "--runs", "1", *argv], capsys)
     _refused(rc, msg, words)
@@ -580,7 +772,10 @@ def test_benchmark_bad_numbers(capsys, argv, words):
 def run1(env, tmp_path_factory):
     """A real one-step run (last.pt with the training state)."""
     out = tmp_path_factory.mktemp("run1") / "run"
-    assert main([str(a) for a in ["train", "--dataset", env["ds"], "--out", out, "--config", env["cfg"], *TINY]]) == 0
+    assert (
+        main([str(a) for a in ["train", "--dataset", env["ds"], "--out", out, "--config", env["cfg"], *TINY]])
+        == 0
+    )
     return out
 
 
@@ -619,10 +814,14 @@ def _step_string(run, dst):
     torch.save(ck, dst / "last.pt")
 
 
-RESUME = [("weights only", _weights_only, "no training state (missing train_model, optimizer"),
-          ("truncated", _truncated, "not a readable"), ("garbage", _garbage, "not a readable"),
-          ("bad optimizer", _bad_optimizer, "damaged training state"),
-          ("nan weights", _nan_train_model, "not finite"), ("step string", _step_string, "damaged training state")]
+RESUME = [
+    ("weights only", _weights_only, "no training state (missing train_model, optimizer"),
+    ("truncated", _truncated, "not a readable"),
+    ("garbage", _garbage, "not a readable"),
+    ("bad optimizer", _bad_optimizer, "damaged training state"),
+    ("nan weights", _nan_train_model, "not finite"),
+    ("step string", _step_string, "damaged training state"),
+]
 
 
 @pytest.mark.parametrize("case,make,words", RESUME, ids=[c[0] for c in RESUME])
@@ -631,7 +830,9 @@ def test_resume_from_a_damaged_or_weights_only_checkpoint(env, run1, capsys, tmp
     shutil.copytree(run1, run)
     make(run1, run)
     before = _sha(run)
-    rc, msg = _run(["train", "--dataset", env["ds"], "--out", run, "--config", env["cfg"], *TINY, "--resume"], capsys)
+    rc, msg = _run(
+        ["train", "--dataset", env["ds"], "--out", run, "--config", env["cfg"], *TINY, "--resume"], capsys
+    )
     _refused(rc, msg, run / "last.pt", words)
     assert _sha(run) == before, "a refused resume changed the run folder"
 
@@ -639,8 +840,12 @@ def test_resume_from_a_damaged_or_weights_only_checkpoint(env, run1, capsys, tmp
 def test_resume_of_a_good_run_still_works(env, run1, capsys, tmp_path):
     run = tmp_path / "run"
     shutil.copytree(run1, run)
-    rc, msg = _run(["train", "--dataset", env["ds"], "--out", run, "--config", env["cfg"], *TINY, "--resume"], capsys)
-    assert rc == 0 and "resume:" in msg, msg  # the whole training state loaded (the run was already at its end)
+    rc, msg = _run(
+        ["train", "--dataset", env["ds"], "--out", run, "--config", env["cfg"], *TINY, "--resume"], capsys
+    )
+    assert rc == 0 and "resume:" in msg, (
+        msg
+    )  # the whole training state loaded (the run was already at its end)
     assert torch.load(run / "last.pt", weights_only=True)["step"] == 1
 
 
@@ -652,31 +857,48 @@ def _ck_edit(env, tmp_path, fn):
     return p
 
 
-@pytest.mark.parametrize("edit,words", [
-    (lambda ck: ck["config"].pop("input_size"), "config.input_size"),
-    (lambda ck: ck["config"].update(input_size=[0, 0]), "config.input_size"),
-    (lambda ck: ck.update(obj_ids="12"), "damaged"),
-    (lambda ck: ck.update(num_classes=0), "damaged"),
-    (lambda ck: ck.update(config=[1, 2]), "damaged"),
-], ids=["no input_size", "zero input_size", "obj_ids string", "no classes", "config list"])
+@pytest.mark.parametrize(
+    "edit,words",
+    [
+        (lambda ck: ck["config"].pop("input_size"), "config.input_size"),
+        (lambda ck: ck["config"].update(input_size=[0, 0]), "config.input_size"),
+        (lambda ck: ck.update(obj_ids="12"), "damaged"),
+        (lambda ck: ck.update(num_classes=0), "damaged"),
+        (lambda ck: ck.update(config=[1, 2]), "damaged"),
+    ],
+    ids=["no input_size", "zero input_size", "obj_ids string", "no classes", "config list"],
+)
 def test_odd_checkpoints_for_predict(env, capsys, tmp_path, edit, words):
     p = _ck_edit(env, tmp_path, edit)
     out = tmp_path / "p.csv"
-    rc, msg = _run(["predict", "--dataset", env["ds"], "--split", "train_pbr", "--weights", p, "--out", out], capsys)
+    rc, msg = _run(
+        ["predict", "--dataset", env["ds"], "--split", "train_pbr", "--weights", p, "--out", out], capsys
+    )
     _refused(rc, msg, p, words)
     assert not out.exists()
 
 
 CATCH_ALL = [
-    (OSError(errno.ENOSPC, "No space left on device", "/some/where/x.json"), ["/some/where/x.json", "No space left"]),
-    (OSError(errno.EROFS, "Read-only file system", "/ro/a\nb.json"), ["Read-only file system", "/ro/a\\nb.json"]),
-    (UnicodeEncodeError("utf-8", "\udcff", 0, 1, "surrogates not allowed"), ["utf-8", "surrogates not allowed"]),
+    (
+        OSError(errno.ENOSPC, "No space left on device", "/some/where/x.json"),
+        ["/some/where/x.json", "No space left"],
+    ),
+    (
+        OSError(errno.EROFS, "Read-only file system", "/ro/a\nb.json"),
+        ["Read-only file system", "/ro/a\\nb.json"],
+    ),
+    (
+        UnicodeEncodeError("utf-8", "\udcff", 0, 1, "surrogates not allowed"),
+        ["utf-8", "surrogates not allowed"],
+    ),
     (RecursionError("maximum recursion depth exceeded"), ["nested too deeply"]),
     (MemoryError(), ["out of memory"]),
 ]
 
 
-@pytest.mark.parametrize("exc,words", CATCH_ALL, ids=["ENOSPC", "EROFS-newline", "unicode", "recursion", "memory"])
+@pytest.mark.parametrize(
+    "exc,words", CATCH_ALL, ids=["ENOSPC", "EROFS-newline", "unicode", "recursion", "memory"]
+)
 @pytest.mark.parametrize("cmd", ["benchmark", "export-onnx"])
 def test_catch_all_is_one_line_naming_the_command(env, capsys, tmp_path, monkeypatch, exc, words, cmd):
     import trainer.infer as ti
@@ -685,8 +907,10 @@ def test_catch_all_is_one_line_naming_the_command(env, capsys, tmp_path, monkeyp
         raise exc
 
     monkeypatch.setattr(ti, "benchmark" if cmd == "benchmark" else "export_onnx", boom)
-    argv = {"benchmark": ["benchmark", "--model", "nano", "--input-size", "64x64", "--runs", "1"],
-            "export-onnx": ["export-onnx", "--weights", env["good"], "--out", tmp_path / "m.onnx"]}[cmd]
+    argv = {
+        "benchmark": ["benchmark", "--model", "nano", "--input-size", "64x64", "--runs", "1"],
+        "export-onnx": ["export-onnx", "--weights", env["good"], "--out", tmp_path / "m.onnx"],
+    }[cmd]
     rc, msg = _run(argv, capsys)
     _refused(rc, msg, f"strawberry-pose {cmd}: error:", *words)
     assert len(msg.strip().splitlines()) == 1, msg
@@ -703,23 +927,48 @@ def test_a_failed_write_names_its_file_and_leaves_no_half_file(env, capsys, tmp_
 
     monkeypatch.setattr(te, "write_predictions_csv", half)
     out = tmp_path / "p.csv"
-    rc, msg = _run(["predict", "--dataset", env["ds"], "--split", "train_pbr", "--weights", env["good"],
-                    "--input-size", "64x64", "--out", out], capsys)
+    rc, msg = _run(
+        [
+            "predict",
+            "--dataset",
+            env["ds"],
+            "--split",
+            "train_pbr",
+            "--weights",
+            env["good"],
+            "--input-size",
+            "64x64",
+            "--out",
+            out,
+        ],
+        capsys,
+    )
     _refused(rc, msg, f"{out}: cannot write", "No space left on device")
     assert not out.exists()
 
 
-THRESHOLDS = [(cmd, f, v) for cmd in ("predict", "evaluate")
-              for f, v in (("--conf", "nan"), ("--conf", "-0.1"), ("--iou", "inf"), ("--iou", "1.5"),
-                           ("--min-visib", "nan"), ("--threads", "100000")) if cmd == "evaluate" or f != "--min-visib"]
+THRESHOLDS = [
+    (cmd, f, v)
+    for cmd in ("predict", "evaluate")
+    for f, v in (
+        ("--conf", "nan"),
+        ("--conf", "-0.1"),
+        ("--iou", "inf"),
+        ("--iou", "1.5"),
+        ("--min-visib", "nan"),
+        ("--threads", "100000"),
+    )
+    if cmd == "evaluate" or f != "--min-visib"
+]
 
 
 @pytest.mark.parametrize("cmd,flag,value", THRESHOLDS, ids=[" ".join(c) for c in THRESHOLDS])
 def test_threshold_flags_are_fractions(env, capsys, tmp_path, cmd, flag, value):
     out = tmp_path / "p.csv"
     argv = ["predict", "--out", out] if cmd == "predict" else ["evaluate", "--json", out]
-    rc, msg = _run([*argv, "--dataset", env["ds"], "--split", "train_pbr", "--weights", env["good"], flag, value],
-                   capsys)
+    rc, msg = _run(
+        [*argv, "--dataset", env["ds"], "--split", "train_pbr", "--weights", env["good"], flag, value], capsys
+    )
     _refused(rc, msg, flag)
     assert not out.exists()
 
@@ -732,6 +981,8 @@ def test_a_bad_image_found_by_a_loader_worker_is_one_line(env, capsys, tmp_path)
     bad = ds / "train_pbr/000000/rgb/000001.png"
     bad.write_bytes(b"\x89PNG\r\n\x1a\n garbage")
     out = tmp_path / "run"
-    rc, msg = _run(["train", "--dataset", ds, "--out", out, "--config", env["cfg"], *TINY, "--workers", "1"], capsys)
+    rc, msg = _run(
+        ["train", "--dataset", ds, "--out", out, "--config", env["cfg"], *TINY, "--workers", "1"], capsys
+    )
     _refused(rc, msg, bad, "cannot decode", "data loader worker")
     assert len([ln for ln in msg.splitlines() if "error" in ln]) == 1, msg

@@ -19,7 +19,10 @@ def fresh():
 
 
 def _links(tree):
-    return {(l.from_node.name, l.from_socket.identifier, l.to_node.name, l.to_socket.identifier) for l in tree.links}
+    return {
+        (l.from_node.name, l.from_socket.identifier, l.to_node.name, l.to_socket.identifier)
+        for l in tree.links
+    }
 
 
 def test_skin_group_is_the_papers_graph(fresh):
@@ -98,7 +101,9 @@ def _render_mean(tmp_path, ripeness):
     cam = bpy.data.objects.new("c", bpy.data.cameras.new("c"))
     cam.data.clip_start = 0.001
     scene.collection.objects.link(cam)
-    zc = 0.5 * (zr[0] + zr[1])  # the body's middle (the model frame's origin is the bbox centre, stem included)
+    zc = 0.5 * (
+        zr[0] + zr[1]
+    )  # the body's middle (the model frame's origin is the bbox centre, stem included)
     cam.matrix_world = Matrix(look_at_matrix((0, -0.09, zc + 0.005), (0, 0, zc)).tolist())
     scene.camera = cam
     set_multilayer_exr(scene)

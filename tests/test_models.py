@@ -141,10 +141,14 @@ def _digest(name):
 
 
 def test_deterministic_across_processes():
-    code = ("import hashlib; from models.strawberry import *; "
-            "ms=[build_strawberry(canonical_params(n)) for n in CANONICAL_VARIANTS]; "
-            "print(' '.join(hashlib.sha256(m.vertices.tobytes()+m.faces.tobytes()).hexdigest() for m in ms))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    code = (
+        "import hashlib; from models.strawberry import *; "
+        "ms=[build_strawberry(canonical_params(n)) for n in CANONICAL_VARIANTS]; "
+        "print(' '.join(hashlib.sha256(m.vertices.tobytes()+m.faces.tobytes()).hexdigest() for m in ms))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.split()
     assert out == [_digest(n) for n in CANONICAL_VARIANTS]
 
 
@@ -227,6 +231,9 @@ def test_export_models_bop_rules(tmp_path):
 
 
 def test_export_cli_errors(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "generator", "export-models", "--out", str(tmp_path), "--variants",
-                        "0"], capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "generator", "export-models", "--out", str(tmp_path), "--variants", "0"],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 2 and "--variants" in r.stderr and "Traceback" not in r.stderr

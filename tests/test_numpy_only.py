@@ -11,9 +11,23 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 BLOCKED = ("scipy", "trimesh", "imageio", "PIL", "yaml", "pydantic", "torch", "pycocotools", "matplotlib")
-MODULES = ("bop", "bop.errors", "bop.io", "bop.ply", "bop.model_info", "bop.raster", "bop.annotate", "bop.targets",
-           "models", "models.strawberry", "models.deform", "models.export", "models.plant", "materials.palette",
-           "blender_addon.core")
+MODULES = (
+    "bop",
+    "bop.errors",
+    "bop.io",
+    "bop.ply",
+    "bop.model_info",
+    "bop.raster",
+    "bop.annotate",
+    "bop.targets",
+    "models",
+    "models.strawberry",
+    "models.deform",
+    "models.export",
+    "models.plant",
+    "materials.palette",
+    "blender_addon.core",
+)
 
 SCRIPT = f"""
 import importlib.abc, sys

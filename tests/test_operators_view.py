@@ -26,14 +26,17 @@ def test_version():
     assert r.returncode == 0 and re.fullmatch(r"strawberry-synth \d+\.\d+\.\d+\S*\n", r.stdout), r.stdout
 
 
-@pytest.mark.parametrize("sets, needles", [
-    (["render.samples=many"], ["render.samples", "--set", "valid integer"]),
-    (["camera.widht=64"], ["camera.widht: unknown key (allowed: width", "--set"]),
-    (["render.device=tpu"], ["render.device", "--set", "must be one of"]),
-    (["camera.radius_m=[0.5, 0.2]"], ["camera.radius_m", "--set", "greater than high"]),
-    (["seed.x=1"], ["--set seed.x", "not a section"]),
-    (["render.samples"], ["--set", "KEY.PATH=VALUE"]),
-])
+@pytest.mark.parametrize(
+    "sets, needles",
+    [
+        (["render.samples=many"], ["render.samples", "--set", "valid integer"]),
+        (["camera.widht=64"], ["camera.widht: unknown key (allowed: width", "--set"]),
+        (["render.device=tpu"], ["render.device", "--set", "must be one of"]),
+        (["camera.radius_m=[0.5, 0.2]"], ["camera.radius_m", "--set", "greater than high"]),
+        (["seed.x=1"], ["--set seed.x", "not a section"]),
+        (["render.samples"], ["--set", "KEY.PATH=VALUE"]),
+    ],
+)
 def test_set_errors_name_the_key_and_say_set(tmp_path, sets, needles):
     args = [x for s in sets for x in ("--set", s)]
     r = cli("generate", "--config", str(TINY), "--out", str(tmp_path / "o"), "--dry-run", *args)
@@ -48,8 +51,9 @@ def test_set_applies_values_and_device_is_outside_the_digest():
     from generator.operators_view import apply_set_overrides, parse_set_args
 
     base = load_config(TINY)
-    cfg = apply_set_overrides(base, parse_set_args(["render.samples=9", "camera.radius_m=[0.1, 0.3]",
-                                                    "render.device=cpu"]))
+    cfg = apply_set_overrides(
+        base, parse_set_args(["render.samples=9", "camera.radius_m=[0.1, 0.3]", "render.device=cpu"])
+    )
     assert cfg.render.samples == 9 and cfg.camera.radius_m == (0.1, 0.3) and cfg.render.device == "cpu"
     assert cfg.camera.width == base.camera.width  # the rest of the file is kept
     gpu = apply_set_overrides(cfg, parse_set_args(["render.device=optix"]))
@@ -59,13 +63,23 @@ def test_set_applies_values_and_device_is_outside_the_digest():
 
 def _dry_run_no_bpy(out, *extra):
     """Run --dry-run in a fresh interpreter and check bpy was never imported."""
-    code = ("import sys; from generator.cli import main; rc = main(sys.argv[1:]); "
-            "assert 'bpy' not in sys.modules, 'dry-run imported bpy'; sys.exit(rc)")
-    r = subprocess.run([PY, "-c", code, "generate", "--config", str(TINY), "--out", str(out), "--dry-run", *extra],
-                       cwd=ROOT, capture_output=True, text=True)
+    code = (
+        "import sys; from generator.cli import main; rc = main(sys.argv[1:]); "
+        "assert 'bpy' not in sys.modules, 'dry-run imported bpy'; sys.exit(rc)"
+    )
+    r = subprocess.run(
+        [PY, "-c", code, "generate", "--config", str(TINY), "--out", str(out), "--dry-run", *extra],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0, r.stderr
     todo = {}
-    for m in re.finditer(r"^scene (\d{6}): (?:complete \(\d+ views\)|\d+ of \d+ views done; to render: ([\d ]+))$", r.stdout, re.M):
+    for m in re.finditer(
+        r"^scene (\d{6}): (?:complete \(\d+ views\)|\d+ of \d+ views done; to render: ([\d ]+))$",
+        r.stdout,
+        re.M,
+    ):
         todo[int(m.group(1))] = [int(x) for x in (m.group(2) or "").split()]
     return r.stdout, todo
 
@@ -77,8 +91,25 @@ def test_dry_run_on_a_half_finished_folder_lists_exactly_the_missing_views(tmp_p
     assert todo == {0: [0, 1], 1: [0, 1], 2: [0, 1]} and "new" in text and not out.exists()
     # a real run killed after the first view of scene 1
     env = dict(os.environ, STRAWBERRY_SYNTH_VIEW_DELAY_S="3")
-    p = subprocess.Popen([PY, "-m", "generator", "generate", "--config", str(TINY), "--out", str(out), "--quiet",
-                          "--scenes", "3"], cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    p = subprocess.Popen(
+        [
+            PY,
+            "-m",
+            "generator",
+            "generate",
+            "--config",
+            str(TINY),
+            "--out",
+            str(out),
+            "--quiet",
+            "--scenes",
+            "3",
+        ],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
     first = out / "train_pbr" / ".000001.partial" / "views" / "000000.json"
     t0 = time.time()
     while not first.exists():
@@ -93,19 +124,44 @@ def test_dry_run_on_a_half_finished_folder_lists_exactly_the_missing_views(tmp_p
     assert "3 views to render in 2 scenes" in text
     assert sorted(str(q) for q in out.rglob("*")) == before  # a dry run writes nothing
     # another config: the dry run refuses as the real run does (exit 2, the message of the real run)
-    r = cli("generate", "--config", str(TINY), "--out", str(out), "--dry-run", "--scenes", "3",
-            "--set", "render.samples=3")
+    r = cli(
+        "generate",
+        "--config",
+        str(TINY),
+        "--out",
+        str(out),
+        "--dry-run",
+        "--scenes",
+        "3",
+        "--set",
+        "render.samples=3",
+    )
     assert r.returncode == 2 and "different config" in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert sorted(str(q) for q in out.rglob("*")) == before
 
     # resume with --quiet inside an "OpenJD job": one progress line per rendered view, exactly the missing ones
     blend = tmp_path / "first.blend"
     env = dict(os.environ, OPENJD_SESSION_WORKING_DIR=str(tmp_path))
-    r = cli("generate", "--config", str(TINY), "--out", str(out), "--quiet", "--scenes", "3",
-            "--save-blend", str(blend), env=env)
+    r = cli(
+        "generate",
+        "--config",
+        str(TINY),
+        "--out",
+        str(out),
+        "--quiet",
+        "--scenes",
+        "3",
+        "--save-blend",
+        str(blend),
+        env=env,
+    )
     assert r.returncode == 0, r.stderr[-2000:]
-    lines = re.findall(r"^progress: scene (\d{6}) view (\d{6}) \| (\d+)/(\d+) images \(([\d.]+)%\) \| "
-                       r"([\d.]+) images/min \| eta \d+ s$", r.stdout, re.M)
+    lines = re.findall(
+        r"^progress: scene (\d{6}) view (\d{6}) \| (\d+)/(\d+) images \(([\d.]+)%\) \| "
+        r"([\d.]+) images/min \| eta \d+ s$",
+        r.stdout,
+        re.M,
+    )
     assert [(int(s), int(v)) for s, v, *_ in lines] == [(1, 1), (2, 0), (2, 1)], r.stdout
     assert [int(x[2]) for x in lines] == [1, 2, 3] and all(int(x[3]) == 3 for x in lines)
     assert all(float(x[5]) > 0 for x in lines)
@@ -118,8 +174,10 @@ def test_dry_run_on_a_half_finished_folder_lists_exactly_the_missing_views(tmp_p
 
     # --save-blend: the first scene built in that run (scene 1), settled, opens in Blender
     spec = json.loads((out / "train_pbr" / "000001" / "scene_spec.json").read_text())
-    code = (f"import bpy, json, sys; bpy.ops.wm.open_mainfile(filepath={str(blend)!r}); "
-            "print(json.dumps({o.name: [list(r) for r in o.matrix_world] for o in bpy.data.objects}))")
+    code = (
+        f"import bpy, json, sys; bpy.ops.wm.open_mainfile(filepath={str(blend)!r}); "
+        "print(json.dumps({o.name: [list(r) for r in o.matrix_world] for o in bpy.data.objects}))"
+    )
     r = subprocess.run([PY, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr[-2000:]
     objs = json.loads(r.stdout.strip().splitlines()[-1])

@@ -7,8 +7,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-_spec = importlib.util.spec_from_file_location("oracle_errors",
-                                               Path(__file__).parents[1] / "benchmarks" / "oracle_errors.py")
+_spec = importlib.util.spec_from_file_location(
+    "oracle_errors", Path(__file__).parents[1] / "benchmarks" / "oracle_errors.py"
+)
 oracle = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(oracle)
 
@@ -54,9 +55,20 @@ def test_scenes_scores_only_the_scenes_the_csv_covers(tmp_path, capsys):
 
     ds = make_dataset(tmp_path / "ds")
     shutil.copytree(ds / "train_pbr" / "000000", ds / "train_pbr" / "000001")
-    rows = [{"scene_id": 0, "im_id": r["im_id"], "obj_id": g["obj_id"], "score": 0.9, "R": g["R"], "t": g["t"],
-             "time": 0.01}
-            for r in list_images(ds, "train_pbr", scenes=[0]) for g in r["instances"] if g["keep"]]
+    rows = [
+        {
+            "scene_id": 0,
+            "im_id": r["im_id"],
+            "obj_id": g["obj_id"],
+            "score": 0.9,
+            "R": g["R"],
+            "t": g["t"],
+            "time": 0.01,
+        }
+        for r in list_images(ds, "train_pbr", scenes=[0])
+        for g in r["instances"]
+        if g["keep"]
+    ]
     csv = tmp_path / "pred.csv"
     write_predictions_csv(csv, rows)
 

@@ -42,15 +42,25 @@ def _remake_masks(root: Path, offset: tuple[float, float]) -> None:
             K[1, 2] += 0.5 - offset[1]
             for gi, g in enumerate(gts):
                 m = bop_io.load_ply(root / "models" / f"obj_{g['obj_id']:06d}.ply")
-                d = render_depth(np.asarray(m.vertices), np.asarray(m.faces), np.array(g["cam_R_m2c"]).reshape(3, 3),
-                                 np.array(g["cam_t_m2c"]), K, W, H)
-                iio.imwrite(sd / "mask" / f"{int(k):06d}_{gi:06d}.png", np.where(d > 0, 255, 0).astype(np.uint8))
+                d = render_depth(
+                    np.asarray(m.vertices),
+                    np.asarray(m.faces),
+                    np.array(g["cam_R_m2c"]).reshape(3, 3),
+                    np.array(g["cam_t_m2c"]),
+                    K,
+                    W,
+                    H,
+                )
+                iio.imwrite(
+                    sd / "mask" / f"{int(k):06d}_{gi:06d}.png", np.where(d > 0, 255, 0).astype(np.uint8)
+                )
 
 
 def _copy(src: Path):
     def build(tmp: Path) -> Path:
         shutil.copytree(src, tmp / "ds")
         return tmp / "ds"
+
     return build
 
 
@@ -61,10 +71,12 @@ def _ours(tmp: Path) -> Path:
 
 def _remade(src: Path, offset):
     """``src`` with its masks re-made at ``offset`` (at (0.5, 0.5): our own output from BlenderProc's scene)."""
+
     def build(tmp: Path) -> Path:
         root = _copy(src)(tmp)
         _remake_masks(root, offset)
         return root
+
     return build
 
 
@@ -76,34 +88,82 @@ def _validate(root: Path, tmp: Path, capsys, *flags) -> tuple[int, str, dict]:
 
 
 def _conv_line(out: str) -> str:
-    return next(x for x in out.splitlines() if x.startswith(("PASS geometry.pixel_convention",
-                                                             "FAIL geometry.pixel_convention")))
+    return next(
+        x
+        for x in out.splitlines()
+        if x.startswith(("PASS geometry.pixel_convention", "FAIL geometry.pixel_convention"))
+    )
 
 
 # name: (build the dataset, flags, exit code, the convention's name, what the output must say)
 CASES = {
-    "blenderproc_primitives": (_copy(PRIMITIVES), [], 0, "blenderproc-pyrender",
-                               ["WARN geometry.pixel_convention: masks sampled at " + PYRENDER, "BlenderProc's pyrender"]),
-    "blenderproc_primitives_strict": (_copy(PRIMITIVES), ["--strict-pixels"], 1, "blenderproc-pyrender",
-                                      ["FAIL geometry.pixel_convention", PYRENDER, "--strict-pixels"]),
-    "blenderproc_occlusion": (_copy(OCCLUSION), [], 0, "blenderproc-pyrender",
-                              ["WARN geometry.pixel_convention: masks sampled at " + PYRENDER + ", depth at (x, y)"]),
-    "blenderproc_occlusion_strict": (_copy(OCCLUSION), ["--strict-pixels"], 1, "blenderproc-pyrender",
-                                     ["FAIL geometry.pixel_convention", "FAIL geometry.depth_error"]),
+    "blenderproc_primitives": (
+        _copy(PRIMITIVES),
+        [],
+        0,
+        "blenderproc-pyrender",
+        ["WARN geometry.pixel_convention: masks sampled at " + PYRENDER, "BlenderProc's pyrender"],
+    ),
+    "blenderproc_primitives_strict": (
+        _copy(PRIMITIVES),
+        ["--strict-pixels"],
+        1,
+        "blenderproc-pyrender",
+        ["FAIL geometry.pixel_convention", PYRENDER, "--strict-pixels"],
+    ),
+    "blenderproc_occlusion": (
+        _copy(OCCLUSION),
+        [],
+        0,
+        "blenderproc-pyrender",
+        ["WARN geometry.pixel_convention: masks sampled at " + PYRENDER + ", depth at (x, y)"],
+    ),
+    "blenderproc_occlusion_strict": (
+        _copy(OCCLUSION),
+        ["--strict-pixels"],
+        1,
+        "blenderproc-pyrender",
+        ["FAIL geometry.pixel_convention", "FAIL geometry.depth_error"],
+    ),
     "ours": (_ours, [], 0, "bop", []),
     "ours_strict": (_ours, ["--strict-pixels"], 0, "bop", []),
     "ours_from_blenderproc_scene": (_remade(PRIMITIVES, (0.5, 0.5)), [], 0, "bop", []),
     # our own output half a pixel off, in several directions: fails by name, whatever the IoU (0.96-0.98 here)
-    "half_pixel_integer_centres": (_remade(PRIMITIVES, (0.0, 0.0)), [], 1, "half-pixel",
-                                   ["masks sampled at (x, y) (integer pixel centres): half a pixel off"]),
-    "half_pixel_down": (_remade(PRIMITIVES, (0.5, 1.0)), [], 1, "half-pixel",
-                        ["masks sampled at (x+0.5, y+1): half a pixel off"]),
-    "half_pixel_right": (_remade(PRIMITIVES, (1.0, 0.5)), [], 1, "half-pixel",
-                         ["masks sampled at (x+1, y+0.5): half a pixel off"]),
-    "half_pixel_up_right": (_remade(PRIMITIVES, (1.0, 0.0)), [], 1, "half-pixel",
-                            ["masks sampled at (x+1, y): half a pixel off"]),
-    "half_pixel_small_dataset": (lambda tmp: _remade(_ours(tmp / "src"), (0.0, 0.0))(tmp), [], 1, "half-pixel",
-                                 ["half a pixel off"]),
+    "half_pixel_integer_centres": (
+        _remade(PRIMITIVES, (0.0, 0.0)),
+        [],
+        1,
+        "half-pixel",
+        ["masks sampled at (x, y) (integer pixel centres): half a pixel off"],
+    ),
+    "half_pixel_down": (
+        _remade(PRIMITIVES, (0.5, 1.0)),
+        [],
+        1,
+        "half-pixel",
+        ["masks sampled at (x+0.5, y+1): half a pixel off"],
+    ),
+    "half_pixel_right": (
+        _remade(PRIMITIVES, (1.0, 0.5)),
+        [],
+        1,
+        "half-pixel",
+        ["masks sampled at (x+1, y+0.5): half a pixel off"],
+    ),
+    "half_pixel_up_right": (
+        _remade(PRIMITIVES, (1.0, 0.0)),
+        [],
+        1,
+        "half-pixel",
+        ["masks sampled at (x+1, y): half a pixel off"],
+    ),
+    "half_pixel_small_dataset": (
+        lambda tmp: _remade(_ours(tmp / "src"), (0.0, 0.0))(tmp),
+        [],
+        1,
+        "half-pixel",
+        ["half a pixel off"],
+    ),
 }
 
 
@@ -158,13 +218,17 @@ def test_the_warning_reaches_the_ci_log_and_summary():
     res = run_validation(OCCLUSION)
     assert res.passed and res.pixel_convention.name == "blenderproc-pyrender"
     warn = [ln for ln in ci_annotations(res, "github", env={}) if ln.startswith("::warning")]
-    assert len(warn) == 1 and warn[0].startswith("::warning title=validate::geometry.pixel_convention: masks "
-                                                 "sampled at " + PYRENDER)
+    assert len(warn) == 1 and warn[0].startswith(
+        "::warning title=validate::geometry.pixel_convention: masks sampled at " + PYRENDER
+    )
     from bop.sinks import md_cell
 
     # the summary is Markdown: the warning is escaped like every other string there
-    assert "> warning: " + md_cell("geometry.pixel_convention: masks sampled at " + PYRENDER) in \
-        github_step_summary(res)
+    assert "> warning: " + md_cell(
+        "geometry.pixel_convention: masks sampled at " + PYRENDER
+    ) in github_step_summary(res)
     from bop.report import _checks_html
 
-    assert '<p class="warn">warning: geometry.pixel_convention: masks sampled at ' + PYRENDER in _checks_html(res)
+    assert '<p class="warn">warning: geometry.pixel_convention: masks sampled at ' + PYRENDER in _checks_html(
+        res
+    )

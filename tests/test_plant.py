@@ -30,11 +30,23 @@ print(hashlib.sha256(np.ascontiguousarray(m.vertices).tobytes() + m.faces.tobyte
 
 
 def test_deterministic_across_processes():
-    out = [subprocess.run([sys.executable, "-c", HASH], capture_output=True, text=True, check=True, cwd=ROOT,
-                          env={"PYTHONPATH": str(ROOT), "PATH": ""}).stdout.strip() for _ in range(2)]
+    out = [
+        subprocess.run(
+            [sys.executable, "-c", HASH],
+            capture_output=True,
+            text=True,
+            check=True,
+            cwd=ROOT,
+            env={"PYTHONPATH": str(ROOT), "PATH": ""},
+        ).stdout.strip()
+        for _ in range(2)
+    ]
     assert len(out[0]) == 64 and out[0] == out[1]
     other = build_plant(sample_plant_params(np.random.default_rng(8)))
-    assert hashlib.sha256(np.ascontiguousarray(other.vertices).tobytes() + other.faces.tobytes()).hexdigest() != out[0]
+    assert (
+        hashlib.sha256(np.ascontiguousarray(other.vertices).tobytes() + other.faces.tobytes()).hexdigest()
+        != out[0]
+    )
 
 
 def _components_of_leaf(m):
@@ -110,8 +122,15 @@ def test_no_berry_leaf_penetration_on_the_worst_plants():
     for seed in WORST_PLANT_SEEDS:
         # low, drooping leaves so leaves and berries meet and the nudging has work to do
         rng = np.random.default_rng(seed)
-        p = sample_plant_params(rng, {"petiole_length_mm": (30, 50), "leaf_lift_deg": (-30, -10),
-                                      "truss_count": (2, 3), "berries_per_truss": (2, 3)})
+        p = sample_plant_params(
+            rng,
+            {
+                "petiole_length_mm": (30, 50),
+                "leaf_lift_deg": (-30, -10),
+                "truss_count": (2, 3),
+                "berries_per_truss": (2, 3),
+            },
+        )
         plant = build_plant(p)
         berries = [build_strawberry(sample_params(rng), EVAL_RES) for _ in plant.slots]
         placed = place_berries(plant, berries, rng)
@@ -120,8 +139,10 @@ def test_no_berry_leaf_penetration_on_the_worst_plants():
         c = min_clearance(plant, berries, placed)
         worst = min(worst, c)
         assert c >= -1.0, (seed, c)
-    print(f"worst clearance over {len(WORST_PLANT_SEEDS)} plants: {worst:.3f} mm, {total} berries placed, "
-          f"{swung} swung clear")
+    print(
+        f"worst clearance over {len(WORST_PLANT_SEEDS)} plants: {worst:.3f} mm, {total} berries placed, "
+        f"{swung} swung clear"
+    )
     assert total >= 25
     assert swung >= 10  # these plants do put leaves in the berries' way: the nudging was exercised
     assert worst < 0.5  # and the worst case is a real contact, within the 1 mm tolerance
@@ -133,17 +154,22 @@ def test_penetration_is_detected():
     # move the berry into a leaflet: centre of the first leaflet's blade
     g = plant.leaflets[0].grid
     target = plant.vertices[g[g.shape[0] // 2, g.shape[1] // 2]]
-    moved = type(pb)(pb.slot, pb.berry, pb.R, pb.t + (target - (pb.R @ berries[pb.berry].vertices.mean(0) + pb.t)))
+    moved = type(pb)(
+        pb.slot, pb.berry, pb.R, pb.t + (target - (pb.R @ berries[pb.berry].vertices.mean(0) + pb.t))
+    )
     assert min_clearance(plant, berries, [moved]) < -5.0
 
 
-@pytest.mark.parametrize("kw, msg", [
-    ({"leaf_count": 0}, "leaf_count must be in [1, 40]"),
-    ({"teeth": 100}, "teeth must be in [3, 25]"),
-    ({"leaflet_length_mm": float("nan")}, "leaflet_length_mm must be in"),
-    ({"curl": "a"}, "curl must be a number"),
-    ({"leaf_count": 2.5}, "leaf_count must be an integer"),
-])
+@pytest.mark.parametrize(
+    "kw, msg",
+    [
+        ({"leaf_count": 0}, "leaf_count must be in [1, 40]"),
+        ({"teeth": 100}, "teeth must be in [3, 25]"),
+        ({"leaflet_length_mm": float("nan")}, "leaflet_length_mm must be in"),
+        ({"curl": "a"}, "curl must be a number"),
+        ({"leaf_count": 2.5}, "leaf_count must be an integer"),
+    ],
+)
 def test_params_validation(kw, msg):
     with pytest.raises(ValueError, match=msg.replace("[", r"\[").replace("]", r"\]")):
         build_plant(PlantParams(**kw))

@@ -15,7 +15,9 @@ def test_berry_proxies_are_small_and_tight():
         pv, pf = convex_proxy(m.vertices)
         assert len(pv) <= MAX_PROXY_VERTICES < len(m.vertices) / 100
         # every proxy vertex is a mesh vertex: the proxy never sticks out of the berry
-        assert np.isin(pv.view([("", pv.dtype)] * 3), m.vertices.astype(np.float64).view([("", pv.dtype)] * 3)).all()
+        assert np.isin(
+            pv.view([("", pv.dtype)] * 3), m.vertices.astype(np.float64).view([("", pv.dtype)] * 3)
+        ).all()
         # and the berry reaches at most half a millimetre beyond it (how far a contact can sink)
         assert proxy_gap(m.vertices, pv) < 0.5
         # a closed, outward-facing triangle mesh: positive volume from the signed tetrahedra

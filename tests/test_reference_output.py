@@ -32,8 +32,23 @@ FIX = ROOT / "tests" / "fixtures" / "table_top_v2"
 
 def _generate(cfg_path: Path, out: Path):
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    r = subprocess.run([sys.executable, "-m", "generator", "generate", "--config", str(cfg_path), "--out", str(out),
-                        "--quiet"], cwd=ROOT, capture_output=True, text=True, env=env)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "generator",
+            "generate",
+            "--config",
+            str(cfg_path),
+            "--out",
+            str(out),
+            "--quiet",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env=env,
+    )
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-2000:]
 
 
@@ -58,14 +73,21 @@ def _rgb_close(ref: Path, new: Path) -> str | None:
         return f"shape {b.shape} against {a.shape}"
     d = np.abs(a - b)
     if d.mean() > RGB_MEAN_TOL or d.max() > RGB_MAX_TOL:
-        return f"mean abs difference {d.mean():.3f} (bound {RGB_MEAN_TOL}), max {d.max()} (bound {RGB_MAX_TOL})"
+        return (
+            f"mean abs difference {d.mean():.3f} (bound {RGB_MEAN_TOL}), max {d.max()} (bound {RGB_MAX_TOL})"
+        )
     return None
 
 
 def _compare(ref_root: Path, new_root: Path, skip=lambda rel: False):
     ref, new = _files(ref_root), _files(new_root)
+
     # the fixture keeps models_info.json only (the PLY files are large and are tested elsewhere)
-    keep = lambda k: not (k.startswith("models/") and k != "models/models_info.json") and not k.startswith("models_eval/")  # noqa: E731
+    def keep(k):
+        return not (k.startswith("models/") and k != "models/models_info.json") and not k.startswith(
+            "models_eval/"
+        )
+
     ref, new = {k: v for k, v in ref.items() if keep(k)}, {k: v for k, v in new.items() if keep(k)}
     assert sorted(ref) == sorted(new), "the set of files differs"
     compared = 0
@@ -112,9 +134,11 @@ def test_rgb_bound_rejects_a_changed_render(tmp_path):
     same = tmp_path / "same.png"  # lossless: the decoded reference itself
     iio.imwrite(same, img)
     assert _rgb_close(ref, same) is None
-    for name, changed in [("shifted", np.roll(img, 1, axis=1)),
-                          ("brighter", np.clip(img.astype(np.float32) * 1.02, 0, 255).astype(np.uint8)),
-                          ("cropped", img[1:])]:
+    for name, changed in [
+        ("shifted", np.roll(img, 1, axis=1)),
+        ("brighter", np.clip(img.astype(np.float32) * 1.02, 0, 255).astype(np.uint8)),
+        ("cropped", img[1:]),
+    ]:
         q = tmp_path / f"{name}.png"
         iio.imwrite(q, changed)
         assert _rgb_close(ref, q) is not None, name
@@ -122,9 +146,11 @@ def test_rgb_bound_rejects_a_changed_render(tmp_path):
 
 def test_table_top_output_matches_the_reference(stored_dataset, pinned_dataset):
     if not _same_physics(stored_dataset, pinned_dataset):
-        pytest.skip("this machine's physics settles the scene elsewhere than the machine that made the "
-                    "fixture (float arithmetic differs across CPU kinds); the comparison holds per machine "
-                    "kind, and test_default_render_settings_change_only_rgb still runs on this one")
+        pytest.skip(
+            "this machine's physics settles the scene elsewhere than the machine that made the "
+            "fixture (float arithmetic differs across CPU kinds); the comparison holds per machine "
+            "kind, and test_default_render_settings_change_only_rgb still runs on this one"
+        )
     n = _compare(stored_dataset, pinned_dataset)
     assert n >= 60  # rgb, depth, masks, json files of 2 scenes x 2 views
 

@@ -22,13 +22,19 @@ FIXTURE = ROOT / "tests" / "fixtures" / "blenderproc_primitives"
 def _browser_or_skip():
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     driver = shutil.which("chromedriver")
-    missing = [n for n, p in (("chromium", chromium), ("chromedriver (Debian: chromium-driver)", driver)) if not p]
+    missing = [
+        n for n, p in (("chromium", chromium), ("chromedriver (Debian: chromium-driver)", driver)) if not p
+    ]
     try:
         import selenium  # noqa: F401
     except ImportError:
         missing.append("selenium (dev extra)")
     if missing:
-        msg = "headless browser test needs " + ", ".join(missing) + ": apt-get install -y chromium chromium-driver"
+        msg = (
+            "headless browser test needs "
+            + ", ".join(missing)
+            + ": apt-get install -y chromium chromium-driver"
+        )
         if os.environ.get("STRAWBERRY_REQUIRE_BROWSER") == "1":
             pytest.fail(msg)
         pytest.skip(msg)
@@ -46,16 +52,28 @@ def page(tmp_path_factory):
     gt = json.loads(p.read_text())
     gt["1"][0]["cam_t_m2c"][1] += 30.0
     p.write_text(json.dumps(gt))
-    (ds / "strawberry_synth.json").write_text(json.dumps({"config": {"seed": 1234, "camera": {"width": 640}},
-                                                          "config_digest": "abc"}))
+    (ds / "strawberry_synth.json").write_text(
+        json.dumps({"config": {"seed": 1234, "camera": {"width": 640}}, "config_digest": "abc"})
+    )
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     out = tmp / "html"
-    r = subprocess.run([sys.executable, "-m", "generator", "report", ds.name, "--out", str(out), "--max", "6"],
-                       capture_output=True, text=True, env=env, stdin=subprocess.DEVNULL, cwd=tmp)
+    r = subprocess.run(
+        [sys.executable, "-m", "generator", "report", ds.name, "--out", str(out), "--max", "6"],
+        capture_output=True,
+        text=True,
+        env=env,
+        stdin=subprocess.DEVNULL,
+        cwd=tmp,
+    )
     assert r.returncode == 0, r.stderr
     rep = tmp / "validate.json"
-    subprocess.run([sys.executable, "-m", "generator", "validate", ds.name, "--report", str(rep)],
-                   capture_output=True, env=env, stdin=subprocess.DEVNULL, cwd=tmp)
+    subprocess.run(
+        [sys.executable, "-m", "generator", "validate", ds.name, "--report", str(rep)],
+        capture_output=True,
+        env=env,
+        stdin=subprocess.DEVNULL,
+        cwd=tmp,
+    )
     return out / "index.html", json.loads(rep.read_text())
 
 
@@ -81,9 +99,19 @@ def test_page_in_headless_chromium(page, tmp_path, monkeypatch):
     index, rep = page
     opts = webdriver.ChromeOptions()
     opts.binary_location = chromium
-    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-              "--disable-background-networking", "--disable-component-update", "--disable-sync",
-              "--disable-dev-shm-usage", f"--user-data-dir={tmp_path / 'profile'}", "--window-size=1400,1000"):
+    for a in (
+        "--headless=new",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        "--disable-dev-shm-usage",
+        f"--user-data-dir={tmp_path / 'profile'}",
+        "--window-size=1400,1000",
+    ):
         opts.add_argument(a)
     drv = webdriver.Chrome(service=Service(executable_path=driver_path), options=opts)
     try:
@@ -92,7 +120,8 @@ def test_page_in_headless_chromium(page, tmp_path, monkeypatch):
         assert drv.execute_script("return document.readyState") == "complete"
         imgs = drv.execute_script(
             "return Array.from(document.images).map(i => [i.className || i.id, i.complete, i.naturalWidth,"
-            " i.naturalHeight])")
+            " i.naturalHeight])"
+        )
         # the stats plot, the contact sheet and one overlay per image (2 scenes x 4 images, at most --max 6)
         assert len(imgs) == 1 + 1 + 6, imgs
         assert all(c and w > 0 and h > 0 for _, c, w, h in imgs), imgs

@@ -21,8 +21,18 @@ OPENJD = Path(sys.executable).parent / "openjd"
 
 
 def gen(out, *extra, env=None, wait=True):
-    cmd = [sys.executable, "-m", "generator", "generate", "--config", str(TINY), "--out", str(out), "--quiet",
-           *extra]
+    cmd = [
+        sys.executable,
+        "-m",
+        "generator",
+        "generate",
+        "--config",
+        str(TINY),
+        "--out",
+        str(out),
+        "--quiet",
+        *extra,
+    ]
     if not wait:
         return subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=env)
@@ -31,8 +41,12 @@ def gen(out, *extra, env=None, wait=True):
 
 
 def merge(out, *inputs):
-    return subprocess.run([sys.executable, "-m", "generator", "merge", str(out), *map(str, inputs)], cwd=ROOT,
-                          capture_output=True, text=True)
+    return subprocess.run(
+        [sys.executable, "-m", "generator", "merge", str(out), *map(str, inputs)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -42,11 +56,32 @@ def runs(tmp_path_factory):
     gen(whole, "--scenes", "4", "--workers", "2")  # one run of all scenes, itself split over two processes
     if not OPENJD.exists():
         pytest.skip("openjd-cli is not installed")
-    r = subprocess.run([str(OPENJD), "run", str(ROOT / "farm/openjd/strawberry_synth.yaml"), "--step", "Merge",
-                        "--run-dependencies", "-p", f"ConfigFile={TINY}", "-p", f"OutputDir={base / 'farm'}",
-                        "-p", "SceneCount=4", "-p", "Shards=4", "-p", "ShardIndices=0-3",
-                        "-p", f"Python={sys.executable}"], cwd=ROOT, capture_output=True, text=True,
-                       env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    r = subprocess.run(
+        [
+            str(OPENJD),
+            "run",
+            str(ROOT / "farm/openjd/strawberry_synth.yaml"),
+            "--step",
+            "Merge",
+            "--run-dependencies",
+            "-p",
+            f"ConfigFile={TINY}",
+            "-p",
+            f"OutputDir={base / 'farm'}",
+            "-p",
+            "SceneCount=4",
+            "-p",
+            "Shards=4",
+            "-p",
+            "ShardIndices=0-3",
+            "-p",
+            f"Python={sys.executable}",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        env=dict(os.environ, PYTHONPATH=str(ROOT)),
+    )
     assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
     return base, whole
 
@@ -108,7 +143,8 @@ def test_kill9_at_a_random_moment_never_leaves_a_mergeable_shard(runs, tmp_path,
     assert r.returncode == 0, r.stderr[-2000:]
     for s in range(4):
         assert (tmp_path / "m" / "train_pbr" / f"{s:06d}" / "scene_gt.json").read_bytes() == (
-            whole / "train_pbr" / f"{s:06d}" / "scene_gt.json").read_bytes()
+            whole / "train_pbr" / f"{s:06d}" / "scene_gt.json"
+        ).read_bytes()
 
 
 def test_dask_executor_survives_a_killed_worker(runs, tmp_path, monkeypatch):
@@ -154,4 +190,5 @@ def test_dask_executor_survives_a_killed_worker(runs, tmp_path, monkeypatch):
     for s in range(4):
         for f in FILES:
             assert (out / "train_pbr" / f"{s:06d}" / f).read_bytes() == (
-                whole / "train_pbr" / f"{s:06d}" / f).read_bytes(), (s, f)
+                whole / "train_pbr" / f"{s:06d}" / f
+            ).read_bytes(), (s, f)

@@ -46,8 +46,12 @@ print("CALLS", len(calls))
 
 
 def _run(out, fail_first):
-    return subprocess.run([sys.executable, "-c", SCRIPT, str(out), str(fail_first), str(TINY)], cwd=ROOT,
-                          capture_output=True, text=True)
+    return subprocess.run(
+        [sys.executable, "-c", SCRIPT, str(out), str(fail_first), str(TINY)],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
 
 
 def test_no_view_drops_the_scene_again(tmp_path):
@@ -60,5 +64,6 @@ def test_no_view_drops_the_scene_again(tmp_path):
 
 def test_no_view_after_every_retry_is_a_clear_error(tmp_path):
     r = _run(tmp_path / "ds", 99)
-    assert "CALLS 5" in r.stdout and "USERERROR scene 0:" in r.stdout and "camera.scene_retries" in r.stdout, (
-        r.stdout[-2000:] + r.stderr[-2000:])
+    assert (
+        "CALLS 5" in r.stdout and "USERERROR scene 0:" in r.stdout and "camera.scene_retries" in r.stdout
+    ), r.stdout[-2000:] + r.stderr[-2000:]

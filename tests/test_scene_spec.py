@@ -24,17 +24,27 @@ def test_spec_is_a_pure_function_of_config_seed_and_index():
     a = json.dumps(sample_scene(cfg, 3), sort_keys=True)
     assert a == json.dumps(sample_scene(cfg, 3), sort_keys=True)
     assert a != json.dumps(sample_scene(cfg, 4), sort_keys=True)
-    code = ("import json; from generator.config import load_config; from generator.scene_spec import sample_scene; "
-            "print(json.dumps(sample_scene(load_config(None), 3), sort_keys=True))")
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
+    code = (
+        "import json; from generator.config import load_config; from generator.scene_spec import sample_scene; "
+        "print(json.dumps(sample_scene(load_config(None), 3), sort_keys=True))"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout.strip()
     assert out == a
     other = load_config(None, {"seed": 1})
     assert json.dumps(sample_scene(other, 3), sort_keys=True) != a
 
 
 def test_spec_respects_config_ranges():
-    cfg = load_config(None, {"strawberries.count": [4, 6], "distractors.count": [1, 2],
-                             "strawberries.ripeness_mix": {"unripe": 1.0, "turning": 0.0, "ripe": 0.0}})
+    cfg = load_config(
+        None,
+        {
+            "strawberries.count": [4, 6],
+            "distractors.count": [1, 2],
+            "strawberries.ripeness_mix": {"unripe": 1.0, "turning": 0.0, "ripe": 0.0},
+        },
+    )
     ids = {m.obj_id for m in model_table(cfg)}
     for i in range(20):
         s = sample_scene(cfg, i)
@@ -49,8 +59,10 @@ def test_spec_respects_config_ranges():
 
 
 def test_scale_steps_make_separate_models():
-    cfg = load_config(None, {"strawberries.variants": 2, "strawberries.scale_jitter": [0.9, 1.1],
-                             "strawberries.scale_steps": 3})
+    cfg = load_config(
+        None,
+        {"strawberries.variants": 2, "strawberries.scale_jitter": [0.9, 1.1], "strawberries.scale_steps": 3},
+    )
     t = model_table(cfg)
     assert [m.obj_id for m in t] == [1, 2, 3, 4, 5, 6]
     assert [m.scale for m in t[:3]] == [0.9, 1.0, 1.1]
@@ -68,7 +80,10 @@ def test_camera_conventions_round_trip():
 
 def test_views_keep_distance_and_visibility():
     cfg = load_config(None).camera
-    objs = [SceneObject(np.array([0.0, 0, 0.02]), 0.02, True), SceneObject(np.array([0.05, 0, 0.02]), 0.03, False)]
+    objs = [
+        SceneObject(np.array([0.0, 0, 0.02]), 0.02, True),
+        SceneObject(np.array([0.05, 0, 0.02]), 0.03, False),
+    ]
     rng = np.random.default_rng(0)
     views = sample_views(rng, cfg, 5, objs, lambda R, t: [1.0])
     for v in views:

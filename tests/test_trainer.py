@@ -58,8 +58,20 @@ def _pose_case(dt=(3.0, 0.0, 0.0), rot_deg=0.0, sym=False, symmetric_rot=False, 
     uvp = uv_gt + torch.tensor([[3.0, 4.0]])
     box = torch.tensor([[80.0, 80.0, 120.0, 130.0]])  # area 2000
     w = LossWeights(symmetric_rot=symmetric_rot, **kw)
-    return pose_terms(Rp, tp, uvp, R_gt, t_gt, uv_gt, box, P, torch.tensor([20.0]), torch.tensor([sym]), w,
-                      axis_only=axis_only)
+    return pose_terms(
+        Rp,
+        tp,
+        uvp,
+        R_gt,
+        t_gt,
+        uv_gt,
+        box,
+        P,
+        torch.tensor([20.0]),
+        torch.tensor([sym]),
+        w,
+        axis_only=axis_only,
+    )
 
 
 def test_log_depth_loss_keeps_a_gradient_on_a_collapsed_depth_output():
@@ -89,29 +101,49 @@ def test_log_depth_loss_keeps_a_gradient_on_a_collapsed_depth_output():
         _, _, _, _, t, _ = decode(raw, torch.zeros(1, 2), torch.ones(1), K, 1)
         assert float(t[0, 0, 2]) == pytest.approx(np.exp(-10.0) * 300.0 / F_REF, rel=1e-4)  # forward bounded
         w = LossWeights(depth_space=space, obj=0, cls=0, iou=0, add=1, rot=0, axis=0, oks=0, ard=1)
-        total, parts = compute_loss(raw, torch.zeros(1, 2), torch.ones(1), K, tg, torch.ones(1, 1, dtype=torch.bool),
-                                    P, torch.tensor([20.0]), torch.tensor([False]), 1, w)
+        total, parts = compute_loss(
+            raw,
+            torch.zeros(1, 2),
+            torch.ones(1),
+            K,
+            tg,
+            torch.ones(1, 1, dtype=torch.bool),
+            P,
+            torch.tensor([20.0]),
+            torch.tensor([False]),
+            1,
+            w,
+        )
         assert parts["n_pos"] == 1
         total.backward()
         grads[space] = float(raw.grad[0, 0, 14])
-    assert abs(grads["linear"]) < 1e-6  # neither ADD nor |dz| moves a collapsed depth: the anchor never recovers
-    assert grads["log"] == pytest.approx(-400.0 / 20.0, rel=1e-4)  # the log term pulls ln tz up at full strength
+    assert (
+        abs(grads["linear"]) < 1e-6
+    )  # neither ADD nor |dz| moves a collapsed depth: the anchor never recovers
+    assert grads["log"] == pytest.approx(
+        -400.0 / 20.0, rel=1e-4
+    )  # the log term pulls ln tz up at full strength
 
 
 def test_loss_terms_match_hand_computation():
     t = _pose_case(dt=(3.0, 0.0, 8.0), depth_space="linear")
     assert float(t["add"]) == pytest.approx(np.sqrt(9 + 64) / 20.0, rel=1e-5)  # every point moves by |dt|
     assert float(t["ard"]) == pytest.approx(8.0 / 20.0, rel=1e-5)  # depth error in diameters (reference)
-    assert float(t["oks"]) == pytest.approx(1 - np.exp(-25.0 / (2000 * 4 * 0.026**2)), rel=1e-5)  # sigma 0.026
+    assert float(t["oks"]) == pytest.approx(
+        1 - np.exp(-25.0 / (2000 * 4 * 0.026**2)), rel=1e-5
+    )  # sigma 0.026
     assert float(t["rot"]) == pytest.approx(0.0, abs=1e-7)
-    assert float(_pose_case(dt=(0, 0, 8.0), depth_norm="z", depth_space="linear")["ard"]) == pytest.approx(8.0 / 400.0,
-                                                                                                  rel=1e-5)
+    assert float(_pose_case(dt=(0, 0, 8.0), depth_norm="z", depth_space="linear")["ard"]) == pytest.approx(
+        8.0 / 400.0, rel=1e-5
+    )
     # a 90 deg turn about z: ADD counts it, ADD-S on these four points does not; rot6d L1 by hand
     t = _pose_case(dt=(0, 0, 0), rot_deg=90)
     assert float(t["add"]) == pytest.approx(np.sqrt(200) / 20.0, rel=1e-5)
     # rot6d columns: (0,1,0) vs (1,0,0) and (-1,0,0) vs (0,1,0): |diffs| sum to 4 (summed, as the reference)
     assert float(t["rot"]) == pytest.approx(4.0, rel=1e-5)
-    assert float(_pose_case(dt=(0, 0, 0), rot_deg=90, rot_reduction="mean")["rot"]) == pytest.approx(4 / 6, rel=1e-5)
+    assert float(_pose_case(dt=(0, 0, 0), rot_deg=90, rot_reduction="mean")["rot"]) == pytest.approx(
+        4 / 6, rel=1e-5
+    )
     assert float(t["axis"]) == pytest.approx(0.0, abs=1e-6)  # a turn about z keeps the axis
     t = _pose_case(dt=(0, 0, 0), rot_deg=90, sym=True, symmetric_rot=True)
     assert float(t["add"]) == pytest.approx(0.0, abs=1e-6)
@@ -131,13 +163,29 @@ def test_axis_only_target_drops_the_spin_of_every_berry_and_keeps_the_axis():
     P = torch.tensor([[[10.0, 0, 0], [0, 0, 10.0]]])
     R_gt = torch.eye(3)[None]
     a = np.deg2rad(30.0)
-    tilt = torch.tensor([[[1.0, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]]], dtype=torch.float32)
+    tilt = torch.tensor(
+        [[[1.0, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]]], dtype=torch.float32
+    )
     t0 = torch.tensor([[0.0, 0, 400.0]])
     uv = torch.tensor([[10.0, 10.0]])
     box = torch.tensor([[0.0, 0.0, 20.0, 20.0]])
-    out = pose_terms(tilt, t0, uv, R_gt, t0, uv, box, P, torch.tensor([20.0]), torch.tensor([False]),
-                     LossWeights(), axis_only=True)
-    full = pose_terms(tilt, t0, uv, R_gt, t0, uv, box, P, torch.tensor([20.0]), torch.tensor([False]), LossWeights())
+    out = pose_terms(
+        tilt,
+        t0,
+        uv,
+        R_gt,
+        t0,
+        uv,
+        box,
+        P,
+        torch.tensor([20.0]),
+        torch.tensor([False]),
+        LossWeights(),
+        axis_only=True,
+    )
+    full = pose_terms(
+        tilt, t0, uv, R_gt, t0, uv, box, P, torch.tensor([20.0]), torch.tensor([False]), LossWeights()
+    )
     # the tilt leaves the x column; the nearest turn about z cannot undo it, so rot6d stays > 0 (though below full)
     assert 0.0 < float(out["rot"]) <= float(full["rot"]) + 1e-6
     assert float(out["axis"]) == pytest.approx(float(full["axis"]), rel=1e-6)
@@ -150,8 +198,19 @@ def test_axis_term_penalises_a_flipped_axis():
     t = torch.tensor([[0.0, 0, 400.0]])
     uv = torch.tensor([[10.0, 10.0]])
     box = torch.tensor([[0.0, 0.0, 20.0, 20.0]])
-    out = pose_terms(flip, t, uv, R_gt, t, uv, box, P, torch.tensor([20.0]), torch.tensor([True]),
-                     LossWeights(symmetric_rot=True))
+    out = pose_terms(
+        flip,
+        t,
+        uv,
+        R_gt,
+        t,
+        uv,
+        box,
+        P,
+        torch.tensor([20.0]),
+        torch.tensor([True]),
+        LossWeights(symmetric_rot=True),
+    )
     assert float(out["axis"]) == pytest.approx(2.0, rel=1e-6)  # |(0,0,-1) - (0,0,1)|_1
 
 
@@ -187,8 +246,13 @@ def test_augmented_pose_projects_onto_augmented_mask(ds, flip):
             verts = np.asarray(m.vertices) * ([-1.0, 1.0, 1.0] if flip else 1.0)
             for k in range(3):
                 theta = 0.0 if flip and k == 0 else rng.uniform(-10, 10)  # the plain mirror first
-                a = {"theta": np.deg2rad(theta), "scale": rng.uniform(0.9, 1.1),
-                     "shift": rng.uniform(-0.1, 0.1, 2) * [128, 96], "hsv": np.array([0, 1, 1.0]), "flip": flip}
+                a = {
+                    "theta": np.deg2rad(theta),
+                    "scale": rng.uniform(0.9, 1.1),
+                    "shift": rng.uniform(-0.1, 0.1, 2) * [128, 96],
+                    "hsv": np.array([0, 1, 1.0]),
+                    "flip": flip,
+                }
                 m2 = warp(mask, augment_affine(K, a), fill=0, nearest=True) > 127
                 R2, t2 = augment_pose(inst["R"], inst["t"], K, a)
                 assert np.isclose(np.linalg.det(R2), 1.0) and np.allclose(R2.T @ R2, np.eye(3), atol=1e-9)
@@ -203,7 +267,9 @@ def test_flip_probability_and_random_stream():
     """flip 0 draws nothing (old configs keep their augmentation stream); flip p flips about p of samples."""
     base = sample_augmentation(np.random.default_rng(5), AugmentCfg(), (320, 256))
     again = sample_augmentation(np.random.default_rng(5), AugmentCfg(flip=0.0), (320, 256))
-    assert base["flip"] is False and all(np.allclose(base[k], again[k]) for k in ("theta", "scale", "shift", "hsv"))
+    assert base["flip"] is False and all(
+        np.allclose(base[k], again[k]) for k in ("theta", "scale", "shift", "hsv")
+    )
     rng = np.random.default_rng(0)
     flips = [sample_augmentation(rng, AugmentCfg(flip=0.5), (320, 256))["flip"] for _ in range(400)]
     assert 160 < sum(flips) < 240
@@ -261,7 +327,13 @@ def test_evaluator_exact_and_perturbed(ds, tmp_path):
     dR = Rotation.from_euler("x", 5, degrees=True).as_matrix()
     for r in recs:
         for g in r["instances"]:
-            base = {"scene_id": r["scene_id"], "im_id": r["im_id"], "obj_id": g["obj_id"], "score": 0.9, "time": 0.01}
+            base = {
+                "scene_id": r["scene_id"],
+                "im_id": r["im_id"],
+                "obj_id": g["obj_id"],
+                "score": 0.9,
+                "time": 0.01,
+            }
             exact.append(base | {"R": g["R"], "t": g["t"]})
             pert.append(base | {"R": g["R"] @ dR, "t": g["t"] + np.array([3.0, 0, 0])})
     res = evaluate(ds, "train_pbr", exact)
@@ -303,12 +375,14 @@ def test_onnx_parity_with_intrinsics_as_input(tmp_path):
     K = torch.tensor([[[150.0, 0, 60.0], [0, 151.0, 45.0], [0, 0, 1]]])  # not the export-time K
     with torch.no_grad():
         want = [x.numpy() for x in Deployable(net)(img, K)]
-    got = ort.InferenceSession(str(p), providers=["CPUExecutionProvider"]).run(None, {"image": img.numpy(),
-                                                                                        "K": K.numpy()})
+    got = ort.InferenceSession(str(p), providers=["CPUExecutionProvider"]).run(
+        None, {"image": img.numpy(), "K": K.numpy()}
+    )
     for w, g in zip(want, got, strict=True):
         assert np.allclose(w, g, rtol=1e-3, atol=1e-3)
     K2 = K.clone()
     K2[0, 0, 0] *= 2.0  # depth is predicted focal-normalised: doubling fx doubles tz in the same graph
-    got2 = ort.InferenceSession(str(p), providers=["CPUExecutionProvider"]).run(None, {"image": img.numpy(),
-                                                                                         "K": K2.numpy()})
+    got2 = ort.InferenceSession(str(p), providers=["CPUExecutionProvider"]).run(
+        None, {"image": img.numpy(), "K": K2.numpy()}
+    )
     assert np.allclose(got2[4][..., 2], 2.0 * got[4][..., 2], rtol=1e-4)

@@ -24,8 +24,19 @@ def ds(tmp_path_factory):
 
 
 def _cfg(**kw):
-    base = dict(model="nano", input_size=SIZE, epochs=40, batch_size=2, base_lr=0.16, warmup_epochs=20, ema=True,
-                num_workers=0, augment={"enabled": False}, threads=1, points=64)
+    base = dict(
+        model="nano",
+        input_size=SIZE,
+        epochs=40,
+        batch_size=2,
+        base_lr=0.16,
+        warmup_epochs=20,
+        ema=True,
+        num_workers=0,
+        augment={"enabled": False},
+        threads=1,
+        points=64,
+    )
     return TrainCfg(**(base | kw))
 
 
@@ -59,7 +70,9 @@ def test_overfit_rotation_beats_the_constant_baseline(ds, tmp_path):
     nc = len(obj_ids)
 
     def rot_loss(raw):
-        return compute_loss(raw, grid, stride, Ks, tg, valid, pts, diam, sym, nc, cfg.weights(), axes)[1]["rot"]
+        return compute_loss(raw, grid, stride, Ks, tg, valid, pts, diam, sym, nc, cfg.weights(), axes)[1][
+            "rot"
+        ]
 
     with torch.no_grad():
         raw, grid, stride = model(imgs)
@@ -71,7 +84,7 @@ def test_overfit_rotation_beats_the_constant_baseline(ds, tmp_path):
         base = []
         for c in cands:
             r2 = raw.clone()
-            r2[..., 5 + nc:11 + nc] = c
+            r2[..., 5 + nc : 11 + nc] = c
             base.append(rot_loss(r2))
     baseline = min(base)
     assert trained < 0.5 * baseline, (trained, baseline)
@@ -151,8 +164,21 @@ def test_predict_folder_with_K_file_draws_detections(ds, tmp_path):
     cam = json.loads((ds / "train_pbr/000000/scene_camera.json").read_text())["0"]
     (tmp_path / "K.json").write_text(json.dumps({"cam_K": cam["cam_K"]}))
     out = tmp_path / "pred"
-    rc = main(["predict", "--source", str(src), "--K", str(tmp_path / "K.json"), "--weights", str(tmp_path / "w.pt"),
-               "--out", str(out), "--conf", "0"])
+    rc = main(
+        [
+            "predict",
+            "--source",
+            str(src),
+            "--K",
+            str(tmp_path / "K.json"),
+            "--weights",
+            str(tmp_path / "w.pt"),
+            "--out",
+            str(out),
+            "--conf",
+            "0",
+        ]
+    )
     assert rc == 0
     rows = list(csv.DictReader(open(out / "predictions.csv")))
     assert {r["image"] for r in rows} == {"000000.png", "000001.png"}
@@ -175,18 +201,64 @@ def test_threads_flag_of_predict_and_evaluate(ds, tmp_path, capsys):
     n = str(before + 1)  # a count torch is not already at
     try:
         out = tmp_path / "p.csv"
-        assert main(["predict", "--dataset", str(ds), "--split", "train_pbr", "--weights", str(tmp_path / "w.pt"),
-                     "--out", str(out), "--threads", n]) == 0
+        assert (
+            main(
+                [
+                    "predict",
+                    "--dataset",
+                    str(ds),
+                    "--split",
+                    "train_pbr",
+                    "--weights",
+                    str(tmp_path / "w.pt"),
+                    "--out",
+                    str(out),
+                    "--threads",
+                    n,
+                ]
+            )
+            == 0
+        )
         assert torch.get_num_threads() == before + 1 and out.is_file()
         torch.set_num_threads(before)
-        assert main(["evaluate", "--dataset", str(ds), "--split", "train_pbr", "--predictions", str(out),
-                     "--threads", n]) == 0
+        assert (
+            main(
+                [
+                    "evaluate",
+                    "--dataset",
+                    str(ds),
+                    "--split",
+                    "train_pbr",
+                    "--predictions",
+                    str(out),
+                    "--threads",
+                    n,
+                ]
+            )
+            == 0
+        )
         assert torch.get_num_threads() == before + 1
         torch.set_num_threads(before)
         capsys.readouterr()
         bad = tmp_path / "bad.csv"
-        assert main(["predict", "--dataset", str(ds), "--split", "train_pbr", "--weights", str(tmp_path / "w.pt"),
-                     "--out", str(bad), "--threads", "-1"]) == 2
+        assert (
+            main(
+                [
+                    "predict",
+                    "--dataset",
+                    str(ds),
+                    "--split",
+                    "train_pbr",
+                    "--weights",
+                    str(tmp_path / "w.pt"),
+                    "--out",
+                    str(bad),
+                    "--threads",
+                    "-1",
+                ]
+            )
+            == 2
+        )
         assert "--threads must be >= 0" in capsys.readouterr().err and not bad.exists()
         assert torch.get_num_threads() == before
     finally:
@@ -238,11 +310,15 @@ def test_cli_help_shows_defaults_on_every_flag(capsys):
         text = sp.format_help()
         assert "(default: None)" not in text, name  # "None" tells a user nothing
         assert "(default: all) (default" not in text, name  # a default the help names is not shown twice
-    assert "(default: train_pbr)" in sub["train"].format_help() and "(default: 0.25)" in sub["evaluate"].format_help()
+    assert (
+        "(default: train_pbr)" in sub["train"].format_help()
+        and "(default: 0.25)" in sub["evaluate"].format_help()
+    )
     assert sub["predict"].get_default("split") == sub["evaluate"].get_default("split")
 
 
 # ---- evaluation: per-object (bop_toolkit) vs class-agnostic matching on a two-object case ----
+
 
 def test_per_object_and_class_agnostic_matching_differ(ds):
     """Image 0 has a sphere (obj 1) and a box (obj 2). One estimate labelled obj 1 sits exactly on the box:
@@ -254,8 +330,10 @@ def test_per_object_and_class_agnostic_matching_differ(ds):
 
     recs = [r for r in list_images(ds, "train_pbr") if r["im_id"] == 0]
     g = {x["obj_id"]: x for x in recs[0]["instances"]}
-    preds = [{"scene_id": 0, "im_id": 0, "obj_id": 1, "score": 0.9, "R": g[2]["R"], "t": g[2]["t"], "time": 0.1},
-             {"scene_id": 0, "im_id": 0, "obj_id": 1, "score": 0.5, "R": g[1]["R"], "t": g[1]["t"], "time": 0.1}]
+    preds = [
+        {"scene_id": 0, "im_id": 0, "obj_id": 1, "score": 0.9, "R": g[2]["R"], "t": g[2]["t"], "time": 0.1},
+        {"scene_id": 0, "im_id": 0, "obj_id": 1, "score": 0.5, "R": g[1]["R"], "t": g[1]["t"], "time": 0.1},
+    ]
     res = evaluate(ds, "train_pbr", preds, scenes=[0])
     n = res["ground_truths"]
     po, ca = res["modes"]["per_object"], res["modes"]["class_agnostic"]
@@ -291,7 +369,9 @@ def test_training_and_evaluation_agree_on_symmetric_objects(ds, tmp_path):
     d2 = tmp_path / "ds"
     shutil.copytree(ds, d2)
     info = json.loads((d2 / "models/models_info.json").read_text())
-    info["2"]["symmetries_discrete"] = [[-1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]]  # box: 180 deg about z
+    info["2"]["symmetries_discrete"] = [
+        [-1, 0, 0, 0, 0, -1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1]
+    ]  # box: 180 deg about z
     (d2 / "models/models_info.json").write_text(json.dumps(info))
     _, _, sym = model_points(d2, [1, 2], 16)
     assert list(sym) == [True, True]
@@ -333,7 +413,9 @@ def test_axis_only_epochs_switch_to_the_per_object_target_on_schedule(ds, tmp_pa
     cfg = _cfg(epochs=4, ema=False, axis_only_epochs=2)
     spe = len(tt.list_images(ds, "train_pbr", min_visib=cfg.min_visib)) // cfg.batch_size
     train(ds, tmp_path / "run", cfg, log=lambda *_: None)
-    assert seen == [True] * (2 * spe) + [False] * (2 * spe)  # epochs 0-1 axis only, then the per-object target
+    assert seen == [True] * (2 * spe) + [False] * (
+        2 * spe
+    )  # epochs 0-1 axis only, then the per-object target
     with pytest.raises(Exception, match="axis_only_epochs"):
         TrainCfg(axis_only_epochs=-1)
 
@@ -350,7 +432,12 @@ def test_no_aug_epochs_turn_augmentation_off_for_the_last_epochs(ds, tmp_path, m
 
     monkeypatch.setattr(tt, "_loader", spy)
     msgs = []
-    train(ds, tmp_path / "run", _cfg(epochs=4, ema=False, augment={"enabled": True}, no_aug_epochs=1), log=msgs.append)
+    train(
+        ds,
+        tmp_path / "run",
+        _cfg(epochs=4, ema=False, augment={"enabled": True}, no_aug_epochs=1),
+        log=msgs.append,
+    )
     assert seen == [True, True, True, False]
     assert any("augmentation off for the last 1 epochs" in m for m in msgs)
     with pytest.raises(Exception, match="no_aug_epochs"):
@@ -381,15 +468,35 @@ def test_single_class_mode_trains_one_class_and_scores_class_agnostic(ds, tmp_pa
     recs = list_images(ds, "train_pbr")
     obj_ids = sorted({i["obj_id"] for r in recs for i in r["instances"]})
     assert len(obj_ids) == 2
-    tg = np.concatenate([PoseDataset(recs, SIZE, obj_ids, single_class=True)[k][2].numpy() for k in range(len(recs))])
+    tg = np.concatenate(
+        [PoseDataset(recs, SIZE, obj_ids, single_class=True)[k][2].numpy() for k in range(len(recs))]
+    )
     assert set(tg[:, 0].tolist()) == {0.0} and set(tg[:, 19].tolist()) == {0.0, 1.0}
     run = tmp_path / "run"
     train(ds, run, _cfg(epochs=2, classes="single"), log=lambda *_: None)
     model, ck = load_checkpoint(run / "last.pt")
     assert ck["num_classes"] == 1 and model.num_classes == 1 and ck["obj_ids"] == obj_ids
     csv_p, js = tmp_path / "p.csv", tmp_path / "e.json"
-    assert main(["evaluate", "--dataset", str(ds), "--split", "train_pbr", "--weights", str(run / "last.pt"),
-                 "--conf", "0", "--save-predictions", str(csv_p), "--json", str(js)]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                "--dataset",
+                str(ds),
+                "--split",
+                "train_pbr",
+                "--weights",
+                str(run / "last.pt"),
+                "--conf",
+                "0",
+                "--save-predictions",
+                str(csv_p),
+                "--json",
+                str(js),
+            ]
+        )
+        == 0
+    )
     preds = read_predictions_csv(csv_p)
     assert preds and {p["obj_id"] for p in preds} == {0}
     assert json.loads(js.read_text())["matching"] == "class_agnostic"
@@ -412,7 +519,10 @@ def test_rot_tower_keeps_rotation_gradients_out_of_the_centre_and_depth_features
             m.weight.normal_(0, 0.1)
     x = torch.rand(2, 3, 64, 64)
     o = 11 + 1  # columns: box 4, obj 1, cls 1, rot 6 (6..11), centre 2 and depth 1 (12..14)
-    for cols, quiet, busy in ((slice(6, 12), "pose_convs", "rot_convs"), (slice(o, o + 3), "rot_convs", "pose_convs")):
+    for cols, quiet, busy in (
+        (slice(6, 12), "pose_convs", "rot_convs"),
+        (slice(o, o + 3), "rot_convs", "pose_convs"),
+    ):
         net.zero_grad(set_to_none=True)
         raw, _, _ = net(x)
         raw[..., cols].square().sum().backward()
@@ -512,8 +622,19 @@ def test_variant_gate_loss_is_the_cross_entropy_of_the_target_variant(tmp_path):
     raw[0, 0, 15:] = logits
     P = P.expand(V, 3, 3)
     w = LossWeights(obj=0, cls=0, iou=0, add=0, rot=0, axis=0, oks=0, ard=0, variant=1.0)
-    args = (raw, torch.zeros(1, 2), torch.ones(1), K, tg, torch.ones(1, 1, dtype=torch.bool), P,
-            torch.full((V,), 20.0), torch.zeros(V, dtype=torch.bool), 1, w)
+    args = (
+        raw,
+        torch.zeros(1, 2),
+        torch.ones(1),
+        K,
+        tg,
+        torch.ones(1, 1, dtype=torch.bool),
+        P,
+        torch.full((V,), 20.0),
+        torch.zeros(V, dtype=torch.bool),
+        1,
+        w,
+    )
     total, parts = compute_loss(*args, variants=V)
     want = -float(torch.log_softmax(logits, 0)[2])
     assert parts["n_pos"] == 1 and parts["variant"] == pytest.approx(want, rel=1e-5)
@@ -543,24 +664,41 @@ def test_box_depth_reads_depth_from_the_box_size_without_moving_the_box():
     K, tg, P = one_anchor_case()
     S, fx = 50.0, float(K[0, 0, 0])
     raw = torch.zeros(1, 2, 15)
-    raw[0, :, 2:4] = torch.log(torch.tensor([[30.0, 20.0], [15.0, 10.0]]))  # boxes 30x20 and 15x10 px (stride 1)
+    raw[0, :, 2:4] = torch.log(
+        torch.tensor([[30.0, 20.0], [15.0, 10.0]])
+    )  # boxes 30x20 and 15x10 px (stride 1)
     grid, stride = torch.zeros(2, 2), torch.ones(2)
     t = decode(raw, grid, stride, K.expand(1, 3, 3), 1, box_depth_mm=S)[4]
     assert t[0, 0, 2] == pytest.approx(fx * S / 30.0) and t[0, 1, 2] == pytest.approx(2 * fx * S / 30.0)
-    assert torch.allclose(log_depth_offset(raw, stride, K, S)[0], torch.log(fx * S / torch.tensor([30.0, 15.0])))
+    assert torch.allclose(
+        log_depth_offset(raw, stride, K, S)[0], torch.log(fx * S / torch.tensor([30.0, 15.0]))
+    )
     base = decode(raw, grid, stride, K, 1)[4][0, 0, 2]  # no prior: exp(out) fx / F_REF, whatever the box
     assert float(base) == pytest.approx(fx / 600.0)
 
-    one = torch.zeros(1, 1, 15, requires_grad=True)  # the depth term alone, at the one-anchor case's ground truth
+    one = torch.zeros(
+        1, 1, 15, requires_grad=True
+    )  # the depth term alone, at the one-anchor case's ground truth
     with torch.no_grad():
         one[0, 0, :2] = 0.5
         one[0, 0, 6:12] = torch.tensor([1.0, 0, 0, 0, 1.0, 0])
         one[0, 0, 12:14] = 0.5
         one[0, 0, 14] = 0.3  # 35 % too far
     w = LossWeights(obj=0, cls=0, iou=0, add=0, rot=0, axis=0, oks=0, ard=1.0)
-    total, parts = compute_loss(one, torch.zeros(1, 2), torch.ones(1), K, tg, torch.ones(1, 1, dtype=torch.bool),
-                                P, torch.full((1,), 20.0), torch.zeros(1, dtype=torch.bool), 1, w,
-                                box_depth_mm=400.0 / 300.0)  # box 1 px: the prior puts the berry at 400 mm
+    total, parts = compute_loss(
+        one,
+        torch.zeros(1, 2),
+        torch.ones(1),
+        K,
+        tg,
+        torch.ones(1, 1, dtype=torch.bool),
+        P,
+        torch.full((1,), 20.0),
+        torch.zeros(1, dtype=torch.bool),
+        1,
+        w,
+        box_depth_mm=400.0 / 300.0,
+    )  # box 1 px: the prior puts the berry at 400 mm
     assert parts["ard"] == pytest.approx(400.0 * (np.exp(0.3) - 1) / 20.0, rel=1e-4)
     total.backward()
     assert one.grad[0, 0, 14] > 0 and torch.all(one.grad[0, 0, 2:4] == 0)
@@ -584,7 +722,9 @@ def test_box_depth_model_trains_and_loads_back_with_its_size(ds, tmp_path):
     with torch.no_grad():
         t = Deployable(model)(x, K)[4]
         raw, grid, stride = model(x)
-    assert torch.allclose(t, decode(raw, grid, stride, K, model.num_classes, box_depth_mm=box_depth_of(model))[4])
+    assert torch.allclose(
+        t, decode(raw, grid, stride, K, model.num_classes, box_depth_mm=box_depth_of(model))[4]
+    )
     assert not torch.allclose(t, decode(raw, grid, stride, K, model.num_classes)[4])
     plain, _ = load_checkpoint(_plain_run(ds, tmp_path))
     assert box_depth_of(plain) == 0.0
@@ -725,8 +865,12 @@ def test_early_input_size_trains_the_first_epochs_smaller_with_K_scaled(ds, tmp_
 
     monkeypatch.setattr(tt, "_loader", spy)
     msgs = []
-    s = train(ds, tmp_path / "run", _cfg(epochs=3, early_input_size=(64, 32), early_epochs=2, batch_size=100),
-              log=msgs.append)
+    s = train(
+        ds,
+        tmp_path / "run",
+        _cfg(epochs=3, early_input_size=(64, 32), early_epochs=2, batch_size=100),
+        log=msgs.append,
+    )
     assert [x[0] for x in seen] == [(32, 64), (32, 64), (64, 96)]
     r = list_images(ds, "train_pbr")[0]  # one batch of every image: the K of the first image after shuffling
     h, w = read_rgb(r["path"]).shape[:2]
@@ -763,7 +907,9 @@ def test_loader_workers_live_for_the_run_and_get_each_epochs_state(ds):
         pd.epoch, pd.size, pd.augment = epoch, size, aug
         dl = tt._loader(pd, cfg, epoch, dev, keep)
         got.append([b for b in dl])
-        pids.append([w.pid for w in dl._iterator._workers])  # the loader's worker processes (private attribute)
+        pids.append(
+            [w.pid for w in dl._iterator._workers]
+        )  # the loader's worker processes (private attribute)
     assert pids[0] == pids[1] == pids[2] and len(pids[0]) == 1
     assert [tuple(b[0].shape[2:]) for b in got[1]] == [(32, 64)] * len(got[1])
     assert [tuple(b[0].shape[2:]) for b in got[2]] == [(SIZE[1], SIZE[0])] * len(got[2])
@@ -819,7 +965,9 @@ def test_cache_images_gives_the_same_batches_without_reading_the_files_again(ds,
     assert a["last_loss"] == b["last_loss"]
 
     monkeypatch.setattr(tt, "available_memory", lambda: held // 2)
-    with pytest.raises(UserError, match=rf"cache_images: the {len(recs)} images of .* need about .* GiB in memory"):
+    with pytest.raises(
+        UserError, match=rf"cache_images: the {len(recs)} images of .* need about .* GiB in memory"
+    ):
         train(ds, tmp_path / "refused", _cfg(epochs=1, cache_images=True))
     assert not (tmp_path / "refused").exists()
 

@@ -183,6 +183,9 @@ def test_cli_exit_codes_and_report(ds, tmp_path):
     r = subprocess.run(cmd, capture_output=True, text=True)
     assert r.returncode == 1
     assert "FAIL geometry.mask_iou" in r.stdout
-    r = subprocess.run([sys.executable, "-m", "generator", "validate", str(tmp_path / "nope")],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, "-m", "generator", "validate", str(tmp_path / "nope")],
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 2 and "does not exist" in r.stderr and "Traceback" not in r.stderr

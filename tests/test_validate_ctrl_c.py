@@ -25,11 +25,36 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURE = ROOT / "tests" / "fixtures" / "blenderproc_primitives"
-DELAYS = [0.0, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 1.2, 1.4, 1.7, 2.0, 2.5, 3.0]
+DELAYS = [
+    0.0,
+    0.02,
+    0.05,
+    0.1,
+    0.15,
+    0.2,
+    0.3,
+    0.4,
+    0.5,
+    0.6,
+    0.7,
+    0.8,
+    0.9,
+    1.0,
+    1.2,
+    1.4,
+    1.7,
+    2.0,
+    2.5,
+    3.0,
+]
 
-pytestmark = [pytest.mark.slow,  # 20 real processes interrupted: `make test` only
-              pytest.mark.skipif(not Path("/proc/self/status").is_file() or not hasattr(os, "killpg"),
-                                 reason="reads the child's signal handlers in /proc and signals its process group")]
+pytestmark = [
+    pytest.mark.slow,  # 20 real processes interrupted: `make test` only
+    pytest.mark.skipif(
+        not Path("/proc/self/status").is_file() or not hasattr(os, "killpg"),
+        reason="reads the child's signal handlers in /proc and signals its process group",
+    ),
+]
 
 
 @pytest.fixture(scope="module")
@@ -64,9 +89,26 @@ def _start(root: Path, report: Path) -> subprocess.Popen:
     if old is not None:
         signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
-        return subprocess.Popen([sys.executable, "-m", "generator", "validate", str(root), "--workers", "2",
-                                 "--report", str(report)], cwd=ROOT, env=env, stdin=subprocess.DEVNULL,
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+        return subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "generator",
+                "validate",
+                str(root),
+                "--workers",
+                "2",
+                "--report",
+                str(report),
+            ],
+            cwd=ROOT,
+            env=env,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+        )
     finally:
         if old is not None:
             signal.signal(signal.SIGINT, old)

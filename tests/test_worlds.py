@@ -21,8 +21,10 @@ def write_hdr_fixture(path: Path, w=128, h=64):
     u = np.linspace(0, 1, w)[None, :] * np.ones((h, 1))
     img = np.where((v < 0.5)[..., None], np.array([0.4, 0.6, 1.2]), np.array([0.3, 0.22, 0.15]))
     img = img + (50.0 * np.exp(-((u - 0.3) ** 2 + (v - 0.25) ** 2) / 0.0004))[..., None]
-    with OpenEXR.File({"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage},
-                      {"RGB": img.astype(np.float32)}) as f:
+    with OpenEXR.File(
+        {"compression": OpenEXR.ZIP_COMPRESSION, "type": OpenEXR.scanlineimage},
+        {"RGB": img.astype(np.float32)},
+    ) as f:
         f.write(str(path))
     return path
 
@@ -32,7 +34,7 @@ def write_radiance_hdr(path: Path, w=64, h=32):
     rgb = np.ones((h, w, 3)) * np.array([0.5, 0.7, 1.5])
     m = rgb.max(-1)
     e = np.ceil(np.log2(m)).astype(int)
-    mant = rgb / (2.0 ** e)[..., None] * 256
+    mant = rgb / (2.0**e)[..., None] * 256
     px = np.concatenate([np.clip(mant, 0, 255).astype(np.uint8), (e + 128).astype(np.uint8)[..., None]], -1)
     path.write_bytes(f"#?RADIANCE\nFORMAT=32-bit_rle_rgbe\n\n-Y {h} +X {w}\n".encode() + px.tobytes())
     return path
@@ -109,8 +111,25 @@ print("RESULT", json.dumps(out))
 
 def _gen(out, *sets):
     args = [x for s in sets for x in ("--set", s)]
-    r = subprocess.run([sys.executable, "-m", "generator", "generate", "--config", str(TINY), "--out", str(out),
-                        "--quiet", "--views", "1", *args], cwd=ROOT, capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "generator",
+            "generate",
+            "--config",
+            str(TINY),
+            "--out",
+            str(out),
+            "--quiet",
+            "--views",
+            "1",
+            *args,
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+    )
     assert r.returncode == 0, r.stderr[-3000:]
     sd = out / "train_pbr" / "000000"
     return iio.imread(sd / "rgb" / "000000.png").astype(np.float64), sd

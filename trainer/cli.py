@@ -25,17 +25,34 @@ def _size(s, flag="--input-size"):
 
 
 # config key -> the train flag that sets it, so that a bad value given on the command line names the flag
-TRAIN_FLAGS = {"model": "--model", "epochs": "--epochs", "batch_size": "--batch-size", "max_steps": "--max-steps",
-               "num_workers": "--workers", "val_every": "--val-every", "threads": "--threads",
-               "cache_images": "--cache-images", "input_size": "--input-size", "amp": "--no-amp",
-               "tensorboard": "--tensorboard"}
+TRAIN_FLAGS = {
+    "model": "--model",
+    "epochs": "--epochs",
+    "batch_size": "--batch-size",
+    "max_steps": "--max-steps",
+    "num_workers": "--workers",
+    "val_every": "--val-every",
+    "threads": "--threads",
+    "cache_images": "--cache-images",
+    "input_size": "--input-size",
+    "amp": "--no-amp",
+    "tensorboard": "--tensorboard",
+}
 
 
 def _cmd_train(a):
     from .train import load_train_config, train
 
-    ov = {"model": a.model, "epochs": a.epochs, "batch_size": a.batch_size, "max_steps": a.max_steps,
-          "num_workers": a.workers, "val_every": a.val_every, "threads": a.threads, "cache_images": a.cache_images}
+    ov = {
+        "model": a.model,
+        "epochs": a.epochs,
+        "batch_size": a.batch_size,
+        "max_steps": a.max_steps,
+        "num_workers": a.workers,
+        "val_every": a.val_every,
+        "threads": a.threads,
+        "cache_images": a.cache_images,
+    }
     if a.input_size:
         ov["input_size"] = list(_size(a.input_size))
     if a.tensorboard:
@@ -43,9 +60,20 @@ def _cmd_train(a):
     if a.no_amp:
         ov["amp"] = False
     cfg = load_train_config(a.config, ov, TRAIN_FLAGS)
-    s = train(Path(a.dataset), Path(a.out), cfg, split=a.split, scenes=a.scenes, resume=a.resume,
-              overwrite=a.overwrite, device=a.device, val_dataset=Path(a.val_dataset) if a.val_dataset else None,
-              val_split=a.val_split, val_scenes=a.val_scenes, args={k: v for k, v in vars(a).items() if k != "fn"})
+    s = train(
+        Path(a.dataset),
+        Path(a.out),
+        cfg,
+        split=a.split,
+        scenes=a.scenes,
+        resume=a.resume,
+        overwrite=a.overwrite,
+        device=a.device,
+        val_dataset=Path(a.val_dataset) if a.val_dataset else None,
+        val_split=a.val_split,
+        val_scenes=a.val_scenes,
+        args={k: v for k, v in vars(a).items() if k != "fn"},
+    )
     print(json.dumps(s, indent=2))
 
 
@@ -53,7 +81,9 @@ def _load(a):
     from .train import checkpoint_input_size, load_checkpoint
 
     model, ck = load_checkpoint(Path(a.weights))
-    size = _size(a.input_size) if getattr(a, "input_size", None) else checkpoint_input_size(ck, Path(a.weights))
+    size = (
+        _size(a.input_size) if getattr(a, "input_size", None) else checkpoint_input_size(ck, Path(a.weights))
+    )
     return model, ck, size
 
 
@@ -105,7 +135,9 @@ def _cmd_predict(a):
     from .train import resolve_device
 
     if bool(a.source) == bool(a.dataset):
-        raise UserError("predict needs exactly one of --dataset DIR (a BOP split) or --source IMAGE_OR_FOLDER")
+        raise UserError(
+            "predict needs exactly one of --dataset DIR (a BOP split) or --source IMAGE_OR_FOLDER"
+        )
     _fraction(a, "conf", "iou")
     _set_threads(a.threads)
     out = Path(a.out)
@@ -113,8 +145,17 @@ def _cmd_predict(a):
     if a.dataset:
         _check_out_file(out)
         model, ck, size = _load(a)
-        rows = predict_split(model, Path(a.dataset), a.split, size, a.conf, a.iou, scenes=a.scenes,
-                             obj_ids=_class_obj_ids(ck), device=dev)
+        rows = predict_split(
+            model,
+            Path(a.dataset),
+            a.split,
+            size,
+            a.conf,
+            a.iou,
+            scenes=a.scenes,
+            obj_ids=_class_obj_ids(ck),
+            device=dev,
+        )
         with _writing(out):
             write_predictions_csv(out, rows)
         print(f"wrote {len(rows)} predictions to {out}")
@@ -138,16 +179,24 @@ def _cmd_predict(a):
 
     for r in recs:
         dets = [d for d in rows if d["im_id"] == r["im_id"]]
-        img = draw_detections(read_rgb(r["path"], exif=r.get("exif", False)), K, dets, ck.get("models_info", {}))
+        img = draw_detections(
+            read_rgb(r["path"], exif=r.get("exif", False)), K, dets, ck.get("models_info", {})
+        )
         with _writing(out / f"{Path(r['path']).stem}_pred.png"):
             iio.imwrite(out / f"{Path(r['path']).stem}_pred.png", img)
     lines = ["image,obj_id,score,R,t"] + [
         f"{Path(d['path']).name},{d['obj_id']},{d['score']:.6f},"
-        + " ".join(f"{x:.8f}" for x in d["R"].ravel()) + "," + " ".join(f"{x:.4f}" for x in d["t"]) for d in rows]
+        + " ".join(f"{x:.8f}" for x in d["R"].ravel())
+        + ","
+        + " ".join(f"{x:.4f}" for x in d["t"])
+        for d in rows
+    ]
     with _writing(out / "predictions.csv"):
         # an image name that is not UTF-8 (bytes of a Linux file name) is written as its bytes
         (out / "predictions.csv").write_text("\n".join(lines) + "\n", errors="surrogateescape")
-    print(f"wrote {len(rows)} detections for {len(recs)} images to {out}/predictions.csv and {out}/*_pred.png")
+    print(
+        f"wrote {len(rows)} detections for {len(recs)} images to {out}/predictions.csv and {out}/*_pred.png"
+    )
 
 
 def _cmd_evaluate(a):
@@ -165,18 +214,31 @@ def _cmd_evaluate(a):
         preds = read_predictions_csv(Path(a.predictions))
     else:
         model, ck, size = _load(a)
-        preds = predict_split(model, Path(a.dataset), a.split, size, a.conf, a.iou, scenes=a.scenes,
-                              obj_ids=_class_obj_ids(ck), device=resolve_device(a.device))
+        preds = predict_split(
+            model,
+            Path(a.dataset),
+            a.split,
+            size,
+            a.conf,
+            a.iou,
+            scenes=a.scenes,
+            obj_ids=_class_obj_ids(ck),
+            device=resolve_device(a.device),
+        )
         if a.save_predictions:
             _check_out_file(Path(a.save_predictions), "--save-predictions")
             with _writing(Path(a.save_predictions)):
                 write_predictions_csv(Path(a.save_predictions), preds)
     agnostic = a.class_agnostic
     if a.weights and _single_class(ck) and not agnostic:
-        print("evaluate: a single-class model (config classes: single): class-agnostic matching", file=sys.stderr)
+        print(
+            "evaluate: a single-class model (config classes: single): class-agnostic matching",
+            file=sys.stderr,
+        )
         agnostic = True
-    res = evaluate(Path(a.dataset), a.split, preds, min_visib=a.min_visib, scenes=a.scenes,
-                   class_agnostic=agnostic)
+    res = evaluate(
+        Path(a.dataset), a.split, preds, min_visib=a.min_visib, scenes=a.scenes, class_agnostic=agnostic
+    )
     print(format_table(res))
     if a.json:
         with _writing(Path(a.json)):
@@ -189,11 +251,18 @@ def _cmd_export(a):
     model, ck, size = _load(a)
     _check_out_file(Path(a.out))
     names = ["strawberry"] if _single_class(ck) else [f"obj_{o:06d}" for o in ck["obj_ids"]]
-    meta = {"class_names": names, "class_obj_ids": _class_obj_ids(ck), "obj_ids": ck["obj_ids"], "model": ck["size"]}
+    meta = {
+        "class_names": names,
+        "class_obj_ids": _class_obj_ids(ck),
+        "obj_ids": ck["obj_ids"],
+        "model": ck["size"],
+    }
     with _writing(Path(a.out)):
         p = export_onnx(model, Path(a.out), size, metadata=meta)
-    print(f"wrote {p} (inputs: image [N,3,{size[1]},{size[0]}] in 0..1, K [N,3,3]; metadata: input_size, "
-          "K_convention, class_names)")
+    print(
+        f"wrote {p} (inputs: image [N,3,{size[1]},{size[0]}] in 0..1, K [N,3,3]; metadata: input_size, "
+        "K_convention, class_names)"
+    )
 
 
 def _cmd_benchmark(a):
@@ -227,11 +296,17 @@ def _scenes(p):
 
 
 def _device(p):
-    p.add_argument("--device", default="auto", help="auto (CUDA, else MPS, else CPU), cpu, cuda, cuda:N or mps")
+    p.add_argument(
+        "--device", default="auto", help="auto (CUDA, else MPS, else CPU), cpu, cuda, cuda:N or mps"
+    )
 
 
-def _threads(p, default=None, hlp="torch CPU threads (0: torch's default, one per core); 1 on a machine that "
-             "other jobs share, where more threads wait on each other"):
+def _threads(
+    p,
+    default=None,
+    hlp="torch CPU threads (0: torch's default, one per core); 1 on a machine that "
+    "other jobs share, where more threads wait on each other",
+):
     p.add_argument("--threads", type=int, default=default, help=hlp)
 
 
@@ -251,21 +326,36 @@ class _DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
 
     def _get_help_string(self, action):
         h = action.help or ""
-        if action.default is None or action.default is argparse.SUPPRESS or "default:" in h or action.required:
+        if (
+            action.default is None
+            or action.default is argparse.SUPPRESS
+            or "default:" in h
+            or action.required
+        ):
             return h
         return super()._get_help_string(action)
 
 
 def build_parser():
     fmt = _DefaultsFormatter
-    ap = argparse.ArgumentParser(prog="strawberry-pose", description="6D strawberry pose: train and evaluate.",
-                                 formatter_class=fmt, allow_abbrev=False)
+    ap = argparse.ArgumentParser(
+        prog="strawberry-pose",
+        description="6D strawberry pose: train and evaluate.",
+        formatter_class=fmt,
+        allow_abbrev=False,
+    )
     sub = ap.add_subparsers(dest="cmd", required=True)
     p = sub.add_parser("train", allow_abbrev=False, help="train on a BOP dataset", formatter_class=fmt)
     p.add_argument("--dataset", required=True, help="BOP dataset folder (camera.json, models/, the split)")
-    p.add_argument("--out", required=True, help="run folder: last.pt, best.pt, args.yaml, results.csv, loss curve; "
-                   "must be empty unless --resume or --overwrite")
-    p.add_argument("--config", help="trainer YAML (configs/trainer_nano.yaml, ...); default: built-in defaults")
+    p.add_argument(
+        "--out",
+        required=True,
+        help="run folder: last.pt, best.pt, args.yaml, results.csv, loss curve; "
+        "must be empty unless --resume or --overwrite",
+    )
+    p.add_argument(
+        "--config", help="trainer YAML (configs/trainer_nano.yaml, ...); default: built-in defaults"
+    )
     p.add_argument("--split", default="train_pbr", help="split folder to train on")
     _scenes(p)
     p.add_argument("--model", choices=("nano", "tiny", "s", "m"), help="model size (overrides the config)")
@@ -275,28 +365,46 @@ def build_parser():
     p.add_argument("--max-steps", type=int, help="stop after this many steps (overrides the config)")
     p.add_argument("--workers", type=int, help="data loader worker processes (config num_workers)")
     _threads(p, hlp="torch CPU threads (config threads; 0: torch's default)")
-    p.add_argument("--cache-images", action=argparse.BooleanOptionalAction, default=None,
-                   help="decode the training images once into memory before the first epoch (config "
-                   "cache_images; W x H x 3 bytes an image, refused above 70%% of the available memory)")
+    p.add_argument(
+        "--cache-images",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="decode the training images once into memory before the first epoch (config "
+        "cache_images; W x H x 3 bytes an image, refused above 70%% of the available memory)",
+    )
     _device(p)
-    p.add_argument("--no-amp", action="store_true", help="no mixed precision on CUDA (AMP is on by default there)")
-    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last.pt (optimizer, "
-                   "EMA, schedule, epoch); a last.pt without that training state (weights only) is refused")
+    p.add_argument(
+        "--no-amp", action="store_true", help="no mixed precision on CUDA (AMP is on by default there)"
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in --out from its last.pt (optimizer, "
+        "EMA, schedule, epoch); a last.pt without that training state (weights only) is refused",
+    )
     p.add_argument("--overwrite", action="store_true", help="write a new run into a non-empty --out")
     p.add_argument("--val-dataset", help="BOP dataset for validation during training (held-out scenes)")
     p.add_argument("--val-split", default=DEFAULT_SPLIT, help="split of --val-dataset")
     p.add_argument("--val-scenes", type=int, nargs="*", metavar="ID", help="only these validation scenes")
-    p.add_argument("--val-every", type=int, help="validate every N epochs, best.pt by ADD-S@0.1d (config val_every)")
-    p.add_argument("--tensorboard", action="store_true", help="also write TensorBoard scalars (needs the "
-                   "tensorboard package; skipped with a note when it is not importable)")
+    p.add_argument(
+        "--val-every", type=int, help="validate every N epochs, best.pt by ADD-S@0.1d (config val_every)"
+    )
+    p.add_argument(
+        "--tensorboard",
+        action="store_true",
+        help="also write TensorBoard scalars (needs the "
+        "tensorboard package; skipped with a note when it is not importable)",
+    )
     p.set_defaults(fn=_cmd_train)
-    for name, fn, hlp in (("predict", _cmd_predict, "BOP CSV predictions for a split, or drawn detections for images"),
-                          ("evaluate", _cmd_evaluate, "ADD-S recall, rotation/translation errors (bop_toolkit "
-                           "matching)")):
+    for name, fn, hlp in (
+        ("predict", _cmd_predict, "BOP CSV predictions for a split, or drawn detections for images"),
+        ("evaluate", _cmd_evaluate, "ADD-S recall, rotation/translation errors (bop_toolkit matching)"),
+    ):
         p = sub.add_parser(name, allow_abbrev=False, help=hlp, formatter_class=fmt)
         p.add_argument("--dataset", required=name == "evaluate", help="BOP dataset folder")
-        p.add_argument("--split", default=DEFAULT_SPLIT, help="split folder (the same default for predict and "
-                       "evaluate)")
+        p.add_argument(
+            "--split", default=DEFAULT_SPLIT, help="split folder (the same default for predict and evaluate)"
+        )
         _scenes(p)
         p.add_argument("--weights", required=name == "predict", help="checkpoint (.pt) from train")
         p.add_argument("--input-size", help="network input WxH (default: the checkpoint's)")
@@ -305,28 +413,51 @@ def build_parser():
         _device(p)
         _threads(p, 0)
         if name == "predict":
-            p.add_argument("--out", required=True, help="CSV file (with --dataset) or a folder (with --source)")
-            p.add_argument("--source", help="an image or a folder of images (instead of --dataset); needs --K")
-            p.add_argument("--K", help="intrinsics for --source: JSON file (cam_K or fx/fy/cx/cy), text file of 9 "
-                           "numbers, or 'fx,fy,cx,cy'")
+            p.add_argument(
+                "--out", required=True, help="CSV file (with --dataset) or a folder (with --source)"
+            )
+            p.add_argument(
+                "--source", help="an image or a folder of images (instead of --dataset); needs --K"
+            )
+            p.add_argument(
+                "--K",
+                help="intrinsics for --source: JSON file (cam_K or fx/fy/cx/cy), text file of 9 "
+                "numbers, or 'fx,fy,cx,cy'",
+            )
         else:
             p.add_argument("--predictions", help="BOP challenge CSV (scene_id,im_id,obj_id,score,R,t,time)")
             p.add_argument("--save-predictions", help="with --weights: also write the CSV here")
-            p.add_argument("--min-visib", type=float, default=0.1, help="targets: visib_fract at least this (BOP19)")
-            p.add_argument("--class-agnostic", action="store_true", help="headline numbers from matching any "
-                           "estimate to any strawberry, whatever its obj_id (both modes are in --json)")
+            p.add_argument(
+                "--min-visib", type=float, default=0.1, help="targets: visib_fract at least this (BOP19)"
+            )
+            p.add_argument(
+                "--class-agnostic",
+                action="store_true",
+                help="headline numbers from matching any "
+                "estimate to any strawberry, whatever its obj_id (both modes are in --json)",
+            )
             p.add_argument("--json", help="write the metrics as JSON here")
         p.set_defaults(fn=fn)
-    p = sub.add_parser("export-onnx", allow_abbrev=False, help="ONNX graph taking the image and the intrinsics K",
-                       formatter_class=fmt)
+    p = sub.add_parser(
+        "export-onnx",
+        allow_abbrev=False,
+        help="ONNX graph taking the image and the intrinsics K",
+        formatter_class=fmt,
+    )
     p.add_argument("--weights", required=True, help="checkpoint (.pt) from train")
     p.add_argument("--out", required=True, help="ONNX file to write")
     p.add_argument("--input-size", help="network input WxH (default: the checkpoint's)")
     p.set_defaults(fn=_cmd_export)
-    p = sub.add_parser("benchmark", allow_abbrev=False, help="forward and post-processing time per image",
-                       formatter_class=fmt)
+    p = sub.add_parser(
+        "benchmark",
+        allow_abbrev=False,
+        help="forward and post-processing time per image",
+        formatter_class=fmt,
+    )
     p.add_argument("--weights", help="checkpoint (default: an untrained --model)")
-    p.add_argument("--model", default="s", choices=("nano", "tiny", "s", "m"), help="model size without --weights")
+    p.add_argument(
+        "--model", default="s", choices=("nano", "tiny", "s", "m"), help="model size without --weights"
+    )
     p.add_argument("--input-size", default="640x480", help="network input WxH")
     p.add_argument("--runs", type=int, default=20, help="timed runs")
     p.add_argument("--threads", type=int, default=0, help="torch/ORT threads (0: library default)")
@@ -366,8 +497,11 @@ def main(argv=None) -> int:
     except OSError as e:
         return _error(a.cmd, os_error_text(e))
     except UnicodeError as e:
-        return _error(a.cmd, f"text or a file name that is not valid {getattr(e, 'encoding', 'text')} "
-                      f"({type(e).__name__}: {getattr(e, 'reason', e)})")
+        return _error(
+            a.cmd,
+            f"text or a file name that is not valid {getattr(e, 'encoding', 'text')} "
+            f"({type(e).__name__}: {getattr(e, 'reason', e)})",
+        )
     except RecursionError:
         return _error(a.cmd, "input nested too deeply to read (RecursionError)")
     except MemoryError:
@@ -375,8 +509,11 @@ def main(argv=None) -> int:
     except RuntimeError as e:
         if type(e).__name__ != "OutOfMemoryError":  # torch's CUDA/MPS out of memory: a message, not a defect
             raise
-        return _error(a.cmd, f"out of device memory ({str(e).splitlines()[0][:120]}); use a smaller --batch-size "
-                      "or --input-size")
+        return _error(
+            a.cmd,
+            f"out of device memory ({str(e).splitlines()[0][:120]}); use a smaller --batch-size "
+            "or --input-size",
+        )
     return 0
 
 

@@ -29,7 +29,9 @@ class AugmentCfg:
     flip: float = 0.0  # probability of a mirror flip about the principal point's column (see augment_pose)
 
 
-def list_images(root: Path, split: str, scenes=None, min_visib: float = 0.1, need_images: bool = True) -> list[dict]:
+def list_images(
+    root: Path, split: str, scenes=None, min_visib: float = 0.1, need_images: bool = True
+) -> list[dict]:
     """One record per image with its ground truths (instances below ``min_visib`` are marked not kept).
 
     An image named by scene_gt.json but missing from ``rgb/`` (or ``gray/``) is an error naming the files
@@ -68,18 +70,34 @@ def list_images(root: Path, split: str, scenes=None, min_visib: float = 0.1, nee
                 box = inf.get("bbox_visib", [-1, -1, -1, -1])
                 ex = ex_all.get(k, [{}] * (gi + 1))[gi] if ex_all else {}
                 keep = _check_instance(sd, k, gi, g, inf, vf, box, min_visib)
-                insts.append({"gt_idx": gi, "obj_id": int(g["obj_id"]), "R": np.array(g["cam_R_m2c"]).reshape(3, 3),
-                              "t": np.array(g["cam_t_m2c"], float), "bbox": np.array(box, float), "visib_fract": vf,
-                              "ripeness_stage": ex.get("ripeness_stage"), "keep": keep})
-            out.append({"scene_id": scene_id, "im_id": im, "path": str(p) if p else None, "K": K,
-                        "instances": insts})
+                insts.append(
+                    {
+                        "gt_idx": gi,
+                        "obj_id": int(g["obj_id"]),
+                        "R": np.array(g["cam_R_m2c"]).reshape(3, 3),
+                        "t": np.array(g["cam_t_m2c"], float),
+                        "bbox": np.array(box, float),
+                        "visib_fract": vf,
+                        "ripeness_stage": ex.get("ripeness_stage"),
+                        "keep": keep,
+                    }
+                )
+            out.append(
+                {"scene_id": scene_id, "im_id": im, "path": str(p) if p else None, "K": K, "instances": insts}
+            )
     if missing and need_images:
-        names = ", ".join(str(m) for m in missing[:5]) + (f" and {len(missing) - 5} more" if len(missing) > 5 else "")
-        raise UserError(f"{root / split}: {len(missing)} image(s) named in scene_gt.json are missing: {names}")
+        names = ", ".join(str(m) for m in missing[:5]) + (
+            f" and {len(missing) - 5} more" if len(missing) > 5 else ""
+        )
+        raise UserError(
+            f"{root / split}: {len(missing)} image(s) named in scene_gt.json are missing: {names}"
+        )
     return out
 
 
-COORD_MAX = 1e6  # mm for translations, pixels for K and boxes: beyond it a number is not a camera's or a pose's
+COORD_MAX = (
+    1e6  # mm for translations, pixels for K and boxes: beyond it a number is not a camera's or a pose's
+)
 
 
 def _image_id(k, where: str) -> int:
@@ -96,10 +114,17 @@ def check_K(K: np.ndarray, where: str) -> np.ndarray:
     last row 0 0 1; else a UserError naming ``where`` (file and key)."""
     from bop.errors import UserError
 
-    if not (np.isfinite(K).all() and 0 < K[0, 0] <= COORD_MAX and 0 < K[1, 1] <= COORD_MAX
-            and np.abs(K[:2]).max() <= COORD_MAX and np.allclose(K[2], [0, 0, 1])):
-        raise UserError(f"{where}: must be a camera matrix (fx, fy > 0, all within {COORD_MAX:g}, last row 0 0 1), "
-                        f"got {np.round(K.ravel(), 3).tolist()}")
+    if not (
+        np.isfinite(K).all()
+        and 0 < K[0, 0] <= COORD_MAX
+        and 0 < K[1, 1] <= COORD_MAX
+        and np.abs(K[:2]).max() <= COORD_MAX
+        and np.allclose(K[2], [0, 0, 1])
+    ):
+        raise UserError(
+            f"{where}: must be a camera matrix (fx, fy > 0, all within {COORD_MAX:g}, last row 0 0 1), "
+            f"got {np.round(K.ravel(), 3).tolist()}"
+        )
     return K
 
 
@@ -123,13 +148,21 @@ def _check_instance(sd: Path, k: str, gi: int, g: dict, inf: dict, vf: float, bo
     wi = f"{sd / 'scene_gt_info.json'} [{k}][{gi}]"
     if not 0 <= vf <= 1:
         raise UserError(f"{wi}.visib_fract: must be in [0, 1], got {vf}")
-    if not (isinstance(box, list) and len(box) == 4 and all(isinstance(x, (int, float)) and not isinstance(x, bool)
-                                                            and np.isfinite(x) and abs(x) <= COORD_MAX for x in box)):
+    if not (
+        isinstance(box, list)
+        and len(box) == 4
+        and all(
+            isinstance(x, (int, float)) and not isinstance(x, bool) and np.isfinite(x) and abs(x) <= COORD_MAX
+            for x in box
+        )
+    ):
         raise UserError(f"{wi}.bbox_visib: must be 4 finite numbers [x, y, w, h], got {str(box)[:60]}")
     keep = vf >= min_visib and box[2] > 0 and box[3] >= 0
     if keep and t[2] <= 0:
-        raise UserError(f"{w}.cam_t_m2c: z {t[2]} mm is not in front of the camera, but the object is visible "
-                        f"(visib_fract {vf})")
+        raise UserError(
+            f"{w}.cam_t_m2c: z {t[2]} mm is not in front of the camera, but the object is visible "
+            f"(visib_fract {vf})"
+        )
     return keep
 
 
@@ -161,8 +194,11 @@ def letterbox(img: np.ndarray, K: np.ndarray, size: tuple[int, int]):
     r = min(W / w, H / h)
     nw, nh = max(int(round(w * r)), 1), max(int(round(h * r)), 1)  # a 1 x 10000 image keeps a column
     out = np.full((H, W, 3), PAD_VALUE, np.uint8)
-    im = Image.fromarray(img[..., :3]) if (nw, nh) == (w, h) else Image.fromarray(img[..., :3]).resize(
-        (nw, nh), Image.BILINEAR)
+    im = (
+        Image.fromarray(img[..., :3])
+        if (nw, nh) == (w, h)
+        else Image.fromarray(img[..., :3]).resize((nw, nh), Image.BILINEAR)
+    )
     out[:nh, :nw] = np.asarray(im)
     K2 = K.copy()
     K2[0, 0] *= r
@@ -179,14 +215,25 @@ def project(t: np.ndarray, K: np.ndarray) -> np.ndarray:
 
 def sample_augmentation(rng: np.random.Generator, cfg: AugmentCfg, size) -> dict:
     W, H = size
-    return {"theta": np.deg2rad(rng.uniform(-cfg.rotation_deg, cfg.rotation_deg)),
-            "scale": float(rng.uniform(*cfg.scale)),
-            "shift": np.array([rng.uniform(-cfg.translation, cfg.translation) * W,
-                               rng.uniform(-cfg.translation, cfg.translation) * H]),
-            "hsv": np.array([rng.uniform(-1, 1) * cfg.hsv[0], 1 + rng.uniform(-1, 1) * cfg.hsv[1],
-                             1 + rng.uniform(-1, 1) * cfg.hsv[2]]),
-            # drawn only when enabled, so that configs without it keep their random stream
-            "flip": bool(rng.uniform() < cfg.flip) if cfg.flip > 0 else False}
+    return {
+        "theta": np.deg2rad(rng.uniform(-cfg.rotation_deg, cfg.rotation_deg)),
+        "scale": float(rng.uniform(*cfg.scale)),
+        "shift": np.array(
+            [
+                rng.uniform(-cfg.translation, cfg.translation) * W,
+                rng.uniform(-cfg.translation, cfg.translation) * H,
+            ]
+        ),
+        "hsv": np.array(
+            [
+                rng.uniform(-1, 1) * cfg.hsv[0],
+                1 + rng.uniform(-1, 1) * cfg.hsv[1],
+                1 + rng.uniform(-1, 1) * cfg.hsv[2],
+            ]
+        ),
+        # drawn only when enabled, so that configs without it keep their random stream
+        "flip": bool(rng.uniform() < cfg.flip) if cfg.flip > 0 else False,
+    }
 
 
 def augment_affine(K: np.ndarray, a: dict) -> np.ndarray:
@@ -267,8 +314,14 @@ def box_after(box_xywh: np.ndarray, M: np.ndarray, size) -> np.ndarray:
     pts = np.array([[x, y], [x + w, y], [x, y + h], [x + w, y + h]], float)
     q = pts @ M[:, :2].T + M[:, 2]
     W, H = size
-    return np.array([np.clip(q[:, 0].min(), 0, W), np.clip(q[:, 1].min(), 0, H), np.clip(q[:, 0].max(), 0, W),
-                     np.clip(q[:, 1].max(), 0, H)])
+    return np.array(
+        [
+            np.clip(q[:, 0].min(), 0, W),
+            np.clip(q[:, 1].min(), 0, H),
+            np.clip(q[:, 0].max(), 0, W),
+            np.clip(q[:, 1].max(), 0, H),
+        ]
+    )
 
 
 # the most pixels an image may have (8192 x 8192): checked from the header before the image is decoded, so a
@@ -304,21 +357,25 @@ def read_rgb(path, exif: bool = False, max_pixels: int = MAX_IMAGE_PIXELS) -> np
         with im:
             w, h = im.size
             if w < 1 or h < 1 or w * h > max_pixels:
-                raise UserError(f"{p}: image of {w}x{h} pixels, refused before decoding (at most {max_pixels:,} "
-                                "pixels)")
+                raise UserError(
+                    f"{p}: image of {w}x{h} pixels, refused before decoding (at most {max_pixels:,} pixels)"
+                )
             if exif:
                 im = ImageOps.exif_transpose(im)
             return _to_rgb(im, p)
     except UserError:
         raise
     except Image.DecompressionBombError as e:  # above twice Pillow's limit: Image.open refuses it itself
-        raise UserError(f"{p}: image refused before decoding ({_first_line(e)}; at most {max_pixels:,} pixels)"
-                        ) from None
+        raise UserError(
+            f"{p}: image refused before decoding ({_first_line(e)}; at most {max_pixels:,} pixels)"
+        ) from None
     except OSError as e:
         if isinstance(e, FileNotFoundError | PermissionError | IsADirectoryError):
             raise UserError(f"{p}: cannot read ({e.strerror})") from None
         raise UserError(f"{p}: cannot decode as an image ({type(e).__name__}: {_first_line(e)})") from None
-    except Exception as e:  # Pillow raises several kinds (SyntaxError, ValueError, DecompressionBombError, ...)
+    except (
+        Exception
+    ) as e:  # Pillow raises several kinds (SyntaxError, ValueError, DecompressionBombError, ...)
         raise UserError(f"{p}: cannot decode as an image ({type(e).__name__}: {_first_line(e)})") from None
 
 
@@ -353,14 +410,27 @@ def _to_rgb(im, p: Path) -> np.ndarray:
 class PoseDataset:
     """Torch-style dataset of letterboxed (and optionally augmented) samples."""
 
-    def __init__(self, records: list[dict], size=(320, 256), obj_ids=None, augment: AugmentCfg | None = None,
-                 seed: int = 0, single_class: bool = False):
+    def __init__(
+        self,
+        records: list[dict],
+        size=(320, 256),
+        obj_ids=None,
+        augment: AugmentCfg | None = None,
+        seed: int = 0,
+        single_class: bool = False,
+    ):
         self.records, self.size, self.augment, self.seed = records, tuple(size), augment, seed
         self.single_class = single_class  # class 0 for every target; the obj index (column 19) stays
-        ids = sorted({i["obj_id"] for r in records for i in r["instances"]}) if obj_ids is None else list(obj_ids)
+        ids = (
+            sorted({i["obj_id"] for r in records for i in r["instances"]})
+            if obj_ids is None
+            else list(obj_ids)
+        )
         self.obj_index = {o: k for k, o in enumerate(ids)}
         self.epoch = 0
-        self._cache: list[np.ndarray] | None = None  # decoded images (cache_images), shared with forked workers
+        self._cache: list[np.ndarray] | None = (
+            None  # decoded images (cache_images), shared with forked workers
+        )
 
     def cache_images(self) -> int:
         """Decode every image once into memory (YOLOX's ``--cache ram``): later epochs skip the file read and
@@ -372,7 +442,9 @@ class PoseDataset:
     def __len__(self):
         return len(self.records)
 
-    def load(self, i: int, rng: np.random.Generator | None = None, size=None, augment: AugmentCfg | None = None):
+    def load(
+        self, i: int, rng: np.random.Generator | None = None, size=None, augment: AugmentCfg | None = None
+    ):
         """Sample i letterboxed to ``size`` (default: the dataset's) and augmented with ``augment`` (default: the
         dataset's) when a generator is given."""
         size = tuple(size) if size is not None else self.size
@@ -417,8 +489,11 @@ class PoseDataset:
         img, K, tg, _ = self.load(i, rng, size, augment)
         # uint8 (C, H, W): a quarter of float32's bytes through the workers' shared memory and to the device;
         # the training loop scales it to [0, 1] there (to_input)
-        return (torch.from_numpy(np.ascontiguousarray(img.transpose(2, 0, 1))), torch.from_numpy(K),
-                torch.from_numpy(tg))
+        return (
+            torch.from_numpy(np.ascontiguousarray(img.transpose(2, 0, 1))),
+            torch.from_numpy(K),
+            torch.from_numpy(tg),
+        )
 
 
 class EpochSampler:
@@ -473,8 +548,14 @@ def models_dir(root: Path, sub: str = "models_eval") -> Path:
 
 
 def _finite_numbers(x, n: int) -> bool:
-    return (isinstance(x, list) and len(x) == n and all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                                        and np.isfinite(v) and abs(v) <= COORD_MAX for v in x))
+    return (
+        isinstance(x, list)
+        and len(x) == n
+        and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) and np.isfinite(v) and abs(v) <= COORD_MAX
+            for v in x
+        )
+    )
 
 
 def read_models_info(root: Path, obj_ids, sub: str = "models_eval") -> tuple[Path, dict]:
@@ -490,18 +571,33 @@ def read_models_info(root: Path, obj_ids, sub: str = "models_eval") -> tuple[Pat
     for o in obj_ids:
         e = info.get(str(o))
         if not isinstance(e, dict):
-            raise UserError(f"{p}: no entry (an object) for obj_id {o}, an object of the dataset's ground truth")
+            raise UserError(
+                f"{p}: no entry (an object) for obj_id {o}, an object of the dataset's ground truth"
+            )
         d = e.get("diameter")
-        if not (isinstance(d, (int, float)) and not isinstance(d, bool) and np.isfinite(d) and 0 < d <= COORD_MAX):
+        if not (
+            isinstance(d, (int, float)) and not isinstance(d, bool) and np.isfinite(d) and 0 < d <= COORD_MAX
+        ):
             raise UserError(f"{p} [{o}].diameter: must be a finite number > 0 (mm), got {str(d)[:40]}")
         sc, sd = e.get("symmetries_continuous", []), e.get("symmetries_discrete", [])
-        if not (isinstance(sc, list) and all(isinstance(x, dict) and _finite_numbers(x.get("axis"), 3)
-                                             and np.abs(x["axis"]).max() > 0
-                                             and _finite_numbers(x.get("offset", [0, 0, 0]), 3) for x in sc)):
-            raise UserError(f"{p} [{o}].symmetries_continuous: must be a list of {{axis: [3 numbers, not all 0], "
-                            "offset: [3 numbers]}")
+        if not (
+            isinstance(sc, list)
+            and all(
+                isinstance(x, dict)
+                and _finite_numbers(x.get("axis"), 3)
+                and np.abs(x["axis"]).max() > 0
+                and _finite_numbers(x.get("offset", [0, 0, 0]), 3)
+                for x in sc
+            )
+        ):
+            raise UserError(
+                f"{p} [{o}].symmetries_continuous: must be a list of {{axis: [3 numbers, not all 0], "
+                "offset: [3 numbers]}"
+            )
         if not (isinstance(sd, list) and all(_finite_numbers(x, 16) for x in sd)):
-            raise UserError(f"{p} [{o}].symmetries_discrete: must be a list of 4x4 matrices (16 numbers each)")
+            raise UserError(
+                f"{p} [{o}].symmetries_discrete: must be a list of 4x4 matrices (16 numbers each)"
+            )
     return p, info
 
 
@@ -527,8 +623,10 @@ def model_points(root: Path, obj_ids: list[int], n: int = 256, sub: str = "model
         except (ValueError, IndexError):  # NaN or zero face areas as sampling weights, faces naming no vertex
             q = np.full((1, 3), np.nan)
         if not np.isfinite(q).all() or np.abs(q).max() > COORD_MAX:
-            raise UserError(f"{ply}: vertices that are not finite (or beyond {COORD_MAX:g} mm), or a surface of "
-                            "zero area; cannot sample model points")
+            raise UserError(
+                f"{ply}: vertices that are not finite (or beyond {COORD_MAX:g} mm), or a surface of "
+                "zero area; cannot sample model points"
+            )
         pts.append(q)
         e = info[str(o)]
         diam.append(float(e["diameter"]))

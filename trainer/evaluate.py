@@ -30,8 +30,14 @@ from .data import list_images, model_points, read_models_info
 
 THRESHOLDS = (0.1, 0.2, 0.3, 0.4, 0.5)
 MATCH_THR = 0.5
-ERR_KEYS = ("rotation_error_deg", "rotation_error_sym_deg", "axis_error_deg", "translation_error_mm",
-            "depth_error_mm", "adds_d")
+ERR_KEYS = (
+    "rotation_error_deg",
+    "rotation_error_sym_deg",
+    "axis_error_deg",
+    "translation_error_mm",
+    "depth_error_mm",
+    "adds_d",
+)
 
 
 def write_predictions_csv(path: Path, rows: list[dict]) -> None:
@@ -72,8 +78,13 @@ def _score(recs, by_img, pts, diam, oi, sym_ids, class_agnostic: bool, info=None
         ests = by_img.get((r["scene_id"], r["im_id"]), [])
         if not gts or not ests:
             continue
-        grp = M.groups([g["obj_id"] for g in gts], [e["obj_id"] for e in ests], [e["score"] for e in ests], valid,
-                       class_agnostic)
+        grp = M.groups(
+            [g["obj_id"] for g in gts],
+            [e["obj_id"] for e in ests],
+            [e["score"] for e in ests],
+            valid,
+            class_agnostic,
+        )
         for ei, gi in grp:
             n_est += len(ei)
             if not len(ei):
@@ -87,8 +98,11 @@ def _score(recs, by_img, pts, diam, oi, sym_ids, class_agnostic: bool, info=None
                     k = oi[gt["obj_id"]]
                     s = M.adi(ests[e]["R"], ests[e]["t"], gt["R"], gt["t"], pts[k]) / diam[k]
                     E["adds"][a, b] = s
-                    E["ad"][a, b] = s if gt["obj_id"] in sym_ids else (
-                        M.add(ests[e]["R"], ests[e]["t"], gt["R"], gt["t"], pts[k]) / diam[k])
+                    E["ad"][a, b] = (
+                        s
+                        if gt["obj_id"] in sym_ids
+                        else (M.add(ests[e]["R"], ests[e]["t"], gt["R"], gt["t"], pts[k]) / diam[k])
+                    )
             scores = [ests[e]["score"] for e in ei]
             vmask = valid[gi]
             for th in THRESHOLDS:
@@ -103,27 +117,45 @@ def _score(recs, by_img, pts, diam, oi, sym_ids, class_agnostic: bool, info=None
             for thr, sink in ((MATCH_THR, matched), (np.inf, estimated)):
                 for a, b in M.match_poses(scores, E["adds"], thr, vmask).items():
                     e, g = ests[ei[a]], gts[gi[b]]
-                    sink.append({"obj_id": g["obj_id"], "adds_d": float(E["adds"][a, b]),
-                                 "rotation_error_deg": M.re(e["R"], g["R"]),
-                                 "rotation_error_sym_deg": M.re_sym(e["R"], g["R"], (info or {}).get(str(g["obj_id"]))),
-                                 "axis_error_deg": M.axis_error(e["R"], g["R"]),
-                                 "translation_error_mm": M.te(e["t"], g["t"]),
-                                 "depth_error_mm": abs(float(e["t"][2]) - float(g["t"][2]))})
+                    sink.append(
+                        {
+                            "obj_id": g["obj_id"],
+                            "adds_d": float(E["adds"][a, b]),
+                            "rotation_error_deg": M.re(e["R"], g["R"]),
+                            "rotation_error_sym_deg": M.re_sym(
+                                e["R"], g["R"], (info or {}).get(str(g["obj_id"]))
+                            ),
+                            "axis_error_deg": M.axis_error(e["R"], g["R"]),
+                            "translation_error_mm": M.te(e["t"], g["t"]),
+                            "depth_error_mm": abs(float(e["t"][2]) - float(g["t"][2])),
+                        }
+                    )
             n_tp += len(M.match_poses(scores, E["adds"], MATCH_THR, vmask))
     obj_ids = sorted(per_obj_n)
     res = {
-        "ground_truths": n_gt, "estimates_considered": n_est, "matched": n_tp,
-        "adds_recall": [hits[th] / max(n_gt, 1) for th in THRESHOLDS], "adds_thresholds": list(THRESHOLDS),
+        "ground_truths": n_gt,
+        "estimates_considered": n_est,
+        "matched": n_tp,
+        "adds_recall": [hits[th] / max(n_gt, 1) for th in THRESHOLDS],
+        "adds_thresholds": list(THRESHOLDS),
         "ad_recall": [hits_ad[th] / max(n_gt, 1) for th in THRESHOLDS],
-        "detection_precision": n_tp / max(n_est, 1), "detection_recall": n_tp / max(n_gt, 1),
-        "errors_matched": _means(matched), "errors_estimated": _means(estimated),
-        "per_object": {str(o): {"n": per_obj_n[o], "adds_recall": [per_obj_hits[o][th] / max(per_obj_n[o], 1)
-                                                                   for th in THRESHOLDS],
-                                "errors_matched": _means([x for x in matched if x["obj_id"] == o]),
-                                "errors_estimated": _means([x for x in estimated if x["obj_id"] == o])}
-                       for o in obj_ids},
-        "per_ripeness": {s: {"n": v["n"], "adds_recall": [v[th] / max(v["n"], 1) for th in THRESHOLDS]}
-                         for s, v in sorted(per_stage.items())},
+        "detection_precision": n_tp / max(n_est, 1),
+        "detection_recall": n_tp / max(n_gt, 1),
+        "errors_matched": _means(matched),
+        "errors_estimated": _means(estimated),
+        "per_object": {
+            str(o): {
+                "n": per_obj_n[o],
+                "adds_recall": [per_obj_hits[o][th] / max(per_obj_n[o], 1) for th in THRESHOLDS],
+                "errors_matched": _means([x for x in matched if x["obj_id"] == o]),
+                "errors_estimated": _means([x for x in estimated if x["obj_id"] == o]),
+            }
+            for o in obj_ids
+        },
+        "per_ripeness": {
+            s: {"n": v["n"], "adds_recall": [v[th] / max(v["n"], 1) for th in THRESHOLDS]}
+            for s, v in sorted(per_stage.items())
+        },
     }
     # the older flat keys, over matched instances
     em = res["errors_matched"]
@@ -133,11 +165,19 @@ def _score(recs, by_img, pts, diam, oi, sym_ids, class_agnostic: bool, info=None
     return res
 
 
-def evaluate(root: Path, split: str, predictions: list[dict], min_visib: float = M.BOP19_VISIB_MIN,
-             scenes=None, class_agnostic: bool = False) -> dict:
+def evaluate(
+    root: Path,
+    split: str,
+    predictions: list[dict],
+    min_visib: float = M.BOP19_VISIB_MIN,
+    scenes=None,
+    class_agnostic: bool = False,
+) -> dict:
     if not class_agnostic and any(int(p["obj_id"]) == 0 for p in predictions):
-        raise UserError("predictions with obj_id 0 (\"any strawberry\": a single-class model) can only be "
-                        "scored class-agnostic: add --class-agnostic")
+        raise UserError(
+            'predictions with obj_id 0 ("any strawberry": a single-class model) can only be '
+            "scored class-agnostic: add --class-agnostic"
+        )
     recs = list_images(root, split, scenes=scenes, min_visib=min_visib, need_images=False)
     for r in recs:
         for g in r["instances"]:
@@ -151,12 +191,22 @@ def evaluate(root: Path, split: str, predictions: list[dict], min_visib: float =
     for p in predictions:
         by_img[(p["scene_id"], p["im_id"])].append(p)
     times = [ps[0]["time"] for ps in by_img.values() if ps[0].get("time", -1) >= 0]
-    modes = {m: _score(recs, by_img, pts, diam, oi, sym_ids, m == "class_agnostic", info)
-             for m in ("per_object", "class_agnostic")}
+    modes = {
+        m: _score(recs, by_img, pts, diam, oi, sym_ids, m == "class_agnostic", info)
+        for m in ("per_object", "class_agnostic")
+    }
     mode = "class_agnostic" if class_agnostic else "per_object"
-    return {"images": len(recs), "predictions": len(predictions), "matching": mode, **modes[mode],
-            "symmetric_obj_ids": sorted(sym_ids), "min_visib": min_visib, "match_threshold_d": MATCH_THR,
-            "time_per_image_s": float(np.mean(times)) if times else None, "modes": modes}
+    return {
+        "images": len(recs),
+        "predictions": len(predictions),
+        "matching": mode,
+        **modes[mode],
+        "symmetric_obj_ids": sorted(sym_ids),
+        "min_visib": min_visib,
+        "match_threshold_d": MATCH_THR,
+        "time_per_image_s": float(np.mean(times)) if times else None,
+        "modes": modes,
+    }
 
 
 def format_table(res: dict) -> str:
@@ -164,21 +214,29 @@ def format_table(res: dict) -> str:
         return "n/a" if x is None else f"{x:.{nd}f}"
 
     a = res["adds_recall"]
-    lines = [f"matching: {res['matching']} (bop_toolkit eval_bop19_pose style; targets visib_fract >= "
-             f"{res['min_visib']})", "",
-             "| ADD-S@0.1d | @0.2d | @0.3d | @0.4d | @0.5d | AD@0.1d | det. P | det. R |", "|" + "---|" * 8,
-             f"| {a[0]:.4f} | {a[1]:.4f} | {a[2]:.4f} | {a[3]:.4f} | {a[4]:.4f} | {res['ad_recall'][0]:.4f} "
-             f"| {res['detection_precision']:.3f} | {res['detection_recall']:.3f} |", "",
-             "| errors over | n | rot. err. mean (deg) | median | sym.-aware rot. err. mean (deg) | median "
-             "| axis err. mean (deg) | median | axis flips (> 90 deg) | transl. err. mean (mm) | median "
-             "| depth err. mean (mm) | median |", "|" + "---|" * 13]
+    lines = [
+        f"matching: {res['matching']} (bop_toolkit eval_bop19_pose style; targets visib_fract >= "
+        f"{res['min_visib']})",
+        "",
+        "| ADD-S@0.1d | @0.2d | @0.3d | @0.4d | @0.5d | AD@0.1d | det. P | det. R |",
+        "|" + "---|" * 8,
+        f"| {a[0]:.4f} | {a[1]:.4f} | {a[2]:.4f} | {a[3]:.4f} | {a[4]:.4f} | {res['ad_recall'][0]:.4f} "
+        f"| {res['detection_precision']:.3f} | {res['detection_recall']:.3f} |",
+        "",
+        "| errors over | n | rot. err. mean (deg) | median | sym.-aware rot. err. mean (deg) | median "
+        "| axis err. mean (deg) | median | axis flips (> 90 deg) | transl. err. mean (mm) | median "
+        "| depth err. mean (mm) | median |",
+        "|" + "---|" * 13,
+    ]
 
     def erow(name, e):
-        return (f"| {name} | {e['n']} | {f(e['rotation_error_deg_mean'])} | {f(e['rotation_error_deg_median'])} "
-                f"| {f(e['rotation_error_sym_deg_mean'])} | {f(e['rotation_error_sym_deg_median'])} "
-                f"| {f(e['axis_error_deg_mean'])} | {f(e['axis_error_deg_median'])} | {e['axis_flips']} "
-                f"| {f(e['translation_error_mm_mean'])} | {f(e['translation_error_mm_median'])} "
-                f"| {f(e['depth_error_mm_mean'])} | {f(e['depth_error_mm_median'])} |")
+        return (
+            f"| {name} | {e['n']} | {f(e['rotation_error_deg_mean'])} | {f(e['rotation_error_deg_median'])} "
+            f"| {f(e['rotation_error_sym_deg_mean'])} | {f(e['rotation_error_sym_deg_median'])} "
+            f"| {f(e['axis_error_deg_mean'])} | {f(e['axis_error_deg_median'])} | {e['axis_flips']} "
+            f"| {f(e['translation_error_mm_mean'])} | {f(e['translation_error_mm_median'])} "
+            f"| {f(e['depth_error_mm_mean'])} | {f(e['depth_error_mm_median'])} |"
+        )
 
     lines.append(erow("matched (ADD-S < 0.5 d), all", res["errors_matched"]))
     lines.append(erow("every target with an estimate, all", res["errors_estimated"]))
@@ -191,10 +249,14 @@ def format_table(res: dict) -> str:
             r = v["adds_recall"]
             lines.append(f"| {s} | {v['n']} | {r[0]:.4f} | {r[2]:.4f} | {r[4]:.4f} |")
     other = "class_agnostic" if res["matching"] == "per_object" else "per_object"
-    lines.append(f"\n{other} matching: ADD-S@0.1d {res['modes'][other]['adds_recall'][0]:.4f}, @0.5d "
-                 f"{res['modes'][other]['adds_recall'][4]:.4f}")
-    lines.append(f"{res['images']} images, {res['ground_truths']} targets, {res['predictions']} predictions, "
-                 f"{res['matched']} matched")
+    lines.append(
+        f"\n{other} matching: ADD-S@0.1d {res['modes'][other]['adds_recall'][0]:.4f}, @0.5d "
+        f"{res['modes'][other]['adds_recall'][4]:.4f}"
+    )
+    lines.append(
+        f"{res['images']} images, {res['ground_truths']} targets, {res['predictions']} predictions, "
+        f"{res['matched']} matched"
+    )
     return "\n".join(lines)
 
 

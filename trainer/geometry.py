@@ -22,7 +22,9 @@ def matrix_to_rot6d(R: torch.Tensor) -> torch.Tensor:
 def rot_z(angle: torch.Tensor) -> torch.Tensor:
     c, s = torch.cos(angle), torch.sin(angle)
     z, o = torch.zeros_like(c), torch.ones_like(c)
-    return torch.stack([torch.stack([c, -s, z], -1), torch.stack([s, c, z], -1), torch.stack([z, z, o], -1)], -2)
+    return torch.stack(
+        [torch.stack([c, -s, z], -1), torch.stack([s, c, z], -1), torch.stack([z, z, o], -1)], -2
+    )
 
 
 def align_about_z(R_gt: torch.Tensor, R_pred: torch.Tensor) -> torch.Tensor:
@@ -49,7 +51,9 @@ def ray_rotation(d: torch.Tensor) -> torch.Tensor:
     """
     dx, dy, dz = d[..., 0], d[..., 1], d[..., 2]
     z = torch.zeros_like(dx)
-    vx = torch.stack([torch.stack([z, z, dx], -1), torch.stack([z, z, dy], -1), torch.stack([-dx, -dy, z], -1)], -2)
+    vx = torch.stack(
+        [torch.stack([z, z, dx], -1), torch.stack([z, z, dy], -1), torch.stack([-dx, -dy, z], -1)], -2
+    )
     eye = torch.eye(3, dtype=d.dtype, device=d.device).expand(vx.shape)
     return eye + vx + (vx @ vx) / (1 + dz)[..., None, None].clamp(min=1e-6)
 

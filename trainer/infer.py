@@ -22,9 +22,15 @@ class Deployable(torch.nn.Module):
 
     def forward(self, image, K):
         raw, grid, stride = self.net(image)
-        boxes, scores, cls_id, R, t, _ = decode(raw, grid, stride, K, self.net.num_classes,
-                                                getattr(self.net, "allocentric", False),
-                                                box_depth_mm=box_depth_of(self.net))
+        boxes, scores, cls_id, R, t, _ = decode(
+            raw,
+            grid,
+            stride,
+            K,
+            self.net.num_classes,
+            getattr(self.net, "allocentric", False),
+            box_depth_mm=box_depth_of(self.net),
+        )
         return boxes, scores, cls_id.float(), R.flatten(-2), t
 
 
@@ -33,8 +39,9 @@ def run_torch(dep, img, K):
         return [x.numpy() for x in dep(img, K)]
 
 
-def predict_records(model, recs: list[dict], size, obj_ids=None, conf=0.25, iou_thr=0.65, log=print,
-                    device="cpu") -> list[dict]:
+def predict_records(
+    model, recs: list[dict], size, obj_ids=None, conf=0.25, iou_thr=0.65, log=print, device="cpu"
+) -> list[dict]:
     """Predictions (BOP CSV rows) for image records, with per-image wall time.
 
     The class head has one class per training object id: class k is reported as ``obj_ids[k]``.
@@ -51,25 +58,53 @@ def predict_records(model, recs: list[dict], size, obj_ids=None, conf=0.25, iou_
         t0 = time.perf_counter()
         with torch.no_grad():
             boxes, scores, cls_id, R, t = (v.cpu().numpy() for v in dep(x, Kt))
-        dets = postprocess(boxes[0], scores[0], cls_id[0].astype(int), R[0].reshape(-1, 3, 3), t[0], conf, iou_thr)
+        dets = postprocess(
+            boxes[0], scores[0], cls_id[0].astype(int), R[0].reshape(-1, 3, 3), t[0], conf, iou_thr
+        )
         dt = time.perf_counter() - t0
         t_all += dt
         for d in dets:
-            rows.append({"scene_id": r["scene_id"], "im_id": r["im_id"], "obj_id": obj_ids[min(d["cls"], len(obj_ids) - 1)],
-                         "score": d["score"], "R": d["R"], "t": d["t"], "time": dt, "box": d["box"],
-                         "path": r["path"], "K_image": r["K"], "scale": 1.0})
-    log(f"predict: {len(ds)} images, {len(rows)} detections, {t_all / max(len(ds), 1) * 1000:.1f} ms per image")
+            rows.append(
+                {
+                    "scene_id": r["scene_id"],
+                    "im_id": r["im_id"],
+                    "obj_id": obj_ids[min(d["cls"], len(obj_ids) - 1)],
+                    "score": d["score"],
+                    "R": d["R"],
+                    "t": d["t"],
+                    "time": dt,
+                    "box": d["box"],
+                    "path": r["path"],
+                    "K_image": r["K"],
+                    "scale": 1.0,
+                }
+            )
+    log(
+        f"predict: {len(ds)} images, {len(rows)} detections, {t_all / max(len(ds), 1) * 1000:.1f} ms per image"
+    )
     return rows
 
 
-def predict_split(model, root: Path, split: str, size, conf=0.25, iou_thr=0.65, scenes=None, obj_ids=None,
-                  log=print, device="cpu") -> list[dict]:
+def predict_split(
+    model,
+    root: Path,
+    split: str,
+    size,
+    conf=0.25,
+    iou_thr=0.65,
+    scenes=None,
+    obj_ids=None,
+    log=print,
+    device="cpu",
+) -> list[dict]:
     """Predictions for every image of a BOP split (missing images are an error naming them)."""
     from bop.errors import UserError
 
     recs = list_images(root, split, scenes=scenes)
     if not recs:
-        raise UserError(f"{Path(root) / split}: no images to predict" + (f" in scenes {scenes}" if scenes else ""))
+        raise UserError(
+            f"{Path(root) / split}: no images to predict" + (f" in scenes {scenes}" if scenes else "")
+        )
     return predict_records(model, recs, size, obj_ids, conf, iou_thr, log, device)
 
 
@@ -115,7 +150,9 @@ def read_K(spec: str) -> np.ndarray:
     if v.size == 4:
         v = np.array([v[0], 0, v[2], 0, v[1], v[3], 0, 0, 1.0])
     if v.size != 9 or not np.isfinite(v).all():
-        raise UserError(f"{what}: need 9 row-major numbers (cam_K) or fx, fy, cx, cy, all finite; got {v.size}")
+        raise UserError(
+            f"{what}: need 9 row-major numbers (cam_K) or fx, fy, cx, cy, all finite; got {v.size}"
+        )
     K = v.reshape(3, 3)
     if K[0, 0] <= 0 or K[1, 1] <= 0 or not np.allclose(K[2], [0, 0, 1]):
         raise UserError(f"{what}: fx and fy must be positive and the last row 0 0 1")
@@ -135,8 +172,10 @@ def source_records(source: str, K: np.ndarray) -> list[dict]:
     else:
         raise UserError(f"--source {p}: no such image or folder")
     # photos: turned upright by their EXIF orientation (as a viewer shows them; K is that image's)
-    return [{"scene_id": 0, "im_id": k, "path": str(f), "K": K, "instances": [], "exif": True}
-            for k, f in enumerate(files)]
+    return [
+        {"scene_id": 0, "im_id": k, "path": str(f), "K": K, "instances": [], "exif": True}
+        for k, f in enumerate(files)
+    ]
 
 
 def draw_detections(img: np.ndarray, K: np.ndarray, dets: list[dict], models_info: dict) -> np.ndarray:
@@ -188,22 +227,43 @@ def export_onnx(model, path: Path, size, opset: int = 17, metadata: dict | None 
         # The TorchScript exporter, on purpose: the torch.export-based one needs onnxscript (not a dependency)
         # and has not been checked against ONNX Runtime parity here (tests/test_trainer.py). torch 2.13 warns
         # that it is the legacy path; the warning is silenced for this call only, not for the project.
-        warnings.filterwarnings("ignore", message="You are using the legacy TorchScript-based ONNX export",
-                                category=DeprecationWarning)
-        torch.onnx.export(dep, (img, K), str(path), input_names=["image", "K"],
-                          output_names=["boxes", "scores", "class_id", "R", "t"], opset_version=opset,
-                          dynamic_axes={"image": {0: "batch"}, "K": {0: "batch"}, "boxes": {0: "batch"},
-                                        "scores": {0: "batch"}, "class_id": {0: "batch"}, "R": {0: "batch"},
-                                        "t": {0: "batch"}}, dynamo=False)
+        warnings.filterwarnings(
+            "ignore",
+            message="You are using the legacy TorchScript-based ONNX export",
+            category=DeprecationWarning,
+        )
+        torch.onnx.export(
+            dep,
+            (img, K),
+            str(path),
+            input_names=["image", "K"],
+            output_names=["boxes", "scores", "class_id", "R", "t"],
+            opset_version=opset,
+            dynamic_axes={
+                "image": {0: "batch"},
+                "K": {0: "batch"},
+                "boxes": {0: "batch"},
+                "scores": {0: "batch"},
+                "class_id": {0: "batch"},
+                "R": {0: "batch"},
+                "t": {0: "batch"},
+            },
+            dynamo=False,
+        )
     import onnx
 
     m = onnx.load(str(path))
-    meta = {"input_size": json.dumps([W, H]), "input_format": "RGB, float 0..1, NCHW, letterboxed (top-left, pad 114)",
-            "K_convention": ("3x3 intrinsics of the network input image (after letterbox), pixels, principal point "
-                             "measured from the image corner (bop_toolkit); depth output is focal-normalised"),
-            "outputs": "boxes x1y1x2y2 px, scores, class_id, R row-major model-to-camera, t mm (OpenCV camera)",
-            "allocentric": json.dumps(bool(getattr(model, "allocentric", False))),
-            "box_depth_mm": json.dumps(box_depth_of(model))}
+    meta = {
+        "input_size": json.dumps([W, H]),
+        "input_format": "RGB, float 0..1, NCHW, letterboxed (top-left, pad 114)",
+        "K_convention": (
+            "3x3 intrinsics of the network input image (after letterbox), pixels, principal point "
+            "measured from the image corner (bop_toolkit); depth output is focal-normalised"
+        ),
+        "outputs": "boxes x1y1x2y2 px, scores, class_id, R row-major model-to-camera, t mm (OpenCV camera)",
+        "allocentric": json.dumps(bool(getattr(model, "allocentric", False))),
+        "box_depth_mm": json.dumps(box_depth_of(model)),
+    }
     meta.update({k: (v if isinstance(v, str) else json.dumps(v)) for k, v in (metadata or {}).items()})
     for k, v in meta.items():
         e = m.metadata_props.add()
@@ -212,8 +272,16 @@ def export_onnx(model, path: Path, size, opset: int = 17, metadata: dict | None 
     return path
 
 
-def benchmark(model, size, runs: int = 20, warmup: int = 3, onnx_path: Path | None = None, threads: int = 0,
-              device: str = "cpu", log=print) -> dict:
+def benchmark(
+    model,
+    size,
+    runs: int = 20,
+    warmup: int = 3,
+    onnx_path: Path | None = None,
+    threads: int = 0,
+    device: str = "cpu",
+    log=print,
+) -> dict:
     """Forward and post-processing time per image (batch 1), eager torch and ONNX Runtime."""
     if threads:
         torch.set_num_threads(threads)

@@ -60,7 +60,10 @@ class LossWeights:
     def __post_init__(self):
         import math
 
-        for name, f in self.__dataclass_fields__.items():  # the weights and sigma: finite numbers, >= 0 (sigma > 0)
+        for (
+            name,
+            f,
+        ) in self.__dataclass_fields__.items():  # the weights and sigma: finite numbers, >= 0 (sigma > 0)
             v = getattr(self, name)
             if isinstance(f.default, float):
                 if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0:
@@ -89,7 +92,9 @@ def box_iou(a, b):
 
 
 @torch.no_grad()
-def simota(pred_boxes, cls_logits, obj_logits, grid, stride, gt_boxes, gt_cls, radius: float = 2.5, topk: int = 10):
+def simota(
+    pred_boxes, cls_logits, obj_logits, grid, stride, gt_boxes, gt_cls, radius: float = 2.5, topk: int = 10
+):
     """SimOTA (YOLOX): dynamic-k matching of anchors to ground truths. Returns (anchor_idx, gt_idx).
 
     Works with any number of objects per image: each ground truth gets its own dynamic k of anchors;
@@ -113,8 +118,11 @@ def simota(pred_boxes, cls_logits, obj_logits, grid, stride, gt_boxes, gt_cls, r
     nc = cls_logits.shape[1]
     p = (torch.sigmoid(cls_logits[ci]) * torch.sigmoid(obj_logits[ci])[:, None]).sqrt()
     onehot = F.one_hot(gt_cls.long(), nc).float()
-    cls_cost = F.binary_cross_entropy(p[None].expand(M, -1, -1).clamp(1e-6, 1 - 1e-6),
-                                      onehot[:, None].expand(-1, len(ci), -1), reduction="none").sum(-1)
+    cls_cost = F.binary_cross_entropy(
+        p[None].expand(M, -1, -1).clamp(1e-6, 1 - 1e-6),
+        onehot[:, None].expand(-1, len(ci), -1),
+        reduction="none",
+    ).sum(-1)
     cost = cls_cost + 3.0 * (-torch.log(ious + 1e-8)) + 1e5 * (~both)
     k = torch.clamp(ious.topk(min(topk, len(ci)), 1).values.sum(1).int(), min=1)
     match = torch.zeros_like(cost, dtype=torch.bool)
@@ -131,9 +139,24 @@ def simota(pred_boxes, cls_logits, obj_logits, grid, stride, gt_boxes, gt_cls, r
     return ci[ai], gi
 
 
-def compute_loss(raw, grid, stride, K, targets, valid, points, diameters, symmetric, num_classes: int,
-                 w: LossWeights, sym_axes=None, allocentric: bool = False, axis_only: bool = False,
-                 variants: int = 0, box_depth_mm: float = 0.0):
+def compute_loss(
+    raw,
+    grid,
+    stride,
+    K,
+    targets,
+    valid,
+    points,
+    diameters,
+    symmetric,
+    num_classes: int,
+    w: LossWeights,
+    sym_axes=None,
+    allocentric: bool = False,
+    axis_only: bool = False,
+    variants: int = 0,
+    box_depth_mm: float = 0.0,
+):
     """raw (B, A, D) from PoseNet; targets (B, M, 20) from data.collate. Returns (total, parts dict).
 
     ``variants``: the model's number of rotation/depth experts (its last ``variants`` outputs are the gate's
@@ -146,18 +169,26 @@ def compute_loss(raw, grid, stride, K, targets, valid, points, diameters, symmet
     from .model import decode, log_depth_offset
 
     B = raw.shape[0]
-    boxes, _, _, R_pred, t_pred, uv_pred, R_head = decode(raw, grid, stride, K, num_classes, allocentric,
-                                                          with_head=True, box_depth_mm=box_depth_mm)
+    boxes, _, _, R_pred, t_pred, uv_pred, R_head = decode(
+        raw, grid, stride, K, num_classes, allocentric, with_head=True, box_depth_mm=box_depth_mm
+    )
     obj_logits = raw[..., 4]
-    cls_logits = raw[..., 5:5 + num_classes]
+    cls_logits = raw[..., 5 : 5 + num_classes]
     obj_t = torch.zeros_like(obj_logits)
     pos = []
     for b in range(B):
         tg = targets[b][valid[b]]
         if len(tg) == 0:
             continue
-        ai, gi = simota(boxes[b].detach(), cls_logits[b].detach(), obj_logits[b].detach(), grid, stride,
-                        tg[:, 1:5], tg[:, 0])
+        ai, gi = simota(
+            boxes[b].detach(),
+            cls_logits[b].detach(),
+            obj_logits[b].detach(),
+            grid,
+            stride,
+            tg[:, 1:5],
+            tg[:, 0],
+        )
         if len(ai) == 0:
             continue
         obj_t[b, ai] = 1.0
@@ -165,8 +196,17 @@ def compute_loss(raw, grid, stride, K, targets, valid, points, diameters, symmet
     n_pos = max(sum(len(p[1]) for p in pos), 1)
     loss_obj = F.binary_cross_entropy_with_logits(obj_logits, obj_t, reduction="sum") / n_pos
     zero = raw.sum() * 0.0
-    parts = {"obj": loss_obj, "cls": zero, "iou": zero, "add": zero, "rot": zero, "axis": zero, "oks": zero,
-             "ard": zero, "variant": zero}
+    parts = {
+        "obj": loss_obj,
+        "cls": zero,
+        "iou": zero,
+        "add": zero,
+        "rot": zero,
+        "axis": zero,
+        "oks": zero,
+        "ard": zero,
+        "variant": zero,
+    }
     if pos:
         bi = torch.cat([torch.full((len(a),), b, dtype=torch.long, device=a.device) for b, a, _ in pos])
         ai = torch.cat([a for _, a, _ in pos])
@@ -181,22 +221,61 @@ def compute_loss(raw, grid, stride, K, targets, valid, points, diameters, symmet
         axes = sym_axes[oi] if sym_axes is not None else None
         # ln tz from the depth head's output read unbounded (the decoder clamps it)
         logz = raw[bi, ai, 13 + num_classes] + log_depth_offset(raw, stride, K, box_depth_mm)[bi, ai]
-        pose = pose_terms(R_pred[bi, ai], t_pred[bi, ai], uv_pred[bi, ai], tg[:, 5:14].reshape(-1, 3, 3),
-                          tg[:, 14:17], tg[:, 17:19], gb, points[oi], diameters[oi], symmetric[oi], w, axes,
-                          R_head[bi, ai] if allocentric else None, logz, axis_only)
+        pose = pose_terms(
+            R_pred[bi, ai],
+            t_pred[bi, ai],
+            uv_pred[bi, ai],
+            tg[:, 5:14].reshape(-1, 3, 3),
+            tg[:, 14:17],
+            tg[:, 17:19],
+            gb,
+            points[oi],
+            diameters[oi],
+            symmetric[oi],
+            w,
+            axes,
+            R_head[bi, ai] if allocentric else None,
+            logz,
+            axis_only,
+        )
         for k, v in pose.items():
             parts[k] = v.sum() / n_pos
         if variants:
-            var_logits = raw[bi, ai, raw.shape[-1] - variants:]
-            parts["variant"] = F.cross_entropy(var_logits, oi.clamp(max=variants - 1), reduction="sum") / n_pos
-    total = (w.obj * parts["obj"] + w.cls * parts["cls"] + w.iou * parts["iou"] + w.add * parts["add"]
-             + w.rot * parts["rot"] + w.axis * parts["axis"] + w.oks * parts["oks"] + w.ard * parts["ard"]
-             + w.variant * parts["variant"])
+            var_logits = raw[bi, ai, raw.shape[-1] - variants :]
+            parts["variant"] = (
+                F.cross_entropy(var_logits, oi.clamp(max=variants - 1), reduction="sum") / n_pos
+            )
+    total = (
+        w.obj * parts["obj"]
+        + w.cls * parts["cls"]
+        + w.iou * parts["iou"]
+        + w.add * parts["add"]
+        + w.rot * parts["rot"]
+        + w.axis * parts["axis"]
+        + w.oks * parts["oks"]
+        + w.ard * parts["ard"]
+        + w.variant * parts["variant"]
+    )
     return total, {k: float(v.detach()) for k, v in parts.items()} | {"n_pos": n_pos}
 
 
-def pose_terms(Rp, tp, uvp, R_gt, t_gt, uv_gt, gt_box, P, diam, sym, w: LossWeights, axes=None,
-               R_allo=None, logz=None, axis_only: bool = False) -> dict:
+def pose_terms(
+    Rp,
+    tp,
+    uvp,
+    R_gt,
+    t_gt,
+    uv_gt,
+    gt_box,
+    P,
+    diam,
+    sym,
+    w: LossWeights,
+    axes=None,
+    R_allo=None,
+    logz=None,
+    axis_only: bool = False,
+) -> dict:
     """Per-instance pose losses (not yet summed): ADD(-S)/diameter, rot6d L1, axis L1, OKS, depth.
 
     ``sym`` (N,) marks instances of objects declared symmetric (ADD-S); ``axes`` (N, 3) their continuous

@@ -35,12 +35,18 @@ STRIDES = (8, 16, 32)
 class ConvBNAct(nn.Sequential):
     def __init__(self, c_in, c_out, k=1, s=1, dw=False):
         if dw and k > 1:
-            super().__init__(nn.Conv2d(c_in, c_in, k, s, k // 2, groups=c_in, bias=False), nn.BatchNorm2d(c_in),
-                             nn.SiLU(inplace=True), nn.Conv2d(c_in, c_out, 1, 1, 0, bias=False),
-                             nn.BatchNorm2d(c_out), nn.SiLU(inplace=True))
+            super().__init__(
+                nn.Conv2d(c_in, c_in, k, s, k // 2, groups=c_in, bias=False),
+                nn.BatchNorm2d(c_in),
+                nn.SiLU(inplace=True),
+                nn.Conv2d(c_in, c_out, 1, 1, 0, bias=False),
+                nn.BatchNorm2d(c_out),
+                nn.SiLU(inplace=True),
+            )
         else:
-            super().__init__(nn.Conv2d(c_in, c_out, k, s, k // 2, bias=False), nn.BatchNorm2d(c_out),
-                             nn.SiLU(inplace=True))
+            super().__init__(
+                nn.Conv2d(c_in, c_out, k, s, k // 2, bias=False), nn.BatchNorm2d(c_out), nn.SiLU(inplace=True)
+            )
 
 
 class Bottleneck(nn.Module):
@@ -91,7 +97,9 @@ class Focus(nn.Module):
         self.conv = ConvBNAct(4 * c_in, c_out, 3)
 
     def forward(self, x):
-        return self.conv(torch.cat([x[..., ::2, ::2], x[..., 1::2, ::2], x[..., ::2, 1::2], x[..., 1::2, 1::2]], 1))
+        return self.conv(
+            torch.cat([x[..., ::2, ::2], x[..., 1::2, ::2], x[..., ::2, 1::2], x[..., 1::2, 1::2]], 1)
+        )
 
 
 class CSPDarknet(nn.Module):
@@ -103,8 +111,11 @@ class CSPDarknet(nn.Module):
         self.dark2 = nn.Sequential(ConvBNAct(c, 2 * c, 3, 2, dw), CSPLayer(2 * c, 2 * c, n, dw=dw))
         self.dark3 = nn.Sequential(ConvBNAct(2 * c, 4 * c, 3, 2, dw), CSPLayer(4 * c, 4 * c, 3 * n, dw=dw))
         self.dark4 = nn.Sequential(ConvBNAct(4 * c, 8 * c, 3, 2, dw), CSPLayer(8 * c, 8 * c, 3 * n, dw=dw))
-        self.dark5 = nn.Sequential(ConvBNAct(8 * c, 16 * c, 3, 2, dw), SPPF(16 * c, 16 * c),
-                                   CSPLayer(16 * c, 16 * c, n, shortcut=False, dw=dw))
+        self.dark5 = nn.Sequential(
+            ConvBNAct(8 * c, 16 * c, 3, 2, dw),
+            SPPF(16 * c, 16 * c),
+            CSPLayer(16 * c, 16 * c, n, shortcut=False, dw=dw),
+        )
         self.channels = (4 * c, 8 * c, 16 * c)
 
     def forward(self, x):
@@ -151,16 +162,24 @@ class PoseHead(nn.Module):
         self.variants = int(variants)
         nv = max(self.variants, 1)
         self.stems = nn.ModuleList(ConvBNAct(c, hid, 1) for c in channels)
-        self.cls_convs = nn.ModuleList(nn.Sequential(ConvBNAct(hid, hid, 3, dw=dw), ConvBNAct(hid, hid, 3, dw=dw))
-                                       for _ in channels)
-        self.reg_convs = nn.ModuleList(nn.Sequential(ConvBNAct(hid, hid, 3, dw=dw), ConvBNAct(hid, hid, 3, dw=dw))
-                                       for _ in channels)
-        self.pose_convs = nn.ModuleList(nn.Sequential(ConvBNAct(hid, hid, 3, dw=dw), ConvBNAct(hid, hid, 3, dw=dw))
-                                        for _ in channels)
+        self.cls_convs = nn.ModuleList(
+            nn.Sequential(ConvBNAct(hid, hid, 3, dw=dw), ConvBNAct(hid, hid, 3, dw=dw)) for _ in channels
+        )
+        self.reg_convs = nn.ModuleList(
+            nn.Sequential(ConvBNAct(hid, hid, 3, dw=dw), ConvBNAct(hid, hid, 3, dw=dw)) for _ in channels
+        )
+        self.pose_convs = nn.ModuleList(
+            nn.Sequential(ConvBNAct(hid, hid, 3, dw=dw), ConvBNAct(hid, hid, 3, dw=dw)) for _ in channels
+        )
         # rot_tower: the rotation gets a tower of its own, so its gradients (the spin, hard to learn early)
         # do not share features with the centre and depth outputs (docs/training, budget run v8)
-        self.rot_convs = nn.ModuleList(nn.Sequential(ConvBNAct(hid, hid, 3, dw=dw), ConvBNAct(hid, hid, 3, dw=dw))
-                                       for _ in channels) if rot_tower else None
+        self.rot_convs = (
+            nn.ModuleList(
+                nn.Sequential(ConvBNAct(hid, hid, 3, dw=dw), ConvBNAct(hid, hid, 3, dw=dw)) for _ in channels
+            )
+            if rot_tower
+            else None
+        )
         self.cls = nn.ModuleList(nn.Conv2d(hid, num_classes, 1) for _ in channels)
         self.box = nn.ModuleList(nn.Conv2d(hid, 4, 1) for _ in channels)
         self.obj = nn.ModuleList(nn.Conv2d(hid, 1, 1) for _ in channels)
@@ -168,7 +187,9 @@ class PoseHead(nn.Module):
         self.ctr = nn.ModuleList(nn.Conv2d(hid, 2, 1) for _ in channels)
         self.dep = nn.ModuleList(nn.Conv2d(hid, nv, 1) for _ in channels)
         # variant logits (mixture weights of the rotation and depth experts), from the classification tower
-        self.var = nn.ModuleList(nn.Conv2d(hid, self.variants, 1) for _ in channels) if self.variants else None
+        self.var = (
+            nn.ModuleList(nn.Conv2d(hid, self.variants, 1) for _ in channels) if self.variants else None
+        )
         prior = -4.6  # sigmoid ~ 0.01
         for m in list(self.cls) + list(self.obj):
             nn.init.constant_(m.bias, prior)
@@ -196,17 +217,28 @@ class PoseHead(nn.Module):
                 rot = (rot.reshape(b, self.variants, 6, h, w) * g[:, :, None]).sum(1)
                 dep = (dep * g).sum(1, keepdim=True)
                 extra = [v]
-            outs.append(torch.cat([self.box[i](r), self.obj[i](r), self.cls[i](c), rot, self.ctr[i](p), dep,
-                                   *extra], 1))
+            outs.append(
+                torch.cat(
+                    [self.box[i](r), self.obj[i](r), self.cls[i](c), rot, self.ctr[i](p), dep, *extra], 1
+                )
+            )
         return outs
 
 
 class PoseNet(nn.Module):
     """Raw per-level outputs, flattened to (B, N, 4 + 1 + C + 6 + 2 + 1 [+ V]) with the grid for decoding."""
 
-    def __init__(self, size: str = "nano", num_classes: int = 1, allocentric: bool = False,
-                 bn_eps: float = 1e-3, bn_momentum: float = 0.03, rot_tower: bool = False, variants: int = 0,
-                 box_depth_mm: float = 0.0):
+    def __init__(
+        self,
+        size: str = "nano",
+        num_classes: int = 1,
+        allocentric: bool = False,
+        bn_eps: float = 1e-3,
+        bn_momentum: float = 0.03,
+        rot_tower: bool = False,
+        variants: int = 0,
+        box_depth_mm: float = 0.0,
+    ):
         super().__init__()
         if not box_depth_mm >= 0:
             raise ValueError(f"box_depth_mm must be >= 0, got {box_depth_mm}")
@@ -216,7 +248,12 @@ class PoseNet(nn.Module):
         dw = size == "nano"
         if variants < 0:
             raise ValueError(f"variants must be >= 0, got {variants}")
-        self.size, self.num_classes, self.allocentric, self.rot_tower = size, num_classes, allocentric, rot_tower
+        self.size, self.num_classes, self.allocentric, self.rot_tower = (
+            size,
+            num_classes,
+            allocentric,
+            rot_tower,
+        )
         self.variants = int(variants)
         self.neck = PAFPN(depth, width, dw)
         self.head = PoseHead(self.neck.channels, num_classes, width, dw, rot_tower, variants)
@@ -234,7 +271,9 @@ class PoseNet(nn.Module):
         for o, s in zip(outs, STRIDES, strict=True):
             b, c, h, w = o.shape
             flat.append(o.flatten(2).transpose(1, 2))
-            yy, xx = torch.meshgrid(torch.arange(h, device=o.device), torch.arange(w, device=o.device), indexing="ij")
+            yy, xx = torch.meshgrid(
+                torch.arange(h, device=o.device), torch.arange(w, device=o.device), indexing="ij"
+            )
             grids.append(torch.stack([xx, yy], -1).reshape(-1, 2).to(o.dtype))
             strides.append(torch.full((h * w,), float(s), device=o.device, dtype=o.dtype))
         return torch.cat(flat, 1), torch.cat(grids, 0), torch.cat(strides, 0)
@@ -255,8 +294,16 @@ def log_depth_offset(raw, stride, K, box_depth_mm: float = 0.0):
     return torch.log(fx * box_depth_mm / wh.amax(-1).clamp(min=1.0))
 
 
-def decode(raw, grid, stride, K, num_classes: int, allocentric: bool = False, with_head: bool = False,
-           box_depth_mm: float = 0.0):
+def decode(
+    raw,
+    grid,
+    stride,
+    K,
+    num_classes: int,
+    allocentric: bool = False,
+    with_head: bool = False,
+    box_depth_mm: float = 0.0,
+):
     """Raw outputs -> boxes (x1 y1 x2 y2), scores, class ids, R (3x3), t (mm), uv, per anchor. K: (B, 3, 3).
 
     With ``allocentric`` the rotation head is R_allo and R = ray(t / |t|) R_allo with the predicted centre.
@@ -269,12 +316,12 @@ def decode(raw, grid, stride, K, num_classes: int, allocentric: bool = False, wi
     wh = torch.exp(raw[..., 2:4].clamp(max=10.0)) * stride[:, None]
     boxes = torch.cat([xy - wh / 2, xy + wh / 2], -1)
     obj = torch.sigmoid(raw[..., 4])
-    cls = torch.sigmoid(raw[..., 5:5 + num_classes])
+    cls = torch.sigmoid(raw[..., 5 : 5 + num_classes])
     cls_score, cls_id = cls.max(-1)
     scores = obj * cls_score
-    R = rot6d_to_matrix(raw[..., 5 + num_classes:11 + num_classes])
+    R = rot6d_to_matrix(raw[..., 5 + num_classes : 11 + num_classes])
     o = 11 + num_classes
-    uv = (raw[..., o:o + 2] + grid) * stride[:, None]
+    uv = (raw[..., o : o + 2] + grid) * stride[:, None]
     # ln tz bounded (no gradient outside the bound: the log-depth loss reads the raw output, see loss.py)
     tz = torch.exp(raw[..., o + 2].clamp(-10, 12) + log_depth_offset(raw, stride, K, box_depth_mm))
     t = backproject_centre(uv[..., 0], uv[..., 1], tz, K[:, None])

@@ -34,8 +34,17 @@ def nms(boxes: np.ndarray, scores: np.ndarray, iou_thr: float) -> np.ndarray:
     return order[np.array(keep, dtype=np.int64)]
 
 
-def postprocess(boxes, scores, cls_id, R, t, conf: float = 0.25, iou_thr: float = 0.65, max_det: int = 100,
-                pre_nms: int = 1000) -> list[dict]:
+def postprocess(
+    boxes,
+    scores,
+    cls_id,
+    R,
+    t,
+    conf: float = 0.25,
+    iou_thr: float = 0.65,
+    max_det: int = 100,
+    pre_nms: int = 1000,
+) -> list[dict]:
     """One image's decoded anchors (numpy) -> detections sorted by score."""
     sel = np.flatnonzero(scores >= conf)
     if len(sel) > pre_nms:
@@ -47,4 +56,6 @@ def postprocess(boxes, scores, cls_id, R, t, conf: float = 0.25, iou_thr: float 
     off = c[:, None].astype(np.float64) * 1e5
     keep = nms(b + off, s, iou_thr)[:max_det]
     idx = sel[keep]
-    return [{"box": boxes[i], "score": float(scores[i]), "cls": int(cls_id[i]), "R": R[i], "t": t[i]} for i in idx]
+    return [
+        {"box": boxes[i], "score": float(scores[i]), "cls": int(cls_id[i]), "R": R[i], "t": t[i]} for i in idx
+    ]

@@ -56,11 +56,16 @@ class AugCfg(_S):
     rotation_deg: Annotated[Num, Field(ge=0, le=180)] = 10.0
     translation: Annotated[Num, Field(ge=0, le=0.5)] = 0.10
     # tz is divided by the scale: each bound in [0.1, 10]
-    scale: Annotated[tuple[Annotated[Num, Field(ge=0.1, le=10)], Annotated[Num, Field(ge=0.1, le=10)]],
-                     AfterValidator(_positive_pair)] = (0.9, 1.1)
+    scale: Annotated[
+        tuple[Annotated[Num, Field(ge=0.1, le=10)], Annotated[Num, Field(ge=0.1, le=10)]],
+        AfterValidator(_positive_pair),
+    ] = (0.9, 1.1)
     # hue shift (turns, at most half a turn), saturation and value jitter (fractions)
-    hsv: tuple[Annotated[Num, Field(ge=0, le=0.5)], Annotated[Num, Field(ge=0, le=1)],
-               Annotated[Num, Field(ge=0, le=1)]] = (0.015, 0.5, 0.35)
+    hsv: tuple[
+        Annotated[Num, Field(ge=0, le=0.5)],
+        Annotated[Num, Field(ge=0, le=1)],
+        Annotated[Num, Field(ge=0, le=1)],
+    ] = (0.015, 0.5, 0.35)
     flip: Annotated[Num, Field(ge=0, le=1)] = 0.0  # probability of a mirror flip (trainer.data.augment_pose)
 
 
@@ -92,7 +97,9 @@ class TrainCfg(_S):
     augment: AugCfg = AugCfg()
     loss: dict = {}
     points: Annotated[Int, Field(ge=16, le=100_000)] = 256
-    grad_clip: Annotated[Num, Field(ge=0, le=1e9)] = 0.0  # max gradient norm; 0: none (the reference clips nothing)
+    grad_clip: Annotated[Num, Field(ge=0, le=1e9)] = (
+        0.0  # max gradient norm; 0: none (the reference clips nothing)
+    )
     bn_eps: Annotated[Num, Field(gt=0, le=1)] = 1e-3  # YOLOX's BatchNorm settings
     bn_momentum: Annotated[Num, Field(gt=0, le=1)] = 0.03
     allocentric: Annotated[bool, Strict()] = False  # rotation head predicts the allocentric rotation
@@ -149,7 +156,9 @@ def _bad_value(x: dict) -> str:
     return f" (got {r[:40]}{'...' if len(r) > 40 else ''})"
 
 
-def load_train_config(path: str | Path | None, overrides: dict | None = None, flags: dict | None = None) -> TrainCfg:
+def load_train_config(
+    path: str | Path | None, overrides: dict | None = None, flags: dict | None = None
+) -> TrainCfg:
     """The config file (or the built-in defaults) with the command line's ``overrides`` (None: not given), each
     value checked for its type, finiteness and range; an error names the file and key, or the flag (``flags``:
     key -> flag name) for a value that came from the command line."""
@@ -178,8 +187,11 @@ def load_train_config(path: str | Path | None, overrides: dict | None = None, fl
     try:
         check_input_size(cfg.input_size)
     except UserError as e:
-        raise UserError(f"{flags['input_size']}: {e}" if "input_size" in given and "input_size" in flags
-                        else f"{where}: {e}") from None
+        raise UserError(
+            f"{flags['input_size']}: {e}"
+            if "input_size" in given and "input_size" in flags
+            else f"{where}: {e}"
+        ) from None
     check_early_size(cfg, where)
     try:
         cfg.weights()  # the loss keys, checked here so the message names the file
@@ -238,8 +250,10 @@ def lr_at(step, total, warm, base, min_ratio):
 def check_input_size(size, what="input_size") -> tuple[int, int]:
     W, H = (int(x) for x in size)
     if W < 32 or H < 32 or W % 32 or H % 32 or W > 4096 or H > 4096:
-        raise UserError(f"{what} must be W x H, each a multiple of 32 between 32 and 4096 (the network's "
-                        f"stride), got {W}x{H}")
+        raise UserError(
+            f"{what} must be W x H, each a multiple of 32 between 32 and 4096 (the network's "
+            f"stride), got {W}x{H}"
+        )
     return W, H
 
 
@@ -250,8 +264,10 @@ def check_early_size(cfg: TrainCfg, where: str = "trainer config") -> None:
     if cfg.early_input_size is None:
         return
     if cfg.early_epochs >= cfg.epochs:
-        raise UserError(f"{where}: early_epochs ({cfg.early_epochs}) must be fewer than epochs ({cfg.epochs}): "
-                        "the last epochs train at input_size, the size the model is used at")
+        raise UserError(
+            f"{where}: early_epochs ({cfg.early_epochs}) must be fewer than epochs ({cfg.epochs}): "
+            "the last epochs train at input_size, the size the model is used at"
+        )
     try:
         check_input_size(cfg.early_input_size, "early_input_size")
     except UserError as e:
@@ -266,8 +282,10 @@ def resolve_device(name: str = "auto") -> torch.device:
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "mps" if has_mps else "cpu")
     if name.startswith("cuda") and not torch.cuda.is_available():
-        raise UserError(f"--device {name}: CUDA is not available on this machine (torch {torch.__version__}); "
-                        "use --device cpu or auto")
+        raise UserError(
+            f"--device {name}: CUDA is not available on this machine (torch {torch.__version__}); "
+            "use --device cpu or auto"
+        )
     if name == "mps" and not has_mps:
         raise UserError("--device mps: Apple MPS is not available on this machine; use --device cpu or auto")
     if name not in ("cpu", "mps") and not name.startswith("cuda"):
@@ -275,8 +293,15 @@ def resolve_device(name: str = "auto") -> torch.device:
     return torch.device(name)
 
 
-RUN_FILES = ("last.pt", "best.pt", "loss_curve.csv", "results.csv", "args.yaml", "train_summary.json",
-             "loss_curve.png")
+RUN_FILES = (
+    "last.pt",
+    "best.pt",
+    "loss_curve.csv",
+    "results.csv",
+    "args.yaml",
+    "train_summary.json",
+    "loss_curve.png",
+)
 
 
 def prepare_out(out: Path, resume: bool, overwrite: bool) -> None:
@@ -288,8 +313,10 @@ def prepare_out(out: Path, resume: bool, overwrite: bool) -> None:
             raise UserError(f"--resume: {out / 'last.pt'} does not exist (nothing to resume)")
         return
     if out.is_dir() and any(out.iterdir()) and not overwrite:
-        raise UserError(f"--out {out}: folder is not empty; pass --resume to continue the run in it or "
-                        "--overwrite to replace its run files")
+        raise UserError(
+            f"--out {out}: folder is not empty; pass --resume to continue the run in it or "
+            "--overwrite to replace its run files"
+        )
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -302,10 +329,16 @@ def _loader(ds, cfg: TrainCfg, epoch: int, device, keep: dict | None = None):
     one worker, 0.025 s per step of a 62-step epoch); the EpochSampler hands them each epoch's state."""
     if keep is not None and "loader" in keep:
         return keep["loader"]
-    dl = torch.utils.data.DataLoader(ds, batch_size=cfg.batch_size, sampler=EpochSampler(ds, cfg.seed),
-                                     collate_fn=collate, num_workers=cfg.num_workers,
-                                     drop_last=len(ds) > cfg.batch_size, pin_memory=device.type == "cuda",
-                                     persistent_workers=cfg.num_workers > 0)
+    dl = torch.utils.data.DataLoader(
+        ds,
+        batch_size=cfg.batch_size,
+        sampler=EpochSampler(ds, cfg.seed),
+        collate_fn=collate,
+        num_workers=cfg.num_workers,
+        drop_last=len(ds) > cfg.batch_size,
+        pin_memory=device.type == "cuda",
+        persistent_workers=cfg.num_workers > 0,
+    )
     if keep is not None:
         keep["loader"] = dl
     return dl
@@ -348,14 +381,39 @@ def os_error_text(e: OSError) -> str:
     return f"{' -> '.join(names)}: {reason}" if names else reason
 
 
-def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", scenes=None, log=print,
-          resume: bool = False, overwrite: bool = False, device: str = "auto", val_dataset: Path | None = None,
-          val_split: str = "test", val_scenes=None, args: dict | None = None) -> dict:
+def train(
+    dataset: Path,
+    out: Path,
+    cfg: TrainCfg,
+    split: str = "train_pbr",
+    scenes=None,
+    log=print,
+    resume: bool = False,
+    overwrite: bool = False,
+    device: str = "auto",
+    val_dataset: Path | None = None,
+    val_split: str = "test",
+    val_scenes=None,
+    args: dict | None = None,
+) -> dict:
     """Train into the run folder ``out``; see ``_train``. An OSError (a read-only or full disk, an unreadable
     file) is a UserError naming the file, or the run folder for a failed write that names none."""
     try:
-        return _train(dataset, out, cfg, split, scenes, log, resume, overwrite, device, val_dataset, val_split,
-                      val_scenes, args)
+        return _train(
+            dataset,
+            out,
+            cfg,
+            split,
+            scenes,
+            log,
+            resume,
+            overwrite,
+            device,
+            val_dataset,
+            val_split,
+            val_scenes,
+            args,
+        )
     except Exception as e:
         w = _worker_error(e)
         if w is not None:
@@ -363,8 +421,10 @@ def train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sce
         if not isinstance(e, OSError):
             raise
         if e.filename is None:
-            raise UserError(f"--out {out}: {os_error_text(e)} while writing the run files; last.pt (if any) is the "
-                            "last complete checkpoint") from None
+            raise UserError(
+                f"--out {out}: {os_error_text(e)} while writing the run files; last.pt (if any) is the "
+                "last complete checkpoint"
+            ) from None
         raise UserError(os_error_text(e)) from None
 
 
@@ -378,9 +438,21 @@ def _worker_error(e: Exception) -> str | None:
     return re.sub(r"^[\w.]+: ", "", last, count=1) + " (in a data loader worker)"
 
 
-def _train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", scenes=None, log=print,
-           resume: bool = False, overwrite: bool = False, device: str = "auto", val_dataset: Path | None = None,
-           val_split: str = "test", val_scenes=None, args: dict | None = None) -> dict:
+def _train(
+    dataset: Path,
+    out: Path,
+    cfg: TrainCfg,
+    split: str = "train_pbr",
+    scenes=None,
+    log=print,
+    resume: bool = False,
+    overwrite: bool = False,
+    device: str = "auto",
+    val_dataset: Path | None = None,
+    val_split: str = "test",
+    val_scenes=None,
+    args: dict | None = None,
+) -> dict:
     out = Path(out)
     check_input_size(cfg.input_size)
     check_early_size(cfg)
@@ -393,9 +465,11 @@ def _train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sc
     if cfg.cache_images:
         need, avail = cache_estimate(recs), available_memory()
         if avail is not None and need > 0.7 * avail:
-            raise UserError(f"cache_images: the {len(recs)} images of {dataset}/{split} need about "
-                            f"{need / 2**30:.1f} GiB in memory, {avail / 2**30:.1f} GiB is available; set "
-                            "cache_images: false (or --no-cache-images), or train on fewer scenes")
+            raise UserError(
+                f"cache_images: the {len(recs)} images of {dataset}/{split} need about "
+                f"{need / 2**30:.1f} GiB in memory, {avail / 2**30:.1f} GiB is available; set "
+                "cache_images: false (or --no-cache-images), or train on fewer scenes"
+            )
     obj_ids = sorted({i["obj_id"] for r in recs for i in r["instances"]})
     pts, diam, sym = model_points(dataset, obj_ids, cfg.points)
     axes = symmetry_axes(dataset, obj_ids)
@@ -404,18 +478,37 @@ def _train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sc
     torch.manual_seed(cfg.seed)
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
-    aug = AugmentCfg(cfg.augment.rotation_deg, cfg.augment.translation, tuple(cfg.augment.scale),
-                     tuple(cfg.augment.hsv), cfg.augment.flip) if cfg.augment.enabled else None
+    aug = (
+        AugmentCfg(
+            cfg.augment.rotation_deg,
+            cfg.augment.translation,
+            tuple(cfg.augment.scale),
+            tuple(cfg.augment.hsv),
+            cfg.augment.flip,
+        )
+        if cfg.augment.enabled
+        else None
+    )
     ds = PoseDataset(recs, cfg.input_size, obj_ids, aug, cfg.seed, single_class=cfg.classes == "single")
     if cfg.cache_images:
         t0 = time.perf_counter()
         held = ds.cache_images()
-        log(f"cache_images: {len(ds)} images, {held / 2**20:.0f} MB in memory ({time.perf_counter() - t0:.1f} s)")
+        log(
+            f"cache_images: {len(ds)} images, {held / 2**20:.0f} MB in memory ({time.perf_counter() - t0:.1f} s)"
+        )
     pts_t, diam_t, sym_t, axes_t = (torch.from_numpy(x).to(dev) for x in (pts, diam, sym, axes))
     nc = 1 if cfg.classes == "single" else len(obj_ids)
     nv = len(obj_ids) if cfg.variant_experts else 0
-    model = PoseNet(cfg.model, nc, cfg.allocentric, cfg.bn_eps, cfg.bn_momentum, cfg.rot_tower, nv,
-                    box_depth_mm=float(np.mean(diam)) if cfg.box_depth else 0.0).to(dev)
+    model = PoseNet(
+        cfg.model,
+        nc,
+        cfg.allocentric,
+        cfg.bn_eps,
+        cfg.bn_momentum,
+        cfg.rot_tower,
+        nv,
+        box_depth_mm=float(np.mean(diam)) if cfg.box_depth else 0.0,
+    ).to(dev)
     layout = torch.channels_last if cfg.channels_last else torch.contiguous_format
     model = model.to(memory_format=layout)
     g_bn, g_w, g_b = [], [], []
@@ -426,8 +519,11 @@ def _train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sc
             for n, p in m.named_parameters(recurse=False):
                 (g_b if n == "bias" else g_w).append(p)
     lr = cfg.base_lr * cfg.batch_size / 64
-    groups = [{"params": g_bn, "weight_decay": 0.0}, {"params": g_w, "weight_decay": cfg.weight_decay},
-              {"params": g_b, "weight_decay": 0.0}]
+    groups = [
+        {"params": g_bn, "weight_decay": 0.0},
+        {"params": g_w, "weight_decay": cfg.weight_decay},
+        {"params": g_b, "weight_decay": 0.0},
+    ]
     # the fused kernels: one pass over all parameters (nano on a 2-core CPU: AdamW 5.7 ms against 20 ms a step,
     # SGD 2.7 against 11 ms); other devices keep torch's default implementation
     fused = dev.type in ("cpu", "cuda") or None
@@ -447,22 +543,64 @@ def _train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sc
     step, start_epoch, best, elapsed = 0, 0, -1.0, 0.0
     last_saved = None  # the epoch of the last checkpoint this run wrote (or resumed from)
     if resume:
-        step, start_epoch, best, elapsed = _resume(out / "last.pt", cfg, obj_ids, model, opt, ema,
-                                                   scaler if use_amp else None)
+        step, start_epoch, best, elapsed = _resume(
+            out / "last.pt", cfg, obj_ids, model, opt, ema, scaler if use_amp else None
+        )
         last_saved = start_epoch - 1
         log(f"resume: {out / 'last.pt'} at epoch {start_epoch}, step {step}")
-    fields = ["step", "epoch", "lr", "loss", "obj", "cls", "iou", "add", "rot", "axis", "oks", "ard", "n_pos", "sec",
-              "grad_norm"] + (["variant"] if nv else [])
-    rfields = ["epoch", "step", "lr", "loss", "add", "rot", "axis", "oks", "ard", "sec", "val_adds_0.1",
-               "val_adds_0.5", "val_rot_err_deg", "val_axis_err_deg", "val_transl_err_mm", "best"]
+    fields = [
+        "step",
+        "epoch",
+        "lr",
+        "loss",
+        "obj",
+        "cls",
+        "iou",
+        "add",
+        "rot",
+        "axis",
+        "oks",
+        "ard",
+        "n_pos",
+        "sec",
+        "grad_norm",
+    ] + (["variant"] if nv else [])
+    rfields = [
+        "epoch",
+        "step",
+        "lr",
+        "loss",
+        "add",
+        "rot",
+        "axis",
+        "oks",
+        "ard",
+        "sec",
+        "val_adds_0.1",
+        "val_adds_0.5",
+        "val_rot_err_deg",
+        "val_axis_err_deg",
+        "val_transl_err_mm",
+        "best",
+    ]
     curve_p, res_p = out / "loss_curve.csv", out / "results.csv"
     if resume:
         _truncate_csv(curve_p, lambda r: int(r["step"]) < step)
         _truncate_csv(res_p, lambda r: int(r["epoch"]) < start_epoch)
     else:
-        _write_yaml(out / "args.yaml", {"dataset": str(dataset), "split": split, "scenes": scenes, "device": str(dev),
-                                        "val_dataset": str(val_dataset) if val_dataset else None,
-                                        "val_split": val_split, **(args or {}), "config": cfg.model_dump(mode="json")})
+        _write_yaml(
+            out / "args.yaml",
+            {
+                "dataset": str(dataset),
+                "split": split,
+                "scenes": scenes,
+                "device": str(dev),
+                "val_dataset": str(val_dataset) if val_dataset else None,
+                "val_split": val_split,
+                **(args or {}),
+                "config": cfg.model_dump(mode="json"),
+            },
+        )
     fh = open(curve_p, "a", newline="")  # noqa: SIM115
     wr = csv.DictWriter(fh, fieldnames=fields)
     if fh.tell() == 0:
@@ -473,10 +611,12 @@ def _train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sc
         rwr.writeheader()
     tb = _tensorboard(out, cfg.tensorboard, log)
     t0 = time.perf_counter() - elapsed
-    log(f"train: {len(ds)} images, {sum(len(r['instances']) for r in recs)} instances, {nc} classes "
+    log(
+        f"train: {len(ds)} images, {sum(len(r['instances']) for r in recs)} instances, {nc} classes "
         f"(obj_ids {obj_ids}, symmetric {[o for o, f in zip(obj_ids, sym, strict=True) if f]}), model {cfg.model} "
         f"({sum(p.numel() for p in model.parameters()) / 1e6:.2f} M parameters), input {cfg.input_size}, "
-        f"{total} steps on {dev}{' with AMP' if use_amp else ''}")
+        f"{total} steps on {dev}{' with AMP' if use_amp else ''}"
+    )
     history = []
     val_recs = None
     loaders = {}
@@ -487,8 +627,10 @@ def _train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sc
             ds.epoch = epoch
             ds.size = tuple(cfg.early_input_size) if epoch < cfg.early_epochs else tuple(cfg.input_size)
             if cfg.early_epochs and epoch in (0, cfg.early_epochs):
-                log(f"epoch {epoch}: input {list(ds.size)}" + (f" for the first {cfg.early_epochs} epochs"
-                                                               if epoch == 0 else ""))
+                log(
+                    f"epoch {epoch}: input {list(ds.size)}"
+                    + (f" for the first {cfg.early_epochs} epochs" if epoch == 0 else "")
+                )
             ds.augment = None if epoch >= cfg.epochs - cfg.no_aug_epochs else aug
             if aug is not None and cfg.no_aug_epochs and epoch == cfg.epochs - cfg.no_aug_epochs:
                 log(f"epoch {epoch}: augmentation off for the last {cfg.no_aug_epochs} epochs")
@@ -504,10 +646,24 @@ def _train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sc
                     raw, grid, stride = model(imgs)
                 if not bool(torch.isfinite(raw).all()):
                     _stop("the network's output is not finite", out, step, epoch, last_saved)
-                loss, parts = compute_loss(raw.float(), grid.float(), stride.float(), Ks, tg, valid, pts_t, diam_t,
-                                           sym_t, nc, w, axes_t, cfg.allocentric,
-                                           axis_only=step < cfg.axis_only_epochs * steps_per_epoch, variants=nv,
-                                           box_depth_mm=box_depth_of(model))
+                loss, parts = compute_loss(
+                    raw.float(),
+                    grid.float(),
+                    stride.float(),
+                    Ks,
+                    tg,
+                    valid,
+                    pts_t,
+                    diam_t,
+                    sym_t,
+                    nc,
+                    w,
+                    axes_t,
+                    cfg.allocentric,
+                    axis_only=step < cfg.axis_only_epochs * steps_per_epoch,
+                    variants=nv,
+                    box_depth_mm=box_depth_of(model),
+                )
                 if not torch.isfinite(loss):
                     terms = " ".join(f"{k} {v:.3g}" for k, v in parts.items() if isinstance(v, float))
                     _stop(f"the loss is not finite ({terms})", out, step, epoch, last_saved)
@@ -517,16 +673,26 @@ def _train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sc
                 if cfg.grad_clip:
                     gnorm = float(torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip))
                 else:
-                    gnorm = float(torch.nn.utils.get_total_norm([p.grad for p in model.parameters()
-                                                                 if p.grad is not None]))
+                    gnorm = float(
+                        torch.nn.utils.get_total_norm(
+                            [p.grad for p in model.parameters() if p.grad is not None]
+                        )
+                    )
                 if not use_amp and not math.isfinite(gnorm):  # (AMP's scaler skips such a step itself)
                     _stop(f"the gradient norm is {gnorm}", out, step, epoch, last_saved)
                 scaler.step(opt)
                 scaler.update()
                 if ema:
                     ema.update(model)
-                row = {"step": step, "epoch": epoch, "lr": cur, "loss": float(loss.detach()),
-                       **{k: parts[k] for k in fields[4:13]}, "sec": time.perf_counter() - t0, "grad_norm": gnorm}
+                row = {
+                    "step": step,
+                    "epoch": epoch,
+                    "lr": cur,
+                    "loss": float(loss.detach()),
+                    **{k: parts[k] for k in fields[4:13]},
+                    "sec": time.perf_counter() - t0,
+                    "grad_norm": gnorm,
+                }
                 if nv:
                     row["variant"] = parts["variant"]
                 wr.writerow(row)
@@ -538,10 +704,12 @@ def _train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sc
                 if step % 20 == 0:
                     fh.flush()
                     var_txt = f" variant {parts['variant']:.3f}" if nv else ""
-                    log(f"step {step}/{total} epoch {epoch} lr {cur:.4g} loss {row['loss']:.3f} "
+                    log(
+                        f"step {step}/{total} epoch {epoch} lr {cur:.4g} loss {row['loss']:.3f} "
                         f"(add {parts['add']:.3f} rot {parts['rot']:.3f} axis {parts['axis']:.3f} oks {parts['oks']:.3f}"
                         f" ard {parts['ard']:.3f} iou {parts['iou']:.3f} obj {parts['obj']:.3f}{var_txt})"
-                        f" {row['sec']:.0f} s")
+                        f" {row['sec']:.0f} s"
+                    )
                 step += 1
                 if step >= total:
                     break
@@ -550,9 +718,16 @@ def _train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sc
             for m, what in ((model, "weights"), (net, "EMA weights")):
                 if not finite_weights(m):
                     _stop(f"the {what} are not finite after the epoch", out, step, epoch, last_saved)
-            rrow = {"epoch": epoch, "step": step, "lr": ep_rows[-1]["lr"] if ep_rows else None,
-                    **{k: float(np.mean([r[k] for r in ep_rows])) if ep_rows else None
-                       for k in ("loss", "add", "rot", "axis", "oks", "ard")}, "sec": time.perf_counter() - t0}
+            rrow = {
+                "epoch": epoch,
+                "step": step,
+                "lr": ep_rows[-1]["lr"] if ep_rows else None,
+                **{
+                    k: float(np.mean([r[k] for r in ep_rows])) if ep_rows else None
+                    for k in ("loss", "add", "rot", "axis", "oks", "ard")
+                },
+                "sec": time.perf_counter() - t0,
+            }
             last_epoch = step >= total or epoch == cfg.epochs - 1
             if cfg.val_every and ((epoch + 1) % cfg.val_every == 0 or last_epoch):
                 from .evaluate import evaluate
@@ -560,29 +735,57 @@ def _train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sc
 
                 if val_recs is None:
                     val_recs = list_images(val_dataset, val_split, scenes=val_scenes)
-                preds = predict_records(net, val_recs, cfg.input_size, class_obj_ids(cfg.classes, obj_ids),
-                                        log=lambda *_: None, device=dev)
-                ev = evaluate(val_dataset, val_split, preds, scenes=val_scenes,
-                              class_agnostic=cfg.classes == "single")
+                preds = predict_records(
+                    net,
+                    val_recs,
+                    cfg.input_size,
+                    class_obj_ids(cfg.classes, obj_ids),
+                    log=lambda *_: None,
+                    device=dev,
+                )
+                ev = evaluate(
+                    val_dataset, val_split, preds, scenes=val_scenes, class_agnostic=cfg.classes == "single"
+                )
                 em = ev["errors_matched"]
-                rrow.update({"val_adds_0.1": ev["adds_recall"][0], "val_adds_0.5": ev["adds_recall"][4],
-                             "val_rot_err_deg": em["rotation_error_deg_mean"],
-                             "val_axis_err_deg": em["axis_error_deg_mean"],
-                             "val_transl_err_mm": em["translation_error_mm_mean"]})
-                log(f"val epoch {epoch}: ADD-S@0.1d {ev['adds_recall'][0]:.4f} @0.5d {ev['adds_recall'][4]:.4f} "
-                    f"rot {em['rotation_error_deg_mean']} axis {em['axis_error_deg_mean']}")
+                rrow.update(
+                    {
+                        "val_adds_0.1": ev["adds_recall"][0],
+                        "val_adds_0.5": ev["adds_recall"][4],
+                        "val_rot_err_deg": em["rotation_error_deg_mean"],
+                        "val_axis_err_deg": em["axis_error_deg_mean"],
+                        "val_transl_err_mm": em["translation_error_mm_mean"],
+                    }
+                )
+                log(
+                    f"val epoch {epoch}: ADD-S@0.1d {ev['adds_recall'][0]:.4f} @0.5d {ev['adds_recall'][4]:.4f} "
+                    f"rot {em['rotation_error_deg_mean']} axis {em['axis_error_deg_mean']}"
+                )
                 if tb:
                     tb.add_scalar("val/adds_0.1", ev["adds_recall"][0], step)
                 if ev["adds_recall"][0] > best:
                     best = ev["adds_recall"][0]
                     rrow["best"] = 1
-                    save_checkpoint(out / "best.pt", net, cfg, obj_ids, epoch, step, best=best, models_info=minfo)
+                    save_checkpoint(
+                        out / "best.pt", net, cfg, obj_ids, epoch, step, best=best, models_info=minfo
+                    )
                 model.train()
             rwr.writerow(rrow)
             rh.flush()
-            save_checkpoint(out / "last.pt", net, cfg, obj_ids, epoch, step, train_model=model, optimizer=opt,
-                            ema=ema, scaler=scaler if use_amp else None, best=best, seconds=time.perf_counter() - t0,
-                            models_info=minfo)
+            save_checkpoint(
+                out / "last.pt",
+                net,
+                cfg,
+                obj_ids,
+                epoch,
+                step,
+                train_model=model,
+                optimizer=opt,
+                ema=ema,
+                scaler=scaler if use_amp else None,
+                best=best,
+                seconds=time.perf_counter() - t0,
+                models_info=minfo,
+            )
             last_saved = epoch
     finally:
         loaders.clear()  # the persistent workers end with their loader
@@ -592,11 +795,16 @@ def _train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sc
             tb.close()
     with open(curve_p, newline="") as f:  # the whole run, also when resumed
         history = [{"loss": float(r["loss"])} for r in csv.DictReader(f)]
-    summary = {"steps": step, "seconds": time.perf_counter() - t0, "images": len(ds),
-               "parameters": sum(p.numel() for p in model.parameters()), "device": str(dev),
-               "first_loss": float(np.mean([h["loss"] for h in history[:10]])) if history else None,
-               "last_loss": float(np.mean([h["loss"] for h in history[-10:]])) if history else None,
-               "best_val_adds_0.1": best if cfg.val_every else None}
+    summary = {
+        "steps": step,
+        "seconds": time.perf_counter() - t0,
+        "images": len(ds),
+        "parameters": sum(p.numel() for p in model.parameters()),
+        "device": str(dev),
+        "first_loss": float(np.mean([h["loss"] for h in history[:10]])) if history else None,
+        "last_loss": float(np.mean([h["loss"] for h in history[-10:]])) if history else None,
+        "best_val_adds_0.1": best if cfg.val_every else None,
+    }
     (out / "train_summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     plot_curve(curve_p, out / "loss_curve.png", res_p)
     return summary
@@ -604,14 +812,21 @@ def _train(dataset: Path, out: Path, cfg: TrainCfg, split: str = "train_pbr", sc
 
 def finite_weights(model) -> bool:
     """True when every floating-point tensor of the model's state (weights, BatchNorm statistics) is finite."""
-    return all(bool(torch.isfinite(v).all()) for v in model.state_dict().values() if v.dtype.is_floating_point)
+    return all(
+        bool(torch.isfinite(v).all()) for v in model.state_dict().values() if v.dtype.is_floating_point
+    )
 
 
 def _stop(what: str, out: Path, step: int, epoch: int, last_saved) -> None:
-    kept = (f"{out / 'last.pt'} is kept as it was after epoch {last_saved}, the last good checkpoint"
-            if last_saved is not None else "no checkpoint was written")
-    raise TrainingStopped(f"{what} at step {step} (epoch {epoch}): training stopped, nothing non-finite was saved; "
-                          f"{kept}. Lower base_lr, set grad_clip, or check the dataset")
+    kept = (
+        f"{out / 'last.pt'} is kept as it was after epoch {last_saved}, the last good checkpoint"
+        if last_saved is not None
+        else "no checkpoint was written"
+    )
+    raise TrainingStopped(
+        f"{what} at step {step} (epoch {epoch}): training stopped, nothing non-finite was saved; "
+        f"{kept}. Lower base_lr, set grad_clip, or check the dataset"
+    )
 
 
 RESUME_KEYS = ("train_model", "optimizer", "step", "epoch")
@@ -623,19 +838,27 @@ def _resume(p: Path, cfg: TrainCfg, obj_ids, model, opt, ema, scaler):
     saved without the optimizer) is refused by name: resuming only the weights would restart the schedule and
     the optimizer's momentum while looking like a continued run."""
     ck = _load_dict(p)
-    missing = [k for k in RESUME_KEYS if k not in ck] + (["ema_updates"] if ema is not None and "ema_updates" not in ck
-                                                        else [])
+    missing = [k for k in RESUME_KEYS if k not in ck] + (
+        ["ema_updates"] if ema is not None and "ema_updates" not in ck else []
+    )
     if missing:
-        raise UserError(f"--resume: {p} has no training state (missing {', '.join(missing)}): it holds weights only "
-                        "(like best.pt), which cannot continue a run; start a new --out")
+        raise UserError(
+            f"--resume: {p} has no training state (missing {', '.join(missing)}): it holds weights only "
+            "(like best.pt), which cannot continue a run; start a new --out"
+        )
 
     def same(c):  # threads, workers and validation do not change what a step computes
-        return {k: v for k, v in (c if isinstance(c, dict) else {}).items()
-                if k not in ("threads", "num_workers", "val_every", "tensorboard", "channels_last")}
+        return {
+            k: v
+            for k, v in (c if isinstance(c, dict) else {}).items()
+            if k not in ("threads", "num_workers", "val_every", "tensorboard", "channels_last")
+        }
 
     if same(ck.get("config")) != same(cfg.model_dump(mode="json")) or ck.get("obj_ids") != obj_ids:
-        raise UserError(f"--resume: {p} was made with another config or dataset; resume with "
-                        f"the same --config and --dataset (or start a new --out)")
+        raise UserError(
+            f"--resume: {p} was made with another config or dataset; resume with "
+            f"the same --config and --dataset (or start a new --out)"
+        )
     try:
         model.load_state_dict(ck["train_model"])
         opt.load_state_dict(ck["optimizer"])
@@ -647,8 +870,10 @@ def _resume(p: Path, cfg: TrainCfg, obj_ids, model, opt, ema, scaler):
         step, start_epoch, best = int(ck["step"]), int(ck["epoch"]) + 1, float(ck.get("best", -1.0))
         elapsed = float(ck.get("seconds", 0.0))
     except (KeyError, TypeError, ValueError, RuntimeError, AttributeError, IndexError) as e:
-        raise UserError(f"--resume: {p}: damaged training state ({type(e).__name__}: "
-                        f"{str(e).splitlines()[0][:150] if str(e) else ''})") from None
+        raise UserError(
+            f"--resume: {p}: damaged training state ({type(e).__name__}: "
+            f"{str(e).splitlines()[0][:150] if str(e) else ''})"
+        ) from None
     if step < 0 or start_epoch < 1 or not math.isfinite(elapsed) or not math.isfinite(best):
         raise UserError(f"--resume: {p}: step {step}, epoch {start_epoch - 1} are not a run's position")
     if not finite_weights(model) or (ema is not None and not finite_weights(ema.model)):
@@ -662,7 +887,9 @@ def _models_info(dataset: Path, obj_ids) -> dict:
     from .data import read_models_info
 
     _, info = read_models_info(dataset, obj_ids)
-    return {str(o): {k: v for k, v in info[str(o)].items() if isinstance(v, (int, float, list))} for o in obj_ids}
+    return {
+        str(o): {k: v for k, v in info[str(o)].items() if isinstance(v, (int, float, list))} for o in obj_ids
+    }
 
 
 def _truncate_csv(path: Path, keep) -> None:
@@ -688,14 +915,36 @@ def checkpoint_class_obj_ids(ck: dict) -> list[int]:
     return class_obj_ids(ck.get("config", {}).get("classes", "per_object"), ck["obj_ids"])
 
 
-def save_checkpoint(path: Path, model, cfg: TrainCfg, obj_ids, epoch, step, train_model=None, optimizer=None,
-                    ema=None, scaler=None, best=-1.0, seconds=0.0, models_info=None):
+def save_checkpoint(
+    path: Path,
+    model,
+    cfg: TrainCfg,
+    obj_ids,
+    epoch,
+    step,
+    train_model=None,
+    optimizer=None,
+    ema=None,
+    scaler=None,
+    best=-1.0,
+    seconds=0.0,
+    models_info=None,
+):
     """Plain tensors and containers only, so ``torch.load(weights_only=True)`` reads it back."""
     tmp = Path(str(path) + ".tmp")
-    ck = {"model": model.state_dict(), "size": cfg.model,
-          "num_classes": 1 if cfg.classes == "single" else len(obj_ids),
-          "allocentric": cfg.allocentric, "config": cfg.model_dump(mode="json"), "obj_ids": list(obj_ids),
-          "epoch": epoch, "step": step, "best": best, "seconds": seconds, "models_info": models_info or {}}
+    ck = {
+        "model": model.state_dict(),
+        "size": cfg.model,
+        "num_classes": 1 if cfg.classes == "single" else len(obj_ids),
+        "allocentric": cfg.allocentric,
+        "config": cfg.model_dump(mode="json"),
+        "obj_ids": list(obj_ids),
+        "epoch": epoch,
+        "step": step,
+        "best": best,
+        "seconds": seconds,
+        "models_info": models_info or {},
+    }
     if train_model is not None:
         ck["train_model"] = train_model.state_dict()
         ck["optimizer"] = optimizer.state_dict()
@@ -711,8 +960,10 @@ def save_checkpoint(path: Path, model, cfg: TrainCfg, obj_ids, epoch, step, trai
         except OSError:
             pass
         why = os_error_text(e) if isinstance(e, OSError) else str(e).strip().splitlines()[-1][:150]
-        raise UserError(f"{path}: cannot write the checkpoint ({why}); "
-                        + ("the previous one is kept" if path.exists() else "nothing was written")) from None
+        raise UserError(
+            f"{path}: cannot write the checkpoint ({why}); "
+            + ("the previous one is kept" if path.exists() else "nothing was written")
+        ) from None
 
 
 def _load_dict(path: Path) -> dict:
@@ -725,25 +976,37 @@ def _load_dict(path: Path) -> dict:
         ck = torch.load(p, map_location="cpu", weights_only=True)
     except Exception as e:  # corrupt zip, truncated file, or a pickle that asks for more than tensors
         msg = str(e).strip().splitlines()[0][:200] if str(e).strip() else type(e).__name__
-        raise UserError(f"{p}: not a readable strawberry-pose checkpoint (loaded with weights_only=True, "
-                        f"which refuses arbitrary pickled objects): {msg}") from None
+        raise UserError(
+            f"{p}: not a readable strawberry-pose checkpoint (loaded with weights_only=True, "
+            f"which refuses arbitrary pickled objects): {msg}"
+        ) from None
     need = ("model", "size", "num_classes", "config", "obj_ids")
     if not isinstance(ck, dict) or any(k not in ck for k in need):
         raise UserError(f"{p}: not a strawberry-pose checkpoint (needs keys {list(need)})")
     ids = ck["obj_ids"]
-    if (not isinstance(ck["config"], dict) or not isinstance(ids, list) or not ids
-            or not all(isinstance(o, int) and not isinstance(o, bool) and o >= 0 for o in ids)
-            or not isinstance(ck["num_classes"], int) or not 1 <= ck["num_classes"] <= max(len(ids), 1)):
-        raise UserError(f"{p}: damaged strawberry-pose checkpoint (config must be a mapping, obj_ids a list of "
-                        "ids >= 0, num_classes between 1 and their count)")
+    if (
+        not isinstance(ck["config"], dict)
+        or not isinstance(ids, list)
+        or not ids
+        or not all(isinstance(o, int) and not isinstance(o, bool) and o >= 0 for o in ids)
+        or not isinstance(ck["num_classes"], int)
+        or not 1 <= ck["num_classes"] <= max(len(ids), 1)
+    ):
+        raise UserError(
+            f"{p}: damaged strawberry-pose checkpoint (config must be a mapping, obj_ids a list of "
+            "ids >= 0, num_classes between 1 and their count)"
+        )
     return ck
 
 
 def checkpoint_input_size(ck: dict, p: Path) -> tuple[int, int]:
     """The input size a checkpoint was trained at (its config's input_size), checked as a config's is."""
     v = ck["config"].get("input_size")
-    if not (isinstance(v, (list, tuple)) and len(v) == 2 and all(isinstance(x, int) and not isinstance(x, bool)
-                                                                 for x in v)):
+    if not (
+        isinstance(v, (list, tuple))
+        and len(v) == 2
+        and all(isinstance(x, int) and not isinstance(x, bool) for x in v)
+    ):
         raise UserError(f"{p}: config.input_size must be [W, H], got {str(v)[:40]}; pass --input-size")
     try:
         return check_input_size(v, "config.input_size")
@@ -755,17 +1018,28 @@ def load_checkpoint(path: Path):
     p = Path(path)
     ck = _load_dict(p)
     try:
-        c = ck.get("config") or {}  # the BatchNorm eps the weights were trained with (momentum: training only)
-        model = PoseNet(ck["size"], int(ck["num_classes"]), bool(ck.get("allocentric", False)),
-                        bn_eps=float(c.get("bn_eps", 1e-3)), bn_momentum=float(c.get("bn_momentum", 0.03)),
-                        rot_tower=bool(c.get("rot_tower", False)),
-                        variants=len(ck["obj_ids"]) if c.get("variant_experts") else 0,
-                        box_depth_mm=1.0 if c.get("box_depth") else 0.0)  # S itself: from the weights
+        c = (
+            ck.get("config") or {}
+        )  # the BatchNorm eps the weights were trained with (momentum: training only)
+        model = PoseNet(
+            ck["size"],
+            int(ck["num_classes"]),
+            bool(ck.get("allocentric", False)),
+            bn_eps=float(c.get("bn_eps", 1e-3)),
+            bn_momentum=float(c.get("bn_momentum", 0.03)),
+            rot_tower=bool(c.get("rot_tower", False)),
+            variants=len(ck["obj_ids"]) if c.get("variant_experts") else 0,
+            box_depth_mm=1.0 if c.get("box_depth") else 0.0,
+        )  # S itself: from the weights
         model.load_state_dict(ck["model"])
     except (ValueError, RuntimeError, TypeError, KeyError, AttributeError) as e:
-        raise UserError(f"{p}: weights do not fit the model it names ({str(e).splitlines()[0][:200]})") from None
+        raise UserError(
+            f"{p}: weights do not fit the model it names ({str(e).splitlines()[0][:200]})"
+        ) from None
     if not finite_weights(model):
-        raise UserError(f"{p}: the weights are not finite (NaN or inf: a diverged run); use an earlier checkpoint")
+        raise UserError(
+            f"{p}: the weights are not finite (NaN or inf: a diverged run); use an earlier checkpoint"
+        )
     return model.eval(), ck
 
 
@@ -796,7 +1070,9 @@ def plot_curve(csv_path: Path, png: Path, results_csv: Path | None = None):
     ax[0].plot(steps[: len(smooth(tot))], smooth(tot), color="#c0392b")
     ax[0].set_title("total loss (moving average)")
     ax[0].set_xlabel("step")
-    for k in ("add", "rot", "axis", "oks", "ard", "iou", "obj") + (("variant",) if "variant" in rows[0] else ()):
+    for k in ("add", "rot", "axis", "oks", "ard", "iou", "obj") + (
+        ("variant",) if "variant" in rows[0] else ()
+    ):
         v = smooth([float(r[k]) for r in rows])
         ax[1].plot(steps[: len(v)], np.maximum(v, 1e-6), label=k)
     ax[1].set_yscale("log")
