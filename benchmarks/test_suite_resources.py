@@ -8,6 +8,7 @@ phases and the hungriest ones.
     python benchmarks/test_suite_resources.py                 # the full suite (make test)
     python benchmarks/test_suite_resources.py -m "not slow"   # the fast tier (make test-fast)
     python benchmarks/test_suite_resources.py --root /tmp/old_clone   # another checkout, same interpreter
+    python benchmarks/test_suite_resources.py -- -n 2 --dist loadfile  # extra pytest arguments
 
 Installs are not part of the figure: run it inside a made venv (`make venv`). Quote ratios only between runs
 made back to back on the same machine.
@@ -60,13 +61,21 @@ def main(argv=None) -> int:
         help="the checkout whose tests/ run (default: this one)",
     )
     ap.add_argument("--top", type=int, default=15, help="how many of the slowest / largest phases to list")
+    ap.add_argument(
+        "--log", type=Path, default=None, help="keep every test phase's seconds and peak MB here (JSON lines)"
+    )
+    ap.add_argument(
+        "pytest_args", nargs="*", help="more pytest arguments after --, e.g. -- -n 2 --dist loadfile"
+    )
     a = ap.parse_args(argv)
 
-    log = Path(tempfile.mkstemp(prefix="rss_", suffix=".jsonl")[1])
+    log = a.log.resolve() if a.log else Path(tempfile.mkstemp(prefix="rss_", suffix=".jsonl")[1])
+    log.write_text("")
     env = dict(os.environ, STRAWBERRY_TEST_RSS_LOG=str(log))
     cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "tests"]
     if a.marker:
         cmd[4:4] = ["-m", a.marker]
+    cmd[4:4] = a.pytest_args
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, cwd=a.root, env=env, stdin=subprocess.DEVNULL)
     ps = psutil.Process(proc.pid)
@@ -88,7 +97,8 @@ def main(argv=None) -> int:
     th.join()
 
     rows = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
-    log.unlink()
+    if not a.log:
+        log.unlink()
     print(f"\ntest suite: {' '.join(cmd[3:])} in {a.root}")
     print(f"exit {rc}, wall {wall:.1f} s, {len({r['test'] for r in rows})} tests")
     print(

@@ -16,6 +16,7 @@ import contextlib
 import json
 import os
 import socket
+import threading
 import time
 from pathlib import Path
 
@@ -141,18 +142,28 @@ def _take_over(path: Path, seen: dict | None, log, msg: str) -> None:
 def release(path: Path) -> None:
     """Remove our lock file (only if it is still ours)."""
     path = Path(path)
-    if path in _held:
-        _held.remove(path)
-    d = _read(path)
-    if d is not None and d["pid"] == os.getpid() and d["host"] == socket.gethostname():
-        path.unlink(missing_ok=True)
+    with _releasing:
+        if path in _held:
+            _held.remove(path)
+        d = _read(path)
+        if d is not None and d["pid"] == os.getpid() and d["host"] == socket.gethostname():
+            path.unlink(missing_ok=True)
 
 
 def release_all() -> None:
     """Every lock this process holds (the interrupt watcher calls it before ending the process)."""
-    for p in list(_held):
-        with contextlib.suppress(OSError):
-            release(p)
+    with (
+        _releasing
+    ):  # a second caller (the watcher thread and the main thread's handler) waits for the unlink
+        for p in list(_held):
+            with contextlib.suppress(OSError):
+                release(p)
+
+
+# Held while a lock is forgotten and its file removed: on Ctrl-C the interrupt watcher thread and the main
+# thread's handler both release and then end the process; without it the second saw an empty list and exited
+# before the first had unlinked the file. Re-entrant: the handler may run in the main thread inside release().
+_releasing = threading.RLock()
 
 
 _held: list[Path] = []  # this process's locks (process-wide by nature, as the interrupt watcher is)
