@@ -16,13 +16,16 @@ venv: $(BIN)/strawberry-synth
 demo: venv
 	$(BIN)/strawberry-synth generate --out out/demo
 
+# pytest-xdist workers (a test file stays on one worker, so its module fixtures are made once).
+TEST_WORKERS ?= 2
+
 # Everything, as CI runs it (about 10 min and under 4 GB per process on 2 cores; see README "Development").
 test: venv
-	$(BIN)/python -m pytest -q tests
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile tests
 
 # The edit loop: no Blender renders, installs, browsers or long training (about 2 min on 2 cores).
 test-fast: venv
-	$(BIN)/python -m pytest -q -m "not slow" tests
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile -m "not slow" tests
 
 # Lint, format, types and the import contracts, as CI checks them.
 lint: venv

@@ -20,6 +20,12 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # `make test` runs two pytest workers on two cores: one BLAS/OpenMP thread each (torch, numpy), or the
+    # trainer's tests spin four threads on two cores and take twice as long. Renders keep Cycles' own threads.
+    for _var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ.setdefault(_var, "1")
+
 try:
     import psutil
 except ImportError:  # the base-install test runs the suite's helpers without the dev extra
