@@ -466,6 +466,18 @@ def add_generate_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--save-blend", metavar="FILE.blend", help="also write the first built scene as a .blend")
 
 
+def _add_max_pixels(p: argparse.ArgumentParser) -> None:
+    """--max-pixels, as validate, validate-files and report take it."""
+    p.add_argument(
+        "--max-pixels",
+        type=_pixels,
+        default=MAX_PIXELS_DEFAULT,
+        metavar="N",
+        help="refuse a camera (width x height) or image larger than this many pixels, read from the "
+        "header before decoding (default 25000000: 6000x4000; also 25e6 or 8192x8192)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="strawberry-synth",
@@ -574,14 +586,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="check a seeded fraction (0, 1] of each scene's images (reported as a sample)",
     )
     p.add_argument("--seed", type=int, default=0, help="seed of --sample")
-    p.add_argument(
-        "--max-pixels",
-        type=_pixels,
-        default=MAX_PIXELS_DEFAULT,
-        metavar="N",
-        help="refuse a camera (width x height) or image larger than this many pixels, read from the "
-        "header before decoding (default 25000000: 6000x4000; also 25e6 or 8192x8192)",
-    )
+    _add_max_pixels(p)
     p.add_argument(
         "--strict-pixels",
         action="store_true",
@@ -611,14 +616,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=1)
     p.add_argument("--sample", type=float, default=1.0)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument(
-        "--max-pixels",
-        type=_pixels,
-        default=MAX_PIXELS_DEFAULT,
-        metavar="N",
-        help="refuse a camera (width x height) or image larger than this many pixels, read from the "
-        "header before decoding (default 25000000: 6000x4000; also 25e6 or 8192x8192)",
-    )
+    _add_max_pixels(p)
     p.epilog = "exit codes: 0 all checks passed, 1 some check failed, 2 bad input"
     p.set_defaults(fn=_cmd_validate_files)
 
@@ -650,14 +648,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=int, default=1, help="validation processes")
     p.add_argument("--sample", type=float, default=1.0, help="validate a seeded fraction of the images")
     p.add_argument("--seed", type=int, default=0, help="seed of --sample")
-    p.add_argument(
-        "--max-pixels",
-        type=_pixels,
-        default=MAX_PIXELS_DEFAULT,
-        metavar="N",
-        help="refuse a camera (width x height) or image larger than this many pixels, read from the "
-        "header before decoding (default 25000000: 6000x4000; also 25e6 or 8192x8192)",
-    )
+    _add_max_pixels(p)
     p.set_defaults(fn=_cmd_report)
 
     p = sub.add_parser("export-coco", allow_abbrev=False, help="COCO instances (RLE masks) from a BOP split")
