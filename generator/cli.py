@@ -108,6 +108,7 @@ def generate_from_args(a) -> int:
     save_blend = Path(a.save_blend) if a.save_blend else None
     if save_blend and (save_blend.suffix != ".blend" or not save_blend.resolve().parent.is_dir()):
         raise UserError(f"--save-blend {save_blend}: must be a .blend file in an existing folder")
+    bar, lines = progress_modes(a.quiet, sys.stdout.isatty(), sys.stderr.isatty())
     if a.executor == "dask":
         from .run.executors import generate_dask
 
@@ -115,19 +116,26 @@ def generate_from_args(a) -> int:
     if a.workers > 1 and len(ids) > 0:  # an empty shard: nothing to start, the sequential run prepares --out
         from .run.runners import generate_workers
 
-        return generate_workers(cfg, out, ids, a.workers, progress=not a.quiet)
+        return generate_workers(cfg, out, ids, a.workers, progress=bar)
     from .blender.generate import generate
 
     generate(
         cfg,
         out,
         ids,
-        progress=not a.quiet,
+        progress=bar,
         write_instance_ids=a.debug_instance_ids,
         save_blend=save_blend,
-        progress_lines=a.quiet or not sys.stdout.isatty(),
+        progress_lines=lines,
     )
     return 0
+
+
+def progress_modes(quiet: bool, stdout_tty: bool, stderr_tty: bool) -> tuple[bool, bool]:
+    """(tqdm bar, plain progress lines) for generate: the bar on a terminal's stderr, unless --quiet; one line a
+    view on stdout for a log (--quiet, or stdout not a terminal). A log that takes both streams gets the lines
+    only, not the bar's carriage-return frames beside them."""
+    return (not quiet and stderr_tty), (quiet or not stdout_tty)
 
 
 def _cmd_merge(a):

@@ -203,6 +203,21 @@ def test_progress_lines_without_openjd_env():
     assert s.getvalue() == "openjd_progress: 25.0\n"
 
 
+@pytest.mark.parametrize(
+    "quiet, stdout_tty, stderr_tty, want",
+    [
+        (False, True, True, (True, False)),  # a terminal: the bar only
+        (False, False, False, (False, True)),  # both streams to a log (make ... > log 2>&1): lines, no bar frames
+        (False, False, True, (True, True)),  # stdout piped (| tee), the bar on the terminal
+        (True, True, True, (False, True)),  # --quiet: lines for the farm log, never the bar
+    ],
+)
+def test_generate_shows_a_bar_on_a_terminal_and_lines_in_a_log(quiet, stdout_tty, stderr_tty, want):
+    from generator.cli import progress_modes
+
+    assert progress_modes(quiet, stdout_tty, stderr_tty) == want
+
+
 SUGAR = {  # each short flag with a value, and the --set items it stands for
     "--views": ("3", ["dataset.views_per_scene=3"]),
     "--resolution": ("96x64", ["camera.width=96", "camera.height=64"]),
