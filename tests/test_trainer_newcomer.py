@@ -155,3 +155,17 @@ def test_a_terminal_gets_a_progress_bar_within_the_epoch(ds, tmp_path, monkeypat
     err = capsys.readouterr().err
     assert "epoch 1/2" in err and "step" in err  # the bar's description and unit
     assert any(m.startswith("epoch 2/2 step 2/2") for m in msgs) or "epoch 2/2 step 2/2" in err
+
+
+def test_overwrite_replaces_the_run_files_instead_of_appending(ds, tmp_path):
+    """--overwrite writes a new run: its loss curve and results hold only its own steps and epochs, not the
+    rows of the run it replaced (they used to be appended below them, and the curve plotted both)."""
+    out = tmp_path / "run"
+    train(ds, out, _cfg(epochs=2, augment={"enabled": False}), log=lambda *_: None)
+    first = (out / "loss_curve.csv").read_text().splitlines()
+    train(ds, out, _cfg(epochs=1, augment={"enabled": False}), log=lambda *_: None, overwrite=True)
+    curve = (out / "loss_curve.csv").read_text().splitlines()
+    results = (out / "results.csv").read_text().splitlines()
+    assert len(first) > len(curve) > 1 and curve[0] == first[0]
+    assert [r.split(",")[0] for r in curve[1:]] == [str(i) for i in range(len(curve) - 1)]  # steps from 0
+    assert len(results) == 2 and results[1].split(",")[0] == "0"  # one epoch, epoch 0

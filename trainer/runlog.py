@@ -32,18 +32,20 @@ def duration(s: float) -> str:
 
 class RunFiles:
     """loss_curve.csv (one row a step), results.csv (one row an epoch) and the optional TensorBoard writer of a
-    run folder; a resumed run keeps the rows before its resume point and appends."""
+    run folder; a resumed run keeps the rows before its resume point and appends, a new one (``--overwrite``)
+    starts both files anew."""
 
     def __init__(self, out: Path, resume_step: int | None, resume_epoch: int, tensorboard: bool, log):
         self.curve_p, self.res_p = out / "loss_curve.csv", out / "results.csv"
         if resume_step is not None:
             truncate_csv(self.curve_p, lambda r: int(r["step"]) < resume_step)
             truncate_csv(self.res_p, lambda r: int(r["epoch"]) < resume_epoch)
-        self.fh = open(self.curve_p, "a", newline="")  # noqa: SIM115
+        mode = "a" if resume_step is not None else "w"
+        self.fh = open(self.curve_p, mode, newline="")  # noqa: SIM115
         self.wr = csv.DictWriter(self.fh, fieldnames=CURVE_FIELDS)
         if self.fh.tell() == 0:
             self.wr.writeheader()
-        self.rh = open(self.res_p, "a", newline="")  # noqa: SIM115
+        self.rh = open(self.res_p, mode, newline="")  # noqa: SIM115
         self.rwr = csv.DictWriter(self.rh, fieldnames=RESULT_FIELDS)
         if self.rh.tell() == 0:
             self.rwr.writeheader()
