@@ -4,7 +4,7 @@
 0.064 (0.01 at batch 10) and no augmentation; every other key at the trainer's default. Scored on the same 20
 images, the bar is ADD-S@0.1d >= 0.9 and a full rotation error <= 15 deg mean over the matched berries.
 
-    python benchmarks/overfit20.py --out /tmp/overfit20            # about 20-40 min on 2 loaded CPU cores
+    python benchmarks/overfit20.py --out /tmp/overfit20            # about 12-20 min on 2 CPU cores
     python benchmarks/overfit20.py --out /tmp/of_dry --steps 20    # a dry run of the whole chain
 
 Prints the two figures and PASS or FAIL (exit 0 / 1). The data is generated once into --out/data (a second run

@@ -15,8 +15,10 @@ augment:
   translation: 0.10
   scale: [0.9, 1.1]       # tz divided by the scale
   hsv: [0.015, 0.5, 0.35]
-# the old trainer's centre and rot6d scales beat the reference's at this budget; depth relative to z, log depth
-loss: {oks: 1.0, oks_sigma: 0.0707, rot_reduction: mean, depth_norm: z, depth_space: log}
+# the old trainer's centre and rot6d scales beat the reference's at this budget; depth relative to z, log depth;
+# no centre L1 (the default's, measured on the 20-image overfit, not yet on this budget: the figures above are
+# without it)
+loss: {oks: 1.0, oks_sigma: 0.0707, rot_reduction: mean, depth_norm: z, depth_space: log, centre: 0.0}
 num_workers: 0           # on 2 cores the main process reads faster than one worker beside the training
 cache_images: true
 channels_last: true      # 1.2-1.4x faster convolutions on CPU; the same computation

@@ -207,7 +207,7 @@ def test_progress_lines_without_openjd_env():
     "quiet, stdout_tty, stderr_tty, want",
     [
         (False, True, True, (True, False)),  # a terminal: the bar only
-        (False, False, False, (False, True)),  # both streams to a log (make ... > log 2>&1): lines, no bar frames
+        (False, False, False, (False, True)),  # both streams to a log (> log 2>&1): lines, no bar frames
         (False, False, True, (True, True)),  # stdout piped (| tee), the bar on the terminal
         (True, True, True, (False, True)),  # --quiet: lines for the farm log, never the bar
     ],

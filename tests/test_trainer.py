@@ -162,6 +162,33 @@ def test_default_loss_is_the_recipe_of_the_overfit_bar():
     assert float(t["ard"]) == pytest.approx(np.log(408.0 / 400.0), rel=1e-5)  # |ln(408/400)| 400 / 400
     assert float(t["oks"]) == pytest.approx(1 - np.exp(-25.0 / (2000 * 4 * 0.05**2)), rel=1e-5)
     assert float(t["ard"]) != pytest.approx(8.0 / 20.0, rel=0.05)  # not the diameter form (negative control)
+    assert w.centre == 5.0 and float(t["centre"]) == pytest.approx((3 + 4) / 8.0, rel=1e-6)  # L1, stride 8
+
+
+def test_centre_l1_is_in_stride_units_and_pulls_where_the_oks_has_let_go():
+    """The centre L1 (default weight 5): |du| + |dv| over the anchor's stride; 5 px from the centre of a 15 px box
+    the OKS's gradient is all but gone (the 20-image overfit left centres 3-10 px off), the L1's is the same as
+    at 1 px."""
+    uv_gt = torch.tensor([[50.0, 50.0]])
+    box = torch.tensor([[42.5, 42.5, 57.5, 57.5]])  # 15 px
+    P = torch.zeros(1, 1, 3)
+    R, t = torch.eye(3)[None], torch.tensor([[0.0, 0.0, 300.0]])
+    w = LossWeights()
+
+    def grads(off, stride):
+        uvp = (uv_gt + torch.tensor([[off, 0.0]])).requires_grad_(True)
+        out = pose_terms(R, t, uvp, R, t, uv_gt, box, P, torch.tensor([40.0]), torch.tensor([False]), w,
+                         stride=torch.tensor([stride]))  # fmt: skip
+        g_oks = torch.autograd.grad(out["oks"].sum(), uvp, retain_graph=True)[0][0, 0]
+        g_l1 = torch.autograd.grad(out["centre"].sum(), uvp)[0][0, 0]
+        return float(out["centre"]), float(g_oks), float(g_l1)
+
+    c1, oks_near, l1_near = grads(1.0, 8.0)
+    c5, oks_far, l1_far = grads(5.0, 8.0)
+    assert c1 == pytest.approx(1 / 8) and c5 == pytest.approx(5 / 8)
+    assert grads(5.0, 16.0)[0] == pytest.approx(5 / 16)  # the unit is the anchor's own stride
+    assert l1_far == pytest.approx(l1_near) == pytest.approx(1 / 8)
+    assert oks_far < 0.02 * oks_near  # the OKS's pull 5 px out is under 2 % of its pull at 1 px
 
 
 def test_axis_term_penalises_a_flipped_axis():

@@ -169,3 +169,22 @@ def test_overwrite_replaces_the_run_files_instead_of_appending(ds, tmp_path):
     assert len(first) > len(curve) > 1 and curve[0] == first[0]
     assert [r.split(",")[0] for r in curve[1:]] == [str(i) for i in range(len(curve) - 1)]  # steps from 0
     assert len(results) == 2 and results[1].split(",")[0] == "0"  # one epoch, epoch 0
+
+
+def test_resume_with_other_loss_weights_is_refused_naming_them(ds, run, tmp_path):
+    """Checkpoints keep every loss weight resolved (not only the keys a config set), so a run cannot resume under
+    other weights unseen, e.g. after a default changed; the refusal names the weight."""
+    from common.errors import UserError
+
+    ck = torch.load(run / "last.pt", weights_only=True)
+    assert ck["config"]["loss"]["centre"] == 5.0 and ck["config"]["loss"]["oks_sigma"] == 0.05
+    cut = tmp_path / "run"
+    shutil.copytree(run, cut)
+    with pytest.raises(UserError, match=r"another config or dataset \(loss\.centre: 5\.0 -> 0\.0\)"):
+        train(
+            ds, cut, _cfg(augment={"enabled": False}, loss={"centre": 0.0}), log=lambda *_: None, resume=True
+        )
+    ck["config"]["loss"] = {}  # a checkpoint of the old kind: only the keys its config set
+    torch.save(ck, cut / "last.pt")
+    with pytest.raises(UserError, match=r"loss\.add: None -> 1\.0"):
+        train(ds, cut, _cfg(augment={"enabled": False}), log=lambda *_: None, resume=True)

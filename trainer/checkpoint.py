@@ -31,6 +31,22 @@ def finite_weights(model) -> bool:
 RESUME_KEYS = ("train_model", "optimizer", "step", "epoch")
 
 
+def _config_diff(was: dict, now: dict) -> list[str]:
+    """'key: checkpoint value -> now' for each differing key (loss weights one by one)."""
+    out = []
+    for k in sorted(set(was) | set(now)):
+        a, b = was.get(k), now.get(k)
+        if isinstance(a, dict) and isinstance(b, dict):
+            out += [
+                f"{k}.{x}: {a.get(x)!r} -> {b.get(x)!r}"
+                for x in sorted(set(a) | set(b))
+                if a.get(x) != b.get(x)
+            ]
+        elif a != b:
+            out.append(f"{k}: {a!r} -> {b!r}")
+    return out
+
+
 def resume_state(p: Path, cfg: TrainCfg, obj_ids, model, opt, ema, scaler):
     """Load the training state of ``p`` (last.pt of the run) into the model, optimizer, EMA and scaler; returns
     (step, start_epoch, best, elapsed seconds). A checkpoint without the training state (best.pt, or weights
@@ -54,10 +70,12 @@ def resume_state(p: Path, cfg: TrainCfg, obj_ids, model, opt, ema, scaler):
             and k in TrainCfg.model_fields
         }
 
-    if same(ck.get("config")) != same(cfg.model_dump(mode="json")) or ck.get("obj_ids") != obj_ids:
+    was, now = same(ck.get("config")), same(cfg.record())
+    if was != now or ck.get("obj_ids") != obj_ids:
+        diff = _config_diff(was, now) if was != now else ["obj_ids (the dataset's objects)"]
         raise UserError(
-            f"--resume: {p} was made with another config or dataset; resume with "
-            f"the same --config and --dataset (or start a new --out)"
+            f"--resume: {p} was made with another config or dataset ({'; '.join(diff[:4])}"
+            f"{'; ...' if len(diff) > 4 else ''}); resume with the same --config and --dataset (or start a new --out)"
         )
     try:
         model.load_state_dict(ck["train_model"])
@@ -113,7 +131,7 @@ def save_checkpoint(
         "size": cfg.model,
         "num_classes": 1 if cfg.classes == "single" else len(obj_ids),
         "allocentric": cfg.allocentric,
-        "config": cfg.model_dump(mode="json"),
+        "config": cfg.record(),
         "obj_ids": list(obj_ids),
         "epoch": epoch,
         "step": step,

@@ -132,6 +132,13 @@ class TrainCfg(_S):
     # write TensorBoard scalars when the tensorboard package is importable
     tensorboard: Annotated[bool, Strict()] = False
 
+    def record(self) -> dict:
+        """The config as run files and checkpoints keep it: every key, and ``loss`` with every weight resolved, so
+        a later change of a loss default cannot resume a run with other weights unseen."""
+        from dataclasses import asdict
+
+        return self.model_dump(mode="json") | {"loss": asdict(self.weights())}
+
     def weights(self) -> LossWeights:
         try:
             return LossWeights(**self.loss)

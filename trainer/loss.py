@@ -14,6 +14,8 @@ Pose terms per positive anchor, with the scales of the reference implementation
   ``axis``: keeps the berry's axis from flipping even where the rest of the target is relaxed.
 - ``oks``: 1 - exp(-d^2 / (4 sigma^2 area)) on the projected centre, weight 5 (reference), sigma 0.05 (the
   reference's 0.026 gives no gradient beyond about a pixel on the 15 px boxes of a small input).
+- ``centre``: L1 on the projected centre in stride units, weight 5 (not in the reference): a gradient that
+  does not vanish where the OKS's does, a few pixels from the centre.
 - ``ard``: depth error relative to depth, |dz| / z (``depth_norm: z``, the default); ``depth_norm: diameter``
   gives the reference's |dz| / diameter (``adds_loss_z``). ``depth_space: log`` measures the error in log depth,
   |ln tz^ - ln tz| * tz (equal to |dz| to first order, then divided as depth_norm says): the depth head
@@ -46,6 +48,10 @@ class LossWeights:
     axis: float = 1.0  # L1 on the model z axis (third column of R): no axis flips
     oks: float = 5.0  # the reference's reg_weight on the centre keypoint
     ard: float = 1.0
+    # L1 on the projected centre in stride units (YOLOX's L1 habit applied to the centre): the same gradient at any
+    # error, where the OKS's vanishes ~4 px out on a 15 px box (sigma 0.05) and centres stuck 3-10 px off. The
+    # 20-image overfit (benchmarks/overfit20.py): ADD-S@0.1d 0.823 without it, 0.908 at weight 1, 0.985 at 5
+    centre: float = 5.0
     # the reference has 0.026 (falloff 4 sigma^2 area: under a pixel for a 15 px box at 160x128, so the term gives
     # no gradient until the centre is already close); 0.05 is a 1/e radius of 10 % of the box side
     oks_sigma: float = 0.05
@@ -195,6 +201,7 @@ def compute_loss(
         "axis": zero,
         "oks": zero,
         "ard": zero,
+        "centre": zero,
     }
     if pos:
         bi = torch.cat([torch.full((len(a),), b, dtype=torch.long, device=a.device) for b, a, _ in pos])
@@ -225,6 +232,7 @@ def compute_loss(
             axes,
             R_head[bi, ai] if allocentric else None,
             logz,
+            stride[ai],
         )
         for k, v in pose.items():
             parts[k] = v.sum() / n_pos
@@ -237,6 +245,7 @@ def compute_loss(
         + w.axis * parts["axis"]
         + w.oks * parts["oks"]
         + w.ard * parts["ard"]
+        + w.centre * parts["centre"]
     )
     return total, {k: float(v.detach()) for k, v in parts.items()} | {"n_pos": n_pos}
 
@@ -256,12 +265,14 @@ def pose_terms(
     axes=None,
     R_allo=None,
     logz=None,
+    stride=None,
 ) -> dict:
     """Per-instance pose losses (not yet summed): ADD(-S)/diameter, rot6d L1, axis L1, OKS, depth.
 
     ``sym`` (N,) marks instances of objects declared symmetric (ADD-S); ``axes`` (N, 3) their continuous
     symmetry axis in the model frame, zero where there is none (default: z for every symmetric one). ``R_allo``: the head's allocentric rotation when the model predicts one.
     ``logz``: the predicted ln tz before the decoder's bound (default: ln of ``tp``'s z), for ``depth_space: log``.
+    ``stride``: (N,) each anchor's stride, the centre L1's unit (default 8, the finest level).
     """
     x_gt = P @ R_gt.transpose(1, 2) + t_gt[:, None]
     x_pr = P @ Rp.transpose(1, 2) + tp[:, None]
@@ -292,7 +303,9 @@ def pose_terms(
     else:
         dz = (tp[:, 2] - t_gt[:, 2]).abs()
     ard = dz / diam if w.depth_norm == "diameter" else dz / t_gt[:, 2].clamp(min=1.0)
-    return {"add": add / diam, "rot": rot, "axis": axis, "oks": oks, "ard": ard}
+    st = stride if stride is not None else uvp.new_full((len(uvp),), 8.0)
+    centre = (uvp - uv_gt).abs().sum(-1) / st
+    return {"add": add / diam, "rot": rot, "axis": axis, "oks": oks, "ard": ard, "centre": centre}
 
 
 def _paired_iou(a, b):

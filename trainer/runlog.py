@@ -12,13 +12,13 @@ from pathlib import Path
 import numpy as np
 
 CURVE_FIELDS = [
-    "step", "epoch", "lr", "loss", "obj", "cls", "iou", "add", "rot", "axis", "oks", "ard", "n_pos", "sec",
-    "grad_norm",
+    "step", "epoch", "lr", "loss", "obj", "cls", "iou", "add", "rot", "axis", "oks", "ard", "centre", "n_pos",
+    "sec", "grad_norm",
 ]  # fmt: skip
-LOSS_PARTS = ("obj", "cls", "iou", "add", "rot", "axis", "oks", "ard")
+LOSS_PARTS = ("obj", "cls", "iou", "add", "rot", "axis", "oks", "ard", "centre")
 RESULT_FIELDS = [
-    "epoch", "step", "lr", "loss", "add", "rot", "axis", "oks", "ard", "sec", "val_adds_0.1", "val_adds_0.5",
-    "val_rot_err_deg", "val_axis_err_deg", "val_transl_err_mm", "best",
+    "epoch", "step", "lr", "loss", "add", "rot", "axis", "oks", "ard", "centre", "sec", "val_adds_0.1",
+    "val_adds_0.5", "val_rot_err_deg", "val_axis_err_deg", "val_transl_err_mm", "best",
 ]  # fmt: skip
 
 
@@ -54,7 +54,7 @@ class RunFiles:
     def step(self, row: dict) -> None:
         self.wr.writerow(row)
         if self.tb:
-            for k in ("loss", "add", "rot", "axis", "oks", "ard", "iou", "obj", "lr"):
+            for k in ("loss", "add", "rot", "axis", "oks", "centre", "ard", "iou", "obj", "lr"):
                 self.tb.add_scalar(f"train/{k}", row[k], row["step"])
 
     def epoch(self, row: dict) -> None:
@@ -132,7 +132,9 @@ class Progress:
         if not (first or last or extra or time.perf_counter() - self.last_line >= self.every_s):
             return
         parts = " ".join(
-            f"{k} {row[k]:.3f}" for k in ("add", "rot", "axis", "oks", "ard") if row.get(k) is not None
+            f"{k} {row[k]:.3f}"
+            for k in ("add", "rot", "axis", "oks", "centre", "ard")
+            if row.get(k) is not None
         )
         loss = "n/a" if row.get("loss") is None else f"{row['loss']:.3f}"
         lr = "n/a" if row.get("lr") is None else f"{row['lr']:.4g}"
@@ -214,7 +216,9 @@ def plot_curve(csv_path: Path, png: Path, results_csv: Path | None = None):
     ax[0].plot(steps[: len(smooth(tot))], smooth(tot), color="#c0392b")
     ax[0].set_title("total loss (moving average)")
     ax[0].set_xlabel("step")
-    for k in ("add", "rot", "axis", "oks", "ard", "iou", "obj"):
+    for k in ("add", "rot", "axis", "oks", "centre", "ard", "iou", "obj"):
+        if k not in rows[0]:  # a curve written before the term existed
+            continue
         v = smooth([float(r[k]) for r in rows])
         ax[1].plot(steps[: len(v)], np.maximum(v, 1e-6), label=k)
     ax[1].set_yscale("log")

@@ -441,7 +441,7 @@ class Trainer:
             "val_dataset": str(self.val_dataset) if self.val_dataset else None,
             "val_split": self.val_split,
             **self.args,
-            "config": self.cfg.model_dump(mode="json"),
+            "config": self.cfg.record(),
         }
 
     def validate(self, net, rrow: dict) -> str:
