@@ -47,11 +47,11 @@ TEST_WORKERS ?= 2
 
 # Everything, as CI runs it (about 10 min and under 4 GB per process on 2 cores; see docs/development.md).
 test: venv
-	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile --durations=15 tests
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder --durations=15 tests
 
 # The edit loop: no Blender renders, installs, browsers or long training (about 2 min on 2 cores).
 test-fast: venv
-	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile -m "not slow" tests
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder -m "not slow" tests
 
 # Lint, format, types and the import contracts, as CI checks them.
 lint: venv

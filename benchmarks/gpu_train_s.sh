@@ -7,7 +7,7 @@
 #
 # DRY=1 runs every step on the CPU with tiny data (1 + 1 scenes of 2 views at 128x96, 1 sample), 3 training steps
 # of batch 2 at 128x96 and 2 timed runs, so that a change that would break the GPU run fails a test
-# (tests/test_gpu_train_dry.py) instead; its figures mean nothing.
+# (tests/test_gpu_script.py) instead; its figures mean nothing.
 #
 # Data: generated on the machine's CPUs (Cycles CPU, configs/paper.yaml at 640x480, few samples; the
 # device machine has no network, so nothing is downloaded). Everything goes under $OUT; the figures are

@@ -9,6 +9,12 @@ phases and the hungriest ones.
     python benchmarks/test_suite_resources.py -m "not slow"   # the fast tier (make test-fast)
     python benchmarks/test_suite_resources.py --root /tmp/old_clone   # another checkout, same interpreter
     python benchmarks/test_suite_resources.py -- -n 2 --dist loadfile  # extra pytest arguments
+    python benchmarks/test_suite_resources.py --write-durations tests/durations.json -- -n 2 --dist loadfile \
+        --no-loadscope-reorder                                  # refresh the test files' seconds (below)
+
+tests/durations.json holds each test file's seconds (every phase of every test summed): under pytest-xdist the
+suite's conftest hands the files to the workers longest first, so that one long file does not start last and
+keep one worker busy while the other idles. Refresh it after adding or slowing down a test file.
 
 Installs are not part of the figure: run it inside a made venv (`make venv`). Quote ratios only between runs
 made back to back on the same machine.
@@ -51,6 +57,15 @@ def _tree_rss(p: psutil.Process) -> tuple[float, float, str]:
     return best, total, name
 
 
+def file_seconds(rows: list[dict]) -> dict[str, float]:
+    """Each test file's seconds: every phase (setup, call, teardown) of each of its tests, summed."""
+    out: dict[str, float] = {}
+    for r in rows:
+        f = r["test"].split("::")[0]
+        out[f] = out.get(f, 0.0) + float(r["seconds"])
+    return {f: round(v, 1) for f, v in out.items()}
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0], allow_abbrev=False)
     ap.add_argument("-m", dest="marker", default=None, help='pytest -m expression, e.g. "not slow"')
@@ -63,6 +78,12 @@ def main(argv=None) -> int:
     ap.add_argument("--top", type=int, default=15, help="how many of the slowest / largest phases to list")
     ap.add_argument(
         "--log", type=Path, default=None, help="keep every test phase's seconds and peak MB here (JSON lines)"
+    )
+    ap.add_argument(
+        "--write-durations",
+        type=Path,
+        default=None,
+        help="write each test file's seconds (all phases summed) here as JSON (tests/durations.json)",
     )
     ap.add_argument(
         "pytest_args", nargs="*", help="more pytest arguments after --, e.g. -- -n 2 --dist loadfile"
@@ -99,6 +120,9 @@ def main(argv=None) -> int:
     rows = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
     if not a.log:
         log.unlink()
+    if a.write_durations:
+        a.write_durations.write_text(json.dumps(file_seconds(rows), indent=1, sort_keys=True) + "\n")
+        print(f"wrote the seconds of {len(file_seconds(rows))} test files to {a.write_durations}")
     print(f"\ntest suite: {' '.join(cmd[3:])} in {a.root}")
     print(f"exit {rc}, wall {wall:.1f} s, {len({r['test'] for r in rows})} tests")
     print(

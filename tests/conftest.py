@@ -123,6 +123,29 @@ def pytest_runtest_teardown(item, nextitem):
     return (yield from _guarded(item, "teardown"))
 
 
+DURATIONS = Path(__file__).with_name("durations.json")  # refreshed by benchmarks/test_suite_resources.py
+UNKNOWN_FILE_S = 20.0  # a file not in it yet (a new one) counts as a middling one
+
+
+def order_by_file_seconds(items: list, seconds: dict[str, float], default: float = UNKNOWN_FILE_S) -> list:
+    """The items with their files longest first (each file's tests in their own order): pytest-xdist's loadfile
+    hands files out in this order (with --no-loadscope-reorder), so the long ones do not start last."""
+    first = {}
+    for i, it in enumerate(items):
+        first.setdefault(it.nodeid.split("::")[0], i)
+    return sorted(items, key=lambda it: (-seconds.get(f := it.nodeid.split("::")[0], default), first[f]))
+
+
+def pytest_collection_modifyitems(session, config, items):
+    if not os.environ.get("PYTEST_XDIST_WORKER") or not DURATIONS.is_file():
+        return  # one process: the files in their usual order
+    try:
+        seconds = json.loads(DURATIONS.read_text())
+    except ValueError:
+        return
+    items[:] = order_by_file_seconds(items, seconds)
+
+
 @pytest.fixture(autouse=True)
 def _signals_restored():
     """Every test leaves SIGINT, SIGTERM and the signal wake-up fd as it found them. A command run in-process

@@ -1,0 +1,44 @@
+"""The suite's own scheduling (tests/conftest.py): under pytest-xdist the test files go to the workers longest
+first, from tests/durations.json, so a long file does not start last and keep one worker busy alone."""
+
+import json
+from pathlib import Path
+from types import SimpleNamespace
+
+import conftest
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _items(*nodeids):
+    return [SimpleNamespace(nodeid=n) for n in nodeids]
+
+
+def test_files_go_longest_first_and_keep_their_own_order():
+    items = _items("tests/a.py::t1", "tests/b.py::t1", "tests/a.py::t2", "tests/c.py::t1", "tests/b.py::t2")
+    got = [i.nodeid for i in conftest.order_by_file_seconds(items, {"tests/a.py": 1.0, "tests/b.py": 50.0})]
+    # b (50 s), then c (not in the file: counts as UNKNOWN_FILE_S, 20 s), then a (1 s)
+    assert got == ["tests/b.py::t1", "tests/b.py::t2", "tests/c.py::t1", "tests/a.py::t1", "tests/a.py::t2"]
+    same = {"tests/a.py": 5.0, "tests/b.py": 5.0, "tests/c.py": 5.0}  # ties: the collection's file order
+    assert [i.nodeid for i in conftest.order_by_file_seconds(items, same)][:2] == [
+        "tests/a.py::t1",
+        "tests/a.py::t2",
+    ]
+
+
+def test_durations_file_names_existing_test_files_with_seconds():
+    seconds = json.loads(conftest.DURATIONS.read_text())
+    assert seconds and all(isinstance(v, (int, float)) and v >= 0 for v in seconds.values())
+    missing = [f for f in seconds if not (ROOT / f).is_file()]
+    assert not missing, (
+        f"{conftest.DURATIONS}: no such test files {missing} (refresh it, docs/development.md)"
+    )
+
+
+def test_make_test_keeps_the_order_for_the_loadfile_scheduler():
+    # without --no-loadscope-reorder xdist re-sorts the files by their number of tests, and the single long
+    # tests (the trainer demo, the GPU script's dry run) start last again
+    make = (ROOT / "Makefile").read_text()
+    for target in ("test:", "test-fast:"):
+        rule = make.split(f"\n{target}", 1)[1].split("\n\n", 1)[0]
+        assert "--dist loadfile --no-loadscope-reorder" in rule, target
