@@ -181,7 +181,7 @@ def test_centre_l1_is_in_stride_units_and_pulls_where_the_oks_has_let_go():
                          stride=torch.tensor([stride]))  # fmt: skip
         g_oks = torch.autograd.grad(out["oks"].sum(), uvp, retain_graph=True)[0][0, 0]
         g_l1 = torch.autograd.grad(out["centre"].sum(), uvp)[0][0, 0]
-        return float(out["centre"]), float(g_oks), float(g_l1)
+        return float(out["centre"].detach()), float(g_oks), float(g_l1)
 
     c1, oks_near, l1_near = grads(1.0, 8.0)
     c5, oks_far, l1_far = grads(5.0, 8.0)

@@ -48,7 +48,7 @@ def _curve(run):
 
 @pytest.mark.slow
 def test_overfit_rotation_beats_the_constant_baseline(ds, tmp_path):
-    """A few hundred steps on the two-image fixture (a sphere declared symmetric, a box that is not): the
+    """150 steps on the two-image fixture (a sphere declared symmetric, a box that is not): the
     rotation loss of the trained network falls clearly below the rotation loss of the best constant
     rotation, both computed with the same loss function on the same images and the same SimOTA positives."""
     from trainer.checkpoint import load_checkpoint
@@ -57,7 +57,7 @@ def test_overfit_rotation_beats_the_constant_baseline(ds, tmp_path):
     from trainer.loss import compute_loss
 
     run = tmp_path / "run"
-    cfg = _cfg(epochs=300, ema=False)
+    cfg = _cfg(epochs=150, ema=False)  # the trained loss is ~0.13 of the baseline at 150 steps, ~0.06 at 300
     train(ds, run, cfg, log=lambda *_: None)
     model, ck = load_checkpoint(run / "last.pt")
     model.train()  # batch statistics, as in training
@@ -124,7 +124,7 @@ def test_resume_reproduces_an_uninterrupted_run(ds, tmp_path):
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(Trainer, "before_iter", stop)
         with pytest.raises(KeyboardInterrupt):
-            train(ds, cut, _cfg(), log=lambda *_: None)
+            train(ds, cut, _cfg(save_every_s=0.0), log=lambda *_: None)  # last.pt after every epoch
     ck = torch.load(cut / "last.pt", weights_only=True)
     assert ck["epoch"] == 19 and ck["step"] == 20 and "optimizer" in ck and ck["ema_updates"] == 20
     s_cut = train(ds, cut, _cfg(), log=lambda *_: None, resume=True)
@@ -673,7 +673,7 @@ def test_channels_last_trains_the_same_network_in_the_nhwc_layout(ds, tmp_path):
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(Trainer, "before_iter", stop)
         with pytest.raises(KeyboardInterrupt):
-            train(ds, run, _cfg(epochs=24, channels_last=True), log=lambda *_: None)
+            train(ds, run, _cfg(epochs=24, channels_last=True, save_every_s=0.0), log=lambda *_: None)
     train(ds, plain, _cfg(epochs=1), log=lambda *_: None)
     loss, loss0 = (np.array([float(r["loss"]) for r in _curve(r)]) for r in (run, plain))
     assert len(loss) == 21 and np.isfinite(loss).all() and loss[0] == pytest.approx(loss0[0], rel=1e-3)

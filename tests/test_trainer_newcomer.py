@@ -188,3 +188,26 @@ def test_resume_with_other_loss_weights_is_refused_naming_them(ds, run, tmp_path
     torch.save(ck, cut / "last.pt")
     with pytest.raises(UserError, match=r"loss\.add: None -> 1\.0"):
         train(ds, cut, _cfg(augment={"enabled": False}), log=lambda *_: None, resume=True)
+
+
+@pytest.mark.parametrize("every, saved", [(1e6, [0, 4]), (0.0, [0, 1, 2, 3, 4])])
+def test_last_pt_is_written_after_the_first_and_last_epoch_and_every_save_every_s(
+    ds, tmp_path, monkeypatch, every, saved
+):
+    """A checkpoint a small set's every epoch doubled the run (a save took as long as a step): last.pt is written
+    after the first epoch, then once save_every_s passed, and after the last; 0 writes it after every epoch."""
+    import trainer.train as tt
+
+    epochs = []
+    real = tt.save_checkpoint
+
+    def spy(path, *a, **kw):
+        if path.name == "last.pt":
+            epochs.append(a[3])  # (net, cfg, obj_ids, epoch, ...)
+        return real(path, *a, **kw)
+
+    monkeypatch.setattr(tt, "save_checkpoint", spy)
+    out = tmp_path / "run"
+    train(ds, out, _cfg(epochs=5, save_every_s=every, augment={"enabled": False}), log=lambda *_: None)
+    assert epochs == saved
+    assert torch.load(out / "last.pt", weights_only=True)["epoch"] == 4  # the run's end is always kept

@@ -127,6 +127,11 @@ class TrainCfg(_S):
     # skip the file read and the JPEG decode (W x H x 3 bytes an image: 230 MB for 1,000 at 320x240); refused
     # when it would take more than 70 % of the memory available
     cache_images: Annotated[bool, Strict()] = False
+    # last.pt (weights and training state) after the first epoch, then after an epoch once this many seconds
+    # passed since the last one, and after the last epoch; 0: after every epoch. A killed run resumes from it, so
+    # at most this much training is redone; on a small set (1-2 steps an epoch) a save every epoch took as long
+    # as the step itself (0.2 s for nano on 2 CPU cores)
+    save_every_s: Annotated[Num, Field(ge=0, le=1e6)] = 30.0
     # validate every N epochs (0: never); best.pt by ADD-S@0.1d
     val_every: Annotated[Int, Field(ge=0, le=EPOCHS_MAX)] = 0
     # write TensorBoard scalars when the tensorboard package is importable

@@ -182,6 +182,7 @@ class Trainer:
         self.args = args or {}
         self.step, self.epoch, self.start_epoch, self.best, self.elapsed = 0, 0, 0, -1.0, 0.0
         self.last_saved: int | None = None  # the epoch of the last checkpoint written (or resumed from)
+        self.t_saved = time.perf_counter()  # when it was written
         self.files: RunFiles | None = None
         self.progress: Progress | None = None
         self.loaders: dict = {}
@@ -318,9 +319,6 @@ class Trainer:
 
     def after_epoch(self) -> None:
         net = self.ema.model if self.ema else self.model
-        for m, what in ((self.model, "weights"), (net, "EMA weights")):
-            if not finite_weights(m):
-                self.stop(f"the {what} are not finite after the epoch")
         rows = self.ep_rows
         rrow = {
             "epoch": self.epoch,
@@ -330,12 +328,18 @@ class Trainer:
             "sec": time.perf_counter() - self.t0,
         }
         last = self.step >= self.total or self.epoch == self.cfg.epochs - 1
-        extra = ""
-        if self.cfg.val_every and ((self.epoch + 1) % self.cfg.val_every == 0 or last):
-            extra = self.validate(net, rrow)
+        validating = bool(self.cfg.val_every) and ((self.epoch + 1) % self.cfg.val_every == 0 or last)
+        every = self.cfg.save_every_s
+        save = last or self.last_saved is None or not every or time.perf_counter() - self.t_saved >= every
+        if save or validating:  # (the steps check the output, the loss and the gradient themselves)
+            for m, what in ((self.model, "weights"), (net, "EMA weights")):
+                if not finite_weights(m):
+                    self.stop(f"the {what} are not finite after the epoch")
+        extra = self.validate(net, rrow) if validating else ""
         self.files.epoch(rrow)
-        self.save(out_name="last.pt", net=net, with_state=True)
-        self.last_saved = self.epoch
+        if save:
+            self.save(out_name="last.pt", net=net, with_state=True)
+            self.last_saved, self.t_saved = self.epoch, time.perf_counter()
         self.progress.end_epoch(rrow, last, extra)
 
     def after_train(self) -> dict:
