@@ -66,7 +66,8 @@ def resume_state(p: Path, cfg: TrainCfg, obj_ids, model, opt, ema, scaler):
         return {
             k: v
             for k, v in (c if isinstance(c, dict) else {}).items()
-            if k not in ("threads", "num_workers", "val_every", "tensorboard", "channels_last", "save_every_s")
+            if k
+            not in ("threads", "num_workers", "val_every", "tensorboard", "channels_last", "save_every_s")
             and k in TrainCfg.model_fields
         }
 
