@@ -110,6 +110,27 @@ def test_instance_id_map_matches_gt_indices(sd):
             assert iou > 0.8, (im, gi, iou)
 
 
+def test_seen_fract_is_the_own_share_of_the_silhouette_in_the_index_pass(sd):
+    """scene_gt_strawberry.json's seen_fract against the written files: the pixels of mask/ where instance_id/
+    holds the instance's own id, over px_count_all (visib_fract's denominator: a berry cut by the image border
+    is partly unseen). On a table top nothing lies within delta on a berry, so it follows BOP's visib_fract up
+    to the index pass's jittered edge pixels."""
+    extra = json.loads((sd / "scene_gt_strawberry.json").read_text())
+    info = json.loads((sd / "scene_gt_info.json").read_text())
+    n = 0
+    for im, es in extra.items():
+        ids = iio.imread(sd / "instance_id" / f"{int(im):06d}.png").astype(np.int64)
+        for gi, e in enumerate(es):
+            m = iio.imread(sd / "mask" / f"{int(im):06d}_{gi:06d}.png") > 0
+            n_all = info[im][gi]["px_count_all"]
+            want = round(int((m & (ids == gi + 1)).sum()) / n_all, 4) if n_all else 0.0
+            assert e["seen_fract"] == pytest.approx(want, abs=1e-4), (im, gi)
+            if m.sum() >= 100:  # edge pixels weigh less on larger silhouettes
+                assert abs(e["seen_fract"] - info[im][gi]["visib_fract"]) < 0.15, (im, gi)
+                n += 1
+    assert n > 0
+
+
 def test_validator_accepts_the_extra_folders(sd):
     from bop.validate.report import validate_dataset
 

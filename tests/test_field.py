@@ -239,6 +239,36 @@ def test_leaves_occlude_in_mask_visib_and_are_reported(field_ds):
 
 
 @pytest.mark.slow
+def test_seen_fract_counts_a_leaf_lying_on_a_berry_as_hiding_it(field_ds):
+    """BOP's delta test calls a berry pixel visible where a leaf lies within 15 mm in front of it; seen_fract
+    (scene_gt_strawberry.json) counts only the pixels where the berry itself is nearest in the index pass, over
+    px_count_all: the written files' own share, never above visib_fract beyond the jittered edge pixels, and
+    below it by exactly such leaf pixels where a leaf lies on a berry."""
+    from bop.io import read_image
+
+    sd = _scene(field_ds)
+    extra = json.loads((sd / "scene_gt_strawberry.json").read_text())
+    info = json.loads((sd / "scene_gt_info.json").read_text())
+    leaf_on_berry = 0
+    for im, es in extra.items():
+        ids = read_image(sd / "instance_id" / f"{int(im):06d}.png").astype(np.int64)
+        for gi, e in enumerate(es):
+            m = read_image(sd / "mask" / f"{int(im):06d}_{gi:06d}.png") > 0
+            mv = read_image(sd / "mask_visib" / f"{int(im):06d}_{gi:06d}.png") > 0
+            n_all = info[im][gi]["px_count_all"]
+            own = int((m & (ids == gi + 1)).sum())
+            assert e["seen_fract"] == pytest.approx(own / n_all if n_all else 0.0, abs=1e-4), (im, gi)
+            assert e["seen_fract"] <= info[im][gi]["visib_fract"] + 0.15, (im, gi)
+            leaf_px = int(
+                (mv & (ids >= 2000) & (ids < 4000)).sum()
+            )  # "visible" by BOP, a leaf in the index pass
+            if leaf_px >= 3:
+                leaf_on_berry += 1
+                assert e["seen_fract"] < info[im][gi]["visib_fract"], (im, gi)
+    assert leaf_on_berry > 0, "no leaf lies within delta on any berry of the test scene"
+
+
+@pytest.mark.slow
 def test_trainer_reader_reads_field_scenes(field_ds):
     from trainer.data import list_images
 

@@ -65,6 +65,25 @@ def _spec_without_timings(p: Path) -> dict:
     return d
 
 
+# scene_gt_strawberry.json keys added after the fixtures were made (each tested against the files on its own):
+# the rest of the file must be the fixture's, and every instance must have them
+ADDED_EXTRA_KEYS = ("seen_fract",)
+
+
+def _extra_without_added(p: Path) -> dict:
+    d = json.loads(p.read_text())
+    for es in d.values():
+        for e in es:
+            for k in ADDED_EXTRA_KEYS:
+                e.pop(k, None)
+    return d
+
+
+def _check_extra(ref: Path, new: Path) -> None:
+    assert all(k in e for es in json.loads(new.read_text()).values() for e in es for k in ADDED_EXTRA_KEYS)
+    assert _extra_without_added(ref) == _extra_without_added(new), f"{new} differs from the reference"
+
+
 # the bound on an RGB image that is not byte-identical: mean absolute difference and largest one, in 8-bit levels
 RGB_MEAN_TOL, RGB_MAX_TOL = 0.2, 10
 
@@ -99,6 +118,8 @@ def _compare(ref_root: Path, new_root: Path, skip=lambda rel: False):
             continue
         if rel.endswith("scene_spec.json"):  # a diffable log of the scene; its timings are wall-clock
             assert _spec_without_timings(p) == _spec_without_timings(new[rel]), rel
+        elif rel.endswith("scene_gt_strawberry.json"):
+            _check_extra(p, new[rel])
         elif "/rgb/" in rel and p.read_bytes() != new[rel].read_bytes():
             why = _rgb_close(p, new[rel])
             assert why is None, f"{rel} differs from the reference: {why}"
@@ -187,6 +208,5 @@ def test_field_output_matches_the_reference(tmp_path):
     _generate(FIELD_FIX / "config.yaml", out)
     n = _compare(FIELD_FIX / "dataset", out)
     assert n >= 16  # rgb, depth, 4 masks x 2, json files of 1 scene x 2 views
-    assert (out / "train_pbr" / "000000" / "scene_gt_strawberry.json").read_bytes() == (
-        FIELD_FIX / "dataset" / "train_pbr" / "000000" / "scene_gt_strawberry.json"
-    ).read_bytes()
+    rel = Path("train_pbr") / "000000" / "scene_gt_strawberry.json"
+    _check_extra(FIELD_FIX / "dataset" / rel, out / rel)  # the harvest extras too, not only the files' set

@@ -192,6 +192,18 @@ class AnnotatedView:
     masks: list  # (mask, mask_visib) per gt
 
 
+def seen_fraction(mask: np.ndarray, ids: np.ndarray, own: int, px_count_all: int) -> float:
+    """The share of an instance's whole silhouette (``px_count_all``, as visib_fract's: the part outside the image
+    counts) where it is itself the nearest surface in the object-index pass, inside its mask. BOP's visib_fract
+    counts a pixel visible where the rendered depth is within delta (15 mm) of the model's, so a leaf lying on a
+    berry leaves it "visible"; this counts only the berry's own pixels (0 for an empty silhouette). Cycles
+    writes the index of one jittered sample per pixel, so silhouette-edge pixels can go either way: a berry in
+    full view reads ~0.9-1.0, less the smaller it is."""
+    if px_count_all <= 0:
+        return 0.0
+    return round(int((mask.astype(bool) & (ids == own)).sum()) / px_count_all, 4)
+
+
 def annotate_view(
     cfg: Config, prepared: PreparedScene, view: View, rendered: RenderedView, cache: ModelCache
 ) -> AnnotatedView:
@@ -200,7 +212,9 @@ def annotate_view(
     W, H, K = intr.width, intr.height, intr.K
     ds = cfg.dataset
     gts, infos, extras, masks = [], [], [], []
-    for it in prepared.built.strawberries:
+    # Cycles' object-index pass: gt_idx + 1 where a strawberry is the nearest surface (scene_build, field_build)
+    ids = np.round(rendered.passes["ViewLayer.Object Index.X"]).astype(np.int64)
+    for gi, it in enumerate(prepared.built.strawberries):
         b = it.spec
         R, t = pose_m2c(view.R_w2c, view.t_w2c, it.pose)
         m = cache.full(b.obj_id)
@@ -214,6 +228,7 @@ def annotate_view(
                 "ripeness_stage": b.ripeness_stage,
                 "scale": b.scale,
                 "instance_seed": b.instance_seed,
+                "seen_fract": seen_fraction(ann.mask, ids, gi + 1, ann.info["px_count_all"]),
             }
         )
         masks.append((ann.mask, ann.mask_visib))
