@@ -210,31 +210,37 @@ def test_cutting_point_projects_onto_its_pedicel_in_the_object_index_pass(field_
     assert depth_ok >= 1
 
 
-@pytest.mark.slow
-def test_leaves_occlude_in_mask_visib_and_are_reported(field_ds):
+def _instances(field_ds):
+    """Per berry of each view: (im, gi, its harvest extras, its gt_info, the view's index pass, mask, mask_visib)."""
     from bop.io import read_image
 
     sd = _scene(field_ds)
     extra = json.loads((sd / "scene_gt_strawberry.json").read_text())
     info = json.loads((sd / "scene_gt_info.json").read_text())
-    hidden_by_plants = 0
     for im, es in extra.items():
         ids = read_image(sd / "instance_id" / f"{int(im):06d}.png").astype(np.int64)
         for gi, e in enumerate(es):
             m = read_image(sd / "mask" / f"{int(im):06d}_{gi:06d}.png") > 0
             mv = read_image(sd / "mask_visib" / f"{int(im):06d}_{gi:06d}.png") > 0
-            assert not (mv & ~m).any()
-            hid = m & ~mv
-            n = max(int(m.sum()), 1)
-            leaves = int((hid & (ids >= 2000) & (ids < 4000)).sum())
-            fruit = int(
-                (hid & (((ids >= 1) & (ids < 1000) & (ids != gi + 1)) | ((ids >= 6000) & (ids < 7000)))).sum()
-            )
-            assert e["occlusion"]["leaves"] == pytest.approx(leaves / n, abs=1e-4)
-            assert e["occlusion"]["fruit"] == pytest.approx(fruit / n, abs=1e-4)
-            hidden_by_plants += leaves
-            if info[im][gi]["px_count_all"]:
-                assert info[im][gi]["visib_fract"] <= 1.0
+            yield im, gi, e, info[im][gi], ids, m, mv
+
+
+@pytest.mark.slow
+def test_leaves_occlude_in_mask_visib_and_are_reported(field_ds):
+    hidden_by_plants = 0
+    for _, gi, e, inf, ids, m, mv in _instances(field_ds):
+        assert not (mv & ~m).any()
+        hid = m & ~mv
+        n = max(int(m.sum()), 1)
+        leaves = int((hid & (ids >= 2000) & (ids < 4000)).sum())
+        fruit = int(
+            (hid & (((ids >= 1) & (ids < 1000) & (ids != gi + 1)) | ((ids >= 6000) & (ids < 7000)))).sum()
+        )
+        assert e["occlusion"]["leaves"] == pytest.approx(leaves / n, abs=1e-4)
+        assert e["occlusion"]["fruit"] == pytest.approx(fruit / n, abs=1e-4)
+        hidden_by_plants += leaves
+        if inf["px_count_all"]:
+            assert inf["visib_fract"] <= 1.0
     assert hidden_by_plants > 0, "no leaf or stalk hides any berry in mask_visib"
 
 
@@ -244,27 +250,16 @@ def test_seen_fract_counts_a_leaf_lying_on_a_berry_as_hiding_it(field_ds):
     (scene_gt_strawberry.json) counts only the pixels where the berry itself is nearest in the index pass, over
     px_count_all: the written files' own share, never above visib_fract beyond the jittered edge pixels, and
     below it by exactly such leaf pixels where a leaf lies on a berry."""
-    from bop.io import read_image
-
-    sd = _scene(field_ds)
-    extra = json.loads((sd / "scene_gt_strawberry.json").read_text())
-    info = json.loads((sd / "scene_gt_info.json").read_text())
     leaf_on_berry = 0
-    for im, es in extra.items():
-        ids = read_image(sd / "instance_id" / f"{int(im):06d}.png").astype(np.int64)
-        for gi, e in enumerate(es):
-            m = read_image(sd / "mask" / f"{int(im):06d}_{gi:06d}.png") > 0
-            mv = read_image(sd / "mask_visib" / f"{int(im):06d}_{gi:06d}.png") > 0
-            n_all = info[im][gi]["px_count_all"]
-            own = int((m & (ids == gi + 1)).sum())
-            assert e["seen_fract"] == pytest.approx(own / n_all if n_all else 0.0, abs=1e-4), (im, gi)
-            assert e["seen_fract"] <= info[im][gi]["visib_fract"] + 0.15, (im, gi)
-            leaf_px = int(
-                (mv & (ids >= 2000) & (ids < 4000)).sum()
-            )  # "visible" by BOP, a leaf in the index pass
-            if leaf_px >= 3:
-                leaf_on_berry += 1
-                assert e["seen_fract"] < info[im][gi]["visib_fract"], (im, gi)
+    for im, gi, e, inf, ids, m, mv in _instances(field_ds):
+        n_all = inf["px_count_all"]
+        own = int((m & (ids == gi + 1)).sum())
+        assert e["seen_fract"] == pytest.approx(own / n_all if n_all else 0.0, abs=1e-4), (im, gi)
+        assert e["seen_fract"] <= inf["visib_fract"] + 0.15, (im, gi)
+        leaf_px = int((mv & (ids >= 2000) & (ids < 4000)).sum())  # "visible" by BOP, a leaf in the index pass
+        if leaf_px >= 3:
+            leaf_on_berry += 1
+            assert e["seen_fract"] < inf["visib_fract"], (im, gi)
     assert leaf_on_berry > 0, "no leaf lies within delta on any berry of the test scene"
 
 
