@@ -1,10 +1,11 @@
 """Ultralytics' own code reads `strawberry-bop export yolo`'s datasets: its dataset check and loader find every
 image and label with none missing or corrupt, and `yolo train` runs one epoch on CPU from each task's model YAML.
 
-Skipped where ``ultralytics`` is not installed (the CI step ``.ci/ultralytics`` installs it beside the CPU torch
-pin). Ultralytics runs in a subprocess with the offline settings of docs/exports.md: ``YOLO_OFFLINE=1`` (no
-online checks), ``YOLO_AUTOINSTALL=0`` (no pip), its settings in a temporary ``YOLO_CONFIG_DIR``, a model from
-its YAML (no weights download) and ``plots=False`` (the plots fetch a font).
+Skipped where ``ultralytics`` is not installed (the CI step ``.ci/ultralytics`` installs it with a matched torch
+and torchvision in a venv of its own, and fails on a skip). Ultralytics runs in a subprocess with the offline
+settings of docs/exports.md: ``YOLO_OFFLINE=1`` (no online checks), ``YOLO_AUTOINSTALL=0`` (no pip), its settings
+in a temporary ``YOLO_CONFIG_DIR``, a model from its YAML (no weights download) and ``plots=False`` (the plots
+fetch a font).
 """
 
 import importlib.util
@@ -101,8 +102,8 @@ def test_yolo_train_runs_one_epoch_on_cpu_offline(task, exports, tmp_path):
     env = ultralytics_env(tmp_path)
     if not _torchvision_loads(env):
         pytest.skip(
-            "torchvision does not load beside this torch (PyPI's torchvision is built for CUDA torch; the CPU "
-            "torch pin needs torchvision's +cpu build: .ci/ultralytics installs it where it is on disk)"
+            "torchvision does not load beside this torch (PyPI's torchvision is built for PyPI's CUDA torch; "
+            ".ci/ultralytics installs a matched pair in a venv of its own, docs/exports.md)"
         )
     yolo = Path(sys.executable).with_name("yolo")
     args = [
