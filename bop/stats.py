@@ -13,6 +13,7 @@ from common.sinks import log_text
 from . import io as bop_io
 from .extras import instance_keypoints, read_keypoint_spec
 from .io import pose_from_gt
+from .parts import ClassPixels, read_legend, summary_line
 from .paths import check_dataset
 from .sensor_depth import DepthErrorTable, read_pair, summary_lines
 
@@ -21,8 +22,8 @@ EXTRA_FILE = bop_io.EXTRA_FILE
 
 def collect(root: Path, split: str) -> dict:
     """The per-instance figures of a split that :func:`dataset_stats` plots: instances per image, visib_fract,
-    camera distance (mm), the angle between the berry's +Z axis and the direction to the camera (deg), and,
-    from the per-instance extras, the ripeness values and a count per variant. Raises UnsafePathError
+    camera distance (mm), the angle between the berry's +Z axis and the direction to the camera (deg), from the
+    per-instance extras the ripeness values and a count per variant, and with part_label/ the pixels per class. Raises UnsafePathError
     (:func:`bop.paths.check_dataset`) for a path that leaves the dataset, and BopFormatError for bad
     annotation files, a ripeness that is not a finite number or a variant that is neither text nor an integer.
     """
@@ -32,6 +33,8 @@ def collect(root: Path, split: str) -> dict:
     sensor = DepthErrorTable.empty()
     spec = read_keypoint_spec(Path(root))
     kp_vis = np.zeros((len(spec.names) if spec else 0, 3), np.int64)  # per keypoint: visibility 0, 1, 2
+    legend = read_legend(Path(root), split)  # part_label/ class maps (bop/parts.py), where the split has them
+    parts = ClassPixels(legend) if legend is not None else None
     for sd in bop_io.scene_dirs(root, split):
         sc = bop_io.read_scene(sd)
         gt_all, inf_all, ex_all = sc["gt"], sc["info"], sc["extra"]
@@ -39,6 +42,8 @@ def collect(root: Path, split: str) -> dict:
             pair = read_pair(sd, k, sc["camera"][k])
             if pair is not None:  # depth_sensor/: fill rate and error against the exact depth/
                 sensor.add(pair)
+            if parts is not None:
+                parts.add(sd, k)
             per_image.append(len(gts))
             for gi, gt in enumerate(gts):
                 R, t = pose_from_gt(gt)
@@ -79,6 +84,8 @@ def collect(root: Path, split: str) -> dict:
     }
     if sensor.pixels:
         out["sensor_depth"] = sensor.rows()
+    if parts is not None:
+        out["part_pixels"] = parts.rows()
     return out
 
 
@@ -157,6 +164,8 @@ def dataset_stats(root: Path, out: Path, split: str = "train_pbr") -> str:
         lines.append("variants: " + ", ".join(f"{log_text(k)} {v}" for k, v in sorted(s["variants"].items())))
     if s.get("sensor_depth"):
         lines += summary_lines(s["sensor_depth"])
+    if s.get("part_pixels"):
+        lines.append(summary_line(s["part_pixels"]))
     text = "\n".join(lines)
     bop_io.atomic_write_bytes(out / "stats.json", (json.dumps(s) + "\n").encode())
     # last: its presence means complete (a non-UTF-8 folder name is written escaped)

@@ -14,6 +14,7 @@ from . import io as bop_io
 from .camera import check_K
 from .extras import instance_keypoints, read_keypoint_spec
 from .io import find_image, mask_path, pose_from_gt, read_image, read_json
+from .parts import class_overlay_tile, read_legend
 from .paths import check_dataset
 from .rgb import read_rgb
 from .sensor_depth import read_pair, side_by_side
@@ -288,6 +289,7 @@ def visualize_dataset(
     tiles: list[tuple[str, Image.Image]] = []
     depth_tiles: list[tuple[str, Image.Image]] = []
     spec = read_keypoint_spec(root)
+    legend = read_legend(root, split)  # part_label/ class maps (bop/parts.py), where the split has them
     for sd in bop_io.scene_dirs(root, split):
         sc = bop_io.read_scene(sd)
         cuts = _cuts(sd / "scene_gt_strawberry.json")
@@ -296,6 +298,9 @@ def visualize_dataset(
             pair = read_pair(sd, k, sc["camera"][k])
             if pair is not None:  # depth_sensor/: exact | sensor | difference, beside the overlay
                 depth_tiles.append((f"{sd.name}_{int(k):06d}_depth.png", side_by_side(pair)))
+            parts = class_overlay_tile(sd, k, legend) if legend is not None else None
+            if parts is not None:  # part_label/: the class colours over the image, with the legend
+                depth_tiles.append((f"{sd.name}_{int(k):06d}_parts.png", parts))
         if len(tiles) >= max_images:
             break
     if not tiles:

@@ -151,6 +151,8 @@ class StrawberryMesh:
     stem_centreline: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     # where the model frame's origin (3D bbox centre) lies in the construction frame, mm
     origin_mm: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    # the last ``stem_faces`` faces are the stem stub (part "leaf" like the sepals; the part labels tell them apart)
+    stem_faces: int = 0
 
     def body_z_range_mm(self) -> tuple[float, float]:
         z = self.vertices[np.unique(self.faces[self.part == PART_SKIN]), 2]
@@ -667,7 +669,7 @@ def _build_construction(p: StrawberryParams, res: Resolution) -> StrawberryMesh:
         UV.append(suv)
         n += len(sv)
 
-    stem_centre = np.zeros((0, 3))
+    stem_centre, stem_faces = np.zeros((0, 3)), 0
     if p.stem:
         sv, sf, suv, stem_centre = _stem(surf, p, res, stem_rng)
         V.append(sv)
@@ -675,6 +677,7 @@ def _build_construction(p: StrawberryParams, res: Resolution) -> StrawberryMesh:
         P.append(np.full(len(sf), PART_LEAF, np.uint8))
         UV.append(suv)
         n += len(sv)
+        stem_faces = len(sf)
 
     vertices = np.concatenate(V).astype(np.float64)
     for e in p.edits:
@@ -690,6 +693,7 @@ def _build_construction(p: StrawberryParams, res: Resolution) -> StrawberryMesh:
         achene_centers=centers,
         sepal_tips=tips,
         stem_centreline=stem_centre,
+        stem_faces=stem_faces,
     )
 
 

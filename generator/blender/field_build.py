@@ -10,6 +10,7 @@ flower k and ``6000 + k`` for small green fruit k (on the plants, not annotated)
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -60,16 +61,28 @@ def _box(lo, hi):
     return v, f, top
 
 
-def _object(name, v_mm, f, slots, mats, col, pass_index, uv=None, smooth=False):
+@dataclass
+class _Mesh:
+    """A mesh to build an object from: vertices (mm), triangles, a material slot per face, UVs, smooth shading."""
+
+    v_mm: np.ndarray
+    f: np.ndarray
+    slots: np.ndarray
+    uv: np.ndarray | None = None
+    smooth: bool = False
+
+
+def _object(name, mesh: _Mesh, mats, col, pass_index):
+    """A bpy object ``name`` of ``mesh`` with materials ``mats`` in collection ``col``, at object index
+    ``pass_index``; returns it."""
     import bpy
 
     from models.blender import mesh_data
 
-    me = (
-        mesh_data(name, v_mm, f, slots, uv, smooth=smooth)
-        if uv is not None
-        else mesh_data(name, v_mm, f, slots, smooth=smooth)
-    )
+    if mesh.uv is not None:
+        me = mesh_data(name, mesh.v_mm, mesh.f, mesh.slots, mesh.uv, smooth=mesh.smooth)
+    else:
+        me = mesh_data(name, mesh.v_mm, mesh.f, mesh.slots, smooth=mesh.smooth)
     for m in mats:
         me.materials.append(m)
     o = bpy.data.objects.new(name, me)
@@ -87,13 +100,10 @@ def _submesh(v, f, keep):
 
 
 def build_field(spec: FieldSpec, cfg: Config, model_cache):
+    """The field scene of ``spec`` in a new Blender scene: support, ground and greenhouse, plants with their
+    pedicels, the strawberries on them, flowers and small green fruit, the camera and the flash; returns the
+    ``BuiltScene`` (its ``occluders`` the static geometry, its ``harvest_extras`` the per-view extras)."""
     import bpy
-    from mathutils import Matrix
-
-    from materials.blender.backgrounds import build_procedural
-    from materials.blender.nodes import material_with_group
-    from materials.blender.strawberry import ensure_groups, strawberry_materials
-    from models.plant import PART_LEAF, PlantParams, build_plant
 
     from .scene_build import BuiltScene, SceneItem, add_berry_object, add_camera, new_render_scene
 
@@ -101,40 +111,61 @@ def build_field(spec: FieldSpec, cfg: Config, model_cache):
     scene = new_render_scene(spec, cfg)
     col = scene.collection
     built = BuiltScene()
-    top = build_procedural("support_top", spec.top.material.model_dump())
+    structure = _build_structure(
+        spec, col
+    )  # (vertices mm, faces) of everything static, for the camera checks
+    meshes = _build_plants(spec, cfg, model_cache, col, structure)
+    for gi, b in enumerate(spec.strawberries):
+        M = berry_matrix(b)
+        o = add_berry_object(col, model_cache, gi, b, cfg.render.subsurface_method, M)
+        low = model_cache.low(b.obj_id)
+        built.strawberries.append(
+            SceneItem(b, o, low.vertices, low.faces, model_cache.radius_m(b.obj_id), pose=M)
+        )
+    _build_flowers(spec, cfg, model_cache, col, structure)
+    built.occluders = structure
+    add_camera(scene, built)
+    if spec.flash_strength_w > 0:  # a ring flash beside the lens, moving with the camera
+        ld = bpy.data.lights.new("flash", "POINT")
+        ld.energy = spec.flash_strength_w
+        ld.shadow_soft_size = 0.02
+        lo = bpy.data.objects.new("flash", ld)
+        col.objects.link(lo)
+        lo.parent = built.camera
+        lo.location = (0.0, 0.04, 0.0)
+    built.harvest_extras = _harvest_fn(spec, meshes, [model_cache.low(b.obj_id) for b in spec.strawberries])
+    built.timings["build"] = time.perf_counter() - t0
+    return built
+
+
+def _build_structure(spec: FieldSpec, col) -> list:
+    """The ground (part class ``ground``), the supports and, in a greenhouse, its pipes, posts and roof (class
+    ``support``), all at object index STRUCTURE_ID; returns their (vertices mm, faces) for the camera checks."""
+    from materials.blender.backgrounds import build_procedural
+
+    from ..spec.part_classes import GROUND, SUPPORT
+    from .part_labels import tag
+    from .scene_build import _plane
+
+    top = tag(build_procedural("support_top", spec.top.material.model_dump()), SUPPORT)
     side = (
         top
         if spec.side.name == spec.top.name
-        else build_procedural("support_side", spec.side.material.model_dump())
+        else tag(build_procedural("support_side", spec.side.material.model_dump()), SUPPORT)
     )
-    ground = build_procedural("ground", spec.ground.material.model_dump())
-    steel = build_procedural(
-        "steel",
-        {
-            "kind": "metal",
-            "color_a": (0.7, 0.7, 0.72),
-            "color_b": (0.55, 0.55, 0.58),
-            "scale": 2.0,
-            "roughness": 0.5,
-            "bump": 0.02,
-            "seed": 1.0,
-            "rotation": 0.0,
-        },
-    )
+    ground = tag(build_procedural("ground", spec.ground.material.model_dump()), GROUND)
+    steel = tag(build_procedural("steel", _STEEL), SUPPORT)
     L, w, h, dep = spec.row_length_m, spec.support_width_m, spec.support_height_m, spec.support_depth_m
-    structure = []  # (vertices mm, faces) of everything static, for the camera checks
+    structure: list = []
 
     def add_box(name, lo, hi, mats, flags=True):
         v, f, t = _box(lo, hi)
-        _object(name, v, f, t if flags else np.zeros(len(f), int), mats, col, STRUCTURE_ID)
+        _object(name, _Mesh(v, f, t if flags else np.zeros(len(f), int)), mats, col, STRUCTURE_ID)
         structure.append((v, f))
-
-    from .scene_build import _plane
 
     g = _plane("ground", 200.0, (0, 0, 0), (0, 0, 0), ground, col)  # to the horizon
     g.pass_index = STRUCTURE_ID
-    rows = sorted({p.row for p in spec.plants})
-    for r in rows:
+    for r in sorted({p.row for p in spec.plants}):
         if r == 1 and spec.back_support_y_m is None:
             continue  # the back row stands on the first row's bed
         y0 = -w / 2 if r == 0 else spec.back_support_y_m  # a back gutter of its own, behind the first
@@ -152,45 +183,85 @@ def build_field(spec: FieldSpec, cfg: Config, model_cache):
                     [steel],
                     flags=False,
                 )
-    if spec.structure == "greenhouse":  # heating pipes on the aisle floor (the pipe rail) and steel posts
-        ya = -w / 2 - spec.aisle_width_m / 2
-        for k, yy in enumerate((ya - 0.22, ya + 0.22)):
-            add_box(f"pipe{k}", (-L, yy - 0.025, 0.06), (L, yy + 0.025, 0.11), [steel], flags=False)
-        for k, xx in enumerate(np.arange(-1.6, 1.7, 3.2)):
-            add_box(
-                f"post{k}",
-                (xx - 0.03, -w / 2 - spec.aisle_width_m - w - 0.2, 0.0),
-                (xx + 0.03, -w / 2 - spec.aisle_width_m - w - 0.14, 3.0),
-                [steel],
-                flags=False,
-            )
-            add_box(f"truss{k}", (xx - 0.03, -3.0, 2.9), (xx + 0.03, 3.0, 2.96), [steel], flags=False)
-        # the roof and walls: whitewashed glass on purlins. The whitewash scatters light (a translucent
-        # share, ``roof_diffuse``): the crop sees a bright, diffuse sky with soft shadows, and a camera
-        # looking up sees a milky roof, not a clear blue sky
-        glass = bpy.data.materials.new("glass")
-        use_node_tree(glass)
-        nt = glass.node_tree
-        for nd in list(nt.nodes):
-            nt.nodes.remove(nd)
-        tr, df = nt.nodes.new("ShaderNodeBsdfTransparent"), nt.nodes.new("ShaderNodeBsdfTranslucent")
-        df.inputs["Color"].default_value = (0.92, 0.92, 0.9, 1.0)
-        mix, mo = nt.nodes.new("ShaderNodeMixShader"), nt.nodes.new("ShaderNodeOutputMaterial")
-        mix.inputs["Fac"].default_value = float(spec.roof_diffuse)
-        nt.links.new(tr.outputs["BSDF"], mix.inputs[1])
-        nt.links.new(df.outputs["BSDF"], mix.inputs[2])
-        nt.links.new(mix.outputs["Shader"], mo.inputs["Surface"])
-        roof = _plane("roof", 40.0, (0, 0, 3.6), (np.pi, 0, 0), glass, col)
-        roof.pass_index = STRUCTURE_ID
-        for k, yy in enumerate((-8.0, 6.0)):  # side walls: no open horizon under the roof's edge
-            wall = _plane(f"wall{k}", 40.0, (0, yy, 0.0), (np.pi / 2, 0, 0), glass, col)
-            wall.scale = (1.0, 0.18, 1.0)  # 40 m long, 7.2 m tall (centred on the floor: half below it)
-            wall.pass_index = STRUCTURE_ID
-        for k, xx in enumerate(np.arange(-8.0, 8.01, 0.8)):
-            add_box(f"purlin{k}", (xx - 0.02, -8.0, 3.5), (xx + 0.02, 6.0, 3.56), [steel], flags=False)
+    if spec.structure == "greenhouse":
+        _build_greenhouse(spec, col, steel, add_box)
+    return structure
 
+
+_STEEL = {
+    "kind": "metal",
+    "color_a": (0.7, 0.7, 0.72),
+    "color_b": (0.55, 0.55, 0.58),
+    "scale": 2.0,
+    "roughness": 0.5,
+    "bump": 0.02,
+    "seed": 1.0,
+    "rotation": 0.0,
+}
+
+
+def _build_greenhouse(spec: FieldSpec, col, steel, add_box) -> None:
+    """Heating pipes on the aisle floor (the pipe rail), steel posts and trusses, and the roof and walls:
+    whitewashed glass on purlins. The whitewash scatters light (a translucent share, ``roof_diffuse``): the crop
+    sees a bright, diffuse sky with soft shadows, and a camera looking up sees a milky roof, not a clear blue sky.
+    ``add_box(name, lo, hi, mats, flags)`` adds a box to the structure."""
+    import bpy
+
+    from ..spec.part_classes import SUPPORT
+    from .part_labels import tag
+    from .scene_build import _plane
+
+    L, w = spec.row_length_m, spec.support_width_m
+    ya = -w / 2 - spec.aisle_width_m / 2
+    for k, yy in enumerate((ya - 0.22, ya + 0.22)):
+        add_box(f"pipe{k}", (-L, yy - 0.025, 0.06), (L, yy + 0.025, 0.11), [steel], flags=False)
+    for k, xx in enumerate(np.arange(-1.6, 1.7, 3.2)):
+        add_box(
+            f"post{k}",
+            (xx - 0.03, -w / 2 - spec.aisle_width_m - w - 0.2, 0.0),
+            (xx + 0.03, -w / 2 - spec.aisle_width_m - w - 0.14, 3.0),
+            [steel],
+            flags=False,
+        )
+        add_box(f"truss{k}", (xx - 0.03, -3.0, 2.9), (xx + 0.03, 3.0, 2.96), [steel], flags=False)
+    glass = tag(bpy.data.materials.new("glass"), SUPPORT)
+    use_node_tree(glass)
+    nt = glass.node_tree
+    for nd in list(nt.nodes):
+        nt.nodes.remove(nd)
+    tr, df = nt.nodes.new("ShaderNodeBsdfTransparent"), nt.nodes.new("ShaderNodeBsdfTranslucent")
+    df.inputs["Color"].default_value = (0.92, 0.92, 0.9, 1.0)
+    mix, mo = nt.nodes.new("ShaderNodeMixShader"), nt.nodes.new("ShaderNodeOutputMaterial")
+    mix.inputs["Fac"].default_value = float(spec.roof_diffuse)
+    nt.links.new(tr.outputs["BSDF"], mix.inputs[1])
+    nt.links.new(df.outputs["BSDF"], mix.inputs[2])
+    nt.links.new(mix.outputs["Shader"], mo.inputs["Surface"])
+    roof = _plane("roof", 40.0, (0, 0, 3.6), (np.pi, 0, 0), glass, col)
+    roof.pass_index = STRUCTURE_ID
+    for k, yy in enumerate((-8.0, 6.0)):  # side walls: no open horizon under the roof's edge
+        wall = _plane(f"wall{k}", 40.0, (0, yy, 0.0), (np.pi / 2, 0, 0), glass, col)
+        wall.scale = (1.0, 0.18, 1.0)  # 40 m long, 7.2 m tall (centred on the floor: half below it)
+        wall.pass_index = STRUCTURE_ID
+    for k, xx in enumerate(np.arange(-8.0, 8.01, 0.8)):
+        add_box(f"purlin{k}", (xx - 0.02, -8.0, 3.5), (xx + 0.02, 6.0, 3.56), [steel], flags=False)
+
+
+def _build_plants(spec: FieldSpec, cfg: Config, model_cache, col, structure: list) -> list:
+    """The plants (object index PLANT_ID + plant; leaves class ``leaf``, crown and petioles ``petiole``, with
+    ``output.parts`` the peduncles ``pedicel`` by a material copy of their own) and the pedicels of their
+    berries (PEDICEL_ID + gi, class ``pedicel``); slots without berry, flower or fruitlet lose their pedicel.
+    Appends their world geometry to ``structure``; returns the plants' meshes."""
+    from mathutils import Matrix
+
+    from materials.blender.nodes import material_with_group
+    from materials.blender.strawberry import ensure_groups
+    from models.plant import PART_LEAF, PART_PEDICEL, PlantParams, build_plant
+
+    from ..spec.part_classes import LEAF, PEDICEL, PETIOLE
+    from .part_labels import own_copy, tag
+
+    parts = cfg.output.parts
     _, _, leaf_g = ensure_groups()
-    r = cfg.render
     berry_of_slot = {(b.plant, b.slot): gi for gi, b in enumerate(spec.strawberries)}
     dressed = {(f.plant, f.slot) for f in spec.flowers}  # slots with a flower or fruitlet keep their pedicel
     plant_meshes = getattr(model_cache, "plants", {})
@@ -200,18 +271,16 @@ def build_field(spec: FieldSpec, cfg: Config, model_cache):
         mesh = plant_meshes.get(params) or build_plant(params)
         meshes.append(mesh)
         seed = float(params.seed % 1000)
+        dryness = float(np.random.default_rng(params.seed).uniform(0.0, 0.12))
         leaf = material_with_group(
-            f"plant{pi}_leaf",
-            leaf_g,
-            {
-                "Instance Seed": seed,
-                "Noise Scale": 40.0,
-                "Dryness": float(np.random.default_rng(params.seed).uniform(0.0, 0.12)),
-            },
+            f"plant{pi}_leaf", leaf_g, {"Instance Seed": seed, "Noise Scale": 40.0, "Dryness": dryness}
         )
         stalk = material_with_group(
             f"plant{pi}_stalk", leaf_g, {"Instance Seed": seed + 1, "Dryness": 0.25, "Noise Scale": 8.0}
         )
+        tag(leaf, LEAF)
+        tag(stalk, PETIOLE)
+        mats = [leaf, stalk, own_copy(stalk, PEDICEL)] if parts else [leaf, stalk]
         M = plant_matrix(p)
         keep = np.ones(len(mesh.faces), bool)
         for si, s in enumerate(mesh.slots):  # pedicels: their own objects (with a berry) or gone (without)
@@ -223,47 +292,56 @@ def build_field(spec: FieldSpec, cfg: Config, model_cache):
             sel = np.zeros(len(mesh.faces), bool)
             sel[a:b] = True
             v, f, _ = _submesh(mesh.vertices, mesh.faces, sel)
-            o = _object(f"pedicel{gi}", v, f, np.ones(len(f), int), [leaf, stalk], col, PEDICEL_ID + gi)
+            ped = np.full(len(f), 2 if parts else 1, int)  # the pedicel-class copy with output.parts
+            o = _object(f"pedicel{gi}", _Mesh(v, f, ped), mats, col, PEDICEL_ID + gi)
             o.matrix_world = Matrix(M.tolist())
             structure.append((fm.matmul(v * MM, M[:3, :3].T) / MM + M[:3, 3] / MM, f))
         v, f, used = _submesh(mesh.vertices, mesh.faces, keep)
         slots = (mesh.part[keep] != PART_LEAF).astype(int)
-        o = _object(
-            f"plant{pi}", v, f, slots, [leaf, stalk], col, PLANT_ID + pi, uv=v[:, :2] / 120.0, smooth=True
-        )
+        if parts:
+            slots[mesh.part[keep] == PART_PEDICEL] = 2
+        o = _object(f"plant{pi}", _Mesh(v, f, slots, v[:, :2] / 120.0, True), mats, col, PLANT_ID + pi)
         o.matrix_world = Matrix(M.tolist())
         structure.append((fm.matmul(v * MM, M[:3, :3].T) / MM + M[:3, 3] / MM, f))
+    return meshes
 
-    for gi, b in enumerate(spec.strawberries):
-        M = berry_matrix(b)
-        o = add_berry_object(col, model_cache, gi, b, r.subsurface_method, M)
-        low = model_cache.low(b.obj_id)
-        built.strawberries.append(
-            SceneItem(b, o, low.vertices, low.faces, model_cache.radius_m(b.obj_id), pose=M)
-        )
-    petal = bpy.data.materials.new("petal")
+
+def _build_flowers(spec: FieldSpec, cfg: Config, model_cache, col, structure: list) -> None:
+    """Flowers (object index FLOWER_ID + k, class ``flower``) and small green fruit (FRUITLET_ID + k, the
+    classes of a berry's parts); appends their world geometry to ``structure``."""
+    import bpy
+    from mathutils import Matrix
+
+    from common.quaternions import matrix_from_quat_wxyz
+    from materials.blender.strawberry import strawberry_materials
+    from models.plant import build_flower
+
+    from ..spec.part_classes import FLOWER
+    from .part_labels import berry_materials, tag
+
+    petal = tag(bpy.data.materials.new("petal"), FLOWER)
     use_node_tree(petal)
     pb = petal.node_tree.nodes["Principled BSDF"]
     pb.inputs["Base Color"].default_value = (0.85, 0.85, 0.8, 1.0)
     pb.inputs["Subsurface Weight"].default_value = 0.3
     pb.inputs["Roughness"].default_value = 0.5
-    centre = bpy.data.materials.new("flower_centre")
+    centre = tag(bpy.data.materials.new("flower_centre"), FLOWER)
     use_node_tree(centre)
     centre.node_tree.nodes["Principled BSDF"].inputs["Base Color"].default_value = (0.75, 0.55, 0.02, 1.0)
-    from common.quaternions import matrix_from_quat_wxyz
-    from models.plant import build_flower
-
     for k, fl in enumerate(spec.flowers):
         M = np.eye(4)
         M[:3, :3] = matrix_from_quat_wxyz(fl.rotation_wxyz)
         M[:3, 3] = fl.location
         if fl.kind == "flower":
             v, f, part = build_flower(np.random.default_rng(fl.seed), fl.size)
-            o = _object(f"flower{k}", v, f, part, [petal, centre], col, FLOWER_ID + k, smooth=True)
+            o = _object(f"flower{k}", _Mesh(v, f, part, smooth=True), [petal, centre], col, FLOWER_ID + k)
         else:
             me, zr = model_cache.blender_mesh(fl.obj_id)
-            mats = strawberry_materials(
-                f"fruitlet{k}", 0.0, zr, seed=fl.seed, subsurface_method=r.subsurface_method
+            mats = berry_materials(
+                strawberry_materials(
+                    f"fruitlet{k}", 0.0, zr, seed=fl.seed, subsurface_method=cfg.render.subsurface_method
+                ),
+                cfg.output.parts,
             )
             o = bpy.data.objects.new(f"fruitlet{k}", me)
             col.objects.link(o)
@@ -275,19 +353,6 @@ def build_field(spec: FieldSpec, cfg: Config, model_cache):
             v, f = model_cache.low(fl.obj_id).vertices, model_cache.low(fl.obj_id).faces
         o.matrix_world = Matrix(M.tolist())
         structure.append((fm.matmul(v, M[:3, :3].T) + M[:3, 3] / MM, f))
-    built.occluders = structure
-    add_camera(scene, built)
-    if spec.flash_strength_w > 0:  # a ring flash beside the lens, moving with the camera
-        ld = bpy.data.lights.new("flash", "POINT")
-        ld.energy = spec.flash_strength_w
-        ld.shadow_soft_size = 0.02
-        lo = bpy.data.objects.new("flash", ld)
-        col.objects.link(lo)
-        lo.parent = built.camera
-        lo.location = (0.0, 0.04, 0.0)
-    built.harvest_extras = _harvest_fn(spec, meshes, [model_cache.low(b.obj_id) for b in spec.strawberries])
-    built.timings["build"] = time.perf_counter() - t0
-    return built
 
 
 def _harvest_fn(spec: FieldSpec, plant_meshes, berry_meshes):

@@ -102,15 +102,20 @@ def _link_rigid(obj, kind: str, cfg: Config, shape: str = "CONVEX_HULL", mass: f
 
 def add_berry_object(col, model_cache, gi: int, b, subsurface_method: str, M: np.ndarray):
     """The render object of strawberry ``gi`` (pass index gi + 1): the model's shared mesh with per-instance
-    materials (ripeness, seed), placed at the 4x4 world matrix ``M``."""
+    materials (ripeness, seed; tagged with their part classes), placed at the 4x4 world matrix ``M``."""
     import bpy
     from mathutils import Matrix
 
     from materials.blender.strawberry import strawberry_materials
 
+    from .part_labels import berry_materials
+
     me, zr = model_cache.blender_mesh(b.obj_id)
-    mats = strawberry_materials(
-        f"berry{gi}", b.ripeness, zr, seed=b.instance_seed, subsurface_method=subsurface_method
+    mats = berry_materials(
+        strawberry_materials(
+            f"berry{gi}", b.ripeness, zr, seed=b.instance_seed, subsurface_method=subsurface_method
+        ),
+        getattr(model_cache, "parts", False),
     )
     o = bpy.data.objects.new(f"berry{gi}", me)
     col.objects.link(o)
@@ -181,6 +186,10 @@ def new_render_scene(spec, cfg: Config):
     vl = scene.view_layers[0]
     vl.use_pass_z = True
     vl.use_pass_object_index = True
+    if cfg.output.parts:
+        from .part_labels import enable_pass
+
+        enable_pass(scene)
     build_world(spec.world, scene, scene.collection)
     return scene
 
@@ -196,27 +205,47 @@ def add_camera(scene, built: BuiltScene) -> None:
 
 def build_table_top(spec, cfg: Config, model_cache) -> BuiltScene:
     """Room, background, lights, strawberries and distractors at their drop poses (not yet settled)."""
-    import bpy
-    from mathutils import Matrix
-
-    from materials.blender.backgrounds import build_cc, build_distractor_material, build_procedural
-    from models.blender import mesh_data
-
-    from ..spec.distractors import load_mesh, make_distractor
-    from ..spec.proxies import convex_proxy
-    from ..spec.scene_spec import CCBackground, MeshDistractor
-
     t0 = time.perf_counter()
     scene = new_render_scene(spec, cfg)
     col = scene.collection
-    r = cfg.render
-    outdoor = spec.world["kind"] != "room"  # sky / HDR: floor only in view; walls stay as invisible colliders
+    _add_room(spec, cfg, col)
+    built = BuiltScene()
+    for gi, b in enumerate(spec.strawberries):
+        M = _quat_matrix(b.drop_location, b.rotation_wxyz)
+        o = add_berry_object(col, model_cache, gi, b, cfg.render.subsurface_method, M)
+        pv, pf = model_cache.proxy(b.obj_id)  # built once per model
+        body = _proxy_body(f"berry{gi}_proxy", pv, pf, M, col)
+        _link_rigid(body, "ACTIVE", cfg, mass=0.02)
+        low = model_cache.low(b.obj_id)
+        built.strawberries.append(
+            SceneItem(b, o, low.vertices, low.faces, model_cache.radius_m(b.obj_id), drop=M, body=body)
+        )
+    for di, d in enumerate(spec.distractors):
+        built.distractors.append(_add_distractor(di, d, cfg, col))
+    add_camera(scene, built)
+    built.timings["build"] = time.perf_counter() - t0
+    return built
 
+
+def _add_room(spec, cfg: Config, col) -> None:
+    """The floor (the table top, part class ``support``), the walls (colliders; rendered in a room world, class
+    ``background``), the emissive ceiling and the point light of a table-top scene."""
+    import bpy
+
+    from materials.blender.backgrounds import build_cc, build_procedural
+
+    from ..spec.part_classes import BACKGROUND, SUPPORT
+    from ..spec.scene_spec import CCBackground
+    from .part_labels import own_copy, tag
+
+    outdoor = spec.world["kind"] != "room"  # sky / HDR: floor only in view; walls stay as invisible colliders
     bg = spec.background
     if isinstance(bg, CCBackground):
         bg_mat = build_cc("background", Path(bg.folder), bg.scale)
     else:
         bg_mat = build_procedural("background", bg.model_dump())
+    tag(bg_mat, SUPPORT)
+    wall_mat = own_copy(bg_mat, BACKGROUND) if cfg.output.parts else bg_mat
     hs = cfg.background.room_half_size_m
     floor = _plane("floor", 2 * hs, (0, 0, 0), (0, 0, 0), bg_mat, col)
     _link_rigid(floor, "PASSIVE", cfg, shape="BOX")
@@ -228,7 +257,7 @@ def build_table_top(spec, cfg: Config, model_cache) -> BuiltScene:
             ((-hs, 0, hs), (0, np.pi / 2, 0)),
         )
     ):
-        wall = _plane(f"wall{i}", 2 * hs, loc, rot, bg_mat, col)
+        wall = _plane(f"wall{i}", 2 * hs, loc, rot, wall_mat, col)
         wall.hide_render = outdoor
         _link_rigid(wall, "PASSIVE", cfg, shape="BOX")
 
@@ -253,55 +282,56 @@ def build_table_top(spec, cfg: Config, model_cache) -> BuiltScene:
     col.objects.link(lo)
     lo.location = L["point_location"]
 
-    built = BuiltScene()
-    for gi, b in enumerate(spec.strawberries):
-        M = _quat_matrix(b.drop_location, b.rotation_wxyz)
-        o = add_berry_object(col, model_cache, gi, b, r.subsurface_method, M)
-        pv, pf = model_cache.proxy(b.obj_id)  # built once per model
-        body = _proxy_body(f"berry{gi}_proxy", pv, pf, M, col)
-        _link_rigid(body, "ACTIVE", cfg, mass=0.02)
-        low = model_cache.low(b.obj_id)
-        built.strawberries.append(
-            SceneItem(b, o, low.vertices, low.faces, model_cache.radius_m(b.obj_id), drop=M, body=body)
-        )
-    for di, d in enumerate(spec.distractors):
-        rng = np.random.default_rng(d.seed)
-        if isinstance(d, MeshDistractor):
-            tm = load_mesh(Path(d.path), None if d.keep_size else d.size, bop_mm=d.bop_mm)
-        else:
-            tm = make_distractor(d.kind, d.size, rng)
-        me = mesh_data(
-            f"distractor{di}",
-            np.asarray(tm.vertices) / MM,
-            np.asarray(tm.faces),
-            smooth=d.kind in ("can", "bottle", "sphere", "torus", "rock", "mesh"),
-        )
-        me.materials.append(build_distractor_material(f"distractor{di}", d.material.model_dump()))
-        o = bpy.data.objects.new(f"distractor{di}", me)
-        col.objects.link(o)
-        o.pass_index = 1000 + di
-        M = _quat_matrix(d.drop_location, d.rotation_wxyz)
-        o.matrix_world = Matrix(M.tolist())
-        pv, pf = convex_proxy(np.asarray(tm.vertices) / MM)
-        body = _proxy_body(f"distractor{di}_proxy", pv, pf, M, col)
-        _link_rigid(
-            body, "ACTIVE", cfg, mass=float(np.clip(tm.volume * 600, 0.005, 1.0)) if tm.is_volume else 0.05
-        )
-        built.distractors.append(
-            SceneItem(
-                d,
-                o,
-                np.asarray(tm.vertices) * 1000.0,
-                np.asarray(tm.faces),
-                float(fm.norm(tm.vertices, axis=1).max()),
-                drop=M,
-                body=body,
-                trimesh=tm,
-            )
-        )
-    add_camera(scene, built)
-    built.timings["build"] = time.perf_counter() - t0
-    return built
+
+def _add_distractor(di: int, d, cfg: Config, col) -> SceneItem:
+    """Distractor ``di`` (pass index 1000 + di, part class ``distractor``) at its drop pose, with its rigid-body
+    proxy."""
+    import bpy
+    from mathutils import Matrix
+
+    from materials.blender.backgrounds import build_distractor_material
+    from models.blender import mesh_data
+
+    from ..spec.distractors import load_mesh, make_distractor
+    from ..spec.part_classes import DISTRACTOR
+    from ..spec.proxies import convex_proxy
+    from ..spec.scene_spec import MeshDistractor
+    from .part_labels import tag
+
+    rng = np.random.default_rng(d.seed)
+    if isinstance(d, MeshDistractor):
+        tm = load_mesh(Path(d.path), None if d.keep_size else d.size, bop_mm=d.bop_mm)
+    else:
+        tm = make_distractor(d.kind, d.size, rng)
+    me = mesh_data(
+        f"distractor{di}",
+        np.asarray(tm.vertices) / MM,
+        np.asarray(tm.faces),
+        smooth=d.kind in ("can", "bottle", "sphere", "torus", "rock", "mesh"),
+    )
+    me.materials.append(
+        tag(build_distractor_material(f"distractor{di}", d.material.model_dump()), DISTRACTOR)
+    )
+    o = bpy.data.objects.new(f"distractor{di}", me)
+    col.objects.link(o)
+    o.pass_index = 1000 + di
+    M = _quat_matrix(d.drop_location, d.rotation_wxyz)
+    o.matrix_world = Matrix(M.tolist())
+    pv, pf = convex_proxy(np.asarray(tm.vertices) / MM)
+    body = _proxy_body(f"distractor{di}_proxy", pv, pf, M, col)
+    _link_rigid(
+        body, "ACTIVE", cfg, mass=float(np.clip(tm.volume * 600, 0.005, 1.0)) if tm.is_volume else 0.05
+    )
+    return SceneItem(
+        d,
+        o,
+        np.asarray(tm.vertices) * 1000.0,
+        np.asarray(tm.faces),
+        float(fm.norm(tm.vertices, axis=1).max()),
+        drop=M,
+        body=body,
+        trimesh=tm,
+    )
 
 
 def settle(built: BuiltScene, cfg: Config) -> list[np.ndarray]:

@@ -35,6 +35,7 @@ from ..spec.approach import ApproachPlan
 from ..spec.camera_sampling import NoViewError, SceneObject, View, sample_views, w2c_to_blender_cam
 from ..spec.config import Config
 from ..spec.models import Intrinsics, ModelCache
+from ..spec.part_classes import PART_LABEL_DIR
 from ..spec.scene_spec import SceneSpec
 from ..spec.scenes import sample_spec
 from ..spec.view_optics import ViewOptics
@@ -271,6 +272,7 @@ class AnnotatedView:
     masks: list  # (mask, mask_visib) per gt
     seen: list  # mask_seen per gt
     coords: np.ndarray | None = None  # output.object_coords: (H, W, 3) model-frame XYZ, mm
+    parts: np.ndarray | None = None  # output.parts: (H, W) uint8 part class (generator/spec/part_classes.py)
 
 
 def seen_fraction(mask: np.ndarray, ids: np.ndarray, own: int, px_count_all: int) -> float:
@@ -361,7 +363,12 @@ def annotate_view(
         from ..run.extra_outputs import object_coords
 
         coords = object_coords(ids, [(R, t, a.depth) for R, t, a in anns], K)
-    return AnnotatedView(gts, infos, cam_entry, extras, masks, seen, coords)
+    parts = None
+    if cfg.output.parts:  # the material-index pass: the same camera sample as the instance map
+        from .part_labels import part_map
+
+        parts = part_map(rendered.passes)
+    return AnnotatedView(gts, infos, cam_entry, extras, masks, seen, coords, parts)
 
 
 def write_view(
@@ -397,6 +404,8 @@ def write_view(
         write_object_coords(files.root, im, ann.coords)
     for gi, ms in enumerate(ann.seen):
         bop_io.write_png(files.mask("mask_seen", im, gi), mask_png(ms))
+    if ann.parts is not None:
+        bop_io.write_png(files.root / PART_LABEL_DIR / f"{im:06d}.png", ann.parts)
     bop_io.atomic_write_bytes(
         files.view_record(im),
         json.dumps({"gt": ann.gt, "gt_info": ann.gt_info, "camera": ann.camera, "extra": ann.extra}).encode(),
@@ -476,6 +485,7 @@ def render_scene(
             ("normals", oc.normals),
             (SENSOR_DEPTH_DIR, cfg.camera.depth_noise != "none"),
             ("xyz", oc.object_coords),
+            (PART_LABEL_DIR, oc.parts),
         )
         if on
     ]

@@ -181,7 +181,8 @@ def record_requested(out: Path, ids) -> None:
 
 
 def prepare_output(out: Path, cfg, cache, log=print, scene_ids=()) -> None:
-    """Check (or create) the output folder: manifest, requested scenes, models, camera.json."""
+    """Check (or create) the output folder: manifest, requested scenes, models, camera.json and, with
+    ``output.parts``, part_label.json."""
     out = Path(out)
     digest = cfg.digest()
     man_p = out / MANIFEST
@@ -217,6 +218,12 @@ def prepare_output(out: Path, cfg, cache, log=print, scene_ids=()) -> None:
         "depth_scale": cfg.dataset.depth_scale,
     }
     bop_io.atomic_write_bytes(out / CAMERA, (json.dumps(cam, indent=2) + "\n").encode())
+    if cfg.output.parts:  # the legend of part_label/
+        from ..spec.part_classes import PART_LEGEND_FILE, part_legend
+
+        bop_io.atomic_write_bytes(
+            out / PART_LEGEND_FILE, (json.dumps(part_legend(), indent=2) + "\n").encode()
+        )
 
 
 def _ensure_models(out: Path, cfg, cache, log) -> None:

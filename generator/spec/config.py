@@ -470,14 +470,18 @@ class OutputCfg(Strict):
     )
     # xyz/{im}.exr: model-frame X, Y, Z (mm) of the strawberry seen at each pixel (and instance_id/ beside it)
     object_coords: bool = False
+    # part_label/{im}.png: uint8 part class per pixel (generator/spec/part_classes.py), legend part_label.json
+    parts: bool = False
 
     @model_serializer(mode="wrap")
     def _without_later_outputs_off(self, handler):
-        # a config without object coordinates dumps (and hashes) exactly as before they existed: datasets made
+        # a config without object coordinates or part labels dumps (and hashes) exactly as before they existed: datasets made
         # earlier keep their manifest and digest (resume, merge)
         d = handler(self)
-        if isinstance(d, dict) and d.get("object_coords") is False:
-            del d["object_coords"]
+        if isinstance(d, dict):
+            for key in ("object_coords", "parts"):
+                if d.get(key) is False:
+                    del d[key]
         return d
 
 

@@ -1,4 +1,4 @@
-# Field labels tests (mask_seen, keypoints, object coordinates, YOLO): test_field's tiny field scene at 160x120, with the
+# Field labels tests (mask_seen, keypoints, object coordinates, part labels, YOLO): test_field's tiny field scene at 160x120, with the
 # exact depth, instance map and object coordinates written.
 seed: 0
 dataset:
@@ -56,3 +56,4 @@ output:
   depth_exr: true
   instance_id: true
   object_coords: true
+  parts: true

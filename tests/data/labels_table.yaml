@@ -1,4 +1,4 @@
-# Table-top labels tests (mask_seen, keypoints, object coordinates, YOLO): tiny.yaml at 192x144 with two scenes (a split by
+# Table-top labels tests (mask_seen, keypoints, object coordinates, part labels, YOLO): tiny.yaml at 192x144 with two scenes (a split by
 # scene), the exact depth, instance map and object coordinates written.
 seed: 7
 dataset:
@@ -42,3 +42,4 @@ output:
   depth_exr: true
   instance_id: true
   object_coords: true
+  parts: true
