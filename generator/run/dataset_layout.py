@@ -219,11 +219,9 @@ def prepare_output(out: Path, cfg, cache, log=print, scene_ids=()) -> None:
     }
     bop_io.atomic_write_bytes(out / CAMERA, (json.dumps(cam, indent=2) + "\n").encode())
     if cfg.output.parts:  # the legend of part_label/
-        from ..spec.part_classes import PART_LEGEND_FILE, part_legend
+        from ..spec.part_classes import PART_LEGEND_FILE, part_legend_bytes
 
-        bop_io.atomic_write_bytes(
-            out / PART_LEGEND_FILE, (json.dumps(part_legend(), indent=2) + "\n").encode()
-        )
+        bop_io.atomic_write_bytes(out / PART_LEGEND_FILE, part_legend_bytes())
 
 
 def _ensure_models(out: Path, cfg, cache, log) -> None:

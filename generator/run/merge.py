@@ -205,6 +205,10 @@ def _fill(tmp: Path, base: dict, infos: list, owner: dict, link: bool) -> int:
         for p, rel in walk_files(base["path"] / name, base["path"]):
             _place(p, tmp / name / rel, link)
     (tmp / "camera.json").write_bytes(base["camera"])
+    if base["manifest"].get("config", {}).get("output", {}).get("parts"):  # output.parts: the legend
+        from ..spec.part_classes import PART_LEGEND_FILE, part_legend_bytes
+
+        (tmp / PART_LEGEND_FILE).write_bytes(part_legend_bytes())
     man = dict(base["manifest"])
     man["merged_from"] = [str(x["path"]) for x in infos]
     (tmp / MANIFEST).write_text(json.dumps(man, indent=2) + "\n")

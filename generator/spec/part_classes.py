@@ -7,6 +7,8 @@ run writes the legend; bop/parts.py reads any such class map back, knowing nothi
 
 from __future__ import annotations
 
+import json
+
 # id -> name, in id order; 0 is everything that is not a surface of the scene (sky, HDR, room walls)
 PART_CLASSES = (
     "background",
@@ -20,7 +22,9 @@ PART_CLASSES = (
     "ground",  # the floor or mulch under a field's rows
     "distractor",  # the table-top distractors
 )
-BACKGROUND, FRUIT_BODY, CALYX, PEDICEL, LEAF, PETIOLE, FLOWER, SUPPORT, GROUND, DISTRACTOR = range(len(PART_CLASSES))
+BACKGROUND, FRUIT_BODY, CALYX, PEDICEL, LEAF, PETIOLE, FLOWER, SUPPORT, GROUND, DISTRACTOR = range(
+    len(PART_CLASSES)
+)
 PART_LABEL_DIR = "part_label"
 PART_LEGEND_FILE = "part_label.json"
 
@@ -28,3 +32,8 @@ PART_LEGEND_FILE = "part_label.json"
 def part_legend() -> dict[str, str]:
     """The content of ``part_label.json``: {class id as a decimal string: class name}, 0 the background."""
     return {str(i): name for i, name in enumerate(PART_CLASSES)}
+
+
+def part_legend_bytes() -> bytes:
+    """``part_label.json`` as written (indented JSON, a final newline)."""
+    return (json.dumps(part_legend(), indent=2) + "\n").encode()
