@@ -116,3 +116,19 @@ def test_a_part_map_of_another_size_is_refused(labels_field_ds, tmp_path):
     iio.imwrite(p, np.zeros((7, 9), np.uint8))
     r = run_main("bop", ["stats", ds, "--out", tmp_path / "st"])
     assert r.returncode == 2 and str(p) in r.stderr and "size 9x7" in r.stderr, r.stderr
+
+
+def test_merge_keeps_the_part_legend_and_maps(labels_table_ds, tmp_path):
+    """strawberry-synth merge of a dataset with output.parts carries part_label/ and writes part_label.json, so
+    stats reads the merged dataset's part pixels as the input's."""
+    out = tmp_path / "merged"
+    r = run_main("generator", ["merge", out, labels_table_ds, "--no-validate"])
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert (out / "part_label.json").read_bytes() == (labels_table_ds / "part_label.json").read_bytes()
+    assert [p.relative_to(out) for p in _maps(out)] == [
+        p.relative_to(labels_table_ds) for p in _maps(labels_table_ds)
+    ]
+    for ds, st in ((labels_table_ds, "a"), (out, "b")):
+        assert run_main("bop", ["stats", ds, "--out", tmp_path / st]).returncode == 0
+    a, b = (json.loads((tmp_path / s / "stats.json").read_text())["part_pixels"] for s in "ab")
+    assert a == b and a["fruit_body"] > 0
