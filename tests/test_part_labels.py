@@ -153,3 +153,40 @@ def test_cut_point_oracle_fails_on_pedicels_labelled_petiole(labels_field_ds):
 
     cls = _cut_point_classes(labels_field_ds, as_petiole)
     assert _ids(labels_field_ds)["pedicel"] not in cls
+
+
+# object index ranges of the instance map (generator/blender/field_build.py, scene_build.py) -> the classes an
+# object of the range has: the table top's floor and the room are 0, like nothing at all
+ALLOWED = [
+    ((0, 1), {"background", "support"}),
+    ((1, 1000), {"fruit_body", "calyx", "pedicel"}),
+    ((1000, 2000), {"distractor"}),
+    ((2000, 3000), {"leaf", "petiole", "pedicel"}),
+    ((3000, 4000), {"pedicel"}),
+    ((4000, 4001), {"support", "ground"}),
+    ((5000, 6000), {"flower"}),
+    ((6000, 7000), {"fruit_body", "calyx", "pedicel"}),
+]
+
+
+def _inconsistent_px(ds: Path, tamper=None) -> int:
+    """Pixels whose part class is not one the object of their instance-map id can have."""
+    c = _ids(ds)
+    bad = 0
+    for *_, parts, ids in _views(ds):
+        if tamper:
+            parts = tamper(parts)
+        ok = np.zeros(parts.shape, bool)
+        for (lo, hi), names in ALLOWED:
+            ok |= (ids >= lo) & (ids < hi) & np.isin(parts, [c[n] for n in names])
+        bad += int((~ok).sum())
+    return bad
+
+
+@pytest.mark.parametrize("which", ["labels_table_ds", "labels_field_ds"])
+def test_every_pixels_class_belongs_to_the_object_the_instance_map_shows(which, request):
+    """One class per pixel from the same camera sample as the instance map: no pixel of a berry's id is leaf,
+    none of a leaf's is fruit; the same maps shifted by one pixel (the negative control) disagree."""
+    ds = request.getfixturevalue(which)
+    assert _inconsistent_px(ds) == 0
+    assert _inconsistent_px(ds, lambda p: np.roll(p, 1, axis=1)) > 0
