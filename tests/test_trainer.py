@@ -18,7 +18,7 @@ from trainer.augment import (  # noqa: E402
 from trainer.data import PoseDataset, letterbox, list_images, to_input  # noqa: E402
 from trainer.evaluate import evaluate, read_predictions_csv, write_predictions_csv  # noqa: E402
 from trainer.geometry import align_about_z, matrix_to_rot6d, rot6d_to_matrix, rot_z  # noqa: E402
-from trainer.loss import LossWeights, pose_terms  # noqa: E402
+from trainer.loss import LossWeights, ObjectTensors, PosePrediction, PoseTruth, pose_terms  # noqa: E402
 from trainer.model import PoseNet  # noqa: E402
 from trainer.postprocess import nms  # noqa: E402
 
@@ -55,16 +55,9 @@ def _pose_case(dt=(3.0, 0.0, 0.0), rot_deg=0.0, sym=False, symmetric_rot=False, 
     box = torch.tensor([[80.0, 80.0, 120.0, 130.0]])  # area 2000
     w = LossWeights(symmetric_rot=symmetric_rot, **kw)
     return pose_terms(
-        Rp,
-        tp,
-        uvp,
-        R_gt,
-        t_gt,
-        uv_gt,
-        box,
-        P,
-        torch.tensor([20.0]),
-        torch.tensor([sym]),
+        PosePrediction(Rp, tp, uvp),
+        PoseTruth(R_gt, t_gt, uv_gt, box),
+        ObjectTensors(P, torch.tensor([20.0]), torch.tensor([sym])),
         w,
     )
 
@@ -82,7 +75,7 @@ def test_log_depth_loss_keeps_a_gradient_on_a_collapsed_depth_output():
     # the positive; its depth output (ln tz) sits far below the decoder's bound of -10: tz ~ 0
     from trainer_cases import one_anchor_case
 
-    from trainer.loss import compute_loss
+    from trainer.loss import LossBatch, compute_loss
 
     K, tg, P = one_anchor_case()
     grads = {}
@@ -104,12 +97,8 @@ def test_log_depth_loss_keeps_a_gradient_on_a_collapsed_depth_output():
             raw,
             torch.zeros(1, 2),
             torch.ones(1),
-            K,
-            tg,
-            torch.ones(1, 1, dtype=torch.bool),
-            P,
-            torch.tensor([20.0]),
-            torch.tensor([False]),
+            LossBatch(K, tg, torch.ones(1, 1, dtype=torch.bool)),
+            ObjectTensors(P, torch.tensor([20.0]), torch.tensor([False])),
             1,
             w,
         )
@@ -177,8 +166,8 @@ def test_centre_l1_is_in_stride_units_and_pulls_where_the_oks_has_let_go():
 
     def grads(off, stride):
         uvp = (uv_gt + torch.tensor([[off, 0.0]])).requires_grad_(True)
-        out = pose_terms(R, t, uvp, R, t, uv_gt, box, P, torch.tensor([40.0]), torch.tensor([False]), w,
-                         stride=torch.tensor([stride]))  # fmt: skip
+        out = pose_terms(PosePrediction(R, t, uvp, stride=torch.tensor([stride])), PoseTruth(R, t, uv_gt, box),
+                         ObjectTensors(P, torch.tensor([40.0]), torch.tensor([False])), w)  # fmt: skip
         g_oks = torch.autograd.grad(out["oks"].sum(), uvp, retain_graph=True)[0][0, 0]
         g_l1 = torch.autograd.grad(out["centre"].sum(), uvp)[0][0, 0]
         return float(out["centre"].detach()), float(g_oks), float(g_l1)
@@ -199,16 +188,9 @@ def test_axis_term_penalises_a_flipped_axis():
     uv = torch.tensor([[10.0, 10.0]])
     box = torch.tensor([[0.0, 0.0, 20.0, 20.0]])
     out = pose_terms(
-        flip,
-        t,
-        uv,
-        R_gt,
-        t,
-        uv,
-        box,
-        P,
-        torch.tensor([20.0]),
-        torch.tensor([True]),
+        PosePrediction(flip, t, uv),
+        PoseTruth(R_gt, t, uv, box),
+        ObjectTensors(P, torch.tensor([20.0]), torch.tensor([True])),
         LossWeights(symmetric_rot=True),
     )
     assert float(out["axis"]) == pytest.approx(2.0, rel=1e-6)  # |(0,0,-1) - (0,0,1)|_1

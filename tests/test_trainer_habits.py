@@ -54,7 +54,7 @@ def test_overfit_rotation_beats_the_constant_baseline(ds, tmp_path):
     from trainer.checkpoint import load_checkpoint
     from trainer.data import PoseDataset, collate, list_images, model_points, symmetry_axes, to_input
     from trainer.geometry import matrix_to_rot6d
-    from trainer.loss import compute_loss
+    from trainer.loss import LossBatch, ObjectTensors, compute_loss
 
     run = tmp_path / "run"
     cfg = _cfg(epochs=150, ema=False)  # the trained loss is ~0.13 of the baseline at 150 steps, ~0.06 at 300
@@ -71,9 +71,8 @@ def test_overfit_rotation_beats_the_constant_baseline(ds, tmp_path):
     nc = len(obj_ids)
 
     def rot_loss(raw):
-        return compute_loss(raw, grid, stride, Ks, tg, valid, pts, diam, sym, nc, cfg.weights(), axes)[1][
-            "rot"
-        ]
+        batch, objects = LossBatch(Ks, tg, valid), ObjectTensors(pts, diam, sym, axes)
+        return compute_loss(raw, grid, stride, batch, objects, nc, cfg.weights())[1]["rot"]
 
     with torch.no_grad():
         raw, grid, stride = model(imgs)

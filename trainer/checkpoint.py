@@ -4,7 +4,9 @@ the training state that --resume continues from."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import torch
 
@@ -121,22 +123,29 @@ def checkpoint_class_obj_ids(ck: dict) -> list[int]:
     return class_obj_ids(ck.get("config", {}).get("classes", "per_object"), ck["obj_ids"])
 
 
+@dataclass(frozen=True)
+class RunState:
+    """Where a run stands, as a checkpoint records it besides the weights: ``best``, the best validation
+    ADD-S@0.1d so far (-1: none), ``seconds`` trained, and for --resume (last.pt) the training state: the
+    trained (not EMA) ``train_model``, its ``optimizer``, the ``ema`` (its update count) and the AMP ``scaler``
+    (None: a weights-only checkpoint, as best.pt)."""
+
+    best: float = -1.0
+    seconds: float = 0.0
+    train_model: Any = None
+    optimizer: Any = None
+    ema: Any = None
+    scaler: Any = None
+
+
 def save_checkpoint(
-    path: Path,
-    model,
-    cfg: TrainCfg,
-    obj_ids,
-    epoch,
-    step,
-    train_model=None,
-    optimizer=None,
-    ema=None,
-    scaler=None,
-    best=-1.0,
-    seconds=0.0,
-    models_info=None,
-):
-    """Plain tensors and containers only, so ``torch.load(weights_only=True)`` reads it back."""
+    path: Path, model, cfg: TrainCfg, obj_ids, epoch, step, models_info=None, run: RunState | None = None
+) -> None:
+    """Write ``model``'s weights with the config, obj_ids, epoch, step, ``models_info`` entries and ``run``
+    (RunState) to ``path``, atomically (a temporary file renamed). Plain tensors and containers only, so
+    ``torch.load(weights_only=True)`` reads it back. Raises UserError naming the file when it cannot be
+    written (the previous one, if any, kept)."""
+    run = run if run is not None else RunState()
     tmp = Path(str(path) + ".tmp")
     ck = {
         "model": model.state_dict(),
@@ -147,16 +156,16 @@ def save_checkpoint(
         "obj_ids": list(obj_ids),
         "epoch": epoch,
         "step": step,
-        "best": best,
-        "seconds": seconds,
+        "best": run.best,
+        "seconds": run.seconds,
         "models_info": models_info or {},
     }
-    if train_model is not None:
-        ck["train_model"] = train_model.state_dict()
-        ck["optimizer"] = optimizer.state_dict()
-        ck["ema_updates"] = ema.updates if ema is not None else 0
-        if scaler is not None:
-            ck["scaler"] = scaler.state_dict()
+    if run.train_model is not None:
+        ck["train_model"] = run.train_model.state_dict()
+        ck["optimizer"] = run.optimizer.state_dict()
+        ck["ema_updates"] = run.ema.updates if run.ema is not None else 0
+        if run.scaler is not None:
+            ck["scaler"] = run.scaler.state_dict()
     try:
         torch.save(ck, tmp)
         tmp.replace(path)

@@ -146,6 +146,7 @@ def _fraction(a, *names):
 def _cmd_predict(a):
     from .evaluate import write_predictions_csv
     from .infer import predict_records, predict_split, read_K, source_records
+    from .postprocess import Thresholds
     from .train import resolve_device
 
     if bool(a.source) == bool(a.dataset):
@@ -166,8 +167,7 @@ def _cmd_predict(a):
             Path(a.dataset),
             split,
             size,
-            a.conf,
-            a.iou,
+            Thresholds(a.conf, a.iou),
             scenes=a.scenes,
             obj_ids=_class_obj_ids(ck),
             device=dev,
@@ -187,7 +187,7 @@ def _cmd_predict(a):
 
     from .infer import draw_detections
 
-    rows = predict_records(model, recs, size, _class_obj_ids(ck), a.conf, a.iou, device=dev)
+    rows = predict_records(model, recs, size, _class_obj_ids(ck), Thresholds(a.conf, a.iou), device=dev)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
@@ -226,6 +226,7 @@ def _cmd_evaluate(a):
         write_predictions_csv,
     )
     from .infer import predict_split
+    from .postprocess import Thresholds
     from .train import resolve_device
 
     if bool(a.predictions) == bool(a.weights):
@@ -244,8 +245,7 @@ def _cmd_evaluate(a):
             Path(a.dataset),
             split,
             size,
-            a.conf,
-            a.iou,
+            Thresholds(a.conf, a.iou),
             scenes=a.scenes,
             obj_ids=_class_obj_ids(ck),
             device=resolve_device(a.device),
@@ -322,25 +322,6 @@ def _cmd_benchmark(a):
             Path(a.json).write_text(json.dumps(res, indent=2) + "\n")
 
 
-def _scenes(p):
-    p.add_argument("--scenes", type=int, nargs="*", metavar="ID", help="only these scene ids (default: all)")
-
-
-def _device(p):
-    p.add_argument(
-        "--device", default="auto", help="auto (CUDA, else MPS, else CPU), cpu, cuda, cuda:N or mps"
-    )
-
-
-def _threads(
-    p,
-    default=None,
-    hlp="torch CPU threads (default 0: one per physical core not kept busy by other work, at least 1; "
-    "more threads than free cores wait on each other)",
-):
-    p.add_argument("--threads", type=int, default=default, help=hlp)
-
-
 def _set_threads(n):
     """torch's CPU threads for --threads N, or the choice of trainer.threads for 0 / None, said on stderr (a
     negative count is an error naming the flag)."""
@@ -366,7 +347,113 @@ class _DefaultsFormatter(argparse.ArgumentDefaultsHelpFormatter):
         return super()._get_help_string(action)
 
 
-def build_parser():
+# The command line as tables: each option is (flag, add_argument's keywords), in the order --help lists them.
+_MODELS = ("nano", "tiny", "s", "m")
+_THREADS_HELP = (
+    "torch CPU threads (default 0: one per physical core not kept busy by other work, at least 1; "
+    "more threads than free cores wait on each other)"
+)
+_SCENES = ("--scenes", dict(type=int, nargs="*", metavar="ID", help="only these scene ids (default: all)"))
+_DEVICE = ("--device", dict(default="auto", help="auto (CUDA, else MPS, else CPU), cpu, cuda, cuda:N or mps"))
+_BOOL = dict(action="store_true")
+
+TRAIN_OPTIONS = (
+    ("--dataset", dict(required=True, help="BOP dataset folder (camera.json, models/, the split; with the config's "
+                       "data.format webdataset: the models, the images streamed from data.shards)")),
+    ("--out", dict(required=True, help="run folder: last.pt, best.pt (by validation; without it a copy of last.pt), "
+                   "args.yaml, results.csv, loss curve; must be empty unless --resume or --overwrite")),
+    ("--config", dict(help="trainer YAML (configs/trainer_nano.yaml, ...); default: built-in defaults")),
+    ("--split", dict(default="train_pbr", help="split folder to train on")),
+    _SCENES,
+    ("--model", dict(choices=_MODELS, help="model size (overrides the config)")),
+    ("--input-size", dict(help="network input WxH, multiples of 32 (overrides the config)")),
+    ("--epochs", dict(type=int, help="epochs (overrides the config)")),
+    ("--batch-size", dict(type=int, help="images per step (overrides the config)")),
+    ("--max-steps", dict(type=int, help="stop after this many steps (overrides the config)")),
+    ("--workers", dict(type=int, help="data loader worker processes (config num_workers)")),
+    ("--threads", dict(type=int, default=None, help="torch CPU threads (config threads; 0: one per physical core "
+                       "left after the loader workers and other work, at least 1)")),
+    ("--cache-images", dict(action=argparse.BooleanOptionalAction, default=None, help="decode the training images "
+                            "once into memory before the first epoch (config cache_images; W x H x 3 bytes an "
+                            "image, refused above 70%% of the available memory)")),
+    _DEVICE,
+    ("--no-amp", dict(_BOOL, help="no mixed precision on CUDA (AMP is on by default there)")),
+    ("--resume", dict(_BOOL, help="continue the run in --out from its last.pt (optimizer, EMA, schedule, epoch); a "
+                      "last.pt without that training state (weights only) is refused")),
+    ("--overwrite", dict(_BOOL, help="write a new run into a non-empty --out")),
+    ("--val-dataset", dict(help="BOP dataset for validation during training (held-out scenes)")),
+    ("--val-split", dict(help="split of --val-dataset (default: its only split)")),
+    ("--val-scenes", dict(type=int, nargs="*", metavar="ID", help="only these validation scenes")),
+    ("--val-every", dict(type=int, help="validate every N epochs, best.pt by ADD-S@0.1d (config val_every)")),
+    ("--tensorboard", dict(_BOOL, help="also write TensorBoard scalars (needs the tensorboard package; skipped with "
+                           "a note when it is not importable)")),
+)  # fmt: skip
+
+
+def _scoring_options(command: str) -> tuple:
+    """The options predict and evaluate share, --dataset required by evaluate and --weights by predict."""
+    return (
+        ("--dataset", dict(required=command == "evaluate", help="BOP dataset folder")),
+        ("--split", dict(help="split folder (default: the dataset's only split; else name one)")),
+        _SCENES,
+        ("--weights", dict(required=command == "predict", help="checkpoint (.pt) from train")),
+        ("--input-size", dict(help="network input WxH (default: the checkpoint's)")),
+        ("--conf", dict(type=float, default=0.25, help="score threshold")),
+        ("--iou", dict(type=float, default=0.65, help="NMS IoU threshold (class-aware)")),
+        _DEVICE,
+        ("--threads", dict(type=int, default=0, help=_THREADS_HELP)),
+    )
+
+
+PREDICT_OPTIONS = _scoring_options("predict") + (
+    ("--out", dict(required=True, help="CSV file (with --dataset) or a folder (with --source)")),
+    ("--source", dict(help="an image or a folder of images (instead of --dataset); needs --K")),
+    ("--K", dict(help="intrinsics for --source: JSON file (cam_K or fx/fy/cx/cy), text file of 9 numbers, or "
+                 "'fx,fy,cx,cy'")),
+)  # fmt: skip
+
+EVALUATE_OPTIONS = _scoring_options("evaluate") + (
+    ("--predictions", dict(help="BOP challenge CSV (scene_id,im_id,obj_id,score,R,t,time)")),
+    ("--save-predictions", dict(help="with --weights: also write the CSV here")),
+    ("--min-visib", dict(type=float, default=0.1, help="targets: visib_fract at least this (BOP19)")),
+    ("--class-agnostic", dict(_BOOL, help="headline numbers from matching any estimate to any strawberry, whatever "
+                              "its obj_id (both modes are in --json)")),
+    ("--json", dict(help="write the metrics as JSON here")),
+    ("--strict", dict(_BOOL, help="fail (exit 2) when a predictions row names an image or object the dataset does "
+                      "not have")),
+)  # fmt: skip
+
+EXPORT_OPTIONS = (
+    ("--weights", dict(required=True, help="checkpoint (.pt) from train")),
+    ("--out", dict(required=True, help="ONNX file to write")),
+    ("--input-size", dict(help="network input WxH (default: the checkpoint's)")),
+)
+
+BENCHMARK_OPTIONS = (
+    ("--weights", dict(help="checkpoint (default: an untrained --model)")),
+    ("--model", dict(default="s", choices=_MODELS, help="model size without --weights")),
+    ("--input-size", dict(default="640x480", help="network input WxH")),
+    ("--runs", dict(type=int, default=20, help="timed runs")),
+    ("--threads", dict(type=int, default=0, help="torch/ORT threads (0: library default)")),
+    _DEVICE,
+    ("--onnx", dict(_BOOL, help="also time ONNX Runtime")),
+    ("--json", dict(help="write the timings as JSON here")),
+)
+
+# (name, help, the function that runs it, its options)
+COMMANDS = (
+    ("train", "train on a BOP dataset", _cmd_train, TRAIN_OPTIONS),
+    ("predict", "BOP CSV predictions for a split, or drawn detections for images", _cmd_predict, PREDICT_OPTIONS),
+    ("evaluate", "ADD-S recall, rotation/translation errors (bop_toolkit matching)", _cmd_evaluate,
+     EVALUATE_OPTIONS),
+    ("export-onnx", "ONNX graph taking the image and the intrinsics K", _cmd_export, EXPORT_OPTIONS),
+    ("benchmark", "forward and post-processing time per image", _cmd_benchmark, BENCHMARK_OPTIONS),
+)  # fmt: skip
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``strawberry-pose`` parser: one subcommand per row of COMMANDS, its options from the row's table (no
+    abbreviated flags; defaults shown in --help unless the help names them)."""
     fmt = _DefaultsFormatter
     ap = argparse.ArgumentParser(
         prog="strawberry-pose",
@@ -375,138 +462,11 @@ def build_parser():
         allow_abbrev=False,
     )
     sub = ap.add_subparsers(dest="cmd", required=True)
-    p = sub.add_parser("train", allow_abbrev=False, help="train on a BOP dataset", formatter_class=fmt)
-    p.add_argument(
-        "--dataset",
-        required=True,
-        help="BOP dataset folder (camera.json, models/, the split; with the config's data.format webdataset: "
-        "the models, the images streamed from data.shards)",
-    )
-    p.add_argument(
-        "--out",
-        required=True,
-        help="run folder: last.pt, best.pt (by validation; without it a copy of last.pt), args.yaml, results.csv, "
-        "loss curve; must be empty unless --resume or --overwrite",
-    )
-    p.add_argument(
-        "--config", help="trainer YAML (configs/trainer_nano.yaml, ...); default: built-in defaults"
-    )
-    p.add_argument("--split", default="train_pbr", help="split folder to train on")
-    _scenes(p)
-    p.add_argument("--model", choices=("nano", "tiny", "s", "m"), help="model size (overrides the config)")
-    p.add_argument("--input-size", help="network input WxH, multiples of 32 (overrides the config)")
-    p.add_argument("--epochs", type=int, help="epochs (overrides the config)")
-    p.add_argument("--batch-size", type=int, help="images per step (overrides the config)")
-    p.add_argument("--max-steps", type=int, help="stop after this many steps (overrides the config)")
-    p.add_argument("--workers", type=int, help="data loader worker processes (config num_workers)")
-    _threads(
-        p,
-        hlp="torch CPU threads (config threads; 0: one per physical core left after the loader workers and "
-        "other work, at least 1)",
-    )
-    p.add_argument(
-        "--cache-images",
-        action=argparse.BooleanOptionalAction,
-        default=None,
-        help="decode the training images once into memory before the first epoch (config "
-        "cache_images; W x H x 3 bytes an image, refused above 70%% of the available memory)",
-    )
-    _device(p)
-    p.add_argument(
-        "--no-amp", action="store_true", help="no mixed precision on CUDA (AMP is on by default there)"
-    )
-    p.add_argument(
-        "--resume",
-        action="store_true",
-        help="continue the run in --out from its last.pt (optimizer, "
-        "EMA, schedule, epoch); a last.pt without that training state (weights only) is refused",
-    )
-    p.add_argument("--overwrite", action="store_true", help="write a new run into a non-empty --out")
-    p.add_argument("--val-dataset", help="BOP dataset for validation during training (held-out scenes)")
-    p.add_argument("--val-split", help="split of --val-dataset (default: its only split)")
-    p.add_argument("--val-scenes", type=int, nargs="*", metavar="ID", help="only these validation scenes")
-    p.add_argument(
-        "--val-every", type=int, help="validate every N epochs, best.pt by ADD-S@0.1d (config val_every)"
-    )
-    p.add_argument(
-        "--tensorboard",
-        action="store_true",
-        help="also write TensorBoard scalars (needs the "
-        "tensorboard package; skipped with a note when it is not importable)",
-    )
-    p.set_defaults(fn=_cmd_train)
-    for name, fn, hlp in (
-        ("predict", _cmd_predict, "BOP CSV predictions for a split, or drawn detections for images"),
-        ("evaluate", _cmd_evaluate, "ADD-S recall, rotation/translation errors (bop_toolkit matching)"),
-    ):
+    for name, hlp, fn, options in COMMANDS:
         p = sub.add_parser(name, allow_abbrev=False, help=hlp, formatter_class=fmt)
-        p.add_argument("--dataset", required=name == "evaluate", help="BOP dataset folder")
-        p.add_argument("--split", help="split folder (default: the dataset's only split; else name one)")
-        _scenes(p)
-        p.add_argument("--weights", required=name == "predict", help="checkpoint (.pt) from train")
-        p.add_argument("--input-size", help="network input WxH (default: the checkpoint's)")
-        p.add_argument("--conf", type=float, default=0.25, help="score threshold")
-        p.add_argument("--iou", type=float, default=0.65, help="NMS IoU threshold (class-aware)")
-        _device(p)
-        _threads(p, 0)
-        if name == "predict":
-            p.add_argument(
-                "--out", required=True, help="CSV file (with --dataset) or a folder (with --source)"
-            )
-            p.add_argument(
-                "--source", help="an image or a folder of images (instead of --dataset); needs --K"
-            )
-            p.add_argument(
-                "--K",
-                help="intrinsics for --source: JSON file (cam_K or fx/fy/cx/cy), text file of 9 "
-                "numbers, or 'fx,fy,cx,cy'",
-            )
-        else:
-            p.add_argument("--predictions", help="BOP challenge CSV (scene_id,im_id,obj_id,score,R,t,time)")
-            p.add_argument("--save-predictions", help="with --weights: also write the CSV here")
-            p.add_argument(
-                "--min-visib", type=float, default=0.1, help="targets: visib_fract at least this (BOP19)"
-            )
-            p.add_argument(
-                "--class-agnostic",
-                action="store_true",
-                help="headline numbers from matching any "
-                "estimate to any strawberry, whatever its obj_id (both modes are in --json)",
-            )
-            p.add_argument("--json", help="write the metrics as JSON here")
-            p.add_argument(
-                "--strict",
-                action="store_true",
-                help="fail (exit 2) when a predictions row names an image or object the dataset does not have",
-            )
+        for flag, kw in options:
+            p.add_argument(flag, **kw)
         p.set_defaults(fn=fn)
-    p = sub.add_parser(
-        "export-onnx",
-        allow_abbrev=False,
-        help="ONNX graph taking the image and the intrinsics K",
-        formatter_class=fmt,
-    )
-    p.add_argument("--weights", required=True, help="checkpoint (.pt) from train")
-    p.add_argument("--out", required=True, help="ONNX file to write")
-    p.add_argument("--input-size", help="network input WxH (default: the checkpoint's)")
-    p.set_defaults(fn=_cmd_export)
-    p = sub.add_parser(
-        "benchmark",
-        allow_abbrev=False,
-        help="forward and post-processing time per image",
-        formatter_class=fmt,
-    )
-    p.add_argument("--weights", help="checkpoint (default: an untrained --model)")
-    p.add_argument(
-        "--model", default="s", choices=("nano", "tiny", "s", "m"), help="model size without --weights"
-    )
-    p.add_argument("--input-size", default="640x480", help="network input WxH")
-    p.add_argument("--runs", type=int, default=20, help="timed runs")
-    p.add_argument("--threads", type=int, default=0, help="torch/ORT threads (0: library default)")
-    _device(p)
-    p.add_argument("--onnx", action="store_true", help="also time ONNX Runtime")
-    p.add_argument("--json", help="write the timings as JSON here")
-    p.set_defaults(fn=_cmd_benchmark)
     return ap
 
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 from collections import defaultdict
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -61,24 +62,46 @@ def _means(errs: list[dict]) -> dict:
     return out
 
 
-def _score(recs, by_img, pts, diam, oi, sym_ids, class_agnostic: bool, info=None) -> dict:
-    n_gt = n_est = 0
-    hits = {th: 0 for th in THRESHOLDS}
-    hits_ad = {th: 0 for th in THRESHOLDS}
-    per_obj_n = defaultdict(int)
-    per_obj_hits = defaultdict(lambda: {th: 0 for th in THRESHOLDS})
-    per_stage = defaultdict(lambda: {"n": 0, **{th: 0 for th in THRESHOLDS}})
-    matched, estimated = [], []
-    n_tp = 0
+@dataclass(frozen=True)
+class _Objects:
+    """The scored objects: model points ``pts`` and diameters ``diam`` by object index ``oi`` (obj_id ->
+    index), the obj_ids declared symmetric and the models_info entries (for the symmetry-aware error)."""
+
+    pts: np.ndarray
+    diam: np.ndarray
+    oi: dict
+    sym_ids: set
+    info: dict
+
+
+def _per_threshold() -> dict:
+    return {th: 0 for th in THRESHOLDS}
+
+
+@dataclass
+class _Tally:
+    """What the scoring counts over the images: targets, estimates, matches per threshold (ADD-S and AD),
+    per object and per ripeness stage, and the errors of the matched and the estimated targets."""
+
+    n_gt: int = 0
+    n_est: int = 0
+    n_tp: int = 0
+    hits: dict = field(default_factory=_per_threshold)
+    hits_ad: dict = field(default_factory=_per_threshold)
+    per_obj_n: dict = field(default_factory=lambda: defaultdict(int))
+    per_obj_hits: dict = field(default_factory=lambda: defaultdict(_per_threshold))
+    per_stage: dict = field(default_factory=lambda: defaultdict(lambda: {"n": 0, **_per_threshold()}))
+    matched: list = field(default_factory=list)
+    estimated: list = field(default_factory=list)
+
+
+def _score(recs, by_img, objs: _Objects, class_agnostic: bool) -> dict:
+    """The scores of the estimates ``by_img`` ((scene_id, im_id) -> rows) against the targets of ``recs``,
+    matched per object (or class-agnostic): the results dict of one mode of :func:`evaluate`."""
+    tally = _Tally()
     for r in recs:
         gts = r["instances"]
-        valid = np.array([g["keep_eval"] for g in gts], bool)
-        n_gt += int(valid.sum())
-        for g in gts:
-            if g["keep_eval"]:
-                per_obj_n[g["obj_id"]] += 1
-                if g["ripeness_stage"]:
-                    per_stage[g["ripeness_stage"]]["n"] += 1
+        valid = _count_targets(tally, gts)
         ests = by_img.get((r["scene_id"], r["im_id"]), [])
         if not gts or not ests:
             continue
@@ -90,75 +113,112 @@ def _score(recs, by_img, pts, diam, oi, sym_ids, class_agnostic: bool, info=None
             class_agnostic,
         )
         for ei, gi in grp:
-            n_est += len(ei)
+            tally.n_est += len(ei)
             if not len(ei):
                 continue
-            E = {k: np.full((len(ei), len(gi)), np.inf) for k in ("adds", "ad")}
-            for a, e in enumerate(ei):
-                for b, g in enumerate(gi):
-                    gt = gts[g]
-                    if not gt["keep_eval"]:
-                        continue
-                    k = oi[gt["obj_id"]]
-                    s = M.adi(ests[e]["R"], ests[e]["t"], gt["R"], gt["t"], pts[k]) / diam[k]
-                    E["adds"][a, b] = s
-                    E["ad"][a, b] = (
-                        s
-                        if gt["obj_id"] in sym_ids
-                        else (M.add(ests[e]["R"], ests[e]["t"], gt["R"], gt["t"], pts[k]) / diam[k])
-                    )
+            E = _errors(ests, gts, ei, gi, objs)
             scores = [ests[e]["score"] for e in ei]
-            vmask = valid[gi]
-            for th in THRESHOLDS:
-                m = M.match_poses(scores, E["adds"], th, vmask)
-                hits[th] += len(m)
-                for b in m.values():
-                    g = gts[gi[b]]
-                    per_obj_hits[g["obj_id"]][th] += 1
-                    if g["ripeness_stage"]:
-                        per_stage[g["ripeness_stage"]][th] += 1
-                hits_ad[th] += len(M.match_poses(scores, E["ad"], th, vmask))
-            for thr, sink in ((MATCH_THR, matched), (np.inf, estimated)):
-                for a, b in M.match_poses(scores, E["adds"], thr, vmask).items():
-                    e, g = ests[ei[a]], gts[gi[b]]
-                    sink.append(
-                        {
-                            "obj_id": g["obj_id"],
-                            "adds_d": float(E["adds"][a, b]),
-                            "rotation_error_deg": M.re(e["R"], g["R"]),
-                            "rotation_error_sym_deg": M.re_sym(
-                                e["R"], g["R"], (info or {}).get(str(g["obj_id"]))
-                            ),
-                            "axis_error_deg": M.axis_error(e["R"], g["R"]),
-                            "translation_error_mm": M.te(e["t"], g["t"]),
-                            "depth_error_mm": abs(float(e["t"][2]) - float(g["t"][2])),
-                        }
-                    )
-            n_tp += len(M.match_poses(scores, E["adds"], MATCH_THR, vmask))
-    obj_ids = sorted(per_obj_n)
+            _count_matches(tally, gts, gi, scores, E, valid[gi])
+            _collect_errors(tally, (ests, ei), (gts, gi), scores, E, valid[gi], objs.info)
+            tally.n_tp += len(M.match_poses(scores, E["adds"], MATCH_THR, valid[gi]))
+    return _results(tally)
+
+
+def _count_targets(tally: _Tally, gts: list[dict]) -> np.ndarray:
+    """Count an image's targets (overall, per object, per ripeness stage); returns which ground truths are
+    targets."""
+    valid = np.array([g["keep_eval"] for g in gts], bool)
+    tally.n_gt += int(valid.sum())
+    for g in gts:
+        if g["keep_eval"]:
+            tally.per_obj_n[g["obj_id"]] += 1
+            if g["ripeness_stage"]:
+                tally.per_stage[g["ripeness_stage"]]["n"] += 1
+    return valid
+
+
+def _errors(ests, gts, ei, gi, objs: _Objects) -> dict:
+    """The (len(ei), len(gi)) ADD-S and AD errors in diameters of a group's estimates against its ground
+    truths (inf where a ground truth is not a target)."""
+    E = {k: np.full((len(ei), len(gi)), np.inf) for k in ("adds", "ad")}
+    for a, e in enumerate(ei):
+        for b, g in enumerate(gi):
+            gt = gts[g]
+            if not gt["keep_eval"]:
+                continue
+            k = objs.oi[gt["obj_id"]]
+            est = ests[e]
+            s = M.adi(est["R"], est["t"], gt["R"], gt["t"], objs.pts[k]) / objs.diam[k]
+            E["adds"][a, b] = s
+            E["ad"][a, b] = (
+                s
+                if gt["obj_id"] in objs.sym_ids
+                else (M.add(est["R"], est["t"], gt["R"], gt["t"], objs.pts[k]) / objs.diam[k])
+            )
+    return E
+
+
+def _count_matches(tally: _Tally, gts, gi, scores, E: dict, vmask) -> None:
+    """Count a group's matches at each threshold: ADD-S overall, per object and per ripeness stage, and AD."""
+    for th in THRESHOLDS:
+        m = M.match_poses(scores, E["adds"], th, vmask)
+        tally.hits[th] += len(m)
+        for b in m.values():
+            g = gts[gi[b]]
+            tally.per_obj_hits[g["obj_id"]][th] += 1
+            if g["ripeness_stage"]:
+                tally.per_stage[g["ripeness_stage"]][th] += 1
+        tally.hits_ad[th] += len(M.match_poses(scores, E["ad"], th, vmask))
+
+
+def _collect_errors(tally: _Tally, estimates, truths, scores, E: dict, vmask, info) -> None:
+    """The pose errors of a group's pairs matched at ADD-S < MATCH_THR (``matched``) and without a threshold
+    (``estimated``); ``estimates`` and ``truths`` are (rows, the group's indices into them)."""
+    (ests, ei), (gts, gi) = estimates, truths
+    for thr, sink in ((MATCH_THR, tally.matched), (np.inf, tally.estimated)):
+        for a, b in M.match_poses(scores, E["adds"], thr, vmask).items():
+            e, g = ests[ei[a]], gts[gi[b]]
+            sink.append(
+                {
+                    "obj_id": g["obj_id"],
+                    "adds_d": float(E["adds"][a, b]),
+                    "rotation_error_deg": M.re(e["R"], g["R"]),
+                    "rotation_error_sym_deg": M.re_sym(e["R"], g["R"], (info or {}).get(str(g["obj_id"]))),
+                    "axis_error_deg": M.axis_error(e["R"], g["R"]),
+                    "translation_error_mm": M.te(e["t"], g["t"]),
+                    "depth_error_mm": abs(float(e["t"][2]) - float(g["t"][2])),
+                }
+            )
+
+
+def _results(t: _Tally) -> dict:
+    """The results dict of the counts: recalls, precision, mean errors, per object and per ripeness stage, and
+    the older flat keys."""
+    n_gt = t.n_gt
+    matched, estimated = t.matched, t.estimated
     res = {
         "ground_truths": n_gt,
-        "estimates_considered": n_est,
-        "matched": n_tp,
-        "adds_recall": [hits[th] / max(n_gt, 1) for th in THRESHOLDS],
+        "estimates_considered": t.n_est,
+        "matched": t.n_tp,
+        "adds_recall": [t.hits[th] / max(n_gt, 1) for th in THRESHOLDS],
         "adds_thresholds": list(THRESHOLDS),
-        "ad_recall": [hits_ad[th] / max(n_gt, 1) for th in THRESHOLDS],
-        "detection_precision": n_tp / max(n_est, 1),
-        "detection_recall": n_tp / max(n_gt, 1),
+        "ad_recall": [t.hits_ad[th] / max(n_gt, 1) for th in THRESHOLDS],
+        "detection_precision": t.n_tp / max(t.n_est, 1),
+        "detection_recall": t.n_tp / max(n_gt, 1),
         "errors_matched": _means(matched),
         "errors_estimated": _means(estimated),
         "per_object": {
             str(o): {
-                "n": per_obj_n[o],
-                "adds_recall": [per_obj_hits[o][th] / max(per_obj_n[o], 1) for th in THRESHOLDS],
+                "n": t.per_obj_n[o],
+                "adds_recall": [t.per_obj_hits[o][th] / max(t.per_obj_n[o], 1) for th in THRESHOLDS],
                 "errors_matched": _means([x for x in matched if x["obj_id"] == o]),
                 "errors_estimated": _means([x for x in estimated if x["obj_id"] == o]),
             }
-            for o in obj_ids
+            for o in sorted(t.per_obj_n)
         },
         "per_ripeness": {
             s: {"n": v["n"], "adds_recall": [v[th] / max(v["n"], 1) for th in THRESHOLDS]}
-            for s, v in sorted(per_stage.items())
+            for s, v in sorted(t.per_stage.items())
         },
     }
     # the older flat keys, over matched instances
@@ -238,10 +298,8 @@ def evaluate(
     for p in predictions:
         by_img[(p["scene_id"], p["im_id"])].append(p)
     times = [ps[0]["time"] for ps in by_img.values() if ps[0].get("time", -1) >= 0]
-    modes = {
-        m: _score(recs, by_img, pts, diam, oi, sym_ids, m == "class_agnostic", info)
-        for m in ("per_object", "class_agnostic")
-    }
+    objs = _Objects(pts, diam, oi, sym_ids, info)
+    modes = {m: _score(recs, by_img, objs, m == "class_agnostic") for m in ("per_object", "class_agnostic")}
     mode = "class_agnostic" if class_agnostic else "per_object"
     return {
         "images": len(recs),

@@ -10,7 +10,7 @@ import torch
 
 from .data import PoseDataset, list_images, to_input
 from .model import decode
-from .postprocess import postprocess
+from .postprocess import Thresholds, postprocess
 
 
 class Deployable(torch.nn.Module):
@@ -34,9 +34,10 @@ class Deployable(torch.nn.Module):
 
 
 def predict_records(
-    model, recs: list[dict], size, obj_ids=None, conf=0.25, iou_thr=0.65, log=print, device="cpu"
+    model, recs: list[dict], size, obj_ids=None, thresholds: Thresholds | None = None, log=print, device="cpu"
 ) -> list[dict]:
-    """Predictions (BOP CSV rows) for image records, with per-image wall time.
+    """Predictions (BOP CSV rows) for image records, with per-image wall time, kept by ``thresholds``
+    (default: :class:`~trainer.postprocess.Thresholds`'s).
 
     The class head has one class per training object id: class k is reported as ``obj_ids[k]``.
     """
@@ -53,7 +54,7 @@ def predict_records(
         with torch.no_grad():
             boxes, scores, cls_id, R, t = (v.cpu().numpy() for v in dep(x, Kt))
         dets = postprocess(
-            boxes[0], scores[0], cls_id[0].astype(int), R[0].reshape(-1, 3, 3), t[0], conf, iou_thr
+            boxes[0], scores[0], cls_id[0].astype(int), R[0].reshape(-1, 3, 3), t[0], thresholds
         )
         dt = time.perf_counter() - t0
         t_all += dt
@@ -84,14 +85,13 @@ def predict_split(
     root: Path,
     split: str,
     size,
-    conf=0.25,
-    iou_thr=0.65,
+    thresholds: Thresholds | None = None,
     scenes=None,
     obj_ids=None,
-    log=print,
     device="cpu",
 ) -> list[dict]:
-    """Predictions for every image of a BOP split (missing images are an error naming them)."""
+    """Predictions (BOP CSV rows, :func:`predict_records`) for every image of a BOP split, or of its
+    ``scenes``; the progress line printed. Raises UserError for missing images (naming them) or none."""
     from common.errors import UserError
 
     recs = list_images(root, split, scenes=scenes)
@@ -99,7 +99,7 @@ def predict_split(
         raise UserError(
             f"{Path(root) / split}: no images to predict" + (f" in scenes {scenes}" if scenes else "")
         )
-    return predict_records(model, recs, size, obj_ids, conf, iou_thr, log, device)
+    return predict_records(model, recs, size, obj_ids, thresholds, print, device)
 
 
 IMAGE_EXTS = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")

@@ -6,6 +6,8 @@ low threshold would make neighbours suppress each other.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 
@@ -34,27 +36,29 @@ def nms(boxes: np.ndarray, scores: np.ndarray, iou_thr: float) -> np.ndarray:
     return order[np.array(keep, dtype=np.int64)]
 
 
-def postprocess(
-    boxes,
-    scores,
-    cls_id,
-    R,
-    t,
-    conf: float = 0.25,
-    iou_thr: float = 0.65,
-    max_det: int = 100,
-    pre_nms: int = 1000,
-) -> list[dict]:
-    """One image's decoded anchors (numpy) -> detections sorted by score."""
-    sel = np.flatnonzero(scores >= conf)
-    if len(sel) > pre_nms:
-        sel = sel[np.argsort(-scores[sel])[:pre_nms]]
+@dataclass(frozen=True)
+class Thresholds:
+    """What post-processing keeps: anchors scoring at least ``conf``, the ``pre_nms`` best of them into a
+    class-aware NMS at box IoU ``iou``, then at most ``max_det`` detections."""
+
+    conf: float = 0.25
+    iou: float = 0.65
+    max_det: int = 100
+    pre_nms: int = 1000
+
+
+def postprocess(boxes, scores, cls_id, R, t, thresholds: Thresholds | None = None) -> list[dict]:
+    """One image's decoded anchors (numpy) -> detections sorted by score: dicts of box, score, cls, R and t."""
+    th = thresholds if thresholds is not None else Thresholds()
+    sel = np.flatnonzero(scores >= th.conf)
+    if len(sel) > th.pre_nms:
+        sel = sel[np.argsort(-scores[sel])[: th.pre_nms]]
     if len(sel) == 0:
         return []
     b, s, c = boxes[sel], scores[sel], cls_id[sel]
     # class-aware: offset boxes per class so classes never suppress each other
     off = c[:, None].astype(np.float64) * 1e5
-    keep = nms(b + off, s, iou_thr)[:max_det]
+    keep = nms(b + off, s, th.iou)[: th.max_det]
     idx = sel[keep]
     return [
         {"box": boxes[i], "score": float(scores[i]), "cls": int(cls_id[i]), "R": R[i], "t": t[i]} for i in idx

@@ -12,6 +12,8 @@ import math
 import re
 import shutil
 import time
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +23,7 @@ from common.errors import UserError
 
 from .augment import AugmentCfg
 from .checkpoint import (
+    RunState,
     class_obj_ids,
     finite_weights,
     os_error_text,
@@ -41,7 +44,7 @@ from .data import (
     to_input,
 )
 from .ema import EMA
-from .loss import compute_loss
+from .loss import LossBatch, ObjectTensors, compute_loss
 from .model import PoseNet
 from .runlog import LOSS_PARTS, Progress, RunFiles, plot_curve, write_yaml
 from .threads import set_threads
@@ -159,6 +162,25 @@ def model_obj_ids(dataset: Path) -> list[int]:
     return sorted(int(k) for k in info)
 
 
+@dataclass(frozen=True)
+class RunOptions:
+    """How a run reads its data and writes its folder, the keyword arguments of :func:`train`: the ``split``
+    (and ``scenes``, None: all) of the training dataset, ``log`` for the progress lines, ``resume`` the run in
+    the folder or ``overwrite`` it, the ``device`` (resolve_device's names), the validation dataset (None:
+    none), split and scenes, and ``args``, the command line recorded in args.yaml."""
+
+    split: str = "train_pbr"
+    scenes: list[int] | None = None
+    log: Callable[..., object] = print
+    resume: bool = False
+    overwrite: bool = False
+    device: str = "auto"
+    val_dataset: Path | None = None
+    val_split: str = "test"
+    val_scenes: list[int] | None = None
+    args: dict | None = None
+
+
 class Trainer:
     """One training run, in the shape of YOLOX's Trainer: ``train()`` calls ``before_train``, then per epoch
     ``before_epoch``, per step ``before_iter`` / ``train_one_iter`` / ``after_iter``, ``after_epoch``, and
@@ -168,32 +190,18 @@ class Trainer:
     weight stops the run (TrainingStopped) with the last good checkpoint kept.
     """
 
-    def __init__(
-        self,
-        dataset: Path,
-        out: Path,
-        cfg: TrainCfg,
-        split: str = "train_pbr",
-        scenes=None,
-        log=print,
-        resume: bool = False,
-        overwrite: bool = False,
-        device: str = "auto",
-        val_dataset: Path | None = None,
-        val_split: str = "test",
-        val_scenes=None,
-        args: dict | None = None,
-    ):
+    def __init__(self, dataset: Path, out: Path, cfg: TrainCfg, options: RunOptions | None = None):
+        o = options if options is not None else RunOptions()
         self.dataset, self.out, self.cfg, self.split, self.scenes = (
             Path(dataset),
             Path(out),
             cfg,
-            split,
-            scenes,
+            o.split,
+            o.scenes,
         )
-        self.log, self.resume, self.overwrite, self.device_name = log, resume, overwrite, device
-        self.val_dataset, self.val_split, self.val_scenes = val_dataset, val_split, val_scenes
-        self.args = args or {}
+        self.log, self.resume, self.overwrite, self.device_name = o.log, o.resume, o.overwrite, o.device
+        self.val_dataset, self.val_split, self.val_scenes = o.val_dataset, o.val_split, o.val_scenes
+        self.args = o.args or {}
         self.step, self.epoch, self.start_epoch, self.best, self.elapsed = 0, 0, 0, -1.0, 0.0
         self.last_saved: int | None = None  # the epoch of the last checkpoint written (or resumed from)
         self.t_saved = time.perf_counter()  # when it was written
@@ -304,8 +312,8 @@ class Trainer:
         if not bool(torch.isfinite(raw).all()):
             self.stop("the network's output is not finite")
         loss, parts = compute_loss(
-            raw.float(), grid.float(), stride.float(), Ks, tg, valid, self.pts, self.diam, self.sym_t, self.nc,
-            self.weights, self.axes, cfg.allocentric,
+            raw.float(), grid.float(), stride.float(), LossBatch(Ks, tg, valid), self.objects, self.nc,
+            self.weights, cfg.allocentric,
         )  # fmt: skip
         if not torch.isfinite(loss):
             terms = " ".join(f"{k} {v:.3g}" for k, v in parts.items() if isinstance(v, float))
@@ -398,9 +406,7 @@ class Trainer:
         pts, diam, self.sym = model_points(self.dataset, self.obj_ids, cfg.points)
         axes = symmetry_axes(self.dataset, self.obj_ids)
         self.minfo = models_info_of(self.dataset, self.obj_ids)
-        self.pts, self.diam, self.sym_t, self.axes = (
-            torch.from_numpy(x).to(self.dev) for x in (pts, diam, self.sym, axes)
-        )
+        self.objects = ObjectTensors(*(torch.from_numpy(x).to(self.dev) for x in (pts, diam, self.sym, axes)))
         self.nc = 1 if cfg.classes == "single" else len(self.obj_ids)
 
     def read_folder(self) -> None:
@@ -534,10 +540,17 @@ class Trainer:
             if with_state
             else {}
         )
+        run = RunState(best=self.best, seconds=time.perf_counter() - self.t0, **state)
         save_checkpoint(
-            self.out / out_name, net, self.cfg, self.obj_ids, self.epoch, self.step, best=self.best,
-            seconds=time.perf_counter() - self.t0, models_info=self.minfo, **state,
-        )  # fmt: skip
+            self.out / out_name,
+            net,
+            self.cfg,
+            self.obj_ids,
+            self.epoch,
+            self.step,
+            models_info=self.minfo,
+            run=run,
+        )
 
     def stop(self, what: str) -> None:
         kept = (
@@ -552,11 +565,11 @@ class Trainer:
 
 
 def train(dataset: Path, out: Path, cfg: TrainCfg, **kwargs) -> dict:
-    """Train into the run folder ``out``: ``Trainer(dataset, out, cfg, **kwargs).train()`` (see Trainer for
-    the keyword arguments). An OSError (a read-only or full disk, an unreadable file) is a UserError naming the
+    """Train into the run folder ``out``: ``Trainer(dataset, out, cfg, RunOptions(**kwargs)).train()`` (see
+    RunOptions for the keyword arguments). An OSError (a read-only or full disk, an unreadable file) is a UserError naming the
     file, or the run folder for a failed write that names none."""
     try:
-        return Trainer(dataset, out, cfg, **kwargs).train()
+        return Trainer(dataset, out, cfg, RunOptions(**kwargs)).train()
     except Exception as e:
         w = _worker_error(e)
         if w is not None:
