@@ -16,6 +16,10 @@ LINT_IMPORTS = Path(sys.executable).parent / "lint-imports"
 NO_BLENDER = "generator.spec and generator.run import no Blender, nor a module that holds it"
 NO_CYCLES = "no import cycles between the modules (or subpackages) of any package"
 LAYERS = "the generator's layers: the CLI over blender/ over run/ over spec/"
+DATA_LAYERS = "the trainer's data: batches over samples over the readers of BOP files (records, objects)"
+NO_TORCH = (
+    "the trainer's BOP readers and the 6D augmentation import no torch (numpy only: scoring a CSV needs none)"
+)
 
 pytestmark = pytest.mark.skipif(
     not LINT_IMPORTS.is_file(), reason="import-linter (the dev extra) not installed"
@@ -41,7 +45,7 @@ def _lint(tree: Path) -> subprocess.CompletedProcess:
 def _broken(out: str) -> set[str]:
     """The names of the contracts the report lists as BROKEN (a long name wraps onto the next line)."""
     text = " ".join(out.split())
-    names = (NO_BLENDER, NO_CYCLES, LAYERS)
+    names = (NO_BLENDER, NO_CYCLES, LAYERS, DATA_LAYERS, NO_TORCH)
     return {n for n in names if f"{n} BROKEN" in text}
 
 
@@ -103,3 +107,22 @@ def test_a_deferred_import_that_closes_a_cycle_breaks_the_acyclic_contract(tmp_p
     assert r.returncode != 0
     assert _broken(r.stdout) == {NO_CYCLES}, r.stdout[-3000:]
     assert "generator.spec" in r.stdout.split("Broken contracts", 1)[1]
+
+
+@pytest.mark.parametrize(
+    "module, line, broken",
+    [
+        ("objects", "import torch  # noqa: F401", {NO_TORCH}),
+        # the samples module holds torch (as_tensors), so a reader reaching it also reaches torch
+        ("records", "from .samples import letterbox  # noqa: F401", {DATA_LAYERS, NO_TORCH}),
+    ],
+)
+def test_torch_or_the_samples_in_a_trainer_reader_breaks_the_data_contracts(tmp_path, module, line, broken):
+    """The BOP readers of trainer/data/ are numpy only and know nothing of samples or batches: an import of torch,
+    or of the samples module (inside a function), breaks the contracts that say so."""
+    t = _copy_tree(tmp_path / "src")
+    f = t / "trainer" / "data" / f"{module}.py"
+    f.write_text(f.read_text() + f"\n\ndef _probe():\n    {line}\n")
+    r = _lint(t)
+    assert r.returncode != 0
+    assert _broken(r.stdout) == broken, r.stdout[-3000:]
