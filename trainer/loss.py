@@ -284,10 +284,22 @@ def compute_loss(
     parts = {"obj": loss_obj} | dict.fromkeys(TERMS[1:], raw.sum() * 0.0)
     if pos:
         parts |= _positive_terms(an, pos, n_pos, objects, w, allocentric)
-    total = w.obj * parts["obj"]
-    for k in TERMS[1:]:
-        total = total + getattr(w, k) * parts[k]
-    return total, {k: float(v.detach()) for k, v in parts.items()} | {"n_pos": n_pos}
+    return _weighted_total(parts, w), {k: float(v.detach()) for k, v in parts.items()} | {"n_pos": n_pos}
+
+
+def _weighted_total(parts: dict, w: LossWeights):
+    """The training loss: each term times its weight, summed in TERMS's order."""
+    return (
+        w.obj * parts["obj"]
+        + w.cls * parts["cls"]
+        + w.iou * parts["iou"]
+        + w.add * parts["add"]
+        + w.rot * parts["rot"]
+        + w.axis * parts["axis"]
+        + w.oks * parts["oks"]
+        + w.ard * parts["ard"]
+        + w.centre * parts["centre"]
+    )
 
 
 def _assign(an: _Anchors, batch: LossBatch):
