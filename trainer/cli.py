@@ -144,9 +144,6 @@ def _fraction(a, *names):
 
 
 def _cmd_predict(a):
-    from .evaluate import write_predictions_csv
-    from .infer import predict_records, predict_split, read_K, source_records
-    from .postprocess import Thresholds
     from .train import resolve_device
 
     if bool(a.source) == bool(a.dataset):
@@ -159,23 +156,41 @@ def _cmd_predict(a):
     check_path_length(out, "--out", deepest=64)  # with --source: a folder of drawn images
     dev = resolve_device(a.device)
     if a.dataset:
-        _check_out_file(out)
-        split = _split(a)
-        model, ck, size = _load(a)
-        rows = predict_split(
-            model,
-            Path(a.dataset),
-            split,
-            size,
-            Thresholds(a.conf, a.iou),
-            scenes=a.scenes,
-            obj_ids=_class_obj_ids(ck),
-            device=dev,
-        )
-        with _writing(out):
-            write_predictions_csv(out, rows)
-        print(f"wrote {len(rows)} predictions to {out}")
-        return
+        _predict_dataset(a, out, dev)
+    else:
+        _predict_source(a, out, dev)
+
+
+def _predict_dataset(a, out: Path, dev) -> None:
+    """predict --dataset: the split's predictions as a BOP CSV at ``out``."""
+    from .evaluate import write_predictions_csv
+    from .infer import predict_split
+    from .postprocess import Thresholds
+
+    _check_out_file(out)
+    split = _split(a)
+    model, ck, size = _load(a)
+    rows = predict_split(
+        model,
+        Path(a.dataset),
+        split,
+        size,
+        Thresholds(a.conf, a.iou),
+        scenes=a.scenes,
+        obj_ids=_class_obj_ids(ck),
+        device=dev,
+    )
+    with _writing(out):
+        write_predictions_csv(out, rows)
+    print(f"wrote {len(rows)} predictions to {out}")
+
+
+def _predict_source(a, out: Path, dev) -> None:
+    """predict --source: the images' detections drawn (NAME_pred.png) and listed (predictions.csv) in the
+    folder ``out``."""
+    from .infer import predict_records, read_K, source_records
+    from .postprocess import Thresholds
+
     if not a.K:
         raise UserError("--source needs --K (a JSON/text file with cam_K or fx,fy,cx,cy, or 'fx,fy,cx,cy')")
     K = read_K(a.K)
@@ -183,24 +198,12 @@ def _cmd_predict(a):
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out}: with --source this is a folder for predictions.csv and drawn images")
     model, ck, size = _load(a)
-    from bop.rgb import read_rgb
-
-    from .infer import draw_detections
-
     rows = predict_records(model, recs, size, _class_obj_ids(ck), Thresholds(a.conf, a.iou), device=dev)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as e:
         raise UserError(f"--out {out}: cannot create ({e.strerror})") from None
-    import imageio.v3 as iio
-
-    for r in recs:
-        dets = [d for d in rows if d["im_id"] == r["im_id"]]
-        img = draw_detections(
-            read_rgb(r["path"], exif=r.get("exif", False)), K, dets, ck.get("models_info", {})
-        )
-        with _writing(out / f"{Path(r['path']).stem}_pred.png"):
-            iio.imwrite(out / f"{Path(r['path']).stem}_pred.png", img)
+    _draw_detections(recs, rows, K, ck.get("models_info", {}), out)
     lines = ["image,obj_id,score,R,t"] + [
         f"{Path(d['path']).name},{d['obj_id']},{d['score']:.6f},"
         + " ".join(f"{x:.8f}" for x in d["R"].ravel())
@@ -214,6 +217,21 @@ def _cmd_predict(a):
     print(
         f"wrote {len(rows)} detections for {len(recs)} images to {out}/predictions.csv and {out}/*_pred.png"
     )
+
+
+def _draw_detections(recs, rows, K, models_info: dict, out: Path) -> None:
+    """Each image of ``recs`` with its detections of ``rows`` drawn, as ``out``/NAME_pred.png."""
+    import imageio.v3 as iio
+
+    from bop.rgb import read_rgb
+
+    from .infer import draw_detections
+
+    for r in recs:
+        dets = [d for d in rows if d["im_id"] == r["im_id"]]
+        img = draw_detections(read_rgb(r["path"], exif=r.get("exif", False)), K, dets, models_info)
+        with _writing(out / f"{Path(r['path']).stem}_pred.png"):
+            iio.imwrite(out / f"{Path(r['path']).stem}_pred.png", img)
 
 
 def _cmd_evaluate(a):
