@@ -6,10 +6,15 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from common.cli import need_dir, need_file, run_command_line, say, version
 from common.errors import UserError, failure_message
+
+from .extras_registry import registered
 
 COMMANDS = ("validate", "validate-files", "visualize", "stats", "report", "export-coco", "export")
 
@@ -156,11 +161,10 @@ def _cmd_stats(a):
 
 
 def _cmd_report(a):
-    import json
     import tempfile
 
     from .paths import check_dataset
-    from .report import GENERATOR_MANIFEST, build_report
+    from .report import ReportContent, build_report, manifest_config
     from .stats import dataset_stats
     from .validate.checks import ValidateOptions
     from .validate.pool import run_validation
@@ -176,27 +180,17 @@ def _cmd_report(a):
             ValidateOptions(split=a.split, sample=a.sample, seed=a.seed, max_pixels=a.max_pixels),
             workers=a.workers,
         )
-    config_text = None
-    man = root / GENERATOR_MANIFEST
-    if man.is_file():
-        from .io import BopFormatError, read_json
-
-        try:
-            config_text = json.dumps(read_json(man).get("config"), indent=2)
-        except (BopFormatError, AttributeError) as e:
-            config_text = f"{man}: unreadable ({e})"
+    config_text = manifest_config(root)
     with tempfile.TemporaryDirectory() as tmp:
         summary = dataset_stats(root, Path(tmp), split=a.split)
-        index = build_report(
-            root,
-            Path(a.out),
-            split=a.split,
+        content = ReportContent(
             validation=val,
             max_overlays=a.max,
-            plots=[("Statistics", Path(tmp) / "stats.png")],
-            texts=[("Summary", summary)],
+            plots=(("Statistics", Path(tmp) / "stats.png"),),
+            texts=(("Summary", summary),),
             config_text=config_text,
         )
+        index = build_report(root, Path(a.out), split=a.split, content=content)
     if val is not None:
         say(val.summary_line())
     say(f"wrote {index}")
@@ -235,23 +229,6 @@ def _cmd_export_webdataset(a):
     say(f"wrote {n} images in {shards} shard(s) and key_to_shard.json to {a.out}")
 
 
-def _add_export_webdataset(ex) -> None:
-    """``export webdataset``: its flags (bop/export_webdataset.py)."""
-    w = ex.add_parser(
-        "webdataset",
-        allow_abbrev=False,
-        help="BOP-webdataset tar shards and key_to_shard.json, as bop_toolkit's bop_webdataset reads them",
-    )
-    w.add_argument("dataset")
-    w.add_argument("--out", required=True, help="new (or empty) folder for the shards")
-    w.add_argument("--split", default="train_pbr")
-    w.add_argument("--maxcount", type=int, default=1000, help="images per shard (BOP's: 1000)")
-    w.add_argument("--no-shuffle", action="store_true", help="keep the images sorted by scene and image id")
-    w.add_argument("--seed", type=int, default=0, help="seed of the key shuffle")
-    w.epilog = "exit codes: 0 written, 2 bad input (nothing written)"
-    w.set_defaults(fn=_cmd_export_webdataset)
-
-
 def _cmd_export_yolo(a):
     from .export_yolo import YoloOptions, export_yolo
 
@@ -261,35 +238,6 @@ def _cmd_export_yolo(a):
     opts = YoloOptions(a.task, a.classes, a.split, a.val_fraction, a.copy)
     n_img, n_lab = export_yolo(Path(a.dataset), Path(a.out), opts, warn=lambda m: say(m, file=sys.stderr))
     say(f"wrote {n_img} images and {n_lab} {a.task} labels to {Path(a.out) / 'data.yaml'}")
-
-
-def _add_export_yolo(ex) -> None:
-    """``export yolo``: its flags (bop/export_yolo.py)."""
-    p = ex.add_parser("yolo", allow_abbrev=False, help="an Ultralytics YOLO dataset (detect, segment, pose)")
-    p.add_argument("dataset")
-    p.add_argument("--out", required=True, help="a new (or empty) folder for images/, labels/, data.yaml")
-    p.add_argument("--task", choices=("detect", "segment", "pose"), default="detect")
-    p.add_argument(
-        "--classes",
-        choices=("strawberry", "ripeness"),
-        default="strawberry",
-        help="one class, or unripe / turning / ripe (ripeness_stage of the per-instance extras)",
-    )
-    p.add_argument("--split", default="train_pbr")
-    p.add_argument("--val-fraction", type=float, default=0.2, help="share of the scenes (last ones) for val")
-    p.add_argument("--copy", action="store_true", help="copy the images (default: symlinks to the BOP files)")
-    p.epilog = "exit codes: 0 written, 2 bad input (nothing written)"
-    p.set_defaults(fn=_cmd_export_yolo)
-
-
-def _add_export(sub) -> None:
-    """``export FORMAT``: one subcommand per training format (each format's flags in its own function)."""
-    p = sub.add_parser(
-        "export", allow_abbrev=False, help="a BOP split in another training format (yolo, webdataset)"
-    )
-    ex = p.add_subparsers(dest="format", required=True, metavar="FORMAT")
-    _add_export_yolo(ex)
-    _add_export_webdataset(ex)
 
 
 MAX_PIXELS_DEFAULT = 25_000_000  # bop.io.MAX_PIXELS (not imported here: the parser is built before numpy)
@@ -312,130 +260,256 @@ def _pixels(s: str) -> int:
     return n
 
 
-def _add_max_pixels(p: argparse.ArgumentParser) -> None:
-    """--max-pixels, as validate, validate-files and report take it."""
-    p.add_argument(
-        "--max-pixels",
-        type=_pixels,
-        default=MAX_PIXELS_DEFAULT,
-        metavar="N",
-        help="refuse a camera (width x height) or image larger than this many pixels, read from the "
-        "header before decoding (default 25000000: 6000x4000; also 25e6 or 8192x8192)",
+@dataclass(frozen=True)
+class Opt:
+    """One ``add_argument`` call: its names (``flags``) and keywords (``kw``)."""
+
+    flags: tuple[str, ...]
+    kw: dict[str, Any]
+
+
+def opt(*flags: str, **kw: Any) -> Opt:
+    """An :class:`Opt` from ``add_argument``'s own arguments."""
+    return Opt(flags, kw)
+
+
+@dataclass(frozen=True)
+class Command:
+    """A subcommand: ``name``, ``help``, its options in order, the function it runs and an epilog."""
+
+    name: str
+    help: str
+    options: tuple[Opt, ...]
+    fn: Callable[[argparse.Namespace], int | None]
+    epilog: str | None = None
+
+
+DATASET = opt("dataset")
+SPLIT = opt("--split", default="train_pbr")
+MAX_PIXELS = opt(
+    "--max-pixels",
+    type=_pixels,
+    default=MAX_PIXELS_DEFAULT,
+    metavar="N",
+    help="refuse a camera (width x height) or image larger than this many pixels, read from the "
+    "header before decoding (default 25000000: 6000x4000; also 25e6 or 8192x8192)",
+)
+
+
+def sampling(
+    workers: str | None = None, sample: str | None = None, seed: str | None = None
+) -> tuple[Opt, ...]:
+    """--workers, --sample, --seed and --max-pixels, as validate, validate-files and report take them (each
+    with its own help)."""
+    return (
+        opt("--workers", type=int, default=1, help=workers),
+        opt("--sample", type=float, default=1.0, help=sample),
+        opt("--seed", type=int, default=0, help=seed),
+        MAX_PIXELS,
     )
+
+
+def classes_help() -> str:
+    """The registered class schemes in words: "one class, or unripe / turning / ripe"."""
+    schemes = registered().class_schemes.values()
+    return ", or ".join("one class" if len(c.names) == 1 else " / ".join(c.names) for c in schemes)
+
+
+def classes_fields() -> str:
+    """The per-instance fields the registered class schemes read, comma-separated."""
+    return ", ".join(c.field for c in registered().class_schemes.values() if c.field)
+
+
+EXIT_VALIDATE = "exit codes: 0 all checks passed, 1 some check failed, 2 bad input"
+EXIT_EXPORT = "exit codes: 0 written, 2 bad input (nothing written)"
+
+
+def _validate_options() -> tuple[Opt, ...]:
+    return (
+        DATASET,
+        SPLIT,
+        opt("--scenes", nargs="*", type=int, help="scene ids to check (default: all)"),
+        opt("--delta", type=float, default=15.0, help="visibility tolerance in mm (BOP: 15)"),
+        opt("--min-iou", type=float, default=0.95, help="mask IoU threshold"),
+        opt("--max-depth-error", type=float, default=2.0, help="median depth error threshold, mm"),
+        opt("--models", default="models", help="models folder inside the dataset"),
+        opt("--max-images", type=int, default=0, help="check at most this many images per scene"),
+        opt("--report", help="write a JSON report here"),
+        opt("--junit", help="write a JUnit XML report here (one test case per check and scene)"),
+        *sampling(
+            workers="processes (the report is the same for any number)",
+            sample="check a seeded fraction (0, 1] of each scene's images (reported as a sample)",
+            seed="seed of --sample",
+        ),
+        opt(
+            "--strict-pixels",
+            action="store_true",
+            help="fail masks that follow another tool's sub-pixel sampling convention (BlenderProc's "
+            "pyrender pass samples pixel (x, y) at (x + 0.375, y + 0.875)) instead of bop_toolkit's "
+            "(x + 0.5, y + 0.5); without it they pass with a warning, checked under theirs",
+        ),
+        opt(
+            "--ci",
+            choices=("auto", "github", "gitlab", "none"),
+            default="auto",
+            help="annotations for that CI system (auto: GITHUB_ACTIONS / GITLAB_CI from the environment)",
+        ),
+    )
+
+
+def _report_options() -> tuple[Opt, ...]:
+    return (
+        DATASET,
+        opt("--out", required=True, help="folder for index.html"),
+        SPLIT,
+        opt("--max", type=int, default=12, help="overlays of at most this many images"),
+        opt("--no-validate", action="store_true", help="leave the validation summary out"),
+        *sampling(
+            workers="validation processes",
+            sample="validate a seeded fraction of the images",
+            seed="seed of --sample",
+        ),
+    )
+
+
+def _coco_options() -> tuple[Opt, ...]:
+    return (
+        DATASET,
+        opt("--out", help="also write one combined COCO JSON file for the whole split"),
+        SPLIT,
+        opt(
+            "--bbox-type",
+            choices=("amodal", "modal"),
+            default="amodal",
+            help="boxes of the full silhouette in the image (amodal, bop_toolkit's default) or of the "
+            "visible part (modal: scene_gt_coco_modal.json)",
+        ),
+        opt(
+            "--no-scene-files",
+            action="store_true",
+            help="do not write scene_gt_coco.json into the scene folders (needs --out)",
+        ),
+        opt(
+            "--classes",
+            choices=tuple(registered().class_schemes),
+            default=None,
+            help=f"categories: {classes_help()} (default: one per obj_id, as bop_toolkit)",
+        ),
+    )
+
+
+def commands() -> tuple[Command, ...]:
+    """The BOP tools' subcommands (``export`` apart), in the order ``--help`` lists them."""
+    out_opt = opt("--out", required=True)
+    return (
+        Command(
+            "validate",
+            "check a BOP dataset's files and annotations (any BOP dataset)",
+            _validate_options(),
+            _cmd_validate,
+            EXIT_VALIDATE + " (no dataset, bad flag)",
+        ),
+        Command(
+            "validate-files",
+            "validate the BOP datasets and scenes that files belong to (the pre-commit hook)",
+            (
+                opt(
+                    "files",
+                    nargs="*",
+                    help="changed files; each one's dataset is the nearest folder above it with camera.json",
+                ),
+                *sampling(),
+            ),
+            _cmd_validate_files,
+            EXIT_VALIDATE,
+        ),
+        Command(
+            "visualize",
+            "overlays of masks, axes and ids, and a contact sheet",
+            (DATASET, out_opt, SPLIT, opt("--max", type=int, default=16, help="at most this many images")),
+            _cmd_visualize,
+        ),
+        Command("stats", "plots and a text summary of a BOP dataset", (DATASET, out_opt, SPLIT), _cmd_stats),
+        Command(
+            "report",
+            "one self-contained HTML page: validation, stats, overlays, scenes, config",
+            _report_options(),
+            _cmd_report,
+        ),
+        Command(
+            "export-coco", "COCO instances (RLE masks) from a BOP split", _coco_options(), _cmd_export_coco
+        ),
+    )
+
+
+def export_formats() -> tuple[Command, ...]:
+    """``export FORMAT``'s subcommands: one per training format."""
+    fields = classes_fields()
+    yolo_classes = classes_help() + (f" ({fields} of the per-instance extras)" if fields else "")
+    return (
+        Command(
+            "yolo",
+            "an Ultralytics YOLO dataset (detect, segment, pose)",
+            (
+                DATASET,
+                opt("--out", required=True, help="a new (or empty) folder for images/, labels/, data.yaml"),
+                opt("--task", choices=("detect", "segment", "pose"), default="detect"),
+                opt(
+                    "--classes",
+                    choices=tuple(registered().class_schemes),
+                    default=registered().default_classes(),
+                    help=yolo_classes,
+                ),
+                SPLIT,
+                opt(
+                    "--val-fraction", type=float, default=0.2, help="share of the scenes (last ones) for val"
+                ),
+                opt(
+                    "--copy", action="store_true", help="copy the images (default: symlinks to the BOP files)"
+                ),
+            ),
+            _cmd_export_yolo,
+            EXIT_EXPORT,
+        ),
+        Command(
+            "webdataset",
+            "BOP-webdataset tar shards and key_to_shard.json, as bop_toolkit's bop_webdataset reads them",
+            (
+                DATASET,
+                opt("--out", required=True, help="new (or empty) folder for the shards"),
+                SPLIT,
+                opt("--maxcount", type=int, default=1000, help="images per shard (BOP's: 1000)"),
+                opt("--no-shuffle", action="store_true", help="keep the images sorted by scene and image id"),
+                opt("--seed", type=int, default=0, help="seed of the key shuffle"),
+            ),
+            _cmd_export_webdataset,
+            EXIT_EXPORT,
+        ),
+    )
+
+
+def _add(sub, cmd: Command) -> argparse.ArgumentParser:
+    """Add ``cmd`` to ``sub`` (an ``add_subparsers`` result); returns its parser."""
+    p = sub.add_parser(cmd.name, allow_abbrev=False, help=cmd.help)
+    for o in cmd.options:
+        p.add_argument(*o.flags, **o.kw)
+    if cmd.epilog:
+        p.epilog = cmd.epilog
+    p.set_defaults(fn=cmd.fn)
+    return p
 
 
 def add_commands(sub) -> None:
-    """The BOP tools' subcommands, on ``sub`` (an ``add_subparsers`` result)."""
+    """The BOP tools' subcommands, on ``sub`` (an ``add_subparsers`` result): :func:`commands`, then
+    ``export FORMAT`` with :func:`export_formats`."""
+    for cmd in commands():
+        _add(sub, cmd)
     p = sub.add_parser(
-        "validate", allow_abbrev=False, help="check a BOP dataset's files and annotations (any BOP dataset)"
+        "export", allow_abbrev=False, help="a BOP split in another training format (yolo, webdataset)"
     )
-    p.add_argument("dataset")
-    p.add_argument("--split", default="train_pbr")
-    p.add_argument("--scenes", nargs="*", type=int, help="scene ids to check (default: all)")
-    p.add_argument("--delta", type=float, default=15.0, help="visibility tolerance in mm (BOP: 15)")
-    p.add_argument("--min-iou", type=float, default=0.95, help="mask IoU threshold")
-    p.add_argument("--max-depth-error", type=float, default=2.0, help="median depth error threshold, mm")
-    p.add_argument("--models", default="models", help="models folder inside the dataset")
-    p.add_argument("--max-images", type=int, default=0, help="check at most this many images per scene")
-    p.add_argument("--report", help="write a JSON report here")
-    p.add_argument("--junit", help="write a JUnit XML report here (one test case per check and scene)")
-    p.add_argument("--workers", type=int, default=1, help="processes (the report is the same for any number)")
-    p.add_argument(
-        "--sample",
-        type=float,
-        default=1.0,
-        help="check a seeded fraction (0, 1] of each scene's images (reported as a sample)",
-    )
-    p.add_argument("--seed", type=int, default=0, help="seed of --sample")
-    _add_max_pixels(p)
-    p.add_argument(
-        "--strict-pixels",
-        action="store_true",
-        help="fail masks that follow another tool's sub-pixel sampling convention (BlenderProc's "
-        "pyrender pass samples pixel (x, y) at (x + 0.375, y + 0.875)) instead of bop_toolkit's "
-        "(x + 0.5, y + 0.5); without it they pass with a warning, checked under theirs",
-    )
-    p.add_argument(
-        "--ci",
-        choices=("auto", "github", "gitlab", "none"),
-        default="auto",
-        help="annotations for that CI system (auto: GITHUB_ACTIONS / GITLAB_CI from the environment)",
-    )
-    p.epilog = "exit codes: 0 all checks passed, 1 some check failed, 2 bad input (no dataset, bad flag)"
-    p.set_defaults(fn=_cmd_validate)
-
-    p = sub.add_parser(
-        "validate-files",
-        allow_abbrev=False,
-        help="validate the BOP datasets and scenes that files belong to (the pre-commit hook)",
-    )
-    p.add_argument(
-        "files",
-        nargs="*",
-        help="changed files; each one's dataset is the nearest folder above it with camera.json",
-    )
-    p.add_argument("--workers", type=int, default=1)
-    p.add_argument("--sample", type=float, default=1.0)
-    p.add_argument("--seed", type=int, default=0)
-    _add_max_pixels(p)
-    p.epilog = "exit codes: 0 all checks passed, 1 some check failed, 2 bad input"
-    p.set_defaults(fn=_cmd_validate_files)
-
-    p = sub.add_parser(
-        "visualize", allow_abbrev=False, help="overlays of masks, axes and ids, and a contact sheet"
-    )
-    p.add_argument("dataset")
-    p.add_argument("--out", required=True)
-    p.add_argument("--split", default="train_pbr")
-    p.add_argument("--max", type=int, default=16, help="at most this many images")
-    p.set_defaults(fn=_cmd_visualize)
-
-    p = sub.add_parser("stats", allow_abbrev=False, help="plots and a text summary of a BOP dataset")
-    p.add_argument("dataset")
-    p.add_argument("--out", required=True)
-    p.add_argument("--split", default="train_pbr")
-    p.set_defaults(fn=_cmd_stats)
-
-    p = sub.add_parser(
-        "report",
-        allow_abbrev=False,
-        help="one self-contained HTML page: validation, stats, overlays, scenes, config",
-    )
-    p.add_argument("dataset")
-    p.add_argument("--out", required=True, help="folder for index.html")
-    p.add_argument("--split", default="train_pbr")
-    p.add_argument("--max", type=int, default=12, help="overlays of at most this many images")
-    p.add_argument("--no-validate", action="store_true", help="leave the validation summary out")
-    p.add_argument("--workers", type=int, default=1, help="validation processes")
-    p.add_argument("--sample", type=float, default=1.0, help="validate a seeded fraction of the images")
-    p.add_argument("--seed", type=int, default=0, help="seed of --sample")
-    _add_max_pixels(p)
-    p.set_defaults(fn=_cmd_report)
-
-    p = sub.add_parser("export-coco", allow_abbrev=False, help="COCO instances (RLE masks) from a BOP split")
-    p.add_argument("dataset")
-    p.add_argument("--out", help="also write one combined COCO JSON file for the whole split")
-    p.add_argument("--split", default="train_pbr")
-    p.add_argument(
-        "--bbox-type",
-        choices=("amodal", "modal"),
-        default="amodal",
-        help="boxes of the full silhouette in the image (amodal, bop_toolkit's default) or of the "
-        "visible part (modal: scene_gt_coco_modal.json)",
-    )
-    p.add_argument(
-        "--no-scene-files",
-        action="store_true",
-        help="do not write scene_gt_coco.json into the scene folders (needs --out)",
-    )
-    p.add_argument(
-        "--classes",
-        choices=("strawberry", "ripeness"),
-        default=None,
-        help="categories: one class, or unripe / turning / ripe (default: one per obj_id, as bop_toolkit)",
-    )
-    p.set_defaults(fn=_cmd_export_coco)
-    _add_export(sub)
+    ex = p.add_subparsers(dest="format", required=True, metavar="FORMAT")
+    for cmd in export_formats():
+        _add(ex, cmd)
 
 
 def build_parser(prog: str = "strawberry-bop") -> argparse.ArgumentParser:

@@ -82,10 +82,10 @@ def _warn(msg: str) -> None:
 
 def _extra_fields(ann: dict, e: dict, opts: CocoExtras, where: str) -> None:
     """Set the category from the class scheme and the COCO keypoints of one annotation from its extras."""
-    from .extras import CLASS_SCHEMES, instance_class, instance_keypoints
+    from .extras import instance_class, instance_keypoints, registered
 
     if opts.classes is not None:
-        ann["category_id"] = instance_class(CLASS_SCHEMES[opts.classes], e, where) + 1
+        ann["category_id"] = instance_class(registered().class_schemes[opts.classes], e, where) + 1
     if opts.keypoints is not None:
         kp = instance_keypoints(e, opts.keypoints, where)  # type: ignore[arg-type]
         kp[kp[:, 2] == 0] = 0.0  # COCO: an unlabelled keypoint is 0, 0, 0
@@ -98,7 +98,7 @@ def scene_coco(
 ) -> dict:
     """The scene_gt_coco.json content of one BOP scene folder. Masks (segmentation, area, modal boxes) are
     the seen masks (``mask_seen/``) where the scene has them, else BOP's ``mask_visib/`` (with a warning)."""
-    from .extras import mask_kind
+    from .extras import mask_kind, registered
 
     if bbox_type not in ("amodal", "modal"):
         raise ValueError(f"bbox_type must be 'amodal' or 'modal', got {bbox_type!r}")
@@ -109,10 +109,9 @@ def scene_coco(
     sc = bop_io.read_scene(sd)  # structure checked, errors name the file and key
     gt_all, inf_all, ex_all = sc["gt"], sc["info"], sc["extra"]
     kind = mask_kind(sd, _warn)
+    extra_file = registered().instance_path(sd)
     if (extras.classes is not None or extras.keypoints is not None) and not ex_all:
-        raise bop_io.BopFormatError(
-            f"{sd / bop_io.EXTRA_FILE}: missing (the classes and keypoints come from it)"
-        )
+        raise bop_io.BopFormatError(f"{extra_file}: missing (the classes and keypoints come from it)")
     images: list[dict] = []
     anns: list[dict] = []
     for k in sorted(gt_all, key=int):
@@ -149,7 +148,7 @@ def scene_coco(
                 }
             )
             if ex_all:
-                _extra_fields(anns[-1], ex_all[k][gi], extras, f"{sd / bop_io.EXTRA_FILE} [{k}][{gi}]")
+                _extra_fields(anns[-1], ex_all[k][gi], extras, f"{extra_file} [{k}][{gi}]")
     return {
         "info": {"description": f"{sd.parent.name}/{sd.name}", "version": "0.1.0"},
         "licenses": [],
@@ -168,14 +167,15 @@ def export_coco(
     classes: str | None = None,
 ) -> int:
     """Write scene_gt_coco.json into every scene (``scene_files``) and/or one combined COCO file ``out``.
-    Categories are the obj_ids, or the classes of ``classes`` (a bop.extras.CLASS_SCHEMES key); with
+    Categories are the obj_ids (named by the registered model names file, :mod:`bop.extras`), or the
+    classes of ``classes`` (a key of the registered ``DatasetExtras.class_schemes``); with
     ``models/models_keypoints.json`` each category and annotation carries COCO keypoints.
 
     Returns the number of annotations; raises a BopFormatError naming the file and field of bad input.
     """
     import pycocotools.mask as cmask
 
-    from .extras import CLASS_SCHEMES, read_keypoint_spec
+    from .extras import read_keypoint_spec, registered
 
     root = Path(root)
     check_dataset(root, split)  # no read or write through a symlink that leaves the dataset
@@ -184,15 +184,16 @@ def export_coco(
         raise bop_io.BopFormatError(
             f"{root / 'models' / 'models_info.json'}: must be an object keyed by obj_id"
         )
-    extras = _variant_names(root)
+    reg = registered()
+    extras = _model_names(root, reg.model_names_file)
     if classes is None:
         cats = [
-            {"id": int(k), "name": extras.get(k, str(int(k))), "supercategory": "strawberry"}
+            {"id": int(k), "name": extras.get(k, str(int(k))), "supercategory": reg.supercategory}
             for k in sorted(info, key=int)
         ]
     else:
-        names = CLASS_SCHEMES[classes].names
-        cats = [{"id": i + 1, "name": n, "supercategory": "strawberry"} for i, n in enumerate(names)]
+        names = reg.class_schemes[classes].names
+        cats = [{"id": i + 1, "name": n, "supercategory": reg.supercategory} for i, n in enumerate(names)]
     spec = read_keypoint_spec(root)
     if spec is not None:
         for c in cats:
@@ -232,9 +233,11 @@ def export_coco(
     return len(anns)
 
 
-def _variant_names(root: Path) -> dict:
-    p = root / "models" / "strawberry_variants.json"
-    if not p.is_file():
+def _model_names(root: Path, file: str | None) -> dict:
+    """{obj_id: name} from ``models/<file>`` (the registered model names file), {} without one. Raises a
+    BopFormatError naming the file when it is not an object of objects."""
+    p = root / "models" / file if file else None
+    if p is None or not p.is_file():
         return {}
     d = read_json(p)
     if not isinstance(d, dict) or not all(isinstance(v, dict) for v in d.values()):

@@ -34,12 +34,12 @@ from common.errors import UserError
 from . import io as bop_io
 from .coco import read_mask
 from .extras import (
-    CLASS_SCHEMES,
     KeypointSpec,
     instance_class,
     instance_keypoints,
     mask_kind,
     read_keypoint_spec,
+    registered,
 )
 from .paths import check_dataset, inside, show
 from .polygons import mask_box, mask_polygon
@@ -49,11 +49,12 @@ TASKS = ("detect", "segment", "pose")
 
 @dataclass(frozen=True)
 class YoloOptions:
-    """What to export: ``task`` (detect, segment, pose), ``classes`` (a bop.extras.CLASS_SCHEMES key), the BOP
-    ``split``, the share of scenes for val, and whether to copy the images instead of linking them."""
+    """What to export: ``task`` (detect, segment, pose), ``classes`` (a key of the registered
+    ``DatasetExtras.class_schemes``, :mod:`bop.extras`; None: the first), the BOP ``split``, the share of
+    scenes for val, and whether to copy the images instead of linking them."""
 
     task: str = "detect"
-    classes: str = "strawberry"
+    classes: str | None = None
     split: str = "train_pbr"
     val_fraction: float = 0.2
     copy: bool = False
@@ -103,11 +104,12 @@ def scene_labels(
     sc = bop_io.read_scene(sd)
     gt_all, extra = sc["gt"], sc["extra"]
     kind = mask_kind(sd, warn)
-    scheme = CLASS_SCHEMES[opts.classes]
-    extra_file = sd / bop_io.EXTRA_FILE
+    classes = opts.classes or registered().default_classes()
+    scheme = registered().class_schemes[classes]
+    extra_file = registered().instance_path(sd)
     if (scheme.field is not None or opts.task == "pose") and not extra:
         raise bop_io.BopFormatError(
-            f"{extra_file}: missing; --classes {opts.classes} and --task pose read it (per-instance extras)"
+            f"{extra_file}: missing; --classes {classes} and --task pose read it (per-instance extras)"
         )
     out: list[ImageLabels] = []
     for k in sorted(gt_all, key=int):
@@ -196,8 +198,9 @@ def export_yolo(root: Path, out: Path, opts: YoloOptions, warn=print) -> tuple[i
     labelled instances). Raises UserError (a BopFormatError or UnsafePathError naming the file) before
     writing anything when the dataset or ``out`` is unusable."""
     root, out = Path(root), Path(out).absolute()
-    if opts.task not in TASKS or opts.classes not in CLASS_SCHEMES:
-        raise UserError(f"task must be one of {TASKS}, classes one of {tuple(CLASS_SCHEMES)}")
+    schemes = registered().class_schemes
+    if opts.task not in TASKS or (opts.classes is not None and opts.classes not in schemes):
+        raise UserError(f"task must be one of {TASKS}, classes one of {tuple(schemes)}")
     _check_out(out)
     check_dataset(root, opts.split)  # no read or write through a symlink that leaves the dataset
     spec = read_keypoint_spec(root)
@@ -212,6 +215,6 @@ def export_yolo(root: Path, out: Path, opts: YoloOptions, warn=print) -> tuple[i
     for sd, subsets in split_scenes(scenes, opts.val_fraction, warn).items():
         for subset in subsets:
             items += scene_labels(sd, opts, spec, subset, warn)
-    names = CLASS_SCHEMES[opts.classes].names
+    names = schemes[opts.classes or registered().default_classes()].names
     _write(out, items, data_yaml(out, names, spec if opts.task == "pose" else None), opts.copy)
     return len(items), sum(len(it.lines) for it in items)

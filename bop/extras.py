@@ -1,12 +1,15 @@
-"""The one way a dataset's own extras reach the generic exports (COCO, YOLO): keypoints, classes, seen masks.
+"""The one way a dataset's own extras reach the BOP tools (report, stats, visualize, COCO, YOLO).
 
-A BOP dataset may carry, beside BOP's files (each read only when present, each checked as hostile input):
+Which files a dataset carries beyond BOP's is what a project registers: a :class:`DatasetExtras` under the
+entry point group ``bop.dataset_extras`` (:mod:`bop.extras_registry`; this project's is
+``models.dataset_extras``), read with :func:`registered`. A BOP dataset may carry, beside BOP's files (each
+read only when present, each checked as hostile input):
 
 - ``models/models_keypoints.json``: ``{"names": [...], "skeleton": [[i, j], ...] (1-based, COCO),
   "flip_idx": [...], "models": {obj_id: {name: [x, y, z] mm}}}`` (this project's generator writes it);
 - per instance, in the extras that :func:`bop.io.read_scene` returns (``extra[im_id][gt_idx]``):
   ``"keypoints": [[u, v, visibility], ...]`` in the order of the names (COCO's visibility: 0 not in the
-  image, 1 hidden, 2 seen), and the fields a class scheme reads (``ripeness_stage``);
+  image, 1 hidden, 2 seen), and the fields a class scheme reads (a :class:`ClassScheme`'s ``field``);
 - ``mask_seen/`` beside ``mask_visib/`` (same names): the pixels where the object itself is the first surface.
   BOP's ``mask_visib`` keeps pixels where something lies within delta (15 mm) in front of the object: a leaf on
   a berry is "visible" there. Where a scene has no ``mask_seen/`` the exports fall back to ``mask_visib/`` and
@@ -26,6 +29,21 @@ import numpy as np
 from common.sinks import log_text
 
 from . import io as bop_io
+from .extras_registry import GENERIC, GROUP, ClassScheme, DatasetExtras, from_entry_points, registered
+
+__all__ = [
+    "GENERIC",
+    "GROUP",
+    "ClassScheme",
+    "DatasetExtras",
+    "KeypointSpec",
+    "from_entry_points",
+    "instance_class",
+    "instance_keypoints",
+    "mask_kind",
+    "read_keypoint_spec",
+    "registered",
+]
 
 KEYPOINTS_FILE = "models_keypoints.json"
 MAX_KEYPOINTS = 64
@@ -99,21 +117,6 @@ def instance_keypoints(extra: dict, spec: KeypointSpec, where: str) -> np.ndarra
             "or 2), one per name in models/models_keypoints.json"
         )
     return np.asarray(kp, dtype=np.float64)
-
-
-@dataclass(frozen=True)
-class ClassScheme:
-    """Which class an instance is: ``names`` in class order; ``field`` of its extras that holds the name
-    (None: every instance is class 0)."""
-
-    names: tuple[str, ...]
-    field: str | None = None
-
-
-CLASS_SCHEMES = {
-    "strawberry": ClassScheme(("strawberry",)),
-    "ripeness": ClassScheme(("unripe", "turning", "ripe"), "ripeness_stage"),
-}
 
 
 def instance_class(scheme: ClassScheme, extra: dict, where: str) -> int:

@@ -19,6 +19,7 @@ import numpy as np
 from common.errors import UserError
 
 from .camera import camera_problem
+from .extras_registry import registered
 
 
 class BopFormatError(UserError):
@@ -389,20 +390,16 @@ def calc_2d_bbox(xs: np.ndarray, ys: np.ndarray) -> list[int]:
     return [x0, y0, int(xs.max()) - x0, int(ys.max()) - y0]
 
 
-# per-instance extras beside the BOP scene files (this project's generator writes them; read when present and
-# handed to the exports through bop/extras.py)
-EXTRA_FILE = "scene_gt_strawberry.json"
-
-
 def read_scene(scene_dir: Path) -> dict:
-    """A scene's annotation files: gt, camera (required), info and our per-instance extras (or {})."""
+    """A scene's annotation files: gt, camera (required), info and the per-instance extras of the registered
+    project (:mod:`bop.extras`; {} where the scene has none). Raises a BopFormatError naming the file."""
     sd = Path(scene_dir)
     out = {
         "gt": read_json(sd / "scene_gt.json"),
         "camera": read_json(sd / "scene_camera.json"),
         "info": read_json(sd / "scene_gt_info.json") if (sd / "scene_gt_info.json").is_file() else {},
     }
-    ex = sd / EXTRA_FILE
+    ex = registered().instance_path(sd)
     out["extra"] = read_json(ex) if ex.is_file() else {}
     check_scene_files(sd, out["gt"], out["camera"], out["info"])
     if out["extra"]:

@@ -2,7 +2,7 @@
 
 The rule, the same in every command:
 
-- A name read from a dataset or a manifest (a split in ``strawberry_synth.json``, ...) is a plain relative
+- A name read from a dataset or a manifest (a split in a generator's manifest, ...) is a plain relative
   path: not absolute, no ``..`` component, no NUL byte; joined to its root it must resolve inside the root.
 - A symlink under a dataset whose target (followed through every link) lies inside the dataset is read as
   its target: the commands see the file or folder it points to, and ``merge`` writes the target's content

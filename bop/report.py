@@ -3,7 +3,8 @@
 ``DIR/index.html`` embeds everything (images as ``data:`` URIs, inline CSS, no script, no network): the
 validation summary (one row per check), plots handed in by the caller (the stats histograms), a contact
 sheet and the overlays of the first images (mask contours, 3D boxes, axes, ids), a table per scene and the
-generator config when the dataset carries one (``strawberry_synth.json``; any JSON/YAML text can be given).
+generator config when the dataset carries one (the registered project's manifest, :mod:`bop.extras`; any
+JSON/YAML text can be given).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ import io as _io
 import json
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -21,10 +23,6 @@ import numpy as np
 
 from . import io as bop_io
 from .paths import check_dataset
-
-# The manifest this project's generator leaves in a dataset it made (format version, config digest and the
-# config): when present, the page shows that config.
-GENERATOR_MANIFEST = "strawberry_synth.json"
 
 CSS = """
 body{font:14px/1.45 system-ui,-apple-system,'Segoe UI',Roboto,sans-serif;margin:0;color:#1d1f21;background:#fafafa}
@@ -179,90 +177,137 @@ def _scenes_html(rows: list[dict], validated: bool) -> str:
     return "\n".join(out)
 
 
-def build_report(
-    root: Path,
-    out: Path,
-    split: str = "train_pbr",
-    validation=None,
-    plots: list[tuple[str, Path]] | None = None,
-    max_overlays: int = 12,
-    config_text: str | None = None,
-    title: str | None = None,
-    texts: list[tuple[str, str]] | None = None,
-) -> Path:
-    """Write ``out/index.html``; returns its path. ``validation`` is a :class:`bop.validate.checks.Validation`."""
+@dataclass(frozen=True)
+class ReportContent:
+    """What the page shows beside the dataset's own tables: ``validation`` (a
+    :class:`bop.validate.checks.Validation` or None), ``plots`` and ``texts`` as (caption, PNG path / text),
+    the overlays of at most ``max_overlays`` images, ``config_text`` (the generator config) and a ``title``
+    (default: the dataset's name)."""
+
+    validation: Any = None
+    plots: tuple[tuple[str, Path], ...] = ()
+    max_overlays: int = 12
+    config_text: str | None = None
+    title: str | None = None
+    texts: tuple[tuple[str, str], ...] = ()
+
+
+def manifest_config(root: Path) -> str | None:
+    """The ``config`` of the registered project's manifest at the dataset ``root`` (:mod:`bop.extras`) as
+    indented JSON, a line saying why it is unreadable, or None when the dataset has no manifest."""
+    from .extras import registered
+
+    name = registered().manifest_file
+    man = Path(root) / name if name else None
+    if man is None or not man.is_file():
+        return None
+    try:
+        return json.dumps(bop_io.read_json(man).get("config"), indent=2)
+    except (bop_io.BopFormatError, AttributeError) as e:
+        return f"{man}: unreadable ({e})"
+
+
+def _header_html(root: Path, split: str, title: str, rows: list[dict]) -> str:
+    n_img = sum(r["images"] for r in rows)
+    n_inst = sum(r["instances"] for r in rows)
+    return (
+        f"<header><h1>{_e(title)}</h1><p>{_e(root)} &middot; split <code>{_e(split)}</code> &middot; "
+        f"{len(rows)} scenes, {n_img} images, {n_inst} instances &middot; made "
+        f"{_e(time.strftime('%Y-%m-%d %H:%M:%S %Z'))}</p></header><main>"
+    )
+
+
+def _validation_html(validation) -> list[str]:
+    cls = "pass" if validation.passed else "fail"
+    return [
+        f'<h2>Validation<span id="verdict" class="verdict {cls}">'
+        f"{'PASSED' if validation.passed else 'FAILED'}</span></h2>",
+        f"<p>{_e(validation.summary_line())}</p>",
+        _checks_html(validation),
+    ]
+
+
+def _overlays_html(root: Path, out: Path, split: str, max_overlays: int) -> list[str]:
+    """The contact sheet and each overlay (drawn in a temporary folder under ``out``), or why not."""
     from PIL import Image
 
     from .visualize import visualize_dataset
 
-    root, out = Path(root), Path(out)
-    if not root.is_dir():
-        raise bop_io.BopFormatError(f"{root}: dataset folder does not exist")
-    check_dataset(root, split)  # nothing outside the dataset is read, so none of it is embedded
-    out.mkdir(parents=True, exist_ok=True)
-    title = title or f"BOP dataset report: {root.name}"
-    rows = scene_table(root, split, validation)
-    n_img = sum(r["images"] for r in rows)
-    n_inst = sum(r["instances"] for r in rows)
-    parts = [
-        f"<header><h1>{_e(title)}</h1><p>{_e(root)} &middot; split <code>{_e(split)}</code> &middot; "
-        f"{len(rows)} scenes, {n_img} images, {n_inst} instances &middot; made "
-        f"{_e(time.strftime('%Y-%m-%d %H:%M:%S %Z'))}</p></header><main>"
-    ]
-    if validation is not None:
-        cls = "pass" if validation.passed else "fail"
-        parts.append(
-            f'<h2>Validation<span id="verdict" class="verdict {cls}">'
-            f"{'PASSED' if validation.passed else 'FAILED'}</span></h2>"
-        )
-        parts.append(f"<p>{_e(validation.summary_line())}</p>")
-        parts.append(_checks_html(validation))
-    for caption, p in plots or []:
-        parts.append(
-            f'<h2>{_e(caption)}</h2><img class="plot" alt="{_e(caption)}" src="{data_uri(Path(p))}">'
-        )
-    for caption, text in texts or []:
-        parts.append(f"<h2>{_e(caption)}</h2><pre>{_e(text)}</pre>")
+    parts: list[str] = []
     with tempfile.TemporaryDirectory(prefix=".report.", dir=out) as tmp:
         try:
             n = visualize_dataset(root, Path(tmp), split=split, max_images=max_overlays)
         except (bop_io.BopFormatError, OSError, KeyError, ValueError, TypeError) as e:
             n = 0
             parts.append(f"<h2>Overlays</h2><p class='fail'>could not draw overlays: {_e(e)}</p>")
-        if n:
-            sheet = Path(tmp) / "contact_sheet.png"
+        if not n:
+            return parts
+        sheet = Path(tmp) / "contact_sheet.png"
+        parts.append(
+            "<h2>Overlays</h2><p>Masks (<code>mask_visib/</code>) with their contours, the 3D "
+            "bounding boxes from <code>models_info.json</code> and the model axes (x red, y green, "
+            "z blue) projected with <code>cam_K</code> at each pose; labels are "
+            "<code>gt_idx:obj_id visib_fract</code>.</p>"
+        )
+        parts.append(
+            f'<img id="contact-sheet" alt="contact sheet" src="{data_uri(Image.open(sheet), "JPEG")}">'
+        )
+        parts.append('<details><summary>each image full size</summary><div class="grid">')
+        for p in sorted(Path(tmp).glob("*.png")):
+            if p.name == "contact_sheet.png":
+                continue
+            im = Image.open(p)
+            im.thumbnail((640, 640))
             parts.append(
-                "<h2>Overlays</h2><p>Masks (<code>mask_visib/</code>) with their contours, the 3D "
-                "bounding boxes from <code>models_info.json</code> and the model axes (x red, y green, "
-                "z blue) projected with <code>cam_K</code> at each pose; labels are "
-                "<code>gt_idx:obj_id visib_fract</code>.</p>"
+                f'<figure><img class="overlay" alt="{_e(p.stem)}" src="{data_uri(im, "JPEG")}">'
+                f"<figcaption>scene/image {_e(p.stem)}</figcaption></figure>"
             )
-            parts.append(
-                f'<img id="contact-sheet" alt="contact sheet" src="{data_uri(Image.open(sheet), "JPEG")}">'
-            )
-            parts.append('<details><summary>each image full size</summary><div class="grid">')
-            for p in sorted(Path(tmp).glob("*.png")):
-                if p.name == "contact_sheet.png":
-                    continue
-                im = Image.open(p)
-                im.thumbnail((640, 640))
-                parts.append(
-                    f'<figure><img class="overlay" alt="{_e(p.stem)}" src="{data_uri(im, "JPEG")}">'
-                    f"<figcaption>scene/image {_e(p.stem)}</figcaption></figure>"
-                )
-            parts.append("</div></details>")
-    parts.append("<h2>Scenes</h2>")
-    parts.append(_scenes_html(rows, validation is not None))
+        parts.append("</div></details>")
+    return parts
+
+
+def _tail_html(root: Path, content: ReportContent) -> list[str]:
+    """camera.json, the generator config and the validation report as JSON."""
+    parts = []
     cam = root / "camera.json"
     if cam.is_file():
         parts.append(f"<h2>camera.json</h2><pre>{_e(cam.read_text(errors='replace'))}</pre>")
-    if config_text:
-        parts.append(f'<h2>Generator config</h2><pre id="config">{_e(config_text)}</pre>')
-    if validation is not None:
+    if content.config_text:
+        parts.append(f'<h2>Generator config</h2><pre id="config">{_e(content.config_text)}</pre>')
+    if content.validation is not None:
         parts.append(
             "<details><summary>validation report (JSON)</summary><pre>"
-            f"{_e(json.dumps(validation.to_dict(), indent=1))}</pre></details>"
+            f"{_e(json.dumps(content.validation.to_dict(), indent=1))}</pre></details>"
         )
+    return parts
+
+
+def build_report(
+    root: Path, out: Path, split: str = "train_pbr", content: ReportContent = ReportContent()
+) -> Path:
+    """Write ``out/index.html`` about ``root``'s ``split`` with ``content``; returns its path. Raises a
+    BopFormatError when ``root`` is not a folder, UnsafePathError when a path leaves the dataset."""
+    root, out = Path(root), Path(out)
+    if not root.is_dir():
+        raise bop_io.BopFormatError(f"{root}: dataset folder does not exist")
+    check_dataset(root, split)  # nothing outside the dataset is read, so none of it is embedded
+    out.mkdir(parents=True, exist_ok=True)
+    title = content.title or f"BOP dataset report: {root.name}"
+    validation = content.validation
+    rows = scene_table(root, split, validation)
+    parts = [_header_html(root, split, title, rows)]
+    if validation is not None:
+        parts += _validation_html(validation)
+    for caption, p in content.plots:
+        parts.append(
+            f'<h2>{_e(caption)}</h2><img class="plot" alt="{_e(caption)}" src="{data_uri(Path(p))}">'
+        )
+    for caption, text in content.texts:
+        parts.append(f"<h2>{_e(caption)}</h2><pre>{_e(text)}</pre>")
+    parts += _overlays_html(root, out, split, content.max_overlays)
+    parts.append("<h2>Scenes</h2>")
+    parts.append(_scenes_html(rows, validation is not None))
+    parts += _tail_html(root, content)
     parts.append("</main>")
     doc = (
         "<!DOCTYPE html>\n<html lang='en'><head><meta charset='utf-8'>"

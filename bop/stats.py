@@ -11,12 +11,10 @@ import numpy as np
 from common.sinks import log_text
 
 from . import io as bop_io
-from .extras import instance_keypoints, read_keypoint_spec
+from .extras import instance_keypoints, read_keypoint_spec, registered
 from .io import pose_from_gt
 from .paths import check_dataset
 from .sensor_depth import DepthErrorTable, read_pair, summary_lines
-
-EXTRA_FILE = bop_io.EXTRA_FILE
 
 
 def collect(root: Path, split: str) -> dict:
@@ -35,6 +33,7 @@ def collect(root: Path, split: str) -> dict:
     for sd in bop_io.scene_dirs(root, split):
         sc = bop_io.read_scene(sd)
         gt_all, inf_all, ex_all = sc["gt"], sc["info"], sc["extra"]
+        extra_file = registered().instance_path(sd)
         for k, gts in gt_all.items():
             pair = read_pair(sd, k, sc["camera"][k])
             if pair is not None:  # depth_sensor/: fill rate and error against the exact depth/
@@ -51,20 +50,20 @@ def collect(root: Path, split: str) -> dict:
                 if ex_all:
                     e = ex_all[k][gi]
                     if spec is not None and "keypoints" in e:
-                        kp = instance_keypoints(e, spec, f"{sd / EXTRA_FILE} [{k}][{gi}]")
+                        kp = instance_keypoints(e, spec, f"{extra_file} [{k}][{gi}]")
                         kp_vis[np.arange(len(kp)), kp[:, 2].astype(int)] += 1
                     if "ripeness" in e:
                         r = e["ripeness"]
                         if not (isinstance(r, (int, float)) and not isinstance(r, bool) and np.isfinite(r)):
                             raise bop_io.BopFormatError(
-                                f"{sd / EXTRA_FILE} [{k}][{gi}].ripeness: must be a finite number, got {r!r}"
+                                f"{extra_file} [{k}][{gi}].ripeness: must be a finite number, got {r!r}"
                             )
                         ripeness.append(float(r))
                     if "variant" in e:
                         v = e["variant"]
                         if not (isinstance(v, str) or (isinstance(v, int) and not isinstance(v, bool))):
                             raise bop_io.BopFormatError(
-                                f"{sd / EXTRA_FILE} [{k}][{gi}].variant: must be a name "
+                                f"{extra_file} [{k}][{gi}].variant: must be a name "
                                 f"(string) or a number, got {type(v).__name__}"
                             )
                         variants[str(v)] += 1  # "1" and 1 are one variant: names are compared as text

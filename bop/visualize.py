@@ -12,7 +12,7 @@ from common.cli import say
 
 from . import io as bop_io
 from .camera import check_K
-from .extras import instance_keypoints, read_keypoint_spec
+from .extras import instance_keypoints, read_keypoint_spec, registered
 from .io import find_image, mask_path, pose_from_gt, read_image, read_json
 from .paths import check_dataset
 from .rgb import read_rgb
@@ -160,7 +160,7 @@ def draw_keypoints(d, kps: np.ndarray, skeleton) -> None:
 
 
 def _cuts(path: Path) -> dict:
-    """scene_gt_strawberry.json: {im_id: [(cut point mm, unit direction, visible) or None per gt]}; a berry
+    """The per-instance extras file ``path``'s cutting points: {im_id: [(cut point mm, unit direction, visible) or None per gt]}; a berry
     without both keys has no cutting point (table-top scenes), one with either must have both, finite."""
     if not path.is_file():
         return {}
@@ -233,7 +233,7 @@ def _image_items(sd: Path, k: str, sc: dict, cuts: dict, shape, spec=None) -> li
         e = ex_all[k][gi] if ex_all else {}
         kps = None
         if spec is not None and "keypoints" in e:
-            kps = instance_keypoints(e, spec, f"{sd / bop_io.EXTRA_FILE} [{k}][{gi}]")
+            kps = instance_keypoints(e, spec, f"{registered().instance_path(sd)} [{k}][{gi}]")
         items.append(
             {
                 "R": R,
@@ -290,7 +290,7 @@ def visualize_dataset(
     spec = read_keypoint_spec(root)
     for sd in bop_io.scene_dirs(root, split):
         sc = bop_io.read_scene(sd)
-        cuts = _cuts(sd / "scene_gt_strawberry.json")
+        cuts = _cuts(registered().instance_path(sd))
         for k in sorted(sc["gt"], key=int)[: max_images - len(tiles)]:
             tiles.append((f"{sd.name}_{int(k):06d}.png", _draw_image(sd, k, sc, cuts, info, spec)))
             pair = read_pair(sd, k, sc["camera"][k])

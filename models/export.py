@@ -11,6 +11,7 @@ import numpy as np
 from bop.model_info import models_info_entry, rotational_asymmetry
 from materials import palette
 
+from .dataset_extras import VARIANTS_FILE
 from .strawberry import (
     EVAL_RES,
     FULL_RES,
@@ -33,7 +34,6 @@ SYMMETRY_MARGIN = 0.5
 # a model whose asymmetry lies within this fraction of the declaring boundary is "too close to call": declared
 # or not as the rule says, with a warning to choose with --symmetry always|never; no canonical model is there
 SYMMETRY_BAND = 0.2
-VARIANTS_FILE = "strawberry_variants.json"
 
 
 def vertex_colors(mesh: StrawberryMesh, ripeness: float = 0.95) -> np.ndarray:

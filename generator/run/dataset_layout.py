@@ -14,10 +14,10 @@ from pathlib import Path
 
 from bop import io as bop_io
 from bop.io import BopFormatError, loads_strict
-from bop.report import GENERATOR_MANIFEST as MANIFEST  # format version, config digest and config
 from bop.sensor_depth import SENSOR_DEPTH_DIR  # noqa: F401  (camera.depth_noise: sensor data, not ground truth)
-from bop.stats import EXTRA_FILE as SCENE_EXTRA  # noqa: F401  (per-berry extras; the stats tool reads them)
 from common.errors import UserError
+from models.dataset_extras import MANIFEST  # format version, config digest and config
+from models.dataset_extras import SCENE_EXTRA  # noqa: F401  (per-berry extras; the BOP tools read them)
 
 from ..spec.dataset_format import FORMAT_VERSION, check_format
 from .outlock import entries
