@@ -3,6 +3,7 @@ against mask/, the BOP visibility test against mask_visib/, depth, gt_info count
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -14,7 +15,52 @@ from ..camera import camera_problem
 from ..io import BopFormatError, K_from_cam, find_image, mask_path, pose_from_gt, read_image
 from ..pixel_convention import BOP_OFFSET, offset_K
 from ..raster import Silhouette, depth_to_dist
-from .checks import Report, _num_list
+from .checks import Report, ValidateOptions, _num_list
+from .models import _Models
+
+
+@dataclass(frozen=True)
+class DatasetInputs:
+    """What every image of a dataset is checked against: the options, models_info.json's entries, the model
+    cache, camera.json (None when unusable) and the offsets the masks' and the depth's pixels are sampled at
+    (bop/pixel_convention.py)."""
+
+    opts: ValidateOptions
+    info: dict
+    models: _Models
+    cam_global: dict | None
+    sampling: tuple[float, float] = (BOP_OFFSET, BOP_OFFSET)
+
+
+@dataclass(frozen=True)
+class ImageView:
+    """One image under check: its scene folder and id, camera matrix, size, the scene depth (mm) and its
+    distances along the rays (None without a depth image), and where the outcomes go."""
+
+    sd: Path
+    im: int
+    K: np.ndarray
+    W: int
+    H: int
+    depth_mm: np.ndarray | None
+    dist_scene: np.ndarray | None
+    rep: Report
+    opts: ValidateOptions
+
+
+@dataclass(frozen=True)
+class InstanceUnderCheck:
+    """One ground truth of an image: its index, silhouette and depth as the masks sample the pixels, its
+    depth and the front-most annotated surface as the depth image samples them, its gt_info entry (None when
+    unusable) and its geometry (vertices, faces, R, t)."""
+
+    gi: int
+    sil: Silhouette
+    depth: np.ndarray
+    depth_ref: np.ndarray
+    front_ref: np.ndarray
+    info: dict | None
+    geo: tuple
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -32,180 +78,234 @@ def _check_K(K, where, rep, size=None) -> bool:
     return True
 
 
-def _validate_image(
-    sd, im, gt_all, info_all, cam_all, rep, opts, info, models, cam_global, sampling=(BOP_OFFSET, BOP_OFFSET)
-) -> int:
-    key = str(im)
+def _image_camera(sd: Path, key: str, cam_all: dict, rep: Report, cam_global: dict | None):
+    """(K, depth_scale or None) of one image's scene_camera.json entry, checked; None when unusable."""
     where_cam = f"{sd / 'scene_camera.json'} [{key}]"
     cam = cam_all.get(key)
     if not isinstance(cam, dict):
         rep["schema.image_ids"].fail(f"{where_cam}: entry missing")
-        return 0
-    size = None
-    if cam_global is not None:
-        size = (int(cam_global.get("width", 0)), int(cam_global.get("height", 0)))
+        return None
+    size = _camera_size(cam_global)
     if not _check_K(cam.get("cam_K"), where_cam, rep, size if size and all(size) else None):
-        return 0
+        return None
     ds: Any = cam.get("depth_scale")  # a JSON value: a number once _num_list passes
     if not _num_list([ds], 1) or ds <= 0:
         rep["schema.depth_scale"].fail(f"{where_cam}.depth_scale: missing or not positive ({ds!r})")
         ds = None
     else:
         rep["schema.depth_scale"].ok()
-    K = K_from_cam(cam)
-    # the model rendered as the masks and the depth image sample their pixels (bop_toolkit's: K itself)
-    K_masks = K if sampling[0] == BOP_OFFSET else offset_K(K, sampling[0])
-    K_depth = K if sampling[1] == BOP_OFFSET else offset_K(K, sampling[1])
-    W = H = 0  # 0: not known yet (both are set together: from camera.json, else from the RGB image)
-    if cam_global is not None:
-        W, H = int(cam_global.get("width", 0)), int(cam_global.get("height", 0))
+    return K_from_cam(cam), ds
 
+
+def _camera_size(cam_global: dict | None) -> tuple[int, int] | None:
+    """(width, height) of camera.json (0 where it has none), None without camera.json."""
+    if cam_global is None:
+        return None
+    return int(cam_global.get("width", 0)), int(cam_global.get("height", 0))
+
+
+def _rgb_size(sd: Path, im: int, rep: Report, opts: ValidateOptions, size: tuple[int, int]):
+    """The image size (W, H): ``size`` (camera.json's; (0, 0): unknown) or, without it, the RGB image's.
+    The RGB (or gray) image is read and checked; None when the image cannot be checked further."""
+    W, H = size
     rgb_p = find_image(sd, "rgb", im) or find_image(sd, "gray", im)
     if rgb_p is None:
         rep["structure.files"].fail(f"{sd / 'rgb'}/{im:06d}.(png|jpg): missing")
+        return W, H
+    try:  # the header's size is checked against camera.json before the pixels are decoded
+        rgb = read_image(rgb_p, size=(W, H) if W else None, max_pixels=opts.max_pixels)
+    except BopFormatError as err:
+        rep["image.rgb"].fail(str(err))
+        if not (W and isinstance(err, bop_io.ImageSizeError)):
+            return None
     else:
-        try:  # the header's size is checked against camera.json before the pixels are decoded
-            rgb = read_image(rgb_p, size=(W, H) if W else None, max_pixels=opts.max_pixels)
-        except BopFormatError as err:
-            rep["image.rgb"].fail(str(err))
-            if not (W and isinstance(err, bop_io.ImageSizeError)):
-                return 0
-        else:
-            rep["image.rgb"].ok()
-            if not W:
-                H, W = rgb.shape[:2]
-    depth_mm = None
+        rep["image.rgb"].ok()
+        if not W:
+            H, W = rgb.shape[:2]
+    return W, H
+
+
+def _depth_mm(
+    sd: Path, im: int, rep: Report, opts: ValidateOptions, size: tuple[int, int], ds, cam_known: bool
+):
+    """The depth image in mm (None when it is missing, unusable or has no depth_scale ``ds``), checked
+    against the image size ``size`` ((0, 0): unknown)."""
+    W, H = size
     dp = find_image(sd, "depth", im)
     if dp is None:
         if (sd / "depth").is_dir():
             rep["structure.files"].fail(f"{sd / 'depth'}/{im:06d}.png: missing")
+        return None
+    try:
+        d = read_image(
+            dp,
+            size=(W, H) if W else None,
+            max_pixels=opts.max_pixels,
+            what="camera.json" if cam_known else "the RGB image",
+        )
+    except BopFormatError as err:
+        rep["image.depth"].fail(str(err))
+        return None
+    if d.size == 0:
+        return None
+    if d.ndim != 2 or d.dtype != np.uint16:
+        rep["image.depth"].fail(f"{dp}: must be single-channel uint16, got {d.dtype} with shape {d.shape}")
+    elif W and d.shape != (H, W):
+        rep["image.depth"].fail(f"{dp}: size {d.shape[1]}x{d.shape[0]}, expected {W}x{H}")
     else:
-        try:
-            d = read_image(
-                dp,
-                size=(W, H) if W else None,
-                max_pixels=opts.max_pixels,
-                what="camera.json" if cam_global is not None else "the RGB image",
-            )
-        except BopFormatError as err:
-            rep["image.depth"].fail(str(err))
-            d = np.zeros((0, 0), np.uint8)
-        if d.size == 0:
-            pass
-        elif d.ndim != 2 or d.dtype != np.uint16:
-            rep["image.depth"].fail(
-                f"{dp}: must be single-channel uint16, got {d.dtype} with shape {d.shape}"
-            )
-        elif W and d.shape != (H, W):
-            rep["image.depth"].fail(f"{dp}: size {d.shape[1]}x{d.shape[0]}, expected {W}x{H}")
-        else:
-            rep["image.depth"].ok()
-            if ds is not None:
-                depth_mm = d.astype(np.float64) * ds
-    if not W:
-        return 0
-    if size is None and (problem := camera_problem(K, (W, H))) is not None:  # the RGB image's size
-        rep["schema.cam_K"].fail(f"{where_cam}.cam_K: {problem}")
-        return 0
+        rep["image.depth"].ok()
+        if ds is not None:
+            return d.astype(np.float64) * ds
+    return None
 
+
+def _ground_truths(sd: Path, key: str, files: dict, rep: Report):
+    """(scene_gt entries, scene_gt_info entries or None) of one image; None when scene_gt has no list."""
+    gt_all, info_all = files.get("scene_gt.json"), files.get("scene_gt_info.json")
     gts = gt_all.get(key)
-    where_gt = f"{sd / 'scene_gt.json'} [{key}]"
     if not isinstance(gts, list):
-        rep["schema.scene_gt"].fail(f"{where_gt}: must be a list of ground truths")
-        return 0
+        rep["schema.scene_gt"].fail(f"{sd / 'scene_gt.json'} [{key}]: must be a list of ground truths")
+        return None
     infos = info_all.get(key) if isinstance(info_all, dict) else None
-    where_info = f"{sd / 'scene_gt_info.json'} [{key}]"
-    if info_all is not None:
-        if not isinstance(infos, list) or len(infos) != len(gts):
-            rep["schema.scene_gt_info"].fail(
-                f"{where_info}: must list one entry per ground truth ({len(gts)})"
-            )
-            infos = None
-    dist_scene = depth_to_dist(depth_mm, K) if depth_mm is not None else None
-    n = 0
-    pending = []
+    if info_all is not None and (not isinstance(infos, list) or len(infos) != len(gts)):
+        rep["schema.scene_gt_info"].fail(
+            f"{sd / 'scene_gt_info.json'} [{key}]: must list one entry per ground truth ({len(gts)})"
+        )
+        infos = None
+    return gts, infos
+
+
+def _pose(w: str, gt, info: dict, rep: Report):
+    """(R, t) of one scene_gt entry (``w`` names it) when its schema, rotation and units pass, else None."""
+    if not (
+        isinstance(gt, dict)
+        and isinstance(gt.get("obj_id"), int)
+        and _num_list(gt.get("cam_R_m2c"), 9)
+        and _num_list(gt.get("cam_t_m2c"), 3)
+    ):
+        rep["schema.scene_gt"].fail(f"{w}: needs obj_id (int), cam_R_m2c (9 numbers), cam_t_m2c (3 numbers)")
+        return None
+    if info and str(gt["obj_id"]) not in info:
+        rep["schema.scene_gt"].fail(f"{w}.obj_id: {gt['obj_id']} is not in models_info.json")
+        return None
+    rep["schema.scene_gt"].ok()
+    R, t = pose_from_gt(gt)
+    ortho = np.abs(R.T @ R - np.eye(3)).max()
+    det = np.linalg.det(R)
+    if ortho > 1e-4 or abs(det - 1) > 1e-4:
+        rep["schema.rotation"].fail(
+            f"{w}.cam_R_m2c: not a rotation (|R^T R - I| = {ortho:.2e}, det = {det:.4f})"
+        )
+        return None
+    rep["schema.rotation"].ok()
+    diam = info.get(str(gt["obj_id"]), {}).get("diameter", 0) if info else 0.0
+    diam = float(diam) if _num_list([diam], 1) else 0.0  # a bad diameter is models.info's to report
+    if t[2] <= 0:
+        rep["schema.translation_units"].fail(f"{w}.cam_t_m2c: z = {t[2]:.4f} is behind the camera")
+        return None
+    if t[2] < 10.0 or (diam > 0 and t[2] < 0.5 * diam and np.linalg.norm(t) < 10.0):
+        rep["schema.translation_units"].fail(f"{w}.cam_t_m2c: {t.tolist()} looks like metres; BOP uses mm")
+        return None
+    rep["schema.translation_units"].ok()
+    return R, t
+
+
+def _gt_info_entry(where: str, e, rep: Report) -> dict | None:
+    """The scene_gt_info entry ``e`` when it has every field BOP defines (``where`` names it), else None."""
+    need_box = ("bbox_obj", "bbox_visib")
+    need_int = ("px_count_all", "px_count_valid", "px_count_visib")
+    if (
+        not isinstance(e, dict)
+        or any(
+            not (isinstance(e.get(k), list) and len(e[k]) == 4 and all(isinstance(x, int) for x in e[k]))
+            for k in need_box
+        )
+        or any(not isinstance(e.get(k), int) for k in need_int)
+        or not isinstance(e.get("visib_fract"), (int, float))
+    ):
+        rep["schema.scene_gt_info"].fail(
+            f"{where}: needs bbox_obj, bbox_visib (4 ints), px_count_all/valid/visib (int), visib_fract (number)"
+        )
+        return None
+    rep["schema.scene_gt_info"].ok()
+    return e
+
+
+def _instances(
+    view: ImageView, key: str, gts: list, infos: list | None, inputs: DatasetInputs
+) -> list[tuple]:
+    """(gt index, gt_info entry or None, (vertices, faces, R, t)) of the ground truths whose schema, pose
+    and model pass."""
+    rep, where_gt = view.rep, f"{view.sd / 'scene_gt.json'} [{key}]"
+    out = []
     for gi, gt in enumerate(gts):
-        w = f"{where_gt}[{gi}]"
-        if not (
-            isinstance(gt, dict)
-            and isinstance(gt.get("obj_id"), int)
-            and _num_list(gt.get("cam_R_m2c"), 9)
-            and _num_list(gt.get("cam_t_m2c"), 3)
-        ):
-            rep["schema.scene_gt"].fail(
-                f"{w}: needs obj_id (int), cam_R_m2c (9 numbers), cam_t_m2c (3 numbers)"
-            )
+        pose = _pose(f"{where_gt}[{gi}]", gt, inputs.info, rep)
+        if pose is None:
             continue
-        if info and str(gt["obj_id"]) not in info:
-            rep["schema.scene_gt"].fail(f"{w}.obj_id: {gt['obj_id']} is not in models_info.json")
-            continue
-        rep["schema.scene_gt"].ok()
-        R, t = pose_from_gt(gt)
-        ortho = np.abs(R.T @ R - np.eye(3)).max()
-        det = np.linalg.det(R)
-        if ortho > 1e-4 or abs(det - 1) > 1e-4:
-            rep["schema.rotation"].fail(
-                f"{w}.cam_R_m2c: not a rotation (|R^T R - I| = {ortho:.2e}, det = {det:.4f})"
-            )
-            continue
-        rep["schema.rotation"].ok()
-        diam = info.get(str(gt["obj_id"]), {}).get("diameter", 0) if info else 0.0
-        diam = float(diam) if _num_list([diam], 1) else 0.0  # a bad diameter is models.info's to report
-        if t[2] <= 0:
-            rep["schema.translation_units"].fail(f"{w}.cam_t_m2c: z = {t[2]:.4f} is behind the camera")
-            continue
-        if t[2] < 10.0 or (diam > 0 and t[2] < 0.5 * diam and np.linalg.norm(t) < 10.0):
-            rep["schema.translation_units"].fail(
-                f"{w}.cam_t_m2c: {t.tolist()} looks like metres; BOP uses mm"
-            )
-            continue
-        rep["schema.translation_units"].ok()
         gi_info = None
         if infos is not None:
-            e = infos[gi]
-            need_box = ("bbox_obj", "bbox_visib")
-            need_int = ("px_count_all", "px_count_valid", "px_count_visib")
-            if (
-                not isinstance(e, dict)
-                or any(
-                    not (
-                        isinstance(e.get(k), list)
-                        and len(e[k]) == 4
-                        and all(isinstance(x, int) for x in e[k])
-                    )
-                    for k in need_box
-                )
-                or any(not isinstance(e.get(k), int) for k in need_int)
-                or not isinstance(e.get("visib_fract"), (int, float))
-            ):
-                rep["schema.scene_gt_info"].fail(
-                    f"{where_info}[{gi}]: needs bbox_obj, bbox_visib (4 ints), "
-                    "px_count_all/valid/visib (int), visib_fract (number)"
-                )
-            else:
-                rep["schema.scene_gt_info"].ok()
-                gi_info = e
+            gi_info = _gt_info_entry(f"{view.sd / 'scene_gt_info.json'} [{key}][{gi}]", infos[gi], rep)
         try:
-            v, f = models.get(gt["obj_id"])
+            v, f = inputs.models.get(gt["obj_id"])
         except BopFormatError as err:
             rep["models.files"].fail(str(err))
             continue
-        n += 1
-        pending.append((gi, Silhouette(v, f, R, t, K_masks, W, H), gi_info, (v, f, R, t)))
-    # the front-most ground-truth surface per pixel: the depth check compares only pixels where this object
-    # is in front of the other annotated ones (BOP's delta test lets a pixel count as visible up to delta
-    # behind another object, where the depth image shows that other object)
-    depths = [sil.in_image() for _, sil, _, _ in pending]
-    front = _front(depths)
+        out.append((gi, gi_info, (v, f, *pose)))
+    return out
+
+
+def _under_check(
+    view: ImageView, found: list[tuple], sampling: tuple[float, float]
+) -> list[InstanceUnderCheck]:
+    """The instances rendered as the masks and as the depth image sample their pixels (bop_toolkit's: K
+    itself), with the front-most ground-truth surface per pixel: the depth check compares only pixels where
+    the object is in front of the other annotated ones (BOP's delta test lets a pixel count as visible up to
+    delta behind another object, where the depth image shows that other object)."""
+    K = view.K
+    K_masks = K if sampling[0] == BOP_OFFSET else offset_K(K, sampling[0])
+    K_depth = K if sampling[1] == BOP_OFFSET else offset_K(K, sampling[1])
+    sils = [Silhouette(*geo, K_masks, view.W, view.H) for _, _, geo in found]
+    depths = [sil.in_image() for sil in sils]
     # the depth image may follow another convention than the masks (a tool's renderers): its check renders by it
     same = K_depth is K_masks or np.array_equal(K_depth, K_masks)
-    depths_d = depths if same else [Silhouette(*geo, K_depth, W, H).in_image() for _, _, _, geo in pending]
-    front_d = front if same else _front(depths_d)
-    for (gi, sil, gi_info, geo), d, dd in zip(pending, depths, depths_d, strict=True):
-        _check_instance(
-            sd, im, gi, sil, d, front, K, W, H, depth_mm, dist_scene, gi_info, rep, opts, geo, (dd, front_d)
-        )
-    return n
+    depths_d = (
+        depths if same else [Silhouette(*geo, K_depth, view.W, view.H).in_image() for _, _, geo in found]
+    )
+    front_d = _front(depths) if same else _front(depths_d)
+    return [
+        InstanceUnderCheck(gi, sil, d, dd, front_d, gi_info, geo)
+        for (gi, gi_info, geo), sil, d, dd in zip(found, sils, depths, depths_d, strict=True)
+    ]
+
+
+def _validate_image(sd: Path, im: int, files: dict, rep: Report, inputs: DatasetInputs) -> int:
+    """Check image ``im`` of the scene folder ``sd`` (its scene files ``files``) into ``rep``: camera, RGB
+    and depth files, then each ground truth. Returns the number of instances checked."""
+    key, opts, cam_global = str(im), inputs.opts, inputs.cam_global
+    camera = _image_camera(sd, key, files.get("scene_camera.json"), rep, cam_global)
+    if camera is None:
+        return 0
+    K, ds = camera
+    size = _rgb_size(sd, im, rep, opts, _camera_size(cam_global) or (0, 0))
+    if size is None:
+        return 0
+    depth_mm = _depth_mm(sd, im, rep, opts, size, ds, cam_global is not None)
+    if not size[0]:
+        return 0
+    if _camera_size(cam_global) is None and (problem := camera_problem(K, size)) is not None:
+        rep["schema.cam_K"].fail(
+            f"{sd / 'scene_camera.json'} [{key}].cam_K: {problem}"
+        )  # the RGB image's size
+        return 0
+    found = _ground_truths(sd, key, files, rep)
+    if found is None:
+        return 0
+    dist_scene = depth_to_dist(depth_mm, K) if depth_mm is not None else None
+    view = ImageView(sd, im, K, size[0], size[1], depth_mm, dist_scene, rep, opts)
+    instances = _under_check(view, _instances(view, key, *found, inputs), inputs.sampling)
+    for inst in instances:
+        _check_instance(view, inst)
+    return len(instances)
 
 
 def _front(depths: list[np.ndarray]) -> np.ndarray | None:
@@ -259,87 +359,122 @@ def _read_mask(path: Path, W: int, H: int, rep: Report):
     return m > 0
 
 
-def _check_instance(
-    sd, im, gi, sil, depth_obj, front, K, W, H, depth_mm, dist_scene, e, rep, opts, geo, depth_ref
-):
+def _check_instance(view: ImageView, inst: InstanceUnderCheck) -> None:
+    """Check one ground truth: its masks against the model at its pose and BOP's delta test, the depth at
+    its visible pixels, its gt_info counts and boxes."""
+    sd, im, gi, W, H, rep = view.sd, view.im, inst.gi, view.W, view.H, view.rep
     tag = f"{sd.name}/{im:06d}_{gi:06d}"
-    mask_r = depth_obj > 0
     m_file = _read_mask(mask_path(sd, "mask", im, gi), W, H, rep)
     mv_file = _read_mask(mask_path(sd, "mask_visib", im, gi), W, H, rep)
-    if m_file is not None and max(mask_r.sum(), m_file.sum()) >= opts.min_px:
-        iou = _iou(mask_r, m_file)
-        rep["geometry.mask_iou"].values.append(iou)
-        if iou < opts.min_iou:
-            rep["geometry.mask_iou"].fail(
-                f"{tag}: IoU {iou:.3f} < {opts.min_iou} between the model at its pose and mask/"
-            )
-            alt = _integer_centre_iou(*geo, K, W, H, m_file)
-            if alt >= opts.min_iou and alt > iou + 0.01:
-                rep.integer_centre_hits.append(f"{tag} (IoU {iou:.3f}, with integer pixel centres {alt:.3f})")
-        else:
-            rep["geometry.mask_iou"].ok()
-    vis = None
-    if dist_scene is not None:
-        dist_obj = depth_to_dist(depth_obj, K)
-        vis = visible_mask(dist_obj, dist_scene, opts.delta)
-        if mv_file is not None and max(vis.sum(), mv_file.sum()) >= opts.min_px:
-            iou = _iou(vis, mv_file)
-            rep["geometry.mask_visib_iou"].values.append(iou)
-            if iou < opts.min_iou:
-                rep["geometry.mask_visib_iou"].fail(
-                    f"{tag}: IoU {iou:.3f} < {opts.min_iou} between mask_visib/ and BOP's delta test "
-                    f"(delta {opts.delta} mm); a z-buffer segmentation or a wrong depth fails here"
-                )
-            else:
-                rep["geometry.mask_visib_iou"].ok()
-        # depth at the mask: where the file says the object is visible (fall back to the recomputation)
-        d_ref, front_ref = depth_ref
-        sel = (mv_file if mv_file is not None else vis) & (d_ref > 0) & (depth_mm > 0) & (d_ref <= front_ref)
-        if sel.sum() >= 20:
-            signed = depth_mm[sel] - d_ref[sel]  # < 0: the image shows something in front of the model
-            err = float(np.median(np.abs(signed)))
-            rep["geometry.depth_error"].values.append(err)
-            # BOP's test counts a pixel as visible when the scene is up to delta in front of the object, so an
-            # occluder that is not annotated (a leaf lying on a berry) can fill the visible pixels: nearer than
-            # the model by at most delta there, never farther. That is a warning (run-level), not a failure;
-            # the image farther than the model (the object is not where the pose puts it) fails.
-            near = (signed <= opts.max_depth_err_mm) & (signed >= -opts.delta - opts.max_depth_err_mm)
-            if err > opts.max_depth_err_mm and float(np.mean(near)) >= 0.9 and float(np.median(signed)) < 0:
-                rep.near_occluded.append(f"{tag} (median {err:.2f} mm in front)")
-                rep["geometry.depth_error"].ok()
-            elif err > opts.max_depth_err_mm:
-                rep["geometry.depth_error"].fail(
-                    f"{tag}: median depth error {err:.2f} mm > "
-                    f"{opts.max_depth_err_mm} mm (wrong depth_scale or pose?)"
-                )
-            else:
-                rep["geometry.depth_error"].ok()
-    if e is not None and vis is not None:
-        px_all = sil.px_count_all
-        px_visib = int(vis.sum())
-        px_valid = int(np.count_nonzero(mask_r & (depth_mm > 0)))
-        bad = []
-        for k, want in (("px_count_all", px_all), ("px_count_valid", px_valid), ("px_count_visib", px_visib)):
-            if abs(e[k] - want) > max(opts.px_tol_frac * want, opts.px_tol_abs):
-                bad.append(f"{k} {e[k]} vs {want}")
-        fr = px_visib / px_all if px_all else 0.0
-        if abs(e["visib_fract"] - fr) > opts.fract_tol:
-            bad.append(f"visib_fract {e['visib_fract']:.3f} vs {fr:.3f}")
-        if bad:
-            rep["geometry.gt_info"].fail(f"{tag}: " + "; ".join(bad))
-        else:
-            rep["geometry.gt_info"].ok()
-        bad = []
-        if px_visib >= opts.min_px:
-            want_obj = bop_io.calc_2d_bbox(sil.xs_all, sil.ys_all)
-            vy, vx = np.nonzero(vis)
-            want_vis = bop_io.calc_2d_bbox(vx, vy)
-            for k, want in (("bbox_obj", want_obj), ("bbox_visib", want_vis)):
-                if np.abs(np.asarray(e[k]) - np.asarray(want)).max() > opts.bbox_tol_px:
-                    bad.append(f"{k} {e[k]} vs recomputed [x, y, w, h] {want}")
-        elif px_visib == 0 and (e["bbox_visib"] != [-1, -1, -1, -1]):
-            bad.append(f"bbox_visib {e['bbox_visib']} but nothing is visible (BOP: [-1, -1, -1, -1])")
-        if bad:
-            rep["geometry.bbox"].fail(f"{tag}: " + "; ".join(bad))
-        else:
-            rep["geometry.bbox"].ok()
+    if m_file is not None:
+        _check_mask(view, inst, m_file, tag)
+    if view.dist_scene is None:
+        return
+    vis = visible_mask(depth_to_dist(inst.depth, view.K), view.dist_scene, view.opts.delta)
+    if mv_file is not None:
+        _check_mask_visib(view, vis, mv_file, tag)
+    _check_depth(view, inst, mv_file if mv_file is not None else vis, tag)
+    if inst.info is not None:
+        _check_gt_info(view, inst, vis, tag)
+        _check_bbox(view, inst, vis, tag)
+
+
+def _check_mask(view: ImageView, inst: InstanceUnderCheck, m_file: np.ndarray, tag: str) -> None:
+    """mask/ against the model rendered at its pose (and, when that fails, with integer pixel centres)."""
+    opts, rep, mask_r = view.opts, view.rep, inst.depth > 0
+    if max(mask_r.sum(), m_file.sum()) < opts.min_px:
+        return
+    iou = _iou(mask_r, m_file)
+    rep["geometry.mask_iou"].values.append(iou)
+    if iou < opts.min_iou:
+        rep["geometry.mask_iou"].fail(
+            f"{tag}: IoU {iou:.3f} < {opts.min_iou} between the model at its pose and mask/"
+        )
+        alt = _integer_centre_iou(*inst.geo, view.K, view.W, view.H, m_file)
+        if alt >= opts.min_iou and alt > iou + 0.01:
+            rep.integer_centre_hits.append(f"{tag} (IoU {iou:.3f}, with integer pixel centres {alt:.3f})")
+    else:
+        rep["geometry.mask_iou"].ok()
+
+
+def _check_mask_visib(view: ImageView, vis: np.ndarray, mv_file: np.ndarray, tag: str) -> None:
+    """mask_visib/ against BOP's delta test ``vis``."""
+    opts, rep = view.opts, view.rep
+    if max(vis.sum(), mv_file.sum()) < opts.min_px:
+        return
+    iou = _iou(vis, mv_file)
+    rep["geometry.mask_visib_iou"].values.append(iou)
+    if iou < opts.min_iou:
+        rep["geometry.mask_visib_iou"].fail(
+            f"{tag}: IoU {iou:.3f} < {opts.min_iou} between mask_visib/ and BOP's delta test "
+            f"(delta {opts.delta} mm); a z-buffer segmentation or a wrong depth fails here"
+        )
+    else:
+        rep["geometry.mask_visib_iou"].ok()
+
+
+def _check_depth(view: ImageView, inst: InstanceUnderCheck, visible: np.ndarray, tag: str) -> None:
+    """The depth image against the model at the pixels where it is ``visible`` and in front."""
+    opts, rep, depth_mm, d_ref = view.opts, view.rep, view.depth_mm, inst.depth_ref
+    assert depth_mm is not None  # dist_scene comes from it
+    sel = visible & (d_ref > 0) & (depth_mm > 0) & (d_ref <= inst.front_ref)
+    if sel.sum() < 20:
+        return
+    signed = depth_mm[sel] - d_ref[sel]  # < 0: the image shows something in front of the model
+    err = float(np.median(np.abs(signed)))
+    rep["geometry.depth_error"].values.append(err)
+    # BOP's test counts a pixel as visible when the scene is up to delta in front of the object, so an
+    # occluder that is not annotated (a leaf lying on a berry) can fill the visible pixels: nearer than
+    # the model by at most delta there, never farther. That is a warning (run-level), not a failure;
+    # the image farther than the model (the object is not where the pose puts it) fails.
+    near = (signed <= opts.max_depth_err_mm) & (signed >= -opts.delta - opts.max_depth_err_mm)
+    if err > opts.max_depth_err_mm and float(np.mean(near)) >= 0.9 and float(np.median(signed)) < 0:
+        rep.near_occluded.append(f"{tag} (median {err:.2f} mm in front)")
+        rep["geometry.depth_error"].ok()
+    elif err > opts.max_depth_err_mm:
+        rep["geometry.depth_error"].fail(
+            f"{tag}: median depth error {err:.2f} mm > {opts.max_depth_err_mm} mm (wrong depth_scale or pose?)"
+        )
+    else:
+        rep["geometry.depth_error"].ok()
+
+
+def _check_gt_info(view: ImageView, inst: InstanceUnderCheck, vis: np.ndarray, tag: str) -> None:
+    """scene_gt_info's pixel counts and visib_fract against the recomputation."""
+    opts, e = view.opts, inst.info
+    assert e is not None and view.depth_mm is not None
+    px_all = inst.sil.px_count_all
+    px_visib = int(vis.sum())
+    px_valid = int(np.count_nonzero((inst.depth > 0) & (view.depth_mm > 0)))
+    bad = []
+    for k, want in (("px_count_all", px_all), ("px_count_valid", px_valid), ("px_count_visib", px_visib)):
+        if abs(e[k] - want) > max(opts.px_tol_frac * want, opts.px_tol_abs):
+            bad.append(f"{k} {e[k]} vs {want}")
+    fr = px_visib / px_all if px_all else 0.0
+    if abs(e["visib_fract"] - fr) > opts.fract_tol:
+        bad.append(f"visib_fract {e['visib_fract']:.3f} vs {fr:.3f}")
+    if bad:
+        view.rep["geometry.gt_info"].fail(f"{tag}: " + "; ".join(bad))
+    else:
+        view.rep["geometry.gt_info"].ok()
+
+
+def _check_bbox(view: ImageView, inst: InstanceUnderCheck, vis: np.ndarray, tag: str) -> None:
+    """scene_gt_info's bbox_obj and bbox_visib against the recomputation."""
+    opts, e, sil = view.opts, inst.info, inst.sil
+    assert e is not None
+    px_visib = int(vis.sum())
+    bad = []
+    if px_visib >= opts.min_px:
+        want_obj = bop_io.calc_2d_bbox(sil.xs_all, sil.ys_all)
+        vy, vx = np.nonzero(vis)
+        want_vis = bop_io.calc_2d_bbox(vx, vy)
+        for k, want in (("bbox_obj", want_obj), ("bbox_visib", want_vis)):
+            if np.abs(np.asarray(e[k]) - np.asarray(want)).max() > opts.bbox_tol_px:
+                bad.append(f"{k} {e[k]} vs recomputed [x, y, w, h] {want}")
+    elif px_visib == 0 and (e["bbox_visib"] != [-1, -1, -1, -1]):
+        bad.append(f"bbox_visib {e['bbox_visib']} but nothing is visible (BOP: [-1, -1, -1, -1])")
+    if bad:
+        view.rep["geometry.bbox"].fail(f"{tag}: " + "; ".join(bad))
+    else:
+        view.rep["geometry.bbox"].ok()

@@ -11,10 +11,8 @@ from common.pool_signals import check_interrupted
 
 from .. import io as bop_io
 from ..io import BopFormatError, is_id, read_json
-from ..pixel_convention import BOP_OFFSET
 from .checks import Report, ValidateOptions, _num_list
-from .images import _validate_image
-from .models import _Models
+from .images import DatasetInputs, _validate_image
 
 
 def _images_of(scene_dir: Path, sub: str) -> set[str]:
@@ -146,26 +144,13 @@ def _scene_checks(sd: Path, rep: Report, opts: ValidateOptions, files: dict) -> 
     return ids
 
 
-def _validate_images(
-    sd: Path,
-    ids: list[int],
-    files: dict,
-    rep: Report,
-    opts: ValidateOptions,
-    info: dict,
-    models: _Models,
-    cam_global: dict | None,
-    sampling: tuple = (BOP_OFFSET, BOP_OFFSET),
-) -> int:
-    gt_all, info_all, cam_all = (
-        files.get(k) for k in ("scene_gt.json", "scene_gt_info.json", "scene_camera.json")
-    )
-    if gt_all is None or cam_all is None:
+def _validate_images(sd: Path, ids: list[int], files: dict, rep: Report, inputs: DatasetInputs) -> int:
+    """Check the images ``ids`` of the scene folder ``sd`` (its scene files ``files``) into ``rep``; returns
+    the number of instances checked (0 without scene_gt.json or scene_camera.json)."""
+    if files.get("scene_gt.json") is None or files.get("scene_camera.json") is None:
         return 0
     n_inst = 0
     for im in ids:
         check_interrupted()  # a Ctrl-C that some import or finalizer swallowed stops the run here
-        n_inst += _validate_image(
-            sd, im, gt_all, info_all, cam_all, rep, opts, info, models, cam_global, sampling
-        )
+        n_inst += _validate_image(sd, im, files, rep, inputs)
     return n_inst
