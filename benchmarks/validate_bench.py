@@ -63,7 +63,7 @@ def build(root: Path, n_images: int, n_inst: int, W=640, H=480, seed=0):
         gt[str(im)], info[str(im)] = [], []
         cam[str(im)] = {"cam_K": K.ravel().tolist(), "depth_scale": 0.1}
         for gi, (o, R, t) in enumerate(poses):
-            a = annotate_instance(meshes[o].vertices, meshes[o].faces, R, t, K, W, H, dpng * 0.1)
+            a = annotate_instance(meshes[o].vertices, meshes[o].faces, R, t, K, dpng * 0.1)
             bop_io.write_png(bop_io.mask_path(sd, "mask", im, gi), mask_png(a.mask))
             bop_io.write_png(bop_io.mask_path(sd, "mask_visib", im, gi), mask_png(a.mask_visib))
             gt[str(im)].append({"cam_R_m2c": R.ravel().tolist(), "cam_t_m2c": t.tolist(), "obj_id": o})

@@ -35,14 +35,14 @@ def visible_mask(dist_obj: np.ndarray, dist_scene: np.ndarray, delta: float) -> 
     return obj & ((dist_obj - dist_scene <= delta) | (dist_scene == 0))
 
 
-def annotate_instance(
-    vertices, faces, R, t, K, width, height, scene_depth_mm, delta: float = 15.0
-) -> InstanceAnnotation:
-    """Rasterise a model (``vertices``, ``faces``, mm) in pose ``R``, ``t`` with camera ``K`` into a ``width``
-    x ``height`` image and compare it with the scene's rendered depth (mm, 0: no surface). Returns its masks,
+def annotate_instance(vertices, faces, R, t, K, scene_depth_mm, delta: float = 15.0) -> InstanceAnnotation:
+    """Rasterise a model (``vertices``, ``faces``, mm) in pose ``R``, ``t`` with camera ``K`` into an image
+    of the scene's rendered depth's size and compare it with that depth (``scene_depth_mm``, H x W, mm, 0: no
+    surface). Returns its masks,
     depth and scene_gt_info entry (``bbox_obj``, ``bbox_visib``, ``px_count_all``, ``px_count_valid``,
     ``px_count_visib``, ``visib_fract``) as bop_toolkit's calc_gt_info computes them with tolerance ``delta``
     (mm); an object with no visible pixel gets boxes of -1."""
+    height, width = np.shape(scene_depth_mm)
     sil = Silhouette(vertices, faces, R, t, K, width, height)
     depth = sil.in_image()
     mask = depth > 0

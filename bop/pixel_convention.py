@@ -31,6 +31,7 @@ bop_toolkit's convention, and the usual checks judge the masks as before.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -168,14 +169,17 @@ def _sample(plans, models, W: int, H: int, min_px: int, limit: int) -> list[_Ins
                 if got >= per_scene or len(out) >= limit:
                     break
                 check_interrupted()  # a Ctrl-C swallowed by an import (trimesh's, at the first PLY) stops here
-                inst = _instance(sd, im, gi, gt, K, models, W, H, min_px)
+                inst = _instance(mask_path(sd, "mask", im, gi), gt, K, models, (W, H), min_px)
                 if inst is not None:
                     out.append(inst)
                     got += 1
     return out
 
 
-def _instance(sd, im, gi, gt, K, models, W, H, min_px) -> _Instance | None:
+def _instance(p: Path, gt, K, models, size: tuple[int, int], min_px: int) -> _Instance | None:
+    """The ground truth ``gt`` with its mask file ``p`` when both are usable (the mask of ``size`` (W, H),
+    at least ``min_px`` pixels) and its model is known; None otherwise (the checks report why)."""
+    W, H = size
     if not (isinstance(gt, dict) and isinstance(gt.get("obj_id"), int)):
         return None
     try:
@@ -188,7 +192,6 @@ def _instance(sd, im, gi, gt, K, models, W, H, min_px) -> _Instance | None:
         ):
             return None
         v, f = models.get(gt["obj_id"])
-        p = mask_path(sd, "mask", im, gi)
         if not p.is_file():
             return None
         m = read_image(p)

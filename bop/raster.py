@@ -8,12 +8,15 @@ as the camera-frame Z in the model's units (mm for BOP), 0 where nothing is hit.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from common import fixedmath as fm
 
 PIXEL_CENTRE = 0.5  # bop_toolkit: pixel x samples the image plane at u = x + 0.5
 _CHUNK = 3_000_000  # candidate pixels per batch: bounds memory on models with large triangles
+NEAR = 1e-3  # a vertex nearer than this to the camera plane (model units) is not projected
 
 
 def render_depth(
@@ -25,20 +28,19 @@ def render_depth(
     width: int,
     height: int,
     offset: tuple[int, int] = (0, 0),
-    near: float = 1e-3,
 ) -> np.ndarray:
     """Depth image (float32, H x W) of the mesh at pose (R, t).
 
     ``offset`` shifts the principal point by (ox, oy) pixels: with width 3W, height 3H and offset (W, H)
     this is BOP's enlarged canvas for px_count_all.
     """
-    crop, x0, y0 = render_depth_window(vertices, faces, R, t, K, width, height, offset, near)
+    crop, x0, y0 = render_depth_window(vertices, faces, R, t, K, width, height, offset)
     out = np.zeros((height, width), np.float32)
     out[y0 : y0 + crop.shape[0], x0 : x0 + crop.shape[1]] = crop
     return out
 
 
-def render_depth_window(vertices, faces, R, t, K, width, height, offset=(0, 0), near: float = 1e-3):
+def render_depth_window(vertices, faces, R, t, K, width, height, offset=(0, 0)):
     """Like ``render_depth`` but only over the object's projected bounding box: (crop, x0, y0).
 
     Pixel (x, y) of the full canvas is crop[y - y0, x - x0]; the crop is empty (0 x 0) when the object
@@ -48,7 +50,7 @@ def render_depth_window(vertices, faces, R, t, K, width, height, offset=(0, 0), 
         t
     ).reshape(1, 3)
     z = v[:, 2]
-    zs = np.where(z > near, z, np.nan)
+    zs = np.where(z > NEAR, z, np.nan)
     # in "pixel index" coordinates: the centre of pixel (x, y) is at (x + 0.5, y + 0.5) in the image plane
     u = K[0, 0] * v[:, 0] / zs + K[0, 1] * v[:, 1] / zs + K[0, 2] + offset[0] - PIXEL_CENTRE
     w = K[1, 1] * v[:, 1] / zs + K[1, 2] + offset[1] - PIXEL_CENTRE
@@ -127,13 +129,29 @@ def _raster(u, v, z, faces, width, height):
         base = csum[start - 1] if start else 0
         end = int(np.searchsorted(csum, base + _CHUNK, side="right"))
         end = max(end, start + 1)
-        _batch(idx[start:end], nx[start:end], cnt[start:end], x0, y0, fu, fv, fz, area, depth, width)
+        _batch(idx[start:end], nx[start:end], cnt[start:end], _Faces(x0, y0, fu, fv, fz, area), depth, width)
         start = end
     depth[~np.isfinite(depth)] = 0.0
     return depth.reshape(height, width).astype(np.float32)
 
 
-def _batch(idx, nx, cnt, x0, y0, fu, fv, fz, area, depth, width):
+@dataclass(frozen=True)
+class _Faces:
+    """Per face: the first pixel column and row of its bounds, its corners' u, v (pixel index coordinates)
+    and z, and its signed doubled area."""
+
+    x0: np.ndarray
+    y0: np.ndarray
+    fu: np.ndarray
+    fv: np.ndarray
+    fz: np.ndarray
+    area: np.ndarray
+
+
+def _batch(idx, nx, cnt, faces: _Faces, depth, width) -> None:
+    """Draw the faces ``idx`` (``nx`` columns and ``cnt`` pixels of bounds each) into the flat z-buffer
+    ``depth`` of an image ``width`` wide, keeping the nearest depth per pixel."""
+    x0, y0, fu, fv, fz, area = faces.x0, faces.y0, faces.fu, faces.fv, faces.fz, faces.area
     tri = np.repeat(idx, cnt)
     first = np.repeat(np.cumsum(cnt) - cnt, cnt)
     local = np.arange(len(tri)) - first

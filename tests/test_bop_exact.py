@@ -91,7 +91,7 @@ def test_gt_info_as_calc_gt_info_on_a_truncated_occluded_square():
     scene = np.full((80, 100), 400.0)
     scene[20:25, 0:10] = 300.0  # an occluder 100 mm in front over rows 20 .. 24 of the visible part
     scene[29, 5] = 0.0  # no depth: counts as visible (bop19 mode), not as valid
-    a = annotate_instance(v, f, np.eye(3), np.array([0, 0, 400.0]), K_SQ, 100, 80, scene, delta=15.0)
+    a = annotate_instance(v, f, np.eye(3), np.array([0, 0, 400.0]), K_SQ, scene, delta=15.0)
     assert a.info["px_count_all"] == 150
     assert a.info["px_count_valid"] == 10 * 10 - 1
     assert a.info["px_count_visib"] == 10 * 5  # rows 25 .. 29, columns 0 .. 9
@@ -99,7 +99,7 @@ def test_gt_info_as_calc_gt_info_on_a_truncated_occluded_square():
     assert a.info["bbox_obj"] == [-5, 20, 14, 9]  # unclipped, w = x_max - x_min
     assert a.info["bbox_visib"] == [0, 25, 9, 4]
     hidden = annotate_instance(
-        v, f, np.eye(3), np.array([0, 0, 400.0]), K_SQ, 100, 80, np.full((80, 100), 100.0), delta=15.0
+        v, f, np.eye(3), np.array([0, 0, 400.0]), K_SQ, np.full((80, 100), 100.0), delta=15.0
     )
     assert hidden.info["px_count_visib"] == 0
     assert hidden.info["bbox_obj"] == hidden.info["bbox_visib"] == [-1, -1, -1, -1]

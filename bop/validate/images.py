@@ -18,6 +18,8 @@ from ..raster import Silhouette, depth_to_dist
 from .checks import Report, ValidateOptions, _num_list
 from .models import _Models
 
+Geometry = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # vertices, faces, R, t
+
 
 @dataclass(frozen=True)
 class DatasetInputs:
@@ -29,7 +31,7 @@ class DatasetInputs:
     info: dict
     models: _Models
     cam_global: dict | None
-    sampling: tuple[float, float] = (BOP_OFFSET, BOP_OFFSET)
+    sampling: tuple[tuple[float, float], tuple[float, float]] = (BOP_OFFSET, BOP_OFFSET)
 
 
 @dataclass(frozen=True)
@@ -58,9 +60,9 @@ class InstanceUnderCheck:
     sil: Silhouette
     depth: np.ndarray
     depth_ref: np.ndarray
-    front_ref: np.ndarray
+    front_ref: Any  # np.ndarray (None only when the image has no instance)
     info: dict | None
-    geo: tuple
+    geo: Geometry
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -78,7 +80,7 @@ def _check_K(K, where, rep, size=None) -> bool:
     return True
 
 
-def _image_camera(sd: Path, key: str, cam_all: dict, rep: Report, cam_global: dict | None):
+def _image_camera(sd: Path, key: str, cam_all: Any, rep: Report, cam_global: dict | None):
     """(K, depth_scale or None) of one image's scene_camera.json entry, checked; None when unusable."""
     where_cam = f"{sd / 'scene_camera.json'} [{key}]"
     cam = cam_all.get(key)
@@ -161,7 +163,7 @@ def _depth_mm(
 
 def _ground_truths(sd: Path, key: str, files: dict, rep: Report):
     """(scene_gt entries, scene_gt_info entries or None) of one image; None when scene_gt has no list."""
-    gt_all, info_all = files.get("scene_gt.json"), files.get("scene_gt_info.json")
+    gt_all, info_all = files["scene_gt.json"], files.get("scene_gt_info.json")
     gts = gt_all.get(key)
     if not isinstance(gts, list):
         rep["schema.scene_gt"].fail(f"{sd / 'scene_gt.json'} [{key}]: must be a list of ground truths")
@@ -233,11 +235,11 @@ def _gt_info_entry(where: str, e, rep: Report) -> dict | None:
 
 def _instances(
     view: ImageView, key: str, gts: list, infos: list | None, inputs: DatasetInputs
-) -> list[tuple]:
+) -> list[tuple[int, dict | None, Geometry]]:
     """(gt index, gt_info entry or None, (vertices, faces, R, t)) of the ground truths whose schema, pose
     and model pass."""
     rep, where_gt = view.rep, f"{view.sd / 'scene_gt.json'} [{key}]"
-    out = []
+    out: list[tuple[int, dict | None, Geometry]] = []
     for gi, gt in enumerate(gts):
         pose = _pose(f"{where_gt}[{gi}]", gt, inputs.info, rep)
         if pose is None:
@@ -255,7 +257,9 @@ def _instances(
 
 
 def _under_check(
-    view: ImageView, found: list[tuple], sampling: tuple[float, float]
+    view: ImageView,
+    found: list[tuple[int, dict | None, Geometry]],
+    sampling: tuple[tuple[float, float], tuple[float, float]],
 ) -> list[InstanceUnderCheck]:
     """The instances rendered as the masks and as the depth image sample their pixels (bop_toolkit's: K
     itself), with the front-most ground-truth surface per pixel: the depth check compares only pixels where
@@ -300,9 +304,10 @@ def _validate_image(sd: Path, im: int, files: dict, rep: Report, inputs: Dataset
     found = _ground_truths(sd, key, files, rep)
     if found is None:
         return 0
+    gts, infos = found
     dist_scene = depth_to_dist(depth_mm, K) if depth_mm is not None else None
     view = ImageView(sd, im, K, size[0], size[1], depth_mm, dist_scene, rep, opts)
-    instances = _under_check(view, _instances(view, key, *found, inputs), inputs.sampling)
+    instances = _under_check(view, _instances(view, key, gts, infos, inputs), inputs.sampling)
     for inst in instances:
         _check_instance(view, inst)
     return len(instances)

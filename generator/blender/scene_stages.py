@@ -315,8 +315,7 @@ def annotate_view(
     cfg: Config, prepared: PreparedScene, view: View, rendered: RenderedView, cache: ModelCache
 ) -> AnnotatedView:
     """BOP ground truth of every strawberry: pose, masks and visibility against the rendered depth."""
-    intr = Intrinsics.from_cfg(cfg)
-    W, H, K = intr.width, intr.height, intr.K
+    K = Intrinsics.from_cfg(cfg).K  # the image size is the rendered depth's
     ds = cfg.dataset
     gts, infos, extras, masks, seen, anns = [], [], [], [], [], []
     # Cycles' object-index pass: gt_idx + 1 where a strawberry is the nearest surface (scene_build, field_build)
@@ -325,7 +324,7 @@ def annotate_view(
         b = it.spec
         R, t = pose_m2c(view.R_w2c, view.t_w2c, it.pose)
         m = cache.full(b.obj_id)
-        ann = annotate_instance(m.vertices, m.faces, R, t, K, W, H, rendered.depth_q, ds.delta_mm)
+        ann = annotate_instance(m.vertices, m.faces, R, t, K, rendered.depth_q, ds.delta_mm)
         gts.append({"cam_R_m2c": R.ravel().tolist(), "cam_t_m2c": t.tolist(), "obj_id": int(b.obj_id)})
         infos.append(ann.info)
         extras.append(
