@@ -20,6 +20,7 @@ from common.errors import UserError
 
 from .camera import camera_problem
 from .extras_registry import registered
+from .rgb import check_image_file
 
 
 class BopFormatError(UserError):
@@ -185,14 +186,7 @@ def read_image(
     import imageio.v3 as iio
 
     path = Path(path)
-    try:
-        size_b = path.stat().st_size
-    except FileNotFoundError:
-        raise BopFormatError(f"{path}: image file is missing") from None
-    if path.is_dir():
-        raise BopFormatError(f"{path}: is a folder, an image file is expected")
-    if size_b == 0:
-        raise BopFormatError(f"{path}: empty (0-byte) image file")
+    check_image_file(path, BopFormatError, "empty (0-byte) image file")
     w, h = image_size(path)
     if size is not None and (w, h) != tuple(size):
         raise ImageSizeError(f"{path}: size {w}x{h}, {what} says {size[0]}x{size[1]} (not decoded)")

@@ -29,15 +29,21 @@ def read_rgb(path, exif: bool = False, max_pixels: int = MAX_IMAGE_PIXELS) -> np
     given to ``predict --source``; a BOP image's K and masks are of its stored pixel grid, so not there).
     """
     p = Path(path)
+    check_image_file(p, UserError, "cannot decode as an image (empty, 0-byte file)")
+    return _decode(p, p, exif, max_pixels)
+
+
+def check_image_file(p: Path, error: type[UserError], empty: str) -> None:
+    """Raise ``error`` naming ``p`` when it is missing, a folder, or an empty file (then saying ``empty``):
+    the checks every image reader makes before it opens a file."""
     try:
         size = p.stat().st_size
     except FileNotFoundError:
-        raise UserError(f"{p}: image file is missing") from None
+        raise error(f"{p}: image file is missing") from None
     if p.is_dir():
-        raise UserError(f"{p}: is a folder, an image file is expected")
+        raise error(f"{p}: is a folder, an image file is expected")
     if size == 0:
-        raise UserError(f"{p}: cannot decode as an image (empty, 0-byte file)")
-    return _decode(p, p, exif, max_pixels)
+        raise error(f"{p}: {empty}")
 
 
 def decode_rgb(data: bytes, where: str, max_pixels: int = MAX_IMAGE_PIXELS) -> np.ndarray:

@@ -384,38 +384,41 @@ def _check_instance(view: ImageView, inst: InstanceUnderCheck) -> None:
         _check_bbox(view, inst, vis, tag)
 
 
+def _iou_failed(view: ImageView, check: str, ours: np.ndarray, theirs: np.ndarray, between: str, tag: str):
+    """Record the IoU of the recomputed mask ``ours`` and the file's ``theirs`` under ``check`` (not below
+    min_px pixels); returns the IoU when it is under --min-iou (reported as failing "between ..."), else None."""
+    opts, rep = view.opts, view.rep
+    if max(ours.sum(), theirs.sum()) < opts.min_px:
+        return None
+    iou = _iou(ours, theirs)
+    rep[check].values.append(iou)
+    if iou >= opts.min_iou:
+        rep[check].ok()
+        return None
+    rep[check].fail(f"{tag}: IoU {iou:.3f} < {opts.min_iou} between {between}")
+    return iou
+
+
 def _check_mask(view: ImageView, inst: InstanceUnderCheck, m_file: np.ndarray, tag: str) -> None:
     """mask/ against the model rendered at its pose (and, when that fails, with integer pixel centres)."""
-    opts, rep, mask_r = view.opts, view.rep, inst.depth > 0
-    if max(mask_r.sum(), m_file.sum()) < opts.min_px:
-        return
-    iou = _iou(mask_r, m_file)
-    rep["geometry.mask_iou"].values.append(iou)
-    if iou < opts.min_iou:
-        rep["geometry.mask_iou"].fail(
-            f"{tag}: IoU {iou:.3f} < {opts.min_iou} between the model at its pose and mask/"
-        )
+    iou = _iou_failed(
+        view, "geometry.mask_iou", inst.depth > 0, m_file, "the model at its pose and mask/", tag
+    )
+    if iou is not None:
         alt = _integer_centre_iou(*inst.geo, view.K, view.W, view.H, m_file)
-        if alt >= opts.min_iou and alt > iou + 0.01:
-            rep.integer_centre_hits.append(f"{tag} (IoU {iou:.3f}, with integer pixel centres {alt:.3f})")
-    else:
-        rep["geometry.mask_iou"].ok()
+        if alt >= view.opts.min_iou and alt > iou + 0.01:
+            view.rep.integer_centre_hits.append(
+                f"{tag} (IoU {iou:.3f}, with integer pixel centres {alt:.3f})"
+            )
 
 
 def _check_mask_visib(view: ImageView, vis: np.ndarray, mv_file: np.ndarray, tag: str) -> None:
     """mask_visib/ against BOP's delta test ``vis``."""
-    opts, rep = view.opts, view.rep
-    if max(vis.sum(), mv_file.sum()) < opts.min_px:
-        return
-    iou = _iou(vis, mv_file)
-    rep["geometry.mask_visib_iou"].values.append(iou)
-    if iou < opts.min_iou:
-        rep["geometry.mask_visib_iou"].fail(
-            f"{tag}: IoU {iou:.3f} < {opts.min_iou} between mask_visib/ and BOP's delta test "
-            f"(delta {opts.delta} mm); a z-buffer segmentation or a wrong depth fails here"
-        )
-    else:
-        rep["geometry.mask_visib_iou"].ok()
+    between = (
+        f"mask_visib/ and BOP's delta test (delta {view.opts.delta} mm); a z-buffer segmentation or a wrong "
+        "depth fails here"
+    )
+    _iou_failed(view, "geometry.mask_visib_iou", vis, mv_file, between, tag)
 
 
 def _check_depth(view: ImageView, inst: InstanceUnderCheck, visible: np.ndarray, tag: str) -> None:
