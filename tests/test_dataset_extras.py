@@ -107,7 +107,8 @@ def test_the_registered_project_extras_reach_read_scene_coco_and_report(ds_with_
     assert json.loads(manifest_config(ds_with_extras)) == {"seed": 7}
 
 
-def test_without_a_registered_project_only_bop_files_are_read(ds_with_extras, tmp_path, no_project):
+@pytest.mark.usefixtures("no_project")
+def test_without_a_registered_project_only_bop_files_are_read(ds_with_extras, tmp_path):
     assert registered() is GENERIC
     sd = ds_with_extras / "train_pbr" / "000000"
     assert read_scene(sd)["extra"] == {}

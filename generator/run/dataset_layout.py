@@ -16,8 +16,10 @@ from bop import io as bop_io
 from bop.io import BopFormatError, loads_strict
 from bop.sensor_depth import SENSOR_DEPTH_DIR  # noqa: F401  (camera.depth_noise: sensor data, not ground truth)
 from common.errors import UserError
-from models.dataset_extras import MANIFEST  # format version, config digest and config
-from models.dataset_extras import SCENE_EXTRA  # noqa: F401  (per-berry extras; the BOP tools read them)
+from models.dataset_extras import (
+    MANIFEST,  # format version, config digest and config
+    SCENE_EXTRA,  # noqa: F401  (per-berry extras; the BOP tools read them)
+)
 
 from ..spec.dataset_format import FORMAT_VERSION, check_format
 from .outlock import entries
