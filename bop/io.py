@@ -19,6 +19,8 @@ import numpy as np
 from common.errors import UserError
 
 from .camera import camera_problem
+from .extras_registry import registered
+from .rgb import check_image_file
 
 
 class BopFormatError(UserError):
@@ -184,14 +186,7 @@ def read_image(
     import imageio.v3 as iio
 
     path = Path(path)
-    try:
-        size_b = path.stat().st_size
-    except FileNotFoundError:
-        raise BopFormatError(f"{path}: image file is missing") from None
-    if path.is_dir():
-        raise BopFormatError(f"{path}: is a folder, an image file is expected")
-    if size_b == 0:
-        raise BopFormatError(f"{path}: empty (0-byte) image file")
+    check_image_file(path, BopFormatError, "empty (0-byte) image file")
     w, h = image_size(path)
     if size is not None and (w, h) != tuple(size):
         raise ImageSizeError(f"{path}: size {w}x{h}, {what} says {size[0]}x{size[1]} (not decoded)")
@@ -389,20 +384,16 @@ def calc_2d_bbox(xs: np.ndarray, ys: np.ndarray) -> list[int]:
     return [x0, y0, int(xs.max()) - x0, int(ys.max()) - y0]
 
 
-# per-instance extras beside the BOP scene files (this project's generator writes them; read when present and
-# handed to the exports through bop/extras.py)
-EXTRA_FILE = "scene_gt_strawberry.json"
-
-
 def read_scene(scene_dir: Path) -> dict:
-    """A scene's annotation files: gt, camera (required), info and our per-instance extras (or {})."""
+    """A scene's annotation files: gt, camera (required), info and the per-instance extras of the registered
+    project (:mod:`bop.extras`; {} where the scene has none). Raises a BopFormatError naming the file."""
     sd = Path(scene_dir)
     out = {
         "gt": read_json(sd / "scene_gt.json"),
         "camera": read_json(sd / "scene_camera.json"),
         "info": read_json(sd / "scene_gt_info.json") if (sd / "scene_gt_info.json").is_file() else {},
     }
-    ex = sd / EXTRA_FILE
+    ex = registered().instance_path(sd)
     out["extra"] = read_json(ex) if ex.is_file() else {}
     check_scene_files(sd, out["gt"], out["camera"], out["info"])
     if out["extra"]:
