@@ -35,6 +35,7 @@ HELPERS = {
     "cli_runner": set(),
     "bop_fixture": set(),
     "geometry_digest": {"blender"},
+    "oracles": set(),  # imports what each oracle needs inside it
 }
 
 

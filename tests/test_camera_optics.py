@@ -7,12 +7,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from oracles import noise_variance
 
 from common.errors import UserError
 from generator.spec.approach import Approach, min_jerk, sample_approach
 from generator.spec.camera_sampling import View, blender_cam_to_w2c, look_at_blender
 from generator.spec.config import load_config
-from generator.spec.sensor_noise import apply_sensor, noise_variance
+from generator.spec.sensor_noise import apply_sensor
 from generator.spec.view_optics import ViewOptics, sample_view_optics, target_berry
 
 K = np.array([[572.4, 0, 320.0], [0, 572.4, 240.0], [0, 0, 1.0]])

@@ -36,7 +36,7 @@ def test_off_by_default(tmp_path):
 
 
 def test_depth_exr_is_bop_depth_unquantised_mm(sd):
-    from generator.run.extra_outputs import read_exr
+    from oracles import read_exr
 
     cams = json.loads((sd / "scene_camera.json").read_text())
     for im, cam in cams.items():
@@ -51,7 +51,7 @@ def test_depth_exr_is_bop_depth_unquantised_mm(sd):
 
 
 def test_normals_are_camera_space_unit_vectors(sd):
-    from generator.run.extra_outputs import read_exr
+    from oracles import read_exr
 
     cams = json.loads((sd / "scene_camera.json").read_text())
     for im, cam in cams.items():

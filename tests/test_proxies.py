@@ -1,9 +1,10 @@
 """Collision proxies (bpy-free): small, convex, outward-facing, hugging the render mesh, deterministic."""
 
 import numpy as np
+from oracles import proxy_gap
 from scipy.spatial import ConvexHull
 
-from generator.spec.proxies import MAX_PROXY_VERTICES, convex_proxy, proxy_gap
+from generator.spec.proxies import MAX_PROXY_VERTICES, convex_proxy
 
 
 def test_berry_proxies_are_small_and_tight():

@@ -7,6 +7,7 @@ import imageio.v3 as iio
 import numpy as np
 import pytest
 from cli_runner import ROOT, checkout_env, run_main
+from oracles import stereo_rms_mm
 
 from generator.spec.sensors import PRESETS
 
@@ -68,7 +69,7 @@ def test_d405_sensor_depth_is_within_the_stereo_law_of_the_exact_depth(runs):
         both = (exact > 0) & (sensor > 0)
         assert both.sum() > 0.3 * (exact > 0).sum()  # the berries at 14-20 cm are inside its 7-50 cm
         err = np.abs(sensor - exact)[both]
-        law = dev.rms_law_mm(exact[both])
+        law = stereo_rms_mm(dev, exact[both])
         assert np.quantile(err / law, 0.99) < 5.0  # a Gaussian beyond 5 sigma in 1 % of pixels: wrong
         assert not sensor[(exact > dev.max_z_m * 1000) | (exact == 0)].any()
         n += 1

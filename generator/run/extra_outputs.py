@@ -36,13 +36,6 @@ def write_exr(path: Path, channels: dict[str, np.ndarray]) -> None:
     os.replace(tmp, path)
 
 
-def read_exr(path: Path) -> dict[str, np.ndarray]:
-    import OpenEXR
-
-    with OpenEXR.File(str(path), separate_channels=True) as f:
-        return {k: np.asarray(c.pixels) for k, c in f.channels().items()}
-
-
 def camera_normals(passes: dict, R_w2c: np.ndarray) -> np.ndarray:
     """World-space normals of Cycles' Normal pass rotated into the OpenCV camera frame, (H, W, 3)."""
     n = np.stack([passes[f"ViewLayer.Normal.{c}"] for c in "XYZ"], -1).astype(np.float64)

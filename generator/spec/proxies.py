@@ -3,7 +3,7 @@
 Bullet's convex-hull shape walks every point of the hull in its support function, so a berry's ~25k-vertex
 render mesh made physics the slowest stage of a scene. A proxy is a subset of the mesh's hull vertices:
 the support points of well-spread directions, then greedily the vertex that sticks out farthest, so the
-largest gap between the proxy and the true hull (``proxy_gap``: how far a contact can sink) is small.
+largest gap between the proxy and the true hull (how far a contact can sink) is small.
 """
 
 from __future__ import annotations
@@ -59,10 +59,3 @@ def convex_proxy(
     flip = fm.dot_rows(n, pv[faces[:, 0]] - c) < 0
     faces[flip] = faces[flip][:, ::-1]
     return pv, faces
-
-
-def proxy_gap(vertices, proxy_vertices) -> float:
-    """How far the mesh reaches outside the proxy: the largest distance of a vertex beyond its hull planes."""
-    h = ConvexHull(np.asarray(proxy_vertices, dtype=np.float64))
-    v = np.asarray(vertices, dtype=np.float64)
-    return float(max(0.0, (fm.matmul(v, h.equations[:, :3].T) + h.equations[:, 3]).max()))

@@ -14,13 +14,6 @@ from common import fixedmath as fm
 
 from .view_optics import ViewOptics
 
-
-def noise_variance(x: np.ndarray | float, full_well_e: float, read_noise_e: float, gain: float):
-    """The model's variance of a linear value ``x`` (before white balance): x g / fw + (read g / fw)^2."""
-    per_e = gain / full_well_e  # linear value of one electron
-    return np.asarray(x) * per_e + (read_noise_e * per_e) ** 2
-
-
 POISSON_BELOW_E = 50.0  # above, shot noise is drawn as its Gaussian limit N(n, n) (a tenth of the time)
 
 

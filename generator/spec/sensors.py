@@ -57,10 +57,6 @@ class SensorPreset:
         """The depth imager's focal length (pixels) at its native resolution: the f of the stereo law."""
         return self.depth.focal_px(self.depth.width, self.depth.height)[0]
 
-    def rms_law_mm(self, z_mm):
-        """The stereo error law RMS_z = z^2 * subpixel / (f_px * baseline), in mm, for depths in mm."""
-        return z_mm**2 * self.subpixel_px / (self.depth_focal_px() * self.baseline_m * 1000.0)
-
 
 PRESETS: Mapping[str, SensorPreset] = MappingProxyType(
     {
