@@ -43,19 +43,6 @@ TIP_LEAD = 0.6
 HUE_JITTER = 0.012
 VALUE_JITTER = 0.10
 
-# Where the skin's base colour may lie per ripeness stage, in CIELAB (D65): lightness L*, chroma C*ab and
-# hue angle h_ab (degrees). Our reading of published colorimetry of strawberry skin (docs/field.md, "Colour"):
-# ripe fruit is dark and saturated red with h_ab about 15-45 deg (Wrolstad et al. 2008 report L*, chroma
-# and hue of fresh berries of several genotypes; Janurianti et al. 2021 measured L* 18.5, a* 67.0, b* 20.9,
-# i.e. h_ab 17 deg, on fully red fruit); white and green fruit lie near h_ab 90-125 deg with high L*; the
-# turning stages run between the two. Outside these boxes are the colours no strawberry skin has: magenta or
-# purple (h_ab below ~10 deg), orange (above ~50 deg on red fruit), or grey.
-SKIN_LAB_BOUNDS = {
-    "unripe": {"L": (50.0, 92.0), "C": (12.0, 60.0), "h": (80.0, 130.0)},
-    "turning": {"L": (38.0, 90.0), "C": (15.0, 80.0), "h": (22.0, 100.0)},
-    "ripe": {"L": (18.0, 52.0), "C": (35.0, 88.0), "h": (15.0, 45.0)},
-}
-
 
 def srgb_to_linear(c):
     """sRGB-encoded values in [0, 1] to linear light (the IEC 61966-2-1 curve), elementwise, as float64."""
@@ -97,23 +84,3 @@ def ripeness_stage(r: float) -> str:
     if r < 0.75:
         return "turning"
     return "ripe"
-
-
-def _hsv_shift(rgb_linear: np.ndarray, dh: float, v_mul: float) -> np.ndarray:
-    """What Blender's Hue/Saturation/Value node does to a linear colour: hue + dh (wrapping), value x v_mul."""
-    import colorsys
-
-    h, s, v = colorsys.rgb_to_hsv(*(float(x) for x in rgb_linear))
-    return np.array(colorsys.hsv_to_rgb((h + dh) % 1.0, s, v * v_mul))
-
-
-def skin_base_srgb(
-    ripeness: float, rnd: float, hue_jitter: float = HUE_JITTER, value_jitter: float = VALUE_JITTER
-):
-    """The sRGB base colour of a berry instance: the ripeness ramp at its ripeness (where local ripeness equals
-    the berry's, ``local_ripeness``), jittered by its instance random value ``rnd`` in [0, 1) exactly as the
-    skin shader does (hue from rnd, value from fract(7.31 rnd)). The yellow near the calyx comes on top."""
-    lin = ramp(linear_stops(SKIN_STOPS_SRGB), ripeness)
-    rnd2 = (rnd * 7.31) % 1.0
-    out = _hsv_shift(lin, hue_jitter * (2 * rnd - 1), 1.0 + value_jitter * (2 * rnd2 - 1))
-    return linear_to_srgb(out)

@@ -1,13 +1,27 @@
 """Strawberry skin colour per ripeness stage stays inside the CIELAB bounds of published colorimetry
-(materials/palette.py SKIN_LAB_BOUNDS, sources in docs/field.md): thousands of sampled base colours, each
+(SKIN_LAB_BOUNDS below, sources in docs/field.md): thousands of sampled base colours, each
 converted sRGB -> CIELAB here with the standard D65 formulas (IEC 61966-2-1 and CIE 15), not with the
 project's own code."""
 
 import numpy as np
 import pytest
+from oracles import skin_base_srgb
 
 from generator.spec.scene_spec import STAGE_RANGES
 from materials import palette
+
+# Where the skin's base colour may lie per ripeness stage, in CIELAB (D65): lightness L*, chroma C*ab and
+# hue angle h_ab (degrees). Our reading of published colorimetry of strawberry skin (docs/field.md, "Colour"):
+# ripe fruit is dark and saturated red with h_ab about 15-45 deg (Wrolstad et al. 2008 report L*, chroma
+# and hue of fresh berries of several genotypes; Janurianti et al. 2021 measured L* 18.5, a* 67.0, b* 20.9,
+# i.e. h_ab 17 deg, on fully red fruit); white and green fruit lie near h_ab 90-125 deg with high L*; the
+# turning stages run between the two. Outside these boxes are the colours no strawberry skin has: magenta or
+# purple (h_ab below ~10 deg), orange (above ~50 deg on red fruit), or grey.
+SKIN_LAB_BOUNDS = {
+    "unripe": {"L": (50.0, 92.0), "C": (12.0, 60.0), "h": (80.0, 130.0)},
+    "turning": {"L": (38.0, 90.0), "C": (15.0, 80.0), "h": (22.0, 100.0)},
+    "ripe": {"L": (18.0, 52.0), "C": (35.0, 88.0), "h": (15.0, 45.0)},
+}
 
 # sRGB (D65) -> XYZ, IEC 61966-2-1
 _M = np.array(
@@ -42,14 +56,12 @@ def _samples(stage, n, hue_jitter=palette.HUE_JITTER, value_jitter=palette.VALUE
     rng = np.random.default_rng(seed)
     lo, hi = STAGE_RANGES[stage]
     r, u = rng.uniform(lo, hi, n), rng.uniform(0.0, 1.0, n)
-    rgb = np.array(
-        [palette.skin_base_srgb(a, b, hue_jitter, value_jitter) for a, b in zip(r, u, strict=True)]
-    )
+    rgb = np.array([skin_base_srgb(a, b, hue_jitter, value_jitter) for a, b in zip(r, u, strict=True)])
     return np.stack(srgb_to_lch(rgb), 1)
 
 
 def _outside(lch, stage):
-    b = palette.SKIN_LAB_BOUNDS[stage]
+    b = SKIN_LAB_BOUNDS[stage]
     ok = np.ones(len(lch), bool)
     for k, key in enumerate(("L", "C", "h")):
         ok &= (lch[:, k] >= b[key][0]) & (lch[:, k] <= b[key][1])

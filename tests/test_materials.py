@@ -5,8 +5,10 @@ import pytest
 
 bpy = pytest.importorskip("bpy")
 
+from oracles import group_node  # noqa: E402
+
 from materials.blender import strawberry as sm  # noqa: E402
-from materials.blender.nodes import group_node, use_node_tree  # noqa: E402
+from materials.blender.nodes import use_node_tree  # noqa: E402
 from models.blender import object_vertices_mm, strawberry_object  # noqa: E402
 from models.strawberry import PART_SKIN, build_strawberry, canonical_params  # noqa: E402
 

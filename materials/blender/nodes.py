@@ -115,11 +115,3 @@ def material_with_group(name: str, group, values: dict | None = None):
             )
         g.inputs[k].default_value = v
     return mat
-
-
-def group_node(mat):
-    """The node-group node that drives a material made by ``material_with_group``."""
-    for n in mat.node_tree.nodes:
-        if n.bl_idname == "ShaderNodeGroup":
-            return n
-    raise LookupError(f"material {mat.name!r} has no node group")

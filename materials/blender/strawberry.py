@@ -32,7 +32,7 @@ SKIN_INPUTS = [
     ("Subsurface Scale", "NodeSocketFloat", 0.004, 0.0, 0.1),
     ("Roughness", "NodeSocketFloat", 0.32, 0.0, 1.0),
     ("Coat Weight", "NodeSocketFloat", 0.25, 0.0, 1.0),
-    # defaults keep every base colour inside palette.SKIN_LAB_BOUNDS (tests/test_berry_colour.py)
+    # defaults keep every base colour inside SKIN_LAB_BOUNDS (tests/test_berry_colour.py)
     ("Hue Jitter", "NodeSocketFloat", palette.HUE_JITTER, 0.0, 0.2),
     ("Value Jitter", "NodeSocketFloat", palette.VALUE_JITTER, 0.0, 0.5),
     ("Instance Seed", "NodeSocketFloat", 0.0, -1e6, 1e6),
