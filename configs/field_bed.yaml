@@ -1,6 +1,7 @@
 # Field preset: raised beds (plastic mulch, straw or bare soil), in a tunnel or in the open; plants along
 # the bed's aisle edge, trusses over its side, leaves drooping over the edge in front of them; the camera is
-# a harvesting robot's in the aisle. Plant ranges: a June-bearer in fruit, inside models.plant.MORPHOLOGY.
+# a harvesting robot's in the aisle. Plant ranges: a June-bearer in fruit, inside the published morphology
+# (docs/field.md).
 #   strawberry-synth generate --config configs/field_bed.yaml --out bed_ds --scenes 4
 seed: 0
 dataset:

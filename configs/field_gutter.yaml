@@ -1,6 +1,6 @@
 # Field preset: table-top growing. Plants in gutters (substrate slabs or plastic foil) on legs, 0.7-1.0 m
 # above a greenhouse aisle; trusses laid over the gutter's aisle edge, leaves drooping over it in front of
-# them. Plant ranges: a table-top everbearer, inside models.plant.MORPHOLOGY (docs/field.md).
+# them. Plant ranges: a table-top everbearer, inside the published morphology (docs/field.md).
 #   strawberry-synth generate --config configs/field_gutter.yaml --out gutter_ds --scenes 4
 seed: 0
 dataset:

@@ -145,19 +145,6 @@ OPTIONAL_RANGES = {
     "petiole_droop": (0.0, 0.0),
 }
 
-# Published morphology of cultivated strawberry (Fragaria x ananassa) plants, the bounds every preset's
-# ranges (configs/field*.yaml, ``field.plant``) stay inside (tests/test_plant_morphology.py). Sources and how
-# each range was read from them: docs/field.md, "Plant morphology".
-MORPHOLOGY = {
-    "leaf_count": (6, 30),  # leaves per plant, a multi-crowned productive plant in fruit
-    "petiole_length_mm": (60.0, 250.0),
-    "leaflet_length_mm": (40.0, 100.0),  # terminal leaflet
-    "leaflet_aspect": (0.6, 0.95),  # terminal leaflet width / length
-    "truss_count": (1, 6),  # inflorescences per plant carrying fruit at one time
-    "berries_per_truss": (1, 7),  # fruits set on one inflorescence at one time (primary to tertiary)
-    "peduncle_length_mm": (60.0, 250.0),
-    "pedicel_length_mm": (20.0, 70.0),
-}
 REST_HEIGHT_MM = 13.0  # a lying berry's calyx above the surface it lies on (about half its diameter)
 RANGE_KEYS = tuple(sorted(set(DEFAULT_RANGES) | set(OPTIONAL_RANGES)))
 
@@ -225,8 +212,7 @@ class Leaflet:
 @dataclass
 class PlantMesh:
     """A built strawberry plant without its berries: vertices (mm), triangles with a part id per face (crown,
-    petiole, leaf, pedicel), its parameters, the berry slots, the leaflets and the leaf count. ``submesh``
-    returns the faces of a mask as a trimesh."""
+    petiole, leaf, pedicel), its parameters, the berry slots, the leaflets and the leaf count."""
 
     vertices: np.ndarray
     faces: np.ndarray
@@ -235,15 +221,6 @@ class PlantMesh:
     slots: list = field(default_factory=list)
     leaflets: list = field(default_factory=list)
     leaf_count: int = 0
-
-    def submesh(self, face_mask):
-        import trimesh
-
-        f = self.faces[face_mask]
-        used = np.unique(f)
-        remap = np.full(len(self.vertices), -1)
-        remap[used] = np.arange(len(used))
-        return trimesh.Trimesh(self.vertices[used], remap[f], process=False)
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -552,15 +529,12 @@ def build_plant(p: PlantParams) -> PlantMesh:
 @dataclass
 class PlacedBerry:
     """A berry placed on a plant by :func:`place_berries`: the slot and berry mesh used, its pose in the plant
-    frame (R model to plant, t in mm), how deep it still reaches into the plant (mm) and how far it was swung
-    off hanging straight to clear the leaves (deg)."""
+    frame (R model to plant, t in mm)."""
 
     slot: int  # index into plant.slots
     berry: int  # index into the berry_meshes given to place_berries
     R: np.ndarray  # (3, 3) model -> world (plant frame)
     t: np.ndarray  # (3,) mm
-    penetration_mm: float = 0.0
-    swing_deg: float = 0.0  # how far it was swung off the hanging direction to clear the leaves
 
 
 def berry_stem_top(mesh) -> tuple[np.ndarray, np.ndarray]:
@@ -739,7 +713,7 @@ def place_berries(plant: PlantMesh, berry_meshes, rng: np.random.Generator, max_
                 continue
             pen = _penetration(body, idx.points, clearance=False)
             if pen >= -max_penetration_mm:
-                out.append(PlacedBerry(i, i, R, t, max(0.0, -pen), float(sw)))
+                out.append(PlacedBerry(i, i, R, t))
                 bodies.append(body)
                 break
     return out
@@ -819,19 +793,6 @@ def leaf_clearance(plant: PlantMesh, mesh, R: np.ndarray, t_mm: np.ndarray, clea
     negative values are penetration depths; capped at 10 mm (``clearance=False``: 10 mm whenever no leaf
     enters the berry, without measuring how far the leaves are)."""
     return _penetration(berry_body(mesh, R, t_mm), _LeafIndex(plant).points, clearance=clearance)
-
-
-def min_clearance(plant: PlantMesh, berry_meshes, placed) -> float:
-    """The smallest signed clearance (mm) between any placed berry's body and the plant's leaves.
-
-    Negative values are penetration depths; positive ones the nearest leaf vertex's distance to a body
-    (capped at 10 mm). ``placed`` is what ``place_berries`` returned for the same ``berry_meshes``.
-    """
-    idx = _LeafIndex(plant)
-    worst = 10.0
-    for pb in placed:
-        worst = min(worst, _penetration(_body_world(berry_meshes[pb.berry], pb.R, pb.t), idx.points))
-    return worst
 
 
 # ----------------------------------------------------------------------------------------------------------

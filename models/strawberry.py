@@ -705,17 +705,6 @@ def nearest_distance(points: np.ndarray, targets: np.ndarray, chunk: int = 4096)
     return out
 
 
-def body_only(mesh: StrawberryMesh):
-    """The skin faces as their own (closed) trimesh, for checks and measurements."""
-    import trimesh
-
-    f = mesh.faces[mesh.part == PART_SKIN]
-    used = np.unique(f)
-    remap = np.full(len(mesh.vertices), -1)
-    remap[used] = np.arange(len(used))
-    return trimesh.Trimesh(mesh.vertices[used], remap[f], process=False)
-
-
 def vary_shape(
     vertices: np.ndarray,
     rng: np.random.Generator,

@@ -8,6 +8,7 @@ import sys
 import numpy as np
 import pytest
 import trimesh
+from oracles import berry_body
 
 from bop.model_info import diameter, rotational_asymmetry
 from models.deform import falloff_weight, proportional_edit
@@ -18,7 +19,6 @@ from models.strawberry import (
     PART_LEAF,
     BodySurface,
     achene_lattice,
-    body_only,
     build_strawberry,
     canonical_params,
     sample_params,
@@ -38,7 +38,7 @@ def test_six_canonical_variants_with_distinct_shapes(canon):
     # shape descriptors: aspect ratio and where along the axis the berry is widest
     desc = []
     for m in canon.values():
-        b = body_only(m)
+        b = berry_body(m)
         v = b.vertices
         z = (v[:, 2] - v[:, 2].min()) / np.ptp(v[:, 2])
         r = np.linalg.norm(v[:, :2] + m.origin_mm[:2], axis=1)  # distance from the body's axis
@@ -54,7 +54,7 @@ def test_six_canonical_variants_with_distinct_shapes(canon):
 def test_sizes_in_range_and_body_closed(seed):
     name, p = variant_params(6 + seed, base_seed=3)
     m = build_strawberry(p)
-    b = body_only(m)
+    b = berry_body(m)
     assert b.is_watertight and b.is_winding_consistent
     assert b.volume > 0
     ext = b.extents
@@ -68,7 +68,7 @@ def test_canonical_sizes_and_closed(canon):
     for m in canon.values():
         p = m.params
         assert 25 <= p.length_mm <= 45 and 1.0 <= p.length_mm / p.diameter_mm <= 1.4
-        assert body_only(m).is_watertight
+        assert berry_body(m).is_watertight
 
 
 def test_achenes_are_geometry_in_pits(canon):
@@ -84,7 +84,7 @@ def test_achenes_are_geometry_in_pits(canon):
     # pits: body vertices right at an achene lie below the smooth surface
     # (the achenes are jittered off the ideal lattice, so the pits are found around the model's own centres:
     # the smooth surface point under each achene, which the pit moved inward)
-    b = body_only(m)
+    b = berry_body(m)
     centers = m.achene_centers
     _, idx = trimesh.proximity.ProximityQuery(b).vertex(centers)
     moved = np.linalg.norm(b.vertices[idx] - centers, axis=1)
@@ -121,7 +121,7 @@ def test_sepals_and_stem(canon):
         assert len(parts) == m.params.sepal_count + 1  # sepals plus the stem
         assert 9 <= m.params.sepal_count <= 12
         stem_top = m.vertices[:, 2].max()
-        assert stem_top > body_only(m).vertices[:, 2].max() + 0.5 * m.params.stem_length_mm
+        assert stem_top > berry_body(m).vertices[:, 2].max() + 0.5 * m.params.stem_length_mm
 
 
 def test_no_stem_option():
@@ -135,7 +135,7 @@ def test_sepals_differ_by_random_bends(canon):
     m = canon["globose"]
     p = m.params
     tips = m.sepal_tips
-    z_top = body_only(m).vertices[:, 2].max()
+    z_top = berry_body(m).vertices[:, 2].max()
     # tips spread around (not all at one height): the proportional edits bend each one differently
     assert np.std(tips[:, 2] - z_top) > 0.3
     assert len(tips) == p.sepal_count

@@ -7,13 +7,13 @@ import sys
 import numpy as np
 import pytest
 from cli_runner import ROOT
+from oracles import face_submesh, min_leaf_clearance
 
 from models.plant import (
     PART_LEAF,
     PlantParams,
     berry_stem_top,
     build_plant,
-    min_clearance,
     place_berries,
     sample_plant_params,
 )
@@ -50,7 +50,7 @@ def test_deterministic_across_processes():
 def _components_of_leaf(m):
     import trimesh
 
-    leaf = m.submesh(m.part == PART_LEAF)
+    leaf = face_submesh(m.vertices, m.faces, m.part == PART_LEAF)
     return trimesh.graph.split(leaf, only_watertight=False)
 
 
@@ -81,6 +81,17 @@ def test_margin_has_the_configured_teeth(teeth, depth):
             inner = hw[1:-1]
             peaks = np.flatnonzero((inner > hw[:-2]) & (inner > hw[2:]))
             assert len(peaks) == teeth, (len(peaks), teeth)
+
+
+def _swing_deg(plant, berries, pb):
+    """How far a hung berry's stem (base -> top) is turned off pointing up its pedicel's end (0 for a berry
+    hanging straight), measured from its pose; a berry lying on the floor counts as not swung."""
+    slot = plant.slots[pb.slot]
+    if slot.rests:
+        return 0.0
+    _, up = berry_stem_top(berries[pb.berry])
+    d = slot.direction / np.linalg.norm(slot.direction)
+    return float(np.degrees(np.arccos(np.clip(np.dot(pb.R @ up, -d), -1.0, 1.0))))
 
 
 def _plant_with_berries(seed):
@@ -133,8 +144,8 @@ def test_no_berry_leaf_penetration_on_the_worst_plants():
         berries = [build_strawberry(sample_params(rng), EVAL_RES) for _ in plant.slots]
         placed = place_berries(plant, berries, rng)
         total += len(placed)
-        swung += sum(pb.swing_deg > 0 for pb in placed)
-        c = min_clearance(plant, berries, placed)
+        swung += sum(_swing_deg(plant, berries, pb) > 1.0 for pb in placed)
+        c = min_leaf_clearance(plant, berries, placed)
         worst = min(worst, c)
         assert c >= -1.0, (seed, c)
     print(
@@ -155,7 +166,7 @@ def test_penetration_is_detected():
     moved = type(pb)(
         pb.slot, pb.berry, pb.R, pb.t + (target - (pb.R @ berries[pb.berry].vertices.mean(0) + pb.t))
     )
-    assert min_clearance(plant, berries, [moved]) < -5.0
+    assert min_leaf_clearance(plant, berries, [moved]) < -5.0
 
 
 @pytest.mark.parametrize(

@@ -1,4 +1,4 @@
-"""Plants sampled from the field presets stay inside the published morphology (models.plant.MORPHOLOGY, sources
+"""Plants sampled from the field presets stay inside the published morphology (MORPHOLOGY below, sources
 in docs/field.md); leaves droop with petiole length and load; a floor holds leaves and fruit on it."""
 
 import numpy as np
@@ -7,7 +7,6 @@ from cli_runner import ROOT
 
 from generator.spec.config import load_config
 from models.plant import (
-    MORPHOLOGY,
     PART_LEAF,
     PART_PEDICEL,
     REST_HEIGHT_MM,
@@ -18,6 +17,19 @@ from models.plant import (
     sample_plant_params,
 )
 
+# Published morphology of cultivated strawberry (Fragaria x ananassa) plants, the bounds every preset's
+# ranges (configs/field*.yaml, ``field.plant``) stay inside. Sources and how each range was read from them:
+# docs/field.md, "Plant morphology".
+MORPHOLOGY = {
+    "leaf_count": (6, 30),  # leaves per plant, a multi-crowned productive plant in fruit
+    "petiole_length_mm": (60.0, 250.0),
+    "leaflet_length_mm": (40.0, 100.0),  # terminal leaflet
+    "leaflet_aspect": (0.6, 0.95),  # terminal leaflet width / length
+    "truss_count": (1, 6),  # inflorescences per plant carrying fruit at one time
+    "berries_per_truss": (1, 7),  # fruits set on one inflorescence at one time (primary to tertiary)
+    "peduncle_length_mm": (60.0, 250.0),
+    "pedicel_length_mm": (20.0, 70.0),
+}
 PRESETS = ["field.yaml", "field_gutter.yaml", "field_bed.yaml", "field_ground.yaml"]
 
 
