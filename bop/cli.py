@@ -11,8 +11,6 @@ from pathlib import Path
 from common.cli import need_dir, need_file, run_command_line, say, version
 from common.errors import UserError, failure_message
 
-COMMANDS = ("validate", "validate-files", "visualize", "stats", "report", "export-coco", "export")
-
 
 def need_dataset(p: Path) -> None:
     p = Path(p)

@@ -11,6 +11,8 @@ from cli_runner import (
 )
 
 FIXTURE = ROOT / "tests" / "fixtures" / "blenderproc_primitives"
+# the BOP tools' commands a user can run (docs/bop.md)
+COMMANDS = ("validate", "validate-files", "visualize", "stats", "report", "export-coco", "export")
 
 
 def _subcommands(parser) -> set[str]:
@@ -18,7 +20,6 @@ def _subcommands(parser) -> set[str]:
 
 
 def test_the_generator_cli_offers_the_bop_tools_from_bop_cli():
-    from bop.cli import COMMANDS
     from bop.cli import build_parser as bop_parser
     from generator.cli import build_parser as synth_parser
 
