@@ -49,9 +49,8 @@ def test_the_base_tier_keeps_the_bop_tools_and_the_geometry():
     assert "test_trainer.py" not in base and "test_generator.py" not in base
 
 
-def test_the_dead_code_check_finds_a_function_nothing_calls(tmp_path):
-    """.ci/dead_code.py (make lint) on a copy of its allow-list and a tiny tree: the uncalled function is
-    reported with its file and line, the called one and a Blender-called ``execute`` are not."""
+def _dead_code():
+    """.ci/dead_code.py as a module (it is a script, not a package)."""
     import importlib.util
 
     import pytest
@@ -61,13 +60,57 @@ def test_the_dead_code_check_finds_a_function_nothing_calls(tmp_path):
     assert spec is not None and spec.loader is not None
     dead_code = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(dead_code)
-    (tmp_path / ".ci").mkdir()
-    (tmp_path / ".ci" / "dead_code_allowlist.txt").write_text(
-        (ROOT / ".ci" / "dead_code_allowlist.txt").read_text()
-    )
-    (tmp_path / "bop").mkdir()
-    (tmp_path / "bop" / "m.py").write_text(
+    return dead_code
+
+
+def _tiny_tree(root, allowlist: str):
+    """A checkout in ``root``: bop/m.py (a called, an uncalled, a Blender-called and a test-only function),
+    tests/test_m.py calling the test-only one, and the allow-list ``allowlist``."""
+    (root / ".ci").mkdir()
+    (root / ".ci" / "dead_code_allowlist.txt").write_text(allowlist)
+    (root / "bop").mkdir()
+    (root / "bop" / "m.py").write_text(
         "def used(x):\n    return x\n\n\ndef unused():\n    return 2\n\n\nclass Op:\n"
-        "    def execute(self, context):\n        return used(context)\n\n\ndef register():\n    return Op\n"
+        "    def execute(self, context):\n        return used(context)\n\n\ndef unregister():\n    return Op\n"
+        "\n\ndef only_a_test_calls():\n    return 3\n"
     )
+    (root / "tests").mkdir()
+    (root / "tests" / "test_m.py").write_text(
+        "from bop.m import only_a_test_calls\n\n\ndef test_it():\n    assert only_a_test_calls() == 3\n"
+    )
+
+
+def test_the_dead_code_check_finds_what_only_a_test_calls(tmp_path):
+    """.ci/dead_code.py (make lint) on a tiny tree with the project's allow-list: the uncalled function and the
+    one only a test calls are reported with file and line; the called one and Blender's ``execute`` are not."""
+    dead_code = _dead_code()
+    _tiny_tree(tmp_path, (ROOT / ".ci" / "dead_code_allowlist.txt").read_text())
+    assert dead_code.findings(tmp_path) == [
+        "bop/m.py:18: unused function 'only_a_test_calls'",
+        "bop/m.py:5: unused function 'unused'",
+    ]
+
+
+def test_the_allow_list_names_only_what_blender_torch_pydantic_or_python_call():
+    """Every entry of .ci/dead_code_allowlist.txt keeps a finding of the library away and says who calls it
+    by name: none is stale, a test's name, or a library function only the tests call."""
+    assert _dead_code().allowlist_problems(ROOT) == []
+
+
+def test_the_allow_list_check_refuses_a_stale_entry_and_a_test_only_function(tmp_path):
+    """Negative control: an entry naming a pytest fixture (nothing in the library) and one hiding a function
+    only a test calls (its reason names a test, not an outside caller) are both reported."""
+    dead_code = _dead_code()
+    _tiny_tree(
+        tmp_path,
+        "execute  # Blender calls an operator's execute(self, context)\n"
+        "unregister  # Blender calls an add-on's unregister()\n"
+        "sigint_default  # pytest asks for the fixture by name\n"
+        "only_a_test_calls  # tests/test_m.py calls it\n",
+    )
+    assert dead_code.allowlist_problems(tmp_path) == [
+        ".ci/dead_code_allowlist.txt: 'sigint_default' keeps no finding away",
+        ".ci/dead_code_allowlist.txt: 'only_a_test_calls' has no reason naming its caller "
+        f"{dead_code.CALLERS}",
+    ]
     assert dead_code.findings(tmp_path) == ["bop/m.py:5: unused function 'unused'"]
