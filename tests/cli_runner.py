@@ -11,6 +11,7 @@ each family where exit codes of a real process, signals or interpreter start-up 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import io
 import os
 import signal
@@ -31,28 +32,50 @@ def checkout_env() -> dict[str, str]:
     return env
 
 
-def generate(config, out, *extra: str, env: Mapping[str, str] | None = None) -> Path:
-    """``python -m generator generate --config CONFIG --out OUT --quiet EXTRA...`` of this checkout in a
-    subprocess (a fresh bpy), asserting it succeeded (its output's tail in the message); returns ``out``.
-    ``env``: variables added to :func:`checkout_env`'s."""
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "generator",
-            "generate",
-            "--config",
-            str(config),
-            "--out",
-            str(out),
-            "--quiet",
-            *extra,
-        ],
+def generate_command(config, out, *extra) -> list[str]:
+    """``python -m generator generate --config CONFIG --out OUT --quiet EXTRA...`` as an argv list."""
+    return [
+        sys.executable,
+        "-m",
+        "generator",
+        "generate",
+        "--config",
+        str(config),
+        "--out",
+        str(out),
+        "--quiet",
+        *map(str, extra),
+    ]
+
+
+def generate_run(config, out, *extra, env: Mapping[str, str] | None = None) -> subprocess.CompletedProcess:
+    """:func:`generate_command` of this checkout run to its end in a subprocess (a fresh bpy), its output
+    captured as text, whatever its exit code. ``env``: variables added to :func:`checkout_env`'s."""
+    return subprocess.run(
+        generate_command(config, out, *extra),
         cwd=ROOT,
         capture_output=True,
         text=True,
         env={**checkout_env(), **(env or {})},
+        stdin=subprocess.DEVNULL,
     )
+
+
+def generate_start(config, out, *extra, env: Mapping[str, str] | None = None, **popen) -> subprocess.Popen:
+    """:func:`generate_command` started in a subprocess and left running (for a test that interrupts it).
+    ``env``: variables added to :func:`checkout_env`'s; ``popen``: ``subprocess.Popen`` arguments over the
+    defaults (stdout and stderr discarded)."""
+    return subprocess.Popen(
+        generate_command(config, out, *extra),
+        cwd=ROOT,
+        env={**checkout_env(), **(env or {})},
+        **{"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, **popen},
+    )
+
+
+def generate(config, out, *extra, env: Mapping[str, str] | None = None) -> Path:
+    """:func:`generate_run`, asserting it succeeded (its output's tail in the message); returns ``out``."""
+    r = generate_run(config, out, *extra, env=env)
     assert r.returncode == 0, r.stdout[-2000:] + r.stderr[-3000:]
     return Path(out)
 
@@ -123,3 +146,59 @@ def run_main(
             signal.signal(s, h)
         signal.set_wakeup_fd(wakeup)
     return subprocess.CompletedProcess([module, *argv], rc, out.getvalue(), err.getvalue())
+
+
+def file_hashes(folder: Path) -> dict[str, str]:
+    """{path relative to ``folder``: sha256 hex} of every file below ``folder`` (sorted; empty if none)."""
+    folder = Path(folder)
+    return {
+        str(f.relative_to(folder)): hashlib.sha256(f.read_bytes()).hexdigest()
+        for f in sorted(folder.rglob("*"))
+        if f.is_file()
+    }
+
+
+def call_main(main: Callable, argv: Iterable, capsys) -> tuple[int, str]:
+    """``main(argv)`` in this process under pytest's ``capsys``: (its exit code, argparse's ``SystemExit``
+    included, and what it printed to stdout and stderr together)."""
+    try:
+        rc = main([str(a) for a in argv])
+    except SystemExit as e:  # argparse
+        rc = e.code
+    cap = capsys.readouterr()
+    return rc, cap.out + cap.err
+
+
+def validate_in_a_terminal(root: Path, report: Path) -> subprocess.Popen:
+    """``python -m generator validate ROOT --workers 2 --report REPORT`` of this checkout started in its own
+    session (a signal to its process group is a terminal's Ctrl-C), SIGINT at its default as in a terminal's
+    foreground job, stdout and stderr piped as text. A pytest started as a shell's background job (`make test
+    &`, many CI runners) inherits SIGINT *ignored*, and an ignored SIGINT stays ignored in its children:
+    validate would then rightly ignore the Ctrl-C and run to the end (exit 0)."""
+    old = signal.getsignal(signal.SIGINT)
+    if old is not None:  # a signal handled here is back at its default in the child (exec resets it)
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "generator",
+                "validate",
+                str(root),
+                "--workers",
+                "2",
+                "--report",
+                str(report),
+            ],
+            cwd=ROOT,
+            env=checkout_env(),
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+        )
+    finally:
+        if old is not None:
+            signal.signal(signal.SIGINT, old)

@@ -13,10 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from bop_fixture import make_dataset
-from cli_runner import (
-    ROOT,  # noqa: E402  (the checkout: tests/cli_runner.py)
-    run_main,
-)
+from cli_runner import ROOT, run_main, validate_in_a_terminal
 
 from bop.junit import publish
 from bop.validate.checks import CHECKS, ValidateOptions
@@ -292,42 +289,6 @@ def _copies_of_the_fixture(root: Path, scenes: int) -> Path:
     return root
 
 
-def _validate_in_a_terminal(root: Path, report: Path) -> subprocess.Popen:
-    """`validate --workers 2` in its own session (so that a signal to its process group is a terminal's
-    Ctrl-C), with SIGINT at its default as in a terminal's foreground job. A pytest started as a shell's
-    background job (`make test &`, many CI runners) inherits SIGINT *ignored*, and an ignored SIGINT stays
-    ignored in its children: validate then rightly ignores the Ctrl-C and runs to the end (exit 0)."""
-    import signal
-
-    e = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    old = signal.getsignal(signal.SIGINT)
-    if old is not None:  # a signal handled here is back at its default in the child (exec resets it)
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        return subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "generator",
-                "validate",
-                str(root),
-                "--workers",
-                "2",
-                "--report",
-                str(report),
-            ],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            env=e,
-            start_new_session=True,
-            stdin=subprocess.DEVNULL,
-        )
-    finally:
-        if old is not None:
-            signal.signal(signal.SIGINT, old)
-
-
 def _workers_started(p: subprocess.Popen) -> int:
     """How many of the pool's spawned processes exist (Linux /proc), from their exec on."""
     n = 0
@@ -372,7 +333,7 @@ def test_ctrl_c_stops_a_parallel_run_within_seconds(tmp_path):
     import signal
 
     root = _copies_of_the_fixture(tmp_path / "ds", 120)  # 480 images: far longer than the time to the signal
-    p = _validate_in_a_terminal(root, tmp_path / "r.json")
+    p = validate_in_a_terminal(root, tmp_path / "r.json")
     _interrupt(p, tmp_path / "r.json", signal.SIGINT, workers=2, delay=2, poll=0.2)  # workers in their chunks
 
 
@@ -386,7 +347,7 @@ def test_a_signal_while_the_workers_start_stops_the_run(tmp_path, sig, workers):
     import signal
 
     root = _copies_of_the_fixture(tmp_path / "ds", 40)
-    p = _validate_in_a_terminal(root, tmp_path / "r.json")
+    p = validate_in_a_terminal(root, tmp_path / "r.json")
     _interrupt(p, tmp_path / "r.json", getattr(signal, sig), workers=workers, delay=0, poll=0.005)
 
 

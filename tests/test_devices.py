@@ -4,7 +4,7 @@ import subprocess
 import sys
 
 import pytest
-from cli_runner import ROOT
+from cli_runner import ROOT, generate_run
 
 from common.errors import UserError
 from generator.spec.render_device import choose_device
@@ -56,24 +56,7 @@ def test_on_this_machine(tmp_path):
     """auto falls back to the CPU here; a named backend that is absent stops before anything is written."""
     if _cycles_reports_gpu():
         pytest.skip("this machine has a GPU backend")
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "generator",
-            "generate",
-            "--config",
-            str(TINY),
-            "--out",
-            str(tmp_path / "o"),
-            "--set",
-            "render.device=cuda",
-            "--quiet",
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-    )
+    r = generate_run(TINY, tmp_path / "o", "--set", "render.device=cuda")
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert "render.device: cuda was asked for, but Cycles finds no CUDA device" in r.stderr, r.stderr
     assert not (tmp_path / "o").exists()

@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 import pytest
-from cli_runner import ROOT
+from cli_runner import ROOT, generate_start
 
 TINY = ROOT / "tests" / "data" / "tiny.yaml"
 PY = sys.executable
@@ -89,26 +89,7 @@ def test_dry_run_on_a_half_finished_folder_lists_exactly_the_missing_views(tmp_p
     text, todo = _dry_run_no_bpy(out, "--scenes", "3")
     assert todo == {0: [0, 1], 1: [0, 1], 2: [0, 1]} and "new" in text and not out.exists()
     # a real run killed after the first view of scene 1
-    env = dict(os.environ, STRAWBERRY_SYNTH_VIEW_DELAY_S="3")
-    p = subprocess.Popen(
-        [
-            PY,
-            "-m",
-            "generator",
-            "generate",
-            "--config",
-            str(TINY),
-            "--out",
-            str(out),
-            "--quiet",
-            "--scenes",
-            "3",
-        ],
-        cwd=ROOT,
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    p = generate_start(TINY, out, "--scenes", "3", env={"STRAWBERRY_SYNTH_VIEW_DELAY_S": "3"})
     first = out / "train_pbr" / ".000001.partial" / "views" / "000000.json"
     t0 = time.time()
     while not first.exists():

@@ -17,31 +17,18 @@ import numpy as np
 import pytest
 import trimesh
 from bop_fixture import cast
-from cli_runner import (
-    ROOT,  # noqa: E402  (the checkout: tests/cli_runner.py)
-    run_main,
-)
+from cli_runner import ROOT, generate_run, generate_start, run_main
 
 TINY = ROOT / "tests" / "data" / "tiny.yaml"
 ANNOTATION_FILES = ("scene_gt.json", "scene_gt_info.json", "scene_camera.json", "scene_gt_strawberry.json")
 
 
 def gen(out, *extra, check=True, env=None, wait=True):
-    cmd = [
-        sys.executable,
-        "-m",
-        "generator",
-        "generate",
-        "--config",
-        str(TINY),
-        "--out",
-        str(out),
-        "--quiet",
-        *extra,
-    ]
+    """tests/data/tiny.yaml generated into ``out`` (cli_runner's helpers): the finished run (asserted to
+    succeed when ``check``), or with ``wait=False`` the started process."""
     if not wait:
-        return subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=env)
+        return generate_start(TINY, out, *extra, env=env)
+    r = generate_run(TINY, out, *extra, env=env)
     if check:
         assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
     return r
@@ -219,7 +206,7 @@ def test_deterministic_across_processes(ds, tmp_path):
 @pytest.mark.slow
 def test_resume_after_kill(ds, tmp_path):
     out = tmp_path / "killed"
-    env = dict(os.environ, STRAWBERRY_SYNTH_VIEW_DELAY_S="30")
+    env = {"STRAWBERRY_SYNTH_VIEW_DELAY_S": "30"}
     p = gen(out, "--debug-instance-ids", env=env, wait=False)
     views = out / "train_pbr" / ".000000.partial" / "views"
     t0 = time.time()

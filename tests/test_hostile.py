@@ -22,10 +22,7 @@ from pathlib import Path
 import imageio.v3 as iio
 import numpy as np
 import pytest
-from cli_runner import (
-    ROOT,
-    run_main,
-)
+from cli_runner import ROOT, file_hashes, generate, generate_start, run_main
 
 TINY = ROOT / "tests" / "data" / "tiny1.yaml"
 INTERRUPT = ROOT / "tests" / "data" / "interrupt.yaml"
@@ -56,11 +53,7 @@ def sha_tree(p: Path) -> dict:
         return {".": hashlib.sha256(p.read_bytes()).hexdigest()}
     if not p.exists():
         return {}
-    return {
-        str(f.relative_to(p)): hashlib.sha256(f.read_bytes()).hexdigest()
-        for f in sorted(p.rglob("*"))
-        if f.is_file()
-    } | {str(d.relative_to(p)) + "/": "dir" for d in p.rglob("*") if d.is_dir()}
+    return file_hashes(p) | {str(d.relative_to(p)) + "/": "dir" for d in p.rglob("*") if d.is_dir()}
 
 
 def assert_refused(r, needles, rc=2):
@@ -82,11 +75,7 @@ def ds(tmp_path_factory):
     r = cli("generate", "--config", TINY, "--out", out, "--assets", bad, "--quiet")
     assert_refused(r, [str(bad)])
     assert list(out.iterdir()) == [], "a run that failed on its input must leave the folder as it found it"
-    r = cli_process(
-        "generate", "--config", TINY, "--out", out, "--quiet"
-    )  # the same folder takes the good run
-    assert r.returncode == 0, r.stderr[-3000:]
-    return out
+    return generate(TINY, out)  # the same folder takes the good run
 
 
 def copy_ds(ds: Path, tmp: Path) -> Path:
@@ -725,23 +714,11 @@ def test_nothing_lost_or_overwritten(case, tmp_path, ds):
 
 
 def _start(out, env_extra=None, extra=()):
-    env = dict(os.environ, STRAWBERRY_SYNTH_TRACE_RENDER="1", **(env_extra or {}))
-    return subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "generator",
-            "generate",
-            "--config",
-            str(INTERRUPT),
-            "--out",
-            str(out),
-            "--quiet",
-            *extra,
-        ],
-        cwd=ROOT,
-        env=env,
-        stdout=subprocess.DEVNULL,
+    return generate_start(
+        INTERRUPT,
+        out,
+        *extra,
+        env={"STRAWBERRY_SYNTH_TRACE_RENDER": "1", **(env_extra or {})},
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
@@ -773,45 +750,11 @@ def _annotations(out):
 
 @pytest.fixture(scope="module")
 def reference(tmp_path_factory):
-    out = tmp_path_factory.mktemp("ref") / "ref"
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "generator",
-            "generate",
-            "--config",
-            str(INTERRUPT),
-            "--out",
-            str(out),
-            "--quiet",
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-    )
-    assert r.returncode == 0, r.stderr[-3000:]
-    return _annotations(out)
+    return _annotations(generate(INTERRUPT, tmp_path_factory.mktemp("ref") / "ref"))
 
 
 def _resume_matches(out, reference):
-    r = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "generator",
-            "generate",
-            "--config",
-            str(INTERRUPT),
-            "--out",
-            str(out),
-            "--quiet",
-        ],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-    )
-    assert r.returncode == 0, r.stderr[-3000:]
+    generate(INTERRUPT, out)
     assert _annotations(out) == reference, "the resumed run differs from an uninterrupted one"
     assert not list((out / "train_pbr").glob(".*")), "a partial or temporary file was left behind"
 

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_runner import ROOT
+from cli_runner import ROOT, generate_run, generate_start
 
 pytestmark = pytest.mark.slow  # renders, installs or signals real processes: `make test` only
 
@@ -22,21 +22,11 @@ OPENJD = Path(sys.executable).parent / "openjd"
 
 
 def gen(out, *extra, env=None, wait=True):
-    cmd = [
-        sys.executable,
-        "-m",
-        "generator",
-        "generate",
-        "--config",
-        str(TINY),
-        "--out",
-        str(out),
-        "--quiet",
-        *extra,
-    ]
+    """tests/data/tiny.yaml generated into ``out`` (cli_runner's helpers), asserted to succeed, or with
+    ``wait=False`` the started process."""
     if not wait:
-        return subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    r = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=env)
+        return generate_start(TINY, out, *extra, env=env)
+    r = generate_run(TINY, out, *extra, env=env)
     assert r.returncode == 0, r.stderr[-3000:]
     return r
 
@@ -143,7 +133,7 @@ def test_kill9_at_a_random_moment_never_leaves_a_mergeable_shard(runs, tmp_path,
     shards = sorted((base / "farm" / "shards").iterdir())
     delay = np.random.default_rng(seed).uniform(0.2, 9.0)
     out = tmp_path / "victim"
-    env = dict(os.environ, STRAWBERRY_SYNTH_VIEW_DELAY_S="3")
+    env = {"STRAWBERRY_SYNTH_VIEW_DELAY_S": "3"}
     p = gen(out, "--scenes", "1:3", env=env, wait=False)
     time.sleep(delay)
     p.send_signal(signal.SIGKILL)

@@ -16,13 +16,11 @@ from __future__ import annotations
 import os
 import shutil
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
-from cli_runner import ROOT
+from cli_runner import ROOT, validate_in_a_terminal
 
 FIXTURE = ROOT / "tests" / "fixtures" / "blenderproc_primitives"
 DELAYS = [
@@ -81,43 +79,10 @@ def _catches_sigterm(pid: int) -> bool:
     return bool(int(cgt, 16) & (1 << (signal.SIGTERM - 1)))
 
 
-def _start(root: Path, report: Path) -> subprocess.Popen:
-    """validate --workers 2 in its own session (a signal to its group is a terminal's Ctrl-C), SIGINT at its
-    default as in a terminal's foreground job (a pytest run as a background job has it ignored)."""
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    old = signal.getsignal(signal.SIGINT)
-    if old is not None:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-    try:
-        return subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "generator",
-                "validate",
-                str(root),
-                "--workers",
-                "2",
-                "--report",
-                str(report),
-            ],
-            cwd=ROOT,
-            env=env,
-            stdin=subprocess.DEVNULL,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            start_new_session=True,
-        )
-    finally:
-        if old is not None:
-            signal.signal(signal.SIGINT, old)
-
-
 @pytest.mark.parametrize("delay", DELAYS)
 def test_ctrl_c_at_any_moment_stops_validate_workers(ds, tmp_path, delay):
     report = tmp_path / "r.json"
-    p = _start(ds, report)
+    p = validate_in_a_terminal(ds, report)
     try:
         t0 = time.perf_counter()
         while not _catches_sigterm(p.pid) and p.poll() is None and time.perf_counter() - t0 < 60:

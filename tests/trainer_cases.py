@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import torch
 
 
@@ -19,3 +21,22 @@ def one_anchor_case():
     tg[0, 0, 17:19] = torch.tensor([0.5, 0.5])
     P = torch.tensor([[[10.0, 0, 0], [-10.0, 0, 0], [0, 0, 5.0]]])
     return K, tg, P
+
+
+def dataset_and_checkpoint(root: Path, input_size: tuple[int, int]) -> dict:
+    """bop_fixture's BOP dataset in ``root``/ds and a valid untrained nano checkpoint for it (two objects,
+    ``input_size`` (W, H), seed 0) in ``root``/good.pt: {"root", "ds", "good"}, for the refusal cases."""
+    from bop_fixture import make_dataset
+
+    from trainer.checkpoint import save_checkpoint
+    from trainer.config import TrainCfg
+    from trainer.model import PoseNet
+
+    ds = make_dataset(root / "ds")
+    torch.manual_seed(0)
+    cfg = TrainCfg(model="nano", input_size=input_size)
+    good = root / "good.pt"
+    save_checkpoint(
+        good, PoseNet("nano", 2, bn_eps=cfg.bn_eps, bn_momentum=cfg.bn_momentum), cfg, [1, 2], 0, 0
+    )
+    return {"root": root, "ds": ds, "good": good}
