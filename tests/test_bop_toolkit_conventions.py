@@ -1,4 +1,5 @@
-"""BOP-exact: bop_toolkit's pixel convention, boxes, gt_info, model frame, test targets, refusing old data.
+"""The output follows bop_toolkit's conventions: pixel convention, boxes, gt_info, model frame, test
+targets, refusing old data.
 
 The independent oracles here are trimesh ray casting through pixel centres at (x + 0.5, y + 0.5) and
 Cycles' own object-index pass; the hand-computed cases follow bop_toolkit's definitions

@@ -1,5 +1,5 @@
-"""Hostile paths (issue 33, families 1, 2 and 7): nothing written outside OUT, nothing read from outside the
-dataset, one run at a time per --out, and a --dry-run that refuses what a real run refuses.
+"""Hostile paths are confined: nothing written outside OUT, nothing read from outside the dataset, one run
+at a time per --out, and a --dry-run that refuses what a real run refuses.
 
 Table-driven and in-process (``generator.cli.main``); each case builds its hostile input from a copy of
 the independently built BOP dataset of ``bop_fixture`` (a generator "shard" is that plus a hand-written

@@ -1,4 +1,5 @@
-"""Hostile datasets and configs against the BOP tools and the generator CLI (issue 33, families 3-6).
+"""Hostile datasets and configs against the BOP tools and the generator CLI: refused with the file and key,
+or their strings escaped in every sink (terminal, CI annotations, job summary, HTML report).
 
 Table-driven and in-process (``generator.cli.main`` with capsys) on copies of the bpy-free dataset of
 tests/bop_fixture.py. Each case builds one hostile input and asserts the exit code, that the message names
@@ -10,7 +11,6 @@ dataset. Two cases run in a subprocess under an address-space limit (bounded mem
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import re
@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_runner import ROOT
+from cli_runner import ROOT, call_main, file_hashes
 
 from generator.cli import main
 
@@ -44,23 +44,6 @@ def _copy(base: Path, tmp: Path, name: str = "ds") -> Path:
     d = tmp / name
     shutil.copytree(base, d)
     return d
-
-
-def _sha_tree(p: Path) -> dict:
-    return {
-        str(f.relative_to(p)): hashlib.sha256(f.read_bytes()).hexdigest()
-        for f in sorted(p.rglob("*"))
-        if f.is_file()
-    }
-
-
-def _run(capsys, argv) -> tuple[int, str]:
-    try:
-        rc = main([str(a) for a in argv])
-    except SystemExit as e:  # argparse errors
-        rc = e.code
-    cap = capsys.readouterr()
-    return rc, cap.out + cap.err
 
 
 def _json_edit(rel: str, fn):
@@ -132,7 +115,7 @@ def test_ci_sinks_escaped(case, tmp_path, base, capsys, monkeypatch):
     monkeypatch.setenv("GITHUB_STEP_SUMMARY", str(summary))
     monkeypatch.setenv("GITHUB_WORKSPACE", str(tmp_path))
     junit = tmp_path / "out.xml"
-    rc, out = _run(capsys, ["validate", d, "--ci", "github", "--junit", junit])
+    rc, out = call_main(main, ["validate", d, "--ci", "github", "--junit", junit], capsys)
     assert rc == 1, out
     _assert_clean(out)
     assert any(OWN_ANNOTATION.match(ln) for ln in out.splitlines()), "the tool's own annotation is missing"
@@ -178,7 +161,7 @@ def test_sink_functions(case):
 def test_gitlab_log_escaped(tmp_path, base, capsys):
     d = _copy(base, tmp_path)
     _hostile_model_key(d)
-    rc, out = _run(capsys, ["validate", d, "--ci", "gitlab"])
+    rc, out = call_main(main, ["validate", d, "--ci", "gitlab"], capsys)
     assert rc == 1 and "Traceback" not in out
     assert "::error file=x.py" not in out.replace("\\n::error", "")
     assert not [ln for ln in out.splitlines() if ln.startswith("::")]
@@ -237,7 +220,9 @@ def test_log_lines_escaped(case, tmp_path, base, capsys, monkeypatch):
     monkeypatch.setenv("GITHUB_ACTIONS", "true")
     d = build(tmp_path, base)
     out_dir = tmp_path / "out"
-    rc, out = _run(capsys, [a.replace("{DS}", str(d)).replace("{OUT}", str(out_dir)) for a in argv])
+    rc, out = call_main(
+        main, [a.replace("{DS}", str(d)).replace("{OUT}", str(out_dir)) for a in argv], capsys
+    )
     assert rc == want, out
     _assert_clean(out)
     if want or argv[0] in ("stats", "validate-files"):  # these name the dataset or the key: escaped
@@ -337,13 +322,13 @@ def test_bad_data_fails_validation(case, tmp_path, base, capsys):
     _, edit, rel, key = case
     d = _copy(base, tmp_path)
     edit(d)
-    before = _sha_tree(d)
-    rc, out = _run(capsys, ["validate", d])
+    before = file_hashes(d)
+    rc, out = call_main(main, ["validate", d], capsys)
     assert rc == 1, out
     _assert_clean(out)
     lines = [ln for ln in out.splitlines() if str(d / rel) in ln and key in ln]
     assert lines, f"no line names {rel} and {key}:\n{out}"
-    assert _sha_tree(d) == before
+    assert file_hashes(d) == before
 
 
 OTHER_TOOLS = [
@@ -418,13 +403,15 @@ def test_bad_data_refused_by_tools(case, tmp_path, base, capsys):
     _, edit, argv, rel, key = case
     d = _copy(base, tmp_path)
     edit(d)
-    before = _sha_tree(d)
+    before = file_hashes(d)
     out_dir = tmp_path / "out"
-    rc, out = _run(capsys, [a.replace("{DS}", str(d)).replace("{OUT}", str(out_dir)) for a in argv])
+    rc, out = call_main(
+        main, [a.replace("{DS}", str(d)).replace("{OUT}", str(out_dir)) for a in argv], capsys
+    )
     assert rc == 2, out
     _assert_clean(out)
     assert str(d / rel) in out and key in out, out
-    assert _sha_tree(d) == before
+    assert file_hashes(d) == before
     assert {p.name for p in tmp_path.iterdir()} <= {"ds", "out", "out.json"}
 
 
@@ -435,7 +422,7 @@ def test_stats_mixed_variant_types(tmp_path, base, capsys):
         f"{SCENE}/scene_gt_strawberry.json",
         lambda e: {k: [{"variant": [1, "b"][i % 2]} for i, _ in enumerate(v)] for k, v in e.items()},
     )(d)
-    rc, out = _run(capsys, ["stats", d, "--out", tmp_path / "out"])
+    rc, out = call_main(main, ["stats", d, "--out", tmp_path / "out"], capsys)
     assert rc == 0 and "Traceback" not in out, out
     assert "variants: 1 2, b 2" in out
 
@@ -555,7 +542,9 @@ def test_sizes_checked_before_decoding(case, tmp_path, base, capsys):
     edit(d)
     out_dir = tmp_path / "out"
     t0 = time.perf_counter()
-    rc, out = _run(capsys, [a.replace("{DS}", str(d)).replace("{OUT}", str(out_dir)) for a in argv])
+    rc, out = call_main(
+        main, [a.replace("{DS}", str(d)).replace("{OUT}", str(out_dir)) for a in argv], capsys
+    )
     assert rc == want, out
     _assert_clean(out)
     if want or argv[0] != "report":
@@ -571,13 +560,13 @@ def test_max_pixels_flag_raises_the_bound(tmp_path, base, capsys):
     their size, read from their headers)."""
     d = _copy(base, tmp_path)
     _camera(width=6000, height=5000)(d)
-    rc, out = _run(capsys, ["validate", d, "--max-images", "1"])
+    rc, out = call_main(main, ["validate", d, "--max-images", "1"], capsys)
     assert rc == 1 and "--max-pixels" in out
-    rc, out = _run(capsys, ["validate", d, "--max-images", "1", "--max-pixels", "6000x5000"])
+    rc, out = call_main(main, ["validate", d, "--max-images", "1", "--max-pixels", "6000x5000"], capsys)
     assert (
         rc == 1 and "camera.json says 6000x5000" in out and "schema.camera" not in out.split("FAILED")[-1]
     ), out
-    rc, out = _run(capsys, ["validate", d, "--max-pixels", "lots"])
+    rc, out = call_main(main, ["validate", d, "--max-pixels", "lots"], capsys)
     assert rc == 2 and "--max-pixels" in out
 
 
@@ -658,7 +647,7 @@ def test_yaml_alias_bomb_fails_fast(case, tmp_path, capsys):
     for s in sets:
         argv += ["--set", s]
     t0 = time.perf_counter()
-    rc, out = _run(capsys, argv)
+    rc, out = call_main(main, argv, capsys)
     assert time.perf_counter() - t0 < 20
     assert rc == 2, out[-2000:]
     _assert_clean(out)
@@ -713,7 +702,7 @@ def test_yaml_refusals_name_where_they_start(case, tmp_path, capsys):
     assert out.exists() is False and len(msg) < 2000
 
 
-def test_yaml_anchors_still_work(tmp_path):
+def test_yaml_anchors_load(tmp_path):
     """Ordinary anchors and merge keys load as before."""
     from common.yamlsafe import safe_load
 
@@ -803,7 +792,9 @@ def test_odd_names_and_paths(case, tmp_path, base, capsys):
     _, build, argv, want, text = case
     d = build(tmp_path, base)
     out_dir = tmp_path / "out"
-    rc, out = _run(capsys, [a.replace("{DS}", str(d)).replace("{OUT}", str(out_dir)) for a in argv])
+    rc, out = call_main(
+        main, [a.replace("{DS}", str(d)).replace("{OUT}", str(out_dir)) for a in argv], capsys
+    )
     assert rc == want, out[-3000:]
     _assert_clean(out)
     assert text in out, out[-3000:]
@@ -861,7 +852,7 @@ def test_disk_full_inside_the_cycles_write(tmp_path):
     ]
     r = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, stdin=subprocess.DEVNULL)
     assert r.returncode == 0, r.stderr[-3000:]
-    before = _sha_tree(out / "train_pbr" / "000000")
+    before = file_hashes(out / "train_pbr" / "000000")
 
     def limit():
         import resource
@@ -880,7 +871,7 @@ def test_disk_full_inside_the_cycles_write(tmp_path):
     assert r.returncode == 2, err[-3000:]
     assert "Traceback" not in err and "KeyError" not in err, err[-3000:]
     assert ".exr" in err and str(out) in err and "re-run the same command" in err, err[-3000:]
-    assert _sha_tree(out / "train_pbr" / "000000") == before
+    assert file_hashes(out / "train_pbr" / "000000") == before
     assert not (out / "train_pbr" / "000001").exists()
 
 
@@ -1040,22 +1031,22 @@ def test_hostile_camera_refused_by_every_reader(case, tmp_path, base, capsys):
     out = tmp_path / "out"
     out.mkdir()
     (out / "keep.txt").write_text("the user's\n")
-    before = _sha_tree(tmp_path)
+    before = file_hashes(tmp_path)
     extra = {"visualize": ["--out", out], "stats": ["--out", out], "export-coco": ["--out", out / "c.json"]}
-    rc, msg = _run(capsys, [*cmd, d, *extra.get(cmd[0], [])])
+    rc, msg = call_main(main, [*cmd, d, *extra.get(cmd[0], [])], capsys)
     assert rc == want, msg[-3000:]
     _assert_clean(msg)
     assert str(d / SCENE / "scene_camera.json") in msg and "cam_K" in msg, msg[-3000:]
     for w in words:
         assert w in msg, (w, msg[-3000:])
-    assert _sha_tree(tmp_path) == before and sorted(p.name for p in out.iterdir()) == ["keep.txt"]
+    assert file_hashes(tmp_path) == before and sorted(p.name for p in out.iterdir()) == ["keep.txt"]
 
 
 def test_the_same_dataset_with_a_valid_camera_is_drawn(tmp_path, base, capsys):
     """Negative control of the camera cases: an ordinary cam_K (written the same way) is drawn, exit 0."""
     d = _copy(base, tmp_path)
     _cam_K("0", K_OK)(d)
-    rc, msg = _run(capsys, ["visualize", d, "--out", tmp_path / "out"])
+    rc, msg = call_main(main, ["visualize", d, "--out", tmp_path / "out"], capsys)
     assert rc == 0, msg
     assert (tmp_path / "out" / "000000_000000.png").is_file()
 
@@ -1068,7 +1059,7 @@ def test_visualize_draws_a_grey_alpha_image_as_grey(tmp_path, base, capsys):
     d = _copy(base, tmp_path)
     _grey_alpha_rgb(d)
     grey = iio.imread(d / SCENE / "rgb" / "000000.png")[..., 0]
-    rc, msg = _run(capsys, ["visualize", d, "--out", tmp_path / "out"])
+    rc, msg = call_main(main, ["visualize", d, "--out", tmp_path / "out"], capsys)
     assert rc == 0, msg
     _assert_clean(msg)
     ov = iio.imread(tmp_path / "out" / "000000_000000.png")
@@ -1085,7 +1076,7 @@ def test_visualize_leaves_out_what_projects_off_any_drawing(tmp_path, base, caps
     warning naming the file and image (Pillow ended in a SystemError traceback)."""
     d = _copy(base, tmp_path)
     _pose_on_camera_plane(d)
-    rc, msg = _run(capsys, ["visualize", d, "--out", tmp_path / "out"])
+    rc, msg = call_main(main, ["visualize", d, "--out", tmp_path / "out"], capsys)
     assert rc == 0, msg
     _assert_clean(msg)
     assert f"{d / SCENE / 'scene_gt.json'} [0]" in msg and "were left out" in msg, msg

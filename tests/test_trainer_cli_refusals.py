@@ -1,10 +1,10 @@
-"""Hostile input to `strawberry-pose` (issue 11, the trainer's part): table-driven.
+"""`strawberry-pose` refuses bad checkpoints, prediction files, loss keys, input sizes, K files and a
+non-empty --out: table-driven.
 
 Each case runs the CLI and asserts exit code 2, a message naming the offending file / flag, no traceback,
 and (for refusals) that every pre-existing file is byte-identical (sha256) afterwards.
 """
 
-import hashlib
 import shutil
 import subprocess
 import sys
@@ -12,46 +12,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_runner import call_main, file_hashes
 
 torch = pytest.importorskip("torch")
 
-from bop_fixture import make_dataset  # noqa: E402
+from trainer_cases import dataset_and_checkpoint  # noqa: E402
 
 from trainer.cli import main  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def env(tmp_path_factory):
-    from trainer.checkpoint import save_checkpoint
-    from trainer.config import TrainCfg
-    from trainer.model import PoseNet
-
-    root = tmp_path_factory.mktemp("hostile")
-    ds = make_dataset(root / "ds")
-    torch.manual_seed(0)
-    cfg = TrainCfg(model="nano", input_size=(128, 96))
-    good = root / "good.pt"
-    save_checkpoint(
-        good, PoseNet("nano", 2, bn_eps=cfg.bn_eps, bn_momentum=cfg.bn_momentum), cfg, [1, 2], 0, 0
-    )
-    return {"root": root, "ds": ds, "good": good}
-
-
-def _sha(folder: Path) -> dict:
-    return {
-        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-        for p in sorted(folder.rglob("*"))
-        if p.is_file()
-    }
-
-
-def _run(argv, capsys):
-    try:
-        rc = main([str(a) for a in argv])
-    except SystemExit as e:  # argparse
-        rc = e.code
-    cap = capsys.readouterr()
-    return rc, cap.out + cap.err
+    return dataset_and_checkpoint(tmp_path_factory.mktemp("hostile"), (128, 96))
 
 
 class Evil:
@@ -107,7 +79,7 @@ def test_crafted_pickle_would_run_code_but_is_refused(env, capsys):
         ],
         ["evaluate", "--dataset", env["ds"], "--split", "train_pbr", "--weights", bad["evil"]],
     ):
-        rc, msg = _run(argv, capsys)
+        rc, msg = call_main(main, argv, capsys)
         assert rc == 2, msg
         assert str(bad["evil"]) in msg and "weights_only" in msg
         assert "Traceback" not in msg
@@ -136,7 +108,7 @@ def test_bad_checkpoints(env, capsys, kind, words, cmd):
         "evaluate": ["evaluate", "--dataset", env["ds"], "--split", "train_pbr", "--weights", p],
         "benchmark": ["benchmark", "--weights", p, "--input-size", "128x96", "--runs", "1"],
     }[cmd]
-    rc, msg = _run(argv, capsys)
+    rc, msg = call_main(main, argv, capsys)
     assert rc == 2, msg
     assert str(p) in msg and words in msg, msg
     assert "Traceback" not in msg
@@ -163,7 +135,9 @@ def test_bad_predictions_csv_named_by_line(env, capsys, case, tmp_path):
     R = " ".join(f"{x:.8f}" for x in np.eye(3).ravel())
     p = tmp_path / "preds.csv"
     p.write_text(f"scene_id,im_id,obj_id,score,R,t,time\n0,0,1,0.5,{R},0 0 400,0.1\n{row}\n")
-    rc, msg = _run(["evaluate", "--dataset", env["ds"], "--split", "train_pbr", "--predictions", p], capsys)
+    rc, msg = call_main(
+        main, ["evaluate", "--dataset", env["ds"], "--split", "train_pbr", "--predictions", p], capsys
+    )
     assert rc == 2, msg
     assert f"{p}: line 3" in msg and words in msg, msg
     assert "Traceback" not in msg
@@ -204,14 +178,14 @@ def test_evaluate_rows_that_match_nothing_are_counted(env, capsys, case, tmp_pat
     p.write_text("scene_id,im_id,obj_id,score,R,t,time\n" + "\n".join(rows(env["ds"])) + "\n")
     js = tmp_path / "res.json"
     argv = ["evaluate", "--dataset", env["ds"], "--predictions", p, "--json", js]
-    rc, msg = _run(argv, capsys)
+    rc, msg = call_main(main, argv, capsys)
     assert rc == 0 and "Traceback" not in msg, msg
     assert (
         "evaluate: warning:" in msg and "match no image or object of the dataset" in msg and words in msg
     ), msg
     assert json.loads(js.read_text())["unmatched_rows"]["n"] == len(rows(env["ds"]))
     js.unlink()
-    rc, msg = _run([*argv, "--strict"], capsys)
+    rc, msg = call_main(main, [*argv, "--strict"], capsys)
     assert rc == 2 and "Traceback" not in msg, msg
     assert f"{p}:" in msg and words in msg and "--strict" in msg, msg
     assert not js.exists(), "a refused evaluation writes no --json"
@@ -228,7 +202,9 @@ def test_evaluate_rows_of_the_dataset_are_not_unmatched(env, capsys, tmp_path):
     ]
     p.write_text("scene_id,im_id,obj_id,score,R,t,time\n" + "\n".join(rows) + "\n")
     js = tmp_path / "res.json"
-    rc, msg = _run(["evaluate", "--dataset", env["ds"], "--predictions", p, "--json", js, "--strict"], capsys)
+    rc, msg = call_main(
+        main, ["evaluate", "--dataset", env["ds"], "--predictions", p, "--json", js, "--strict"], capsys
+    )
     assert rc == 0 and "warning" not in msg and "Traceback" not in msg, msg
     res = json.loads(js.read_text())
     assert res["unmatched_rows"] == {"n": 0, "examples": []} and res["matched"] == res["ground_truths"] > 0
@@ -247,7 +223,7 @@ def test_train_refuses_non_empty_out(env, capsys):
     out.mkdir()
     shutil.copy(env["good"], out / "last.pt")
     (out / "notes.txt").write_text("mine")
-    before = _sha(out)
+    before = file_hashes(out)
     for argv, words in (
         (["train", "--dataset", env["ds"], "--out", out, "--max-steps", "1"], "not empty"),
         (["train", "--dataset", env["ds"], "--out", out / "notes.txt", "--max-steps", "1"], "is a file"),
@@ -258,10 +234,10 @@ def test_train_refuses_non_empty_out(env, capsys):
         ),
         (["train", "--dataset", env["ds"], "--out", env["root"] / "fresh3", "--device", "tpu"], "--device"),
     ):
-        rc, msg = _run(argv, capsys)
+        rc, msg = call_main(main, argv, capsys)
         assert rc == 2, msg
         assert words in msg and "Traceback" not in msg, msg
-    assert _sha(out) == before
+    assert file_hashes(out) == before
     assert not (env["root"] / "fresh2").exists() or not any((env["root"] / "fresh2").iterdir())
 
 
@@ -283,8 +259,8 @@ def test_bad_loss_keys_are_named_with_the_file(env, capsys, tmp_path, loss, word
     cfg = tmp_path / "t.yaml"
     cfg.write_text(f"epochs: 1\nloss: {loss}\n")
     out = tmp_path / "run"
-    rc, msg = _run(
-        ["train", "--dataset", env["ds"], "--out", out, "--config", cfg, "--max-steps", "1"], capsys
+    rc, msg = call_main(
+        main, ["train", "--dataset", env["ds"], "--out", out, "--config", cfg, "--max-steps", "1"], capsys
     )
     assert rc == 2, msg
     assert str(cfg) in msg and words in msg and "Traceback" not in msg, msg
@@ -311,7 +287,7 @@ def test_odd_input_sizes(env, capsys, size, cmd):
             size,
         ],
     }[cmd]
-    rc, msg = _run(argv, capsys)
+    rc, msg = call_main(main, argv, capsys)
     assert rc == 2, msg
     assert "--input-size" in msg and "Traceback" not in msg, msg
     assert not out.exists()
@@ -323,16 +299,20 @@ def test_predict_missing_images_is_an_error(env, capsys, tmp_path):
     gone = ds / "train_pbr/000000/rgb/000001.png"
     gone.unlink()
     out = tmp_path / "p.csv"
-    rc, msg = _run(
-        ["predict", "--dataset", ds, "--split", "train_pbr", "--weights", env["good"], "--out", out], capsys
+    rc, msg = call_main(
+        main,
+        ["predict", "--dataset", ds, "--split", "train_pbr", "--weights", env["good"], "--out", out],
+        capsys,
     )
     assert rc == 2, msg
     assert "000001" in msg and "missing" in msg and "Traceback" not in msg
     assert not out.exists()
     # a damaged image is named too
     (ds / "train_pbr/000000/rgb/000001.png").write_bytes(b"not a png")
-    rc, msg = _run(
-        ["predict", "--dataset", ds, "--split", "train_pbr", "--weights", env["good"], "--out", out], capsys
+    rc, msg = call_main(
+        main,
+        ["predict", "--dataset", ds, "--split", "train_pbr", "--weights", env["good"], "--out", out],
+        capsys,
     )
     assert rc == 2 and "000001.png" in msg and "cannot decode" in msg and "Traceback" not in msg, msg
     assert not out.exists()
@@ -348,7 +328,8 @@ def test_predict_missing_images_is_an_error(env, capsys, tmp_path):
     ],
 )
 def test_predict_source_bad_K(env, capsys, tmp_path, K, words):
-    rc, msg = _run(
+    rc, msg = call_main(
+        main,
         [
             "predict",
             "--source",

@@ -1,5 +1,5 @@
-"""What a new user meets first (issue 38): the split picked when there is one, best.pt always there, progress
-lines, the thread choice said at start, and an evaluation table without empty rows."""
+"""The trainer's defaults and progress output: the split picked when there is one, best.pt always there,
+progress lines, the thread choice said at start, and an evaluation table without empty rows."""
 
 import json
 import shutil

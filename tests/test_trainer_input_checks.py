@@ -1,4 +1,4 @@
-"""Hostile input to `strawberry-pose` (issue 33, the trainer's part): table-driven.
+"""`strawberry-pose` checks the numbers, images, disks and checkpoints it is given: table-driven.
 
 Families: training config numbers (file keys and flags) checked for type, finiteness and range; a run that
 goes non-finite stops without saving NaN weights; images of every colour mode converted to RGB and bombs
@@ -8,7 +8,6 @@ naming the file / key / flag, no traceback, and that nothing was written where i
 """
 
 import errno
-import hashlib
 import json
 import os
 import shutil
@@ -20,12 +19,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_runner import ROOT
+from cli_runner import ROOT, call_main, file_hashes
 
 torch = pytest.importorskip("torch")
 
-from bop_fixture import make_dataset  # noqa: E402
 from PIL import Image  # noqa: E402
+from trainer_cases import dataset_and_checkpoint  # noqa: E402
 
 from trainer.cli import main  # noqa: E402
 
@@ -42,38 +41,10 @@ def _one_thread():
 
 @pytest.fixture(scope="module")
 def env(tmp_path_factory):
-    from trainer.checkpoint import save_checkpoint
-    from trainer.config import TrainCfg
-    from trainer.model import PoseNet
-
-    root = tmp_path_factory.mktemp("hostile_inputs")
-    ds = make_dataset(root / "ds")
-    torch.manual_seed(0)
-    cfg = TrainCfg(model="nano", input_size=(64, 64))
-    good = root / "good.pt"
-    save_checkpoint(
-        good, PoseNet("nano", 2, bn_eps=cfg.bn_eps, bn_momentum=cfg.bn_momentum), cfg, [1, 2], 0, 0
-    )
-    cfgf = root / "tiny.yaml"
-    cfgf.write_text("points: 16\naugment: {enabled: false}\n")
-    return {"root": root, "ds": ds, "good": good, "cfg": cfgf}
-
-
-def _sha(folder: Path) -> dict:
-    return {
-        str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
-        for p in sorted(folder.rglob("*"))
-        if p.is_file()
-    }
-
-
-def _run(argv, capsys):
-    try:
-        rc = main([str(a) for a in argv])
-    except SystemExit as e:  # argparse
-        rc = e.code
-    cap = capsys.readouterr()
-    return rc, cap.out + cap.err
+    out = dataset_and_checkpoint(tmp_path_factory.mktemp("hostile_inputs"), (64, 64))
+    out["cfg"] = out["root"] / "tiny.yaml"
+    out["cfg"].write_text("points: 16\naugment: {enabled: false}\n")
+    return out
 
 
 def _refused(rc, msg, *words):
@@ -141,7 +112,7 @@ def test_bad_config_numbers_are_named_by_file_and_key(env, capsys, tmp_path, yml
     cfg.write_text(("" if yml.startswith("points:") else "points: 16\n") + yml + "\n")  # one key once
     out = tmp_path / "run"
     # no flags: a flag would override the key under test (every case is refused before a step)
-    rc, msg = _run(["train", "--dataset", env["ds"], "--out", out, "--config", cfg], capsys)
+    rc, msg = call_main(main, ["train", "--dataset", env["ds"], "--out", out, "--config", cfg], capsys)
     _refused(rc, msg, cfg, key, words)
     assert len(msg) < 600, msg  # a 5000-digit value is not echoed
     _untouched(out)
@@ -162,15 +133,15 @@ BAD_FLAGS = [
 @pytest.mark.parametrize("flags,flag", BAD_FLAGS, ids=[" ".join(c[0]) for c in BAD_FLAGS])
 def test_bad_flag_numbers_name_the_flag(env, capsys, tmp_path, flags, flag):
     out = tmp_path / "run"
-    rc, msg = _run(
-        ["train", "--dataset", env["ds"], "--out", out, "--config", env["cfg"], *TINY, *flags], capsys
+    rc, msg = call_main(
+        main, ["train", "--dataset", env["ds"], "--out", out, "--config", env["cfg"], *TINY, *flags], capsys
     )
     _refused(rc, msg, flag)
     assert str(env["cfg"]) not in msg, "a flag's value is not the file's"
     _untouched(out)
 
 
-def test_the_shipped_configs_still_load():
+def test_the_shipped_configs_load():
     from trainer.config import load_train_config
 
     for p in sorted((ROOT / "configs").glob("trainer_*.yaml")):
@@ -221,7 +192,8 @@ def test_non_finite_run_stops_without_writing_nan_weights(
     else:
         monkeypatch.setattr(tt, target, make(after))
     out = tmp_path / "run"
-    rc, msg = _run(
+    rc, msg = call_main(
+        main,
         ["train", "--dataset", env["ds"], "--out", out, "--config", env["cfg"], "--epochs", "3", *TINY[:-2]],
         capsys,
     )
@@ -261,7 +233,7 @@ def test_a_nan_checkpoint_is_refused_by_every_command(env, capsys, tmp_path):
         ],
         ["benchmark", "--weights", p, "--input-size", "64x64", "--runs", "1"],
     ):
-        rc, msg = _run(argv, capsys)
+        rc, msg = call_main(main, argv, capsys)
         _refused(rc, msg, p, "not finite")
     assert not (tmp_path / "m.onnx").exists() and not (tmp_path / "p.csv").exists()
 
@@ -385,7 +357,8 @@ def test_predict_source_converts_every_mode_to_rgb(env, capsys, tmp_path, case):
     src.mkdir()
     p, expected, tol = GOOD_IMAGES[case](src / "img")
     out = tmp_path / "pred"
-    rc, msg = _run(
+    rc, msg = call_main(
+        main,
         [
             "predict",
             "--source",
@@ -458,7 +431,8 @@ def test_predict_source_bad_images_are_named(env, capsys, tmp_path, case):
     p = tmp_path / ("img.tif" if case == "float32" else "img.png")
     words = BAD_IMAGES[case](p)
     out = tmp_path / "pred"
-    rc, msg = _run(
+    rc, msg = call_main(
+        main,
         [
             "predict",
             "--source",
@@ -628,7 +602,7 @@ def bad_datasets(env):
 @pytest.mark.parametrize("case,edit,fname,words", BAD_DATA, ids=[c[0] for c in BAD_DATA])
 def test_bad_bop_numbers_are_named(env, bad_datasets, capsys, tmp_path, case, edit, fname, words, cmd):
     ds = bad_datasets[case]
-    before = _sha(ds)
+    before = file_hashes(ds)
     out = tmp_path / "run"
     argv = {
         "train": ["train", "--dataset", ds, "--out", out, "--config", env["cfg"], *TINY],
@@ -648,10 +622,10 @@ def test_bad_bop_numbers_are_named(env, bad_datasets, capsys, tmp_path, case, ed
     }[cmd]
     if cmd == "evaluate":
         out.mkdir()
-    rc, msg = _run(argv, capsys)
+    rc, msg = call_main(main, argv, capsys)
     _refused(rc, msg, fname, words)
     _untouched(out)
-    assert _sha(ds) == before
+    assert file_hashes(ds) == before
 
 
 # --- family 6: disks, benchmark sizes, resume, the catch-all ------------------------------------------------------
@@ -675,7 +649,7 @@ def test_an_over_long_path_names_its_flag(env, capsys, tmp_path, case, argv, fla
     long = tmp_path / ("o" * 300) if name_too_long else tmp_path.joinpath(*["oooooooooo"] * 400)
     sub = {"{D}": env["ds"], "{W}": env["good"], "{C}": env["cfg"], "{O}": long, "{R}": tmp_path / "run"}
     before = sorted(tmp_path.iterdir())
-    rc, msg = _run([sub.get(a, a) for a in argv], capsys)
+    rc, msg = call_main(main, [sub.get(a, a) for a in argv], capsys)
     _refused(rc, msg, flag, "255 bytes" if name_too_long else "for a path")
     assert sorted(tmp_path.iterdir()) == before
 
@@ -728,7 +702,7 @@ def test_writes_under_a_file_are_refused_naming_the_path(env, capsys, tmp_path):
         ["benchmark", "--model", "nano", "--input-size", "64x64", "--runs", "1", "--json", bad / "b.json"],
     ]
     for argv in cases:
-        rc, msg = _run(argv, capsys)
+        rc, msg = call_main(main, argv, capsys)
         _refused(rc, msg, bad)
         assert msg.count("error:") == 1, msg
 
@@ -792,8 +766,8 @@ def test_full_disk_is_one_line_naming_the_path(env, tmp_path, case):
 @pytest.mark.parametrize("size", ["64x64", "32x32", "96x64"])
 def test_benchmark_small_input_sizes_work(capsys, tmp_path, size):
     js = tmp_path / "b.json"
-    rc, msg = _run(
-        ["benchmark", "--model", "nano", "--input-size", size, "--runs", "1", "--json", js], capsys
+    rc, msg = call_main(
+        main, ["benchmark", "--model", "nano", "--input-size", size, "--runs", "1", "--json", js], capsys
     )
     assert rc == 0, msg
     res = json.loads(js.read_text())
@@ -809,7 +783,9 @@ def test_benchmark_small_input_sizes_work(capsys, tmp_path, size):
     ],
 )
 def test_benchmark_bad_numbers(capsys, argv, words):
-    rc, msg = _run(["benchmark", "--model", "nano", "--input-size", "64x64", "--runs", "1", *argv], capsys)
+    rc, msg = call_main(
+        main, ["benchmark", "--model", "nano", "--input-size", "64x64", "--runs", "1", *argv], capsys
+    )
     _refused(rc, msg, words)
 
 
@@ -874,19 +850,23 @@ def test_resume_from_a_damaged_or_weights_only_checkpoint(env, run1, capsys, tmp
     run = tmp_path / "run"
     shutil.copytree(run1, run)
     make(run1, run)
-    before = _sha(run)
-    rc, msg = _run(
-        ["train", "--dataset", env["ds"], "--out", run, "--config", env["cfg"], *TINY, "--resume"], capsys
+    before = file_hashes(run)
+    rc, msg = call_main(
+        main,
+        ["train", "--dataset", env["ds"], "--out", run, "--config", env["cfg"], *TINY, "--resume"],
+        capsys,
     )
     _refused(rc, msg, run / "last.pt", words)
-    assert _sha(run) == before, "a refused resume changed the run folder"
+    assert file_hashes(run) == before, "a refused resume changed the run folder"
 
 
-def test_resume_of_a_good_run_still_works(env, run1, capsys, tmp_path):
+def test_resume_of_a_good_run_works(env, run1, capsys, tmp_path):
     run = tmp_path / "run"
     shutil.copytree(run1, run)
-    rc, msg = _run(
-        ["train", "--dataset", env["ds"], "--out", run, "--config", env["cfg"], *TINY, "--resume"], capsys
+    rc, msg = call_main(
+        main,
+        ["train", "--dataset", env["ds"], "--out", run, "--config", env["cfg"], *TINY, "--resume"],
+        capsys,
     )
     assert rc == 0 and "resume:" in msg, (
         msg
@@ -916,8 +896,10 @@ def _ck_edit(env, tmp_path, fn):
 def test_odd_checkpoints_for_predict(env, capsys, tmp_path, edit, words):
     p = _ck_edit(env, tmp_path, edit)
     out = tmp_path / "p.csv"
-    rc, msg = _run(
-        ["predict", "--dataset", env["ds"], "--split", "train_pbr", "--weights", p, "--out", out], capsys
+    rc, msg = call_main(
+        main,
+        ["predict", "--dataset", env["ds"], "--split", "train_pbr", "--weights", p, "--out", out],
+        capsys,
     )
     _refused(rc, msg, p, words)
     assert not out.exists()
@@ -956,7 +938,7 @@ def test_catch_all_is_one_line_naming_the_command(env, capsys, tmp_path, monkeyp
         "benchmark": ["benchmark", "--model", "nano", "--input-size", "64x64", "--runs", "1"],
         "export-onnx": ["export-onnx", "--weights", env["good"], "--out", tmp_path / "m.onnx"],
     }[cmd]
-    rc, msg = _run(argv, capsys)
+    rc, msg = call_main(main, argv, capsys)
     _refused(rc, msg, f"strawberry-pose {cmd}: error:", *words)
     assert len(msg.strip().splitlines()) == 1, msg
 
@@ -972,7 +954,8 @@ def test_a_failed_write_names_its_file_and_leaves_no_half_file(env, capsys, tmp_
 
     monkeypatch.setattr(te, "write_predictions_csv", half)
     out = tmp_path / "p.csv"
-    rc, msg = _run(
+    rc, msg = call_main(
+        main,
         [
             "predict",
             "--dataset",
@@ -1011,8 +994,10 @@ THRESHOLDS = [
 def test_threshold_flags_are_fractions(env, capsys, tmp_path, cmd, flag, value):
     out = tmp_path / "p.csv"
     argv = ["predict", "--out", out] if cmd == "predict" else ["evaluate", "--json", out]
-    rc, msg = _run(
-        [*argv, "--dataset", env["ds"], "--split", "train_pbr", "--weights", env["good"], flag, value], capsys
+    rc, msg = call_main(
+        main,
+        [*argv, "--dataset", env["ds"], "--split", "train_pbr", "--weights", env["good"], flag, value],
+        capsys,
     )
     _refused(rc, msg, flag)
     assert not out.exists()
@@ -1026,8 +1011,10 @@ def test_a_bad_image_found_by_a_loader_worker_is_one_line(env, capsys, tmp_path)
     bad = ds / "train_pbr/000000/rgb/000001.png"
     bad.write_bytes(b"\x89PNG\r\n\x1a\n garbage")
     out = tmp_path / "run"
-    rc, msg = _run(
-        ["train", "--dataset", ds, "--out", out, "--config", env["cfg"], *TINY, "--workers", "1"], capsys
+    rc, msg = call_main(
+        main,
+        ["train", "--dataset", ds, "--out", out, "--config", env["cfg"], *TINY, "--workers", "1"],
+        capsys,
     )
     _refused(rc, msg, bad, "cannot decode", "data loader worker")
     assert len([ln for ln in msg.splitlines() if "error" in ln]) == 1, msg

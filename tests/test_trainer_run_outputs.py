@@ -1,5 +1,5 @@
-"""Training habits (issue 12): the CI-sized overfit test, resume, best.pt, args.yaml/results.csv, predict on a
-folder of images with a K file, ONNX metadata, per-object vs class-agnostic matching."""
+"""What a training run leaves and does: the CI-sized overfit test, resume, best.pt, args.yaml/results.csv,
+predict on a folder of images with a K file, ONNX metadata, per-object vs class-agnostic matching."""
 
 import csv
 import json
