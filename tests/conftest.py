@@ -124,16 +124,22 @@ def pytest_runtest_teardown(item, nextitem):
 
 
 DURATIONS = Path(__file__).with_name("durations.json")  # refreshed by benchmarks/test_suite_resources.py
-UNKNOWN_FILE_S = 20.0  # a file not in it yet (a new one) counts as a middling one
 
 
-def order_by_file_seconds(items: list, seconds: dict[str, float], default: float = UNKNOWN_FILE_S) -> list:
+def order_by_file_seconds(items: list, seconds: dict[str, float]) -> list:
     """The items with their files longest first (each file's tests in their own order): pytest-xdist's loadfile
-    hands files out in this order (with --no-loadscope-reorder), so the long ones do not start last."""
+    hands files out in this order (with --no-loadscope-reorder), so the long ones do not start last. A file
+    that ``seconds`` does not know yet (a new one) goes before all others: its cost is unknown, and a light
+    file started first costs the suite nothing while a heavy one started last keeps one worker busy alone."""
     first = {}
     for i, it in enumerate(items):
         first.setdefault(it.nodeid.split("::")[0], i)
-    return sorted(items, key=lambda it: (-seconds.get(f := it.nodeid.split("::")[0], default), first[f]))
+
+    def key(it):
+        f = it.nodeid.split("::")[0]
+        return (f in seconds, -seconds.get(f, 0.0), first[f])
+
+    return sorted(items, key=key)
 
 
 def _missing_extras() -> set[str]:

@@ -5,6 +5,8 @@ Each takes plain inputs and imports what it needs inside, so a base install can 
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 
@@ -66,6 +68,14 @@ def group_node(mat):
     raise LookupError(f"material {mat.name!r} has no node group")
 
 
+@functools.cache
+def _linear_skin_stops():
+    """The palette's skin ramp stops in linear light, converted once (the conversion is most of a colour)."""
+    from materials import palette
+
+    return palette.linear_stops(palette.SKIN_STOPS_SRGB)
+
+
 def skin_base_srgb(ripeness: float, rnd: float, hue_jitter: float, value_jitter: float) -> np.ndarray:
     """The sRGB base colour the skin shader gives a berry instance: the palette's ripeness ramp at its
     ripeness, its hue moved by ``hue_jitter * (2 rnd - 1)`` and its value scaled by ``1 + value_jitter *
@@ -74,7 +84,7 @@ def skin_base_srgb(ripeness: float, rnd: float, hue_jitter: float, value_jitter:
 
     from materials import palette
 
-    lin = palette.ramp(palette.linear_stops(palette.SKIN_STOPS_SRGB), ripeness)
+    lin = palette.ramp(_linear_skin_stops(), ripeness)
     rnd2 = (rnd * 7.31) % 1.0
     h, s, v = colorsys.rgb_to_hsv(*(float(x) for x in lin))
     h = (h + hue_jitter * (2 * rnd - 1)) % 1.0

@@ -15,8 +15,12 @@ def _items(*nodeids):
 def test_files_go_longest_first_and_keep_their_own_order():
     items = _items("tests/a.py::t1", "tests/b.py::t1", "tests/a.py::t2", "tests/c.py::t1", "tests/b.py::t2")
     got = [i.nodeid for i in conftest.order_by_file_seconds(items, {"tests/a.py": 1.0, "tests/b.py": 50.0})]
-    # b (50 s), then c (not in the file: counts as UNKNOWN_FILE_S, 20 s), then a (1 s)
-    assert got == ["tests/b.py::t1", "tests/b.py::t2", "tests/c.py::t1", "tests/a.py::t1", "tests/a.py::t2"]
+    # c (not in the file: a new file of unknown cost goes first), then b (50 s), then a (1 s)
+    assert got == ["tests/c.py::t1", "tests/b.py::t1", "tests/b.py::t2", "tests/a.py::t1", "tests/a.py::t2"]
+    # a new file goes first even when every known one is longer than any figure it could have had
+    new = _items("tests/old.py::t1", "tests/new.py::t1")
+    got = [i.nodeid for i in conftest.order_by_file_seconds(new, {"tests/old.py": 1000.0})]
+    assert got == ["tests/new.py::t1", "tests/old.py::t1"]
     same = {"tests/a.py": 5.0, "tests/b.py": 5.0, "tests/c.py": 5.0}  # ties: the collection's file order
     assert [i.nodeid for i in conftest.order_by_file_seconds(items, same)][:2] == [
         "tests/a.py::t1",
