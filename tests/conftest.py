@@ -203,6 +203,15 @@ def _signals_restored():
 
 
 @pytest.fixture(scope="session")
+def tiny_ds(tmp_path_factory) -> Path:
+    """tests/data/tiny.yaml generated as a user runs it (1 scene x 2 views, no extra flags), once per session
+    (per xdist worker) for the files that only read it; a test that changes files copies it first."""
+    from cli_runner import generate
+
+    return generate(Path(__file__).parent / "data" / "tiny.yaml", tmp_path_factory.mktemp("tiny") / "ds")
+
+
+@pytest.fixture(scope="session")
 def labels_table_ds(tmp_path_factory) -> Path:
     from cli_runner import generate
 

@@ -28,7 +28,7 @@ NEEDS = {
     "webdataset": "torch",
 }
 # conftest.py's fixtures that render a dataset with Blender: a test asking for one needs the render extra
-BLENDER_FIXTURES = {"labels_table_ds", "labels_field_ds"}
+BLENDER_FIXTURES = {"tiny_ds", "labels_table_ds", "labels_field_ds"}
 # helper modules of the suite that themselves need an extra (a test importing them needs it too)
 HELPERS = {
     "trainer_cases": {"torch"},

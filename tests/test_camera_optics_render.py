@@ -200,10 +200,10 @@ def _generate(out, *sets):
     return generate(TINY, out, *[x for s in sets for x in ("--set", s)]) / "train_pbr" / "000000"
 
 
-def test_every_effect_on_keeps_the_ideal_cameras_labels_and_passes_validate(tmp_path):
+def test_every_effect_on_keeps_the_ideal_cameras_labels_and_passes_validate(tiny_ds, tmp_path):
     from bop.validate.report import validate_dataset
 
-    ideal = _generate(tmp_path / "ideal")
+    ideal = tiny_ds / "train_pbr" / "000000"
     fx = _generate(tmp_path / "fx", *EFFECTS)
     for name in ("scene_gt.json", "scene_camera.json", "scene_gt_info.json"):
         assert (fx / name).read_bytes() == (ideal / name).read_bytes(), name

@@ -105,20 +105,9 @@ def test_bop_toolkit_decodes_every_sample_equal_to_the_scenewise_files(tmp_path)
 
 
 @pytest.mark.slow
-def test_this_projects_output_decodes_equal_to_its_scene_files(tmp_path):
+def test_this_projects_output_decodes_equal_to_its_scene_files(tiny_ds, tmp_path):
     """A render of the generator (PNG rgb, its extra files beside BOP's): the same equality as a foreign split."""
-    import subprocess
-    import sys
-
-    from cli_runner import checkout_env
-
-    ds = tmp_path / "ds"
-    r = subprocess.run(
-        [sys.executable, "-m", "generator", "generate", "--config", ROOT / "tests/data/tiny.yaml", "--out", ds,
-         "--quiet"],
-        cwd=ROOT, env=checkout_env(), capture_output=True, text=True, timeout=600, stdin=subprocess.DEVNULL,
-    )  # fmt: skip
-    assert r.returncode == 0, r.stderr[-3000:]
+    ds = tiny_ds
     assert export(tmp_path / "wds", dataset=ds).returncode == 0
     samples = decode_all(tmp_path / "wds", rgb_suffix=".png")
     assert sorted(s["__key__"] for s in samples) == ["000000_000000", "000000_000001"]

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import pytest
 from bop_fixture import make_dataset
-from cli_runner import ROOT
+from cli_runner import ROOT, generate_run
 
 from generator.cli import main
 
@@ -674,14 +674,7 @@ def test_real_run_names_a_damaged_view_record_before_rendering(tmp_path):
     rec = out / "train_pbr" / ".000000.partial" / "views" / "000001.json"
     rec.write_bytes(b"\xff\xfe")
     before = tree(tmp_path)
-    r = subprocess.run(
-        [sys.executable, "-m", "generator", "generate", "--config", str(TINY), "--out", str(out), "--quiet"],
-        cwd=ROOT,
-        capture_output=True,
-        text=True,
-        timeout=300,
-        stdin=subprocess.DEVNULL,
-    )
+    r = generate_run(TINY, out)
     assert r.returncode == 2, r.stderr[-3000:]
     assert "Traceback" not in r.stderr and str(rec) in r.stderr and "damaged view record" in r.stderr, (
         r.stderr
