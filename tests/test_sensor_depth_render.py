@@ -6,7 +6,7 @@ from __future__ import annotations
 import imageio.v3 as iio
 import numpy as np
 import pytest
-from cli_runner import ROOT, checkout_env, run_main
+from cli_runner import ROOT, generate, run_main
 from oracles import stereo_rms_mm
 
 from generator.spec.sensors import PRESETS
@@ -16,30 +16,22 @@ pytestmark = pytest.mark.slow  # renders with Cycles
 TINY = ROOT / "tests" / "data" / "tiny.yaml"  # camera 0.14-0.2 m from the berries, fx/fy set explicitly
 
 
-def generate(out, *sets):
-    import subprocess
-    import sys
-
-    args = [sys.executable, "-m", "generator", "generate", "--config", TINY, "--out", out, "--quiet"]
-    for s in sets:
-        args += ["--set", s]
-    r = subprocess.run([str(a) for a in args], cwd=ROOT, env=checkout_env(), capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr[-3000:]
-    return out / "train_pbr" / "000000"
+def _generate(out, *sets):
+    return generate(TINY, out, *[x for s in sets for x in ("--set", s)]) / "train_pbr" / "000000"
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
+def runs(tmp_path_factory, tiny_ds):
     base = tmp_path_factory.mktemp("sensor")
     return {
-        "ideal": generate(base / "ideal"),
-        "realsense_d405": generate(
+        "ideal": tiny_ds / "train_pbr" / "000000",  # tiny.yaml as a user runs it, shared with other files
+        "realsense_d405": _generate(
             base / "d405", "camera.sensor=realsense_d405", "camera.depth_noise=analytic"
         ),
-        "realsense_d435": generate(
+        "realsense_d435": _generate(
             base / "d435", "camera.sensor=realsense_d435", "camera.depth_noise=analytic"
         ),
-        "d405_stereo": generate(base / "d405s", "camera.sensor=realsense_d405", "camera.depth_noise=stereo"),
+        "d405_stereo": _generate(base / "d405s", "camera.sensor=realsense_d405", "camera.depth_noise=stereo"),
     }
 
 

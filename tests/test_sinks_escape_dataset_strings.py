@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from cli_runner import ROOT, call_main, file_hashes
+from cli_runner import ROOT, call_main, file_hashes, generate
 
 from generator.cli import main
 
@@ -850,8 +850,7 @@ def test_disk_full_inside_the_cycles_write(tmp_path):
         str(out),
         "--quiet",
     ]
-    r = subprocess.run(argv, cwd=ROOT, capture_output=True, text=True, stdin=subprocess.DEVNULL)
-    assert r.returncode == 0, r.stderr[-3000:]
+    generate(ROOT / "tests" / "data" / "tiny1.yaml", out)
     before = file_hashes(out / "train_pbr" / "000000")
 
     def limit():
