@@ -75,13 +75,8 @@ class _PeakSampler:
         self._sample()
 
 
-def _guarded(item, phase):
-    """Run one phase (setup, call, teardown) under the sampler; fail it when a process passed the budget."""
-    if psutil is None:
-        return (yield)
-    t0 = time.perf_counter()
-    with _PeakSampler() as s:
-        result = yield
+def _record(item, phase: str, s: _PeakSampler, seconds: float) -> None:
+    """The phase's peak into the item's user_properties and, with STRAWBERRY_TEST_RSS_LOG, one JSON line."""
     peaks = dict(item.user_properties).get("peak_rss_mb", 0.0)
     item.user_properties[:] = [p for p in item.user_properties if p[0] != "peak_rss_mb"]
     item.user_properties.append(("peak_rss_mb", max(peaks, round(s.peak_mb, 1))))
@@ -94,11 +89,25 @@ def _guarded(item, phase):
                         "phase": phase,
                         "peak_mb": round(s.peak_mb, 1),
                         "process": s.peak_name,
-                        "seconds": round(time.perf_counter() - t0, 2),
+                        "seconds": round(seconds, 2),
                     }
                 )
                 + "\n"
             )
+
+
+def _guarded(item, phase):
+    """Run one phase (setup, call, teardown) under the sampler; fail it when a process passed the budget. The
+    phase is logged whatever its outcome (a skipped or failed phase took its time too)."""
+    if psutil is None:
+        return (yield)
+    t0 = time.perf_counter()
+    s = _PeakSampler()
+    try:
+        with s:
+            result = yield
+    finally:
+        _record(item, phase, s, time.perf_counter() - t0)
     if s.peak_mb > BUDGET_MB:
         pytest.fail(
             f"memory budget: a process peaked at {s.peak_mb:.0f} MB during {phase} ({s.peak_name}); "
