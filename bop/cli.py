@@ -16,8 +16,6 @@ from common.errors import UserError, failure_message
 
 from .extras_registry import registered
 
-COMMANDS = ("validate", "validate-files", "visualize", "stats", "report", "export-coco", "export")
-
 
 def need_dataset(p: Path) -> None:
     p = Path(p)

@@ -75,13 +75,8 @@ class _PeakSampler:
         self._sample()
 
 
-def _guarded(item, phase):
-    """Run one phase (setup, call, teardown) under the sampler; fail it when a process passed the budget."""
-    if psutil is None:
-        return (yield)
-    t0 = time.perf_counter()
-    with _PeakSampler() as s:
-        result = yield
+def _record(item, phase: str, s: _PeakSampler, seconds: float) -> None:
+    """The phase's peak into the item's user_properties and, with STRAWBERRY_TEST_RSS_LOG, one JSON line."""
     peaks = dict(item.user_properties).get("peak_rss_mb", 0.0)
     item.user_properties[:] = [p for p in item.user_properties if p[0] != "peak_rss_mb"]
     item.user_properties.append(("peak_rss_mb", max(peaks, round(s.peak_mb, 1))))
@@ -94,11 +89,25 @@ def _guarded(item, phase):
                         "phase": phase,
                         "peak_mb": round(s.peak_mb, 1),
                         "process": s.peak_name,
-                        "seconds": round(time.perf_counter() - t0, 2),
+                        "seconds": round(seconds, 2),
                     }
                 )
                 + "\n"
             )
+
+
+def _guarded(item, phase):
+    """Run one phase (setup, call, teardown) under the sampler; fail it when a process passed the budget. The
+    phase is logged whatever its outcome (a skipped or failed phase took its time too)."""
+    if psutil is None:
+        return (yield)
+    t0 = time.perf_counter()
+    s = _PeakSampler()
+    try:
+        with s:
+            result = yield
+    finally:
+        _record(item, phase, s, time.perf_counter() - t0)
     if s.peak_mb > BUDGET_MB:
         pytest.fail(
             f"memory budget: a process peaked at {s.peak_mb:.0f} MB during {phase} ({s.peak_name}); "
@@ -124,16 +133,22 @@ def pytest_runtest_teardown(item, nextitem):
 
 
 DURATIONS = Path(__file__).with_name("durations.json")  # refreshed by benchmarks/test_suite_resources.py
-UNKNOWN_FILE_S = 20.0  # a file not in it yet (a new one) counts as a middling one
 
 
-def order_by_file_seconds(items: list, seconds: dict[str, float], default: float = UNKNOWN_FILE_S) -> list:
+def order_by_file_seconds(items: list, seconds: dict[str, float]) -> list:
     """The items with their files longest first (each file's tests in their own order): pytest-xdist's loadfile
-    hands files out in this order (with --no-loadscope-reorder), so the long ones do not start last."""
+    hands files out in this order (with --no-loadscope-reorder), so the long ones do not start last. A file
+    that ``seconds`` does not know yet (a new one) goes before all others: its cost is unknown, and a light
+    file started first costs the suite nothing while a heavy one started last keeps one worker busy alone."""
     first = {}
     for i, it in enumerate(items):
         first.setdefault(it.nodeid.split("::")[0], i)
-    return sorted(items, key=lambda it: (-seconds.get(f := it.nodeid.split("::")[0], default), first[f]))
+
+    def key(it):
+        f = it.nodeid.split("::")[0]
+        return (f in seconds, -seconds.get(f, 0.0), first[f])
+
+    return sorted(items, key=key)
 
 
 def _missing_extras() -> set[str]:
@@ -194,6 +209,15 @@ def _signals_restored():
         signal.set_wakeup_fd(-1)
     except ValueError:  # not the main thread
         pass
+
+
+@pytest.fixture(scope="session")
+def tiny_ds(tmp_path_factory) -> Path:
+    """tests/data/tiny.yaml generated as a user runs it (1 scene x 2 views, no extra flags), once per session
+    (per xdist worker) for the files that only read it; a test that changes files copies it first."""
+    from cli_runner import generate
+
+    return generate(Path(__file__).parent / "data" / "tiny.yaml", tmp_path_factory.mktemp("tiny") / "ds")
 
 
 @pytest.fixture(scope="session")

@@ -6,7 +6,8 @@ from __future__ import annotations
 import imageio.v3 as iio
 import numpy as np
 import pytest
-from cli_runner import ROOT, checkout_env, run_main
+from cli_runner import ROOT, generate, run_main
+from oracles import stereo_rms_mm
 
 from generator.spec.sensors import PRESETS
 
@@ -15,30 +16,22 @@ pytestmark = pytest.mark.slow  # renders with Cycles
 TINY = ROOT / "tests" / "data" / "tiny.yaml"  # camera 0.14-0.2 m from the berries, fx/fy set explicitly
 
 
-def generate(out, *sets):
-    import subprocess
-    import sys
-
-    args = [sys.executable, "-m", "generator", "generate", "--config", TINY, "--out", out, "--quiet"]
-    for s in sets:
-        args += ["--set", s]
-    r = subprocess.run([str(a) for a in args], cwd=ROOT, env=checkout_env(), capture_output=True, text=True)
-    assert r.returncode == 0, r.stderr[-3000:]
-    return out / "train_pbr" / "000000"
+def _generate(out, *sets):
+    return generate(TINY, out, *[x for s in sets for x in ("--set", s)]) / "train_pbr" / "000000"
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory):
+def runs(tmp_path_factory, tiny_ds):
     base = tmp_path_factory.mktemp("sensor")
     return {
-        "ideal": generate(base / "ideal"),
-        "realsense_d405": generate(
+        "ideal": tiny_ds / "train_pbr" / "000000",  # tiny.yaml as a user runs it, shared with other files
+        "realsense_d405": _generate(
             base / "d405", "camera.sensor=realsense_d405", "camera.depth_noise=analytic"
         ),
-        "realsense_d435": generate(
+        "realsense_d435": _generate(
             base / "d435", "camera.sensor=realsense_d435", "camera.depth_noise=analytic"
         ),
-        "d405_stereo": generate(base / "d405s", "camera.sensor=realsense_d405", "camera.depth_noise=stereo"),
+        "d405_stereo": _generate(base / "d405s", "camera.sensor=realsense_d405", "camera.depth_noise=stereo"),
     }
 
 
@@ -68,7 +61,7 @@ def test_d405_sensor_depth_is_within_the_stereo_law_of_the_exact_depth(runs):
         both = (exact > 0) & (sensor > 0)
         assert both.sum() > 0.3 * (exact > 0).sum()  # the berries at 14-20 cm are inside its 7-50 cm
         err = np.abs(sensor - exact)[both]
-        law = dev.rms_law_mm(exact[both])
+        law = stereo_rms_mm(dev, exact[both])
         assert np.quantile(err / law, 0.99) < 5.0  # a Gaussian beyond 5 sigma in 1 % of pixels: wrong
         assert not sensor[(exact > dev.max_z_m * 1000) | (exact == 0)].any()
         n += 1
