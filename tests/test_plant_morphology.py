@@ -101,10 +101,10 @@ def test_a_berry_lies_on_the_floor_touching_it():
         m = build_strawberry(sample_params(rng), EVAL_RES)
         top, up = berry_stem_top(m)
         pivot = np.array([40.0, 0.0, 5.0 + REST_HEIGHT_MM])
-        from models.plant import _align
+        from models.plant.rotations import align
 
         d = np.array([0.94, 0.0, -0.34])
-        R0 = _align(up, -d / np.linalg.norm(d))
+        R0 = align(up, -d / np.linalg.norm(d))
         R = lie_on_floor(m.vertices, R0, top, pivot, 5.0)
         assert R is not None
         v = (m.vertices - top) @ R.T + pivot

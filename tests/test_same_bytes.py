@@ -29,7 +29,7 @@ PROBE = ROOT / "tests" / "geometry_digest.py"
 # the modules whose results feed models, scene specs, poses, masks and depth
 BUILDERS = [
     "models/strawberry.py",
-    "models/plant.py",
+    *sorted(str(p.relative_to(ROOT)) for p in (ROOT / "models" / "plant").glob("*.py")),
     "models/deform.py",
     "models/export.py",
     "materials/palette.py",

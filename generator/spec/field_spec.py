@@ -410,7 +410,8 @@ def _settle(v_model, R_w, t_w, pivot, outward, boxes, max_deg: float = 120.0):
     """Swing a berry about its stem top (``pivot``), outwards from its plant, just far enough that it lies on
     the support instead of cutting into it: the smallest swing (to ~0.1 deg) that clears, so the berry touches
     the surface. Returns the new rotation, or None when no swing up to ``max_deg`` clears."""
-    from models.plant import _axis_angle, smallest_swing
+    from models.plant import smallest_swing
+    from models.plant.rotations import axis_angle
 
     u = np.array([outward[0], outward[1], 0.0])
     if fm.norm(u) < 1e-9:
@@ -422,16 +423,17 @@ def _settle(v_model, R_w, t_w, pivot, outward, boxes, max_deg: float = 120.0):
     tops = [(lo, hi + np.array([0.0, 0.0, 0.0015])) for lo, hi in boxes]
 
     def clear(deg):
-        return not _hits(fm.matmul(rel, _axis_angle(axis, np.deg2rad(deg)).T) + pivot, tops)
+        return not _hits(fm.matmul(rel, axis_angle(axis, np.deg2rad(deg)).T) + pivot, tops)
 
     deg = smallest_swing(clear, max_deg)
-    return None if deg is None else fm.matmul(_axis_angle(axis, np.deg2rad(deg)), R_w)
+    return None if deg is None else fm.matmul(axis_angle(axis, np.deg2rad(deg)), R_w)
 
 
 def _flowers(rng, fc, plants, meshes, berries, models, cache, boxes):
     """Flowers and small green fruit on the slots no berry took (``field.flower_fraction`` of them), where
     they clear the support and the floor."""
-    from models.plant import _align, berry_stem_top
+    from models.plant import berry_stem_top
+    from models.plant.rotations import align
 
     taken = {(b.plant, b.slot) for b in berries}
     out = []
@@ -444,14 +446,14 @@ def _flowers(rng, fc, plants, meshes, berries, models, cache, boxes):
             end = fm.matmul(M[:3, :3], slot.point_mm * 1e-3) + M[:3, 3]
             if rng.random() < 0.6:
                 kind, size, obj_id = "flower", float(rng.uniform(20.0, 30.0)), None
-                R = _align(np.array([0.0, 0.0, 1.0]), d)
+                R = align(np.array([0.0, 0.0, 1.0]), d)
                 t = end
                 reach = 0.016
             else:
                 m = models[int(rng.integers(len(models)))]
                 kind, size, obj_id = "fruitlet", float(rng.uniform(0.3, 0.45)), m.obj_id
                 top, up = berry_stem_top(cache.low(m.obj_id))
-                R = _align(up, -d)
+                R = align(up, -d)
                 t = end - fm.matmul(R, top * 1e-3 * size)
                 reach = 0.012
             c = end + d * reach  # the bulk of it, for the clearance checks
