@@ -11,6 +11,7 @@ world pose is part of the spec (``rotation_wxyz`` and ``location``), so the scen
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from typing import Any, Literal, TypeVar
 
 import numpy as np
@@ -19,7 +20,7 @@ from scipy.spatial.transform import Rotation
 from common import fixedmath as fm
 from common.quaternions import matrix_from_quat_wxyz, quat_wxyz_from_matrix
 
-from .config import Config
+from .config import Config, FieldCfg
 from .scene_spec import (
     STAGE_RANGES,
     ProceduralBackground,
@@ -157,24 +158,131 @@ def _support_box(spec_like) -> tuple[np.ndarray, np.ndarray]:
     return np.array([-L / 2, -w / 2, 0.0]), np.array([L / 2, w / 2, h])
 
 
+@dataclass(frozen=True)
+class _Site:
+    """The support a field scene's plants stand on: its kind, size (m) and surfaces, and how far in from its
+    aisle edge the plants stand (m, a range)."""
+
+    support: str
+    height: float
+    width: float
+    depth: float  # gutter: the channel's depth under its top; bed and ground: their height
+    inset: tuple[float, float]
+    top: Surface
+    side: Surface
+    ground: Surface
+
+
+@dataclass(frozen=True)
+class _Rows:
+    """Where the plant rows run: (row, aisle-side y of the support it stands on) per row, the support boxes
+    (lo, hi, world m) and the back row's own gutter (its aisle-side edge, or None), and the plants per row."""
+
+    rows: list[tuple[int, float]]
+    boxes: list[tuple[np.ndarray, np.ndarray]]
+    back_y: float | None
+    count: int
+    spacing: float
+
+
+@dataclass(frozen=True)
+class _Planted:
+    """The plants of a field scene, their built meshes (plant frame, mm) and the support boxes (world m)."""
+
+    plants: list[PlantSpec]
+    meshes: list
+    boxes: list[tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True)
+class _BerryPool:
+    """What the berries hung on the plants are drawn from: the model table, the cache of their meshes, and the
+    ripeness stages with their weights and jitter."""
+
+    models: list
+    cache: Any  # a ModelCache
+    stages: list[str]
+    weights: np.ndarray
+    jitter: float
+
+
+@dataclass
+class _Placement:
+    """What ``_place`` collects: the berry specs and their bodies (world, mm), the berries left off by reason,
+    the indices of those lying on the support, and the worst leaf clearance (mm)."""
+
+    berries: list[StrawberrySpec] = field(default_factory=list)
+    bodies: list = field(default_factory=list)
+    dropped: dict[str, int] = field(
+        default_factory=lambda: {"support": 0, "floor": 0, "leaves": 0, "berries": 0}
+    )
+    resting: list[int] = field(default_factory=list)
+    worst: float = 10.0
+
+
 def sample_field(cfg: Config, scene_id: int, attempt: int = 0, cache=None) -> FieldSpec:
     """Sample field scene ``scene_id`` (try ``attempt``) of a config with a ``field:`` section,
     deterministically from the config's seed, the scene id and the attempt: support, structure, plants, the
     berries placed on them, flowers, lights and world. ``cache`` (a ModelCache) keeps the built berry and
-    plant meshes for the next scenes."""
-    from models.plant import build_plant, sample_plant_params
-
+    plant meshes for the next scenes. Returns the ``FieldSpec``."""
     from .models import ModelCache
     from .worlds import sample_world
 
     fc = cfg.field
     assert fc is not None  # sample_spec samples a field scene only for a config with a field: section
-    sc = cfg.strawberries
     models_cache = cache if cache is not None else ModelCache(cfg)
     rng, cam_rng, cycles_seed = scene_rngs(cfg, scene_id, attempt)
     world_rng = np.random.default_rng(scene_seed_sequence(cfg, scene_id, attempt).spawn(4)[3])
     support = _pick(rng, fc.supports)
     structure = _pick(rng, fc.structure)
+    site = _sample_site(rng, fc, support, structure)
+    aisle = float(rng.uniform(*fc.aisle_width_m))
+    n = int(rng.integers(fc.plants_per_row[0], fc.plants_per_row[1] + 1))
+    spacing = float(rng.uniform(*fc.plant_spacing_m))
+    length = n * spacing + 6.0  # the support runs on 3 m past the plants: its ends stay out of view
+    rows = _sample_rows(rng, fc, site, length, (n, spacing))
+    planted, plant_cache = _sample_plants(rng, fc, site, rows)
+    placement = _place(rng, planted, _berry_pool(cfg, models_cache))
+    flowers = _flowers(rng, fc, planted, placement.berries, models_cache)
+    if cache is not None:
+        cache.plants = plant_cache
+    flash = float(rng.uniform(*fc.flash_strength_w)) if rng.random() < fc.flash else 0.0
+    # whitewashed (shaded) greenhouse glass scatters most of the light it lets through
+    roof_diffuse = float(rng.uniform(0.55, 0.9))
+    return FieldSpec(
+        scene_id=int(scene_id),
+        seed=int(cfg.seed),
+        attempt=int(attempt),
+        strawberries=placement.berries,
+        support=support,
+        structure=structure,
+        support_height_m=site.height,
+        support_depth_m=site.depth,
+        support_width_m=site.width,
+        row_length_m=length,
+        aisle_width_m=aisle,
+        top=site.top,
+        side=site.side,
+        ground=site.ground,
+        plants=planted.plants,
+        flowers=flowers,
+        pedicel_cut_mm=float(fc.pedicel_cut_mm),
+        back_support_y_m=rows.back_y,
+        roof_diffuse=roof_diffuse,
+        flash_strength_w=flash,
+        world=sample_world(world_rng, cfg.world),
+        cycles_seed=cycles_seed,
+        camera_seed=int(cam_rng.integers(0, 2**63 - 1)),
+        placement={
+            "dropped": placement.dropped,
+            "worst_leaf_clearance_mm": round(float(placement.worst), 3),
+            "resting": placement.resting,
+        },
+    )
+
+
+def _sample_site(rng, fc: FieldCfg, support: str, structure: str) -> _Site:
+    """The support's size and surfaces (a gutter on legs, a raised bed or a ground-grown row) and the ground's."""
     if support == "gutter":
         height = float(rng.uniform(*fc.gutter_height_m))
         width = float(rng.uniform(*fc.gutter_width_m))
@@ -204,37 +312,36 @@ def sample_field(cfg: Config, scene_id: int, attempt: int = 0, cache=None) -> Fi
             rng,
             ("groundcover" if rng.random() < 0.6 else "concrete") if structure == "greenhouse" else "soil",
         )
-    aisle = float(rng.uniform(*fc.aisle_width_m))
-    n = int(rng.integers(fc.plants_per_row[0], fc.plants_per_row[1] + 1))
-    spacing = float(rng.uniform(*fc.plant_spacing_m))
-    length = n * spacing + 6.0  # the support runs on 3 m past the plants: its ends stay out of view
-    models = list(models_cache.table.values())
-    stages = list(sc.ripeness_mix)
-    w = np.array([sc.ripeness_mix[s] for s in stages], dtype=np.float64)
-    w /= w.sum()
-    lo, hi = _support_box({"height": height, "width": width, "length": length})
-    lo[2] = height - depth
+    return _Site(support, height, width, depth, inset, top, side, ground)
 
-    plants, meshes = [], []
-    plant_cache = {}  # handed to the builder through the model cache: the same meshes, not built twice
-    # the back row stands behind the one the robot works, seen past it: on a gutter of its own 0.25-0.45 m
-    # behind (table tops come in pairs), or a second plant row 0.25-0.35 m further in on the same bed
-    rows = [(0, -width / 2)]
+
+def _sample_rows(rng, fc: FieldCfg, site: _Site, length: float, per_row: tuple[int, float]) -> _Rows:
+    """The worked row at the support's aisle edge and, with ``field.back_row``, the one behind it: on a gutter
+    of its own 0.25-0.45 m behind (table tops come in pairs), or a second plant row 0.25-0.35 m further in on
+    the same bed. ``per_row``: plants per row and their spacing (m)."""
+    lo, hi = _support_box({"height": site.height, "width": site.width, "length": length})
+    lo[2] = site.height - site.depth
+    rows = [(0, -site.width / 2)]
     boxes = [(lo, hi)]
     back_y = None
     if rng.random() < fc.back_row:
-        if support == "gutter":
-            back_y = width / 2 + float(rng.uniform(0.25, 0.45))
+        if site.support == "gutter":
+            back_y = site.width / 2 + float(rng.uniform(0.25, 0.45))
+            shift = np.array([0.0, back_y + site.width / 2, 0.0])
             rows.append((1, back_y))
-            boxes.append(
-                (lo + np.array([0.0, back_y + width / 2, 0.0]), hi + np.array([0.0, back_y + width / 2, 0.0]))
-            )
+            boxes.append((lo + shift, hi + shift))
         else:
             gap = float(rng.uniform(0.25, 0.35))
-            if inset[1] + gap < width - 0.1:
-                rows.append((1, -width / 2 + gap))
+            if site.inset[1] + gap < site.width - 0.1:
+                rows.append((1, -site.width / 2 + gap))
+    return _Rows(rows, boxes, back_y, per_row[0], per_row[1])
+
+
+def _plant_ranges(fc: FieldCfg) -> dict:
+    """The plant parameter ranges of ``field.plant``, the leaf count scaled by ``field.leaf_density`` (the
+    occlusion control: more, or fewer, leaves than the preset's plants)."""
     ranges = dict(fc.plant)
-    if fc.leaf_density != 1.0:  # the occlusion control: more (or fewer) leaves than the preset's plants
+    if fc.leaf_density != 1.0:
         from models.plant import DEFAULT_RANGES
 
         lc_lo, lc_hi = ranges.get("leaf_count", DEFAULT_RANGES["leaf_count"])
@@ -242,147 +349,81 @@ def sample_field(cfg: Config, scene_id: int, attempt: int = 0, cache=None) -> Fi
             int(np.clip(round(lc_lo * fc.leaf_density), 1, 40)),
             int(np.clip(round(lc_hi * fc.leaf_density), 1, 40)),
         )
+    return ranges
+
+
+def _sample_plants(rng, fc: FieldCfg, site: _Site, rows: _Rows) -> tuple[_Planted, dict]:
+    """Sample and build the plants of every row, standing near the aisle edge of their support with their
+    trusses towards the aisle; returns them and {PlantParams: PlantMesh} (handed to the builder through the
+    model cache: the same meshes, not built twice)."""
+    from models.plant import build_plant, sample_plant_params
+
+    ranges = _plant_ranges(fc)
     # the surface the plants stand in, in the plant frame (mm above the crown base, which sits 5 mm deep):
     # the gutter's rims stand 18 mm above its substrate
-    floor_mm = 5.0 + (18.0 if support == "gutter" else 0.0)
-    for row, edge in rows:
+    floor_mm = 5.0 + (18.0 if site.support == "gutter" else 0.0)
+    plants, meshes, plant_cache = [], [], {}
+    n, spacing = rows.count, rows.spacing
+    for row, edge in rows.rows:
         for k in range(n):
             params = sample_plant_params(rng, ranges)
             fruit = rng.random() < fc.fruiting_fraction  # the back row fruits too (seen past the first)
             if not fruit:
                 params = params.replace(truss_count=0)
             x = (k - (n - 1) / 2) * spacing + float(rng.normal(0, 0.015))
-            off = float(rng.uniform(*inset))
-            y = edge + off
-            face = -90.0  # trusses towards the aisle (-y)
+            off = float(rng.uniform(*site.inset))
             # distance to the edge of the support the plant stands on, towards the aisle
-            to_edge = off + (edge + width / 2 if row == 1 and back_y is None else 0.0)
+            to_edge = off + (edge + site.width / 2 if row == 1 and rows.back_y is None else 0.0)
             # the plant's +x faces the aisle, give or take 12 deg: leaves on the support's side lie on it,
             # those past its edge hang over it, in front of the trusses (models.plant: floor_mm, edge_mm)
             params = params.replace(floor_mm=floor_mm, edge_mm=round(to_edge * 1000.0 - 3.0, 3))
             mesh = build_plant(params)
-            yaw = face + float(rng.uniform(-12, 12))
+            yaw = -90.0 + float(rng.uniform(-12, 12))  # trusses towards the aisle (-y)
             plant_cache[params] = mesh
+            location = (float(x), float(edge + off), float(site.height - 0.005))
             plants.append(
-                PlantSpec(
-                    params=params.to_dict(),
-                    location=(float(x), float(y), float(height - 0.005)),
-                    yaw_deg=yaw,
-                    row=row,
-                    fruit=fruit,
-                )
+                PlantSpec(params=params.to_dict(), location=location, yaw_deg=yaw, row=row, fruit=fruit)
             )
             meshes.append(mesh)
-
-    berries, dropped, worst, resting = _place(
-        rng, cfg, plants, meshes, models, models_cache, stages, w, boxes
-    )
-    flowers = _flowers(rng, fc, plants, meshes, berries, models, models_cache, boxes)
-    if cache is not None:
-        cache.plants = plant_cache
-    flash = float(rng.uniform(*fc.flash_strength_w)) if rng.random() < fc.flash else 0.0
-    # whitewashed (shaded) greenhouse glass scatters most of the light it lets through
-    roof_diffuse = float(rng.uniform(0.55, 0.9))
-    return FieldSpec(
-        scene_id=int(scene_id),
-        seed=int(cfg.seed),
-        attempt=int(attempt),
-        strawberries=berries,
-        support=support,
-        structure=structure,
-        support_height_m=height,
-        support_depth_m=depth,
-        support_width_m=width,
-        row_length_m=length,
-        aisle_width_m=aisle,
-        top=top,
-        side=side,
-        ground=ground,
-        plants=plants,
-        flowers=flowers,
-        pedicel_cut_mm=float(fc.pedicel_cut_mm),
-        back_support_y_m=back_y,
-        roof_diffuse=roof_diffuse,
-        flash_strength_w=flash,
-        world=sample_world(world_rng, cfg.world),
-        cycles_seed=cycles_seed,
-        camera_seed=int(cam_rng.integers(0, 2**63 - 1)),
-        placement={"dropped": dropped, "worst_leaf_clearance_mm": worst, "resting": resting},
-    )
+    return _Planted(plants, meshes, rows.boxes), plant_cache
 
 
-def _place(rng, cfg, plants, meshes, models, cache, stages, w, boxes):
-    """Hang berries on every fruiting plant; keep those clear of the support, the floor, other plants' leaves
-    and the other berries (1 mm). Returns (StrawberrySpec list, {reason: count}, worst leaf clearance mm)."""
-    from models.plant import berries_clear, berry_body, leaf_clearance, place_berries
-
+def _berry_pool(cfg: Config, cache) -> _BerryPool:
+    """The models and ripeness stages (normalised weights) the berries on the plants are drawn from."""
     sc = cfg.strawberries
-    dropped = {"support": 0, "floor": 0, "leaves": 0, "berries": 0}
-    resting = []  # indices (into the returned list) of the berries that lie on the support's top
-    bodies, out = [], []
-    worst = 10.0
-    mats = [plant_matrix(p) for p in plants]
-    for pi, (p, mesh) in enumerate(zip(plants, meshes, strict=True)):
+    stages = list(sc.ripeness_mix)
+    w = np.array([sc.ripeness_mix[s] for s in stages], dtype=np.float64)
+    w /= w.sum()
+    return _BerryPool(list(cache.table.values()), cache, stages, w, float(sc.ripeness_jitter))
+
+
+def _place(rng, planted: _Planted, pool: _BerryPool) -> _Placement:
+    """Hang berries on every fruiting plant; keep those clear of the support, the floor, other plants' leaves
+    and the other berries (1 mm). Returns the placement: berry specs, drops by reason, resting berries, worst
+    leaf clearance (mm)."""
+    from models.plant import place_berries
+
+    acc = _Placement()
+    mats = [plant_matrix(p) for p in planted.plants]
+    for pi, (p, mesh) in enumerate(zip(planted.plants, planted.meshes, strict=True)):
         if not p.fruit or not mesh.slots:
             continue
-        picks = [models[int(rng.integers(len(models)))] for _ in mesh.slots]
+        picks = [pool.models[int(rng.integers(len(pool.models)))] for _ in mesh.slots]
         # one stage per truss, jittered per berry: a truss ripens from its first fruit outwards
-        truss_stage = {}
-        placed = place_berries(mesh, [cache.low(m.obj_id) for m in picks], rng)
-        M = mats[pi]
+        truss_stage: dict[int, str] = {}
+        placed = place_berries(mesh, [pool.cache.low(m.obj_id) for m in picks], rng)
         for pb in placed:
             m = picks[pb.berry]
-            low = cache.low(m.obj_id)
-            R_w = fm.matmul(M[:3, :3], pb.R)
-            t_w = fm.matmul(M[:3, :3], pb.t * 1e-3) + M[:3, 3]
-            v = fm.matmul(low.vertices * 1e-3, R_w.T) + t_w  # the whole berry: body, sepals and stem
-            rests = bool(mesh.slots[pb.slot].rests)
-            if _hits(v, boxes):  # it would cut into a support or the floor: let it lie on the surface
-                pivot = fm.matmul(M[:3, :3], mesh.slots[pb.slot].point_mm * 1e-3) + M[:3, 3]  # the stem top
-                R_s = _settle(low.vertices * 1e-3, R_w, t_w, pivot, pivot - M[:3, 3], boxes)
-                if R_s is None:
-                    dropped["floor" if np.any(v[:, 2] < 0.001) else "support"] += 1
-                    continue
-                t_w = pivot + fm.matmul(R_s, fm.matmul(R_w.T, t_w - pivot))
-                R_w = R_s
-                v = fm.matmul(low.vertices * 1e-3, R_w.T) + t_w
-                rests = True
-            body = berry_body(low, R_w * 1.0, t_w * 1000.0)  # world, mm
-            clear = 10.0
-            for qi, (q, qmesh) in enumerate(zip(plants, meshes, strict=True)):
-                if abs(q.location[0] - p.location[0]) > 0.45 or abs(q.location[1] - p.location[1]) > 0.45:
-                    continue
-                # the berry in plant q's frame (mm)
-                Mq = mats[qi]
-                Rq = fm.matmul(Mq[:3, :3].T, R_w)
-                tq = fm.matmul(Mq[:3, :3].T, t_w - Mq[:3, 3]) * 1000.0
-                clear = min(clear, leaf_clearance(qmesh, low, Rq, tq, clearance=False))
-            if clear < -1.0:
-                dropped["leaves"] += 1
+            pose = _clear_pose(planted, mats, (pi, pb), pool.cache.low(m.obj_id), acc)
+            if pose is None:
                 continue
-            if not berries_clear(body, bodies, 1.0):
-                dropped["berries"] += 1
-                continue
-            worst = min(worst, clear)
-            bodies.append(body)
+            R_w, t_w, rests = pose
             if rests:
-                resting.append(len(out))
+                acc.resting.append(len(acc.berries))
             slot = mesh.slots[pb.slot]
-            if slot.truss not in truss_stage:
-                truss_stage[slot.truss] = stages[int(rng.choice(len(stages), p=w))]
-            stage = (
-                truss_stage[slot.truss] if rng.random() < 0.7 else stages[int(rng.choice(len(stages), p=w))]
-            )
-            slo, shi = STAGE_RANGES[stage]
-            from materials.palette import RIPENESS_STAGES
-
-            r = float(
-                np.clip(
-                    RIPENESS_STAGES[stage] + rng.uniform(-sc.ripeness_jitter, sc.ripeness_jitter), slo, shi
-                )
-            )
+            stage, r = _ripeness(rng, pool, truss_stage, slot.truss)
             q = quat_wxyz_from_matrix(R_w)
-            out.append(
+            acc.berries.append(
                 StrawberrySpec(
                     obj_id=m.obj_id,
                     variant=m.variant,
@@ -396,7 +437,84 @@ def _place(rng, cfg, plants, meshes, models, cache, stages, w, boxes):
                     slot=int(pb.slot),
                 )
             )
-    return out, dropped, round(float(worst), 3), resting
+    return acc
+
+
+def _clear_pose(planted: _Planted, mats: list, hung: tuple, low, acc: _Placement):
+    """The world pose of berry ``hung`` (plant index, PlacedBerry; ``low`` its mesh) if it clears the support
+    (else it lies on it), the floor, the leaves and the berries placed so far: (R_w, t_w m, rests), its body
+    added to ``acc``; None when it is left off (counted in ``acc.dropped``)."""
+    from models.plant import berries_clear, berry_body
+
+    pi, pb = hung
+    pose = _world_pose(mats[pi], planted.meshes[pi].slots[pb.slot], (pb.R, pb.t), low, planted.boxes)
+    if isinstance(pose, str):
+        acc.dropped[pose] += 1
+        return None
+    R_w, t_w, rests = pose
+    body = berry_body(low, R_w * 1.0, t_w * 1000.0)  # world, mm
+    clear = _leaf_clearance_world(planted, mats, pi, low, (R_w, t_w))
+    if clear < -1.0:
+        acc.dropped["leaves"] += 1
+        return None
+    if not berries_clear(body, acc.bodies, 1.0):
+        acc.dropped["berries"] += 1
+        return None
+    acc.worst = min(acc.worst, clear)
+    acc.bodies.append(body)
+    return R_w, t_w, rests
+
+
+def _world_pose(M: np.ndarray, slot, pose: tuple[np.ndarray, np.ndarray], low, boxes):
+    """A berry hung on ``slot`` at ``pose`` (R, t mm; plant frame, plant matrix ``M``) in the world: (R_w, t_w
+    m, rests). A berry that would cut into a support or the floor lies on the surface instead; where no swing
+    lets it, the reason it is left off ("floor" or "support")."""
+    R_w = fm.matmul(M[:3, :3], pose[0])
+    t_w = fm.matmul(M[:3, :3], pose[1] * 1e-3) + M[:3, 3]
+    v = fm.matmul(low.vertices * 1e-3, R_w.T) + t_w  # the whole berry: body, sepals and stem
+    if not _hits(v, boxes):
+        return R_w, t_w, bool(slot.rests)
+    pivot = fm.matmul(M[:3, :3], slot.point_mm * 1e-3) + M[:3, 3]  # the stem top
+    R_s = _settle(low.vertices * 1e-3, R_w, t_w, pivot, pivot - M[:3, 3], boxes)
+    if R_s is None:
+        return "floor" if np.any(v[:, 2] < 0.001) else "support"
+    t_w = pivot + fm.matmul(R_s, fm.matmul(R_w.T, t_w - pivot))
+    return R_s, t_w, True
+
+
+def _leaf_clearance_world(
+    planted: _Planted, mats: list, pi: int, low, pose: tuple[np.ndarray, np.ndarray]
+) -> float:
+    """The smallest leaf clearance (mm, capped at 10; negative: penetration) of a berry at world ``pose``
+    (R, t m) hung on plant ``pi``, over the plants within 0.45 m of it."""
+    from models.plant import leaf_clearance
+
+    R_w, t_w = pose
+    p = planted.plants[pi]
+    clear = 10.0
+    for qi, (q, qmesh) in enumerate(zip(planted.plants, planted.meshes, strict=True)):
+        if abs(q.location[0] - p.location[0]) > 0.45 or abs(q.location[1] - p.location[1]) > 0.45:
+            continue
+        # the berry in plant q's frame (mm)
+        Mq = mats[qi]
+        Rq = fm.matmul(Mq[:3, :3].T, R_w)
+        tq = fm.matmul(Mq[:3, :3].T, t_w - Mq[:3, 3]) * 1000.0
+        clear = min(clear, leaf_clearance(qmesh, low, Rq, tq, clearance=False))
+    return clear
+
+
+def _ripeness(rng, pool: _BerryPool, truss_stage: dict[int, str], truss: int) -> tuple[str, float]:
+    """A berry's ripeness stage and value: its truss's stage (drawn for the truss's first berry) 70 % of the
+    time, else one of its own; the value jittered within the stage's range."""
+    from materials.palette import RIPENESS_STAGES
+
+    stages, w = pool.stages, pool.weights
+    if truss not in truss_stage:
+        truss_stage[truss] = stages[int(rng.choice(len(stages), p=w))]
+    stage = truss_stage[truss] if rng.random() < 0.7 else stages[int(rng.choice(len(stages), p=w))]
+    slo, shi = STAGE_RANGES[stage]
+    r = float(np.clip(RIPENESS_STAGES[stage] + rng.uniform(-pool.jitter, pool.jitter), slo, shi))
+    return stage, r
 
 
 def _hits(v: np.ndarray, boxes) -> bool:
@@ -429,9 +547,13 @@ def _settle(v_model, R_w, t_w, pivot, outward, boxes, max_deg: float = 120.0):
     return None if deg is None else fm.matmul(axis_angle(axis, np.deg2rad(deg)), R_w)
 
 
-def _flowers(rng, fc, plants, meshes, berries, models, cache, boxes):
+def _flowers(
+    rng, fc: FieldCfg, planted: _Planted, berries: list[StrawberrySpec], cache
+) -> list[PlantDistractor]:
     """Flowers and small green fruit on the slots no berry took (``field.flower_fraction`` of them), where
     they clear the support and the floor."""
+    plants, meshes, boxes = planted.plants, planted.meshes, planted.boxes
+    models = list(cache.table.values())
     from models.plant import berry_stem_top
     from models.plant.rotations import align
 

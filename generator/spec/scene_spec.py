@@ -20,7 +20,7 @@ from common.quaternions import random_quat_wxyz
 from materials.backgrounds import find_cc_materials, sample_distractor_material, sample_procedural
 from materials.palette import RIPENESS_STAGES
 
-from .config import Config
+from .config import BackgroundCfg, Config, DistractorsCfg, LightsCfg, StrawberriesCfg
 from .distractors import list_bop_models, list_mesh_files
 from .models import model_table
 
@@ -212,12 +212,44 @@ def _drop_positions(rng, n, spread, h_lo, h_hi, min_sep):
 
 
 def sample_table_top(cfg: Config, scene_id: int, attempt: int = 0) -> TableTopSpec:
-    """The paper's set-up: strawberries and distractors dropped on a textured floor in a lit room."""
+    """The paper's set-up: strawberries and distractors dropped on a textured floor in a lit room. Returns the
+    ``TableTopSpec`` of scene ``scene_id`` (try ``attempt``), a pure function of the config, the scene id and
+    the attempt."""
+    from .worlds import sample_world
+
     rng, cam_rng, cycles_seed = scene_rngs(cfg, scene_id, attempt)
-    sc, dc, bc, lc = cfg.strawberries, cfg.distractors, cfg.background, cfg.lights
-    models = model_table(cfg)
+    sc, dc = cfg.strawberries, cfg.distractors
     n_b = int(rng.integers(sc.count[0], sc.count[1] + 1))
     n_d = int(rng.integers(dc.count[0], dc.count[1] + 1))
+    berries = _sample_berries(rng, cfg, n_b)
+    distractors = _sample_distractors(rng, dc, n_d)
+    _assign_drop_locations(rng, sc, berries, distractors)
+    bg = _sample_background(rng, cfg.background)
+    lights = _sample_lights(rng, cfg.lights)
+    # its own child of the scene's SeedSequence (index 3): the other draws stay as they were
+    world_rng = np.random.default_rng(scene_seed_sequence(cfg, scene_id, attempt).spawn(4)[3])
+    # model_validate: berries, distractors, background and lights are plain dicts, validated into their models
+    return TableTopSpec.model_validate(
+        dict(
+            scene_id=int(scene_id),
+            seed=int(cfg.seed),
+            attempt=int(attempt),
+            strawberries=berries,
+            distractors=distractors,
+            background=bg,
+            lights=lights,
+            world=sample_world(world_rng, cfg.world),
+            cycles_seed=cycles_seed,
+            camera_seed=int(cam_rng.integers(0, 2**63 - 1)),
+        )
+    )
+
+
+def _sample_berries(rng, cfg: Config, n_b: int) -> list[dict[str, Any]]:
+    """``n_b`` strawberries (plain dicts): a model of the table, a ripeness stage from ``ripeness_mix`` and a
+    value jittered within it, an instance seed and an orientation."""
+    sc = cfg.strawberries
+    models = model_table(cfg)
     stages = list(sc.ripeness_mix)
     w = np.array([sc.ripeness_mix[s] for s in stages], dtype=np.float64)
     w /= w.sum()
@@ -240,6 +272,12 @@ def sample_table_top(cfg: Config, scene_id: int, attempt: int = 0) -> TableTopSp
                 "rotation_wxyz": _quat(rng),
             }
         )
+    return berries
+
+
+def _sample_distractors(rng, dc: DistractorsCfg, n_d: int) -> list[dict[str, Any]]:
+    """``n_d`` distractors (plain dicts): size, seed, material, orientation, and a primitive kind or, with
+    ``mesh_fraction``, a mesh of ``bop_models`` or ``mesh_folder``."""
     mesh_pool = []
     if dc.bop_models:
         mesh_pool += [(str(p), True) for p in list_bop_models(dc.bop_models, "distractors.bop_models")]
@@ -261,6 +299,13 @@ def sample_table_top(cfg: Config, scene_id: int, attempt: int = 0) -> TableTopSp
         else:
             d["kind"] = str(dc.kinds[int(rng.integers(len(dc.kinds)))])
         distractors.append(d)
+    return distractors
+
+
+def _assign_drop_locations(rng, sc: StrawberriesCfg, berries: list[dict], distractors: list[dict]) -> None:
+    """Give every berry and distractor a ``drop_location``, kept apart, berries and distractors interleaved in
+    height; returns None (the dicts gain the key)."""
+    n_b, n_d = len(berries), len(distractors)
     sizes = [0.045] * n_b + [d["size"] for d in distractors]
     pos = _drop_positions(
         rng,
@@ -276,42 +321,31 @@ def sample_table_top(cfg: Config, scene_id: int, attempt: int = 0) -> TableTopSp
         b["drop_location"] = [float(x) for x in pos[i]]
     for i, d in enumerate(distractors):
         d["drop_location"] = [float(x) for x in pos[n_b + i]]
+
+
+def _sample_background(rng, bc: BackgroundCfg) -> dict[str, Any]:
+    """The floor's material: a CC-Textures folder (``cc_fraction`` of the time, when given) or a procedural one."""
     if bc.cc_textures and rng.random() < bc.cc_fraction:
         folders = find_cc_materials(bc.cc_textures)
-        bg = {
+        return {
             "kind": "cc",
             "folder": str(folders[int(rng.integers(len(folders)))]),
             "scale": float(rng.uniform(*bc.texture_scale)),
         }
-    else:
-        kind = str(bc.procedural[int(rng.integers(len(bc.procedural)))])
-        bg = sample_procedural(rng, kind, bc.texture_scale, bc.roughness, bc.bump)
-    lights = {
+    kind = str(bc.procedural[int(rng.integers(len(bc.procedural)))])
+    return sample_procedural(rng, kind, bc.texture_scale, bc.roughness, bc.bump)
+
+
+def _sample_lights(rng, lc: LightsCfg) -> dict[str, Any]:
+    """The room's lights: the emissive ceiling's and the point light's strengths and colours, and where the
+    point light is."""
+    return {
         "ceiling_strength": float(rng.uniform(*lc.ceiling_strength)),
         "ceiling_color": _light_color(rng, lc.color_saturation),
         "point_strength": float(rng.uniform(*lc.point_strength_w)),
         "point_color": _light_color(rng, lc.color_saturation),
         "point_location": _shell_point(rng, lc.point_distance_m, lc.point_elevation_deg),
     }
-    from .worlds import sample_world
-
-    # its own child of the scene's SeedSequence (index 3): the other draws stay as they were
-    world_rng = np.random.default_rng(scene_seed_sequence(cfg, scene_id, attempt).spawn(4)[3])
-    # model_validate: berries, distractors, background and lights are plain dicts, validated into their models
-    return TableTopSpec.model_validate(
-        dict(
-            scene_id=int(scene_id),
-            seed=int(cfg.seed),
-            attempt=int(attempt),
-            strawberries=berries,
-            distractors=distractors,
-            background=bg,
-            lights=lights,
-            world=sample_world(world_rng, cfg.world),
-            cycles_seed=cycles_seed,
-            camera_seed=int(cam_rng.integers(0, 2**63 - 1)),
-        )
-    )
 
 
 def _light_color(rng, sat_range):
