@@ -27,7 +27,7 @@ def main(argv=None):
     import bpy
     from mathutils import Matrix
 
-    from generator.blender.render import configure_cycles, reset_scene
+    from generator.blender.render import CyclesSettings, configure_cycles, reset_scene
     from generator.spec.camera_sampling import look_at_blender
     from materials.blender.nodes import material_with_group, use_node_tree
     from materials.blender.strawberry import ensure_groups, strawberry_materials
@@ -45,7 +45,9 @@ def main(argv=None):
     berries = [build_strawberry(q) for q in params]
 
     scene = reset_scene()
-    configure_cycles(scene, 640, 480, a.samples, a.seed, denoise=True, adaptive_threshold=0.02, max_bounces=6)
+    configure_cycles(
+        scene, 640, 480, a.seed, CyclesSettings(a.samples, adaptive_threshold=0.02, max_bounces=6)
+    )
     world = bpy.data.worlds.new("sky")
     use_node_tree(world)
     world.node_tree.nodes["Background"].inputs["Color"].default_value = (0.62, 0.70, 0.80, 1)

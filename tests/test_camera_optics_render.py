@@ -40,14 +40,14 @@ import bpy, json, sys
 import numpy as np
 from mathutils import Matrix
 from generator.blender.camera_effects import apply_view_optics
-from generator.blender.render import configure_cycles, read_exr_passes, reset_scene, set_camera_intrinsics
+from generator.blender.render import CyclesSettings, configure_cycles, read_exr_passes, reset_scene, set_camera_intrinsics
 from generator.blender.render import set_multilayer_exr
 from generator.spec.view_optics import ViewOptics
 job = json.loads(sys.argv[1])
 W = H = {W}
 K = np.array([[{FX}, 0, W / 2], [0, {FX}, H / 2], [0, 0, 1.0]])
 scene = reset_scene()
-configure_cycles(scene, W, H, 256, 0, denoise=False, adaptive_threshold=0.0)
+configure_cycles(scene, W, H, 0, CyclesSettings(256, denoise=False, adaptive_threshold=0.0))
 if job["shape"] == "point":
     bpy.ops.mesh.primitive_uv_sphere_add(radius=0.0004, location=(0.0, 0.0, -job["z"]))
 else:

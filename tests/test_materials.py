@@ -81,6 +81,7 @@ def _render_mean(tmp_path, ripeness):
     from mathutils import Matrix
 
     from generator.blender.render import (
+        CyclesSettings,
         configure_cycles,
         read_exr_passes,
         reset_scene,
@@ -89,7 +90,7 @@ def _render_mean(tmp_path, ripeness):
     from generator.spec.camera_sampling import look_at_blender as look_at_matrix
 
     scene = reset_scene()
-    configure_cycles(scene, 32, 32, 4, 0, denoise=False)
+    configure_cycles(scene, 32, 32, 0, CyclesSettings(4, denoise=False))
     m = build_strawberry(canonical_params("globose"))
     zr = tuple(z * 1e-3 for z in m.body_z_range_mm())
     strawberry_object(m, "b", sm.strawberry_materials("b", ripeness, zr))

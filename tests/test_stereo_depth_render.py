@@ -20,7 +20,7 @@ SCRIPT = r"""
 import json, sys
 import bpy, numpy as np
 from mathutils import Matrix
-from generator.blender.render import configure_cycles, set_camera_intrinsics, set_multilayer_exr
+from generator.blender.render import CyclesSettings, configure_cycles, set_camera_intrinsics, set_multilayer_exr
 from generator.blender.scene_stages import read_render
 from generator.blender.stereo_ir import build_rig, render_pair
 from generator.spec.sensors import PRESETS
@@ -30,7 +30,7 @@ W, H, out = int(sys.argv[1]), int(sys.argv[2]), {}
 for case in json.loads(sys.argv[3]):
     bpy.ops.wm.read_homefile(use_empty=True)
     scene = bpy.context.scene
-    configure_cycles(scene, W, H, samples=4, seed=1, denoise=False)
+    configure_cycles(scene, W, H, 1, CyclesSettings(samples=4, denoise=False))
     set_multilayer_exr(scene)
     scene.view_layers[0].use_pass_z = True  # read_render checks the passes the generator writes
     dev = PRESETS[case["preset"]]

@@ -67,10 +67,10 @@ def test_sun_lamp_points_where_the_sky_draws_its_sun(tmp_path):
     code = f"""
 import bpy, numpy as np, json
 from mathutils import Vector
-from generator.blender.render import configure_cycles, read_exr_passes, reset_scene, set_multilayer_exr
+from generator.blender.render import CyclesSettings, configure_cycles, read_exr_passes, reset_scene, set_multilayer_exr
 from generator.blender.world import build_world
 scene = reset_scene()
-configure_cycles(scene, 16, 16, 1, 0, denoise=False)
+configure_cycles(scene, 16, 16, 0, CyclesSettings(1, denoise=False))
 scene.view_layers[0].use_pass_z = True
 spec = {{"kind": "sky", "sky_type": "MULTIPLE_SCATTERING", "sun_elevation_deg": 30.0, "sun_rotation_deg": 70.0,
         "altitude_m": 100.0, "air_density": 1.0, "aerosol_density": 1.0, "ozone_density": 1.0,

@@ -21,20 +21,11 @@ def render_preview(
     from models.blender import MM, strawberry_object
 
     from ..spec.camera_sampling import look_at_blender as look_at_matrix
-    from .render import configure_cycles, reset_scene
+    from .render import CyclesSettings, configure_cycles, reset_scene
 
     scene = reset_scene()
-    configure_cycles(
-        scene,
-        width,
-        height,
-        samples,
-        seed,
-        denoise=True,
-        denoiser_quality="ACCURATE",
-        adaptive_threshold=0.02,
-        max_bounces=6,
-    )
+    quality = CyclesSettings(samples, denoiser_quality="ACCURATE", adaptive_threshold=0.02, max_bounces=6)
+    configure_cycles(scene, width, height, seed, quality)
     world = bpy.data.worlds.new("preview_world")
     use_node_tree(world)
     world.node_tree.nodes["Background"].inputs["Color"].default_value = (0.55, 0.58, 0.62, 1)

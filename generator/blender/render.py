@@ -5,10 +5,15 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .compat import exr_output
+
+if TYPE_CHECKING:
+    from ..spec.config import RenderCfg
 
 
 def reset_scene():
@@ -22,49 +27,86 @@ def reset_scene():
     return scene
 
 
-def configure_cycles(
-    scene,
-    width: int,
-    height: int,
-    samples: int,
-    seed: int,
-    denoise: bool = True,
-    denoiser_quality: str = "FAST",
-    adaptive_threshold: float = 0.05,
-    max_bounces: int = 4,
-    threads: int = 0,
-    light_tree: bool = False,
-    filter_width: float = 1.5,
-):
-    """Cycles CPU set-up. ``denoiser_quality`` is Open Image Denoise's prefilter: NONE, FAST or ACCURATE."""
+@dataclass(frozen=True)
+class CyclesSettings:
+    """How Cycles renders: samples, Open Image Denoise (``denoiser_quality`` is its prefilter: NONE, FAST or
+    ACCURATE), adaptive sampling's noise threshold (0: off), light-path bounces, CPU threads (0: automatic),
+    the light tree and the pixel filter's width (px)."""
+
+    samples: int
+    denoise: bool = True
+    denoiser_quality: str = "FAST"
+    adaptive_threshold: float = 0.05
+    max_bounces: int = 4
+    threads: int = 0
+    light_tree: bool = False
+    filter_width: float = 1.5
+
+    @classmethod
+    def from_render_config(cls, r: RenderCfg) -> CyclesSettings:
+        """The settings of a config's ``render:`` section."""
+        return cls(
+            samples=r.samples,
+            denoise=r.denoise,
+            denoiser_quality=r.denoiser_quality,
+            adaptive_threshold=r.adaptive_threshold,
+            max_bounces=r.max_bounces,
+            threads=r.threads,
+            light_tree=r.light_tree,
+            filter_width=r.filter_width,
+        )
+
+
+def configure_cycles(scene, width: int, height: int, seed: int, settings: CyclesSettings) -> None:
+    """Set ``scene`` up to render with Cycles on the CPU at ``width`` x ``height`` with noise seed ``seed``
+    and ``settings``, Standard view transform; returns None."""
     from .devices import probe_quietly
 
     probe_quietly()  # no "CUEW/HIPEW initialization failed" lines on CPU-only machines
     scene.render.engine = "CYCLES"
     c = scene.cycles
     c.device = "CPU"
-    c.samples = int(samples)
     c.seed = int(seed) % (2**31)
-    c.use_adaptive_sampling = adaptive_threshold > 0
-    if adaptive_threshold > 0:
-        c.adaptive_threshold = float(adaptive_threshold)
-    c.use_denoising = bool(denoise)
-    if denoise:
+    _set_sampling(c, settings)
+    _set_light_paths(c, settings)
+    _set_output(scene, width, height, settings.threads)
+    scene.view_settings.view_transform = "Standard"
+    scene.view_settings.look = "None"
+    scene.view_settings.exposure = 0.0
+    scene.view_settings.gamma = 1.0
+
+
+def _set_sampling(c, s: CyclesSettings) -> None:
+    """Samples, adaptive sampling, denoising and the pixel filter of ``scene.cycles`` ``c``."""
+    c.samples = int(s.samples)
+    c.use_adaptive_sampling = s.adaptive_threshold > 0
+    if s.adaptive_threshold > 0:
+        c.adaptive_threshold = float(s.adaptive_threshold)
+    c.use_denoising = bool(s.denoise)
+    if s.denoise:
         c.denoiser = "OPENIMAGEDENOISE"
-        c.denoising_prefilter = denoiser_quality
-        c.denoising_input_passes = "RGB_ALBEDO_NORMAL" if denoiser_quality != "NONE" else "RGB"
-    c.max_bounces = int(max_bounces)
-    c.diffuse_bounces = min(2, int(max_bounces))
-    c.glossy_bounces = min(2, int(max_bounces))
-    c.transmission_bounces = min(4, int(max_bounces))
+        c.denoising_prefilter = s.denoiser_quality
+        c.denoising_input_passes = "RGB_ALBEDO_NORMAL" if s.denoiser_quality != "NONE" else "RGB"
+    c.filter_width = float(s.filter_width)
+
+
+def _set_light_paths(c, s: CyclesSettings) -> None:
+    """Bounces, caustics, tiling and the light tree of ``scene.cycles`` ``c``."""
+    c.max_bounces = int(s.max_bounces)
+    c.diffuse_bounces = min(2, int(s.max_bounces))
+    c.glossy_bounces = min(2, int(s.max_bounces))
+    c.transmission_bounces = min(4, int(s.max_bounces))
     c.transparent_max_bounces = 4
     c.volume_bounces = 0
     c.caustics_reflective = False
     c.caustics_refractive = False
     c.use_auto_tile = False
     # two lights (a point and an emissive ceiling): the light tree only costs time here (measured ~27 %)
-    c.use_light_tree = bool(light_tree)
-    c.filter_width = float(filter_width)
+    c.use_light_tree = bool(s.light_tree)
+
+
+def _set_output(scene, width: int, height: int, threads: int) -> None:
+    """Resolution, an opaque film, persistent data between views and the render threads."""
     scene.render.resolution_x = int(width)
     scene.render.resolution_y = int(height)
     scene.render.resolution_percentage = 100
@@ -74,10 +116,6 @@ def configure_cycles(
     scene.render.threads_mode = "FIXED" if threads else "AUTO"
     if threads:
         scene.render.threads = int(threads)
-    scene.view_settings.view_transform = "Standard"
-    scene.view_settings.look = "None"
-    scene.view_settings.exposure = 0.0
-    scene.view_settings.gamma = 1.0
 
 
 def set_camera_intrinsics(cam_obj, K: np.ndarray, width: int, height: int):

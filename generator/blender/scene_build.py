@@ -156,27 +156,14 @@ def _plane(name, size, loc, rot_euler, material, collection):
 def new_render_scene(spec, cfg: Config):
     """An empty scene with Cycles, the render device and the passes the annotation reads, and the world."""
     from .devices import apply_render_device, resolve_device
-    from .render import configure_cycles, reset_scene
+    from .render import CyclesSettings, configure_cycles, reset_scene
     from .world import build_world
 
     scene = reset_scene()
     W, H = cfg.camera.width, cfg.camera.height
     r = cfg.render
     resolve_device(r.device)  # probe first, quietly: Cycles prints CUEW/HIPEW warnings on its first probe
-    configure_cycles(
-        scene,
-        W,
-        H,
-        r.samples,
-        spec.cycles_seed,
-        denoise=r.denoise,
-        denoiser_quality=r.denoiser_quality,
-        adaptive_threshold=r.adaptive_threshold,
-        max_bounces=r.max_bounces,
-        threads=r.threads,
-        light_tree=r.light_tree,
-        filter_width=r.filter_width,
-    )
+    configure_cycles(scene, W, H, spec.cycles_seed, CyclesSettings.from_render_config(r))
     apply_render_device(scene, r.device)
     vl = scene.view_layers[0]
     vl.use_pass_z = True
