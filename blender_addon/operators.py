@@ -1,19 +1,15 @@
-"""Operators under ``strawberry.``: add, vary shape, randomise sepals, material, BOP export, preview."""
+"""Operators under ``strawberry.``: add, vary shape, randomise sepals, material, BOP export, preview (its child
+process is ``preview_process``'s job)."""
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-import tempfile
-import time
 from pathlib import Path
 
 import bpy
 import numpy as np
 from bpy.props import BoolProperty, EnumProperty, FloatProperty, IntProperty, StringProperty
 
-from . import core
+from . import core, preview_process
 from .prefs import get_prefs
 
 VARIANT_ITEMS = [
@@ -266,128 +262,6 @@ class STRAWBERRY_OT_export_bop_model(bpy.types.Operator):
         return {"FINISHED"}
 
 
-# ----------------------------------------------------------------------------------------------------------
-# Preview: the generator in a background process
-
-_JOBS: dict[str, dict] = {}
-
-
-def preview_site_dirs() -> list[str]:
-    """Where the preview's child finds the project and the extension's wheels: the folder this process
-    imported the project from (Blender installs an extension's wheels into one site-packages folder,
-    ``extensions/.local/lib/pythonX.Y/site-packages`` of the user's resources), then that folder itself."""
-    import models
-
-    dirs = [str(Path(models.__file__).resolve().parent.parent)]
-    try:
-        ext = (
-            Path(bpy.utils.user_resource("EXTENSIONS"))
-            / ".local"
-            / "lib"
-            / ("python{}.{}".format(*sys.version_info[:2]))
-            / "site-packages"
-        )
-    except (RuntimeError, ValueError, TypeError):
-        ext = None
-    if ext is not None and ext.is_dir() and str(ext.resolve()) not in dirs:
-        dirs.append(str(ext.resolve()))
-    return dirs
-
-
-def preview_command(
-    assets: Path, out: Path, config: str, views: int, resolution: str, samples: int, site_dirs=()
-) -> list[str]:
-    args = [
-        "--out",
-        str(out),
-        "--assets",
-        str(assets),
-        "--scenes",
-        "1",
-        "--views",
-        str(views),
-        "--resolution",
-        resolution,
-        "--samples",
-        str(samples),
-        "--quiet",
-    ]
-    if config:
-        args += ["--config", config]
-    if bpy.app.binary_path:  # a Blender binary: run the generator in background Blender
-        # Blender's Python ignores PYTHONPATH unless --python-use-system-env: put the wheels' folder on sys.path
-        expr = (
-            f"import sys; sys.path[:0] = {list(site_dirs)!r}; from generator.cli import main; "
-            "sys.exit(main(['generate'] + sys.argv[sys.argv.index('--') + 1:]))"
-        )
-        return [bpy.app.binary_path, "-b", "--python-expr", expr, "--", *args]
-    return [sys.executable, "-m", "generator", "generate", *args]  # the bpy module from PyPI (PYTHONPATH)
-
-
-def poll_preview_job(job_id: str):
-    """Timer callback: load the first image when the process ends. Returns None to stop polling."""
-    job = _JOBS.get(job_id)
-    if job is None:
-        return None
-    rc = job["proc"].poll()
-    if rc is None:
-        return 0.5
-    job["returncode"] = rc
-    out = Path(job["out"])
-    imgs = sorted((out / "train_pbr" / "000000" / "rgb").glob("000000.*"))
-    if rc == 0 and imgs:
-        name = "Strawberry Preview"
-        old = bpy.data.images.get(name)
-        if old is not None:
-            bpy.data.images.remove(old)
-        img = bpy.data.images.load(str(imgs[0]))
-        img.name = name
-        job["image"] = img.name
-        for win in getattr(bpy.context.window_manager, "windows", []):
-            for area in win.screen.areas:
-                if area.type == "IMAGE_EDITOR":
-                    area.spaces.active.image = img
-    else:
-        job["error"] = Path(job["log"]).read_text()[-2000:] if Path(job["log"]).exists() else "no log"
-        job["message"] = preview_failure_message(job["error"], job["log"])
-        _show_in_ui(job["message"])
-    job["done"] = True
-    wm = getattr(bpy.context, "window_manager", None)
-    if wm is not None:
-        wm["strawberry_preview_status"] = job.get("message") or f"preview loaded as '{job.get('image')}'"
-    return None
-
-
-def preview_failure_message(log_text: str, log_path) -> str:
-    """One line for the UI from the generator's log: its error, plus what to do when a module is missing."""
-    lines = [ln.strip() for ln in (log_text or "").splitlines() if ln.strip()]
-    at = next((i for i in range(len(lines) - 1, -1, -1) if "error" in lines[i].lower()), len(lines) - 1)
-    # the error line and the detail lines after it (a config error names the key on the next line)
-    err = "; ".join(lines[at : at + 4])[-400:] if lines else "no output"
-    msg = f"Generate Preview failed: {err}"
-    if "No module named" in err:
-        msg += (
-            " - the generator needs its Python dependencies (pyyaml, pydantic, scipy, trimesh, OpenEXR, "
-            "imageio, pillow, tqdm): install the extension zip that `strawberry-synth build-addon --platform "
-            "<this platform>` builds (it carries their wheels), or pip install them into this Blender's Python"
-        )
-    return msg + f" (log: {log_path})"
-
-
-def _show_in_ui(message: str) -> None:
-    """A timer cannot report(): show an error popup in the window, and print it to the console."""
-    print(message, file=sys.stderr)
-    wm = getattr(bpy.context, "window_manager", None)
-    if bpy.app.background or wm is None or not getattr(wm, "windows", None):
-        return  # no UI (a popup there crashes the bpy module); the panel shows the status line
-    try:
-        wm.popup_menu(
-            lambda menu, _ctx: menu.layout.label(text=message[:300]), title="Strawberry", icon="ERROR"
-        )
-    except (RuntimeError, AttributeError):
-        pass
-
-
 class STRAWBERRY_OT_generate_preview(bpy.types.Operator):
     """Render a few generator views of the selected strawberries in a background process"""
 
@@ -413,51 +287,27 @@ class STRAWBERRY_OT_generate_preview(bpy.types.Operator):
             return {"CANCELLED"}
         prefs = get_prefs(context)
         root = Path(bpy.path.abspath(prefs.output_dir))
-        stamp = time.strftime("%Y%m%d-%H%M%S") + f"-{os.getpid()}-{len(_JOBS)}"
-        assets_dir = root / f"preview_{stamp}" / "assets"
-        out = root / f"preview_{stamp}" / "dataset"
+        job_id = preview_process.new_job_id()
+        out = root / f"preview_{job_id}" / "dataset"
         try:
-            assets = export_objects(objs, assets_dir)
+            assets = export_objects(objs, root / f"preview_{job_id}" / "assets")
         except (RuntimeError, OSError, ValueError) as e:
             self.report({"ERROR"}, str(e))
             return {"CANCELLED"}
-        # the child must find the project and its dependencies where this process found them (the add-on's wheels)
-        site_dirs = preview_site_dirs()
-        cmd = preview_command(
-            assets,
-            out,
-            bpy.path.abspath(prefs.config_path) if prefs.config_path else "",
-            self.views,
-            self.resolution,
-            self.samples,
-            site_dirs,
-        )
-        log = out.parent / "generator.log"
-        fh = open(log, "w")  # noqa: SIM115 - the child process writes to it after we return
-        env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join(
-            site_dirs + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p and p not in site_dirs]
-        )
-        proc = subprocess.Popen(cmd, stdout=fh, stderr=subprocess.STDOUT, env=env, cwd=tempfile.gettempdir())
-        job_id = stamp
-        _JOBS[job_id] = {"proc": proc, "out": str(out), "log": str(log), "done": False, "cmd": cmd}
+        config = bpy.path.abspath(prefs.config_path) if prefs.config_path else ""
+        request = preview_process.PreviewRequest(config, self.views, self.resolution, self.samples)
+        preview_process.start_preview_job(job_id, assets, out, request)
         context.window_manager["strawberry_last_preview"] = job_id
-        if self.wait:
-            proc.wait()
-            poll_preview_job(job_id)
-            job = _JOBS[job_id]
-            if job.get("error"):
-                self.report({"ERROR"}, job["message"])
-                return {"CANCELLED"}
-            self.report({"INFO"}, f"preview image loaded as '{job['image']}' ({out})")
-        else:
-            bpy.app.timers.register(lambda: poll_preview_job(job_id), first_interval=0.5)
+        if not self.wait:
+            preview_process.poll_in_background(job_id)
             self.report({"INFO"}, f"generator running in the background; output in {out}")
+            return {"FINISHED"}
+        job = preview_process.wait_for_job(job_id)
+        if job.get("error"):
+            self.report({"ERROR"}, job["message"])
+            return {"CANCELLED"}
+        self.report({"INFO"}, f"preview image loaded as '{job['image']}' ({out})")
         return {"FINISHED"}
-
-
-def preview_job(job_id: str) -> dict | None:
-    return _JOBS.get(job_id)
 
 
 CLASSES = (
@@ -469,4 +319,4 @@ CLASSES = (
     STRAWBERRY_OT_generate_preview,
 )
 
-__all__ = ["CLASSES", "export_objects", "poll_preview_job", "preview_failure_message", "preview_job"]
+__all__ = ["CLASSES", "export_objects"]

@@ -12,7 +12,7 @@ bpy = pytest.importorskip("bpy")
 
 import blender_addon  # noqa: E402
 from blender_addon import core, panel, prefs  # noqa: E402
-from blender_addon.operators import poll_preview_job, preview_job  # noqa: E402
+from blender_addon.preview_process import poll_preview_job, preview_job  # noqa: E402
 from models.blender import object_vertices_mm  # noqa: E402
 from models.strawberry import PART_LEAF, StrawberryParams, build_strawberry, model_origin  # noqa: E402
 
@@ -187,7 +187,7 @@ def test_params_from_properties():
 
 
 def test_preview_failure_message_keeps_the_detail_lines():
-    from blender_addon.operators import preview_failure_message
+    from blender_addon.preview_process import preview_failure_message
 
     log = (
         "render device: CPU\nstrawberry-synth generate: error: cfg.yaml: invalid config\n"
@@ -207,7 +207,7 @@ def test_preview_failure_message_keeps_the_detail_lines():
 
 def test_preview_child_finds_the_project_where_this_process_did():
     import models
-    from blender_addon.operators import preview_site_dirs
+    from blender_addon.preview_process import preview_site_dirs
 
     dirs = preview_site_dirs()
     assert dirs[0] == str(Path(models.__file__).resolve().parent.parent)

@@ -146,7 +146,7 @@ SCRIPT = textwrap.dedent("""
     assert bpy.ops.strawberry.export_bop_model(directory={out!r} + "/bop") == {{"FINISHED"}}
     result["vertices_mm"] = (verts(obj, world=False) * 1000).tolist()  # the model frame, as exported
 
-    ops = import_module([m for m in sys.modules if m.endswith("strawberry_synth.operators")][0])
+    ops = import_module([m for m in sys.modules if m.endswith("strawberry_synth.preview_process")][0])
     wm = bpy.context.window_manager
     # the preview, blocking (for scripts) and in the background (a timer polls the child process)
     assert bpy.ops.strawberry.generate_preview(views=1, resolution="64x48", samples=1, wait=True) == {{"FINISHED"}}
