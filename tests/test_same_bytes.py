@@ -28,7 +28,7 @@ PROBE = ROOT / "tests" / "geometry_digest.py"
 
 # the modules whose results feed models, scene specs, poses, masks and depth
 BUILDERS = [
-    "models/strawberry.py",
+    *sorted(str(p.relative_to(ROOT)) for p in (ROOT / "models" / "strawberry").glob("*.py")),
     *sorted(str(p.relative_to(ROOT)) for p in (ROOT / "models" / "plant").glob("*.py")),
     "models/deform.py",
     "models/export.py",

@@ -24,6 +24,7 @@ from .config import Config, FieldCfg
 from .scene_spec import (
     STAGE_RANGES,
     ProceduralBackground,
+    Quat,
     SceneSpec,
     StrawberrySpec,
     Vec3,
@@ -137,6 +138,17 @@ def _surface(rng, name: str) -> Surface:
 
 
 _K = TypeVar("_K")
+Stage = Literal["unripe", "turning", "ripe"]
+
+
+def _quat(q) -> Quat:
+    """A quaternion (4 numbers) as the spec's tuple of floats."""
+    return (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
+
+
+def _vec3(v) -> Vec3:
+    """A 3-vector as the spec's tuple of floats."""
+    return (float(v[0]), float(v[1]), float(v[2]))
 
 
 def _pick(rng, weights: dict[_K, float]) -> _K:
@@ -201,7 +213,7 @@ class _BerryPool:
 
     models: list
     cache: Any  # a ModelCache
-    stages: list[str]
+    stages: list[Stage]
     weights: np.ndarray
     jitter: float
 
@@ -410,7 +422,7 @@ def _place(rng, planted: _Planted, pool: _BerryPool) -> _Placement:
             continue
         picks = [pool.models[int(rng.integers(len(pool.models)))] for _ in mesh.slots]
         # one stage per truss, jittered per berry: a truss ripens from its first fruit outwards
-        truss_stage: dict[int, str] = {}
+        truss_stage: dict[int, Stage] = {}
         placed = place_berries(mesh, [pool.cache.low(m.obj_id) for m in picks], rng)
         for pb in placed:
             m = picks[pb.berry]
@@ -431,8 +443,8 @@ def _place(rng, planted: _Planted, pool: _BerryPool) -> _Placement:
                     ripeness=round(r, 4),
                     ripeness_stage=stage,
                     instance_seed=int(rng.integers(0, 2**31 - 1)),
-                    rotation_wxyz=tuple(float(x) for x in q),
-                    location=tuple(float(x) for x in t_w),
+                    rotation_wxyz=_quat(q),
+                    location=_vec3(t_w),
                     plant=pi,
                     slot=int(pb.slot),
                 )
@@ -503,7 +515,7 @@ def _leaf_clearance_world(
     return clear
 
 
-def _ripeness(rng, pool: _BerryPool, truss_stage: dict[int, str], truss: int) -> tuple[str, float]:
+def _ripeness(rng, pool: _BerryPool, truss_stage: dict[int, Stage], truss: int) -> tuple[Stage, float]:
     """A berry's ripeness stage and value: its truss's stage (drawn for the truss's first berry) 70 % of the
     time, else one of its own; the value jittered within the stage's range."""
     from materials.palette import RIPENESS_STAGES
@@ -567,13 +579,15 @@ def _flowers(
             d = fm.matmul(M[:3, :3], slot.direction)
             end = fm.matmul(M[:3, :3], slot.point_mm * 1e-3) + M[:3, 3]
             if rng.random() < 0.6:
-                kind, size, obj_id = "flower", float(rng.uniform(20.0, 30.0)), None
+                kind: Literal["flower", "fruitlet"] = "flower"
+                size, obj_id = float(rng.uniform(20.0, 30.0)), None
                 R = align(np.array([0.0, 0.0, 1.0]), d)
                 t = end
                 reach = 0.016
             else:
                 m = models[int(rng.integers(len(models)))]
-                kind, size, obj_id = "fruitlet", float(rng.uniform(0.3, 0.45)), m.obj_id
+                kind = "fruitlet"
+                size, obj_id = float(rng.uniform(0.3, 0.45)), m.obj_id
                 top, up = berry_stem_top(cache.low(m.obj_id))
                 R = align(up, -d)
                 t = end - fm.matmul(R, top * 1e-3 * size)
@@ -587,8 +601,8 @@ def _flowers(
                     kind=kind,
                     plant=pi,
                     slot=si,
-                    rotation_wxyz=tuple(float(x) for x in q),
-                    location=tuple(float(x) for x in t),
+                    rotation_wxyz=_quat(q),
+                    location=_vec3(t),
                     size=size,
                     obj_id=obj_id,
                     seed=int(rng.integers(0, 2**31 - 1)),

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..strawberry import _ellipsoid, orient_outward
+from ..strawberry import ellipsoid, orient_outward
 from .leaves import Crown, add_leaves
 from .mesh import PART_CROWN, MeshBuilder, PlantMesh
 from .params import PlantParams
@@ -36,7 +36,7 @@ def build_plant(p: PlantParams) -> PlantMesh:
 
 def _add_crown(b: MeshBuilder, p: PlantParams) -> Crown:
     """Append the crown, a squat ellipsoid at the base, to ``b``; returns where the organs leave it."""
-    ev, ef = _ellipsoid(16)
+    ev, ef = ellipsoid(16)
     cr = p.crown_radius_mm
     ev = ev[:, [1, 2, 0]] * np.array([cr, cr, 0.9 * cr]) + np.array([0, 0, 0.9 * cr])
     b.add(ev, orient_outward(ev, ef), PART_CROWN)

@@ -15,12 +15,12 @@ FLOWER_PETAL, FLOWER_CENTRE = 0, 1
 def build_flower(rng: np.random.Generator, diameter_mm: float = 25.0):
     """A strawberry flower: five white, cupped, obovate petals around a yellow receptacle, facing +Z, its
     base (where the pedicel joins) at the origin. Returns (vertices mm, faces, part: 0 petal, 1 centre)."""
-    from ..strawberry import _ellipsoid
+    from ..strawberry import ellipsoid
 
     V, F, P = [], [], []
     n = 0
     cr = 0.16 * diameter_mm
-    ev, ef = _ellipsoid(12)
+    ev, ef = ellipsoid(12)
     ev = ev[:, [1, 2, 0]] * np.array([cr, cr, 0.7 * cr]) + np.array([0, 0, 0.6 * cr])
     V.append(ev)
     F.append(orient_outward(ev, ef))
