@@ -1,4 +1,4 @@
-"""Make docs/plant_preview.png: one procedural strawberry plant (models/plant.py) with three hanging berries.
+"""Make docs/plant_preview.png: one procedural strawberry plant (models.plant) with three hanging berries.
 
     python docs/make_plant_preview.py [--samples 16] [--out docs/plant_preview.png]
 

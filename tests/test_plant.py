@@ -1,4 +1,4 @@
-"""Procedural strawberry plant (models/plant.py): determinism, leaves, closed leaflets, teeth, berries."""
+"""Procedural strawberry plant (models.plant): determinism, leaves, closed leaflets, teeth, berries."""
 
 import hashlib
 import subprocess

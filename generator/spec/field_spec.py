@@ -1,4 +1,4 @@
-"""The ``field`` scene kind, bpy-free: a row of strawberry plants (models/plant.py) on a table-top gutter or a
+"""The ``field`` scene kind, bpy-free: a row of strawberry plants (models.plant) on a table-top gutter or a
 raised bed, in a greenhouse or in the open, seen from the aisle as a harvesting robot's camera sees it.
 
 World frame (metres): the row runs along +x; the support (gutter or bed) is centred on y = 0 with its top at
