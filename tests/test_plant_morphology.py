@@ -37,7 +37,7 @@ def test_preset_plants_stay_inside_the_published_ranges(preset):
 
 
 def test_the_occlusion_control_scales_leaves_and_the_morphology_check_can_fail():
-    from generator.spec.field_spec import sample_field  # noqa: F401 (the key is a field one)
+    from generator.spec.field_sampling import sample_field  # noqa: F401 (the key is a field one)
 
     cfg = load_config(ROOT / "configs" / "field_bed.yaml")
     assert cfg.field.leaf_density == 1.0

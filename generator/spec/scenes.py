@@ -5,7 +5,8 @@ as the typed spec of its kind. Above ``scene_spec`` (the table-top kind and the 
 from __future__ import annotations
 
 from .config import Config
-from .field_spec import FieldSpec, sample_field
+from .field_sampling import sample_field
+from .field_spec import FieldSpec
 from .scene_spec import SceneSpec, TableTopSpec, sample_table_top
 
 
