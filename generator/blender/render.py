@@ -17,6 +17,7 @@ if TYPE_CHECKING:
 
 
 def reset_scene():
+    """An empty scene (the home file, without meshes, materials, images, lights or cameras); returns it."""
     import bpy
 
     bpy.ops.wm.read_homefile(use_empty=True)

@@ -92,6 +92,7 @@ class FieldSpec(SceneSpec):
     placement: dict[str, Any] = {}  # what placement dropped, and the worst clearances (mm)
 
     def log(self) -> dict:
+        """The spec as JSON-ready data (what scene_spec.json logs), unset fields left out."""
         return self.model_dump(mode="json", exclude_none=True)
 
 

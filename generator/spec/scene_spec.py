@@ -149,6 +149,7 @@ class SceneSpec(_Spec):
     strawberries: list[StrawberrySpec]
 
     def log(self) -> dict:
+        """The spec as JSON-ready data (what scene_spec.json logs), unset fields left out."""
         return self.model_dump(mode="json", exclude_none=True)
 
 

@@ -66,6 +66,7 @@ class PlantMesh:
     leaf_count: int = 0
 
     def submesh(self, face_mask):
+        """The faces selected by ``face_mask`` (and the vertices they use) as a trimesh."""
         import trimesh
 
         f = self.faces[face_mask]

@@ -79,13 +79,16 @@ class PlantParams:
     seed: int = 0  # drives per-organ variation (azimuths, lengths, bends)
 
     def replace(self, **kw) -> PlantParams:
+        """A copy with the fields in ``kw`` changed."""
         return dataclasses.replace(self, **kw)
 
     def to_dict(self) -> dict:
+        """The parameters as a JSON-ready dict (``from_dict`` reads it back)."""
         return dataclasses.asdict(self)
 
     @classmethod
     def from_dict(cls, d: dict) -> PlantParams:
+        """The parameters of a dict from ``to_dict``; raises ValueError naming unknown keys."""
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = set(d) - known
         if unknown:
@@ -93,6 +96,7 @@ class PlantParams:
         return cls(**d)
 
     def validate(self) -> None:
+        """Returns None when every field is in its bounds; raises ValueError naming the first that is not."""
         for name, lo, hi in _SCALARS:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):

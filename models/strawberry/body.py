@@ -61,11 +61,13 @@ class BodySurface:
         return r * cross * (1.0 + bump)
 
     def z(self, t):
+        """Height (mm) of the body at ``t`` along the axis, before the top's dimple."""
         t = np.asarray(t, dtype=np.float64)
         L = self.p.length_mm
         return (t - 0.5) * L
 
     def point(self, t, theta):
+        """Points (..., 3) mm of the surface at (t, theta): bumps, the bent axis and the top's dimple included."""
         t = np.asarray(t, dtype=np.float64)
         theta = np.asarray(theta, dtype=np.float64)
         r = self.radius(t, theta)
@@ -76,6 +78,7 @@ class BodySurface:
         return np.stack(np.broadcast_arrays(x, y, z), axis=-1)
 
     def normal(self, t, theta, eps=1e-4):
+        """Unit outward normals (..., 3) of the surface at (t, theta), by central differences."""
         t = np.clip(np.asarray(t, dtype=np.float64), eps, 1 - eps)
         dt = self.point(t + eps, theta) - self.point(t - eps, theta)
         dth = self.point(t, theta + eps) - self.point(t, theta - eps)
@@ -94,6 +97,7 @@ def _t_grid(n: int) -> np.ndarray:
 
 
 def body_mesh(surf: BodySurface, res: Resolution):
+    """The body's closed mesh at ``res``: (vertices, faces, uv, t and theta of each vertex)."""
     t = _t_grid(res.rings)[1:-1]
     theta = np.linspace(0, 2 * np.pi, res.segments, endpoint=False)
     T, TH = np.meshgrid(t, theta, indexing="ij")

@@ -28,6 +28,8 @@ def _push_out(points: np.ndarray, surf: BodySurface, margin: float) -> np.ndarra
 
 
 def sepals(surf: BodySurface, p: StrawberryParams, res: Resolution, rng: np.random.Generator):
+    """The ``p.sepal_count`` sepals around the top, each bent by one proportional edit and kept outside the
+    body: returns ([(vertices, faces, uv) per sepal], their tips (n, 3) mm)."""
     if p.sepal_count <= 0:
         return [], np.zeros((0, 3))
     z_top = surf.z(1.0) - surf.dimple
@@ -94,6 +96,7 @@ def sepals(surf: BodySurface, p: StrawberryParams, res: Resolution, rng: np.rand
 
 
 def stem(surf: BodySurface, p: StrawberryParams, res: Resolution, rng: np.random.Generator):
+    """The stem stub, a bent, tapering closed tube from the calyx: returns (vertices, faces, uv, centreline)."""
     z0 = surf.z(1.0) - surf.dimple - 0.5
     tilt = rng.normal(size=2) * 0.25
     bend = rng.normal(size=2)

@@ -31,6 +31,7 @@ class StrawberryMesh:
     origin_mm: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def body_z_range_mm(self) -> tuple[float, float]:
+        """The skin's lowest and highest z (mm)."""
         z = self.vertices[np.unique(self.faces[self.part == PART_SKIN]), 2]
         return float(z.min()), float(z.max())
 

@@ -77,9 +77,11 @@ class StrawberryParams:
     edits: tuple = ()
 
     def replace(self, **kw) -> StrawberryParams:
+        """A copy with the fields in ``kw`` changed."""
         return dataclasses.replace(self, **kw)
 
     def to_dict(self) -> dict:
+        """The parameters as a JSON-ready dict (``from_dict`` reads it back)."""
         d = dataclasses.asdict(self)
         d["spirals"] = list(self.spirals)
         d["edits"] = [list(e) for e in self.edits]
@@ -87,6 +89,7 @@ class StrawberryParams:
 
     @classmethod
     def from_dict(cls, d: dict) -> StrawberryParams:
+        """The parameters of a dict from ``to_dict``; raises ValueError naming unknown keys."""
         known = {f.name for f in dataclasses.fields(cls)}
         unknown = set(d) - known
         if unknown:
@@ -99,6 +102,7 @@ class StrawberryParams:
         return cls(**d)
 
     def validate(self) -> None:
+        """Returns None when every field is in its bounds; raises ValueError naming the first that is not."""
         if self.shape not in SHAPES:
             raise ValueError(f"shape must be one of {sorted(SHAPES)}, got {self.shape!r}")
         for name, lo, hi in (
