@@ -69,7 +69,14 @@ def test_blender_side_modules_import_with_numpy_only():
 
 # The bpy-free packages, every module of them (found by walking the packages, so a new module is covered),
 # and the pure modules of models/ and materials/: they import with Blender's modules unimportable.
-NO_BLENDER_PACKAGES = ("common", "bop", "generator.spec", "generator.run", "models.strawberry", "models.plant")
+NO_BLENDER_PACKAGES = (
+    "common",
+    "bop",
+    "generator.spec",
+    "generator.run",
+    "models.strawberry",
+    "models.plant",
+)
 NO_BLENDER_MODULES = (
     "generator.overrides",
     "models.deform",
