@@ -21,7 +21,7 @@ def main():
 
     import blender_addon
     from blender_addon import prefs
-    from blender_addon.operators import preview_job
+    from blender_addon.preview_process import preview_job
 
     bpy.ops.wm.read_homefile(use_empty=True)
     blender_addon.register()
