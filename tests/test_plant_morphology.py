@@ -49,7 +49,7 @@ def test_preset_plants_stay_inside_the_published_ranges(preset):
 
 
 def test_the_occlusion_control_scales_leaves_and_the_morphology_check_can_fail():
-    from generator.spec.field_spec import sample_field  # noqa: F401 (the key is a field one)
+    from generator.spec.field_sampling import sample_field  # noqa: F401 (the key is a field one)
 
     cfg = load_config(ROOT / "configs" / "field_bed.yaml")
     assert cfg.field.leaf_density == 1.0
@@ -113,10 +113,10 @@ def test_a_berry_lies_on_the_floor_touching_it():
         m = build_strawberry(sample_params(rng), EVAL_RES)
         top, up = berry_stem_top(m)
         pivot = np.array([40.0, 0.0, 5.0 + REST_HEIGHT_MM])
-        from models.plant import _align
+        from models.plant.rotations import align
 
         d = np.array([0.94, 0.0, -0.34])
-        R0 = _align(up, -d / np.linalg.norm(d))
+        R0 = align(up, -d / np.linalg.norm(d))
         R = lie_on_floor(m.vertices, R0, top, pivot, 5.0)
         assert R is not None
         v = (m.vertices - top) @ R.T + pivot

@@ -1,4 +1,4 @@
-"""The ``field`` scene kind, bpy-free: a row of strawberry plants (models/plant.py) on a table-top gutter or a
+"""The ``field`` scene kind, bpy-free: a row of strawberry plants (models.plant) on a table-top gutter or a
 raised bed, in a greenhouse or in the open, seen from the aisle as a harvesting robot's camera sees it.
 
 World frame (metres): the row runs along +x; the support (gutter or bed) is centred on y = 0 with its top at
@@ -7,46 +7,29 @@ support near its aisle edge, turned so that their trusses hang over the edge int
 from their pedicels (``models.plant.place_berries``); a berry that would cut into the support, the floor, a
 neighbouring plant's leaves or another berry is left off its slot. The sampler places them: each berry's
 world pose is part of the spec (``rotation_wxyz`` and ``location``), so the scene is built as logged.
+
+This module holds the spec types, the frames (plant and berry matrices, the cutting point) and the camera
+views; ``field_sampling`` samples a scene and ``field_placement`` hangs its berries and flowers.
 """
 
 from __future__ import annotations
 
-from typing import Any, Literal, TypeVar
+from typing import Any, Literal
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 from common import fixedmath as fm
-from common.quaternions import matrix_from_quat_wxyz, quat_wxyz_from_matrix
+from common.quaternions import matrix_from_quat_wxyz
 
 from .config import Config
 from .scene_spec import (
-    STAGE_RANGES,
     ProceduralBackground,
     SceneSpec,
     StrawberrySpec,
     Vec3,
     _Spec,
-    scene_rngs,
-    scene_seed_sequence,
 )
-
-# sRGB tones (two per surface) and the procedural texture each surface is drawn with
-SURFACES = {
-    "substrate": ("soil", (0.24, 0.15, 0.08), (0.12, 0.07, 0.04)),  # coir / peat slab
-    "plastic": ("concrete", (0.88, 0.88, 0.86), (0.70, 0.71, 0.70)),  # white-on-black gutter foil
-    "mulch": ("concrete", (0.06, 0.06, 0.065), (0.03, 0.03, 0.035)),  # black plastic mulch
-    "white_mulch": ("concrete", (0.80, 0.80, 0.78), (0.64, 0.64, 0.62)),  # white-on-black plastic mulch
-    "straw": ("straw", (0.80, 0.68, 0.40), (0.42, 0.32, 0.15)),
-    "soil": ("soil", (0.33, 0.23, 0.14), (0.18, 0.12, 0.07)),
-    "concrete": ("concrete", (0.55, 0.55, 0.53), (0.42, 0.42, 0.40)),
-    "groundcover": ("fabric", (0.85, 0.86, 0.84), (0.70, 0.71, 0.70)),  # white woven floor cover
-    "steel": ("metal", (0.70, 0.70, 0.72), (0.55, 0.55, 0.58)),
-    "gutter": ("concrete", (0.90, 0.90, 0.88), (0.78, 0.78, 0.76)),  # the gutter's sides (white)
-    "bed_side": ("soil", (0.30, 0.21, 0.13), (0.12, 0.08, 0.05)),  # a raised bed's earth wall: clods, stones
-}
-# matte, embossed plastics: rough enough that the sun leaves no mirror hotspot on the mulch
-_PLASTICS = ("plastic", "mulch", "white_mulch", "gutter")
 
 
 class Surface(_Spec):
@@ -109,39 +92,8 @@ class FieldSpec(SceneSpec):
     placement: dict[str, Any] = {}  # what placement dropped, and the worst clearances (mm)
 
     def log(self) -> dict:
+        """The spec as JSON-ready data (what scene_spec.json logs), unset fields left out."""
         return self.model_dump(mode="json", exclude_none=True)
-
-
-def _surface(rng, name: str) -> Surface:
-    from materials.backgrounds import _jitter_color
-
-    kind, a, b = SURFACES[name]
-    mat = {
-        "kind": kind,
-        "color_a": _jitter_color(rng, a, 0.02, 0.15, 0.15),
-        "color_b": _jitter_color(rng, b, 0.02, 0.15, 0.15),
-        "scale": float(rng.uniform(2.0, 5.0)),
-        "roughness": float(rng.uniform(0.55, 0.8) if name in _PLASTICS else rng.uniform(0.7, 0.95)),
-        "bump": float(
-            rng.uniform(0.04, 0.12)
-            if name in _PLASTICS or name == "steel"
-            else rng.uniform(0.5, 0.9)
-            if name == "bed_side"
-            else rng.uniform(0.2, 0.5)
-        ),
-        "seed": float(rng.uniform(0, 1000)),
-        "rotation": float(rng.uniform(0, np.pi)),
-    }
-    return Surface(name=name, material=ProceduralBackground(**mat))
-
-
-_K = TypeVar("_K")
-
-
-def _pick(rng, weights: dict[_K, float]) -> _K:
-    keys = [k for k, w in weights.items() if w > 0]
-    w = np.array([weights[k] for k in keys], dtype=np.float64)
-    return keys[int(rng.choice(len(keys), p=w / w.sum()))]
 
 
 def plant_matrix(p: PlantSpec) -> np.ndarray:
@@ -150,327 +102,6 @@ def plant_matrix(p: PlantSpec) -> np.ndarray:
     M[:3, :3] = Rotation.from_euler("z", p.yaw_deg, degrees=True).as_matrix()
     M[:3, 3] = p.location
     return M
-
-
-def _support_box(spec_like) -> tuple[np.ndarray, np.ndarray]:
-    h, w, L = spec_like["height"], spec_like["width"], spec_like["length"]
-    return np.array([-L / 2, -w / 2, 0.0]), np.array([L / 2, w / 2, h])
-
-
-def sample_field(cfg: Config, scene_id: int, attempt: int = 0, cache=None) -> FieldSpec:
-    """Sample field scene ``scene_id`` (try ``attempt``) of a config with a ``field:`` section,
-    deterministically from the config's seed, the scene id and the attempt: support, structure, plants, the
-    berries placed on them, flowers, lights and world. ``cache`` (a ModelCache) keeps the built berry and
-    plant meshes for the next scenes."""
-    from models.plant import build_plant, sample_plant_params
-
-    from .models import ModelCache
-    from .worlds import sample_world
-
-    fc = cfg.field
-    assert fc is not None  # sample_spec samples a field scene only for a config with a field: section
-    sc = cfg.strawberries
-    models_cache = cache if cache is not None else ModelCache(cfg)
-    rng, cam_rng, cycles_seed = scene_rngs(cfg, scene_id, attempt)
-    world_rng = np.random.default_rng(scene_seed_sequence(cfg, scene_id, attempt).spawn(4)[3])
-    support = _pick(rng, fc.supports)
-    structure = _pick(rng, fc.structure)
-    if support == "gutter":
-        height = float(rng.uniform(*fc.gutter_height_m))
-        width = float(rng.uniform(*fc.gutter_width_m))
-        top = _surface(rng, str(fc.gutter_surfaces[int(rng.integers(len(fc.gutter_surfaces)))]))
-        side = _surface(rng, "gutter")
-        depth = float(rng.uniform(0.12, 0.18))
-        inset = (0.02, 0.045)
-    elif support == "bed":
-        height = float(rng.uniform(*fc.bed_height_m))
-        width = float(rng.uniform(*fc.bed_width_m))
-        top = _surface(rng, str(fc.bed_surfaces[int(rng.integers(len(fc.bed_surfaces)))]))
-        # plastic mulch drapes over the bed's sides; a soil or straw-covered bed shows its earth wall
-        side = top if top.name == "mulch" else _surface(rng, "bed_side")
-        depth = height
-        inset = (0.03, 0.06)
-    else:  # ground-grown: a low bed or a matted row; the plants stand back from its edge
-        height = float(rng.uniform(*fc.ground_height_m))
-        width = float(rng.uniform(*fc.ground_width_m))
-        top = _surface(rng, str(fc.ground_surfaces[int(rng.integers(len(fc.ground_surfaces)))]))
-        side = top if top.name != "straw" else _surface(rng, "bed_side")
-        depth = height
-        inset = (float(fc.ground_inset_m[0]), float(fc.ground_inset_m[1]))
-    if support == "ground" and top.name == "straw":  # a matted row: straw in the furrow too
-        ground = _surface(rng, "straw")
-    else:
-        ground = _surface(
-            rng,
-            ("groundcover" if rng.random() < 0.6 else "concrete") if structure == "greenhouse" else "soil",
-        )
-    aisle = float(rng.uniform(*fc.aisle_width_m))
-    n = int(rng.integers(fc.plants_per_row[0], fc.plants_per_row[1] + 1))
-    spacing = float(rng.uniform(*fc.plant_spacing_m))
-    length = n * spacing + 6.0  # the support runs on 3 m past the plants: its ends stay out of view
-    models = list(models_cache.table.values())
-    stages = list(sc.ripeness_mix)
-    w = np.array([sc.ripeness_mix[s] for s in stages], dtype=np.float64)
-    w /= w.sum()
-    lo, hi = _support_box({"height": height, "width": width, "length": length})
-    lo[2] = height - depth
-
-    plants, meshes = [], []
-    plant_cache = {}  # handed to the builder through the model cache: the same meshes, not built twice
-    # the back row stands behind the one the robot works, seen past it: on a gutter of its own 0.25-0.45 m
-    # behind (table tops come in pairs), or a second plant row 0.25-0.35 m further in on the same bed
-    rows = [(0, -width / 2)]
-    boxes = [(lo, hi)]
-    back_y = None
-    if rng.random() < fc.back_row:
-        if support == "gutter":
-            back_y = width / 2 + float(rng.uniform(0.25, 0.45))
-            rows.append((1, back_y))
-            boxes.append(
-                (lo + np.array([0.0, back_y + width / 2, 0.0]), hi + np.array([0.0, back_y + width / 2, 0.0]))
-            )
-        else:
-            gap = float(rng.uniform(0.25, 0.35))
-            if inset[1] + gap < width - 0.1:
-                rows.append((1, -width / 2 + gap))
-    ranges = dict(fc.plant)
-    if fc.leaf_density != 1.0:  # the occlusion control: more (or fewer) leaves than the preset's plants
-        from models.plant import DEFAULT_RANGES
-
-        lc_lo, lc_hi = ranges.get("leaf_count", DEFAULT_RANGES["leaf_count"])
-        ranges["leaf_count"] = (
-            int(np.clip(round(lc_lo * fc.leaf_density), 1, 40)),
-            int(np.clip(round(lc_hi * fc.leaf_density), 1, 40)),
-        )
-    # the surface the plants stand in, in the plant frame (mm above the crown base, which sits 5 mm deep):
-    # the gutter's rims stand 18 mm above its substrate
-    floor_mm = 5.0 + (18.0 if support == "gutter" else 0.0)
-    for row, edge in rows:
-        for k in range(n):
-            params = sample_plant_params(rng, ranges)
-            fruit = rng.random() < fc.fruiting_fraction  # the back row fruits too (seen past the first)
-            if not fruit:
-                params = params.replace(truss_count=0)
-            x = (k - (n - 1) / 2) * spacing + float(rng.normal(0, 0.015))
-            off = float(rng.uniform(*inset))
-            y = edge + off
-            face = -90.0  # trusses towards the aisle (-y)
-            # distance to the edge of the support the plant stands on, towards the aisle
-            to_edge = off + (edge + width / 2 if row == 1 and back_y is None else 0.0)
-            # the plant's +x faces the aisle, give or take 12 deg: leaves on the support's side lie on it,
-            # those past its edge hang over it, in front of the trusses (models.plant: floor_mm, edge_mm)
-            params = params.replace(floor_mm=floor_mm, edge_mm=round(to_edge * 1000.0 - 3.0, 3))
-            mesh = build_plant(params)
-            yaw = face + float(rng.uniform(-12, 12))
-            plant_cache[params] = mesh
-            plants.append(
-                PlantSpec(
-                    params=params.to_dict(),
-                    location=(float(x), float(y), float(height - 0.005)),
-                    yaw_deg=yaw,
-                    row=row,
-                    fruit=fruit,
-                )
-            )
-            meshes.append(mesh)
-
-    berries, dropped, worst, resting = _place(
-        rng, cfg, plants, meshes, models, models_cache, stages, w, boxes
-    )
-    flowers = _flowers(rng, fc, plants, meshes, berries, models, models_cache, boxes)
-    if cache is not None:
-        cache.plants = plant_cache
-    flash = float(rng.uniform(*fc.flash_strength_w)) if rng.random() < fc.flash else 0.0
-    # whitewashed (shaded) greenhouse glass scatters most of the light it lets through
-    roof_diffuse = float(rng.uniform(0.55, 0.9))
-    return FieldSpec(
-        scene_id=int(scene_id),
-        seed=int(cfg.seed),
-        attempt=int(attempt),
-        strawberries=berries,
-        support=support,
-        structure=structure,
-        support_height_m=height,
-        support_depth_m=depth,
-        support_width_m=width,
-        row_length_m=length,
-        aisle_width_m=aisle,
-        top=top,
-        side=side,
-        ground=ground,
-        plants=plants,
-        flowers=flowers,
-        pedicel_cut_mm=float(fc.pedicel_cut_mm),
-        back_support_y_m=back_y,
-        roof_diffuse=roof_diffuse,
-        flash_strength_w=flash,
-        world=sample_world(world_rng, cfg.world),
-        cycles_seed=cycles_seed,
-        camera_seed=int(cam_rng.integers(0, 2**63 - 1)),
-        placement={"dropped": dropped, "worst_leaf_clearance_mm": worst, "resting": resting},
-    )
-
-
-def _place(rng, cfg, plants, meshes, models, cache, stages, w, boxes):
-    """Hang berries on every fruiting plant; keep those clear of the support, the floor, other plants' leaves
-    and the other berries (1 mm). Returns (StrawberrySpec list, {reason: count}, worst leaf clearance mm)."""
-    from models.plant import berries_clear, berry_body, leaf_clearance, place_berries
-
-    sc = cfg.strawberries
-    dropped = {"support": 0, "floor": 0, "leaves": 0, "berries": 0}
-    resting = []  # indices (into the returned list) of the berries that lie on the support's top
-    bodies, out = [], []
-    worst = 10.0
-    mats = [plant_matrix(p) for p in plants]
-    for pi, (p, mesh) in enumerate(zip(plants, meshes, strict=True)):
-        if not p.fruit or not mesh.slots:
-            continue
-        picks = [models[int(rng.integers(len(models)))] for _ in mesh.slots]
-        # one stage per truss, jittered per berry: a truss ripens from its first fruit outwards
-        truss_stage = {}
-        placed = place_berries(mesh, [cache.low(m.obj_id) for m in picks], rng)
-        M = mats[pi]
-        for pb in placed:
-            m = picks[pb.berry]
-            low = cache.low(m.obj_id)
-            R_w = fm.matmul(M[:3, :3], pb.R)
-            t_w = fm.matmul(M[:3, :3], pb.t * 1e-3) + M[:3, 3]
-            v = fm.matmul(low.vertices * 1e-3, R_w.T) + t_w  # the whole berry: body, sepals and stem
-            rests = bool(mesh.slots[pb.slot].rests)
-            if _hits(v, boxes):  # it would cut into a support or the floor: let it lie on the surface
-                pivot = fm.matmul(M[:3, :3], mesh.slots[pb.slot].point_mm * 1e-3) + M[:3, 3]  # the stem top
-                R_s = _settle(low.vertices * 1e-3, R_w, t_w, pivot, pivot - M[:3, 3], boxes)
-                if R_s is None:
-                    dropped["floor" if np.any(v[:, 2] < 0.001) else "support"] += 1
-                    continue
-                t_w = pivot + fm.matmul(R_s, fm.matmul(R_w.T, t_w - pivot))
-                R_w = R_s
-                v = fm.matmul(low.vertices * 1e-3, R_w.T) + t_w
-                rests = True
-            body = berry_body(low, R_w * 1.0, t_w * 1000.0)  # world, mm
-            clear = 10.0
-            for qi, (q, qmesh) in enumerate(zip(plants, meshes, strict=True)):
-                if abs(q.location[0] - p.location[0]) > 0.45 or abs(q.location[1] - p.location[1]) > 0.45:
-                    continue
-                # the berry in plant q's frame (mm)
-                Mq = mats[qi]
-                Rq = fm.matmul(Mq[:3, :3].T, R_w)
-                tq = fm.matmul(Mq[:3, :3].T, t_w - Mq[:3, 3]) * 1000.0
-                clear = min(clear, leaf_clearance(qmesh, low, Rq, tq, clearance=False))
-            if clear < -1.0:
-                dropped["leaves"] += 1
-                continue
-            if not berries_clear(body, bodies, 1.0):
-                dropped["berries"] += 1
-                continue
-            worst = min(worst, clear)
-            bodies.append(body)
-            if rests:
-                resting.append(len(out))
-            slot = mesh.slots[pb.slot]
-            if slot.truss not in truss_stage:
-                truss_stage[slot.truss] = stages[int(rng.choice(len(stages), p=w))]
-            stage = (
-                truss_stage[slot.truss] if rng.random() < 0.7 else stages[int(rng.choice(len(stages), p=w))]
-            )
-            slo, shi = STAGE_RANGES[stage]
-            from materials.palette import RIPENESS_STAGES
-
-            r = float(
-                np.clip(
-                    RIPENESS_STAGES[stage] + rng.uniform(-sc.ripeness_jitter, sc.ripeness_jitter), slo, shi
-                )
-            )
-            q = quat_wxyz_from_matrix(R_w)
-            out.append(
-                StrawberrySpec(
-                    obj_id=m.obj_id,
-                    variant=m.variant,
-                    scale=m.scale,
-                    ripeness=round(r, 4),
-                    ripeness_stage=stage,
-                    instance_seed=int(rng.integers(0, 2**31 - 1)),
-                    rotation_wxyz=tuple(float(x) for x in q),
-                    location=tuple(float(x) for x in t_w),
-                    plant=pi,
-                    slot=int(pb.slot),
-                )
-            )
-    return out, dropped, round(float(worst), 3), resting
-
-
-def _hits(v: np.ndarray, boxes) -> bool:
-    """Any vertex (world metres) more than 1 mm inside a support box (lo, hi) or below the floor."""
-    if np.any(v[:, 2] < 0.001):
-        return True
-    return any(np.all((v > lo + 0.001) & (v < hi - 0.001), axis=1).any() for lo, hi in boxes)
-
-
-def _settle(v_model, R_w, t_w, pivot, outward, boxes, max_deg: float = 120.0):
-    """Swing a berry about its stem top (``pivot``), outwards from its plant, just far enough that it lies on
-    the support instead of cutting into it: the smallest swing (to ~0.1 deg) that clears, so the berry touches
-    the surface. Returns the new rotation, or None when no swing up to ``max_deg`` clears."""
-    from models.plant import _axis_angle, smallest_swing
-
-    u = np.array([outward[0], outward[1], 0.0])
-    if fm.norm(u) < 1e-9:
-        u = np.array([1.0, 0.0, 0.0])
-    axis = np.cross(u / fm.norm(u), [0.0, 0.0, 1.0])  # positive angles swing the berry outwards
-    rel = fm.matmul(v_model, R_w.T) + (t_w - pivot)
-
-    # lying on it: every vertex at least 0.5 mm above the surface
-    tops = [(lo, hi + np.array([0.0, 0.0, 0.0015])) for lo, hi in boxes]
-
-    def clear(deg):
-        return not _hits(fm.matmul(rel, _axis_angle(axis, np.deg2rad(deg)).T) + pivot, tops)
-
-    deg = smallest_swing(clear, max_deg)
-    return None if deg is None else fm.matmul(_axis_angle(axis, np.deg2rad(deg)), R_w)
-
-
-def _flowers(rng, fc, plants, meshes, berries, models, cache, boxes):
-    """Flowers and small green fruit on the slots no berry took (``field.flower_fraction`` of them), where
-    they clear the support and the floor."""
-    from models.plant import _align, berry_stem_top
-
-    taken = {(b.plant, b.slot) for b in berries}
-    out = []
-    for pi, (p, mesh) in enumerate(zip(plants, meshes, strict=True)):
-        M = plant_matrix(p)
-        for si, slot in enumerate(mesh.slots):
-            if (pi, si) in taken or rng.random() >= fc.flower_fraction:
-                continue
-            d = fm.matmul(M[:3, :3], slot.direction)
-            end = fm.matmul(M[:3, :3], slot.point_mm * 1e-3) + M[:3, 3]
-            if rng.random() < 0.6:
-                kind, size, obj_id = "flower", float(rng.uniform(20.0, 30.0)), None
-                R = _align(np.array([0.0, 0.0, 1.0]), d)
-                t = end
-                reach = 0.016
-            else:
-                m = models[int(rng.integers(len(models)))]
-                kind, size, obj_id = "fruitlet", float(rng.uniform(0.3, 0.45)), m.obj_id
-                top, up = berry_stem_top(cache.low(m.obj_id))
-                R = _align(up, -d)
-                t = end - fm.matmul(R, top * 1e-3 * size)
-                reach = 0.012
-            c = end + d * reach  # the bulk of it, for the clearance checks
-            if c[2] - reach < 0.001 or any(np.all((c > lo - reach) & (c < hi + reach)) for lo, hi in boxes):
-                continue
-            q = quat_wxyz_from_matrix(R)
-            out.append(
-                PlantDistractor(
-                    kind=kind,
-                    plant=pi,
-                    slot=si,
-                    rotation_wxyz=tuple(float(x) for x in q),
-                    location=tuple(float(x) for x in t),
-                    size=size,
-                    obj_id=obj_id,
-                    seed=int(rng.integers(0, 2**31 - 1)),
-                )
-            )
-    return out
 
 
 def berry_matrix(b: StrawberrySpec) -> np.ndarray:
