@@ -15,6 +15,8 @@ from . import io as bop_io
 
 SENSOR_DEPTH_DIR = "depth_sensor"
 BIN_MM = 100.0  # distance bins of the error table
+EDGE_JUMP = 0.02  # a step of more than this share of the depth between neighbours is a depth discontinuity
+EDGE_MARGIN_PX = 4  # pixels within this many of a discontinuity are not "on a surface"
 
 
 @dataclass
@@ -23,6 +25,26 @@ class DepthPair:
 
     exact: np.ndarray
     sensor: np.ndarray
+
+
+def away_from_edges(exact: np.ndarray, margin_px: int = EDGE_MARGIN_PX) -> np.ndarray:
+    """Where ``exact`` (mm, 0: nothing) has depth and no depth discontinuity (a step over EDGE_JUMP of the
+    depth between 4-neighbours, or the edge of nothing) within ``margin_px`` pixels (bool): the surface
+    pixels a datasheet's RMS is measured on (it is measured on planes)."""
+    z = exact.astype(np.float64)
+    edge = z <= 0
+    for axis in (0, 1):
+        a, b = np.moveaxis(z, axis, 0)[:-1], np.moveaxis(z, axis, 0)[1:]
+        jump = (np.abs(a - b) > EDGE_JUMP * np.maximum(a, b)) | (a <= 0) | (b <= 0)
+        e = np.moveaxis(edge, axis, 0)
+        e[:-1] |= jump
+        e[1:] |= jump
+    k = 2 * margin_px + 1
+    p = margin_px
+    c = np.pad(edge, p).astype(np.int64).cumsum(0).cumsum(1)
+    c = np.pad(c, ((1, 0), (1, 0)))
+    near = c[k:, k:] - c[:-k, k:] - c[k:, :-k] + c[:-k, :-k]
+    return near == 0
 
 
 def depth_scale_of(sd: Path, key: str, cam: dict) -> float:

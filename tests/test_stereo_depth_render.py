@@ -59,7 +59,7 @@ for case in json.loads(sys.argv[3]):
     cam.matrix_world = Matrix.Translation((0, 0, case["z_m"]))  # looks down -Z at the plane
     rig = build_rig(dev, seed=3)
     left, right = render_pair(rig, cam, sys.argv[4], read_render, True)
-    d = stereo_depth(left, right, K, dev)
+    d = stereo_depth(left, right, K, dev, np.random.default_rng(5))
     z = case["z_m"] * 1000.0
     right_of_band = d[:, int(np.ceil(fx * dev.baseline_m / dev.min_z_m)) + 8 :]
     v = right_of_band > 0

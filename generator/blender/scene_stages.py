@@ -159,9 +159,9 @@ def add_sensor_depth(
 ) -> None:
     """``camera.depth_noise``: the sensor preset's depth of view ``im`` into ``rendered.depth_sensor_png``
     (nothing for ``none``). ``stereo`` renders the IR pair from the camera's current pose (the view's, as
-    render_view left it) and matches it; ``analytic`` models it from the exact depth and colour, with a
-    generator that is a child of the scene's camera seed and the view index, so a resumed run writes the same
-    file."""
+    render_view left it) and matches it; ``analytic`` models it from the exact depth and colour. Either
+    draws its noise (the imagers' or the model's) from a generator that is a child of the scene's camera
+    seed and the view index, so a resumed run writes the same file."""
     if cfg.camera.depth_noise == "none":
         return
     from ..spec.sensors import preset
@@ -169,16 +169,16 @@ def add_sensor_depth(
     dev = preset(cfg.camera.sensor)
     assert dev is not None  # the config refuses depth_noise without a sensor preset
     K = Intrinsics.from_cfg(cfg).K
+    rng = np.random.default_rng(np.random.SeedSequence([prepared.spec.camera_seed, im, 47]))
     if cfg.camera.depth_noise == "stereo":
         from ..spec.stereo_depth import stereo_depth
         from .stereo_ir import render_pair
 
         left, right = render_pair(prepared.ir_rig, prepared.built.camera, exr_dir, read_render, quiet)
-        depth = stereo_depth(left, right, K, dev)
+        depth = stereo_depth(left, right, K, dev, rng)
     else:
         from ..spec.depth_noise import ViewInputs, analytic_depth
 
-        rng = np.random.default_rng(np.random.SeedSequence([prepared.spec.camera_seed, im, 47]))
         rgb_lin = np.stack([rendered.passes[f"ViewLayer.Combined.{c}"] for c in "RGB"], -1)
         depth = analytic_depth(ViewInputs(rendered.depth_mm, rgb_lin, K), dev, rng)
     rendered.depth_sensor_png = bop_io.depth_to_png(depth, cfg.dataset.depth_scale)

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 IR_SAMPLES = 4  # per IR image: noisy like a small imager, cheap (the RGB view keeps its own samples)
-DOT_SCALE = 45.0  # Voronoi cells per unit of tan(angle): ~85 x 55 dots over a D435-sized field of view
+DOT_SCALE = 90.0  # Voronoi cells per unit of tan(angle): ~170 x 110 dots over a D435-sized field of view
 DOT_RADIUS = 0.22  # of a cell: the lit share of the pattern
 PROJECTOR_W = 60.0  # spot energy: dots clearly above the room light at 0.2-1 m
 

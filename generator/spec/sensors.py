@@ -44,6 +44,7 @@ class SensorPreset:
     min_z_m: float  # nearest depth the device reports (0 in the sensor depth below it)
     max_z_m: float  # farthest depth it reports
     subpixel_px: float  # RMS disparity error of the stereo matcher, in depth-imager pixels
+    disparity_step_px: float  # the step the device reports disparity in (its fractional bits)
     projector: bool  # an IR dot projector adds texture (active stereo); False: passive
     # x offset (metres, OpenCV axes) of the colour camera from the left imager: the left imager sits at
     # -color_offset_m and the right one at -color_offset_m + baseline_m in the colour camera's frame
@@ -62,54 +63,25 @@ class SensorPreset:
         return z_mm**2 * self.subpixel_px / (self.depth_focal_px() * self.baseline_m * 1000.0)
 
 
-PRESETS: Mapping[str, SensorPreset] = MappingProxyType(
-    {
-        "realsense_d435": SensorPreset(
-            name="realsense_d435",
-            color=Imager(1920, 1080, 69.0, 42.0, "rolling"),
-            depth=Imager(1280, 720, 87.0, 58.0, "global"),
-            baseline_m=0.050,
-            min_z_m=0.28,
-            max_z_m=3.0,
-            subpixel_px=0.08,
-            projector=True,
-            color_offset_m=0.015,
-        ),
-        "realsense_d405": SensorPreset(
-            name="realsense_d405",
-            color=Imager(1280, 720, 87.0, 58.0, "global"),  # colour from the depth imager itself
-            depth=Imager(1280, 720, 87.0, 58.0, "global"),
-            baseline_m=0.018,
-            min_z_m=0.07,
-            max_z_m=0.50,
-            subpixel_px=0.08,
-            projector=False,
-            color_offset_m=0.0,
-        ),
-        "zed_mini": SensorPreset(
-            name="zed_mini",
-            color=Imager(1280, 720, 85.0, 54.0, "rolling"),  # the left camera is the colour one
-            depth=Imager(1280, 720, 85.0, 54.0, "rolling"),
-            baseline_m=0.063,
-            min_z_m=0.10,
-            max_z_m=15.0,
-            subpixel_px=0.1,
-            projector=False,
-            color_offset_m=0.0,
-        ),
-        "oak_d_pro": SensorPreset(
-            name="oak_d_pro",
-            color=Imager(4056, 3040, 66.0, 54.0, "rolling"),
-            depth=Imager(1280, 800, 80.0, 55.0, "global"),
-            baseline_m=0.075,
-            min_z_m=0.35,  # 800P with extended disparity
-            max_z_m=12.0,
-            subpixel_px=0.08,
-            projector=True,
-            color_offset_m=0.0375,  # the colour camera sits midway between the mono pair
-        ),
-    }
-)
+# One row per device, in SensorPreset's field order:
+# name, colour camera, left depth imager, baseline, min-Z, max-Z, subpixel RMS, disparity step, projector, colour x
+_ROWS = (
+    # D4xx ASIC: 5 fractional bits of disparity (1/32 px)
+    ("realsense_d435", Imager(1920, 1080, 69.0, 42.0, "rolling"), Imager(1280, 720, 87.0, 58.0, "global"),
+     0.050, 0.28, 3.0, 0.08, 1 / 32, True, 0.015),
+    # colour from the depth imager itself
+    ("realsense_d405", Imager(1280, 720, 87.0, 58.0, "global"), Imager(1280, 720, 87.0, 58.0, "global"),
+     0.018, 0.07, 0.50, 0.08, 1 / 32, False, 0.0),
+    # the left camera is the colour one
+    ("zed_mini", Imager(1280, 720, 85.0, 54.0, "rolling"), Imager(1280, 720, 85.0, 54.0, "rolling"),
+     0.063, 0.10, 15.0, 0.1, 1 / 16, False, 0.0),
+    # 800P with extended disparity (0.35 m); subpixel mode's default 3 fractional bits (1/8 px); the colour
+    # camera sits midway between the mono pair
+    ("oak_d_pro", Imager(4056, 3040, 66.0, 54.0, "rolling"), Imager(1280, 800, 80.0, 55.0, "global"),
+     0.075, 0.35, 12.0, 0.08, 1 / 8, True, 0.0375),
+)  # fmt: skip
+
+PRESETS: Mapping[str, SensorPreset] = MappingProxyType({row[0]: SensorPreset(*row) for row in _ROWS})
 
 SENSOR_NAMES = ("ideal", *PRESETS)
 

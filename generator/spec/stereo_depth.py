@@ -1,9 +1,15 @@
-"""Stereo depth from a rendered infrared pair (``camera.depth_noise: stereo``): OpenCV's semi-global matcher
-on the left and right images, disparity to depth, and the depth moved from the left imager into the colour
-camera's frame (BOP's depth is the RGB camera's). No bpy; OpenCV comes with the ``sensors`` extra.
+"""Stereo depth from a rendered infrared pair (``camera.depth_noise: stereo``): the imagers' shot and read
+noise on the pair, OpenCV's semi-global matcher with the validity checks a device's matcher applies, disparity
+to depth in the device's disparity steps, and the depth moved from the left imager into the colour camera's
+frame (BOP's depth is the RGB camera's). No bpy; OpenCV comes with the ``sensors`` extra.
 
-Holes, fattened edges and flying pixels come from the matcher: occluded bands, untextured or dark surfaces
-where no projector adds dots, the left border the disparity search cannot reach, and the speckle filter.
+The checks, as the RealSense D4xx and the OAK-D expose them: left-right consistency (a match must be found
+back from the right image within a pixel), uniqueness (the best cost clearly below the second best), a
+texture threshold (no match where the left block has too little contrast), a speckle filter (small islands of
+another disparity go), and the disparity search of the device: nothing beyond the disparity of its minimum
+depth (nearer surfaces are invalid, 0). Holes, fattened edges and flying pixels come from the matcher:
+occluded bands, untextured or dark surfaces where no projector adds dots, the left border the disparity
+search cannot reach.
 """
 
 from __future__ import annotations
@@ -18,6 +24,18 @@ from common.errors import UserError
 from .sensors import SensorPreset
 
 BLOCK = 5  # SGBM matching window (pixels)
+UNIQUENESS = 15  # percent the best cost must beat the second best by (a D4xx "second peak threshold")
+LR_MAX_DIFF = 1  # pixels a left-right round trip may miss by
+SPECKLE_WINDOW = 60  # islands of fewer pixels than this with another disparity are dropped
+SPECKLE_RANGE = 2  # pixels of disparity within which neighbours count as one island
+TEXTURE_MIN = 1.5  # 8-bit grey levels: std of the left block below which no match is reported
+# OpenCV's SGBM matches a surface beyond the search range to some wrong disparity inside it, where a device's
+# matcher finds no match there (its cost has no minimum): the search runs this much further and everything
+# beyond the minimum depth's disparity is reported invalid
+SEARCH_MARGIN = 1.5
+# the IR imagers (OV9282/OV2740-class, ~3 um pixels): electrons at the auto-exposure's top and read noise
+FULL_WELL_E = 6000.0
+READ_NOISE_E = 4.0
 
 
 def to_8bit(luma: np.ndarray) -> np.ndarray:
@@ -25,6 +43,15 @@ def to_8bit(luma: np.ndarray) -> np.ndarray:
     gamma 1/2.2)."""
     top = float(np.percentile(luma, 99.5)) or 1.0
     return np.round(255.0 * fm.power(np.clip(luma / top, 0.0, 1.0), 1 / 2.2)).astype(np.uint8)
+
+
+def with_sensor_noise(luma: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """``luma`` with an imager's shot noise (Gaussian of variance = electrons) and read noise, in the units of
+    ``luma``: its 99.5th percentile (the auto-exposure's top) fills FULL_WELL_E electrons."""
+    top = float(np.percentile(luma, 99.5)) or 1.0
+    e = np.clip(luma, 0.0, None) * (FULL_WELL_E / top)
+    noisy = e + np.sqrt(e) * rng.standard_normal(e.shape) + READ_NOISE_E * rng.standard_normal(e.shape)
+    return np.clip(noisy, 0.0, None) * (top / FULL_WELL_E)
 
 
 def _cv2():
@@ -38,25 +65,46 @@ def _cv2():
     return cv2
 
 
-def disparity(left: np.ndarray, right: np.ndarray, fx: float, dev: SensorPreset) -> np.ndarray:
-    """SGBM disparity (pixels, float32; <= 0 where it found no match) of the left image against the right,
-    searching up to the disparity of the preset's minimum depth."""
+def max_disparity_px(fx: float, dev: SensorPreset) -> float:
+    """The disparity (pixels at focal length ``fx``) of the preset's minimum depth: the end of its search."""
+    return fx * dev.baseline_m / dev.min_z_m
+
+
+def textured(left8: np.ndarray) -> np.ndarray:
+    """Where the left image's BLOCK x BLOCK block has a grey-level std of at least TEXTURE_MIN (bool)."""
     cv2 = _cv2()
-    max_d = fx * dev.baseline_m / dev.min_z_m
-    n = 16 * math.ceil((max_d + 2) / 16)
+    a = left8.astype(np.float32)
+    mean = cv2.boxFilter(a, -1, (BLOCK, BLOCK))
+    var = cv2.boxFilter(a * a, -1, (BLOCK, BLOCK)) - mean * mean
+    return var >= TEXTURE_MIN**2
+
+
+def disparity(left: np.ndarray, right: np.ndarray, fx: float, dev: SensorPreset) -> np.ndarray:
+    """SGBM disparity (pixels at focal length ``fx``, float64; 0 where the checks found no valid match) of the
+    left image against the right, in the preset's disparity steps, none beyond its minimum depth's."""
+    cv2 = _cv2()
+    max_d = max_disparity_px(fx, dev)
+    n = 16 * math.ceil((SEARCH_MARGIN * max_d + 2) / 16)
     m = cv2.StereoSGBM_create(
         minDisparity=0,
         numDisparities=n,
         blockSize=BLOCK,
         P1=8 * BLOCK * BLOCK,
         P2=32 * BLOCK * BLOCK,
-        disp12MaxDiff=1,
-        uniquenessRatio=15,
-        speckleWindowSize=60,
-        speckleRange=2,
+        disp12MaxDiff=LR_MAX_DIFF,
+        uniquenessRatio=UNIQUENESS,
+        speckleWindowSize=SPECKLE_WINDOW,
+        speckleRange=SPECKLE_RANGE,
         mode=cv2.STEREO_SGBM_MODE_SGBM,
     )
-    return m.compute(to_8bit(left), to_8bit(right)).astype(np.float32) / 16.0
+    l8, r8 = to_8bit(left), to_8bit(right)
+    pad = n - math.ceil(max_d)  # OpenCV leaves the first n columns unmatched, a device only the first max_d
+    d = m.compute(*(cv2.copyMakeBorder(x, 0, 0, pad, 0, cv2.BORDER_CONSTANT, 0) for x in (l8, r8)))
+    d = d[:, pad:].astype(np.float64) / 16.0
+    step = dev.disparity_step_px * fx / dev.depth_focal_px()  # the device's step in these pixels
+    d = np.round(d / step) * step
+    ok = (d > 0) & (d <= max_d) & textured(l8)
+    return np.where(ok, d, 0.0)
 
 
 def to_colour_frame(depth_mm: np.ndarray, fx: float, x_left_m: float) -> np.ndarray:
@@ -77,11 +125,14 @@ def to_colour_frame(depth_mm: np.ndarray, fx: float, x_left_m: float) -> np.ndar
     return out
 
 
-def stereo_depth(left: np.ndarray, right: np.ndarray, K: np.ndarray, dev: SensorPreset) -> np.ndarray:
+def stereo_depth(
+    left: np.ndarray, right: np.ndarray, K: np.ndarray, dev: SensorPreset, rng: np.random.Generator
+) -> np.ndarray:
     """The device's depth (mm, float64, colour camera frame, 0 where none) from the IR pair's linear
-    luminance, both rendered with the colour camera's K at the imagers' offsets."""
+    luminance, both rendered with the colour camera's K at the imagers' offsets; ``rng`` draws the imagers'
+    noise."""
     fx = float(K[0, 0])
-    d = disparity(left, right, fx, dev).astype(np.float64)
+    d = disparity(with_sensor_noise(left, rng), with_sensor_noise(right, rng), fx, dev)
     z = np.where(d > 0, fx * dev.baseline_m * 1000.0 / np.maximum(d, 1e-6), 0.0)
     z = to_colour_frame(z, fx, dev.imager_offsets_m()[0])
     in_range = (z >= dev.min_z_m * 1000.0) & (z <= dev.max_z_m * 1000.0)
