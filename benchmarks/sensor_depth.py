@@ -29,9 +29,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from bop.sensor_depth import DepthErrorTable, DepthPair  # noqa: E402
+from bop.sensor_depth import DepthErrorTable, DepthPair, away_from_edges  # noqa: E402
 from generator.spec.depth_noise import ViewInputs, analytic_depth  # noqa: E402
 from generator.spec.sensors import PRESETS, SensorPreset  # noqa: E402
+from generator.spec.stereo_depth import in_stereo_view  # noqa: E402
 
 SUBPIXEL_BAND = (0.05, 0.1)
 
@@ -39,6 +40,16 @@ SUBPIXEL_BAND = (0.05, 0.1)
 def law_mm(dev: SensorPreset, z_mm, subpixel: float):
     """The stereo law's RMS (mm) at depths ``z_mm`` with the datasheet f_px and baseline."""
     return np.asarray(z_mm, float) ** 2 * subpixel / (dev.depth_focal_px() * dev.baseline_m * 1000.0)
+
+
+def measured(exact: np.ndarray, sensor: np.ndarray, fx: float, dev: SensorPreset) -> tuple[DepthPair, int]:
+    """The pixels the figures are measured on: on a surface (no exact-depth discontinuity within a few
+    pixels, as datasheet RMS is measured on planes) and in the device's stereo view (not the left band its
+    disparity search cannot reach, not outside the left imager); and the count of those nearer than the
+    minimum range that have a sensor depth."""
+    keep = away_from_edges(exact) & in_stereo_view(exact, fx, dev)
+    e = np.where(keep, exact, 0.0)
+    return DepthPair(e, sensor), int((sensor[(e > 0) & (e < dev.min_z_m * 1000)] > 0).sum())
 
 
 def figures(dev: SensorPreset, table: DepthErrorTable, near_filled: int) -> dict:
@@ -107,6 +118,28 @@ def flat(width: int, height: int, presets: list[str]) -> None:
         print_figures(name, dev, figures(dev, table, near))
 
 
+def flat_stereo(width: int, height: int, presets: list[str]) -> None:
+    """The stereo mode on a textured plane in Cycles at distances across each preset's range (to 1 m), and
+    at 0.8x its minimum depth (the near count)."""
+    from generator.blender.flat_target import FlatTarget, render_flat_target
+    from generator.spec.stereo_depth import stereo_depth
+
+    print(f"== flat textured target, stereo (Cycles IR pair + SGBM), {width}x{height}")
+    rng = np.random.default_rng(0)
+    for name in presets:
+        dev = PRESETS[name]
+        table, near = DepthErrorTable.empty(), 0
+        zs = [0.8 * dev.min_z_m, *np.geomspace(dev.min_z_m * 1.04, min(dev.max_z_m, 1.0), 9)]
+        with tempfile.TemporaryDirectory() as tmp:
+            for z in zs:
+                left, right, K = render_flat_target(FlatTarget(width, height, float(z)), dev, Path(tmp))
+                s = stereo_depth(left, right, K, dev, rng)
+                pair, n_near = measured(np.full((height, width), z * 1000.0), s, float(K[0, 0]), dev)
+                near += n_near
+                table.add(pair)
+        print_figures(name, dev, figures(dev, table, near))
+
+
 def scenes(
     width: int, height: int, presets: list[str], modes: list[str], views: int, kinds: list[str]
 ) -> None:
@@ -147,9 +180,9 @@ def scenes(
                         add_sensor_depth(cfg_modes[m], prepared, im, rendered, Path(tmp))
                         cost[m] += time.perf_counter() - t0
                         s = rendered.depth_sensor_png.astype(np.float64) * cfg.dataset.depth_scale
-                        exact = rendered.depth_q
-                        near[m] += int((s[(exact > 0) & (exact < dev.min_z_m * 1000)] > 0).sum())
-                        tables[m].add(DepthPair(exact, s))
+                        pair, n_near = measured(rendered.depth_q, s, cfg.camera.intrinsics()[0], dev)
+                        near[m] += n_near
+                        tables[m].add(pair)
             n = len(prepared.views)
             print(
                 f"== {kind} ({config}), {name}, {width}x{height}, {n} views: ideal {cost['ideal'] / n:.2f} s/image"
@@ -165,14 +198,16 @@ def main() -> None:
     ap.add_argument("--presets", default=",".join(PRESETS))
     ap.add_argument("--modes", default="analytic,stereo")
     ap.add_argument("--views", type=int, default=2)
-    ap.add_argument("--only", choices=["flat", "scenes"])
+    ap.add_argument("--only", choices=["flat", "flat-stereo", "scenes"])
     ap.add_argument("--kinds", default="table-top,field", help="scene kinds of the scenes part")
     a = ap.parse_args()
     w, h = (int(x) for x in a.resolution.split("x"))
     presets = a.presets.split(",")
-    if a.only != "scenes":
+    if a.only in (None, "flat"):
         flat(w, h, presets)
-    if a.only != "flat":
+    if a.only in (None, "flat-stereo"):
+        flat_stereo(w, h, presets)
+    if a.only in (None, "scenes"):
         scenes(w, h, presets, a.modes.split(","), a.views, a.kinds.split(","))
 
 

@@ -259,3 +259,35 @@ def test_stats_refuses_a_sensor_depth_of_another_size_naming_it(sensor_dataset, 
     assert r.returncode == 2, r.stderr
     assert "depth_sensor/000001.png: size 12x10" in r.stderr and "Traceback" not in r.stderr
     assert not (tmp_path / "st" / "summary.txt").exists()
+
+
+@pytest.mark.parametrize("name", list(PRESETS))
+def test_a_preset_switches_its_lens_shutter_noise_and_exposure_on(name):
+    dev = PRESETS[name]
+    cam = load_config(overrides={"camera.sensor": name}).camera
+    assert cam.lens is not None and cam.lens.f_number == (dev.optics.f_number,) * 2
+    assert cam.lens.focal_length_mm == dev.optics.focal_length_mm and cam.lens.focus == "target"
+    # a rolling shutter exactly where the datasheet's colour camera has one
+    assert (cam.motion.rolling_shutter_s > 0) == (dev.color.shutter == "rolling")
+    assert cam.noise is not None and cam.exposure is not None
+    ideal = load_config().camera
+    assert (ideal.lens, ideal.motion, ideal.noise, ideal.exposure) == (None,) * 4  # control
+
+
+def test_explicit_camera_sections_win_over_the_preset_and_null_stays_off():
+    from generator.overrides import apply_set_overrides
+    from generator.spec.config import Config
+
+    cfg = load_config(
+        overrides={
+            "camera.sensor": "realsense_d435",
+            "camera.lens": None,
+            "camera.motion.speed_m_s": [0.1, 0.2],
+        }
+    )
+    assert cfg.camera.lens is None
+    assert cfg.camera.motion.speed_m_s == (0.1, 0.2)  # the user's key ...
+    assert cfg.camera.motion.rolling_shutter_s == pytest.approx(1 / 60)  # ... beside the preset's
+    again = Config.model_validate(cfg.model_dump(mode="json"))  # the dataset's config.json read back
+    assert again.camera.lens is None and again.digest() == cfg.digest()
+    assert apply_set_overrides(cfg, {"camera.width": 320}).camera.lens is None  # and after a --set

@@ -15,6 +15,9 @@ pytestmark = pytest.mark.slow  # renders with Cycles
 TINY = ROOT / "tests" / "data" / "tiny.yaml"  # camera 0.14-0.2 m from the berries, fx/fy set explicitly
 
 
+PINHOLE = ("camera.lens=null", "camera.motion=null", "camera.noise=null", "camera.exposure=null")
+
+
 def generate(out, *sets):
     import subprocess
     import sys
@@ -33,12 +36,14 @@ def runs(tmp_path_factory):
     return {
         "ideal": generate(base / "ideal"),
         "realsense_d405": generate(
-            base / "d405", "camera.sensor=realsense_d405", "camera.depth_noise=analytic"
+            base / "d405", "camera.sensor=realsense_d405", "camera.depth_noise=analytic", *PINHOLE
         ),
         "realsense_d435": generate(
-            base / "d435", "camera.sensor=realsense_d435", "camera.depth_noise=analytic"
+            base / "d435", "camera.sensor=realsense_d435", "camera.depth_noise=analytic", *PINHOLE
         ),
-        "d405_stereo": generate(base / "d405s", "camera.sensor=realsense_d405", "camera.depth_noise=stereo"),
+        "d405_stereo": generate(
+            base / "d405s", "camera.sensor=realsense_d405", "camera.depth_noise=stereo", *PINHOLE
+        ),
     }
 
 

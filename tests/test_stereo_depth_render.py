@@ -18,56 +18,25 @@ W, H = 160, 120
 
 SCRIPT = r"""
 import json, sys
-import bpy, numpy as np
-from mathutils import Matrix
-from generator.blender.render import configure_cycles, set_camera_intrinsics, set_multilayer_exr
-from generator.blender.scene_stages import read_render
-from generator.blender.stereo_ir import build_rig, render_pair
+import numpy as np
+from generator.blender.flat_target import FlatTarget, render_flat_target
 from generator.spec.sensors import PRESETS
 from generator.spec.stereo_depth import stereo_depth
 
 W, H, out = int(sys.argv[1]), int(sys.argv[2]), {}
 for case in json.loads(sys.argv[3]):
-    bpy.ops.wm.read_homefile(use_empty=True)
-    scene = bpy.context.scene
-    configure_cycles(scene, W, H, samples=4, seed=1, denoise=False)
-    set_multilayer_exr(scene)
-    scene.view_layers[0].use_pass_z = True  # read_render checks the passes the generator writes
     dev = PRESETS[case["preset"]]
-    bpy.ops.mesh.primitive_plane_add(size=8.0, location=(0, 0, 0))
-    mat = bpy.data.materials.new("m")
-    nt = mat.node_tree
-    bsdf = nt.nodes["Principled BSDF"]
-    bsdf.inputs["Roughness"].default_value = 1.0
-    if case["textured"]:  # fine noise: texture at every matching window
-        tex = nt.nodes.new("ShaderNodeTexNoise")
-        tex.inputs["Scale"].default_value = 400.0
-        tex.inputs["Detail"].default_value = 4.0
-        nt.links.new(tex.outputs["Fac"], bsdf.inputs["Base Color"])
-    else:
-        bsdf.inputs["Base Color"].default_value = (0.5, 0.5, 0.5, 1)
-    bpy.context.object.data.materials.append(mat)
-    sun = bpy.data.objects.new("sun", bpy.data.lights.new("sun", "SUN"))
-    sun.data.energy = 2.0
-    scene.collection.objects.link(sun)
-    cam = bpy.data.objects.new("cam", bpy.data.cameras.new("cam"))
-    scene.collection.objects.link(cam)
-    scene.camera = cam
-    fx, fy = dev.color.focal_px(W, H)
-    K = np.array([[fx, 0, W / 2], [0, fy, H / 2], [0, 0, 1.0]])
-    set_camera_intrinsics(cam, K, W, H)
-    cam.matrix_world = Matrix.Translation((0, 0, case["z_m"]))  # looks down -Z at the plane
-    rig = build_rig(dev, seed=3)
-    left, right = render_pair(rig, cam, sys.argv[4], read_render, True)
+    target = FlatTarget(W, H, case["z_m"], case["textured"])
+    left, right, K = render_flat_target(target, dev, sys.argv[4])
     d = stereo_depth(left, right, K, dev, np.random.default_rng(5))
-    z = case["z_m"] * 1000.0
+    fx, z = K[0, 0], case["z_m"] * 1000.0
     right_of_band = d[:, int(np.ceil(fx * dev.baseline_m / dev.min_z_m)) + 8 :]
     v = right_of_band > 0
-    err = np.abs(right_of_band[v] - z)
     out[case["name"]] = {
         "fill": float(v.mean()),
-        "median_err_mm": float(np.median(err)) if v.any() else None,
+        "median_err_mm": float(np.median(np.abs(right_of_band[v] - z))) if v.any() else None,
         "rms_mm": float(np.sqrt(np.mean((right_of_band[v] - z) ** 2))) if v.any() else None,
+        "law_mm": float(z**2 * 0.1 / (fx * dev.baseline_m * 1000.0)),  # the law at this fx, subpixel 0.1
         "f_px": float(fx),
     }
 print("RESULT " + json.dumps(out))
@@ -78,6 +47,9 @@ CASES = [
     {"name": "d405_textured_far", "preset": "realsense_d405", "z_m": 0.3, "textured": True},
     {"name": "d405_plain", "preset": "realsense_d405", "z_m": 0.3, "textured": False},
     {"name": "d435_plain", "preset": "realsense_d435", "z_m": 0.45, "textured": False},
+    {"name": "d435_textured", "preset": "realsense_d435", "z_m": 0.45, "textured": True},
+    {"name": "d435_near", "preset": "realsense_d435", "z_m": 0.2, "textured": True},  # min-Z 0.28 m
+    {"name": "d405_near", "preset": "realsense_d405", "z_m": 0.05, "textured": True},  # min-Z 0.07 m
 ]
 
 
@@ -115,3 +87,9 @@ def test_passive_stereo_has_holes_on_a_plain_plane_where_the_projector_fills_it(
     d435 = measured["d435_plain"]
     assert d435["fill"] > 0.6, d435  # the same plain plane with the dot projector on
     assert d435["median_err_mm"] < 450.0**2 * 0.5 / (d435["f_px"] * 50.0), d435  # half a pixel of disparity
+
+
+def test_nothing_nearer_than_the_minimum_range(measured):
+    for name in ("d435_near", "d405_near"):
+        assert measured[name]["fill"] == 0.0, measured[name]
+    assert measured["d435_textured"]["fill"] > 0.85  # control: the same target inside the range is filled

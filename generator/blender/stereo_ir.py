@@ -89,7 +89,8 @@ def _shifted(cam2world, x_m: float):
 
 def render_pair(rig: IrRig, camera, exr_dir: Path, read_passes, quiet: bool) -> tuple[np.ndarray, np.ndarray]:
     """Render the left and right IR images from the camera's current (colour) pose; returns their linear
-    luminance (H, W) each. Restores the camera pose, samples, denoising and seed afterwards."""
+    luminance (H, W) each, without the colour lens's depth of field. Restores the camera pose, samples,
+    denoising, seed and depth of field afterwards."""
     import bpy
 
     from .render import quiet_stdout
@@ -97,6 +98,8 @@ def render_pair(rig: IrRig, camera, exr_dir: Path, read_passes, quiet: bool) -> 
     scene = bpy.context.scene
     c = scene.cycles
     saved = (camera.matrix_world.copy(), c.samples, c.use_denoising, c.seed, scene.render.filepath)
+    dof = camera.data.dof.use_dof
+    camera.data.dof.use_dof = False  # the imagers' own fixed-focus lenses: sharp over the range
     out = []
     try:
         if rig.projector is not None:
@@ -116,6 +119,7 @@ def render_pair(rig: IrRig, camera, exr_dir: Path, read_passes, quiet: bool) -> 
             out.append(rgb @ np.array([0.2126, 0.7152, 0.0722]))
     finally:
         camera.matrix_world, c.samples, c.use_denoising, c.seed, scene.render.filepath = saved
+        camera.data.dof.use_dof = dof
         if rig.projector is not None:
             rig.projector.hide_render = True
     return out[0], out[1]

@@ -24,7 +24,7 @@ from pydantic import (
 from common.errors import UserError
 from common.yamlsafe import read_yaml_mapping
 
-from .optics_config import ApproachCfg, ExposureCfg, LensCfg, MotionCfg, NoiseCfg
+from .optics_config import ApproachCfg, ExposureCfg, LensCfg, MotionCfg, NoiseCfg, device_sections
 from .sensors import SENSOR_NAMES, preset
 
 EMBEDDED_DEFAULT = (
@@ -158,6 +158,22 @@ class CameraCfg(Strict):
     _e = field_validator("elevation_deg")(_range(-90, 90))
     _i = field_validator("inplane_deg")(_range(-180, 180))
 
+    @model_validator(mode="before")
+    @classmethod
+    def _preset_switches_its_optics_on(cls, data):
+        # a sensor preset switches its device's lens, shutter, sensor noise and exposure on: its values under
+        # the keys the config gives (those win), an explicit null keeps that effect off
+        name = data.get("sensor", "ideal") if isinstance(data, dict) else "ideal"
+        dev = preset(name) if name in SENSOR_NAMES else None
+        if dev is None:
+            return data
+        o = dev.optics
+        out = dict(data)
+        for k, v in device_sections(o.focal_length_mm, o.f_number, o.rolling_shutter_s).items():
+            given = data.get(k, {})
+            out[k] = {**v, **given} if isinstance(given, dict) else given
+        return out
+
     @model_validator(mode="after")
     def _principal_point_on_the_image(self):
         # a cx, cy given for another resolution (configs/paper.yaml's at 640x480 under --resolution 128x96)
@@ -185,7 +201,7 @@ class CameraCfg(Strict):
         d = handler(self)
         if isinstance(d, dict):
             for k in ("lens", "motion", "noise", "exposure"):
-                if d.get(k, 0) is None:
+                if d.get(k, 0) is None and self.sensor == "ideal":  # under a preset, null is "off": kept
                     del d[k]
             if self.trajectory == "views" and self.approach == ApproachCfg():
                 d.pop("trajectory", None)

@@ -108,3 +108,15 @@ class ApproachCfg(_Strict):
     _d = field_validator("end_distance_m")(_range(0.01, 100))
     _b = field_validator("bend_m")(_range(0, 10))
     _r = field_validator("end_roll_deg")(_range(-180, 180))
+
+
+def device_sections(focal_length_mm: float, f_number: float, rolling_shutter_s: float) -> dict:
+    """The camera sections a sensor preset switches on (as config mappings): its colour lens (thin-lens depth
+    of field at its f-number, focused on the target berry), motion blur with its shutter (rolling where it
+    has one), sensor noise and exposure variation, each at the ranges of its section's defaults."""
+    return {
+        "lens": {"focal_length_mm": focal_length_mm, "f_number": (f_number, f_number)},
+        "motion": {"rolling_shutter_s": rolling_shutter_s},
+        "noise": {},
+        "exposure": {},
+    }

@@ -34,6 +34,15 @@ class Imager:
 
 
 @dataclass(frozen=True)
+class DeviceOptics:
+    """The colour camera's lens and shutter: the defaults of camera.lens and camera.motion under a preset."""
+
+    focal_length_mm: float  # physical focal length of the colour lens
+    f_number: float
+    rolling_shutter_s: float  # time to read the rows out top to bottom (0: a global shutter)
+
+
+@dataclass(frozen=True)
 class SensorPreset:
     """A device's datasheet figures (lengths in metres)."""
 
@@ -49,6 +58,7 @@ class SensorPreset:
     # x offset (metres, OpenCV axes) of the colour camera from the left imager: the left imager sits at
     # -color_offset_m and the right one at -color_offset_m + baseline_m in the colour camera's frame
     color_offset_m: float
+    optics: DeviceOptics
 
     def imager_offsets_m(self) -> tuple[float, float]:
         """x of the left and right imagers in the colour camera's frame (metres)."""
@@ -64,21 +74,22 @@ class SensorPreset:
 
 
 # One row per device, in SensorPreset's field order:
-# name, colour camera, left depth imager, baseline, min-Z, max-Z, subpixel RMS, disparity step, projector, colour x
+# name, colour camera, left depth imager, baseline, min-Z, max-Z, subpixel RMS, disparity step, projector, colour x,
+# colour lens (focal length mm, f-number, rolling-shutter readout s)
 _ROWS = (
     # D4xx ASIC: 5 fractional bits of disparity (1/32 px)
     ("realsense_d435", Imager(1920, 1080, 69.0, 42.0, "rolling"), Imager(1280, 720, 87.0, 58.0, "global"),
-     0.050, 0.28, 3.0, 0.08, 1 / 32, True, 0.015),
+     0.050, 0.28, 3.0, 0.08, 1 / 32, True, 0.015, DeviceOptics(1.88, 2.0, 1 / 60)),
     # colour from the depth imager itself
     ("realsense_d405", Imager(1280, 720, 87.0, 58.0, "global"), Imager(1280, 720, 87.0, 58.0, "global"),
-     0.018, 0.07, 0.50, 0.08, 1 / 32, False, 0.0),
+     0.018, 0.07, 0.50, 0.08, 1 / 32, False, 0.0, DeviceOptics(1.88, 2.0, 0.0)),
     # the left camera is the colour one
     ("zed_mini", Imager(1280, 720, 85.0, 54.0, "rolling"), Imager(1280, 720, 85.0, 54.0, "rolling"),
-     0.063, 0.10, 15.0, 0.1, 1 / 16, False, 0.0),
+     0.063, 0.10, 15.0, 0.1, 1 / 16, False, 0.0, DeviceOptics(2.8, 2.0, 1 / 60)),
     # 800P with extended disparity (0.35 m); subpixel mode's default 3 fractional bits (1/8 px); the colour
     # camera sits midway between the mono pair
     ("oak_d_pro", Imager(4056, 3040, 66.0, 54.0, "rolling"), Imager(1280, 800, 80.0, 55.0, "global"),
-     0.075, 0.35, 12.0, 0.08, 1 / 8, True, 0.0375),
+     0.075, 0.35, 12.0, 0.08, 1 / 8, True, 0.0375, DeviceOptics(4.81, 2.0, 1 / 60)),
 )  # fmt: skip
 
 PRESETS: Mapping[str, SensorPreset] = MappingProxyType({row[0]: SensorPreset(*row) for row in _ROWS})

@@ -70,6 +70,15 @@ def max_disparity_px(fx: float, dev: SensorPreset) -> float:
     return fx * dev.baseline_m / dev.min_z_m
 
 
+def in_stereo_view(exact_mm: np.ndarray, fx: float, dev: SensorPreset) -> np.ndarray:
+    """Where a colour-camera pixel of exact depth ``exact_mm`` (0: nothing) falls, in the left imager, right of
+    the band the disparity search cannot reach (its first max_disparity_px columns) and inside the image
+    (bool): the pixels the device can report depth for at all."""
+    h, w = exact_mm.shape
+    u_left = np.arange(w)[None, :] - fx * dev.imager_offsets_m()[0] * 1000.0 / np.maximum(exact_mm, 1e-6)
+    return (exact_mm > 0) & (u_left >= math.ceil(max_disparity_px(fx, dev))) & (u_left <= w - 1)
+
+
 def textured(left8: np.ndarray) -> np.ndarray:
     """Where the left image's BLOCK x BLOCK block has a grey-level std of at least TEXTURE_MIN (bool)."""
     cv2 = _cv2()
