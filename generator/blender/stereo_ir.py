@@ -15,7 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-IR_SAMPLES = 4  # per IR image: noisy like a small imager, cheap (the RGB view keeps its own samples)
+IR_SAMPLES = 4  # per IR image: cheap (the RGB view keeps its own samples)
+IR_DENOISE = True  # Open Image Denoise: the render noise out, so that the imagers noise (stereo_depth) is what the matcher sees
 DOT_SCALE = 90.0  # Voronoi cells per unit of tan(angle): ~170 x 110 dots over a D435-sized field of view
 DOT_RADIUS = 0.22  # of a cell: the lit share of the pattern
 PROJECTOR_W = 60.0  # spot energy: dots clearly above the room light at 0.2-1 m
@@ -105,7 +106,7 @@ def render_pair(rig: IrRig, camera, exr_dir: Path, read_passes, quiet: bool) -> 
         if rig.projector is not None:
             rig.projector.hide_render = False
             rig.projector.matrix_world = _shifted(saved[0], float(np.mean(rig.offsets_m)))
-        c.samples, c.use_denoising = IR_SAMPLES, False
+        c.samples, c.use_denoising = IR_SAMPLES, IR_DENOISE
         for i, x in enumerate(rig.offsets_m):
             camera.matrix_world = _shifted(saved[0], x)
             c.seed = (saved[3] + 1 + i) % (2**31)
