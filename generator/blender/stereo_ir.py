@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 IR_SAMPLES = 4  # per IR image: cheap (the RGB view keeps its own samples)
-IR_DENOISE = True  # Open Image Denoise: the render noise out, so that the imagers noise (stereo_depth) is what the matcher sees
+IR_DENOISE = False  # Open Image Denoise would take the render noise out, but it erases dots of a pixel or less (a 160 x 120 D435 target lost 95 % of its fill)
 DOT_SCALE = 90.0  # Voronoi cells per unit of tan(angle): ~170 x 110 dots over a D435-sized field of view
 DOT_RADIUS = 0.22  # of a cell: the lit share of the pattern
 PROJECTOR_W = 60.0  # spot energy: dots clearly above the room light at 0.2-1 m
