@@ -291,3 +291,32 @@ def test_explicit_camera_sections_win_over_the_preset_and_null_stays_off():
     again = Config.model_validate(cfg.model_dump(mode="json"))  # the dataset's config.json read back
     assert again.camera.lens is None and again.digest() == cfg.digest()
     assert apply_set_overrides(cfg, {"camera.width": 320}).camera.lens is None  # and after a --set
+
+
+def test_surface_pixels_leave_out_a_margin_around_depth_steps_only():
+    from bop.sensor_depth import EDGE_MARGIN_PX, away_from_edges
+
+    z = np.tile(np.linspace(300.0, 600.0, W), (H, 1))  # a steep slope, 1.25 mm a pixel: no discontinuity
+    assert away_from_edges(z).all()
+    z[:, 150:] += 100.0  # a 100 mm step between columns 149 and 150
+    keep = away_from_edges(z)
+    lo, hi = 149 - EDGE_MARGIN_PX, 150 + EDGE_MARGIN_PX  # both sides of the step, and the margin about them
+    assert not keep[:, lo : hi + 1].any()
+    assert keep[:, :lo].all() and keep[:, hi + 1 :].all()
+    z[100, 50] = 0.0  # a pixel without exact depth is an edge too
+    assert not away_from_edges(z)[100 - EDGE_MARGIN_PX : 101 + EDGE_MARGIN_PX, 50].any()
+
+
+@pytest.mark.parametrize("name", ["realsense_d405", "realsense_d435"])
+def test_stereo_view_is_right_of_the_band_the_disparity_search_cannot_reach(name):
+    from generator.spec.stereo_depth import in_stereo_view, max_disparity_px
+
+    dev = PRESETS[name]
+    fx = K_of(dev)[0, 0]
+    view = in_stereo_view(plane(400.0), fx, dev)
+    # the left imager sits -offset in the colour camera: its column u_left = u + fx * offset / z
+    shift = fx * dev.color_offset_m / 0.4
+    first = int(np.ceil(np.ceil(max_disparity_px(fx, dev)) - shift))
+    assert not view[:, : first - 1].any() and view[:, first + 1 : W - int(np.ceil(shift)) - 1].all()
+    if dev.color_offset_m > 0:  # the colour camera sees past the left imager's right border
+        assert not view[:, -1].any()
