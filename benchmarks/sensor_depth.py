@@ -1,12 +1,15 @@
 """Sensor depth per preset: the error against exact depth by distance, its growth exponent, the fill rate, and
 the cost per image of each camera.depth_noise mode against the ideal camera.
 
-    python benchmarks/sensor_depth.py                         # flat target + table-top and field, 640x480
-    python benchmarks/sensor_depth.py --only flat             # the flat target alone (no Blender, seconds)
+    python benchmarks/sensor_depth.py                         # flat targets + table-top and field, 640x480
+    python benchmarks/sensor_depth.py --only flat             # the analytic flat target alone (no Blender)
+    python benchmarks/sensor_depth.py --only flat-stereo      # the stereo mode on a plane in Cycles
     python benchmarks/sensor_depth.py --resolution 320x240 --presets realsense_d435 --modes analytic
 
 flat: a textured plane (random albedo per pixel) square to the camera at distances across each preset's
-range, in the analytic model. scenes: one table-top scene (configs/paper.yaml) and one field scene
+range, in the analytic model. flat-stereo: a textured plane in Cycles (generator/blender/flat_target.py) at
+9 distances from 1.04x min-Z to 1 m and one at 0.8x min-Z, its IR pair matched as camera.depth_noise:
+stereo does. All figures are taken on surface pixels in the device's stereo view (see measured()). scenes: one table-top scene (configs/paper.yaml) and one field scene
 (configs/field.yaml) per preset, built and settled once; each view is rendered once as the ideal camera
 does (RGB, exact depth), then each mode makes its sensor depth of that view. Per preset and mode it prints
 the RMS of sensor minus exact depth per 100 mm bin, the exponent a of RMS ~ z^a fitted over the bins,
