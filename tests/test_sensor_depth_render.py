@@ -16,6 +16,9 @@ pytestmark = pytest.mark.slow  # renders with Cycles
 TINY = ROOT / "tests" / "data" / "tiny.yaml"  # camera 0.14-0.2 m from the berries, fx/fy set explicitly
 
 
+PINHOLE = ("camera.lens=null", "camera.motion=null", "camera.noise=null", "camera.exposure=null")
+
+
 def _generate(out, *sets):
     return generate(TINY, out, *[x for s in sets for x in ("--set", s)]) / "train_pbr" / "000000"
 
@@ -26,12 +29,14 @@ def runs(tmp_path_factory, tiny_ds):
     return {
         "ideal": tiny_ds / "train_pbr" / "000000",  # tiny.yaml as a user runs it, shared with other files
         "realsense_d405": _generate(
-            base / "d405", "camera.sensor=realsense_d405", "camera.depth_noise=analytic"
+            base / "d405", "camera.sensor=realsense_d405", "camera.depth_noise=analytic", *PINHOLE
         ),
         "realsense_d435": _generate(
-            base / "d435", "camera.sensor=realsense_d435", "camera.depth_noise=analytic"
+            base / "d435", "camera.sensor=realsense_d435", "camera.depth_noise=analytic", *PINHOLE
         ),
-        "d405_stereo": _generate(base / "d405s", "camera.sensor=realsense_d405", "camera.depth_noise=stereo"),
+        "d405_stereo": _generate(
+            base / "d405s", "camera.sensor=realsense_d405", "camera.depth_noise=stereo", *PINHOLE
+        ),
     }
 
 

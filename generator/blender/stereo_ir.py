@@ -15,8 +15,9 @@ from pathlib import Path
 
 import numpy as np
 
-IR_SAMPLES = 4  # per IR image: noisy like a small imager, cheap (the RGB view keeps its own samples)
-DOT_SCALE = 45.0  # Voronoi cells per unit of tan(angle): ~85 x 55 dots over a D435-sized field of view
+IR_SAMPLES = 4  # per IR image: cheap (the RGB view keeps its own samples)
+IR_DENOISE = False  # Open Image Denoise would take the render noise out, but it erases dots of a pixel or less (a 160 x 120 D435 target lost 95 % of its fill)
+DOT_SCALE = 90.0  # Voronoi cells per unit of tan(angle): ~170 x 110 dots over a D435-sized field of view
 DOT_RADIUS = 0.22  # of a cell: the lit share of the pattern
 PROJECTOR_W = 60.0  # spot energy: dots clearly above the room light at 0.2-1 m
 
@@ -89,7 +90,8 @@ def _shifted(cam2world, x_m: float):
 
 def render_pair(rig: IrRig, camera, exr_dir: Path, read_passes, quiet: bool) -> tuple[np.ndarray, np.ndarray]:
     """Render the left and right IR images from the camera's current (colour) pose; returns their linear
-    luminance (H, W) each. Restores the camera pose, samples, denoising and seed afterwards."""
+    luminance (H, W) each, without the colour lens's depth of field. Restores the camera pose, samples,
+    denoising, seed and depth of field afterwards."""
     import bpy
 
     from .render import quiet_stdout
@@ -97,12 +99,14 @@ def render_pair(rig: IrRig, camera, exr_dir: Path, read_passes, quiet: bool) -> 
     scene = bpy.context.scene
     c = scene.cycles
     saved = (camera.matrix_world.copy(), c.samples, c.use_denoising, c.seed, scene.render.filepath)
+    dof = camera.data.dof.use_dof
+    camera.data.dof.use_dof = False  # the imagers' own fixed-focus lenses: sharp over the range
     out = []
     try:
         if rig.projector is not None:
             rig.projector.hide_render = False
             rig.projector.matrix_world = _shifted(saved[0], float(np.mean(rig.offsets_m)))
-        c.samples, c.use_denoising = IR_SAMPLES, False
+        c.samples, c.use_denoising = IR_SAMPLES, IR_DENOISE
         for i, x in enumerate(rig.offsets_m):
             camera.matrix_world = _shifted(saved[0], x)
             c.seed = (saved[3] + 1 + i) % (2**31)
@@ -116,6 +120,7 @@ def render_pair(rig: IrRig, camera, exr_dir: Path, read_passes, quiet: bool) -> 
             out.append(rgb @ np.array([0.2126, 0.7152, 0.0722]))
     finally:
         camera.matrix_world, c.samples, c.use_denoising, c.seed, scene.render.filepath = saved
+        camera.data.dof.use_dof = dof
         if rig.projector is not None:
             rig.projector.hide_render = True
     return out[0], out[1]

@@ -34,6 +34,15 @@ class Imager:
 
 
 @dataclass(frozen=True)
+class DeviceOptics:
+    """The colour camera's lens and shutter: the defaults of camera.lens and camera.motion under a preset."""
+
+    focal_length_mm: float  # physical focal length of the colour lens
+    f_number: float
+    rolling_shutter_s: float  # time to read the rows out top to bottom (0: a global shutter)
+
+
+@dataclass(frozen=True)
 class SensorPreset:
     """A device's datasheet figures (lengths in metres)."""
 
@@ -44,10 +53,12 @@ class SensorPreset:
     min_z_m: float  # nearest depth the device reports (0 in the sensor depth below it)
     max_z_m: float  # farthest depth it reports
     subpixel_px: float  # RMS disparity error of the stereo matcher, in depth-imager pixels
+    disparity_step_px: float  # the step the device reports disparity in (its fractional bits)
     projector: bool  # an IR dot projector adds texture (active stereo); False: passive
     # x offset (metres, OpenCV axes) of the colour camera from the left imager: the left imager sits at
     # -color_offset_m and the right one at -color_offset_m + baseline_m in the colour camera's frame
     color_offset_m: float
+    optics: DeviceOptics
 
     def imager_offsets_m(self) -> tuple[float, float]:
         """x of the left and right imagers in the colour camera's frame (metres)."""
@@ -58,54 +69,26 @@ class SensorPreset:
         return self.depth.focal_px(self.depth.width, self.depth.height)[0]
 
 
-PRESETS: Mapping[str, SensorPreset] = MappingProxyType(
-    {
-        "realsense_d435": SensorPreset(
-            name="realsense_d435",
-            color=Imager(1920, 1080, 69.0, 42.0, "rolling"),
-            depth=Imager(1280, 720, 87.0, 58.0, "global"),
-            baseline_m=0.050,
-            min_z_m=0.28,
-            max_z_m=3.0,
-            subpixel_px=0.08,
-            projector=True,
-            color_offset_m=0.015,
-        ),
-        "realsense_d405": SensorPreset(
-            name="realsense_d405",
-            color=Imager(1280, 720, 87.0, 58.0, "global"),  # colour from the depth imager itself
-            depth=Imager(1280, 720, 87.0, 58.0, "global"),
-            baseline_m=0.018,
-            min_z_m=0.07,
-            max_z_m=0.50,
-            subpixel_px=0.08,
-            projector=False,
-            color_offset_m=0.0,
-        ),
-        "zed_mini": SensorPreset(
-            name="zed_mini",
-            color=Imager(1280, 720, 85.0, 54.0, "rolling"),  # the left camera is the colour one
-            depth=Imager(1280, 720, 85.0, 54.0, "rolling"),
-            baseline_m=0.063,
-            min_z_m=0.10,
-            max_z_m=15.0,
-            subpixel_px=0.1,
-            projector=False,
-            color_offset_m=0.0,
-        ),
-        "oak_d_pro": SensorPreset(
-            name="oak_d_pro",
-            color=Imager(4056, 3040, 66.0, 54.0, "rolling"),
-            depth=Imager(1280, 800, 80.0, 55.0, "global"),
-            baseline_m=0.075,
-            min_z_m=0.35,  # 800P with extended disparity
-            max_z_m=12.0,
-            subpixel_px=0.08,
-            projector=True,
-            color_offset_m=0.0375,  # the colour camera sits midway between the mono pair
-        ),
-    }
-)
+# One row per device, in SensorPreset's field order:
+# name, colour camera, left depth imager, baseline, min-Z, max-Z, subpixel RMS, disparity step, projector, colour x,
+# colour lens (focal length mm, f-number, rolling-shutter readout s)
+_ROWS = (
+    # D4xx ASIC: 5 fractional bits of disparity (1/32 px)
+    ("realsense_d435", Imager(1920, 1080, 69.0, 42.0, "rolling"), Imager(1280, 720, 87.0, 58.0, "global"),
+     0.050, 0.28, 3.0, 0.08, 1 / 32, True, 0.015, DeviceOptics(1.88, 2.0, 1 / 60)),
+    # colour from the depth imager itself
+    ("realsense_d405", Imager(1280, 720, 87.0, 58.0, "global"), Imager(1280, 720, 87.0, 58.0, "global"),
+     0.018, 0.07, 0.50, 0.08, 1 / 32, False, 0.0, DeviceOptics(1.88, 2.0, 0.0)),
+    # the left camera is the colour one
+    ("zed_mini", Imager(1280, 720, 85.0, 54.0, "rolling"), Imager(1280, 720, 85.0, 54.0, "rolling"),
+     0.063, 0.10, 15.0, 0.1, 1 / 16, False, 0.0, DeviceOptics(2.8, 2.0, 1 / 60)),
+    # 800P with extended disparity (0.35 m); subpixel mode's default 3 fractional bits (1/8 px); the colour
+    # camera sits midway between the mono pair
+    ("oak_d_pro", Imager(4056, 3040, 66.0, 54.0, "rolling"), Imager(1280, 800, 80.0, 55.0, "global"),
+     0.075, 0.35, 12.0, 0.08, 1 / 8, True, 0.0375, DeviceOptics(4.81, 2.0, 1 / 60)),
+)  # fmt: skip
+
+PRESETS: Mapping[str, SensorPreset] = MappingProxyType({row[0]: SensorPreset(*row) for row in _ROWS})
 
 SENSOR_NAMES = ("ideal", *PRESETS)
 
