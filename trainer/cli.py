@@ -90,6 +90,26 @@ def _cmd_train(a):
     print(json.dumps(s, indent=2))
 
 
+def _predict_split(a, split: str, device) -> tuple[list, dict]:
+    """The checkpoint ``a.weights``'s predictions on ``split`` of ``a.dataset`` (``a.scenes``, the thresholds
+    ``a.conf`` and ``a.iou``) as :func:`trainer.infer.predict_split`'s rows, and the checkpoint."""
+    from .infer import predict_split
+    from .postprocess import Thresholds
+
+    model, ck, size = _load(a)
+    rows = predict_split(
+        model,
+        Path(a.dataset),
+        split,
+        size,
+        Thresholds(a.conf, a.iou),
+        scenes=a.scenes,
+        obj_ids=_class_obj_ids(ck),
+        device=device,
+    )
+    return rows, ck
+
+
 def _load(a):
     from .checkpoint import checkpoint_input_size, load_checkpoint
 
@@ -164,22 +184,9 @@ def _cmd_predict(a):
 def _predict_dataset(a, out: Path, dev) -> None:
     """predict --dataset: the split's predictions as a BOP CSV at ``out``."""
     from .evaluate import write_predictions_csv
-    from .infer import predict_split
-    from .postprocess import Thresholds
 
     _check_out_file(out)
-    split = _split(a)
-    model, ck, size = _load(a)
-    rows = predict_split(
-        model,
-        Path(a.dataset),
-        split,
-        size,
-        Thresholds(a.conf, a.iou),
-        scenes=a.scenes,
-        obj_ids=_class_obj_ids(ck),
-        device=dev,
-    )
+    rows, _ = _predict_split(a, _split(a), dev)
     with _writing(out):
         write_predictions_csv(out, rows)
     print(f"wrote {len(rows)} predictions to {out}")
@@ -243,8 +250,6 @@ def _cmd_evaluate(a):
         unmatched_message,
         write_predictions_csv,
     )
-    from .infer import predict_split
-    from .postprocess import Thresholds
     from .train import resolve_device
 
     if bool(a.predictions) == bool(a.weights):
@@ -257,17 +262,7 @@ def _cmd_evaluate(a):
     if a.predictions:
         preds = read_predictions_csv(Path(a.predictions))
     else:
-        model, ck, size = _load(a)
-        preds = predict_split(
-            model,
-            Path(a.dataset),
-            split,
-            size,
-            Thresholds(a.conf, a.iou),
-            scenes=a.scenes,
-            obj_ids=_class_obj_ids(ck),
-            device=resolve_device(a.device),
-        )
+        preds, ck = _predict_split(a, split, resolve_device(a.device))
         if a.save_predictions:
             _check_out_file(Path(a.save_predictions), "--save-predictions")
             with _writing(Path(a.save_predictions)):
