@@ -10,7 +10,11 @@ test-base``) runs what a base install (``pip install .``: the BOP tools) can run
 from __future__ import annotations
 
 import ast
+import re
 from pathlib import Path
+
+# an ``import x`` / ``from x import`` line of a script a test runs from a string (``python -c SCRIPT``)
+_SCRIPT_IMPORT = re.compile(r"^\s*(?:from|import)\s+([A-Za-z_]\w*)", re.M)
 
 # top-level packages (or modules) -> the marker of the extra that brings them
 NEEDS = {
@@ -29,6 +33,8 @@ NEEDS = {
 }
 # conftest.py's fixtures that render a dataset with Blender: a test asking for one needs the render extra
 BLENDER_FIXTURES = {"tiny_ds", "labels_table_ds", "labels_field_ds"}
+# tests/cli_runner.py's helpers that run ``python -m generator generate``: a test importing one needs Blender
+GENERATE_HELPERS = {"generate", "generate_command", "generate_run", "generate_start"}
 # helper modules of the suite that themselves need an extra (a test importing them needs it too)
 HELPERS = {
     "trainer_cases": {"torch"},
@@ -41,7 +47,7 @@ HELPERS = {
 
 def _imported(tree: ast.AST) -> set[str]:
     """Top-level names imported by the file, asked for with ``pytest.importorskip("x")``, or imported by a
-    script it runs from a string (``"import bpy, ..."``)."""
+    script it runs from a string (a line ``import bpy, ...`` or ``from generator.blender import ...``)."""
     names = set()
     for n in ast.walk(tree):
         if isinstance(n, ast.Import):
@@ -51,8 +57,8 @@ def _imported(tree: ast.AST) -> set[str]:
         elif isinstance(n, ast.Call) and ast.unparse(n.func) == "pytest.importorskip" and n.args:
             if isinstance(n.args[0], ast.Constant) and isinstance(n.args[0].value, str):
                 names.add(n.args[0].value.split(".")[0])
-        elif isinstance(n, ast.Constant) and isinstance(n.value, str) and "import bpy" in n.value:
-            names.add("bpy")
+        elif isinstance(n, ast.Constant) and isinstance(n.value, str) and "import " in n.value:
+            names |= set(_SCRIPT_IMPORT.findall(n.value))
     return names
 
 
@@ -81,7 +87,19 @@ def markers_for(source: str) -> set[str]:
     for helper, needs in HELPERS.items():
         if helper in names:
             out |= needs
+    if _from_cli_runner(tree) & GENERATE_HELPERS:
+        out.add("blender")
     return out
+
+
+def _from_cli_runner(tree: ast.AST) -> set[str]:
+    """The names a file imports from tests/cli_runner.py."""
+    return {
+        a.name
+        for n in ast.walk(tree)
+        if isinstance(n, ast.ImportFrom) and n.module == "cli_runner"
+        for a in n.names
+    }
 
 
 def markers_for_file(path: Path) -> set[str]:

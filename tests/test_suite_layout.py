@@ -40,6 +40,11 @@ def test_markers_follow_what_a_file_imports_or_runs():
     assert markers_for('SCRIPT = """\nimport bpy, numpy as np\n"""\n') == {"blender"}
     assert markers_for("from trainer_cases import CASES\n") == {"torch"}
     assert markers_for("def test_x(labels_table_ds):\n    pass\n") == {"blender"}  # a rendered fixture
+    # the shared helpers that run `python -m generator generate`, and a script string's `from ... import`
+    assert markers_for("from cli_runner import ROOT, generate\n") == {"blender"}
+    assert markers_for("from cli_runner import ROOT, run_main\n") == set()
+    assert markers_for('SCRIPT = """\nimport numpy\nfrom generator.blender.x import y\n"""\n') == {"blender"}
+    assert markers_for('MSG = "the import of numpy failed"\n') == set()
 
 
 def test_the_base_tier_keeps_the_bop_tools_and_the_geometry():
