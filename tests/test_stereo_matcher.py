@@ -79,3 +79,33 @@ def test_imager_noise_is_shot_noise_from_the_given_generator():
     want = 0.25 * np.sqrt(e + sd.READ_NOISE_E**2) / e  # sqrt(electrons + read^2), back in luma units
     assert np.std(a[1:]) == pytest.approx(want, rel=0.05)
     assert np.mean(a[1:]) == pytest.approx(0.25, rel=0.01)
+
+
+def fractional_pair(disp_px: float, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """As ``pair`` at a disparity with a fraction: dots drawn at 4x the resolution, each image the 4 x 4
+    average of its pixels' area (as an imager integrates), the right one shifted by round(4 * d) fine pixels."""
+    s = 4
+    shift = round(s * disp_px)
+    rng = np.random.default_rng(seed)
+    fine = 0.2 + 0.6 * (rng.uniform(size=(H, (W + 40) * s // 2)) < 0.2)
+    fine = np.repeat(np.repeat(fine, 2, 1), s, 0)[: H * s]  # dots 2 px wide, s rows tall
+    fine = (fine + np.roll(fine, 2, 0) + np.roll(fine, 2, 1)) / 3
+
+    def area(x):
+        return x[:, : W * s].reshape(H, s, W, s).mean(axis=(1, 3))
+
+    return area(fine), area(fine[:, shift:])
+
+
+def test_refined_disparity_has_no_pixel_locking(monkeypatch):
+    dev = PRESETS["realsense_d435"]
+    true = 20.5  # half a pixel: where SGBM's parabola locks worst
+    left, right = fractional_pair(true)
+    d = right_of_band(sd.disparity(left, right, FX, dev), dev)[10:-10, :-10]
+    err = d[d > 0] - true
+    assert (d > 0).mean() > 0.9
+    assert np.sqrt(np.mean(err**2)) < 0.08  # 0.055 measured
+    monkeypatch.setattr(sd, "REFINE_MIN_NCC", 2.0)  # control: no window refined, SGBM's own estimate
+    d0 = right_of_band(sd.disparity(left, right, FX, dev), dev)[10:-10, :-10]
+    err0 = d0[d0 > 0] - true
+    assert np.sqrt(np.mean(err0**2)) > 0.15  # 0.25 measured

@@ -29,6 +29,18 @@ LR_MAX_DIFF = 1  # pixels a left-right round trip may miss by
 SPECKLE_WINDOW = 60  # islands of fewer pixels than this with another disparity are dropped
 SPECKLE_RANGE = 2  # pixels of disparity within which neighbours count as one island
 TEXTURE_MIN = 1.5  # 8-bit grey levels: std of the left block below which no match is reported
+# sub-pixel refinement: SGBM's own estimate (a parabola through its aggregated cost) locks towards whole pixels;
+# a zero-mean NCC over a REFINE_WIN window, swept over +-REFINE_RANGE_PX in REFINE_STEP_PX steps of the right
+# image shifted by cubic interpolation, has no such locking. Windows whose SGBM disparities span more than
+# REFINE_SPREAD_PX (a depth edge) or hold a hole keep SGBM's estimate.
+REFINE_WIN = 15
+REFINE_RANGE_PX = 1.0
+REFINE_STEP_PX = 0.125
+REFINE_SPREAD_PX = 1.0
+# and where the NCC peak is under REFINE_MIN_NCC or flatter than REFINE_MIN_CURV (per px^2): smooth,
+# low-frequency texture under the imagers' noise, where SGBM's smoothness over the image estimates better
+REFINE_MIN_NCC = 0.8
+REFINE_MIN_CURV = 0.1
 # OpenCV's SGBM matches a surface beyond the search range to some wrong disparity inside it, where a device's
 # matcher finds no match there (its cost has no minimum): the search runs this much further and everything
 # beyond the minimum depth's disparity is reported invalid
@@ -88,6 +100,53 @@ def textured(left8: np.ndarray) -> np.ndarray:
     return var >= TEXTURE_MIN**2
 
 
+def _box(a: np.ndarray) -> np.ndarray:
+    """Mean of ``a`` over each REFINE_WIN x REFINE_WIN window (float32, edges reflected)."""
+    cv2 = _cv2()
+    return cv2.boxFilter(a, -1, (REFINE_WIN, REFINE_WIN), borderType=cv2.BORDER_REFLECT)
+
+
+def _zncc_sweep(left: np.ndarray, right: np.ndarray, base: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """Zero-mean NCC (offsets x H x W, float32) of each left window with the right image at disparity
+    ``base`` + each offset (the right image resampled by cubic interpolation)."""
+    cv2 = _cv2()
+    h, w = left.shape
+    xs, ys = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
+    mu_l = _box(left)
+    var_l = np.maximum(_box(left * left) - mu_l * mu_l, 1e-6)
+    scores = np.empty((len(offsets), h, w), np.float32)
+    for i, o in enumerate(offsets):
+        rs = cv2.remap(right, xs - base - o, ys, cv2.INTER_CUBIC, borderMode=cv2.BORDER_REPLICATE)
+        mu_r = _box(rs)
+        var_r = np.maximum(_box(rs * rs) - mu_r * mu_r, 1e-6)
+        scores[i] = (_box(left * rs) - mu_l * mu_r) / np.sqrt(var_l * var_r)
+    return scores
+
+
+def refine_subpixel(left8: np.ndarray, right8: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """SGBM disparity ``d`` (pixels, 0: none) refined to sub-pixel precision without pixel locking: the peak
+    of a zero-mean NCC sweep about the window's mean SGBM disparity, a parabola through the peak's
+    neighbours. Returns the refined disparity (float64, 0 where ``d`` is 0); windows at a depth edge or a hole
+    (see REFINE_SPREAD_PX) or a weak or flat NCC peak keep ``d``."""
+    cv2 = _cv2()
+    valid = (d > 0).astype(np.float32)
+    d32 = d.astype(np.float32)
+    n_valid = _box(valid)
+    base = _box(d32 * valid) / np.maximum(n_valid, 1e-6)
+    kernel = np.ones((REFINE_WIN, REFINE_WIN), np.uint8)
+    spread = cv2.dilate(d32, kernel) - cv2.erode(np.where(d > 0, d32, np.float32(1e6)), kernel)
+    smooth = (n_valid > 1 - 1e-4) & (spread <= REFINE_SPREAD_PX)
+    offsets = np.arange(-REFINE_RANGE_PX, REFINE_RANGE_PX + 1e-9, REFINE_STEP_PX, dtype=np.float32)
+    scores = _zncc_sweep(left8.astype(np.float32), right8.astype(np.float32), base, offsets)
+    k = np.clip(scores.argmax(0), 1, len(offsets) - 2)
+    a, b, c = (np.take_along_axis(scores, (k + j)[None], 0)[0] for j in (-1, 0, 1))
+    curv = a - 2 * b + c  # < 0 at a maximum
+    frac = np.where(curv < 0, 0.5 * (a - c) / np.where(curv < 0, curv, -1.0), 0.0)
+    refined = base + offsets[k] + REFINE_STEP_PX * frac
+    sharp = (b >= REFINE_MIN_NCC) & (-curv >= REFINE_MIN_CURV * REFINE_STEP_PX**2)
+    return np.where(smooth & sharp & (d > 0), refined, d).astype(np.float64)
+
+
 def disparity(left: np.ndarray, right: np.ndarray, fx: float, dev: SensorPreset) -> np.ndarray:
     """SGBM disparity (pixels at focal length ``fx``, float64; 0 where the checks found no valid match) of the
     left image against the right, in the preset's disparity steps, none beyond its minimum depth's."""
@@ -109,7 +168,7 @@ def disparity(left: np.ndarray, right: np.ndarray, fx: float, dev: SensorPreset)
     l8, r8 = to_8bit(left), to_8bit(right)
     pad = n - math.ceil(max_d)  # OpenCV leaves the first n columns unmatched, a device only the first max_d
     d = m.compute(*(cv2.copyMakeBorder(x, 0, 0, pad, 0, cv2.BORDER_CONSTANT, 0) for x in (l8, r8)))
-    d = d[:, pad:].astype(np.float64) / 16.0
+    d = refine_subpixel(l8, r8, d[:, pad:].astype(np.float64) / 16.0)
     step = dev.disparity_step_px * fx / dev.depth_focal_px()  # the device's step in these pixels
     d = np.round(d / step) * step
     ok = (d > 0) & (d <= max_d) & textured(l8)
