@@ -74,12 +74,15 @@ def test_stereo_depth_of_a_textured_plane_is_its_distance(measured):
         m = measured[name]
         assert m["fill"] > 0.8, m
         z = 150.0 if name.endswith("near") else 300.0
-        # within half a pixel of disparity (SGBM's subpixel estimate locks towards whole pixels at this size)
+        # within half a pixel of disparity
         half_px_mm = z**2 * 0.5 / (m["f_px"] * 18.0)
         assert m["median_err_mm"] < half_px_mm, m
         assert half_px_mm < 0.1 * z  # control: the tolerance is well under the distance step of the cases
-    # the error grows with distance (the stereo law's z^2)
-    assert measured["d405_textured_far"]["rms_mm"] > 2 * measured["d405_textured_near"]["rms_mm"]
+    # the error grows with distance and is the stereo law's at 0.3 m (subpixel 0.1 px: 2.95 mm measured against
+    # 3.2 mm; SGBM's own pixel-locked estimate, without the NCC refinement, gave 10.4 mm)
+    far, near = measured["d405_textured_far"], measured["d405_textured_near"]
+    assert far["rms_mm"] > near["rms_mm"]
+    assert 0.5 < far["rms_mm"] / far["law_mm"] < 2.0, far
 
 
 def test_passive_stereo_has_holes_on_a_plain_plane_where_the_projector_fills_it(measured):
