@@ -10,6 +10,11 @@ from pathlib import Path
 
 import numpy as np
 
+# the texture's octaves and the amplitude ratio from one to the next: features from 2 cm down to 0.1 mm
+# with contrast left at the finest (a passive D405 matches at 7 cm, where a pixel is 0.1 mm)
+TEXTURE_OCTAVES = 8.0
+TEXTURE_ROUGHNESS = 0.9
+
 
 @dataclass(frozen=True)
 class FlatTarget:
@@ -43,10 +48,11 @@ def render_flat_target(
     nt = mat.node_tree
     bsdf = nt.nodes["Principled BSDF"]
     bsdf.inputs["Roughness"].default_value = 1.0
-    if target.textured:  # fine noise: texture at every matching window
+    if target.textured:  # fractal noise: texture at every matching window from 7 cm (0.1 mm a pixel) to 1 m
         tex = nt.nodes.new("ShaderNodeTexNoise")
-        tex.inputs["Scale"].default_value = 400.0
-        tex.inputs["Detail"].default_value = 4.0
+        tex.inputs["Scale"].default_value = 400.0  # 2 cm features, halving over TEXTURE_OCTAVES
+        tex.inputs["Detail"].default_value = TEXTURE_OCTAVES
+        tex.inputs["Roughness"].default_value = TEXTURE_ROUGHNESS
         nt.links.new(tex.outputs["Fac"], bsdf.inputs["Base Color"])
     else:
         bsdf.inputs["Base Color"].default_value = (0.5, 0.5, 0.5, 1)

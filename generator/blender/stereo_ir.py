@@ -19,6 +19,9 @@ IR_SAMPLES = 4  # per IR image: cheap (the RGB view keeps its own samples)
 IR_DENOISE = False  # Open Image Denoise would take the render noise out, but it erases dots of a pixel or less (a 160 x 120 D435 target lost 95 % of its fill)
 DOT_SCALE = 90.0  # Voronoi cells per unit of tan(angle): ~170 x 110 dots over a D435-sized field of view
 DOT_RADIUS = 0.22  # of a cell: the lit share of the pattern
+# the rim of a dot ramps over +-DOT_SOFTNESS of its radius (the projector's optics and the imager's lens blur a
+# dot; a hard-edged one is aliased at a few samples a pixel, noise that SGBM and the sub-pixel refinement see)
+DOT_SOFTNESS = 0.5
 PROJECTOR_W = 60.0  # spot energy: dots clearly above the room light at 0.2-1 m
 
 
@@ -56,11 +59,14 @@ def _dot_pattern(light_data, seed: int) -> None:
     vor.feature = "F1"
     vor.inputs["Scale"].default_value = DOT_SCALE
     links.new(shift.outputs["Vector"], vor.inputs["Vector"])
-    lt = nodes.new("ShaderNodeMath")
-    lt.operation = "LESS_THAN"
-    links.new(vor.outputs["Distance"], lt.inputs[0])
-    lt.inputs[1].default_value = DOT_RADIUS
-    links.new(lt.outputs[0], emission.inputs["Strength"])
+    edge = nodes.new("ShaderNodeMapRange")  # 1 inside the dot, 0 outside, a smooth ramp across its rim
+    edge.interpolation_type = "SMOOTHSTEP"
+    links.new(vor.outputs["Distance"], edge.inputs["Value"])
+    edge.inputs["From Min"].default_value = DOT_RADIUS * (1.0 - DOT_SOFTNESS)
+    edge.inputs["From Max"].default_value = DOT_RADIUS * (1.0 + DOT_SOFTNESS)
+    edge.inputs["To Min"].default_value = 1.0
+    edge.inputs["To Max"].default_value = 0.0
+    links.new(edge.outputs["Result"], emission.inputs["Strength"])
 
 
 def build_rig(dev, seed: int) -> IrRig:
