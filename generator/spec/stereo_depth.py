@@ -9,7 +9,8 @@ texture threshold (no match where the left block has too little contrast), a spe
 another disparity go), and the disparity search of the device: nothing beyond the disparity of its minimum
 depth (nearer surfaces are invalid, 0). Holes, fattened edges and flying pixels come from the matcher:
 occluded bands, untextured or dark surfaces where no projector adds dots, the left border the disparity
-search cannot reach.
+search cannot reach. SGBM's own sub-pixel estimate locks towards whole pixels; a zero-mean NCC sweep on the pair
+refines it (refine_subpixel).
 """
 
 from __future__ import annotations
@@ -31,9 +32,10 @@ SPECKLE_RANGE = 2  # pixels of disparity within which neighbours count as one is
 TEXTURE_MIN = 1.5  # 8-bit grey levels: std of the left block below which no match is reported
 # sub-pixel refinement: SGBM's own estimate (a parabola through its aggregated cost) locks towards whole pixels;
 # a zero-mean NCC over a REFINE_WIN window, swept over +-REFINE_RANGE_PX in REFINE_STEP_PX steps of the right
-# image shifted by cubic interpolation, has no such locking. Windows whose SGBM disparities span more than
-# REFINE_SPREAD_PX (a depth edge) or hold a hole keep SGBM's estimate.
-REFINE_WIN = 15
+# image shifted by cubic interpolation (each pixel by the window's mean SGBM disparity there, so a slanted surface
+# stays matched), has no such locking. Windows holding a hole or an SGBM disparity more than REFINE_SPREAD_PX
+# off their mean (a depth edge) keep SGBM's estimate.
+REFINE_WIN = 21
 REFINE_RANGE_PX = 1.0
 REFINE_STEP_PX = 0.125
 REFINE_SPREAD_PX = 1.0
@@ -134,7 +136,7 @@ def refine_subpixel(left8: np.ndarray, right8: np.ndarray, d: np.ndarray) -> np.
     n_valid = _box(valid)
     base = _box(d32 * valid) / np.maximum(n_valid, 1e-6)
     kernel = np.ones((REFINE_WIN, REFINE_WIN), np.uint8)
-    spread = cv2.dilate(d32, kernel) - cv2.erode(np.where(d > 0, d32, np.float32(1e6)), kernel)
+    spread = cv2.dilate(np.where(d > 0, np.abs(d32 - base), np.float32(0)), kernel)  # off the window's mean
     smooth = (n_valid > 1 - 1e-4) & (spread <= REFINE_SPREAD_PX)
     offsets = np.arange(-REFINE_RANGE_PX, REFINE_RANGE_PX + 1e-9, REFINE_STEP_PX, dtype=np.float32)
     scores = _zncc_sweep(left8.astype(np.float32), right8.astype(np.float32), base, offsets)
