@@ -46,9 +46,16 @@ train-demo: $(DEMO_DEPS)
 # pytest-xdist workers (a test file stays on one worker, so its module fixtures are made once).
 TEST_WORKERS ?= 2
 
-# Everything, as CI runs it (about 10 min and under 4 GB per process on 2 cores; see docs/development.md).
+# Everything but the fresh-environment installs, as CI runs it (under 10 min and 4 GB per process on 2 cores; see
+# docs/development.md).
 test: venv
-	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder --durations=15 tests
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder --durations=15 \
+	    -m "not install" tests
+
+# The tests that pip-install the project into fresh environments (the base-only venv, `pre-commit try-repo`, the
+# GitHub action's steps; about a minute each): CI runs them beside `make test`.
+test-install: venv
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder -m install tests
 
 # The edit loop: no Blender renders, installs, browsers or long training (about 2 min on 2 cores).
 test-fast: venv
@@ -85,4 +92,4 @@ DOCS_SITE ?= site
 docs: venv
 	$(BIN)/mkdocs build --strict --site-dir $(DOCS_SITE)
 
-.PHONY: venv demo train-demo test test-fast test-base test-blender test-lowest lint docs
+.PHONY: venv demo train-demo test test-install test-fast test-base test-blender test-lowest lint docs

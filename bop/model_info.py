@@ -8,18 +8,42 @@ from common import fixedmath as fm
 
 
 def diameter(vertices: np.ndarray) -> float:
-    """Largest vertex-to-vertex distance (exact: the maximum is attained between convex-hull vertices)."""
+    """Largest vertex-to-vertex distance (exact: the maximum is attained between convex-hull vertices).
+
+    Every distance is :func:`common.fixedmath.norm` of the difference, so the value has the same bits on every
+    CPU; scipy's C distances (whose last bits may differ by CPU) only pick the pairs worth measuring."""
     v = np.asarray(vertices, dtype=np.float64)
     try:
         from scipy.spatial import ConvexHull
+        from scipy.spatial.distance import cdist
 
         hv = v[ConvexHull(v).vertices]
     except Exception:  # no scipy (Blender's bundled Python), or a flat / degenerate point set
-        hv = v
+        return _largest_pair_distance(v)
+    return _largest_pair_distance(hv, cdist)
+
+
+# the relative margin by which a pair may fall short of the largest C distance and still be measured: far
+# wider than the few units in the last place by which a C distance can differ from fixedmath's
+_CANDIDATE_MARGIN = 1e-9
+
+
+def _largest_pair_distance(p: np.ndarray, cdist=None) -> float:
+    """max over i, j of ``fm.norm(p[i] - p[j])``. With ``cdist`` (scipy's), only the pairs within
+    ``_CANDIDATE_MARGIN`` of its largest distance are measured with fixedmath: the same value, in a fraction of
+    the time."""
     best = 0.0
-    for i in range(0, len(hv), 512):
-        d = fm.norm(hv[i : i + 512, None, :] - hv[None, :, :], axis=2)
-        best = max(best, float(d.max()))
+    for i in range(0, len(p), 512):
+        block = p[i : i + 512]
+        if cdist is None:
+            best = max(best, float(fm.norm(block[:, None, :] - p[None, :, :], axis=2).max()))
+            continue
+        d = cdist(block, p)
+        top = float(d.max())
+        if top < best * (1 - _CANDIDATE_MARGIN):
+            continue
+        ii, jj = np.nonzero(d >= top * (1 - _CANDIDATE_MARGIN))
+        best = max(best, float(fm.norm(block[ii] - p[jj], axis=1).max()))
     return best
 
 
@@ -81,7 +105,9 @@ def rotational_asymmetry(
     from scipy.spatial import cKDTree
 
     ref = surface_samples(vertices, faces, n_ref, seed)
-    tree = cKDTree(ref)
+    # a sliding-midpoint tree builds in half the time of a balanced one; the nearest distances are the same
+    # bits (the same point pairs, measured by the same code), so the figures do not change
+    tree = cKDTree(ref, balanced_tree=False, compact_nodes=False)
     q = surface_samples(vertices, faces, n_query, seed + 1)
     o = np.asarray(offset, dtype=np.float64)
     d = diameter(vertices)

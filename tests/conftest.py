@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import sys
 import threading
 import time
@@ -211,30 +212,46 @@ def _signals_restored():
         pass
 
 
-@pytest.fixture(scope="session")
-def tiny_ds(tmp_path_factory) -> Path:
-    """tests/data/tiny.yaml generated as a user runs it (1 scene x 2 views, no extra flags), once per session
-    (per xdist worker) for the files that only read it; a test that changes files copies it first."""
+def shared_dataset(tmp_path_factory, name: str, config: Path) -> Path:
+    """``config`` generated as a user runs it, once for the whole run: the first pytest-xdist worker to ask
+    generates it under a file lock in the run's shared temporary folder, the others wait for it and read the
+    same folder (one process alone generates it in its own). Tests that change files copy it first."""
+    import fcntl
+
     from cli_runner import generate
 
-    return generate(Path(__file__).parent / "data" / "tiny.yaml", tmp_path_factory.mktemp("tiny") / "ds")
+    base = tmp_path_factory.getbasetemp()
+    root = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    out, done = root / f"shared_{name}" / "ds", root / f"shared_{name}.done"
+    with open(root / f"shared_{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes, also if generate fails
+        if not done.is_file():
+            shutil.rmtree(out.parent, ignore_errors=True)  # what a failed attempt left
+            generate(config, out)
+            done.touch()
+    return out
+
+
+@pytest.fixture(scope="session")
+def tiny_ds(tmp_path_factory) -> Path:
+    """tests/data/tiny.yaml generated as a user runs it (1 scene x 2 views, no extra flags), once per run
+    (:func:`shared_dataset`) for the files that only read it; a test that changes files copies it first."""
+    return shared_dataset(tmp_path_factory, "tiny", Path(__file__).parent / "data" / "tiny.yaml")
 
 
 @pytest.fixture(scope="session")
 def labels_table_ds(tmp_path_factory) -> Path:
-    from cli_runner import generate
-
     """A table-top dataset (tests/data/labels_table.yaml: 2 scenes x 2 views, 192x144) with depth_exr/ and
-    instance_id/, for the mask_seen, keypoint and export tests (rendered once per session)."""
-    cfg = Path(__file__).parent / "data" / "labels_table.yaml"
-    return generate(cfg, tmp_path_factory.mktemp("labels_table") / "ds")
+    instance_id/, for the mask_seen, keypoint and export tests (rendered once per run)."""
+    return shared_dataset(
+        tmp_path_factory, "labels_table", Path(__file__).parent / "data" / "labels_table.yaml"
+    )
 
 
 @pytest.fixture(scope="session")
 def labels_field_ds(tmp_path_factory) -> Path:
-    from cli_runner import generate
-
     """A field dataset (tests/data/labels_field.yaml: 1 scene x 3 views, 160x120, leaves on berries) with
-    depth_exr/ and instance_id/, for the mask_seen, keypoint and export tests (rendered once per session)."""
-    cfg = Path(__file__).parent / "data" / "labels_field.yaml"
-    return generate(cfg, tmp_path_factory.mktemp("labels_field") / "ds")
+    depth_exr/ and instance_id/, for the mask_seen, keypoint and export tests (rendered once per run)."""
+    return shared_dataset(
+        tmp_path_factory, "labels_field", Path(__file__).parent / "data" / "labels_field.yaml"
+    )

@@ -13,7 +13,7 @@ import sys
 import pytest
 from cli_runner import ROOT
 
-pytestmark = pytest.mark.slow  # fresh venvs installed from PyPI: `make test` only
+pytestmark = [pytest.mark.slow, pytest.mark.install]  # fresh venvs installed from PyPI: `make test-install`
 
 
 FIXTURE = ROOT / "tests" / "fixtures" / "blenderproc_primitives"

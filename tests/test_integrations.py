@@ -74,6 +74,7 @@ def test_hook_manifest_is_well_formed():
 
 
 @skip_install
+@pytest.mark.install
 def test_pre_commit_try_repo(tmp_path):
     pytest.importorskip("pre_commit")
     repo = tmp_path / "project"
@@ -176,6 +177,7 @@ def run_action(action_path: Path, inputs: dict, workspace: Path, runner_temp: Pa
 
 
 @skip_install
+@pytest.mark.install
 def test_github_action_steps(tmp_path):
     src = tmp_path / "action_src"  # the action's checkout (a copy: pip builds inside it)
     src.mkdir()

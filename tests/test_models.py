@@ -191,6 +191,32 @@ def test_diameter_is_largest_vertex_distance():
     assert diameter(v) == pytest.approx(brute)
 
 
+@pytest.mark.parametrize("cloud", ["berry", "cube_ties", "needle", "flat"])
+def test_diameter_has_the_bits_of_measuring_every_pair_with_fixedmath(cloud):
+    """scipy's C distances only pick the pairs to measure: the value is fixedmath's over all pairs, bit for bit
+    (models_info.json's diameter must not depend on the CPU), with ties, a needle and a flat (hull-less) set."""
+    from scipy.spatial import ConvexHull
+
+    from common import fixedmath as fm
+    from models.export import build_model
+
+    def hull_of(m):  # the berry's hull vertices (all 25,000 vertices' pairs would take 20 s)
+        v = np.asarray(m.vertices, dtype=np.float64)
+        return v[ConvexHull(v).vertices]
+
+    rng = np.random.default_rng(3)
+    v = {
+        "berry": lambda: hull_of(build_model(1, 0)[2]),
+        "cube_ties": lambda: np.array([[x, y, z] for x in (0, 7) for y in (0, 7) for z in (0, 7)], float),
+        "needle": lambda: rng.normal(size=(3000, 3)) * [40, 0.5, 0.5],
+        "flat": lambda: np.c_[rng.normal(size=(500, 2)), np.zeros(500)],
+    }[cloud]()
+    every_pair = max(
+        float(fm.norm(v[i : i + 256, None] - v[None], axis=2).max()) for i in range(0, len(v), 256)
+    )
+    assert diameter(v).hex() == every_pair.hex()
+
+
 def test_symmetry_measure_distinguishes():
     cyl = trimesh.creation.cylinder(radius=10, height=30, sections=128)
     box = trimesh.creation.box((20, 10, 30))

@@ -2,6 +2,7 @@
 first, from tests/durations.json, so a long file does not start last and keep one worker busy alone."""
 
 import json
+import re
 from types import SimpleNamespace
 
 import conftest
@@ -44,3 +45,24 @@ def test_make_test_keeps_the_order_for_the_loadfile_scheduler():
     for target in ("test:", "test-fast:"):
         rule = make.split(f"\n{target}", 1)[1].split("\n\n", 1)[0]
         assert "--dist loadfile --no-loadscope-reorder" in rule, target
+
+
+def test_make_test_and_make_test_install_split_the_suite_and_ci_runs_both():
+    """`make test` leaves out the `install` tests (fresh environments from PyPI), `make test-install` runs
+    exactly those, and .ci/run runs both, so CI still runs every test."""
+    make = (ROOT / "Makefile").read_text()
+
+    def rule(target):
+        return make.split(f"\n{target}:", 1)[1].split("\n\n", 1)[0]
+
+    assert '-m "not install"' in rule("test") and "-m install" in rule("test-install")
+    ci = (ROOT / ".ci" / "run").read_text().splitlines()
+    assert "make test-install" in ci and "make test" in ci
+
+
+def test_every_file_that_builds_a_fresh_environment_marks_it_install():
+    builds = re.compile(r'"-m", "venv"|"try-repo"|action\.yml')
+    for p in sorted((ROOT / "tests").glob("test_*.py")):
+        text = p.read_text()
+        if p.name != "test_suite_order.py" and builds.search(text):
+            assert "pytest.mark.install" in text, f"{p.name} builds an environment: mark it install"
