@@ -193,3 +193,27 @@ def test_params_roundtrip_and_unknown_keys():
         sample_plant_params(np.random.default_rng(0), {"leaves": (1, 2)})
     with pytest.raises(ValueError, match="lo <= hi"):
         sample_plant_params(np.random.default_rng(0), {"leaf_count": (5, 2)})
+
+
+def test_winding_number_has_the_bits_of_the_vector_formula_and_tells_inside_from_outside():
+    """The per-coordinate winding number equals Van Oosterom and Strackee's formula written with vectors
+    (fixedmath's norm and row dots, numpy's cross product) bit for bit, so the berries hang where they did; and
+    it is ~1 inside a berry's body, ~0 outside."""
+    from common import fixedmath as fm
+    from models.plant.clearance import body_world, winding_number
+
+    rng = np.random.default_rng(5)
+    body = body_world(build_strawberry(sample_params(rng), EVAL_RES), np.eye(3), np.zeros(3))
+    tri = np.asarray(body.triangles)
+    pts = rng.uniform(body.bounds[0] - 2, body.bounds[1] + 2, size=(600, 3))
+    a, b, c = (tri[None, :, k, :] - pts[:, None, :] for k in range(3))
+    la, lb, lc = (fm.norm(x, axis=2) for x in (a, b, c))
+    det = fm.dot_rows(a, np.cross(b, c))
+    den = la * lb * lc + fm.dot_rows(a, b) * lc + fm.dot_rows(b, c) * la + fm.dot_rows(c, a) * lb
+    vector_form = np.abs(fm.arctan2(det, den).sum(1) / (2 * np.pi))
+    w = winding_number(tri, pts, chunk=len(tri) * 64)  # several chunks
+    assert w.tobytes() == vector_form.tobytes()
+    inside = w > 0.5
+    assert np.all(np.minimum(np.abs(w), np.abs(w - 1)) < 1e-6)  # a closed body: 0 or 1
+    assert np.array_equal(inside, body.contains(pts))  # trimesh's ray test agrees
+    assert 50 < inside.sum() < 550

@@ -117,6 +117,7 @@ class ModelCache:
         from models.strawberry import EVAL_RES
 
         if obj_id not in self._eval:
+            self.full(obj_id)  # the lighter mesh takes its frame from the full one: build that once, first
             self._eval[obj_id] = self._build(obj_id, EVAL_RES)
         return self._eval[obj_id]
 

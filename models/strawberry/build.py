@@ -3,8 +3,6 @@ the full-resolution model's bounding box at the origin)."""
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
 from ..deform import proportional_edit
@@ -22,7 +20,11 @@ def build_strawberry(p: StrawberryParams, res: Resolution = FULL_RES) -> Strawbe
     The mesh is in the model frame: origin at the centre of the full-resolution model's 3D bounding box.
     """
     m = _build_construction(p, res)
-    origin = _bbox_centre(m.vertices) if res == FULL_RES else model_origin(p)
+    if res == FULL_RES:
+        origin = _bbox_centre(m.vertices)
+        _remember_origin(p, origin)
+    else:
+        origin = model_origin(p)
     m.vertices = m.vertices - origin
     m.achene_centers = m.achene_centers - origin
     m.sepal_tips = m.sepal_tips - origin
@@ -36,10 +38,27 @@ def _bbox_centre(v: np.ndarray) -> np.ndarray:
     return 0.5 * (v.min(0) + v.max(0))
 
 
-@functools.lru_cache(maxsize=256)
+# model frame origins by parameters, most recent last: a full build records its own, so that building the
+# lighter meshes after it needs no second full build
+_ORIGINS: dict[StrawberryParams, tuple] = {}
+_ORIGINS_KEPT = 256
+
+
+def _remember_origin(p: StrawberryParams, origin: np.ndarray) -> tuple:
+    o = tuple(float(x) for x in origin)
+    _ORIGINS.pop(p, None)
+    _ORIGINS[p] = o
+    while len(_ORIGINS) > _ORIGINS_KEPT:
+        del _ORIGINS[next(iter(_ORIGINS))]
+    return o
+
+
 def _model_origin(p: StrawberryParams) -> tuple:
-    """``model_origin`` as a tuple, cached (it builds the full-resolution model)."""
-    return tuple(float(x) for x in _bbox_centre(_build_construction(p, FULL_RES).vertices))
+    """``model_origin`` as a tuple: a recorded one, or the full-resolution model built for it."""
+    o = _ORIGINS.get(p)
+    if o is None:
+        o = _remember_origin(p, _bbox_centre(_build_construction(p, FULL_RES).vertices))
+    return o
 
 
 def model_origin(p: StrawberryParams) -> np.ndarray:
