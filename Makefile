@@ -46,11 +46,16 @@ train-demo: $(DEMO_DEPS)
 # pytest-xdist workers (a test file stays on one worker, so its module fixtures are made once).
 TEST_WORKERS ?= 2
 
-# Everything but the fresh-environment installs, as CI runs it (under 10 min and 4 GB per process on 2 cores; see
-# docs/development.md).
+# The suite (under 10 min and 4 GB per process on 2 cores; see docs/development.md): everything but the recipes and
+# the fresh-environment installs, which have targets of their own below. CI runs all three.
 test: venv
 	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder --durations=15 \
-	    -m "not install" tests
+	    -m "not install and not recipe" tests
+
+# What a user runs, end to end, as written: every command block of the README and docs/ (tests/test_docs.py),
+# `make train-demo` (smaller) and the GPU script's dry run (about 3 min).
+test-recipes: venv
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder -m recipe tests
 
 # The tests that pip-install the project into fresh environments (the base-only venv, `pre-commit try-repo`, the
 # GitHub action's steps; about a minute each): CI runs them beside `make test`.
@@ -92,4 +97,4 @@ DOCS_SITE ?= site
 docs: venv
 	$(BIN)/mkdocs build --strict --site-dir $(DOCS_SITE)
 
-.PHONY: venv demo train-demo test test-install test-fast test-base test-blender test-lowest lint docs
+.PHONY: venv demo train-demo test test-recipes test-install test-fast test-base test-blender test-lowest lint docs

@@ -400,6 +400,7 @@ _T0: list[float] = []
 
 
 @pytest.mark.slow
+@pytest.mark.recipe
 @pytest.mark.parametrize("block", RUN, ids=[b.where for b in RUN])
 def test_block_runs(block: Block, scratch: Path):
     """The block's commands, as written, in the shared scratch folder (blocks depend on earlier ones)."""

@@ -15,6 +15,7 @@ from cli_runner import ROOT
 
 
 @pytest.mark.slow
+@pytest.mark.recipe
 def test_gpu_script_runs_end_to_end_on_the_cpu_in_dry_mode(tmp_path):
     out = tmp_path / "gpu"
     env = checkout_env() | {"DRY": "1", "OUT": str(out), "PY": sys.executable}

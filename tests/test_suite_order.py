@@ -47,17 +47,33 @@ def test_make_test_keeps_the_order_for_the_loadfile_scheduler():
         assert "--dist loadfile --no-loadscope-reorder" in rule, target
 
 
-def test_make_test_and_make_test_install_split_the_suite_and_ci_runs_both():
-    """`make test` leaves out the `install` tests (fresh environments from PyPI), `make test-install` runs
-    exactly those, and .ci/run runs both, so CI still runs every test."""
+def test_make_test_recipes_and_install_split_the_suite_and_ci_runs_all_three():
+    """`make test`, `make test-recipes` and `make test-install` select by the `recipe` and `install` markers:
+    a test is in exactly one of them, and .ci/run runs all three, so CI still runs every test."""
     make = (ROOT / "Makefile").read_text()
-
-    def rule(target):
-        return make.split(f"\n{target}:", 1)[1].split("\n\n", 1)[0]
-
-    assert '-m "not install"' in rule("test") and "-m install" in rule("test-install")
+    targets = ("test", "test-recipes", "test-install")
+    exprs = {}
+    for t in targets:
+        rule = make.split(f"\n{t}:", 1)[1].split("\n\n", 1)[0].replace("\\\n", " ")
+        found = re.findall(r'\s-m (?:"([^"]+)"|(?!pytest)(\w+))', rule)
+        assert found, f"make {t} selects by no marker"
+        exprs[t] = found[-1][0] or found[-1][1]
+    for marks in (
+        {"install": False, "recipe": False},
+        {"install": True, "recipe": False},
+        {"install": False, "recipe": True},
+    ):
+        chosen = [t for t in targets if eval(exprs[t], {}, marks)]  # pytest's -m grammar is Python's here
+        assert len(chosen) == 1, (marks, chosen, exprs)
+    both = [
+        p.name
+        for p in (ROOT / "tests").glob("test_*.py")
+        if p.name != "test_suite_order.py"
+        and {"mark.install", "mark.recipe"} <= set(re.findall(r"mark\.\w+", p.read_text()))
+    ]
+    assert not both, f"marked install and recipe: {both}"
     ci = (ROOT / ".ci" / "run").read_text().splitlines()
-    assert "make test-install" in ci and "make test" in ci
+    assert all(f"make {t}" in ci for t in targets)
 
 
 def test_every_file_that_builds_a_fresh_environment_marks_it_install():
