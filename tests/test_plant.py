@@ -217,3 +217,21 @@ def test_winding_number_has_the_bits_of_the_vector_formula_and_tells_inside_from
     assert np.all(np.minimum(np.abs(w), np.abs(w - 1)) < 1e-6)  # a closed body: 0 or 1
     assert np.array_equal(inside, body.contains(pts))  # trimesh's ray test agrees
     assert 50 < inside.sum() < 550
+
+
+def test_nearest_vertex_from_the_tree_is_the_dense_expressions_choice():
+    """bodies_clear's nearest vertices (a k-d tree picks the candidates, the expansion |v|^2 + |b|^2 - 2 v.b
+    decides) are the indices the dense expression's argmin gives, first among equals, for two overlapping
+    berry bodies and for a copy with every vertex twice (ties)."""
+    from common import fixedmath as fm
+    from models.plant.clearance import body_world, nearest_by_expansion
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(8)
+    m = build_strawberry(sample_params(rng), EVAL_RES)
+    a = body_world(m, np.eye(3), np.array([200.0, -150.0, 300.0]))
+    b = body_world(m, np.eye(3), np.array([212.0, -147.0, 305.0]))
+    v = np.asarray(a.vertices)
+    for bv in (np.asarray(b.vertices), np.repeat(np.asarray(b.vertices), 2, axis=0)):
+        dense = ((v * v).sum(1)[:, None] + (bv * bv).sum(1)[None] - fm.matmul(2.0 * v, bv.T)).argmin(1)
+        assert np.array_equal(nearest_by_expansion(v, bv, cKDTree(bv)), dense)

@@ -129,9 +129,31 @@ def bodies_clear(body, others, tol: float) -> bool:
             if not len(v):
                 continue
             bv, bn = np.asarray(b.vertices), np.asarray(b.vertex_normals)
-            d2 = (v * v).sum(1)[:, None] + (bv * bv).sum(1)[None] - fm.matmul(2.0 * v, bv.T)
-            j = d2.argmin(1)
+            j = nearest_by_expansion(v, bv, b.kdtree)
             depth = -fm.dot_rows(v - bv[j], bn[j])
             if depth.max() > tol:
                 return False
     return True
+
+
+def nearest_by_expansion(v: np.ndarray, bv: np.ndarray, tree) -> np.ndarray:
+    """For each row of ``v``, the index of the nearest row of ``bv`` as the dense expression picks it:
+    ``argmin_j(|v_i|^2 + |bv_j|^2 - 2 v_i . bv_j)``, the first index among equal values. Only the rows of ``bv``
+    that ``tree`` (scipy's cKDTree of ``bv``) finds within a hair of each point's nearest one are measured, in
+    the expression's own operations, so the answer is the dense one's at a fraction of the cost: the hair (a
+    1e-7 fraction of the squared lengths) is far wider than the expression's rounding."""
+    vv, bb = (v * v).sum(1), (bv * bv).sum(1)
+    nearest, _ = tree.query(v)
+    radius = np.sqrt(nearest * nearest + 1e-7 * (1.0 + vv + bb.max()))
+    lists = tree.query_ball_point(v, radius)
+    counts = np.fromiter(map(len, lists), dtype=np.int64, count=len(v))
+    jj = np.concatenate([np.asarray(x, dtype=np.int64) for x in lists])
+    ii = np.repeat(np.arange(len(v)), counts)
+    v2 = 2.0 * v
+    dot = v2[ii, 0] * bv[jj, 0]
+    dot = dot + v2[ii, 1] * bv[jj, 1]
+    dot = dot + v2[ii, 2] * bv[jj, 2]
+    d2 = vv[ii] + bb[jj] - dot
+    order = np.lexsort((jj, d2, ii))  # by point, then value, then index: each point's first is its choice
+    first = np.r_[0, np.flatnonzero(np.diff(ii[order])) + 1]
+    return jj[order][first]
