@@ -223,9 +223,10 @@ def test_nearest_vertex_from_the_tree_is_the_dense_expressions_choice():
     """bodies_clear's nearest vertices (a k-d tree picks the candidates, the expansion |v|^2 + |b|^2 - 2 v.b
     decides) are the indices the dense expression's argmin gives, first among equals, for two overlapping
     berry bodies and for a copy with every vertex twice (ties)."""
+    from scipy.spatial import cKDTree
+
     from common import fixedmath as fm
     from models.plant.clearance import body_world, nearest_by_expansion
-    from scipy.spatial import cKDTree
 
     rng = np.random.default_rng(8)
     m = build_strawberry(sample_params(rng), EVAL_RES)
